@@ -1,0 +1,10 @@
+//! volbatch: a batch, offline volume renderer. Scene file -> plan -> frames -> EXR.
+//!
+//! The stages, each depending only on those before it: [`scene`] (TOML mirror),
+//! [`plan`] (all I/O and validation), [`anim`] (per-frame parameters), [`render`]
+//! (ray casting into a [`film::Film`]), [`output`] (EXR files).
+
+pub mod error;
+pub mod volume;
+
+pub use error::{Error, ErrorKind, Result};

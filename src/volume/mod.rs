@@ -1,0 +1,369 @@
+//! Scalar volumes: the regular-grid geometry (world <-> index transforms), voxel storage
+//! that keeps each file's scalar type, the value range, and the samplers the renderer uses.
+//!
+//! In: voxels from a reader (`vtk`) or a procedural field. Out: [`Volume`], which knows
+//! nothing of scenes or frames. Index space has voxel centres on integer coordinates, so the
+//! sampled domain of a grid with `dims` points is `[0, dims-1]` along each axis.
+
+pub mod grid;
+pub mod procedural;
+
+use glam::{DAffine3, DMat3, DVec3};
+use std::fmt;
+
+/// Where the grid points of a volume are in world space.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Geometry {
+    /// Number of grid points along i, j, k (each >= 1).
+    pub dims: [usize; 3],
+    /// World position of grid point (0, 0, 0).
+    pub origin: DVec3,
+    /// Distance between grid points along each index axis (each > 0).
+    pub spacing: DVec3,
+    /// Orthonormal rotation whose columns are the world directions of the i, j, k axes
+    /// (VTK's `Direction`); identity for axis-aligned volumes.
+    pub direction: DMat3,
+}
+
+impl Geometry {
+    /// An axis-aligned geometry.
+    pub fn new(dims: [usize; 3], origin: DVec3, spacing: DVec3) -> Self {
+        Geometry { dims, origin, spacing, direction: DMat3::IDENTITY }
+    }
+
+    /// Checks the invariants every renderer relies on.
+    pub fn validate(&self) -> Result<(), VolumeError> {
+        if self.dims.iter().any(|&d| d == 0) {
+            return Err(VolumeError::new(format!("dimensions {:?} contain a zero", self.dims)));
+        }
+        let s = self.spacing;
+        if !(s.x > 0.0 && s.y > 0.0 && s.z > 0.0 && s.is_finite()) {
+            return Err(VolumeError::new(format!(
+                "spacing [{}, {}, {}] must be finite and positive",
+                s.x, s.y, s.z
+            )));
+        }
+        if !self.origin.is_finite() {
+            return Err(VolumeError::new("origin is not finite".to_string()));
+        }
+        let d = self.direction;
+        let orthonormal = (d.transpose() * d - DMat3::IDENTITY)
+            .to_cols_array()
+            .iter()
+            .all(|e| e.abs() < 1e-6);
+        if !orthonormal {
+            return Err(VolumeError::new(format!(
+                "direction matrix {:?} is not orthonormal",
+                d.to_cols_array()
+            )));
+        }
+        Ok(())
+    }
+
+    pub fn voxel_count(&self) -> usize {
+        self.dims[0] * self.dims[1] * self.dims[2]
+    }
+
+    /// The affine map from continuous index coordinates to world coordinates.
+    pub fn world_from_index(&self) -> DAffine3 {
+        DAffine3::from_mat3_translation(self.direction * DMat3::from_diagonal(self.spacing), self.origin)
+    }
+
+    /// The inverse of [`Geometry::world_from_index`].
+    pub fn index_from_world(&self) -> DAffine3 {
+        let linear = DMat3::from_diagonal(self.spacing.recip()) * self.direction.transpose();
+        DAffine3::from_mat3_translation(linear, -(linear * self.origin))
+    }
+
+    /// The largest index coordinate along each axis (`dims - 1`).
+    pub fn index_max(&self) -> DVec3 {
+        DVec3::new(
+            (self.dims[0] - 1) as f64,
+            (self.dims[1] - 1) as f64,
+            (self.dims[2] - 1) as f64,
+        )
+    }
+
+    /// Axis-aligned world bounds of the sampled domain.
+    pub fn world_bounds(&self) -> (DVec3, DVec3) {
+        let m = self.world_from_index();
+        let hi = self.index_max();
+        let mut lo_w = DVec3::splat(f64::INFINITY);
+        let mut hi_w = DVec3::splat(f64::NEG_INFINITY);
+        for c in 0..8 {
+            let p = DVec3::new(
+                if c & 1 == 0 { 0.0 } else { hi.x },
+                if c & 2 == 0 { 0.0 } else { hi.y },
+                if c & 4 == 0 { 0.0 } else { hi.z },
+            );
+            let w = m.transform_point3(p);
+            lo_w = lo_w.min(w);
+            hi_w = hi_w.max(w);
+        }
+        (lo_w, hi_w)
+    }
+
+    /// Smallest grid spacing: the length of one voxel step.
+    pub fn min_spacing(&self) -> f64 {
+        self.spacing.min_element()
+    }
+}
+
+/// The scalar types voxels may have, as in VTK.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ScalarType {
+    U8,
+    I8,
+    U16,
+    I16,
+    U32,
+    I32,
+    U64,
+    I64,
+    F32,
+    F64,
+}
+
+impl ScalarType {
+    pub fn size_bytes(self) -> usize {
+        match self {
+            ScalarType::U8 | ScalarType::I8 => 1,
+            ScalarType::U16 | ScalarType::I16 => 2,
+            ScalarType::U32 | ScalarType::I32 | ScalarType::F32 => 4,
+            ScalarType::U64 | ScalarType::I64 | ScalarType::F64 => 8,
+        }
+    }
+
+    /// VTK's name of the type (as in `.vti` files).
+    pub fn vtk_name(self) -> &'static str {
+        match self {
+            ScalarType::U8 => "UInt8",
+            ScalarType::I8 => "Int8",
+            ScalarType::U16 => "UInt16",
+            ScalarType::I16 => "Int16",
+            ScalarType::U32 => "UInt32",
+            ScalarType::I32 => "Int32",
+            ScalarType::U64 => "UInt64",
+            ScalarType::I64 => "Int64",
+            ScalarType::F32 => "Float32",
+            ScalarType::F64 => "Float64",
+        }
+    }
+}
+
+/// One voxel value type. The renderer is generic over it, so a `u8` volume stays `u8` in
+/// memory and is converted per sample.
+pub trait Voxel: Copy + Send + Sync + 'static {
+    const TYPE: ScalarType;
+    fn to_f32(self) -> f32;
+    fn to_f64(self) -> f64;
+}
+
+macro_rules! impl_voxel {
+    ($($t:ty => $v:ident),*) => {$(
+        impl Voxel for $t {
+            const TYPE: ScalarType = ScalarType::$v;
+            #[inline(always)]
+            fn to_f32(self) -> f32 { self as f32 }
+            #[inline(always)]
+            fn to_f64(self) -> f64 { self as f64 }
+        }
+    )*};
+}
+impl_voxel!(u8 => U8, i8 => I8, u16 => U16, i16 => I16, u32 => U32, i32 => I32,
+            u64 => U64, i64 => I64, f32 => F32, f64 => F64);
+
+/// Voxel values in their own type, x fastest, then y, then z (VTK's order).
+#[derive(Clone, Debug, PartialEq)]
+pub enum VoxelData {
+    U8(Vec<u8>),
+    I8(Vec<i8>),
+    U16(Vec<u16>),
+    I16(Vec<i16>),
+    U32(Vec<u32>),
+    I32(Vec<i32>),
+    U64(Vec<u64>),
+    I64(Vec<i64>),
+    F32(Vec<f32>),
+    F64(Vec<f64>),
+}
+
+/// Runs `$body` with `$v` bound to the typed `Vec` inside a [`VoxelData`], so generic code
+/// is monomorphised per scalar type and the match happens once, not per voxel.
+#[macro_export]
+macro_rules! with_voxels {
+    ($data:expr, $v:ident => $body:expr) => {
+        match $data {
+            $crate::volume::VoxelData::U8($v) => $body,
+            $crate::volume::VoxelData::I8($v) => $body,
+            $crate::volume::VoxelData::U16($v) => $body,
+            $crate::volume::VoxelData::I16($v) => $body,
+            $crate::volume::VoxelData::U32($v) => $body,
+            $crate::volume::VoxelData::I32($v) => $body,
+            $crate::volume::VoxelData::U64($v) => $body,
+            $crate::volume::VoxelData::I64($v) => $body,
+            $crate::volume::VoxelData::F32($v) => $body,
+            $crate::volume::VoxelData::F64($v) => $body,
+        }
+    };
+}
+
+impl VoxelData {
+    pub fn len(&self) -> usize {
+        with_voxels!(self, v => v.len())
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    pub fn scalar_type(&self) -> ScalarType {
+        fn ty<T: Voxel>(_: &[T]) -> ScalarType {
+            T::TYPE
+        }
+        with_voxels!(self, v => ty(v))
+    }
+
+    pub fn size_bytes(&self) -> usize {
+        self.len() * self.scalar_type().size_bytes()
+    }
+
+    /// Value at a linear index, as f64 (exact for every type but 64-bit integers > 2^53).
+    pub fn get_f64(&self, i: usize) -> f64 {
+        with_voxels!(self, v => v[i].to_f64())
+    }
+}
+
+/// Summary of the values in a volume.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ValueStats {
+    /// Smallest and largest finite value; `None` when no value is finite.
+    pub range: Option<(f64, f64)>,
+    /// Number of NaN voxels.
+    pub nan_count: usize,
+    /// Number of +/-Inf voxels.
+    pub inf_count: usize,
+}
+
+impl ValueStats {
+    pub fn of(data: &VoxelData) -> ValueStats {
+        fn scan<T: Voxel>(v: &[T]) -> ValueStats {
+            let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+            let (mut nan_count, mut inf_count) = (0, 0);
+            for x in v {
+                let x = x.to_f64();
+                if x.is_nan() {
+                    nan_count += 1;
+                } else if x.is_infinite() {
+                    inf_count += 1;
+                } else {
+                    lo = lo.min(x);
+                    hi = hi.max(x);
+                }
+            }
+            let range = (lo <= hi).then_some((lo, hi));
+            ValueStats { range, nan_count, inf_count }
+        }
+        with_voxels!(data, v => scan(v))
+    }
+}
+
+/// A scalar field on a regular grid.
+#[derive(Clone, Debug)]
+pub struct Volume {
+    pub geometry: Geometry,
+    pub data: VoxelData,
+    pub stats: ValueStats,
+}
+
+impl Volume {
+    /// Builds a volume, checking that the data fills the grid and the geometry is valid.
+    pub fn new(geometry: Geometry, data: VoxelData) -> Result<Volume, VolumeError> {
+        geometry.validate()?;
+        if data.len() != geometry.voxel_count() {
+            return Err(VolumeError::new(format!(
+                "dimensions {:?} need {} values but the data has {}",
+                geometry.dims,
+                geometry.voxel_count(),
+                data.len()
+            )));
+        }
+        let stats = ValueStats::of(&data);
+        Ok(Volume { geometry, data, stats })
+    }
+
+    /// The finite value range, or (0, 0) when no voxel is finite.
+    pub fn value_range(&self) -> (f64, f64) {
+        self.stats.range.unwrap_or((0.0, 0.0))
+    }
+}
+
+/// A volume that cannot be built as asked.
+#[derive(Clone, Debug, PartialEq)]
+pub struct VolumeError {
+    pub message: String,
+}
+
+impl VolumeError {
+    pub fn new(message: String) -> Self {
+        VolumeError { message }
+    }
+}
+
+impl fmt::Display for VolumeError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.message)
+    }
+}
+
+impl std::error::Error for VolumeError {}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn world_index_round_trip_with_rotation() {
+        let mut g = Geometry::new([4, 5, 6], DVec3::new(1.0, -2.0, 3.0), DVec3::new(0.5, 2.0, 1.5));
+        // 90 degrees about z: i -> +y, j -> -x.
+        g.direction = DMat3::from_cols(DVec3::Y, -DVec3::X, DVec3::Z);
+        g.validate().unwrap();
+        let w = g.world_from_index().transform_point3(DVec3::new(1.0, 1.0, 2.0));
+        assert!((w - DVec3::new(1.0 - 2.0, -2.0 + 0.5, 3.0 + 3.0)).length() < 1e-12);
+        let back = g.index_from_world().transform_point3(w);
+        assert!((back - DVec3::new(1.0, 1.0, 2.0)).length() < 1e-12);
+    }
+
+    #[test]
+    fn rejects_mismatched_data_and_bad_geometry() {
+        let g = Geometry::new([2, 2, 2], DVec3::ZERO, DVec3::ONE);
+        assert!(Volume::new(g.clone(), VoxelData::U8(vec![0; 7])).is_err());
+        let mut bad = g.clone();
+        bad.spacing.y = 0.0;
+        assert!(Volume::new(bad, VoxelData::U8(vec![0; 8])).is_err());
+        let mut skew = g;
+        skew.direction.x_axis = DVec3::new(1.0, 0.5, 0.0);
+        assert!(skew.validate().is_err());
+    }
+
+    #[test]
+    fn stats_skip_non_finite_values() {
+        let data = VoxelData::F32(vec![1.0, f32::NAN, -3.0, f32::INFINITY, 2.0, 0.0, 0.5, 0.25]);
+        let s = ValueStats::of(&data);
+        assert_eq!(s.range, Some((-3.0, 2.0)));
+        assert_eq!((s.nan_count, s.inf_count), (1, 1));
+        assert_eq!(ValueStats::of(&VoxelData::F64(vec![f64::NAN])).range, None);
+    }
+
+    #[test]
+    fn u8_volumes_stay_u8() {
+        let v = Volume::new(
+            Geometry::new([2, 1, 1], DVec3::ZERO, DVec3::ONE),
+            VoxelData::U8(vec![3, 250]),
+        )
+        .unwrap();
+        assert_eq!(v.data.scalar_type(), ScalarType::U8);
+        assert_eq!(v.data.size_bytes(), 2);
+        assert_eq!(v.value_range(), (3.0, 250.0));
+    }
+}
