@@ -35,17 +35,26 @@ pub type Result<T, E = Error> = std::result::Result<T, E>;
 
 impl Error {
     pub fn usage(message: impl Into<String>) -> Self {
-        Error { kind: ErrorKind::Usage, message: message.into() }
+        Error {
+            kind: ErrorKind::Usage,
+            message: message.into(),
+        }
     }
 
     /// A problem with the input file at `path`.
     pub fn input(path: &Path, message: impl fmt::Display) -> Self {
-        Error { kind: ErrorKind::Input, message: format!("{}: {message}", path.display()) }
+        Error {
+            kind: ErrorKind::Input,
+            message: format!("{}: {message}", path.display()),
+        }
     }
 
     /// A problem writing the output file at `path`.
     pub fn output(path: &Path, message: impl fmt::Display) -> Self {
-        Error { kind: ErrorKind::Output, message: format!("{}: {message}", path.display()) }
+        Error {
+            kind: ErrorKind::Output,
+            message: format!("{}: {message}", path.display()),
+        }
     }
 }
 

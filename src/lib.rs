@@ -5,6 +5,19 @@
 //! (ray casting into a [`film::Film`]), [`output`] (EXR files).
 
 pub mod error;
+pub mod scene;
 pub mod volume;
 
 pub use error::{Error, ErrorKind, Result};
+pub mod anim;
+pub mod camera;
+pub mod cli;
+pub mod farm;
+pub mod film;
+pub mod integrate;
+pub mod job;
+pub mod output;
+pub mod plan;
+pub mod preview;
+pub mod render;
+pub mod transfer;

@@ -25,11 +25,24 @@ pub struct GridView<'a, T> {
 
 impl<'a, T: Voxel> GridView<'a, T> {
     pub fn new(data: &'a [T], dims: [usize; 3]) -> Self {
-        assert_eq!(data.len(), dims[0] * dims[1] * dims[2], "grid view of a mismatched slice");
+        assert_eq!(
+            data.len(),
+            dims[0] * dims[1] * dims[2],
+            "grid view of a mismatched slice"
+        );
         let stride = [1, dims[0], dims[0] * dims[1]];
         let step = [0, 1, 2].map(|a| if dims[a] > 1 { stride[a] } else { 0 });
-        let max = Vec3::new((dims[0] - 1) as f32, (dims[1] - 1) as f32, (dims[2] - 1) as f32);
-        GridView { data, dims, max, step }
+        let max = Vec3::new(
+            (dims[0] - 1) as f32,
+            (dims[1] - 1) as f32,
+            (dims[2] - 1) as f32,
+        );
+        GridView {
+            data,
+            dims,
+            max,
+            step,
+        }
     }
 
     #[inline(always)]
@@ -125,9 +138,18 @@ mod tests {
     fn trilinear_reproduces_a_linear_field_exactly() {
         let (v, dims) = ramp_grid();
         let t = Trilinear(GridView::new(&v, dims));
-        for p in [Vec3::new(0.25, 1.5, 3.75), Vec3::new(3.0, 2.0, 4.0), Vec3::ZERO, Vec3::new(2.9, 0.1, 0.5)] {
+        for p in [
+            Vec3::new(0.25, 1.5, 3.75),
+            Vec3::new(3.0, 2.0, 4.0),
+            Vec3::ZERO,
+            Vec3::new(2.9, 0.1, 0.5),
+        ] {
             let want = 1.0 + 2.0 * p.x - 3.0 * p.y + 0.5 * p.z;
-            assert!((t.sample(p) - want).abs() < 1e-5, "{p}: {} vs {want}", t.sample(p));
+            assert!(
+                (t.sample(p) - want).abs() < 1e-5,
+                "{p}: {} vs {want}",
+                t.sample(p)
+            );
         }
         // Clamped outside the grid.
         assert_eq!(t.sample(Vec3::new(-1.0, 0.0, 0.0)), 1.0);

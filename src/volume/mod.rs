@@ -28,13 +28,21 @@ pub struct Geometry {
 impl Geometry {
     /// An axis-aligned geometry.
     pub fn new(dims: [usize; 3], origin: DVec3, spacing: DVec3) -> Self {
-        Geometry { dims, origin, spacing, direction: DMat3::IDENTITY }
+        Geometry {
+            dims,
+            origin,
+            spacing,
+            direction: DMat3::IDENTITY,
+        }
     }
 
     /// Checks the invariants every renderer relies on.
     pub fn validate(&self) -> Result<(), VolumeError> {
         if self.dims.iter().any(|&d| d == 0) {
-            return Err(VolumeError::new(format!("dimensions {:?} contain a zero", self.dims)));
+            return Err(VolumeError::new(format!(
+                "dimensions {:?} contain a zero",
+                self.dims
+            )));
         }
         let s = self.spacing;
         if !(s.x > 0.0 && s.y > 0.0 && s.z > 0.0 && s.is_finite()) {
@@ -66,7 +74,10 @@ impl Geometry {
 
     /// The affine map from continuous index coordinates to world coordinates.
     pub fn world_from_index(&self) -> DAffine3 {
-        DAffine3::from_mat3_translation(self.direction * DMat3::from_diagonal(self.spacing), self.origin)
+        DAffine3::from_mat3_translation(
+            self.direction * DMat3::from_diagonal(self.spacing),
+            self.origin,
+        )
     }
 
     /// The inverse of [`Geometry::world_from_index`].
@@ -262,7 +273,11 @@ impl ValueStats {
                 }
             }
             let range = (lo <= hi).then_some((lo, hi));
-            ValueStats { range, nan_count, inf_count }
+            ValueStats {
+                range,
+                nan_count,
+                inf_count,
+            }
         }
         with_voxels!(data, v => scan(v))
     }
@@ -289,7 +304,11 @@ impl Volume {
             )));
         }
         let stats = ValueStats::of(&data);
-        Ok(Volume { geometry, data, stats })
+        Ok(Volume {
+            geometry,
+            data,
+            stats,
+        })
     }
 
     /// The finite value range, or (0, 0) when no voxel is finite.
@@ -324,11 +343,17 @@ mod tests {
 
     #[test]
     fn world_index_round_trip_with_rotation() {
-        let mut g = Geometry::new([4, 5, 6], DVec3::new(1.0, -2.0, 3.0), DVec3::new(0.5, 2.0, 1.5));
+        let mut g = Geometry::new(
+            [4, 5, 6],
+            DVec3::new(1.0, -2.0, 3.0),
+            DVec3::new(0.5, 2.0, 1.5),
+        );
         // 90 degrees about z: i -> +y, j -> -x.
         g.direction = DMat3::from_cols(DVec3::Y, -DVec3::X, DVec3::Z);
         g.validate().unwrap();
-        let w = g.world_from_index().transform_point3(DVec3::new(1.0, 1.0, 2.0));
+        let w = g
+            .world_from_index()
+            .transform_point3(DVec3::new(1.0, 1.0, 2.0));
         assert!((w - DVec3::new(1.0 - 2.0, -2.0 + 0.5, 3.0 + 3.0)).length() < 1e-12);
         let back = g.index_from_world().transform_point3(w);
         assert!((back - DVec3::new(1.0, 1.0, 2.0)).length() < 1e-12);
@@ -348,7 +373,16 @@ mod tests {
 
     #[test]
     fn stats_skip_non_finite_values() {
-        let data = VoxelData::F32(vec![1.0, f32::NAN, -3.0, f32::INFINITY, 2.0, 0.0, 0.5, 0.25]);
+        let data = VoxelData::F32(vec![
+            1.0,
+            f32::NAN,
+            -3.0,
+            f32::INFINITY,
+            2.0,
+            0.0,
+            0.5,
+            0.25,
+        ]);
         let s = ValueStats::of(&data);
         assert_eq!(s.range, Some((-3.0, 2.0)));
         assert_eq!((s.nan_count, s.inf_count), (1, 1));

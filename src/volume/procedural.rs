@@ -10,7 +10,11 @@ use std::f64::consts::PI;
 #[derive(Clone, Debug, PartialEq)]
 pub enum Procedural {
     /// `amplitude * exp(-|x - center|^2 / (2 sigma^2))`.
-    Gaussian { center: DVec3, sigma: f64, amplitude: f64 },
+    Gaussian {
+        center: DVec3,
+        sigma: f64,
+        amplitude: f64,
+    },
     /// Signed distance to a sphere surface, positive inside: `radius - |x - center|`.
     Sphere { center: DVec3, radius: f64 },
     /// `offset + gradient . x`.
@@ -26,9 +30,11 @@ impl Procedural {
     /// The field's value at world position `x`.
     pub fn eval(&self, x: DVec3) -> f64 {
         match *self {
-            Procedural::Gaussian { center, sigma, amplitude } => {
-                amplitude * (-(x - center).length_squared() / (2.0 * sigma * sigma)).exp()
-            }
+            Procedural::Gaussian {
+                center,
+                sigma,
+                amplitude,
+            } => amplitude * (-(x - center).length_squared() / (2.0 * sigma * sigma)).exp(),
             Procedural::Sphere { center, radius } => radius - (x - center).length(),
             Procedural::Ramp { gradient, offset } => offset + gradient.dot(x),
             Procedural::Constant { value } => value,
@@ -64,19 +70,32 @@ mod tests {
 
     #[test]
     fn closed_forms_at_known_points() {
-        let g = Procedural::Gaussian { center: DVec3::ZERO, sigma: 0.5, amplitude: 2.0 };
+        let g = Procedural::Gaussian {
+            center: DVec3::ZERO,
+            sigma: 0.5,
+            amplitude: 2.0,
+        };
         assert_eq!(g.eval(DVec3::ZERO), 2.0);
         assert!((g.eval(DVec3::new(0.5, 0.0, 0.0)) - 2.0 * (-0.5f64).exp()).abs() < 1e-15);
-        let s = Procedural::Sphere { center: DVec3::ONE, radius: 0.5 };
+        let s = Procedural::Sphere {
+            center: DVec3::ONE,
+            radius: 0.5,
+        };
         assert!((s.eval(DVec3::new(1.0, 1.0, 2.0)) + 0.5).abs() < 1e-15);
-        let ml = Procedural::MarschnerLobb { fm: 6.0, alpha: 0.25 };
+        let ml = Procedural::MarschnerLobb {
+            fm: 6.0,
+            alpha: 0.25,
+        };
         // At the origin: (1 - 0 + 0.25 (1 + cos(12 pi))) / 2.5 = 0.6.
         assert!((ml.eval(DVec3::ZERO) - 0.6).abs() < 1e-12);
     }
 
     #[test]
     fn sampled_ramp_matches_the_field_at_grid_points() {
-        let f = Procedural::Ramp { gradient: DVec3::new(1.0, 2.0, 3.0), offset: 0.5 };
+        let f = Procedural::Ramp {
+            gradient: DVec3::new(1.0, 2.0, 3.0),
+            offset: 0.5,
+        };
         let geo = Geometry::new([3, 4, 5], DVec3::new(-1.0, 0.0, 1.0), DVec3::splat(0.25));
         let v = f.to_volume(geo).unwrap();
         // grid point (2, 3, 4) -> world (-0.5, 0.75, 2.0)

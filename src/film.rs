@@ -1,0 +1,33 @@
+//! The film: per-pixel RGBA (premultiplied, background composited under) and depth, in
+//! scanline order from the top-left pixel.
+
+/// One pixel's result.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Pixel {
+    /// Colour over the background, and the volume's own opacity `1 - transmittance`.
+    pub rgba: [f32; 4],
+    /// Distance along the ray to the first sample with non-zero opacity (inf if none).
+    pub depth: f32,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Film {
+    pub width: u32,
+    pub height: u32,
+    pub pixels: Vec<Pixel>,
+}
+
+impl Film {
+    pub fn pixel(&self, x: u32, y: u32) -> &Pixel {
+        &self.pixels[(y * self.width + x) as usize]
+    }
+
+    /// One channel (0..4 = R, G, B, A) as a plane.
+    pub fn channel(&self, c: usize) -> Vec<f32> {
+        self.pixels.iter().map(|p| p.rgba[c]).collect()
+    }
+
+    pub fn depth(&self) -> Vec<f32> {
+        self.pixels.iter().map(|p| p.depth).collect()
+    }
+}

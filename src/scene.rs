@@ -1,0 +1,441 @@
+//! The scene file: a plain serde mirror of the TOML (`SceneFile`), with no I/O and no checks
+//! beyond types. Unknown keys and wrong types are errors that name `file:line:column`.
+//!
+//! Every key is documented in `docs/scene.md` (type, default, example). Values that the
+//! planner must check later keep their source span ([`toml::Spanned`]) so its errors can
+//! point at them too.
+
+use crate::error::{Error, Result};
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+use toml::Spanned;
+
+/// The whole scene file.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneFile {
+    pub output: OutputSection,
+    pub camera: CameraSection,
+    pub volume: VolumeSection,
+    pub transfer: TransferSection,
+    #[serde(default)]
+    pub render: RenderSection,
+}
+
+/// `[output]`: where frames go and how big they are.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputSection {
+    /// Path pattern, relative to the scene file; `#` runs are the zero-padded frame number.
+    pub path: Spanned<String>,
+    #[serde(default = "default_width")]
+    pub width: Spanned<u32>,
+    #[serde(default = "default_height")]
+    pub height: Spanned<u32>,
+    /// Frame list, e.g. `"0-9"`, `"1-100x5"`, `"1,5,10-20"`.
+    #[serde(default = "default_frames")]
+    pub frames: Spanned<String>,
+}
+
+fn default_width() -> Spanned<u32> {
+    Spanned::new(0..0, 640)
+}
+fn default_height() -> Spanned<u32> {
+    Spanned::new(0..0, 480)
+}
+fn default_frames() -> Spanned<String> {
+    Spanned::new(0..0, "0".to_string())
+}
+
+/// `[camera]`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraSection {
+    #[serde(default)]
+    pub projection: Projection,
+    pub position: Spanned<[f64; 3]>,
+    #[serde(default)]
+    pub focal_point: [f64; 3],
+    #[serde(default = "default_up")]
+    pub up: Spanned<[f64; 3]>,
+    /// Vertical field of view in degrees (perspective).
+    #[serde(default = "default_fov")]
+    pub fov: Spanned<f64>,
+    /// Half the view height in world units (orthographic; VTK's ParallelScale).
+    #[serde(default = "default_parallel_scale")]
+    pub parallel_scale: Spanned<f64>,
+    /// Rotate the camera about the focal point over the frame range.
+    pub orbit: Option<OrbitSection>,
+}
+
+fn default_up() -> Spanned<[f64; 3]> {
+    Spanned::new(0..0, [0.0, 1.0, 0.0])
+}
+fn default_fov() -> Spanned<f64> {
+    Spanned::new(0..0, 30.0)
+}
+fn default_parallel_scale() -> Spanned<f64> {
+    Spanned::new(0..0, 1.0)
+}
+
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum Projection {
+    #[default]
+    Perspective,
+    Orthographic,
+}
+
+/// `[camera.orbit]`: the position turns about `axis` through the focal point.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OrbitSection {
+    /// Rotation axis; defaults to the camera's `up`.
+    pub axis: Option<Spanned<[f64; 3]>>,
+    /// Full turns over the scene's frame range.
+    #[serde(default = "default_turns")]
+    pub turns: f64,
+}
+
+fn default_turns() -> f64 {
+    1.0
+}
+
+/// `[volume]`: exactly one of `source` (a file) or one procedural table.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VolumeSection {
+    /// Path of a volume file, relative to the scene file.
+    pub source: Option<Spanned<String>>,
+    /// Name of the data array in the file (default: the active scalars).
+    pub array: Option<Spanned<String>>,
+    /// Component of a multi-component array: an index or `"magnitude"`.
+    pub component: Option<Spanned<ComponentKey>>,
+    pub gaussian: Option<Spanned<GaussianParams>>,
+    pub sphere: Option<Spanned<SphereParams>>,
+    pub ramp: Option<Spanned<RampParams>>,
+    #[serde(rename = "box")]
+    pub constant_box: Option<Spanned<BoxParams>>,
+    #[serde(rename = "marschner-lobb")]
+    pub marschner_lobb: Option<Spanned<MarschnerLobbParams>>,
+    /// The grid a procedural field is sampled on.
+    pub grid: Option<Spanned<GridParams>>,
+    /// `"grid"` (sample on the grid, then interpolate) or `"analytic"` (evaluate the
+    /// closed form at every ray sample; procedural fields only).
+    #[serde(default)]
+    pub evaluate: Evaluate,
+}
+
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(untagged)]
+pub enum ComponentKey {
+    Index(usize),
+    Name(String),
+}
+
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum Evaluate {
+    #[default]
+    Grid,
+    Analytic,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GaussianParams {
+    #[serde(default)]
+    pub center: [f64; 3],
+    #[serde(default = "default_sigma")]
+    pub sigma: f64,
+    #[serde(default = "one")]
+    pub amplitude: f64,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SphereParams {
+    #[serde(default)]
+    pub center: [f64; 3],
+    #[serde(default = "default_radius")]
+    pub radius: f64,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RampParams {
+    #[serde(default = "default_gradient")]
+    pub gradient: [f64; 3],
+    #[serde(default)]
+    pub offset: f64,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoxParams {
+    #[serde(default = "one")]
+    pub value: f64,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MarschnerLobbParams {
+    #[serde(default = "default_fm")]
+    pub fm: f64,
+    #[serde(default = "default_alpha")]
+    pub alpha: f64,
+}
+
+/// `[volume.grid]`: dimensions and placement of a procedural field's grid.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GridParams {
+    #[serde(default = "default_dims")]
+    pub dimensions: [usize; 3],
+    /// World position of the first grid point; default: centred on the origin.
+    pub origin: Option<[f64; 3]>,
+    /// Grid spacing; default: the grid spans [-1, 1] along each axis.
+    pub spacing: Option<[f64; 3]>,
+}
+
+impl Default for GridParams {
+    fn default() -> Self {
+        GridParams {
+            dimensions: default_dims(),
+            origin: None,
+            spacing: None,
+        }
+    }
+}
+
+fn default_sigma() -> f64 {
+    0.25
+}
+fn default_radius() -> f64 {
+    0.8
+}
+fn default_gradient() -> [f64; 3] {
+    [0.5, 0.0, 0.0]
+}
+fn default_fm() -> f64 {
+    6.0
+}
+fn default_alpha() -> f64 {
+    0.25
+}
+fn default_dims() -> [usize; 3] {
+    [64, 64, 64]
+}
+fn one() -> f64 {
+    1.0
+}
+
+/// `[transfer]`: piecewise-linear colour and opacity over the scalar value.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TransferSection {
+    /// `[[value, r, g, b], ...]`, values increasing.
+    pub color: Spanned<Vec<[f64; 4]>>,
+    /// `[[value, opacity], ...]`: opacity of a slab `unit_distance` thick (VTK's scalar
+    /// opacity with ScalarOpacityUnitDistance).
+    pub opacity: Option<Spanned<Vec<[f64; 2]>>>,
+    /// `[[value, sigma_t], ...]`: extinction coefficient per world unit (instead of opacity).
+    pub extinction: Option<Spanned<Vec<[f64; 2]>>>,
+    #[serde(default = "default_unit_distance")]
+    pub unit_distance: Spanned<f64>,
+}
+
+fn default_unit_distance() -> Spanned<f64> {
+    Spanned::new(0..0, 1.0)
+}
+
+/// `[render]`: sampling and compositing settings.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RenderSection {
+    /// Length of one ray segment, in `step_unit`s.
+    #[serde(default = "default_step")]
+    pub step: Spanned<f64>,
+    #[serde(default)]
+    pub step_unit: StepUnit,
+    #[serde(default)]
+    pub interpolation: Interpolation,
+    /// Stop a ray when its transmittance falls below this (0 disables).
+    #[serde(default = "default_early_termination")]
+    pub early_termination: Spanned<f64>,
+    #[serde(default)]
+    pub background: [f64; 3],
+    #[serde(default)]
+    pub integrator: Integrator,
+}
+
+impl Default for RenderSection {
+    fn default() -> Self {
+        RenderSection {
+            step: default_step(),
+            step_unit: StepUnit::default(),
+            interpolation: Interpolation::default(),
+            early_termination: default_early_termination(),
+            background: [0.0; 3],
+            integrator: Integrator::default(),
+        }
+    }
+}
+
+fn default_step() -> Spanned<f64> {
+    Spanned::new(0..0, 0.5)
+}
+fn default_early_termination() -> Spanned<f64> {
+    Spanned::new(0..0, 1e-4)
+}
+
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum StepUnit {
+    /// Multiples of the smallest grid spacing.
+    #[default]
+    Voxel,
+    /// World units.
+    World,
+}
+
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum Interpolation {
+    Nearest,
+    #[default]
+    Trilinear,
+}
+
+/// How each ray segment is integrated.
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum Integrator {
+    /// Exponential integrator per segment, with extinction and colour constant over the
+    /// segment (sampled at its midpoint): alpha = -expm1(-sigma dt).
+    #[default]
+    Exact,
+}
+
+impl Integrator {
+    pub fn name(self) -> &'static str {
+        match self {
+            Integrator::Exact => "exact",
+        }
+    }
+}
+
+/// A parsed scene and where it came from (for error locations and relative paths).
+#[derive(Clone, Debug)]
+pub struct Scene {
+    pub file: SceneFile,
+    pub path: PathBuf,
+    pub text: String,
+}
+
+impl Scene {
+    /// Reads and parses a scene file.
+    pub fn load(path: &Path) -> Result<Scene> {
+        let text = std::fs::read_to_string(path).map_err(|e| {
+            Error::usage(format!(
+                "{}: cannot read the scene file: {e}",
+                path.display()
+            ))
+        })?;
+        Scene::parse(path, text)
+    }
+
+    /// Parses scene text; `path` names it in errors and anchors relative paths.
+    pub fn parse(path: &Path, text: String) -> Result<Scene> {
+        match toml::from_str::<SceneFile>(&text) {
+            Ok(file) => Ok(Scene {
+                file,
+                path: path.to_path_buf(),
+                text,
+            }),
+            Err(e) => {
+                let span = e.span().unwrap_or(0..0);
+                Err(error_at(path, &text, span, e.message()))
+            }
+        }
+    }
+
+    /// An error about the value at `span` (from a [`Spanned`] field) of this scene.
+    pub fn error_at(&self, span: std::ops::Range<usize>, message: impl AsRef<str>) -> Error {
+        error_at(&self.path, &self.text, span, message.as_ref())
+    }
+
+    /// The directory relative paths in the scene are resolved against.
+    pub fn base_dir(&self) -> &Path {
+        self.path.parent().unwrap_or(Path::new("."))
+    }
+}
+
+/// `file:line:column: message`, 1-based; a default value (empty span at 0) has no location.
+fn error_at(path: &Path, text: &str, span: std::ops::Range<usize>, message: &str) -> Error {
+    if span == (0..0) {
+        return Error::usage(format!("{}: {message}", path.display()));
+    }
+    let start = span.start.min(text.len());
+    let before = &text[..start];
+    let line = before.matches('\n').count() + 1;
+    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    Error::usage(format!("{}:{line}:{column}: {message}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MINIMAL: &str = r#"
+[output]
+path = "out/f.####.exr"
+[camera]
+position = [0, 0, 5]
+[volume.box]
+[transfer]
+color = [[0, 1, 1, 1]]
+opacity = [[0, 0.5]]
+"#;
+
+    #[test]
+    fn minimal_scene_gets_documented_defaults() {
+        let s = Scene::parse(Path::new("s.toml"), MINIMAL.to_string()).unwrap();
+        let f = &s.file;
+        assert_eq!(
+            (*f.output.width.get_ref(), *f.output.height.get_ref()),
+            (640, 480)
+        );
+        assert_eq!(f.camera.projection, Projection::Perspective);
+        assert_eq!(*f.camera.fov.get_ref(), 30.0);
+        assert_eq!(*f.render.step.get_ref(), 0.5);
+        assert_eq!(f.render.interpolation, Interpolation::Trilinear);
+        assert_eq!(f.volume.constant_box.as_ref().unwrap().get_ref().value, 1.0);
+    }
+
+    #[test]
+    fn unknown_key_names_file_line_and_column() {
+        let text = MINIMAL.replace("[camera]\n", "[camera]\nzoom = 2\n");
+        let e = Scene::parse(Path::new("dir/s.toml"), text).unwrap_err();
+        assert!(
+            e.message
+                .starts_with("dir/s.toml:5:1: unknown field `zoom`"),
+            "{}",
+            e.message
+        );
+    }
+
+    #[test]
+    fn wrong_type_names_file_line_and_column() {
+        let text = MINIMAL.replace("position = [0, 0, 5]", "position = \"far\"");
+        let e = Scene::parse(Path::new("s.toml"), text).unwrap_err();
+        assert!(
+            e.message.starts_with("s.toml:5:12: invalid type"),
+            "{}",
+            e.message
+        );
+        let text = MINIMAL.replace("[volume.box]", "[volume.box]\nvalue = \"x\"");
+        let e = Scene::parse(Path::new("s.toml"), text).unwrap_err();
+        assert!(e.message.starts_with("s.toml:7:9:"), "{}", e.message);
+    }
+}

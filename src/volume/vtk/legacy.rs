@@ -1,0 +1,494 @@
+//! Reader for legacy `.vtk` files holding `DATASET STRUCTURED_POINTS`, ASCII or BINARY
+//! (big-endian), versions 1.0 to 5.1.
+//!
+//! Header lines may come in any order: `DIMENSIONS`, `ORIGIN`, `SPACING` (or the old
+//! `ASPECT_RATIO`). Attribute sections `POINT_DATA n` and `CELL_DATA n` may hold `SCALARS`
+//! (1-4 components, optional `LOOKUP_TABLE` line), `COLOR_SCALARS`, `VECTORS`, `NORMALS`,
+//! `TEXTURE_COORDINATES`, `TENSORS`, `TENSORS6` and `FIELD` arrays; `LOOKUP_TABLE` blocks and
+//! `METADATA` blocks are skipped. Every array's byte count is checked against what is left in
+//! the file before anything is allocated.
+
+use super::{decode_bytes, parse_ascii, Assoc, RawArray, RawImage};
+use crate::volume::{ScalarType, VoxelData};
+use crate::{Error, Result};
+use glam::{DMat3, DVec3};
+use std::path::Path;
+
+struct Cursor<'a> {
+    b: &'a [u8],
+    pos: usize,
+    binary: bool,
+}
+
+impl<'a> Cursor<'a> {
+    /// The next non-blank line, split into words; `None` at the end of the file.
+    fn words(&mut self) -> Option<Vec<String>> {
+        loop {
+            if self.pos >= self.b.len() {
+                return None;
+            }
+            let rest = &self.b[self.pos..];
+            let end = rest.iter().position(|&c| c == b'\n').map_or(rest.len(), |e| e + 1);
+            let line = &rest[..end];
+            self.pos += end;
+            let words: Vec<String> =
+                super::tokens(line).map(|t| String::from_utf8_lossy(t).into_owned()).collect();
+            if !words.is_empty() {
+                return Some(words);
+            }
+        }
+    }
+
+    /// Peeks at the first word of the next non-blank line without consuming it.
+    fn peek_keyword(&mut self) -> Option<String> {
+        let save = self.pos;
+        let w = self.words().map(|w| w[0].to_ascii_uppercase());
+        self.pos = save;
+        w
+    }
+
+    /// Reads `n` values of `ty` starting at the current position.
+    fn values(&mut self, ty: ScalarType, n: usize, what: &str, path: &Path) -> Result<VoxelData> {
+        let left = self.b.len() - self.pos;
+        let need = n.checked_mul(if self.binary { ty.size_bytes() } else { 1 });
+        let need = need.unwrap_or(usize::MAX);
+        if need > self.b.len() {
+            return Err(Error::input(
+                path,
+                format!(
+                    "{what}: the header claims {n} values ({} bytes), more than the whole file size \
+                     ({} bytes); refusing to allocate: the file is truncated or its header is wrong",
+                    need_desc(n, ty, self.binary),
+                    self.b.len()
+                ),
+            ));
+        }
+        if self.binary {
+            if need > left {
+                return Err(Error::input(
+                    path,
+                    format!(
+                        "{what}: the file is truncated: {n} {} values need {need} bytes but only {left} are left",
+                        ty.vtk_name()
+                    ),
+                ));
+            }
+            let data = decode_bytes(ty, &self.b[self.pos..self.pos + need], true);
+            self.pos += need;
+            Ok(data)
+        } else {
+            // Tokens from the current position; stop exactly after the n-th one.
+            let rest = &self.b[self.pos..];
+            let mut consumed = 0usize;
+            let mut iter = TokenIter { b: rest, pos: 0 };
+            let r = parse_ascii(ty, &mut (&mut iter).map(|t| t), n);
+            consumed += iter.pos;
+            self.pos += consumed;
+            r.map_err(|e| Error::input(path, format!("{what}: {e}{}", if e.starts_with("truncated") { " (the file is truncated)" } else { "" })))
+        }
+    }
+
+    /// Skips a `METADATA` block (up to an empty line) if one follows.
+    fn skip_metadata(&mut self) {
+        if self.peek_keyword().as_deref() != Some("METADATA") {
+            return;
+        }
+        self.words();
+        while self.pos < self.b.len() {
+            let rest = &self.b[self.pos..];
+            let end = rest.iter().position(|&c| c == b'\n').map_or(rest.len(), |e| e + 1);
+            let blank = rest[..end].iter().all(|c| c.is_ascii_whitespace());
+            self.pos += end;
+            if blank {
+                break;
+            }
+        }
+    }
+}
+
+fn need_desc(n: usize, ty: ScalarType, binary: bool) -> String {
+    if binary {
+        format!("{}", n.saturating_mul(ty.size_bytes()))
+    } else {
+        format!("at least {n}")
+    }
+}
+
+struct TokenIter<'a> {
+    b: &'a [u8],
+    pos: usize,
+}
+
+impl<'a> Iterator for TokenIter<'a> {
+    type Item = &'a [u8];
+    fn next(&mut self) -> Option<&'a [u8]> {
+        while self.pos < self.b.len() && self.b[self.pos].is_ascii_whitespace() {
+            self.pos += 1;
+        }
+        if self.pos >= self.b.len() {
+            return None;
+        }
+        let start = self.pos;
+        while self.pos < self.b.len() && !self.b[self.pos].is_ascii_whitespace() {
+            self.pos += 1;
+        }
+        Some(&self.b[start..self.pos])
+    }
+}
+
+fn scalar_type(name: &str, path: &Path) -> Result<ScalarType> {
+    Ok(match name.to_ascii_lowercase().as_str() {
+        "unsigned_char" => ScalarType::U8,
+        "char" | "signed_char" => ScalarType::I8,
+        "short" => ScalarType::I16,
+        "unsigned_short" => ScalarType::U16,
+        "int" | "vtkidtype" => ScalarType::I32,
+        "unsigned_int" => ScalarType::U32,
+        "long" | "vtktypeint64" => ScalarType::I64,
+        "unsigned_long" | "vtktypeuint64" => ScalarType::U64,
+        "float" => ScalarType::F32,
+        "double" => ScalarType::F64,
+        other => {
+            return Err(Error::input(
+                path,
+                format!(
+                    "unsupported legacy data type \"{other}\" (supported: unsigned_char, char, short, \
+                     unsigned_short, int, unsigned_int, long, unsigned_long, float, double)"
+                ),
+            ))
+        }
+    })
+}
+
+/// Decodes `%XX` escapes VTK 5+ writes for blanks and specials in array names.
+fn decode_name(s: &str) -> String {
+    let b = s.as_bytes();
+    let mut out = Vec::with_capacity(b.len());
+    let mut i = 0;
+    while i < b.len() {
+        if b[i] == b'%' && i + 2 < b.len() {
+            let hex = std::str::from_utf8(&b[i + 1..i + 3]).ok();
+            if let Some(v) = hex.and_then(|h| u8::from_str_radix(h, 16).ok()) {
+                out.push(v);
+                i += 3;
+                continue;
+            }
+        }
+        out.push(b[i]);
+        i += 1;
+    }
+    String::from_utf8_lossy(&out).into_owned()
+}
+
+fn parse_f64(w: &[String], i: usize, what: &str, path: &Path) -> Result<f64> {
+    w.get(i)
+        .and_then(|s| s.parse::<f64>().ok())
+        .ok_or_else(|| Error::input(path, format!("bad {what} line: \"{}\"", w.join(" "))))
+}
+
+fn parse_count(w: &[String], i: usize, what: &str, path: &Path) -> Result<usize> {
+    w.get(i)
+        .and_then(|s| s.parse::<usize>().ok())
+        .ok_or_else(|| Error::input(path, format!("bad {what} line: \"{}\"", w.join(" "))))
+}
+
+pub(crate) fn read(bytes: &[u8], path: &Path) -> Result<RawImage> {
+    let mut c = Cursor { b: bytes, pos: 0, binary: false };
+    let version_line = c.words().unwrap_or_default().join(" ");
+    let version = version_line.rsplit(' ').next().unwrap_or("?").to_string();
+    // The title line may be empty: take the raw line, not the next non-blank one.
+    let rest = &bytes[c.pos..];
+    let end = rest.iter().position(|&b| b == b'\n').map_or(rest.len(), |e| e + 1);
+    c.pos += end;
+    let kind = c.words().map(|w| w[0].to_ascii_uppercase()).unwrap_or_default();
+    c.binary = match kind.as_str() {
+        "ASCII" => false,
+        "BINARY" => true,
+        other => {
+            return Err(Error::input(
+                path,
+                format!("the third line must be ASCII or BINARY, found \"{other}\"; the legacy header is damaged"),
+            ))
+        }
+    };
+    let ds = c.words().unwrap_or_default();
+    let up = |i: usize| ds.get(i).map(|s| s.to_ascii_uppercase()).unwrap_or_default();
+    if up(0) != "DATASET" {
+        return Err(Error::input(
+            path,
+            format!(
+                "expected a DATASET line, found \"{}\"; only image data (STRUCTURED_POINTS / ImageData) is supported",
+                ds.join(" ")
+            ),
+        ));
+    }
+    if up(1) != "STRUCTURED_POINTS" {
+        return Err(Error::input(
+            path,
+            format!(
+                "this is a {} dataset: only image data (STRUCTURED_POINTS / ImageData) is supported; \
+                 resample it to an image (e.g. ParaView's Resample To Image) and save it as .vti",
+                ds.get(1).map(String::as_str).unwrap_or("?")
+            ),
+        ));
+    }
+
+    let mut dims: Option<[usize; 3]> = None;
+    let mut origin = DVec3::ZERO;
+    let mut spacing = DVec3::ONE;
+    let mut arrays = Vec::new();
+    let mut active = None;
+    let mut assoc: Option<(Assoc, usize)> = None;
+    let point_count = |d: Option<[usize; 3]>| d.map(|d| d[0].saturating_mul(d[1]).saturating_mul(d[2]));
+
+    while let Some(w) = c.words() {
+        let key = w[0].to_ascii_uppercase();
+        match key.as_str() {
+            "DIMENSIONS" => {
+                let mut d = [0usize; 3];
+                for (a, v) in d.iter_mut().enumerate() {
+                    *v = parse_count(&w, a + 1, "DIMENSIONS", path)?;
+                }
+                if d.contains(&0) {
+                    return Err(Error::input(path, format!("DIMENSIONS {d:?} contain a zero")));
+                }
+                dims = Some(d);
+            }
+            "ORIGIN" => {
+                origin = DVec3::new(
+                    parse_f64(&w, 1, "ORIGIN", path)?,
+                    parse_f64(&w, 2, "ORIGIN", path)?,
+                    parse_f64(&w, 3, "ORIGIN", path)?,
+                )
+            }
+            "SPACING" | "ASPECT_RATIO" => {
+                spacing = DVec3::new(
+                    parse_f64(&w, 1, &key, path)?,
+                    parse_f64(&w, 2, &key, path)?,
+                    parse_f64(&w, 3, &key, path)?,
+                )
+            }
+            "POINT_DATA" | "CELL_DATA" => {
+                let n = parse_count(&w, 1, &key, path)?;
+                let Some(d) = dims else {
+                    return Err(Error::input(path, format!("{key} before DIMENSIONS")));
+                };
+                let (a, want) = if key == "POINT_DATA" {
+                    (Assoc::Point, point_count(dims).unwrap_or(0))
+                } else {
+                    let cd = d.map(|x| if x > 1 { x - 1 } else { x });
+                    (Assoc::Cell, cd[0] * cd[1] * cd[2])
+                };
+                if n != want {
+                    return Err(Error::input(
+                        path,
+                        format!(
+                            "{key} {n} does not match DIMENSIONS {} {} {}, which give {want} {}s; the file is inconsistent",
+                            d[0],
+                            d[1],
+                            d[2],
+                            a.name()
+                        ),
+                    ));
+                }
+                assoc = Some((a, n));
+            }
+            "FIELD" if assoc.is_none() => {
+                // Dataset-level field data (e.g. TIME): read and drop.
+                let narr = parse_count(&w, 2, "FIELD", path)?;
+                for _ in 0..narr {
+                    read_field_array(&mut c, path)?;
+                }
+            }
+            "METADATA" => {
+                // Consume to the blank line.
+                while c.pos < c.b.len() {
+                    let rest = &c.b[c.pos..];
+                    let end = rest.iter().position(|&x| x == b'\n').map_or(rest.len(), |e| e + 1);
+                    let blank = rest[..end].iter().all(|x| x.is_ascii_whitespace());
+                    c.pos += end;
+                    if blank {
+                        break;
+                    }
+                }
+            }
+            _ => {
+                let Some((a, n)) = assoc else {
+                    return Err(Error::input(path, format!("unexpected line \"{}\" in the header", w.join(" "))));
+                };
+                read_attribute(&mut c, &w, &key, a, n, &mut arrays, &mut active, path)?;
+            }
+        }
+    }
+    let Some(d) = dims else {
+        return Err(Error::input(path, "no DIMENSIONS line: the header is incomplete"));
+    };
+    Ok(RawImage {
+        format: format!(
+            "legacy VTK {version} {} STRUCTURED_POINTS",
+            if c.binary { "BINARY (big-endian)" } else { "ASCII" }
+        ),
+        extent: [0, d[0] as i64 - 1, 0, d[1] as i64 - 1, 0, d[2] as i64 - 1],
+        origin,
+        spacing,
+        direction: DMat3::IDENTITY,
+        arrays,
+        active_scalars: active,
+    })
+}
+
+fn read_field_array(c: &mut Cursor, path: &Path) -> Result<RawArray> {
+    let w = c.words().ok_or_else(|| Error::input(path, "FIELD: the file is truncated (array header missing)"))?;
+    if w.len() < 4 {
+        return Err(Error::input(path, format!("bad FIELD array line \"{}\"", w.join(" "))));
+    }
+    let name = decode_name(&w[0]);
+    let ncomp = parse_count(&w, 1, "FIELD array", path)?;
+    let ntup = parse_count(&w, 2, "FIELD array", path)?;
+    let ty = scalar_type(&w[3], path)?;
+    let n = ncomp.checked_mul(ntup).ok_or_else(|| Error::input(path, "FIELD array size overflows"))?;
+    let data = c.values(ty, n, &format!("FIELD array \"{name}\""), path)?;
+    c.skip_metadata();
+    Ok(RawArray { name, assoc: Assoc::Point, components: ncomp.max(1), data, encoding: String::new() })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn read_attribute(
+    c: &mut Cursor,
+    w: &[String],
+    key: &str,
+    assoc: Assoc,
+    n: usize,
+    arrays: &mut Vec<RawArray>,
+    active: &mut Option<String>,
+    path: &Path,
+) -> Result<()> {
+    let enc = if c.binary { "legacy binary" } else { "legacy ascii" }.to_string();
+    let name = || w.get(1).map(|s| decode_name(s)).unwrap_or_default();
+    let mut push = |name: String, comps: usize, data: VoxelData, is_scalars: bool, active: &mut Option<String>| {
+        if is_scalars && assoc == Assoc::Point && active.is_none() {
+            *active = Some(name.clone());
+        }
+        arrays.push(RawArray { name, assoc, components: comps, data, encoding: enc.clone() });
+    };
+    let bad = || Error::input(path, format!("bad {key} line \"{}\"", w.join(" ")));
+    match key {
+        "SCALARS" => {
+            if w.len() < 3 {
+                return Err(bad());
+            }
+            let ty = scalar_type(&w[2], path)?;
+            let comps = match w.get(3) {
+                Some(s) => s.parse::<usize>().map_err(|_| bad())?,
+                None => 1,
+            };
+            if !(1..=4).contains(&comps) {
+                return Err(Error::input(path, format!("SCALARS with {comps} components (1 to 4 allowed)")));
+            }
+            if c.peek_keyword().as_deref() == Some("LOOKUP_TABLE") {
+                c.words();
+            }
+            let nm = name();
+            let data = c.values(ty, n * comps, &format!("SCALARS \"{nm}\""), path)?;
+            c.skip_metadata();
+            push(nm, comps, data, true, active);
+        }
+        "COLOR_SCALARS" => {
+            let comps = parse_count(w, 2, key, path)?;
+            let ty = if c.binary { ScalarType::U8 } else { ScalarType::F32 };
+            let nm = name();
+            let data = c.values(ty, n.saturating_mul(comps), &format!("COLOR_SCALARS \"{nm}\""), path)?;
+            c.skip_metadata();
+            push(nm, comps.max(1), data, false, active);
+        }
+        "LOOKUP_TABLE" => {
+            let size = parse_count(w, 2, key, path)?;
+            let ty = if c.binary { ScalarType::U8 } else { ScalarType::F32 };
+            c.values(ty, size.saturating_mul(4), "LOOKUP_TABLE", path)?;
+        }
+        "VECTORS" | "NORMALS" | "TENSORS" | "TENSORS6" => {
+            let ty = scalar_type(w.get(2).ok_or_else(bad)?, path)?;
+            let comps = match key {
+                "TENSORS" => 9,
+                "TENSORS6" => 6,
+                _ => 3,
+            };
+            let nm = name();
+            let data = c.values(ty, n.saturating_mul(comps), &format!("{key} \"{nm}\""), path)?;
+            c.skip_metadata();
+            push(nm, comps, data, false, active);
+        }
+        "TEXTURE_COORDINATES" => {
+            let comps = parse_count(w, 2, key, path)?;
+            let ty = scalar_type(w.get(3).ok_or_else(bad)?, path)?;
+            let nm = name();
+            let data = c.values(ty, n.saturating_mul(comps), &format!("{key} \"{nm}\""), path)?;
+            c.skip_metadata();
+            push(nm, comps.max(1), data, false, active);
+        }
+        "FIELD" => {
+            let narr = parse_count(w, 2, key, path)?;
+            for _ in 0..narr {
+                let mut a = read_field_array(c, path)?;
+                a.assoc = assoc;
+                a.encoding = enc.clone();
+                if a.data.len() != n * a.components {
+                    return Err(Error::input(
+                        path,
+                        format!("FIELD array \"{}\" has {} tuples but the {} data has {n}", a.name, a.data.len() / a.components, assoc.name()),
+                    ));
+                }
+                arrays.push(a);
+            }
+        }
+        other => {
+            return Err(Error::input(
+                path,
+                format!("unknown keyword \"{other}\" in the {} data section", assoc.name()),
+            ))
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn read_str(s: &[u8]) -> Result<RawImage> {
+        read(s, Path::new("t.vtk"))
+    }
+
+    #[test]
+    fn ascii_with_aspect_ratio_and_two_arrays() {
+        let r = read_str(
+            b"# vtk DataFile Version 1.0\ntitle\nASCII\nDATASET STRUCTURED_POINTS\nDIMENSIONS 2 1 1\n\
+              ASPECT_RATIO 0.5 1 1\nORIGIN 1 2 3\nPOINT_DATA 2\nSCALARS a%20b short 2\nLOOKUP_TABLE default\n\
+              1 -2 3 -4\nVECTORS v double\n1 2 3 4 5 6\n",
+        )
+        .unwrap();
+        assert_eq!(r.spacing, DVec3::new(0.5, 1.0, 1.0));
+        assert_eq!(r.origin, DVec3::new(1.0, 2.0, 3.0));
+        assert_eq!(r.arrays[0].name, "a b");
+        assert_eq!(r.arrays[0].data, VoxelData::I16(vec![1, -2, 3, -4]));
+        assert_eq!(r.arrays[1].data, VoxelData::F64(vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0]));
+        assert_eq!(r.active_scalars.as_deref(), Some("a b"));
+    }
+
+    #[test]
+    fn binary_is_big_endian_and_checked_against_file_size() {
+        let mut f = b"# vtk DataFile Version 3.0\nt\nBINARY\nDATASET STRUCTURED_POINTS\nDIMENSIONS 2 1 1\n\
+                      SPACING 1 1 1\nORIGIN 0 0 0\nPOINT_DATA 2\nSCALARS s unsigned_short\nLOOKUP_TABLE default\n"
+            .to_vec();
+        f.extend_from_slice(&[0x01, 0x02, 0xff, 0xfe, b'\n']);
+        assert_eq!(read_str(&f).unwrap().arrays[0].data, VoxelData::U16(vec![0x0102, 0xfffe]));
+        let e = read_str(&f[..f.len() - 3]).unwrap_err();
+        assert!(e.message.contains("truncated"), "{}", e.message);
+    }
+
+    #[test]
+    fn polydata_is_refused() {
+        let e = read_str(b"# vtk DataFile Version 3.0\nt\nASCII\nDATASET POLYDATA\nPOINTS 0 float\n").unwrap_err();
+        assert!(e.message.contains("only image data"), "{}", e.message);
+    }
+}

@@ -1,0 +1,632 @@
+//! VTK file interop: reads legacy `.vtk` STRUCTURED_POINTS and XML `.vti` ImageData into a
+//! [`Volume`] without loss of type, geometry or precision, describes a file for
+//! `volbatch info`, and writes `.vti` (binary appended, zlib) for `volbatch convert`.
+//!
+//! The file format is recognised by content, not by extension. Both readers produce a
+//! [`RawImage`] (all arrays, interleaved components, in their own scalar type); [`load`] then
+//! picks one array and one component (or the magnitude) and builds the volume.
+//!
+//! Geometry: origin and spacing are kept as f64 as written in the file; the `Direction`
+//! matrix (XML only) goes into [`Geometry::direction`]; an extent that does not start at 0
+//! moves the origin to the world position of the first grid point,
+//! `origin + direction * (spacing * extent_start)`. A negative spacing is turned into a
+//! positive one with the direction column negated (the same world positions).
+//!
+//! Cell data: a cell array becomes a volume on the grid of cell centres: dims = cells per
+//! axis (an axis with a single point keeps one cell), origin shifted by half a spacing along
+//! every axis that has cells, same spacing, same type, no averaging. Nothing is lost, and
+//! nearest interpolation renders piecewise-constant cells; trilinear interpolation blends
+//! between cell centres (and is constant within half a cell of the border).
+//!
+//! NaN and Inf voxels are kept as they are; [`describe`] counts them.
+
+mod legacy;
+mod write;
+mod xml;
+
+pub use write::write_vti;
+
+use super::{Geometry, ScalarType, ValueStats, Volume, VoxelData};
+use crate::{Error, Result};
+use glam::{DMat3, DVec3};
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// Which component of the chosen array becomes the volume.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Component {
+    /// One component, counted from 0.
+    Index(usize),
+    /// The Euclidean length of the tuple (F64 for f64 input, F32 for everything else).
+    Magnitude,
+}
+
+impl Default for Component {
+    fn default() -> Self {
+        Component::Index(0)
+    }
+}
+
+/// Which array of a file to load.
+#[derive(Clone, Debug, PartialEq, Eq, Default)]
+pub struct ArraySelect {
+    /// The array's name; `None` picks the active point Scalars, else the first point array,
+    /// else the first cell array. A name is looked up among the point arrays first, then the
+    /// cell arrays; prefix it with `point:` or `cell:` to choose explicitly.
+    pub array: Option<String>,
+    pub component: Component,
+}
+
+/// Where an array's values live.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Assoc {
+    Point,
+    Cell,
+}
+
+impl Assoc {
+    fn name(self) -> &'static str {
+        match self {
+            Assoc::Point => "point",
+            Assoc::Cell => "cell",
+        }
+    }
+}
+
+/// One data array as read: `components` values per tuple, interleaved, in the file's type.
+#[derive(Clone, Debug)]
+pub(crate) struct RawArray {
+    pub name: String,
+    pub assoc: Assoc,
+    pub components: usize,
+    pub data: VoxelData,
+    /// How the values were stored, for `describe` (e.g. "appended raw, zlib").
+    pub encoding: String,
+}
+
+/// Everything a reader found in an image-data file.
+#[derive(Clone, Debug)]
+pub(crate) struct RawImage {
+    /// Human-readable format, e.g. "legacy VTK 3.0 BINARY STRUCTURED_POINTS".
+    pub format: String,
+    /// Inclusive index extent `[x0, x1, y0, y1, z0, z1]` (legacy: `[0, nx-1, ...]`).
+    pub extent: [i64; 6],
+    /// World position of index (0, 0, 0) as written (not of the extent start).
+    pub origin: DVec3,
+    pub spacing: DVec3,
+    /// Columns are the world directions of the i, j, k axes.
+    pub direction: DMat3,
+    pub arrays: Vec<RawArray>,
+    /// Name of the active point Scalars, if the file marks one.
+    pub active_scalars: Option<String>,
+}
+
+impl RawImage {
+    pub(crate) fn point_dims(&self) -> [usize; 3] {
+        let e = self.extent;
+        [0, 1, 2].map(|a| (e[2 * a + 1] - e[2 * a] + 1).max(0) as usize)
+    }
+
+    pub(crate) fn cell_dims(&self) -> [usize; 3] {
+        self.point_dims().map(|d| if d > 1 { d - 1 } else { d })
+    }
+
+    fn tuples(&self, assoc: Assoc) -> usize {
+        let d = match assoc {
+            Assoc::Point => self.point_dims(),
+            Assoc::Cell => self.cell_dims(),
+        };
+        d[0] * d[1] * d[2]
+    }
+
+    /// Geometry of the point grid (or of the cell-centre grid for cell data).
+    fn geometry(&self, assoc: Assoc, path: &Path) -> Result<Geometry> {
+        let mut spacing = self.spacing;
+        let mut direction = self.direction;
+        for a in 0..3 {
+            if spacing[a] < 0.0 {
+                spacing[a] = -spacing[a];
+                *direction.col_mut(a) = -direction.col(a);
+            }
+        }
+        let pdims = self.point_dims();
+        let start = DVec3::new(self.extent[0] as f64, self.extent[2] as f64, self.extent[4] as f64);
+        // Work in the file's signed spacing so the shift is exact.
+        let mut first = start * self.spacing;
+        let mut dims = pdims;
+        if assoc == Assoc::Cell {
+            dims = self.cell_dims();
+            for a in 0..3 {
+                if pdims[a] > 1 {
+                    first[a] += 0.5 * self.spacing[a];
+                }
+            }
+        }
+        let origin = if first == DVec3::ZERO { self.origin } else { self.origin + self.direction * first };
+        let g = Geometry { dims, origin, spacing, direction };
+        g.validate().map_err(|e| Error::input(path, format!("unusable image geometry: {e}")))?;
+        Ok(g)
+    }
+
+    fn find(&self, select: &ArraySelect, path: &Path) -> Result<&RawArray> {
+        let by = |assoc: Option<Assoc>, name: &str| {
+            self.arrays.iter().find(|a| a.name == name && assoc.is_none_or(|s| s == a.assoc))
+        };
+        let found = match &select.array {
+            None => self
+                .active_scalars
+                .as_deref()
+                .and_then(|n| by(Some(Assoc::Point), n))
+                .or_else(|| self.arrays.iter().find(|a| a.assoc == Assoc::Point))
+                .or_else(|| self.arrays.first()),
+            Some(name) => {
+                if let Some(n) = name.strip_prefix("point:") {
+                    by(Some(Assoc::Point), n)
+                } else if let Some(n) = name.strip_prefix("cell:") {
+                    by(Some(Assoc::Cell), n)
+                } else {
+                    by(Some(Assoc::Point), name).or_else(|| by(Some(Assoc::Cell), name))
+                }
+            }
+        };
+        found.ok_or_else(|| {
+            let what = match &select.array {
+                None => "the file has no data arrays".to_string(),
+                Some(n) => format!("no array named \"{n}\""),
+            };
+            Error::input(path, format!("{what}; {}", self.array_list()))
+        })
+    }
+
+    fn array_list(&self) -> String {
+        if self.arrays.is_empty() {
+            return "the file holds no point or cell arrays".to_string();
+        }
+        let names: Vec<String> = self
+            .arrays
+            .iter()
+            .map(|a| {
+                format!(
+                    "\"{}\" ({} {}, {} component{})",
+                    a.name,
+                    a.assoc.name(),
+                    a.data.scalar_type().vtk_name(),
+                    a.components,
+                    if a.components == 1 { "" } else { "s" }
+                )
+            })
+            .collect();
+        format!("the file has: {} (set `array` in [volume] to one of them)", names.join(", "))
+    }
+}
+
+/// Reads the image data in `path` (legacy `.vtk` or XML `.vti`) and returns the selected
+/// array and component as a volume, in the array's own scalar type.
+pub fn load(path: &Path, select: &ArraySelect) -> Result<Volume> {
+    let raw = read(path)?;
+    let array = raw.find(select, path)?;
+    let geometry = raw.geometry(array.assoc, path)?;
+    let data = pick_component(array, select.component, path)?;
+    Volume::new(geometry, data).map_err(|e| Error::input(path, e))
+}
+
+/// The text `volbatch info FILE` prints.
+pub fn describe(path: &Path) -> Result<String> {
+    let raw = read(path)?;
+    let mut s = String::new();
+    let pd = raw.point_dims();
+    let cd = raw.cell_dims();
+    let e = raw.extent;
+    let v3 = |v: DVec3| format!("{} {} {}", v.x, v.y, v.z);
+    let _ = writeln!(s, "file:       {}", path.display());
+    let _ = writeln!(s, "format:     {}", raw.format);
+    let _ = writeln!(
+        s,
+        "dimensions: {} x {} x {} points ({}), {} x {} x {} cells ({})",
+        pd[0],
+        pd[1],
+        pd[2],
+        pd[0] * pd[1] * pd[2],
+        cd[0],
+        cd[1],
+        cd[2],
+        cd[0] * cd[1] * cd[2]
+    );
+    let _ = writeln!(s, "extent:     {} {} {} {} {} {}", e[0], e[1], e[2], e[3], e[4], e[5]);
+    let _ = writeln!(s, "spacing:    {}", v3(raw.spacing));
+    let _ = writeln!(s, "origin:     {}", v3(raw.origin));
+    if let Ok(g) = raw.geometry(Assoc::Point, path) {
+        if g.origin != raw.origin {
+            let _ = writeln!(s, "first point: {} (extent does not start at 0)", v3(g.origin));
+        }
+        let (lo, hi) = g.world_bounds();
+        let _ = writeln!(s, "bounds:     {} .. {}", v3(lo), v3(hi));
+    }
+    let d = raw.direction;
+    let _ = writeln!(
+        s,
+        "direction:  {} {} {} / {} {} {} / {} {} {} (rows; columns are the i, j, k axes)",
+        d.x_axis.x, d.y_axis.x, d.z_axis.x, d.x_axis.y, d.y_axis.y, d.z_axis.y, d.x_axis.z,
+        d.y_axis.z, d.z_axis.z
+    );
+    let _ = writeln!(s, "arrays:     {}", raw.arrays.len());
+    let mut total = 0usize;
+    for a in &raw.arrays {
+        total += a.data.size_bytes();
+        let active = if a.assoc == Assoc::Point && raw.active_scalars.as_deref() == Some(&a.name) {
+            " [active scalars]"
+        } else {
+            ""
+        };
+        let _ = writeln!(
+            s,
+            "  {} \"{}\": {} x {}, {} component{}, {}, {}{}",
+            a.assoc.name(),
+            a.name,
+            a.data.scalar_type().vtk_name(),
+            a.data.len() / a.components.max(1),
+            a.components,
+            if a.components == 1 { "" } else { "s" },
+            fmt_bytes(a.data.size_bytes()),
+            a.encoding,
+            active
+        );
+        let mut comps: Vec<Component> = (0..a.components).map(Component::Index).collect();
+        if a.components > 1 {
+            comps.push(Component::Magnitude);
+        }
+        for c in comps {
+            let Ok(v) = pick_component(a, c, path) else { continue };
+            let st = ValueStats::of(&v);
+            let label = match c {
+                Component::Index(i) => format!("component {i}"),
+                Component::Magnitude => "magnitude".to_string(),
+            };
+            let range = match st.range {
+                Some((lo, hi)) => format!("[{lo}, {hi}]"),
+                None => "no finite value".to_string(),
+            };
+            let _ = writeln!(s, "      {label}: range {range}, NaN {}, Inf {}", st.nan_count, st.inf_count);
+        }
+    }
+    let _ = writeln!(s, "memory:     {} for all arrays as loaded", fmt_bytes(total));
+    Ok(s)
+}
+
+fn fmt_bytes(n: usize) -> String {
+    let f = n as f64;
+    if n < 1024 {
+        format!("{n} B")
+    } else if f < 1024.0 * 1024.0 {
+        format!("{:.1} KiB", f / 1024.0)
+    } else if f < 1024.0 * 1024.0 * 1024.0 {
+        format!("{:.1} MiB", f / (1024.0 * 1024.0))
+    } else {
+        format!("{:.2} GiB", f / (1024.0 * 1024.0 * 1024.0))
+    }
+}
+
+/// Reads any supported file into a [`RawImage`], checking that every array fills its grid.
+pub(crate) fn read(path: &Path) -> Result<RawImage> {
+    let bytes = std::fs::read(path).map_err(|e| Error::input(path, format!("cannot read the file: {e}")))?;
+    let start = bytes.iter().position(|b| !b.is_ascii_whitespace()).unwrap_or(bytes.len());
+    let head = &bytes[start..];
+    let raw = if head.is_empty() {
+        return Err(Error::input(path, "the file is empty; expected a VTK .vtk or .vti file"));
+    } else if head.starts_with(b"<") {
+        xml::read(&bytes, path)?
+    } else if starts_with_ci(head, b"# vtk datafile") {
+        legacy::read(&bytes, path)?
+    } else {
+        return Err(Error::input(
+            path,
+            "not a VTK file: expected a legacy header (\"# vtk DataFile Version ...\") or an XML <VTKFile> \
+             (only image data, .vtk STRUCTURED_POINTS or .vti ImageData, is supported)",
+        ));
+    };
+    for a in &raw.arrays {
+        let want = raw.tuples(a.assoc) * a.components;
+        if a.data.len() != want {
+            return Err(Error::input(
+                path,
+                format!(
+                    "{} array \"{}\" has {} values but the dimensions {:?} need {} ({} per tuple); the file is inconsistent",
+                    a.assoc.name(),
+                    a.name,
+                    a.data.len(),
+                    raw.point_dims(),
+                    want,
+                    a.components
+                ),
+            ));
+        }
+    }
+    Ok(raw)
+}
+
+fn starts_with_ci(s: &[u8], prefix: &[u8]) -> bool {
+    // Compare ignoring case and runs of blanks ("#  vtk   DataFile").
+    let norm = |b: &[u8]| -> Vec<u8> {
+        let mut out = Vec::new();
+        for &c in b.iter().take(64) {
+            if c == b'\n' {
+                break;
+            }
+            if c == b' ' || c == b'\t' {
+                if out.last() != Some(&b' ') {
+                    out.push(b' ');
+                }
+            } else {
+                out.push(c.to_ascii_lowercase());
+            }
+        }
+        out
+    };
+    let mut s = norm(s);
+    if s.len() > 1 && s[1] != b' ' {
+        s.insert(1, b' ');
+    }
+    s.starts_with(prefix)
+}
+
+/// Extracts one component (or the magnitude) of an interleaved array, keeping the type.
+fn pick_component(a: &RawArray, c: Component, path: &Path) -> Result<VoxelData> {
+    let n = a.components.max(1);
+    match c {
+        Component::Index(i) if i >= n => Err(Error::input(
+            path,
+            format!(
+                "component {i} is out of range: array \"{}\" has {n} component{} (use component = 0{}{})",
+                a.name,
+                if n == 1 { "" } else { "s" },
+                if n > 1 { format!("..{}", n - 1) } else { String::new() },
+                if n > 1 { " or \"magnitude\"" } else { "" }
+            ),
+        )),
+        Component::Index(i) => {
+            fn strided<T: Copy>(v: &[T], n: usize, i: usize) -> Vec<T> {
+                if n == 1 {
+                    return v.to_vec();
+                }
+                v.iter().skip(i).step_by(n).copied().collect()
+            }
+            Ok(crate::map_voxels!(&a.data, v => strided(v, n, i)))
+        }
+        Component::Magnitude => {
+            if let VoxelData::F64(v) = &a.data {
+                return Ok(VoxelData::F64(
+                    v.chunks_exact(n).map(|t| t.iter().map(|x| x * x).sum::<f64>().sqrt()).collect(),
+                ));
+            }
+            fn mag<T: super::Voxel>(v: &[T], n: usize) -> Vec<f32> {
+                v.chunks_exact(n)
+                    .map(|t| t.iter().map(|x| x.to_f64() * x.to_f64()).sum::<f64>().sqrt() as f32)
+                    .collect()
+            }
+            Ok(VoxelData::F32(crate::with_voxels!(&a.data, v => mag(v, n))))
+        }
+    }
+}
+
+/// Like `with_voxels!`, but rebuilds a [`VoxelData`] of the same variant from `$body`.
+#[macro_export]
+#[doc(hidden)]
+macro_rules! map_voxels {
+    ($data:expr, $v:ident => $body:expr) => {
+        match $data {
+            $crate::volume::VoxelData::U8($v) => $crate::volume::VoxelData::U8($body),
+            $crate::volume::VoxelData::I8($v) => $crate::volume::VoxelData::I8($body),
+            $crate::volume::VoxelData::U16($v) => $crate::volume::VoxelData::U16($body),
+            $crate::volume::VoxelData::I16($v) => $crate::volume::VoxelData::I16($body),
+            $crate::volume::VoxelData::U32($v) => $crate::volume::VoxelData::U32($body),
+            $crate::volume::VoxelData::I32($v) => $crate::volume::VoxelData::I32($body),
+            $crate::volume::VoxelData::U64($v) => $crate::volume::VoxelData::U64($body),
+            $crate::volume::VoxelData::I64($v) => $crate::volume::VoxelData::I64($body),
+            $crate::volume::VoxelData::F32($v) => $crate::volume::VoxelData::F32($body),
+            $crate::volume::VoxelData::F64($v) => $crate::volume::VoxelData::F64($body),
+        }
+    };
+}
+
+/// Decodes `bytes` (a whole number of values) of type `ty` in the given byte order.
+pub(crate) fn decode_bytes(ty: ScalarType, bytes: &[u8], big_endian: bool) -> VoxelData {
+    macro_rules! dec {
+        ($t:ty, $var:ident) => {{
+            const N: usize = std::mem::size_of::<$t>();
+            VoxelData::$var(
+                bytes
+                    .chunks_exact(N)
+                    .map(|c| {
+                        let a: [u8; N] = c.try_into().unwrap();
+                        if big_endian {
+                            <$t>::from_be_bytes(a)
+                        } else {
+                            <$t>::from_le_bytes(a)
+                        }
+                    })
+                    .collect(),
+            )
+        }};
+    }
+    match ty {
+        ScalarType::U8 => VoxelData::U8(bytes.to_vec()),
+        ScalarType::I8 => VoxelData::I8(bytes.iter().map(|&b| b as i8).collect()),
+        ScalarType::U16 => dec!(u16, U16),
+        ScalarType::I16 => dec!(i16, I16),
+        ScalarType::U32 => dec!(u32, U32),
+        ScalarType::I32 => dec!(i32, I32),
+        ScalarType::U64 => dec!(u64, U64),
+        ScalarType::I64 => dec!(i64, I64),
+        ScalarType::F32 => dec!(f32, F32),
+        ScalarType::F64 => dec!(f64, F64),
+    }
+}
+
+/// Parses `n` whitespace-separated numbers of type `ty` from `tokens`. Floats accept
+/// `nan`, `inf`, `-inf` (any case) as VTK writes them. Returns how many were found on error.
+pub(crate) fn parse_ascii<'a>(
+    ty: ScalarType,
+    tokens: &mut impl Iterator<Item = &'a [u8]>,
+    n: usize,
+) -> std::result::Result<VoxelData, String> {
+    macro_rules! p {
+        ($t:ty, $var:ident) => {{
+            let mut v: Vec<$t> = Vec::with_capacity(n);
+            for _ in 0..n {
+                let Some(tok) = tokens.next() else {
+                    return Err(format!("truncated: found {} of {} values", v.len(), n));
+                };
+                let s = std::str::from_utf8(tok).map_err(|_| "a value is not text".to_string())?;
+                let x = parse_num::<$t>(s).ok_or_else(|| {
+                    format!("value {} (\"{}\") is not a valid {}", v.len(), s.chars().take(40).collect::<String>(), ty.vtk_name())
+                })?;
+                v.push(x);
+            }
+            VoxelData::$var(v)
+        }};
+    }
+    Ok(match ty {
+        ScalarType::U8 => p!(u8, U8),
+        ScalarType::I8 => p!(i8, I8),
+        ScalarType::U16 => p!(u16, U16),
+        ScalarType::I16 => p!(i16, I16),
+        ScalarType::U32 => p!(u32, U32),
+        ScalarType::I32 => p!(i32, I32),
+        ScalarType::U64 => p!(u64, U64),
+        ScalarType::I64 => p!(i64, I64),
+        ScalarType::F32 => p!(f32, F32),
+        ScalarType::F64 => p!(f64, F64),
+    })
+}
+
+trait ParseNum: Sized {
+    fn parse_num(s: &str) -> Option<Self>;
+}
+macro_rules! parse_int {
+    ($($t:ty),*) => {$(
+        impl ParseNum for $t {
+            fn parse_num(s: &str) -> Option<Self> {
+                s.parse().ok().or_else(|| {
+                    // Integers written as floats ("3.0", "1e2") by some tools.
+                    let f: f64 = s.parse().ok()?;
+                    (f.fract() == 0.0 && f >= <$t>::MIN as f64 && f <= <$t>::MAX as f64).then(|| f as $t)
+                })
+            }
+        }
+    )*};
+}
+parse_int!(u8, i8, u16, i16, u32, i32, u64, i64);
+impl ParseNum for f32 {
+    fn parse_num(s: &str) -> Option<Self> {
+        s.parse().ok().or_else(|| parse_special(s).map(|f| f as f32))
+    }
+}
+impl ParseNum for f64 {
+    fn parse_num(s: &str) -> Option<Self> {
+        s.parse().ok().or_else(|| parse_special(s))
+    }
+}
+fn parse_special(s: &str) -> Option<f64> {
+    let l = s.to_ascii_lowercase();
+    let (neg, body) = match l.strip_prefix('-') {
+        Some(b) => (true, b),
+        None => (false, l.strip_prefix('+').unwrap_or(&l)),
+    };
+    let v = match body {
+        "nan" | "nan(ind)" | "1.#qnan" | "1.#ind" => f64::NAN,
+        "inf" | "infinity" | "1.#inf" => f64::INFINITY,
+        _ => return None,
+    };
+    Some(if neg { -v } else { v })
+}
+fn parse_num<T: ParseNum>(s: &str) -> Option<T> {
+    T::parse_num(s)
+}
+
+/// Whitespace-separated tokens of a byte slice.
+pub(crate) fn tokens(b: &[u8]) -> impl Iterator<Item = &[u8]> {
+    b.split(|c| c.is_ascii_whitespace()).filter(|t| !t.is_empty())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn raw_with(arrays: Vec<RawArray>) -> RawImage {
+        RawImage {
+            format: "test".into(),
+            extent: [0, 1, 0, 0, 0, 0],
+            origin: DVec3::ZERO,
+            spacing: DVec3::ONE,
+            direction: DMat3::IDENTITY,
+            arrays,
+            active_scalars: None,
+        }
+    }
+
+    #[test]
+    fn components_and_magnitude_keep_types() {
+        let a = RawArray {
+            name: "v".into(),
+            assoc: Assoc::Point,
+            components: 2,
+            data: VoxelData::I16(vec![3, 4, -6, 8]),
+            encoding: String::new(),
+        };
+        let p = Path::new("x.vtk");
+        assert_eq!(pick_component(&a, Component::Index(1), p).unwrap(), VoxelData::I16(vec![4, 8]));
+        assert_eq!(pick_component(&a, Component::Magnitude, p).unwrap(), VoxelData::F32(vec![5.0, 10.0]));
+        let e = pick_component(&a, Component::Index(2), p).unwrap_err();
+        assert!(e.message.contains("out of range") && e.message.contains("2 components"), "{}", e.message);
+        let f = RawArray { data: VoxelData::F64(vec![3.0, 4.0, 0.0, 0.5]), ..a };
+        assert_eq!(pick_component(&f, Component::Magnitude, p).unwrap(), VoxelData::F64(vec![5.0, 0.5]));
+    }
+
+    #[test]
+    fn unknown_array_lists_the_arrays() {
+        let raw = raw_with(vec![RawArray {
+            name: "density".into(),
+            assoc: Assoc::Point,
+            components: 1,
+            data: VoxelData::U8(vec![1, 2]),
+            encoding: String::new(),
+        }]);
+        let sel = ArraySelect { array: Some("nope".into()), component: Component::Index(0) };
+        let e = raw.find(&sel, Path::new("f.vti")).unwrap_err();
+        assert!(e.message.contains("\"nope\"") && e.message.contains("\"density\" (point UInt8, 1 component)"));
+    }
+
+    #[test]
+    fn extent_and_cells_move_the_origin() {
+        let mut raw = raw_with(vec![]);
+        raw.extent = [2, 5, 0, 0, -1, 1];
+        raw.spacing = DVec3::new(0.5, 1.0, -2.0);
+        let g = raw.geometry(Assoc::Point, Path::new("f")).unwrap();
+        assert_eq!(g.dims, [4, 1, 3]);
+        assert_eq!(g.origin, DVec3::new(1.0, 0.0, 2.0));
+        assert_eq!(g.spacing, DVec3::new(0.5, 1.0, 2.0));
+        assert_eq!(g.direction.z_axis, DVec3::new(0.0, 0.0, -1.0));
+        let c = raw.geometry(Assoc::Cell, Path::new("f")).unwrap();
+        assert_eq!(c.dims, [3, 1, 2]);
+        assert_eq!(c.origin, DVec3::new(1.25, 0.0, 1.0));
+    }
+
+    #[test]
+    fn ascii_numbers_with_nan_and_inf() {
+        let mut t = tokens(b"1.5 nan -inf Infinity\n-NaN 3");
+        let v = parse_ascii(ScalarType::F32, &mut t, 6).unwrap();
+        let VoxelData::F32(v) = v else { panic!() };
+        assert!(v[1].is_nan() && v[2] == f32::NEG_INFINITY && v[3] == f32::INFINITY && v[4].is_nan());
+        let mut t = tokens(b"1 2");
+        assert!(parse_ascii(ScalarType::U8, &mut t, 3).unwrap_err().contains("truncated"));
+        let mut t = tokens(b"300");
+        assert!(parse_ascii(ScalarType::U8, &mut t, 1).is_err());
+    }
+
+    #[test]
+    fn big_and_little_endian_bytes() {
+        assert_eq!(decode_bytes(ScalarType::U16, &[1, 2], true), VoxelData::U16(vec![0x0102]));
+        assert_eq!(decode_bytes(ScalarType::U16, &[1, 2], false), VoxelData::U16(vec![0x0201]));
+        assert_eq!(decode_bytes(ScalarType::I8, &[255], false), VoxelData::I8(vec![-1]));
+    }
+}
