@@ -12,7 +12,7 @@ a Direction matrix, a WholeExtent not at 0, Int8..Float64, NaN/Inf; and bad file
 
 expected.json, per good fixture: dims, extent, spacing, origin, direction (row-major),
 active point scalars, and per array (point/cell): VTK type, components, GetRange(c), and
-all values (tuples flattened, x fastest). Non-finite values are the strings "NaN",
+all values (tuples flattened, x fastest; integers exact, as JSON integers). Non-finite values are the strings "NaN",
 "Infinity", "-Infinity". Value lists are stored once under "values" and referred to by key. Bad fixtures list a
 substring the error must contain.
 """
@@ -101,13 +101,15 @@ def facts_of(img):
             if not isinstance(arr, vtk.vtkDataArray):
                 continue
             ncomp = arr.GetNumberOfComponents()
+            integer = arr.GetDataType() not in (vtk.VTK_FLOAT, vtk.VTK_DOUBLE)
             out[key].append({
                 "name": arr.GetName(),
                 "type": arr.GetDataTypeAsString(),
                 "components": ncomp,
                 "tuples": arr.GetNumberOfTuples(),
                 "range": [[num(v) for v in arr.GetRange(c)] for c in range(ncomp)],
-                "values": intern([num(v) for v in vtk_to_numpy(arr).reshape(-1)]),
+                "values": intern([int(v) if integer else num(v)
+                                  for v in vtk_to_numpy(arr).reshape(-1).tolist()]),
             })
     return out
 

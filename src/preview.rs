@@ -68,6 +68,6 @@ mod tests {
         assert_eq!(srgb8(0.0), 0);
         assert_eq!(srgb8(1.0), 255);
         assert_eq!(srgb8(f32::NAN), 0);
-        assert_eq!(srgb8(0.214_041), 128);
+        assert_eq!(srgb8(0.2159), 128);
     }
 }

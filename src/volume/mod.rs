@@ -7,6 +7,7 @@
 
 pub mod grid;
 pub mod procedural;
+pub mod vtk;
 
 use glam::{DAffine3, DMat3, DVec3};
 use std::fmt;

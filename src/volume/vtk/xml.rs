@@ -1,0 +1,639 @@
+//! Reader for XML `.vti` ImageData files: `format="ascii"`, `"binary"` (base64 inline) and
+//! `"appended"` (raw or base64 `AppendedData`), no compressor or `vtkZLibDataCompressor`,
+//! `vtkLZ4DataCompressor`, `vtkLZMADataCompressor`, `header_type` UInt32 or UInt64,
+//! `byte_order` LittleEndian or BigEndian, `WholeExtent`, `Origin`, `Spacing`, `Direction`.
+//!
+//! The XML head is scanned by hand (attributes and the text of `DataArray`s), because raw
+//! appended data is not XML and must be addressed by byte offset after the `_` marker, as VTK
+//! itself does. Every array's size is checked against the file size before it is allocated,
+//! and every block header against the bytes that are really there.
+
+use super::{decode_bytes, parse_ascii, tokens, Assoc, RawArray, RawImage};
+use crate::volume::ScalarType;
+use crate::{Error, Result};
+use base64::engine::{DecodePaddingMode, GeneralPurpose, GeneralPurposeConfig};
+use base64::Engine as _;
+use glam::{DMat3, DVec3};
+use std::io::Read;
+use std::path::Path;
+
+/// Largest ratio of uncompressed to compressed bytes accepted before allocating (deflate's
+/// limit is about 1032:1; lz4's 255:1). Files past it are refused as damaged.
+const MAX_COMPRESSION_RATIO: usize = 1100;
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Compressor {
+    None,
+    Zlib,
+    Lz4,
+    Lzma,
+}
+
+#[derive(Clone, Copy)]
+struct Encoding {
+    big_endian: bool,
+    header64: bool,
+    compressor: Compressor,
+}
+
+struct Tag<'a> {
+    name: &'a str,
+    attrs: Vec<(&'a str, String)>,
+    closing: bool,
+    self_closing: bool,
+}
+
+impl Tag<'_> {
+    fn get(&self, k: &str) -> Option<&str> {
+        self.attrs.iter().find(|(n, _)| *n == k).map(|(_, v)| v.as_str())
+    }
+}
+
+fn unescape(s: &str) -> String {
+    if !s.contains('&') {
+        return s.to_string();
+    }
+    s.replace("&lt;", "<").replace("&gt;", ">").replace("&quot;", "\"").replace("&apos;", "'").replace("&amp;", "&")
+}
+
+/// Parses the tag starting at `b[0] == b'<'`; returns it and its length, or `None` when the
+/// tag is not closed (a truncated file).
+fn parse_tag(b: &[u8]) -> Option<(Option<Tag<'_>>, usize)> {
+    fn s(r: &[u8]) -> Option<&str> {
+        std::str::from_utf8(r).ok()
+    }
+    if b.starts_with(b"<?") {
+        let e = find(b, b"?>")?;
+        return Some((None, e + 2));
+    }
+    if b.starts_with(b"<!--") {
+        let e = find(b, b"-->")?;
+        return Some((None, e + 3));
+    }
+    if b.starts_with(b"<!") {
+        let e = b.iter().position(|&c| c == b'>')?;
+        return Some((None, e + 1));
+    }
+    let closing = b.get(1) == Some(&b'/');
+    let mut i = if closing { 2 } else { 1 };
+    let name_start = i;
+    while i < b.len() && !b[i].is_ascii_whitespace() && b[i] != b'>' && b[i] != b'/' {
+        i += 1;
+    }
+    let name = s(&b[name_start..i])?;
+    let mut attrs = Vec::new();
+    loop {
+        while i < b.len() && b[i].is_ascii_whitespace() {
+            i += 1;
+        }
+        if i >= b.len() {
+            return None;
+        }
+        match b[i] {
+            b'>' => {
+                return Some((Some(Tag { name, attrs, closing, self_closing: false }), i + 1));
+            }
+            b'/' => {
+                if b.get(i + 1) != Some(&b'>') {
+                    return None;
+                }
+                return Some((Some(Tag { name, attrs, closing, self_closing: true }), i + 2));
+            }
+            _ => {
+                let ks = i;
+                while i < b.len() && b[i] != b'=' && !b[i].is_ascii_whitespace() && b[i] != b'>' {
+                    i += 1;
+                }
+                let key = s(&b[ks..i])?;
+                while i < b.len() && b[i].is_ascii_whitespace() {
+                    i += 1;
+                }
+                if b.get(i) != Some(&b'=') {
+                    attrs.push((key, String::new()));
+                    continue;
+                }
+                i += 1;
+                while i < b.len() && b[i].is_ascii_whitespace() {
+                    i += 1;
+                }
+                let q = *b.get(i)?;
+                if q != b'"' && q != b'\'' {
+                    return None;
+                }
+                let vs = i + 1;
+                let ve = vs + b[vs..].iter().position(|&c| c == q)?;
+                attrs.push((key, unescape(&String::from_utf8_lossy(&b[vs..ve]))));
+                i = ve + 1;
+            }
+        }
+    }
+}
+
+fn find(hay: &[u8], needle: &[u8]) -> Option<usize> {
+    hay.windows(needle.len()).position(|w| w == needle)
+}
+
+fn rfind(hay: &[u8], needle: &[u8]) -> Option<usize> {
+    hay.windows(needle.len()).rposition(|w| w == needle)
+}
+
+struct PendingArray {
+    name: String,
+    assoc: Assoc,
+    ty: ScalarType,
+    components: usize,
+    format: String,
+    offset: Option<usize>,
+    text: (usize, usize),
+}
+
+fn scalar_type(t: &str, path: &Path) -> Result<ScalarType> {
+    Ok(match t {
+        "Int8" | "Char" => ScalarType::I8,
+        "UInt8" | "UnsignedChar" => ScalarType::U8,
+        "Int16" | "Short" => ScalarType::I16,
+        "UInt16" | "UnsignedShort" => ScalarType::U16,
+        "Int32" | "Int" => ScalarType::I32,
+        "UInt32" | "UnsignedInt" => ScalarType::U32,
+        "Int64" | "Long" | "LongLong" | "IdType" => ScalarType::I64,
+        "UInt64" | "UnsignedLong" | "UnsignedLongLong" => ScalarType::U64,
+        "Float32" | "Float" => ScalarType::F32,
+        "Float64" | "Double" => ScalarType::F64,
+        other => {
+            return Err(Error::input(
+                path,
+                format!("unsupported DataArray type \"{other}\" (supported: Int8..Int64, UInt8..UInt64, Float32, Float64)"),
+            ))
+        }
+    })
+}
+
+fn numbers<const N: usize>(v: &str, what: &str, path: &Path) -> Result<[f64; N]> {
+    let parts: Vec<f64> = v.split_whitespace().filter_map(|x| x.parse().ok()).collect();
+    if parts.len() != N || v.split_whitespace().count() != N {
+        return Err(Error::input(path, format!("{what}=\"{v}\" must hold {N} numbers")));
+    }
+    Ok(parts.try_into().unwrap())
+}
+
+fn extent(v: &str, what: &str, path: &Path) -> Result<[i64; 6]> {
+    let parts: Vec<i64> = v.split_whitespace().filter_map(|x| x.parse().ok()).collect();
+    if parts.len() != 6 || v.split_whitespace().count() != 6 {
+        return Err(Error::input(path, format!("{what}=\"{v}\" must hold 6 integers")));
+    }
+    let e: [i64; 6] = parts.try_into().unwrap();
+    for a in 0..3 {
+        if e[2 * a + 1] < e[2 * a] {
+            return Err(Error::input(path, format!("{what}=\"{v}\" is empty along axis {a}")));
+        }
+    }
+    Ok(e)
+}
+
+pub(crate) fn read(bytes: &[u8], path: &Path) -> Result<RawImage> {
+    let file_len = bytes.len();
+    // Split off the appended data: everything after the `_` that follows <AppendedData ...>.
+    let (head, appended) = match find(bytes, b"<AppendedData") {
+        Some(p) => {
+            let (tag, len) = parse_tag(&bytes[p..])
+                .ok_or_else(|| Error::input(path, "the file is truncated inside the <AppendedData> tag"))?;
+            let raw = tag.as_ref().and_then(|t| t.get("encoding")).unwrap_or("raw") == "raw";
+            let after = p + len;
+            let us = bytes[after..]
+                .iter()
+                .position(|&c| c == b'_')
+                .ok_or_else(|| Error::input(path, "the file is truncated: <AppendedData> has no '_' marker"))?;
+            let start = after + us + 1;
+            let end = rfind(&bytes[start..], b"</AppendedData>").map_or(file_len, |e| start + e);
+            (&bytes[..p], Some((raw, &bytes[start..end])))
+        }
+        None => (bytes, None),
+    };
+
+    let mut enc = Encoding { big_endian: false, header64: false, compressor: Compressor::None };
+    let mut version = String::from("?");
+    let mut whole: Option<[i64; 6]> = None;
+    let mut origin = DVec3::ZERO;
+    let mut spacing = DVec3::ONE;
+    let mut direction = DMat3::IDENTITY;
+    let mut pieces = 0usize;
+    let mut piece_extent: Option<[i64; 6]> = None;
+    let mut section: Option<Assoc> = None;
+    let mut active = None;
+    let mut pending: Vec<PendingArray> = Vec::new();
+    let mut open_array: Option<usize> = None;
+    let mut seen_vtkfile = false;
+    let mut closed_image = false;
+    let mut closed_file = false;
+
+    let mut i = 0usize;
+    while let Some(lt) = head[i..].iter().position(|&c| c == b'<') {
+        let at = i + lt;
+        if let Some(k) = open_array.take() {
+            pending[k].text = (i, at);
+        }
+        let Some((tag, len)) = parse_tag(&head[at..]) else {
+            return Err(Error::input(path, "the XML is truncated or damaged (an unclosed tag); the file is incomplete"));
+        };
+        i = at + len;
+        let Some(tag) = tag else { continue };
+        if tag.closing {
+            match tag.name {
+                "PointData" | "CellData" => section = None,
+                "ImageData" => closed_image = true,
+                "VTKFile" => closed_file = true,
+                _ => {}
+            }
+            continue;
+        }
+        match tag.name {
+            "VTKFile" => {
+                seen_vtkfile = true;
+                let ty = tag.get("type").unwrap_or("");
+                if ty != "ImageData" {
+                    let hint = if ty == "PImageData" {
+                        "parallel .pvti files are not supported: open one of its piece files, or merge them in ParaView"
+                    } else {
+                        "resample it to an image (e.g. ParaView's Resample To Image) and save it as .vti"
+                    };
+                    return Err(Error::input(
+                        path,
+                        format!("this is a {ty} file: only image data (STRUCTURED_POINTS / ImageData) is supported; {hint}"),
+                    ));
+                }
+                version = tag.get("version").unwrap_or("?").to_string();
+                enc.big_endian = match tag.get("byte_order").unwrap_or("LittleEndian") {
+                    "LittleEndian" => false,
+                    "BigEndian" => true,
+                    o => return Err(Error::input(path, format!("unknown byte_order \"{o}\""))),
+                };
+                enc.header64 = match tag.get("header_type").unwrap_or("UInt32") {
+                    "UInt32" => false,
+                    "UInt64" => true,
+                    o => return Err(Error::input(path, format!("unsupported header_type \"{o}\" (UInt32 or UInt64)"))),
+                };
+                enc.compressor = match tag.get("compressor").unwrap_or("") {
+                    "" => Compressor::None,
+                    "vtkZLibDataCompressor" => Compressor::Zlib,
+                    "vtkLZ4DataCompressor" => Compressor::Lz4,
+                    "vtkLZMADataCompressor" => Compressor::Lzma,
+                    o => {
+                        return Err(Error::input(
+                            path,
+                            format!("unsupported compressor \"{o}\" (zlib, lz4 and lzma are supported)"),
+                        ))
+                    }
+                };
+            }
+            "ImageData" => {
+                let we = tag.get("WholeExtent").ok_or_else(|| Error::input(path, "<ImageData> has no WholeExtent"))?;
+                whole = Some(extent(we, "WholeExtent", path)?);
+                if let Some(v) = tag.get("Origin") {
+                    origin = DVec3::from_array(numbers::<3>(v, "Origin", path)?);
+                }
+                if let Some(v) = tag.get("Spacing") {
+                    spacing = DVec3::from_array(numbers::<3>(v, "Spacing", path)?);
+                }
+                if let Some(v) = tag.get("Direction") {
+                    // Row-major in the file; our columns are the axis directions.
+                    let m = numbers::<9>(v, "Direction", path)?;
+                    direction = DMat3::from_cols_array(&m).transpose();
+                }
+            }
+            "Piece" => {
+                pieces += 1;
+                if let Some(v) = tag.get("Extent") {
+                    piece_extent = Some(extent(v, "Piece Extent", path)?);
+                }
+            }
+            "PointData" | "CellData" => {
+                let a = if tag.name == "PointData" { Assoc::Point } else { Assoc::Cell };
+                if a == Assoc::Point {
+                    active = tag.get("Scalars").map(str::to_string);
+                }
+                section = (!tag.self_closing).then_some(a);
+            }
+            "DataArray" => {
+                let Some(assoc) = section else { continue };
+                let ty = scalar_type(tag.get("type").unwrap_or(""), path)?;
+                let components = match tag.get("NumberOfComponents") {
+                    Some(v) => v
+                        .trim()
+                        .parse::<usize>()
+                        .ok()
+                        .filter(|&n| n >= 1)
+                        .ok_or_else(|| Error::input(path, format!("bad NumberOfComponents=\"{v}\"")))?,
+                    None => 1,
+                };
+                let offset = match tag.get("offset") {
+                    Some(v) => Some(
+                        v.trim().parse::<usize>().map_err(|_| Error::input(path, format!("bad offset=\"{v}\"")))?,
+                    ),
+                    None => None,
+                };
+                pending.push(PendingArray {
+                    name: tag.get("Name").unwrap_or("").to_string(),
+                    assoc,
+                    ty,
+                    components,
+                    format: tag.get("format").unwrap_or("ascii").to_string(),
+                    offset,
+                    text: (i, i),
+                });
+                if !tag.self_closing {
+                    open_array = Some(pending.len() - 1);
+                }
+            }
+            _ => {}
+        }
+    }
+    if !seen_vtkfile {
+        return Err(Error::input(path, "not a VTK XML file: no <VTKFile> element"));
+    }
+    if !(closed_image || closed_file) || (appended.is_none() && !closed_file) {
+        return Err(Error::input(
+            path,
+            "the XML is truncated: the closing </ImageData> or </VTKFile> tag is missing; the file is incomplete",
+        ));
+    }
+    let whole = whole.ok_or_else(|| Error::input(path, "no <ImageData> element"))?;
+    if pieces > 1 {
+        return Err(Error::input(path, format!("the image has {pieces} pieces; only single-piece .vti files are supported")));
+    }
+    if let Some(pe) = piece_extent {
+        if pe != whole {
+            return Err(Error::input(
+                path,
+                format!("the piece extent {pe:?} differs from the WholeExtent {whole:?}; only a piece covering the whole image is supported"),
+            ));
+        }
+    }
+
+    let mut raw = RawImage {
+        format: format!(
+            "VTK XML ImageData {version}, {}, header {}, {}",
+            if enc.big_endian { "BigEndian" } else { "LittleEndian" },
+            if enc.header64 { "UInt64" } else { "UInt32" },
+            match enc.compressor {
+                Compressor::None => "not compressed",
+                Compressor::Zlib => "zlib",
+                Compressor::Lz4 => "lz4",
+                Compressor::Lzma => "lzma",
+            }
+        ),
+        extent: whole,
+        origin,
+        spacing,
+        direction,
+        arrays: Vec::new(),
+        active_scalars: active,
+    };
+
+    let mut offsets: Vec<usize> = pending.iter().filter(|p| p.format == "appended").filter_map(|p| p.offset).collect();
+    offsets.sort_unstable();
+    offsets.dedup();
+    for p in &pending {
+        let tuples = {
+            let d = match p.assoc {
+                Assoc::Point => raw.point_dims(),
+                Assoc::Cell => raw.cell_dims(),
+            };
+            (d[0] as u128) * (d[1] as u128) * (d[2] as u128)
+        };
+        let what = format!("{} array \"{}\"", p.assoc.name(), p.name);
+        let n128 = tuples * p.components as u128;
+        let bytes128 = n128 * p.ty.size_bytes() as u128;
+        let limit = match (p.format.as_str(), enc.compressor) {
+            ("ascii", _) | (_, Compressor::None) => file_len as u128,
+            _ => file_len as u128 * MAX_COMPRESSION_RATIO as u128,
+        };
+        let cmp = if p.format == "ascii" { n128 } else { bytes128 };
+        if cmp > limit {
+            return Err(Error::input(
+                path,
+                format!(
+                    "{what}: the extent {whole:?} claims {n128} values ({bytes128} bytes), impossible for the file size \
+                     ({file_len} bytes); refusing to allocate: the header is wrong or the file is truncated"
+                ),
+            ));
+        }
+        let n = n128 as usize;
+        let expected = bytes128 as usize;
+        let enc_name;
+        let data = match p.format.as_str() {
+            "ascii" => {
+                enc_name = "ascii".to_string();
+                let text = &head[p.text.0..p.text.1];
+                parse_ascii(p.ty, &mut tokens(text), n).map_err(|e| Error::input(path, format!("{what}: {e}")))?
+            }
+            "binary" => {
+                enc_name = format!("binary (base64){}", comp_suffix(enc.compressor));
+                let decoded = b64(&head[p.text.0..p.text.1]).map_err(|e| Error::input(path, format!("{what}: {e}")))?;
+                let bytes = unpack(&decoded, enc, expected).map_err(|e| Error::input(path, format!("{what}: {e}")))?;
+                decode_bytes(p.ty, &bytes, enc.big_endian)
+            }
+            "appended" => {
+                let Some((is_raw, app)) = appended else {
+                    return Err(Error::input(path, format!("{what} is appended but the file has no <AppendedData>")));
+                };
+                let off = p.offset.unwrap_or(0);
+                if off > app.len() {
+                    return Err(Error::input(
+                        path,
+                        format!("{what}: offset {off} is past the end of the appended data ({} bytes); the file is truncated", app.len()),
+                    ));
+                }
+                let end = offsets.iter().copied().find(|&o| o > off).unwrap_or(app.len()).min(app.len());
+                let region = &app[off..end];
+                let decoded;
+                let region = if is_raw {
+                    enc_name = format!("appended raw{}", comp_suffix(enc.compressor));
+                    region
+                } else {
+                    enc_name = format!("appended base64{}", comp_suffix(enc.compressor));
+                    decoded = b64(region).map_err(|e| Error::input(path, format!("{what}: {e}")))?;
+                    &decoded[..]
+                };
+                let bytes = unpack(region, enc, expected).map_err(|e| Error::input(path, format!("{what}: {e}")))?;
+                decode_bytes(p.ty, &bytes, enc.big_endian)
+            }
+            other => return Err(Error::input(path, format!("{what}: unknown format=\"{other}\""))),
+        };
+        raw.arrays.push(RawArray { name: p.name.clone(), assoc: p.assoc, components: p.components, data, encoding: enc_name });
+    }
+    Ok(raw)
+}
+
+fn comp_suffix(c: Compressor) -> &'static str {
+    match c {
+        Compressor::None => "",
+        Compressor::Zlib => ", zlib",
+        Compressor::Lz4 => ", lz4",
+        Compressor::Lzma => ", lzma",
+    }
+}
+
+/// Decodes base64 that may be several independently padded chunks (VTK encodes the block
+/// header and the data separately), ignoring whitespace.
+fn b64(text: &[u8]) -> std::result::Result<Vec<u8>, String> {
+    const ENGINE: GeneralPurpose = GeneralPurpose::new(
+        &base64::alphabet::STANDARD,
+        GeneralPurposeConfig::new()
+            .with_decode_allow_trailing_bits(true)
+            .with_decode_padding_mode(DecodePaddingMode::Indifferent),
+    );
+    let clean: Vec<u8> = text.iter().copied().filter(|c| !c.is_ascii_whitespace()).collect();
+    let mut out = Vec::with_capacity(clean.len() / 4 * 3 + 3);
+    let mut start = 0;
+    let mut i = 0;
+    while i < clean.len() {
+        if clean[i] == b'=' {
+            while i < clean.len() && clean[i] == b'=' {
+                i += 1;
+            }
+            ENGINE.decode_vec(&clean[start..i], &mut out).map_err(|e| format!("bad base64 data ({e})"))?;
+            start = i;
+        } else {
+            i += 1;
+        }
+    }
+    if start < clean.len() {
+        let tail = &clean[start..];
+        // A chunk cut short (a truncated file) cannot be decoded in full: keep the whole groups.
+        let whole = tail.len() / 4 * 4;
+        ENGINE.decode_vec(&tail[..whole], &mut out).map_err(|e| format!("bad base64 data ({e})"))?;
+        if whole < tail.len() {
+            let mut last = tail[whole..].to_vec();
+            while last.len() % 4 != 0 {
+                last.push(b'=');
+            }
+            if let Ok(v) = ENGINE.decode(&last) {
+                out.extend_from_slice(&v);
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Reads the block header and returns the `expected` uncompressed bytes.
+fn unpack(b: &[u8], enc: Encoding, expected: usize) -> std::result::Result<Vec<u8>, String> {
+    let hs = if enc.header64 { 8 } else { 4 };
+    let num = |i: usize| -> std::result::Result<u64, String> {
+        let s = b.get(i * hs..(i + 1) * hs).ok_or_else(|| {
+            format!("the file is truncated: the data header needs {} bytes, only {} are there", (i + 1) * hs, b.len())
+        })?;
+        Ok(match (enc.header64, enc.big_endian) {
+            (true, true) => u64::from_be_bytes(s.try_into().unwrap()),
+            (true, false) => u64::from_le_bytes(s.try_into().unwrap()),
+            (false, true) => u32::from_be_bytes(s.try_into().unwrap()) as u64,
+            (false, false) => u32::from_le_bytes(s.try_into().unwrap()) as u64,
+        })
+    };
+    if enc.compressor == Compressor::None {
+        let declared = num(0)?;
+        if declared != expected as u64 {
+            return Err(format!(
+                "the data header declares {declared} bytes but the extent needs {expected} bytes of values; the file is inconsistent"
+            ));
+        }
+        let data = &b[hs..];
+        if data.len() < expected {
+            return Err(format!("the file is truncated: {expected} bytes of values needed, {} found", data.len()));
+        }
+        return Ok(data[..expected].to_vec());
+    }
+    let nblocks = num(0)?;
+    if nblocks.saturating_mul(hs as u64) > b.len() as u64 {
+        return Err(format!("the file is truncated or damaged: the header claims {nblocks} compressed blocks"));
+    }
+    let nblocks = nblocks as usize;
+    let block = num(1)?;
+    let last = num(2)?;
+    let total: u64 = if nblocks == 0 {
+        0
+    } else {
+        (nblocks as u64 - 1).saturating_mul(block).saturating_add(if last == 0 { block } else { last })
+    };
+    if total != expected as u64 {
+        return Err(format!(
+            "the compressed data holds {total} bytes but the extent needs {expected} bytes of values; the file is inconsistent"
+        ));
+    }
+    let mut sizes = Vec::with_capacity(nblocks);
+    for k in 0..nblocks {
+        sizes.push(num(3 + k)? as usize);
+    }
+    let mut pos = (3 + nblocks) * hs;
+    let mut out = vec![0u8; expected];
+    let block = block as usize;
+    for (k, &cs) in sizes.iter().enumerate() {
+        let input = b.get(pos..pos.saturating_add(cs)).ok_or_else(|| {
+            format!("the file is truncated: compressed block {k} of {nblocks} needs {cs} bytes, {} are left", b.len().saturating_sub(pos))
+        })?;
+        pos += cs;
+        let lo = k * block;
+        let hi = if k + 1 == nblocks { expected } else { lo + block };
+        let dst = &mut out[lo..hi];
+        match enc.compressor {
+            Compressor::Zlib => flate2::read::ZlibDecoder::new(input)
+                .read_exact(dst)
+                .map_err(|e| format!("zlib block {k} is damaged or truncated ({e})"))?,
+            Compressor::Lzma => xz2::read::XzDecoder::new(input)
+                .read_exact(dst)
+                .map_err(|e| format!("lzma block {k} is damaged or truncated ({e})"))?,
+            Compressor::Lz4 => {
+                let got = lz4_flex::block::decompress_into(input, dst)
+                    .map_err(|e| format!("lz4 block {k} is damaged or truncated ({e})"))?;
+                if got != dst.len() {
+                    return Err(format!("lz4 block {k} gave {got} bytes, {} expected", dst.len()));
+                }
+            }
+            Compressor::None => unreachable!(),
+        }
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::volume::VoxelData;
+
+    #[test]
+    fn ascii_vti_with_direction_and_extent() {
+        let f = br#"<?xml version="1.0"?>
+<VTKFile type="ImageData" version="1.0" byte_order="LittleEndian">
+ <ImageData WholeExtent="1 2 0 0 0 0" Origin="0.1 0 0" Spacing="0.5 1 1" Direction="0 -1 0 1 0 0 0 0 1">
+  <Piece Extent="1 2 0 0 0 0"><PointData Scalars="s">
+   <DataArray type="Float64" Name="s" format="ascii">0.1 nan</DataArray>
+  </PointData><CellData></CellData></Piece>
+ </ImageData>
+</VTKFile>"#;
+        let r = read(f, Path::new("t.vti")).unwrap();
+        assert_eq!(r.extent, [1, 2, 0, 0, 0, 0]);
+        assert_eq!(r.origin.x, 0.1);
+        // Row-major (0 -1 0 / 1 0 0 / 0 0 1): the i axis points along +y.
+        assert_eq!(r.direction.x_axis, DVec3::new(0.0, 1.0, 0.0));
+        let VoxelData::F64(v) = &r.arrays[0].data else { panic!() };
+        assert_eq!(v[0], 0.1);
+        assert!(v[1].is_nan());
+    }
+
+    #[test]
+    fn base64_in_separately_padded_chunks() {
+        let a = base64::engine::general_purpose::STANDARD.encode([1u8, 2, 3, 4]);
+        let b = base64::engine::general_purpose::STANDARD.encode([5u8, 6]);
+        assert_eq!(b64(format!("{a}\n {b}").as_bytes()).unwrap(), vec![1, 2, 3, 4, 5, 6]);
+    }
+
+    #[test]
+    fn compressed_header_must_match_the_extent() {
+        let enc = Encoding { big_endian: false, header64: false, compressor: Compressor::Zlib };
+        let mut h = Vec::new();
+        for v in [1u32, 1 << 30, 1 << 30, 10] {
+            h.extend_from_slice(&v.to_le_bytes());
+        }
+        assert!(unpack(&h, enc, 8).unwrap_err().contains("inconsistent"));
+        assert!(unpack(&h[..6], enc, 8).unwrap_err().contains("truncated"));
+    }
+}

@@ -1,0 +1,73 @@
+//! The `volbatch` binary end to end: exit codes, error messages, frames on disk.
+
+use crate::common::{repo, scratch};
+use std::process::Command;
+use volbatch::output::{read_exr, ATTR_FRAME, ATTR_INTEGRATOR, ATTR_SCENE_HASH, ATTR_STEP};
+
+fn volbatch(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_volbatch")).args(args).current_dir(repo()).output().unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn quickstart_renders_frames_with_metadata() {
+    let dir = scratch("cli-quickstart");
+    let pattern = dir.join("q.##.exr");
+    let (code, stdout, stderr) = volbatch(&[
+        "scenes/quickstart.toml",
+        "--frames",
+        "2,5",
+        "--threads",
+        "2",
+        "--output",
+        pattern.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stdout.contains("frame 5"), "{stdout}");
+    let mut names: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+    names.sort();
+    assert_eq!(names, ["q.02.exr", "q.05.exr"]);
+    let img = read_exr(&dir.join("q.05.exr")).unwrap();
+    assert_eq!((img.width, img.height), (256, 256));
+    for c in ["R", "G", "B", "A", "Z"] {
+        assert!(img.channel(c).is_some(), "missing channel {c}");
+    }
+    assert_eq!(img.attributes[ATTR_FRAME], "5");
+    assert_eq!(img.attributes[ATTR_INTEGRATOR], "exact");
+    assert_eq!(img.attributes[ATTR_SCENE_HASH].len(), 64);
+    let step: f64 = img.attributes[ATTR_STEP].parse().unwrap();
+    assert!((step - 0.5 * 2.0 / 40.0).abs() < 1e-12, "step {step}");
+}
+
+#[test]
+fn a_bad_scene_exits_2_naming_file_line_and_column() {
+    let dir = scratch("cli-bad-scene");
+    let scene = dir.join("bad.toml");
+    let text = std::fs::read_to_string(repo().join("scenes/quickstart.toml")).unwrap();
+    std::fs::write(&scene, text.replace("fov = 30.0", "fov = 30.0\nzoom = 2")).unwrap();
+    let (code, _, stderr) = volbatch(&[scene.to_str().unwrap()]);
+    assert_eq!(code, 2);
+    let want = format!("volbatch: error: {}:15:1: unknown field `zoom`", scene.display());
+    assert!(stderr.starts_with(&want), "{stderr}");
+
+    std::fs::write(&scene, text.replace("step = 0.5", "step = -1.0")).unwrap();
+    let (code, _, stderr) = volbatch(&["render", scene.to_str().unwrap()]);
+    assert_eq!(code, 2);
+    assert!(stderr.contains("bad.toml:33:8: step -1 must be positive"), "{stderr}");
+}
+
+#[test]
+fn bad_arguments_and_missing_files_fail_cleanly() {
+    let (code, _, stderr) = volbatch(&["scenes/quickstart.toml", "--frames", "3-x"]);
+    assert_eq!(code, 2);
+    assert!(stderr.contains("--frames: bad frame item `3-x`"), "{stderr}");
+    let (code, _, stderr) = volbatch(&["no/such/scene.toml"]);
+    assert_eq!(code, 2);
+    assert!(stderr.starts_with("volbatch: error: no/such/scene.toml: cannot read the scene file"), "{stderr}");
+    let (code, _, _) = volbatch(&["render", "--no-such-flag", "x.toml"]);
+    assert_eq!(code, 2);
+}

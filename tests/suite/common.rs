@@ -1,0 +1,41 @@
+//! Shared helpers for the integration tests: scenes from TOML text, rendering a frame.
+
+use std::path::{Path, PathBuf};
+use volbatch::anim::frame_params;
+use volbatch::film::Film;
+use volbatch::plan::Plan;
+use volbatch::render::render_frame;
+use volbatch::scene::Scene;
+
+/// The repository root.
+pub fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A scratch directory under target/ unique to this test name.
+pub fn scratch(name: &str) -> PathBuf {
+    let dir = repo().join("target/test-scratch").join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// The plan of a scene given as text (paths relative to the repository root).
+pub fn plan(text: &str) -> Plan {
+    let scene = Scene::parse(&repo().join("test.toml"), text.to_string()).unwrap_or_else(|e| panic!("{e}"));
+    Plan::new(&scene).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// The error planning a scene gives.
+pub fn plan_error(text: &str) -> String {
+    let scene = match Scene::parse(Path::new("test.toml"), text.to_string()) {
+        Ok(s) => s,
+        Err(e) => return e.message,
+    };
+    Plan::new(&scene).expect_err("the scene should be rejected").message
+}
+
+/// Renders frame `frame` of a plan.
+pub fn render(plan: &Plan, frame: i64) -> Film {
+    render_frame(plan, &frame_params(plan, frame))
+}

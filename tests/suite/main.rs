@@ -1,0 +1,7 @@
+//! Integration tests: one binary, a module per area.
+
+mod cli;
+mod common;
+mod plan_checks;
+mod render_closed_form;
+mod vtk_io;
