@@ -3,13 +3,18 @@
 
 use crate::camera::Camera;
 use crate::plan::{CameraRig, Plan};
+use crate::transfer::TransferFunction;
 use glam::DQuat;
 
-/// Everything that varies from frame to frame.
+/// Everything that may vary from frame to frame; the renderer reads these, not the plan's
+/// static values.
 #[derive(Clone, Debug, PartialEq)]
 pub struct FrameParams {
     pub frame: i64,
     pub camera: Camera,
+    /// Segment length in world units.
+    pub step: f64,
+    pub transfer: TransferFunction,
 }
 
 /// Evaluates frame `frame` of the plan.
@@ -17,6 +22,8 @@ pub fn frame_params(plan: &Plan, frame: i64) -> FrameParams {
     FrameParams {
         frame,
         camera: camera_at(&plan.camera, frame),
+        step: plan.settings.step,
+        transfer: plan.transfer.clone(),
     }
 }
 

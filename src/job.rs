@@ -43,7 +43,7 @@ pub fn render_sequence(plan: &Plan, frames: &[i64], quiet: bool) -> Result<Vec<F
             frame,
             scene_hash: plan.scene_hash.clone(),
             render_seconds: seconds,
-            step: plan.settings.step,
+            step: params.step,
             integrator: plan.settings.integrator.name().to_string(),
         };
         write_frame(&path, &film, &meta)?;

@@ -22,18 +22,23 @@ use rayon::prelude::*;
 /// amortise the task overhead.
 const TILE: u32 = 16;
 
-/// Renders one frame.
+/// Renders one frame of the plan's volume.
 pub fn render_frame(plan: &Plan, frame: &FrameParams) -> Film {
-    let geometry = plan.volume.geometry();
+    render_volume(plan, &plan.volume, frame)
+}
+
+/// Renders one frame of `volume` (for sequences whose volume changes per frame).
+pub fn render_volume(plan: &Plan, volume: &VolumeSource, frame: &FrameParams) -> Film {
+    let geometry = volume.geometry();
     let ctx = RayContext {
         index_from_world: geometry.index_from_world(),
         index_max: geometry.index_max(),
-        transfer: &plan.transfer,
-        step: plan.settings.step,
+        transfer: &frame.transfer,
+        step: frame.step,
         early_termination: plan.settings.early_termination,
         background: plan.settings.background,
     };
-    match (&plan.volume, plan.settings.interpolation) {
+    match (volume, plan.settings.interpolation) {
         (VolumeSource::Grid(v), Interpolation::Trilinear) => {
             with_grid!(v, g => render_with(&Trilinear(g), &ctx, plan, frame))
         }
