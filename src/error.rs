@@ -13,6 +13,9 @@ pub enum ErrorKind {
     Input,
     /// Rendering or writing output failed (exit code 1).
     Output,
+    /// Stopped by a signal (SIGINT, SIGTERM) after finishing the frames in flight
+    /// (exit code 128 + the signal number: 130, 143).
+    Interrupted { signal: u8 },
 }
 
 impl ErrorKind {
@@ -21,6 +24,7 @@ impl ErrorKind {
             ErrorKind::Output => 1,
             ErrorKind::Usage => 2,
             ErrorKind::Input => 3,
+            ErrorKind::Interrupted { signal } => 128u8.saturating_add(signal),
         }
     }
 }

@@ -1,68 +1,427 @@
-//! Rendering a sequence: for each frame of the job, evaluate its parameters, render the
-//! film, write the EXR, and report progress (a bar on a terminal, a line per frame
-//! otherwise).
+//! Running a render job: the frames of one farm task (after `--frames`, `--shard`/`--chunk`)
+//! from a [`Plan`] to EXR files, a manifest and progress events.
+//!
+//! In: the plan (taken by value: for a time-varying source its volume is moved into the
+//! job's volume cache, so each file is in memory once) and [`JobOptions`]. Out: a
+//! [`JobReport`]; the caller turns failures and interruptions into exit codes.
+//!
+//! - `--resume`: frames whose EXR is complete (see `farm::frame_is_complete`) are skipped.
+//! - Frames go in batches of `frames_in_flight` (rayon across the batch, tiles within each
+//!   frame); small frames get several in flight, large ones one. A batch needs at most one
+//!   volume per frame in it; files no frame of the batch needs are dropped before the next
+//!   file is read, so at most `frames_in_flight` volumes are held (one for a static source).
+//! - Signals: the first SIGINT/SIGTERM lets the frames in flight finish and stops the job
+//!   (exit 128 + signal); a second abandons them at once -- after any frame being written has
+//!   been renamed into place, so no partial or temporary file is left (frames are written to a
+//!   temporary name and renamed, src/output.rs).
+//! - A frame that fails (panic, write error, unreadable volume file) is reported and the
+//!   others still render.
 
-use crate::anim::frame_params;
-use crate::error::Result;
+use crate::anim::{check_frame, frame_params};
+use crate::error::{Error, Result};
+use crate::farm::{frame_is_complete, Split};
+use crate::manifest::{exr_pixels_hash, file_hash, film_pixels_hash, FrameEntry, Manifest};
 use crate::output::{write_frame, FrameMeta};
-use crate::plan::Plan;
-use crate::render::render_frame;
-use indicatif::{ProgressBar, ProgressStyle};
-use std::io::IsTerminal;
+use crate::plan::{load_file, Plan, VolumeSource};
+use crate::progress::{Progress, ProgressMode};
+use crate::render::render_volume;
+use crate::volume::procedural::Procedural;
+use rayon::prelude::*;
+use serde_json::json;
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicU8, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
-/// What a finished frame reports.
-#[derive(Clone, Debug)]
-pub struct FrameReport {
-    pub frame: i64,
-    pub path: PathBuf,
-    pub seconds: f64,
+/// Frames of at most this many pixels are rendered several at a time.
+pub const SMALL_FRAME_PIXELS: u64 = 256 * 256;
+/// Volumes of a time-varying source held at once are kept under this many bytes.
+pub const VOLUME_MEMORY_BUDGET: usize = 4 << 30;
+
+/// What to do with the plan.
+#[derive(Clone, Debug, Default)]
+pub struct JobOptions {
+    /// This task's frames, in order.
+    pub frames: Vec<i64>,
+    pub resume: bool,
+    pub progress: ProgressMode,
+    /// Frames rendered at once; 0 chooses (several for small frames, else 1).
+    pub frames_in_flight: usize,
+    pub split: Option<Split>,
+    /// The command line, for the manifest.
+    pub command: Vec<String>,
+    pub write_manifest: bool,
 }
 
-/// Renders `frames` of the plan, writing each to the plan's output pattern.
-pub fn render_sequence(plan: &Plan, frames: &[i64], quiet: bool) -> Result<Vec<FrameReport>> {
-    let bar = (!quiet && std::io::stderr().is_terminal()).then(|| {
-        let bar = ProgressBar::new(frames.len() as u64);
-        bar.set_style(
-            ProgressStyle::with_template(
-                "{bar:40} {pos}/{len} frames  {elapsed} (eta {eta})  {msg}",
-            )
-            .expect("static template"),
-        );
-        bar
-    });
-    let mut reports = Vec::with_capacity(frames.len());
-    for &frame in frames {
-        let start = Instant::now();
-        let params = frame_params(plan, frame);
-        let film = render_frame(plan, &params);
-        let seconds = start.elapsed().as_secs_f64();
-        let path = plan.output.path(frame);
-        let meta = FrameMeta {
-            frame,
-            scene_hash: plan.scene_hash.clone(),
-            render_seconds: seconds,
-            step: params.step,
-            integrator: plan.settings.integrator.name().to_string(),
-        };
-        write_frame(&path, &film, &meta)?;
-        match &bar {
-            Some(bar) => {
-                bar.set_message(format!("frame {frame}: {seconds:.2} s"));
-                bar.inc(1);
+/// What a job did.
+#[derive(Clone, Debug)]
+pub struct JobReport {
+    /// One entry per frame of the job, in the job's order.
+    pub entries: Vec<FrameEntry>,
+    /// Set when a signal stopped the job early.
+    pub interrupted: Option<u8>,
+    pub seconds: f64,
+    pub manifest: Option<PathBuf>,
+}
+
+impl JobReport {
+    pub fn count(&self, status: &str) -> usize {
+        self.entries.iter().filter(|e| e.status == status).count()
+    }
+
+    pub fn failed(&self) -> Vec<&FrameEntry> {
+        self.entries.iter().filter(|e| e.status == "failed").collect()
+    }
+
+    /// Ok when every frame is done; else the error whose kind gives the exit code.
+    pub fn into_result(self) -> Result<JobReport> {
+        let failed = self.failed();
+        let list: Vec<String> = failed
+            .iter()
+            .map(|e| format!("{} ({})", e.frame, e.error.as_deref().unwrap_or("?")))
+            .collect();
+        if let Some(signal) = self.interrupted {
+            let name = signal_name(signal);
+            let done = self.count("rendered") + self.count("skipped");
+            let mut message = format!(
+                "interrupted by {name}: {done} of {} frames done; run again with --resume to finish",
+                self.entries.len()
+            );
+            if !list.is_empty() {
+                message += &format!("; failed frames: {}", list.join(", "));
             }
-            None if !quiet => println!("frame {frame}: {} ({seconds:.3} s)", path.display()),
-            None => {}
+            return Err(Error {
+                kind: crate::ErrorKind::Interrupted { signal },
+                message,
+            });
         }
-        reports.push(FrameReport {
-            frame,
-            path,
-            seconds,
-        });
+        if !list.is_empty() {
+            return Err(Error {
+                kind: crate::ErrorKind::Output,
+                message: format!(
+                    "{} of {} frames failed (the others were rendered): {}",
+                    list.len(),
+                    self.entries.len(),
+                    list.join(", ")
+                ),
+            });
+        }
+        Ok(self)
     }
-    if let Some(bar) = bar {
-        bar.finish();
+}
+
+/// 0 while running, else the signal that asked the job to stop.
+static STOP: AtomicU8 = AtomicU8::new(0);
+/// Held while a frame file is written, so abandoning waits for the rename.
+static WRITE_LOCK: Mutex<()> = Mutex::new(());
+
+fn signal_name(signal: u8) -> &'static str {
+    match signal as i32 {
+        signal_hook::consts::SIGINT => "SIGINT",
+        signal_hook::consts::SIGTERM => "SIGTERM",
+        _ => "a signal",
     }
-    Ok(reports)
+}
+
+/// Asks a running job to stop after the frames in flight (what the first signal does).
+pub fn request_stop(signal: u8) {
+    STOP.store(signal.max(1), Ordering::SeqCst);
+}
+
+fn stop_requested() -> Option<u8> {
+    match STOP.load(Ordering::SeqCst) {
+        0 => None,
+        s => Some(s),
+    }
+}
+
+/// Installs the SIGINT/SIGTERM handling described in the module docs (once per process).
+pub fn install_signal_handlers() -> Result<()> {
+    static INSTALLED: std::sync::OnceLock<()> = std::sync::OnceLock::new();
+    if INSTALLED.get().is_some() {
+        return Ok(());
+    }
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let mut signals = signal_hook::iterator::Signals::new([SIGINT, SIGTERM])
+        .map_err(|e| Error::usage(format!("cannot install signal handlers: {e}")))?;
+    std::thread::spawn(move || {
+        for sig in signals.forever() {
+            let sig = sig as u8;
+            if stop_requested().is_none() {
+                request_stop(sig);
+                eprintln!(
+                    "volbatch: {}: finishing the frame(s) in flight, then stopping (send it again to abandon them)",
+                    signal_name(sig)
+                );
+            } else {
+                let _writing = WRITE_LOCK.lock().unwrap_or_else(|e| e.into_inner());
+                eprintln!("volbatch: {} again: abandoning the frame(s) in flight", signal_name(sig));
+                std::process::exit(128 + sig as i32);
+            }
+        }
+    });
+    let _ = INSTALLED.set(());
+    Ok(())
+}
+
+/// Frames in flight for `requested` (0 = choose) with the current rayon pool.
+pub fn frames_in_flight(plan: &Plan, requested: usize) -> usize {
+    if requested > 0 {
+        return requested;
+    }
+    let pixels = plan.width as u64 * plan.height as u64;
+    if pixels > SMALL_FRAME_PIXELS {
+        return 1;
+    }
+    let mut k = rayon::current_num_threads().clamp(1, 8);
+    if plan.volume_sequence.is_some() {
+        let bytes = match &plan.volume {
+            VolumeSource::Grid(v) => v.data.size_bytes().max(1),
+            VolumeSource::Analytic { .. } => 1,
+        };
+        k = k.min((VOLUME_MEMORY_BUDGET / bytes).max(1));
+    }
+    k
+}
+
+/// Renders the job's frames (see the module docs).
+pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
+    let start = Instant::now();
+    // Every frame's parameters are checked before anything renders.
+    for &f in &opts.frames {
+        check_frame(&frame_params(&plan, f))
+            .map_err(|m| Error::usage(format!("frame {f}: {m}")))?;
+    }
+    let in_flight = frames_in_flight(&plan, opts.frames_in_flight);
+    let progress = Progress::new(opts.progress, opts.frames.len());
+    let mut entries: Vec<FrameEntry> = opts
+        .frames
+        .iter()
+        .map(|&f| FrameEntry {
+            frame: f,
+            file: plan.output.path(f).display().to_string(),
+            status: "not-rendered",
+            seconds: None,
+            file_sha256: None,
+            pixels_sha256: None,
+            volume: frame_params(&plan, f).volume_file.map(|p| p.display().to_string()),
+            error: None,
+        })
+        .collect();
+    let mut todo = Vec::new();
+    for (i, e) in entries.iter_mut().enumerate() {
+        let path = PathBuf::from(&e.file);
+        if opts.resume
+            && frame_is_complete(&path, &plan.scene_hash, e.frame, (plan.width, plan.height))
+        {
+            e.status = "skipped";
+            e.file_sha256 = file_hash(&path).ok();
+            e.pixels_sha256 = exr_pixels_hash(&path).ok();
+        } else {
+            todo.push(i);
+        }
+    }
+    let todo_frames: Vec<i64> = todo.iter().map(|&i| entries[i].frame).collect();
+    if let Some(seq) = &plan.volume_sequence {
+        seq.check_frames(&todo_frames)?;
+    }
+    progress.job(json!({
+        "frames": opts.frames.len(), "todo": todo.len(), "scene_hash": plan.scene_hash,
+        "frames_in_flight": in_flight, "threads": rayon::current_num_threads(),
+        "split": opts.split.map(|s| s.tag()),
+    }));
+    for e in entries.iter().filter(|e| e.status == "skipped") {
+        progress.skipped(e.frame, &e.file);
+    }
+
+    // The volumes held: (file, volume); a static source is used from the plan directly.
+    let mut cache: Vec<(PathBuf, Arc<VolumeSource>)> = Vec::new();
+    let plan_spacing = plan.volume.geometry().min_spacing();
+    if plan.volume_sequence.is_some() {
+        let placeholder = VolumeSource::Analytic {
+            field: Procedural::Constant { value: 0.0 },
+            geometry: plan.volume.geometry().clone(),
+        };
+        let first = std::mem::replace(&mut plan.volume, placeholder);
+        if let Some(file) = plan.volume_file.clone() {
+            cache.push((file, Arc::new(first)));
+        }
+    }
+    let plan = &plan;
+    let mut interrupted = None;
+    for batch in todo.chunks(in_flight) {
+        if let Some(sig) = stop_requested() {
+            interrupted = Some(sig);
+            break;
+        }
+        // Volumes for this batch: keep what it shares with the last, then load the rest.
+        let files: Vec<Option<PathBuf>> = batch
+            .iter()
+            .map(|&i| entries[i].volume.as_ref().map(PathBuf::from))
+            .collect();
+        cache.retain(|(p, _)| files.iter().any(|f| f.as_ref() == Some(p)));
+        let mut load_errors: Vec<(PathBuf, String)> = Vec::new();
+        for file in files.iter().flatten() {
+            if cache.iter().any(|(p, _)| p == file) || load_errors.iter().any(|(p, _)| p == file) {
+                continue;
+            }
+            match load_file(file, &plan.array_select) {
+                Ok(v) if v.geometry.min_spacing() != plan_spacing => load_errors.push((
+                    file.clone(),
+                    format!(
+                        "{}: grid spacing {} differs from {} of the sequence's first file; all files of a sequence need the same spacing",
+                        file.display(),
+                        v.geometry.min_spacing(),
+                        plan_spacing
+                    ),
+                )),
+                Ok(v) => cache.push((file.clone(), Arc::new(VolumeSource::Grid(v)))),
+                Err(e) => load_errors.push((file.clone(), e.message)),
+            }
+        }
+        let work: Vec<(usize, Option<Arc<VolumeSource>>, Option<String>)> = batch
+            .iter()
+            .zip(&files)
+            .map(|(&i, file)| match file {
+                None => (i, None, None),
+                Some(f) => match cache.iter().find(|(p, _)| p == f) {
+                    Some((_, v)) => (i, Some(v.clone()), None),
+                    None => {
+                        let msg = load_errors.iter().find(|(p, _)| p == f).map(|e| e.1.clone());
+                        (i, None, msg.or(Some("volume not loaded".into())))
+                    }
+                },
+            })
+            .collect();
+        let one = |(i, volume, load_error): &(usize, Option<Arc<VolumeSource>>, Option<String>)| {
+            let frame = entries[*i].frame;
+            let outcome = match load_error {
+                Some(m) => Err(m.clone()),
+                None => {
+                    let volume = volume.as_deref().unwrap_or(&plan.volume);
+                    render_one(plan, frame, volume, &progress)
+                }
+            };
+            (*i, outcome)
+        };
+        let results: Vec<(usize, std::result::Result<Rendered, String>)> = if work.len() == 1 {
+            work.iter().map(one).collect()
+        } else {
+            work.par_iter().map(one).collect()
+        };
+        for (i, outcome) in results {
+            let e = &mut entries[i];
+            match outcome {
+                Ok(r) => {
+                    e.status = "rendered";
+                    e.seconds = Some(r.seconds);
+                    e.file_sha256 = r.file_sha256;
+                    e.pixels_sha256 = Some(r.pixels_sha256);
+                    progress.finished(e.frame, &e.file, r.seconds, None);
+                }
+                Err(m) => {
+                    e.status = "failed";
+                    progress.failed(e.frame, &m);
+                    e.error = Some(m);
+                }
+            }
+        }
+    }
+    if interrupted.is_none() && entries.iter().any(|e| e.status == "not-rendered") {
+        interrupted = stop_requested();
+    }
+    drop(cache);
+
+    let seconds = start.elapsed().as_secs_f64();
+    let count = |s: &str| entries.iter().filter(|e| e.status == s).count();
+    let failed: Vec<i64> = entries.iter().filter(|e| e.status == "failed").map(|e| e.frame).collect();
+    let manifest_path = opts
+        .write_manifest
+        .then(|| plan.output.manifest_path(&opts.split.map_or(String::new(), |s| s.tag())));
+    let summary = json!({
+        "rendered": count("rendered"), "skipped": count("skipped"), "failed": failed,
+        "not_rendered": count("not-rendered"), "seconds": seconds,
+        "interrupted": interrupted.map(signal_name),
+        "manifest": manifest_path.as_ref().map(|p| p.display().to_string()),
+    });
+    if let Some(path) = &manifest_path {
+        let manifest = Manifest {
+            volbatch: env!("CARGO_PKG_VERSION"),
+            scene: plan.scene_path.display().to_string(),
+            scene_hash: plan.scene_hash.clone(),
+            finished_unix: std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_secs()),
+            command: opts.command.clone(),
+            settings: json!({
+                "width": plan.width, "height": plan.height, "step": plan.settings.step,
+                "integrator": plan.settings.integrator.name(),
+                "interpolation": format!("{:?}", plan.settings.interpolation).to_lowercase(),
+                "early_termination": plan.settings.early_termination,
+                "threads": rayon::current_num_threads(), "frames_in_flight": in_flight,
+                "tracks": plan.tracks.iter().map(|t| t.target.name()).collect::<Vec<_>>(),
+                "camera_motion": plan.camera.motion.table(),
+            }),
+            split: opts.split.map(|s| s.tag().trim_start_matches('.').to_string()),
+            frames: entries.clone(),
+            summary: summary.clone(),
+        };
+        if let Err(e) = manifest.write(path) {
+            progress.message(&format!("volbatch: {e}"));
+        }
+    }
+    progress.summary(summary);
+    Ok(JobReport {
+        entries,
+        interrupted,
+        seconds,
+        manifest: manifest_path,
+    })
+}
+
+struct Rendered {
+    seconds: f64,
+    file_sha256: Option<String>,
+    pixels_sha256: String,
+}
+
+fn render_one(
+    plan: &Plan,
+    frame: i64,
+    volume: &VolumeSource,
+    progress: &Progress,
+) -> std::result::Result<Rendered, String> {
+    progress.started(frame);
+    let start = Instant::now();
+    let params = frame_params(plan, frame);
+    let film = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        render_volume(plan, volume, &params)
+    }))
+    .map_err(|p| {
+        let what = p
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| p.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "unknown panic".into());
+        format!("the renderer panicked: {what}")
+    })?;
+    let seconds = start.elapsed().as_secs_f64();
+    let path = plan.output.path(frame);
+    let meta = FrameMeta {
+        frame,
+        scene_hash: plan.scene_hash.clone(),
+        render_seconds: seconds,
+        step: params.step,
+        integrator: plan.settings.integrator.name().to_string(),
+    };
+    let pixels_sha256 = film_pixels_hash(&film);
+    {
+        let _writing = WRITE_LOCK.lock().unwrap_or_else(|e| e.into_inner());
+        write_frame(&path, &film, &meta).map_err(|e| e.message)?;
+    }
+    Ok(Rendered {
+        seconds,
+        file_sha256: file_hash(&path).ok(),
+        pixels_sha256,
+    })
 }

@@ -6,12 +6,16 @@
 
 pub mod error;
 pub mod scene;
+pub mod sequence;
+pub mod shade;
 pub mod volume;
 
 pub use error::{Error, ErrorKind, Result};
 pub mod anim;
 pub mod camera;
+pub mod clip;
 pub mod cli;
+pub mod diff;
 pub mod farm;
 pub mod film;
 pub mod integrate;
@@ -20,4 +24,8 @@ pub mod output;
 pub mod plan;
 pub mod preview;
 pub mod render;
+pub mod scatter;
+pub mod track;
 pub mod transfer;
+pub mod manifest;
+pub mod progress;

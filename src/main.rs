@@ -15,7 +15,7 @@ fn main() -> ExitCode {
         }
     };
     match volbatch::cli::run(cli) {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(code) => ExitCode::from(code),
         Err(e) => {
             eprintln!("volbatch: error: {}", e.message);
             ExitCode::from(e.kind.exit_code())

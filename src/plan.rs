@@ -6,7 +6,11 @@ use crate::camera::Camera;
 use crate::error::{Error, Result};
 use crate::farm::{parse_frames, OutputPattern};
 use crate::scene::{self, Evaluate, Integrator, Interpolation, Scene, StepUnit};
-use crate::transfer::{Opacity, Piecewise, TransferFunction};
+use crate::clip::ClipPlane;
+use crate::scatter::Phase;
+use crate::scene::{Blend, Compat, LightKind, OpticalModel, Order, PhaseKind, ShadowMethod};
+use crate::shade::{Light, Shading};
+use crate::transfer::{LevoyContour, Opacity, Piecewise, TransferFunction};
 use crate::volume::procedural::Procedural;
 use crate::volume::{Geometry, Volume};
 use glam::{DVec3, Vec3};
@@ -36,22 +40,7 @@ impl VolumeSource {
     }
 }
 
-/// The camera of the scene and how it moves over the frames.
-#[derive(Clone, Debug)]
-pub struct CameraRig {
-    pub base: Camera,
-    pub orbit: Option<Orbit>,
-}
-
-/// Rotation of the camera about an axis through the focal point.
-#[derive(Clone, Debug)]
-pub struct Orbit {
-    pub axis: DVec3,
-    pub turns: f64,
-    /// The scene's first frame and the number of frames one period of `turns` spans.
-    pub first_frame: i64,
-    pub frame_count: i64,
-}
+pub use crate::anim::{CameraMotion, CameraRig, Orbit};
 
 /// Resolved `[render]` settings.
 #[derive(Clone, Debug)]
@@ -62,6 +51,34 @@ pub struct RenderSettings {
     pub early_termination: f64,
     pub background: Vec3,
     pub integrator: Integrator,
+    pub model: OpticalModel,
+    pub blend: Blend,
+    pub order: Order,
+    pub compat: Compat,
+}
+
+/// Resolved `[scattering]`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Scattering {
+    pub albedo: f32,
+    pub phase: Phase,
+    pub shadows: bool,
+    pub method: ShadowMethod,
+}
+
+/// A light as the scene gives it; headlights are resolved per frame from the camera.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum LightSpec {
+    Headlight { radiance: Vec3 },
+    Fixed(Light),
+}
+
+/// Static geometric clipping (per-frame values are evaluated by `anim`).
+#[derive(Clone, Debug, Default)]
+pub struct ClipSpec {
+    pub planes: Vec<ClipPlane>,
+    pub crop: Option<(DVec3, DVec3)>,
+    pub clipping_range: Option<(f64, f64)>,
 }
 
 #[derive(Clone, Debug)]
@@ -78,11 +95,33 @@ pub struct Plan {
     pub volume: VolumeSource,
     pub transfer: TransferFunction,
     pub settings: RenderSettings,
+    /// Keyframe tracks, applied in order by `anim::frame_params`.
+    pub tracks: Vec<crate::track::Track>,
+    /// Time-varying volume files (`plan.volume` then holds the file of the frame the plan
+    /// was made for; the job loads the others).
+    pub volume_sequence: Option<crate::sequence::VolumeSequence>,
+    /// The file `volume` was loaded from, for a time-varying source.
+    pub volume_file: Option<PathBuf>,
+    /// How a volume file is read (array and component), for loading sequence files later.
+    pub array_select: crate::volume::vtk::ArraySelect,
+    /// Phong shading, when the scene has `[shading]`.
+    pub shading: Option<Shading>,
+    /// The scene's lights (one headlight when it names none).
+    pub lights: Vec<LightSpec>,
+    /// Single scattering, when the model uses it.
+    pub scattering: Option<Scattering>,
+    pub clip: ClipSpec,
 }
 
 impl Plan {
     /// Checks the scene and loads what it needs.
     pub fn new(scene: &Scene) -> Result<Plan> {
+        Plan::for_frame(scene, None)
+    }
+
+    /// As [`Plan::new`], loading the volume file that frame `first` shows for a
+    /// time-varying source (default: the scene's first frame) -- a farm job's first frame.
+    pub fn for_frame(scene: &Scene, first: Option<i64>) -> Result<Plan> {
         let f = &scene.file;
         let at = |s: std::ops::Range<usize>, m: String| scene.error_at(s, m);
 
@@ -104,10 +143,30 @@ impl Plan {
             parse_frames(f.output.frames.get_ref()).map_err(|m| at(f.output.frames.span(), m))?;
         let output = output_pattern(scene, &f.output.path, frames.len())?;
 
-        let volume = load_volume(scene)?;
+        let volume_sequence = crate::sequence::plan_sequence(scene)?;
+        let array_select = array_select(scene)?;
+        let (volume, volume_file) = match &volume_sequence {
+            None => (load_volume(scene)?, None),
+            Some(seq) => {
+                let frame = first.unwrap_or(frames[0]);
+                seq.check_frames(&[frame])?;
+                let path = seq.path_of_frame(frame).expect("checked");
+                let volume = load_file(&path, &array_select).map(VolumeSource::Grid)?;
+                (volume, Some(path))
+            }
+        };
         let transfer = transfer_function(scene)?;
         let camera = camera_rig(scene, &frames)?;
         let settings = render_settings(scene, volume.geometry())?;
+        let shading = f.shading.as_ref().map(|s| shading(scene, s)).transpose()?;
+        let lights = lights(scene)?;
+        let scattering = scattering(scene, settings.model)?;
+        let clip = clip_spec(scene)?;
+        let step_scale = crate::track::step_scale(
+            scene.file.render.step_unit,
+            volume.geometry().min_spacing(),
+        );
+        let tracks = crate::track::plan_tracks(scene, step_scale, camera.motion.table())?;
 
         let scene_hash = Sha256::digest(scene.text.as_bytes())
             .iter()
@@ -124,6 +183,14 @@ impl Plan {
             volume,
             transfer,
             settings,
+            tracks,
+            volume_sequence,
+            volume_file,
+            array_select,
+            shading,
+            lights,
+            scattering,
+            clip,
         })
     }
 }
@@ -146,11 +213,36 @@ pub fn output_pattern(
     Ok(pattern)
 }
 
-fn load_file(path: &std::path::Path) -> Result<Volume> {
-    Err(Error::input(
-        path,
-        "file sources are wired in with the VTK readers",
-    ))
+/// Reads one volume file: the single place a file source is loaded (also used by the job
+/// for the files of a time-varying source).
+pub fn load_file(path: &std::path::Path, select: &crate::volume::vtk::ArraySelect) -> Result<Volume> {
+    if !path.is_file() {
+        return Err(Error::input(path, "the volume file does not exist"));
+    }
+    crate::volume::vtk::load(path, select)
+}
+
+/// `array` and `component` of `[volume]` as the reader's selection.
+fn array_select(scene: &Scene) -> Result<crate::volume::vtk::ArraySelect> {
+    use crate::volume::vtk::{ArraySelect, Component};
+    let v = &scene.file.volume;
+    let component = match v.component.as_ref() {
+        None => Component::default(),
+        Some(c) => match c.get_ref() {
+            scene::ComponentKey::Index(i) => Component::Index(*i),
+            scene::ComponentKey::Name(n) if n == "magnitude" => Component::Magnitude,
+            scene::ComponentKey::Name(n) => {
+                return Err(scene.error_at(
+                    c.span(),
+                    format!("component `{n}`: write an index (0, 1, ...) or \"magnitude\""),
+                ))
+            }
+        },
+    };
+    Ok(ArraySelect {
+        array: v.array.as_ref().map(|a| a.get_ref().clone()),
+        component,
+    })
 }
 
 fn load_volume(scene: &Scene) -> Result<VolumeSource> {
@@ -180,7 +272,7 @@ fn load_volume(scene: &Scene) -> Result<VolumeSource> {
             ));
         }
         let path = scene.base_dir().join(source.get_ref());
-        return load_file(&path).map(VolumeSource::Grid);
+        return load_file(&path, &array_select(scene)?).map(VolumeSource::Grid);
     }
     for key in [
         v.array.as_ref().map(|a| a.span()),
@@ -310,7 +402,25 @@ fn transfer_function(scene: &Scene) -> Result<TransferFunction> {
         let n: Vec<(f64, [f64; 1])> = nodes.get_ref().iter().map(|n| (n[0], [n[1]])).collect();
         Piecewise::new(&n).map_err(|m| scene.error_at(nodes.span(), format!("{name}: {m}")))
     };
+    let unit_distance = *t.unit_distance.get_ref();
+    if !(unit_distance > 0.0 && unit_distance.is_finite()) {
+        return Err(scene.error_at(t.unit_distance.span(), "unit_distance must be positive"));
+    }
     let opacity = match (&t.opacity, &t.extinction) {
+        (None, None) if !t.levoy.is_empty() => {
+            let mut contours = Vec::new();
+            for c in &t.levoy {
+                let l = c.get_ref();
+                if !(l.width > 0.0 && (0.0..=1.0).contains(&l.opacity) && l.value.is_finite()) {
+                    return Err(scene.error_at(c.span(), "a Levoy contour needs width > 0 and opacity in [0, 1]"));
+                }
+                contours.push(LevoyContour { value: l.value as f32, width: l.width as f32, opacity: l.opacity as f32 });
+            }
+            Opacity::Levoy { contours, unit_distance: unit_distance as f32 }
+        }
+        _ if !t.levoy.is_empty() => {
+            return Err(scene.error_at(t.levoy[0].span(), "[[transfer.levoy]] replaces `opacity` and `extinction`; remove them"));
+        }
         (Some(o), None) => {
             if o.get_ref().iter().any(|n| !(0.0..=1.0).contains(&n[1])) {
                 return Err(scene.error_at(o.span(), "opacity values must be in [0, 1]"));
@@ -335,11 +445,12 @@ fn transfer_function(scene: &Scene) -> Result<TransferFunction> {
         _ => {
             return Err(scene.error_at(
                 t.color.span(),
-                "[transfer] needs exactly one of `opacity` (per unit_distance) or `extinction`",
+                "[transfer] needs exactly one of `opacity` (per unit_distance), `extinction` or [[transfer.levoy]]",
             ))
         }
     };
-    Ok(TransferFunction { color, opacity })
+    let gradient_opacity = t.gradient_opacity.as_ref().map(|g| one(g, "gradient_opacity")).transpose()?;
+    Ok(TransferFunction { color, opacity, gradient_opacity })
 }
 
 fn camera_rig(scene: &Scene, frames: &[i64]) -> Result<CameraRig> {
@@ -354,27 +465,8 @@ fn camera_rig(scene: &Scene, frames: &[i64]) -> Result<CameraRig> {
     };
     base.validate()
         .map_err(|m| scene.error_at(c.position.span(), m))?;
-    let orbit = match &c.orbit {
-        None => None,
-        Some(o) => {
-            let (axis, span) = match &o.axis {
-                Some(a) => (DVec3::from_array(*a.get_ref()), a.span()),
-                None => (base.up, c.up.span()),
-            };
-            if !(axis.length() > 0.0) || !axis.is_finite() {
-                return Err(scene.error_at(span, "orbit axis must be a non-zero vector"));
-            }
-            let first = *frames.iter().min().expect("frames are never empty");
-            let last = *frames.iter().max().expect("frames are never empty");
-            Some(Orbit {
-                axis: axis.normalize(),
-                turns: o.turns,
-                first_frame: first,
-                frame_count: last - first + 1,
-            })
-        }
-    };
-    Ok(CameraRig { base, orbit })
+    let motion = crate::anim::camera_motion(scene, &base, frames)?;
+    Ok(CameraRig { base, motion })
 }
 
 fn render_settings(scene: &Scene, geometry: &Geometry) -> Result<RenderSettings> {
@@ -406,5 +498,126 @@ fn render_settings(scene: &Scene, geometry: &Geometry) -> Result<RenderSettings>
         early_termination,
         background: DVec3::from_array(r.background).as_vec3(),
         integrator: r.integrator,
+        model: r.model,
+        blend: r.blend,
+        order: r.order,
+        compat: r.compat,
     })
+}
+
+fn shading(scene: &Scene, s: &Spanned<scene::ShadingSection>) -> Result<Shading> {
+    let v = s.get_ref();
+    let coefficients = [v.ambient, v.diffuse, v.specular, v.specular_power];
+    if coefficients.iter().any(|c| !(c.is_finite() && *c >= 0.0)) {
+        return Err(scene.error_at(s.span(), "shading coefficients must be finite and >= 0"));
+    }
+    Ok(Shading {
+        ambient: v.ambient as f32,
+        diffuse: v.diffuse as f32,
+        specular: v.specular as f32,
+        specular_power: v.specular_power as f32,
+        model: v.model,
+        two_sided: v.two_sided,
+    })
+}
+
+fn lights(scene: &Scene) -> Result<Vec<LightSpec>> {
+    let f = &scene.file;
+    if f.light.is_empty() {
+        return Ok(vec![LightSpec::Headlight { radiance: Vec3::ONE }]);
+    }
+    f.light
+        .iter()
+        .map(|l| {
+            let v = l.get_ref();
+            let radiance = (DVec3::from_array(v.color) * v.intensity).as_vec3();
+            if !(radiance.is_finite() && radiance.min_element() >= 0.0) {
+                return Err(scene.error_at(l.span(), "light color and intensity must be finite and >= 0"));
+            }
+            let unit = |d: Option<[f64; 3]>, what: &str| -> Result<Vec3> {
+                let d = d.map(DVec3::from_array).ok_or_else(|| scene.error_at(l.span(), format!("this light needs `{what}`")))?;
+                if !(d.length() > 0.0 && d.is_finite()) {
+                    return Err(scene.error_at(l.span(), format!("light `{what}` must be finite and non-zero")));
+                }
+                Ok(d.as_vec3())
+            };
+            let stray = |ok: bool, key: &str| if ok { Ok(()) } else { Err(scene.error_at(l.span(), format!("`{key}` does not apply to a {:?} light", v.kind))) };
+            match v.kind {
+                LightKind::Headlight => {
+                    stray(v.direction.is_none(), "direction")?;
+                    stray(v.position.is_none(), "position")?;
+                    Ok(LightSpec::Headlight { radiance })
+                }
+                LightKind::Directional => {
+                    stray(v.position.is_none(), "position")?;
+                    Ok(LightSpec::Fixed(Light::Directional { direction: unit(v.direction, "direction")?.normalize(), radiance }))
+                }
+                LightKind::Point => {
+                    stray(v.direction.is_none(), "direction")?;
+                    let position = v.position.map(DVec3::from_array).ok_or_else(|| scene.error_at(l.span(), "this light needs `position`"))?;
+                    Ok(LightSpec::Fixed(Light::Point { position: position.as_vec3(), radiance }))
+                }
+            }
+        })
+        .collect()
+}
+
+fn scattering(scene: &Scene, model: OpticalModel) -> Result<Option<Scattering>> {
+    let f = &scene.file;
+    match (&f.scattering, model) {
+        (Some(s), OpticalModel::SingleScattering) => {
+            let v = s.get_ref();
+            if !(0.0..=1.0).contains(&v.albedo) {
+                return Err(scene.error_at(s.span(), "albedo must be in [0, 1]"));
+            }
+            if !(v.g > -1.0 && v.g < 1.0) {
+                return Err(scene.error_at(s.span(), "the Henyey-Greenstein g must be in (-1, 1)"));
+            }
+            let phase = match v.phase {
+                PhaseKind::Isotropic => Phase::Isotropic,
+                PhaseKind::HenyeyGreenstein => Phase::HenyeyGreenstein { g: v.g as f32 },
+            };
+            Ok(Some(Scattering { albedo: v.albedo as f32, phase, shadows: v.shadows, method: v.shadow_method }))
+        }
+        (None, OpticalModel::SingleScattering) => {
+            Ok(Some(Scattering { albedo: 1.0, phase: Phase::Isotropic, shadows: true, method: ShadowMethod::Auto }))
+        }
+        (Some(s), _) => Err(scene.error_at(s.span(), "[scattering] applies to render.model = \"single-scattering\" only")),
+        (None, _) => Ok(None),
+    }
+}
+
+fn clip_spec(scene: &Scene) -> Result<ClipSpec> {
+    let f = &scene.file;
+    let mut planes = Vec::new();
+    for p in &f.clip_plane {
+        let v = p.get_ref();
+        let normal = DVec3::from_array(v.normal);
+        let origin = DVec3::from_array(v.origin);
+        if !(normal.length() > 0.0 && normal.is_finite() && origin.is_finite()) {
+            return Err(scene.error_at(p.span(), "a clip plane needs a finite origin and a non-zero normal"));
+        }
+        planes.push(ClipPlane { origin, normal: normal.normalize() });
+    }
+    let crop = match &f.crop {
+        None => None,
+        Some(c) => {
+            let (lo, hi) = (DVec3::from_array(c.get_ref().min), DVec3::from_array(c.get_ref().max));
+            if !(lo.cmplt(hi).all() && lo.is_finite() && hi.is_finite()) {
+                return Err(scene.error_at(c.span(), "crop min must be below max on every axis"));
+            }
+            Some((lo, hi))
+        }
+    };
+    let clipping_range = match &f.camera.clipping_range {
+        None => None,
+        Some(r) => {
+            let [near, far] = *r.get_ref();
+            if !(near >= 0.0 && near < far) {
+                return Err(scene.error_at(r.span(), "clipping_range needs 0 <= near < far"));
+            }
+            Some((near, far))
+        }
+    };
+    Ok(ClipSpec { planes, crop, clipping_range })
 }

@@ -1,21 +1,28 @@
 //! Film from Plan + FrameParams: primary rays over tiles (rayon), each ray clipped to the
-//! volume's box in index space and integrated front to back in segments of the plan's step.
+//! volume's box (in index space) and to the clip planes, crop box and clipping range (in
+//! world space), then integrated in segments of the frame's step: classified by the
+//! transfer function, optionally shaded or lit by single scattering, and composited by
+//! the optical model and blend mode.
 //!
 //! The sampler is chosen once per frame and the ray loop is monomorphised over it, so the
-//! per-sample path has no branch on voxel type or interpolation. Each pixel depends only on
+//! per-sample path has no branch on voxel type or interpolation; a scene without shading,
+//! gradient opacity or scattering never computes a gradient. Each pixel depends only on
 //! its own ray, so the frame is bit-identical for any thread count.
 
 use crate::anim::FrameParams;
 use crate::camera::Ray;
+use crate::clip::Clipping;
 use crate::film::{Film, Pixel};
-use crate::integrate::Accumulator;
-use crate::plan::{Plan, VolumeSource};
-use crate::scene::Interpolation;
+use crate::integrate::{Accumulator, Segment};
+use crate::plan::{Plan, Scattering, VolumeSource};
+use crate::scatter::{choose_shadow_method, Extinction, ShadowRays, TransmittanceGrid};
+use crate::scene::{Blend, Interpolation, OpticalModel, Order, ShadowMethod};
+use crate::shade::{world_gradient_matrix, Light, Shading};
 use crate::transfer::TransferFunction;
-use crate::volume::grid::{Field, Nearest, Trilinear};
+use crate::volume::grid::{Field, Nearest, Tricubic, Trilinear};
 use crate::volume::procedural::Procedural;
 use crate::with_grid;
-use glam::{DAffine3, DVec3, Vec3};
+use glam::{DAffine3, DVec3, Mat3, Vec3};
 use rayon::prelude::*;
 
 /// Tile edge in pixels: small enough to balance two to many threads, large enough to
@@ -29,28 +36,23 @@ pub fn render_frame(plan: &Plan, frame: &FrameParams) -> Film {
 
 /// Renders one frame of `volume` (for sequences whose volume changes per frame).
 pub fn render_volume(plan: &Plan, volume: &VolumeSource, frame: &FrameParams) -> Film {
-    let geometry = volume.geometry();
-    let ctx = RayContext {
-        index_from_world: geometry.index_from_world(),
-        index_max: geometry.index_max(),
-        transfer: &frame.transfer,
-        step: frame.step,
-        early_termination: plan.settings.early_termination,
-        background: plan.settings.background,
-    };
     match (volume, plan.settings.interpolation) {
         (VolumeSource::Grid(v), Interpolation::Trilinear) => {
-            with_grid!(v, g => render_with(&Trilinear(g), &ctx, plan, frame))
+            with_grid!(v, g => render_with(&Trilinear(g), volume, plan, frame))
         }
         (VolumeSource::Grid(v), Interpolation::Nearest) => {
-            with_grid!(v, g => render_with(&Nearest(g), &ctx, plan, frame))
+            with_grid!(v, g => render_with(&Nearest(g), volume, plan, frame))
+        }
+        (VolumeSource::Grid(v), Interpolation::Tricubic) => {
+            with_grid!(v, g => render_with(&Tricubic(g), volume, plan, frame))
         }
         (VolumeSource::Analytic { field, geometry }, _) => {
             let analytic = Analytic {
                 field,
                 world_from_index: geometry.world_from_index(),
+                index_max: geometry.index_max().as_vec3(),
             };
-            render_with(&analytic, &ctx, plan, frame)
+            render_with(&analytic, volume, plan, frame)
         }
     }
 }
@@ -59,27 +61,131 @@ pub fn render_volume(plan: &Plan, volume: &VolumeSource, frame: &FrameParams) ->
 struct Analytic<'a> {
     field: &'a Procedural,
     world_from_index: DAffine3,
+    index_max: Vec3,
 }
 
 impl Field for Analytic<'_> {
+    fn index_max(&self) -> Vec3 {
+        self.index_max
+    }
+
     fn sample(&self, p: Vec3) -> f32 {
-        self.field
-            .eval(self.world_from_index.transform_point3(p.as_dvec3())) as f32
+        self.field.eval(self.world_from_index.transform_point3(p.as_dvec3())) as f32
     }
 }
 
-/// Per-frame constants of the ray loop.
-struct RayContext<'a> {
+/// Transfer-function classification of a field, with the gradient when it is needed.
+struct Classifier<'a, F> {
+    field: &'a F,
+    transfer: &'a TransferFunction,
+    /// Whether anything (gradient opacity, Levoy contours, shading) needs the gradient.
+    needs_gradient: bool,
+    /// Index-space gradient -> world-space gradient.
+    grad_world: Mat3,
+}
+
+impl<F: Field> Classifier<'_, F> {
+    /// Colour, extinction and world gradient (zero when not needed) at index position `p`.
+    #[inline]
+    fn classify(&self, p: Vec3) -> (Vec3, f32, Vec3) {
+        let v = self.field.sample(p);
+        if !self.needs_gradient {
+            let (c, s) = self.transfer.classify(v);
+            return (c, s, Vec3::ZERO);
+        }
+        let g = self.grad_world * self.field.gradient(p);
+        let (c, s) = self.transfer.classify_with_gradient(v, g.length());
+        (c, s, g)
+    }
+}
+
+impl<F: Field> Extinction for Classifier<'_, F> {
+    fn sigma_t(&self, p: Vec3) -> f32 {
+        self.classify(p).1
+    }
+
+    fn index_max(&self) -> Vec3 {
+        self.field.index_max()
+    }
+}
+
+/// Where single scattering gets light transmittance.
+enum Shadows<'a, F> {
+    Unshadowed,
+    Rays(ShadowRays<'a, Classifier<'a, F>>),
+    /// One grid per light.
+    Grids(Vec<TransmittanceGrid>),
+}
+
+/// Everything the ray loop needs for one frame.
+struct FrameSetup<'a, F> {
+    classifier: &'a Classifier<'a, F>,
     index_from_world: DAffine3,
     index_max: DVec3,
-    transfer: &'a TransferFunction,
+    clipping: &'a Clipping,
     step: f64,
     early_termination: f64,
     background: Vec3,
+    model: OpticalModel,
+    blend: Blend,
+    order: Order,
+    shading: Option<Shading>,
+    lights: &'a [Light],
+    scattering: Option<(&'a Scattering, Shadows<'a, F>)>,
 }
 
-fn render_with<F: Field>(field: &F, ctx: &RayContext, plan: &Plan, frame: &FrameParams) -> Film {
+fn render_with<F: Field>(field: &F, volume: &VolumeSource, plan: &Plan, frame: &FrameParams) -> Film {
+    let geometry = volume.geometry();
+    let index_from_world = geometry.index_from_world();
+    let shading = plan.shading;
+    let classifier = Classifier {
+        field,
+        transfer: &frame.transfer,
+        needs_gradient: frame.transfer.needs_gradient() || shading.is_some(),
+        grad_world: world_gradient_matrix(index_from_world.matrix3),
+    };
     let (w, h) = (plan.width, plan.height);
+    let shadow_rays = || ShadowRays {
+        extinction: &classifier,
+        index_from_world,
+        clipping: &frame.clipping,
+        step: frame.step,
+    };
+    let scattering = match (&plan.scattering, plan.settings.model) {
+        (Some(s), OpticalModel::SingleScattering) => {
+            let shadows = if !s.shadows {
+                Shadows::Unshadowed
+            } else {
+                let diagonal = (geometry.world_bounds().1 - geometry.world_bounds().0).length();
+                let primary = w as f64 * h as f64 * (diagonal / frame.step);
+                match choose_shadow_method(s.method, geometry.dims, primary) {
+                    ShadowMethod::Rays | ShadowMethod::Auto => Shadows::Rays(shadow_rays()),
+                    ShadowMethod::Volume => {
+                        let rays = shadow_rays();
+                        let wfi = geometry.world_from_index();
+                        Shadows::Grids(frame.lights.iter().map(|l| TransmittanceGrid::build(&rays, l, wfi)).collect())
+                    }
+                }
+            };
+            Some((s, shadows))
+        }
+        _ => None,
+    };
+    let setup = FrameSetup {
+        classifier: &classifier,
+        index_from_world,
+        index_max: geometry.index_max(),
+        clipping: &frame.clipping,
+        step: frame.step,
+        early_termination: plan.settings.early_termination,
+        background: plan.settings.background,
+        model: plan.settings.model,
+        blend: plan.settings.blend,
+        order: plan.settings.order,
+        shading,
+        lights: &frame.lights,
+        scattering,
+    };
     let rays = frame.camera.rays(w, h);
     let tiles_x = w.div_ceil(TILE);
     let tiles = tiles_x * h.div_ceil(TILE);
@@ -90,19 +196,13 @@ fn render_with<F: Field>(field: &F, ctx: &RayContext, plan: &Plan, frame: &Frame
             let mut px = Vec::with_capacity((TILE * TILE) as usize);
             for y in y0..(y0 + TILE).min(h) {
                 for x in x0..(x0 + TILE).min(w) {
-                    px.push(trace(field, ctx, rays.ray(x, y)));
+                    px.push(setup.trace(rays.ray(x, y)));
                 }
             }
             (t, px)
         })
         .collect();
-    let mut pixels = vec![
-        Pixel {
-            rgba: [0.0; 4],
-            depth: f32::INFINITY
-        };
-        (w * h) as usize
-    ];
+    let mut pixels = vec![Pixel { rgba: [0.0; 4], depth: f32::INFINITY }; (w * h) as usize];
     for (t, px) in rendered {
         let (x0, y0) = ((t % tiles_x) * TILE, (t / tiles_x) * TILE);
         let tw = (x0 + TILE).min(w) - x0;
@@ -111,38 +211,145 @@ fn render_with<F: Field>(field: &F, ctx: &RayContext, plan: &Plan, frame: &Frame
             pixels[(y * w + x) as usize] = p;
         }
     }
-    Film {
-        width: w,
-        height: h,
-        pixels,
+    Film { width: w, height: h, pixels }
+}
+
+impl<F: Field> FrameSetup<'_, F> {
+    /// Integrates one primary ray.
+    fn trace(&self, ray: Ray) -> Pixel {
+        let origin = self.index_from_world.transform_point3(ray.origin);
+        let dir = self.index_from_world.transform_vector3(ray.direction);
+        let interval = clip_to_box(origin, dir, self.index_max).and_then(|(t0, t1)| {
+            if self.clipping.is_empty() { Some((t0, t1)) } else { self.clipping.clip(&ray, t0, t1) }
+        });
+        let Some((t0, t1)) = interval else {
+            return Pixel { rgba: [self.background.x, self.background.y, self.background.z, 0.0], depth: f32::INFINITY };
+        };
+        let march = March { origin, dir, t0, t1, step: self.step };
+        let (rgba, depth) = match self.blend {
+            Blend::Composite | Blend::Additive => self.composite(&ray, &march),
+            Blend::Maximum | Blend::Minimum | Blend::Average => self.projection(&march),
+        };
+        Pixel { rgba, depth }
+    }
+
+    /// The optical model's integral (or plain emission for the additive blend).
+    fn composite(&self, ray: &Ray, m: &March) -> ([f32; 4], f32) {
+        let model = if self.blend == Blend::Additive { OpticalModel::Emission } else { self.model };
+        let to_eye = -ray.direction.as_vec3();
+        let segment = |k: u64| -> Option<(Segment, f64)> {
+            let (tm, dt, p) = m.segment(k)?;
+            let (mut color, sigma_t, gradient) = self.classifier.classify(p);
+            if sigma_t > 0.0 && (self.shading.is_some() || self.scattering.is_some()) {
+                let x = ray.origin + ray.direction * tm;
+                if let Some(s) = &self.shading {
+                    color = s.shade(color, gradient, x.as_vec3(), to_eye, self.lights);
+                }
+                if let Some((params, shadows)) = &self.scattering {
+                    color = self.in_scattered(color, params, shadows, p, x, to_eye);
+                }
+            }
+            Some((Segment::new(model, color, sigma_t, dt), tm))
+        };
+        let mut acc = Accumulator::default();
+        let n = m.count();
+        match self.order {
+            Order::FrontToBack => {
+                for k in 0..n {
+                    let Some((s, tm)) = segment(k) else { break };
+                    acc.push_back(s, tm);
+                    if acc.transmittance < self.early_termination {
+                        break;
+                    }
+                }
+            }
+            Order::BackToFront => {
+                for k in (0..n).rev() {
+                    if let Some((s, tm)) = segment(k) {
+                        acc.push_front(s, tm);
+                    }
+                }
+            }
+        }
+        acc.finish(self.background)
+    }
+
+    /// Radiance scattered toward the eye at a sample of base colour `color`.
+    fn in_scattered(&self, color: Vec3, params: &Scattering, shadows: &Shadows<F>, p: Vec3, x: DVec3, to_eye: Vec3) -> Vec3 {
+        let mut sum = Vec3::ZERO;
+        for (i, light) in self.lights.iter().enumerate() {
+            let (l, radiance) = light.toward(x.as_vec3(), true);
+            let transmittance = match shadows {
+                Shadows::Unshadowed => 1.0,
+                Shadows::Rays(rays) => rays.transmittance(x, light),
+                Shadows::Grids(grids) => grids[i].at(p),
+            };
+            sum += radiance * (transmittance * params.phase.eval((-l).dot(to_eye)));
+        }
+        color * params.albedo * sum
+    }
+
+    /// Maximum, minimum or average value on the ray, classified as one sample.
+    fn projection(&self, m: &March) -> ([f32; 4], f32) {
+        let field = self.classifier.field;
+        let (mut best, mut best_t) = (match self.blend {
+            Blend::Maximum => f32::NEG_INFINITY,
+            _ => f32::INFINITY,
+        }, f64::INFINITY);
+        let (mut sum, mut length) = (0.0f64, 0.0f64);
+        for k in 0..m.count() {
+            let Some((tm, dt, p)) = m.segment(k) else { break };
+            let v = field.sample(p);
+            if !v.is_finite() {
+                continue;
+            }
+            match self.blend {
+                Blend::Maximum if v > best => (best, best_t) = (v, tm),
+                Blend::Minimum if v < best => (best, best_t) = (v, tm),
+                _ => {}
+            }
+            sum += v as f64 * dt;
+            length += dt;
+        }
+        if self.blend == Blend::Average && length > 0.0 {
+            best = (sum / length) as f32;
+            best_t = m.t0;
+        }
+        if !best.is_finite() {
+            return ([self.background.x, self.background.y, self.background.z, 0.0], f32::INFINITY);
+        }
+        let (c, a) = self.classifier.transfer.classify_projection(best);
+        let out = c + self.background * (1.0 - a);
+        ([out.x, out.y, out.z, a], if a > 0.0 { best_t as f32 } else { f32::INFINITY })
     }
 }
 
-/// Integrates one primary ray.
-fn trace<F: Field>(field: &F, ctx: &RayContext, ray: Ray) -> Pixel {
-    let origin = ctx.index_from_world.transform_point3(ray.origin);
-    let dir = ctx.index_from_world.transform_vector3(ray.direction);
-    let mut acc = Accumulator::default();
-    if let Some((t0, t1)) = clip_to_box(origin, dir, ctx.index_max) {
-        let segments = ((t1 - t0) / ctx.step).ceil().max(1.0) as u64;
-        for k in 0..segments {
-            let ta = t0 + k as f64 * ctx.step;
-            let tb = (ta + ctx.step).min(t1);
-            let dt = tb - ta;
-            if !(dt > 0.0) {
-                break;
-            }
-            let tm = 0.5 * (ta + tb);
-            let value = field.sample((origin + dir * tm).as_vec3());
-            let (color, sigma_t) = ctx.transfer.classify(value);
-            acc.emission_absorption(color, sigma_t, dt, tm);
-            if acc.transmittance < ctx.early_termination {
-                break;
-            }
-        }
+/// The segments of a ray's interval `[t0, t1]`: `step` long, the last one shorter.
+struct March {
+    origin: DVec3,
+    dir: DVec3,
+    t0: f64,
+    t1: f64,
+    step: f64,
+}
+
+impl March {
+    fn count(&self) -> u64 {
+        ((self.t1 - self.t0) / self.step).ceil().max(1.0) as u64
     }
-    let (rgba, depth) = acc.finish(ctx.background);
-    Pixel { rgba, depth }
+
+    /// Segment `k`: its midpoint distance, its length and the midpoint in index space.
+    #[inline]
+    fn segment(&self, k: u64) -> Option<(f64, f64, Vec3)> {
+        let ta = self.t0 + k as f64 * self.step;
+        let tb = (ta + self.step).min(self.t1);
+        let dt = tb - ta;
+        if !(dt > 0.0) {
+            return None;
+        }
+        let tm = 0.5 * (ta + tb);
+        Some((tm, dt, (self.origin + self.dir * tm).as_vec3()))
+    }
 }
 
 /// The part `[t0, t1]` (t0 >= 0) of the ray `o + t d` inside the box `[0, hi]`, by slabs.
@@ -177,10 +384,7 @@ mod tests {
         let (t0, t1) = clip_to_box(DVec3::new(-1.0, 1.0, 1.0), DVec3::X, hi).unwrap();
         assert_eq!((t0, t1), (1.0, 3.0));
         // Starting inside: t0 = 0.
-        assert_eq!(
-            clip_to_box(DVec3::splat(1.0), -DVec3::Z, hi),
-            Some((0.0, 1.0))
-        );
+        assert_eq!(clip_to_box(DVec3::splat(1.0), -DVec3::Z, hi), Some((0.0, 1.0)));
         // Parallel to a face, in its plane: inside; just outside: miss.
         assert!(clip_to_box(DVec3::new(-1.0, 0.0, 2.0), DVec3::X, hi).is_some());
         assert!(clip_to_box(DVec3::new(-1.0, 0.0, 2.0 + 1e-9), DVec3::X, hi).is_none());

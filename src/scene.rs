@@ -20,6 +20,148 @@ pub struct SceneFile {
     pub transfer: TransferSection,
     #[serde(default)]
     pub render: RenderSection,
+    /// `[[track]]`: keyframed parameters (src/track.rs, docs/animation.md).
+    #[serde(default)]
+    pub track: Vec<crate::track::TrackSection>,
+    /// Gradient-based Phong shading; absent = unshaded.
+    pub shading: Option<Spanned<ShadingSection>>,
+    /// Lights for shading and single scattering; none = one headlight.
+    #[serde(default)]
+    pub light: Vec<Spanned<LightSection>>,
+    /// Single-scattering parameters (`render.model = "single-scattering"`).
+    pub scattering: Option<Spanned<ScatteringSection>>,
+    /// Half-spaces kept; each keeps the points x with `dot(x - origin, normal) >= 0`.
+    #[serde(default)]
+    pub clip_plane: Vec<Spanned<ClipPlaneSection>>,
+    /// An axis-aligned world box kept.
+    pub crop: Option<Spanned<CropSection>>,
+}
+
+/// `[shading]`: Phong / Blinn-Phong lighting of the gradient normal (Levoy 1988).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ShadingSection {
+    #[serde(default = "default_ambient")]
+    pub ambient: f64,
+    #[serde(default = "default_diffuse")]
+    pub diffuse: f64,
+    #[serde(default = "default_specular")]
+    pub specular: f64,
+    #[serde(default = "default_specular_power")]
+    pub specular_power: f64,
+    #[serde(default)]
+    pub model: ShadingModel,
+    /// Light both faces of the isosurface-like layers (|n.l|), as VTK does.
+    #[serde(default = "yes")]
+    pub two_sided: bool,
+}
+
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum ShadingModel {
+    /// Specular from the half vector: (n.h)^p.
+    #[default]
+    BlinnPhong,
+    /// Specular from the reflected light: (r.v)^p.
+    Phong,
+}
+
+/// `[[light]]`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LightSection {
+    pub kind: LightKind,
+    /// Directional: the direction the light travels (from the light into the scene).
+    pub direction: Option<[f64; 3]>,
+    /// Point: the light's world position.
+    pub position: Option<[f64; 3]>,
+    #[serde(default = "white")]
+    pub color: [f64; 3],
+    #[serde(default = "one")]
+    pub intensity: f64,
+}
+
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum LightKind {
+    /// Travels along the camera's view direction, following the camera.
+    Headlight,
+    Directional,
+    Point,
+}
+
+/// `[scattering]`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScatteringSection {
+    /// Scattering over extinction, in [0, 1]; the transfer-function colour tints it.
+    #[serde(default = "one")]
+    pub albedo: f64,
+    #[serde(default)]
+    pub phase: PhaseKind,
+    /// Henyey-Greenstein asymmetry in (-1, 1).
+    #[serde(default)]
+    pub g: f64,
+    /// Attenuate light by the volume between the sample and the light.
+    #[serde(default = "yes")]
+    pub shadows: bool,
+    #[serde(default)]
+    pub shadow_method: ShadowMethod,
+}
+
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum PhaseKind {
+    #[default]
+    Isotropic,
+    HenyeyGreenstein,
+}
+
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum ShadowMethod {
+    /// A transmittance volume when it costs fewer samples than shadow rays, else rays.
+    #[default]
+    Auto,
+    /// March a shadow ray from every sample to every light (exact, slow).
+    Rays,
+    /// Precompute light transmittance on a grid per frame and interpolate it.
+    Volume,
+}
+
+/// `[[clip_plane]]`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClipPlaneSection {
+    pub origin: [f64; 3],
+    pub normal: [f64; 3],
+}
+
+/// `[crop]`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CropSection {
+    pub min: [f64; 3],
+    pub max: [f64; 3],
+}
+
+fn default_ambient() -> f64 {
+    0.1
+}
+fn default_diffuse() -> f64 {
+    0.7
+}
+fn default_specular() -> f64 {
+    0.2
+}
+fn default_specular_power() -> f64 {
+    10.0
+}
+fn yes() -> bool {
+    true
+}
+fn white() -> [f64; 3] {
+    [1.0; 3]
 }
 
 /// `[output]`: where frames go and how big they are.
@@ -66,6 +208,11 @@ pub struct CameraSection {
     pub parallel_scale: Spanned<f64>,
     /// Rotate the camera about the focal point over the frame range.
     pub orbit: Option<OrbitSection>,
+    /// Move the camera along a polyline or spline at constant speed (docs/animation.md).
+    pub path: Option<Spanned<crate::anim::PathSection>>,
+    /// Near and far clipping distances along the view direction (default: unbounded).
+    /// Nothing nearer than `near` or farther than `far` is rendered.
+    pub clipping_range: Option<Spanned<[f64; 2]>>,
 }
 
 fn default_up() -> Spanned<[f64; 3]> {
@@ -86,20 +233,8 @@ pub enum Projection {
     Orthographic,
 }
 
-/// `[camera.orbit]`: the position turns about `axis` through the focal point.
-#[derive(Clone, Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct OrbitSection {
-    /// Rotation axis; defaults to the camera's `up`.
-    pub axis: Option<Spanned<[f64; 3]>>,
-    /// Full turns over the scene's frame range.
-    #[serde(default = "default_turns")]
-    pub turns: f64,
-}
-
-fn default_turns() -> f64 {
-    1.0
-}
+/// `[camera.orbit]` (defined with the animation code, docs/animation.md).
+pub use crate::anim::OrbitSection;
 
 /// `[volume]`: exactly one of `source` (a file) or one procedural table.
 #[derive(Clone, Debug, Default, Deserialize)]
@@ -107,6 +242,12 @@ fn default_turns() -> f64 {
 pub struct VolumeSection {
     /// Path of a volume file, relative to the scene file.
     pub source: Option<Spanned<String>>,
+    /// Time-varying data: a list of files, file number n = entry n (src/sequence.rs).
+    pub sources: Option<Spanned<Vec<String>>>,
+    /// File number of frame 0 for a numbered `source` or `sources` (default 0).
+    pub frame_offset: Option<Spanned<i64>>,
+    /// File numbers per frame (default 1; 0.5 shows each file for two frames).
+    pub frame_step: Option<Spanned<f64>>,
     /// Name of the data array in the file (default: the active scalars).
     pub array: Option<Spanned<String>>,
     /// Component of a multi-component array: an index or `"magnitude"`.
@@ -243,6 +384,23 @@ pub struct TransferSection {
     pub extinction: Option<Spanned<Vec<[f64; 2]>>>,
     #[serde(default = "default_unit_distance")]
     pub unit_distance: Spanned<f64>,
+    /// `[[gradient_magnitude, factor], ...]`: multiplies the opacity by a function of the
+    /// world-space gradient magnitude (VTK's gradient opacity).
+    pub gradient_opacity: Option<Spanned<Vec<[f64; 2]>>>,
+    /// Levoy's isovalue-contour classification, replacing `opacity`/`extinction`
+    /// (several contours combine as 1 - prod(1 - a_i)).
+    #[serde(default)]
+    pub levoy: Vec<Spanned<LevoySection>>,
+}
+
+/// `[[transfer.levoy]]`: opacity `opacity` at the isovalue `value`, falling off linearly
+/// over a world-space thickness `width` (Levoy 1988, eq. 3).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LevoySection {
+    pub value: f64,
+    pub width: f64,
+    pub opacity: f64,
 }
 
 fn default_unit_distance() -> Spanned<f64> {
@@ -267,6 +425,68 @@ pub struct RenderSection {
     pub background: [f64; 3],
     #[serde(default)]
     pub integrator: Integrator,
+    #[serde(default)]
+    pub model: OpticalModel,
+    #[serde(default)]
+    pub blend: Blend,
+    #[serde(default)]
+    pub order: Order,
+    #[serde(default)]
+    pub compat: Compat,
+}
+
+/// The optical model of Max 1995 whose equation is integrated along each ray.
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum OpticalModel {
+    /// dI/ds = g: glowing, transparent matter (I = I0 + integral of c sigma_t).
+    Emission,
+    /// dI/ds = -tau I: the background seen through absorbing matter.
+    Absorption,
+    /// dI/ds = g - tau I with g = c sigma_t.
+    #[default]
+    EmissionAbsorption,
+    /// Light from the scene's lights scattered once toward the eye, with shadows.
+    SingleScattering,
+}
+
+/// How samples along a ray combine into a pixel.
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum Blend {
+    /// The optical model's integral.
+    #[default]
+    Composite,
+    /// Classify the largest value on the ray.
+    Maximum,
+    /// Classify the smallest value on the ray.
+    Minimum,
+    /// Classify the length-weighted mean value on the ray.
+    Average,
+    /// The integral of emission c sigma_t along the ray, without attenuation.
+    Additive,
+}
+
+/// Compositing order along a ray.
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum Order {
+    /// Near to far, with early ray termination.
+    #[default]
+    FrontToBack,
+    /// Far to near: Out = In (1 - a) + C a (no early termination).
+    BackToFront,
+}
+
+/// Numerical conventions to follow.
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum Compat {
+    /// volbatch's own, accurate conventions.
+    #[default]
+    None,
+    /// Mimic vtkFixedPointVolumeRayCastMapper (see docs/vtk-compat.md).
+    Vtk,
 }
 
 impl Default for RenderSection {
@@ -278,6 +498,10 @@ impl Default for RenderSection {
             early_termination: default_early_termination(),
             background: [0.0; 3],
             integrator: Integrator::default(),
+            model: OpticalModel::default(),
+            blend: Blend::default(),
+            order: Order::default(),
+            compat: Compat::default(),
         }
     }
 }
@@ -305,6 +529,8 @@ pub enum Interpolation {
     Nearest,
     #[default]
     Trilinear,
+    /// Catmull-Rom (interpolating, C1) over the 4x4x4 neighbourhood.
+    Tricubic,
 }
 
 /// How each ray segment is integrated.

@@ -57,46 +57,144 @@ impl<const N: usize> Piecewise<N> {
     pub fn nodes(&self) -> impl Iterator<Item = (f32, [f32; N])> + '_ {
         self.xs.iter().copied().zip(self.ys.iter().copied())
     }
+
+    /// The same function drawn over a remapped value axis: node values v become
+    /// v * scale + shift (`scale` > 0 keeps the nodes in order).
+    pub fn remapped(&self, scale: f64, shift: f64) -> Self {
+        Piecewise {
+            xs: self.xs.iter().map(|&x| (x as f64 * scale + shift) as f32).collect(),
+            ys: self.ys.clone(),
+        }
+    }
 }
 
 /// How the opacity nodes are to be read.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Opacity {
     /// Opacity of a slab `unit_distance` thick, in [0, 1] (VTK's convention).
-    PerUnitDistance {
-        opacity: Piecewise<1>,
-        unit_distance: f32,
-    },
-    /// Extinction coefficient per world unit, >= 0 (may be +inf).
+    PerUnitDistance { opacity: Piecewise<1>, unit_distance: f32 },
+    /// Extinction coefficient per world unit, >= 0.
     Extinction(Piecewise<1>),
+    /// Levoy's isovalue contours (opacity per `unit_distance`), from value and gradient.
+    Levoy { contours: Vec<LevoyContour>, unit_distance: f32 },
 }
 
-/// Colour and extinction over the scalar value.
+/// One isovalue contour of Levoy 1988 (eq. 3): opacity `opacity` at `value`, falling
+/// linearly to 0 at a world distance `width` from the contour (estimated by |f - f_v| / |grad f|).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LevoyContour {
+    pub value: f32,
+    pub width: f32,
+    pub opacity: f32,
+}
+
+impl LevoyContour {
+    #[inline]
+    fn opacity_at(&self, v: f32, grad: f32) -> f32 {
+        let off = (self.value - v).abs();
+        if grad > 0.0 {
+            let d = off / (self.width * grad);
+            if d <= 1.0 {
+                return self.opacity * (1.0 - d);
+            }
+            0.0
+        } else if off == 0.0 {
+            self.opacity
+        } else {
+            0.0
+        }
+    }
+}
+
+/// Colour and extinction over the scalar value (and, optionally, the gradient magnitude).
 #[derive(Clone, Debug, PartialEq)]
 pub struct TransferFunction {
     pub color: Piecewise<3>,
     pub opacity: Opacity,
+    /// Factor on the opacity (or extinction) over the world gradient magnitude.
+    pub gradient_opacity: Option<Piecewise<1>>,
 }
 
 impl TransferFunction {
-    /// Emission colour and extinction `sigma_t` (per world unit) of the value `v`.
+    /// A transfer function of the value alone.
+    pub fn new(color: Piecewise<3>, opacity: Opacity) -> Self {
+        TransferFunction { color, opacity, gradient_opacity: None }
+    }
+
+    /// Whether classification needs the gradient magnitude.
+    pub fn needs_gradient(&self) -> bool {
+        self.gradient_opacity.is_some() || matches!(self.opacity, Opacity::Levoy { .. })
+    }
+
+    /// The distance over which the opacity nodes are given (1 world unit for extinction).
+    pub fn unit_distance(&self) -> f32 {
+        match &self.opacity {
+            Opacity::PerUnitDistance { unit_distance, .. } | Opacity::Levoy { unit_distance, .. } => *unit_distance,
+            Opacity::Extinction(_) => 1.0,
+        }
+    }
+
+    /// Emission colour and extinction `sigma_t` (per world unit) of the value `v`, for
+    /// transfer functions that do not need the gradient (see [`Self::needs_gradient`]).
     /// Non-finite values (NaN voxels, or interpolation touching them) are transparent.
     #[inline]
     pub fn classify(&self, v: f32) -> (Vec3, f32) {
+        self.classify_with_gradient(v, 0.0)
+    }
+
+    /// Colour and extinction of value `v` where the world gradient magnitude is `grad`.
+    #[inline]
+    pub fn classify_with_gradient(&self, v: f32, grad: f32) -> (Vec3, f32) {
         if !v.is_finite() {
             return (Vec3::ZERO, 0.0);
         }
+        let factor = self.gradient_opacity.as_ref().map_or(1.0, |g| g.eval(grad)[0].max(0.0));
+        let from_opacity = |a: f32, d: f32| -(-(a * factor).min(1.0)).ln_1p() / d;
         let sigma = match &self.opacity {
+            Opacity::PerUnitDistance { opacity, unit_distance } => from_opacity(opacity.eval(v)[0], *unit_distance),
+            Opacity::Extinction(e) => e.eval(v)[0] * factor,
+            Opacity::Levoy { contours, unit_distance } => {
+                let clear: f32 = contours.iter().map(|c| 1.0 - c.opacity_at(v, grad)).product();
+                from_opacity(1.0 - clear, *unit_distance)
+            }
+        };
+        (Vec3::from_array(self.color.eval(v)), sigma)
+    }
+
+    /// Premultiplied colour and opacity of a single value, as a projection blend (MIP,
+    /// MinIP, average) shows it: the opacity of one `unit_distance`.
+    pub fn classify_projection(&self, v: f32) -> (Vec3, f32) {
+        let (c, sigma) = self.classify(v);
+        let a = -(-sigma * self.unit_distance()).exp_m1();
+        (c * a, a)
+    }
+}
+
+/// Animation of the value axis (tracks `transfer.scale` / `transfer.shift`, src/track.rs).
+impl TransferFunction {
+    /// This function with every node value v (colour and opacity/extinction) moved to
+    /// v * scale + shift; `scale` must be positive. Other fields are kept as they are.
+    pub fn remapped(&self, scale: f64, shift: f64) -> TransferFunction {
+        let mut t = self.clone();
+        t.color = self.color.remapped(scale, shift);
+        t.opacity = match &self.opacity {
             Opacity::PerUnitDistance {
                 opacity,
                 unit_distance,
-            } => {
-                let a = opacity.eval(v)[0];
-                -(-a).ln_1p() / unit_distance
-            }
-            Opacity::Extinction(e) => e.eval(v)[0],
+            } => Opacity::PerUnitDistance {
+                opacity: opacity.remapped(scale, shift),
+                unit_distance: *unit_distance,
+            },
+            Opacity::Extinction(e) => Opacity::Extinction(e.remapped(scale, shift)),
+            Opacity::Levoy { contours, unit_distance } => Opacity::Levoy {
+                contours: contours
+                    .iter()
+                    .map(|c| LevoyContour { value: (c.value as f64 * scale + shift) as f32, width: c.width, opacity: c.opacity })
+                    .collect(),
+                unit_distance: *unit_distance,
+            },
         };
-        (Vec3::from_array(self.color.eval(v)), sigma)
+        t
     }
 }
 
@@ -119,18 +217,45 @@ mod tests {
 
     #[test]
     fn opacity_per_unit_distance_becomes_extinction() {
-        let tf = TransferFunction {
-            color: Piecewise::new(&[(0.0, [1.0, 0.5, 0.25])]).unwrap(),
-            opacity: Opacity::PerUnitDistance {
+        let tf = TransferFunction::new(
+            Piecewise::new(&[(0.0, [1.0, 0.5, 0.25])]).unwrap(),
+            Opacity::PerUnitDistance {
                 opacity: Piecewise::new(&[(0.0, [0.5]), (1.0, [1.0])]).unwrap(),
                 unit_distance: 2.0,
             },
-        };
+        );
         let (c, sigma) = tf.classify(0.0);
         assert_eq!(c, Vec3::new(1.0, 0.5, 0.25));
         // A slab of unit_distance has opacity 0.5: exp(-sigma * 2) = 0.5.
         assert!(((-sigma * 2.0).exp() - 0.5).abs() < 1e-6);
         assert_eq!(tf.classify(1.0).1, f32::INFINITY);
         assert_eq!(tf.classify(f32::NAN), (Vec3::ZERO, 0.0));
+        let (c, a) = tf.classify_projection(0.0);
+        assert!((a - 0.5).abs() < 1e-6 && (c.x - 0.5).abs() < 1e-6);
+    }
+
+    #[test]
+    fn gradient_opacity_scales_the_opacity() {
+        let mut tf = TransferFunction::new(
+            Piecewise::new(&[(0.0, [1.0, 1.0, 1.0])]).unwrap(),
+            Opacity::PerUnitDistance { opacity: Piecewise::new(&[(0.0, [0.5])]).unwrap(), unit_distance: 1.0 },
+        );
+        tf.gradient_opacity = Some(Piecewise::new(&[(0.0, [0.0]), (2.0, [1.0])]).unwrap());
+        assert!(tf.needs_gradient());
+        assert_eq!(tf.classify_with_gradient(0.0, 0.0).1, 0.0);
+        // Half the opacity at |grad| = 1: 1 - exp(-sigma) = 0.25.
+        let s = tf.classify_with_gradient(0.0, 1.0).1;
+        assert!(((-s).exp() - 0.75).abs() < 1e-6);
+    }
+
+    #[test]
+    fn levoy_contour_opacity_falls_off_over_its_width() {
+        let c = LevoyContour { value: 10.0, width: 2.0, opacity: 0.8 };
+        assert_eq!(c.opacity_at(10.0, 3.0), 0.8);
+        // |f - fv| / |grad| = 3 / 3 = 1 world unit from the contour: half of width 2.
+        assert!((c.opacity_at(13.0, 3.0) - 0.4).abs() < 1e-6);
+        assert_eq!(c.opacity_at(17.0, 3.0), 0.0);
+        assert_eq!(c.opacity_at(10.0, 0.0), 0.8);
+        assert_eq!(c.opacity_at(10.5, 0.0), 0.0);
     }
 }

@@ -1,5 +1,6 @@
-//! Sampling a dense grid in continuous index space: nearest and trilinear, generic over the
-//! voxel type so each scalar type gets its own monomorphised kernel.
+//! Sampling a dense grid in continuous index space: nearest, trilinear and tricubic
+//! (Catmull-Rom), and central-difference gradients, generic over the voxel type so each
+//! scalar type gets its own monomorphised kernel.
 //!
 //! Positions outside `[0, dims-1]` are clamped to the border (the renderer only asks inside).
 //! An axis with a single grid point is constant along that axis.
@@ -10,6 +11,27 @@ use glam::Vec3;
 /// A scalar field the renderer can sample at continuous index positions.
 pub trait Field: Sync {
     fn sample(&self, p: Vec3) -> f32;
+
+    /// The largest index coordinate along each axis (the field's domain is `[0, max]`).
+    fn index_max(&self) -> Vec3;
+
+    /// Gradient in index space (per voxel step) by central differences one voxel apart,
+    /// one-sided where the border cuts the stencil; zero along an axis of one point.
+    #[inline]
+    fn gradient(&self, p: Vec3) -> Vec3 {
+        let max = self.index_max();
+        let mut g = Vec3::ZERO;
+        for a in 0..3 {
+            let (mut hi, mut lo) = (p, p);
+            hi[a] = (p[a] + 1.0).min(max[a]);
+            lo[a] = (p[a] - 1.0).max(0.0);
+            let h = hi[a] - lo[a];
+            if h > 0.0 {
+                g[a] = (self.sample(hi) - self.sample(lo)) / h;
+            }
+        }
+        g
+    }
 }
 
 /// Borrowed view of a dense grid with precomputed strides.
@@ -63,7 +85,16 @@ pub struct Nearest<'a, T>(pub GridView<'a, T>);
 #[derive(Clone, Copy)]
 pub struct Trilinear<'a, T>(pub GridView<'a, T>);
 
+/// Tricubic Catmull-Rom interpolation over the 4x4x4 surrounding grid points (border
+/// points repeated): interpolating, C1, exact for quadratics; may overshoot at steps.
+#[derive(Clone, Copy)]
+pub struct Tricubic<'a, T>(pub GridView<'a, T>);
+
 impl<T: Voxel> Field for Nearest<'_, T> {
+    fn index_max(&self) -> Vec3 {
+        self.0.max
+    }
+
     #[inline]
     fn sample(&self, p: Vec3) -> f32 {
         let g = &self.0;
@@ -73,6 +104,10 @@ impl<T: Voxel> Field for Nearest<'_, T> {
 }
 
 impl<T: Voxel> Field for Trilinear<'_, T> {
+    fn index_max(&self) -> Vec3 {
+        self.0.max
+    }
+
     #[inline]
     fn sample(&self, p: Vec3) -> f32 {
         let g = &self.0;
@@ -90,6 +125,49 @@ impl<T: Voxel> Field for Trilinear<'_, T> {
         let x11 = lerp(v(sz + sy), v(sz + sy + sx), f.x);
         lerp(lerp(x00, x10, f.y), lerp(x01, x11, f.y), f.z)
     }
+}
+
+impl<T: Voxel> Field for Tricubic<'_, T> {
+    fn index_max(&self) -> Vec3 {
+        self.0.max
+    }
+
+    #[inline]
+    fn sample(&self, p: Vec3) -> f32 {
+        let g = &self.0;
+        let p = p.clamp(Vec3::ZERO, g.max);
+        let c = p.floor();
+        let f = p - c;
+        let w = [catmull_rom(f.x), catmull_rom(f.y), catmull_rom(f.z)];
+        let idx = |a: usize, o: i64| -> usize { (c[a] as i64 + o).clamp(0, g.dims[a] as i64 - 1) as usize };
+        let mut sum = 0.0;
+        for (kz, wz) in w[2].iter().enumerate() {
+            let k = idx(2, kz as i64 - 1);
+            let mut sy = 0.0;
+            for (ky, wy) in w[1].iter().enumerate() {
+                let j = idx(1, ky as i64 - 1);
+                let mut sx = 0.0;
+                for (kx, wx) in w[0].iter().enumerate() {
+                    sx += wx * g.at(idx(0, kx as i64 - 1), j, k);
+                }
+                sy += wy * sx;
+            }
+            sum += wz * sy;
+        }
+        sum
+    }
+}
+
+/// Catmull-Rom weights of the points at offsets -1, 0, 1, 2 for a fraction `t`.
+#[inline(always)]
+fn catmull_rom(t: f32) -> [f32; 4] {
+    let (t2, t3) = (t * t, t * t * t);
+    [
+        0.5 * (-t3 + 2.0 * t2 - t),
+        0.5 * (3.0 * t3 - 5.0 * t2 + 2.0),
+        0.5 * (-3.0 * t3 + 4.0 * t2 + t),
+        0.5 * (t3 - t2),
+    ]
 }
 
 #[inline(always)]
@@ -153,6 +231,38 @@ mod tests {
         }
         // Clamped outside the grid.
         assert_eq!(t.sample(Vec3::new(-1.0, 0.0, 0.0)), 1.0);
+    }
+
+    #[test]
+    fn gradients_of_a_linear_field_are_its_slope_everywhere() {
+        let (v, dims) = ramp_grid();
+        let t = Trilinear(GridView::new(&v, dims));
+        for p in [Vec3::new(1.5, 1.0, 2.0), Vec3::ZERO, Vec3::new(3.0, 2.0, 4.0), Vec3::new(0.3, 1.7, 3.9)] {
+            // Exact up to f32 rounding of the two samples.
+            let g = t.gradient(p);
+            assert!((g - Vec3::new(2.0, -3.0, 0.5)).abs().max_element() < 1e-6, "at {p}: {g}");
+        }
+    }
+
+    #[test]
+    fn tricubic_interpolates_and_is_exact_on_quadratics() {
+        let dims = [6, 6, 6];
+        let f = |x: f32, y: f32, z: f32| 0.5 * x * x - y * z + 2.0 * z + 1.0;
+        let mut v = Vec::new();
+        for k in 0..6 {
+            for j in 0..6 {
+                for i in 0..6 {
+                    v.push(f(i as f32, j as f32, k as f32));
+                }
+            }
+        }
+        let c = Tricubic(GridView::new(&v, dims));
+        assert_eq!(c.sample(Vec3::new(2.0, 3.0, 1.0)), f(2.0, 3.0, 1.0));
+        // Away from the border the full stencil is available.
+        let p = Vec3::new(2.25, 2.5, 2.75);
+        assert!((c.sample(p) - f(p.x, p.y, p.z)).abs() < 1e-4, "{} vs {}", c.sample(p), f(p.x, p.y, p.z));
+        let w = catmull_rom(0.3);
+        assert!((w.iter().sum::<f32>() - 1.0).abs() < 1e-6);
     }
 
     #[test]

@@ -4,7 +4,8 @@
 //! Header lines may come in any order: `DIMENSIONS`, `ORIGIN`, `SPACING` (or the old
 //! `ASPECT_RATIO`). Attribute sections `POINT_DATA n` and `CELL_DATA n` may hold `SCALARS`
 //! (1-4 components, optional `LOOKUP_TABLE` line), `COLOR_SCALARS`, `VECTORS`, `NORMALS`,
-//! `TEXTURE_COORDINATES`, `TENSORS`, `TENSORS6` and `FIELD` arrays; `LOOKUP_TABLE` blocks and
+//! `TEXTURE_COORDINATES`, `TENSORS`, `TENSORS6` and `FIELD` arrays (`COLOR_SCALARS` become
+//! UInt8 as in VTK: ASCII values in [0, 1] are scaled by 255 and rounded); `LOOKUP_TABLE` blocks and
 //! `METADATA` blocks are skipped. Every array's byte count is checked against what is left in
 //! the file before anything is allocated.
 
@@ -81,7 +82,7 @@ impl<'a> Cursor<'a> {
             let rest = &self.b[self.pos..];
             let mut consumed = 0usize;
             let mut iter = TokenIter { b: rest, pos: 0 };
-            let r = parse_ascii(ty, &mut (&mut iter).map(|t| t), n);
+            let r = parse_ascii(ty, &mut iter, n);
             consumed += iter.pos;
             self.pos += consumed;
             r.map_err(|e| Error::input(path, format!("{what}: {e}{}", if e.starts_with("truncated") { " (the file is truncated)" } else { "" })))
@@ -397,7 +398,11 @@ fn read_attribute(
             let comps = parse_count(w, 2, key, path)?;
             let ty = if c.binary { ScalarType::U8 } else { ScalarType::F32 };
             let nm = name();
-            let data = c.values(ty, n.saturating_mul(comps), &format!("COLOR_SCALARS \"{nm}\""), path)?;
+            let mut data = c.values(ty, n.saturating_mul(comps), &format!("COLOR_SCALARS \"{nm}\""), path)?;
+            if let VoxelData::F32(v) = &data {
+                // As VTK reads them: ASCII colours are floats in [0, 1] for unsigned chars.
+                data = VoxelData::U8(v.iter().map(|&f| (255.0 * f + 0.5).clamp(0.0, 255.0) as u8).collect());
+            }
             c.skip_metadata();
             push(nm, comps.max(1), data, false, active);
         }

@@ -45,7 +45,7 @@ pub fn write_vti(path: &Path, volume: &Volume, array_name: &str) -> Result<()> {
     let mut blocks: Vec<Vec<u8>> = Vec::new();
     for chunk in raw.chunks(BLOCK) {
         let mut e = ZlibEncoder::new(Vec::new(), flate2::Compression::new(6));
-        e.write_all(chunk).and_then(|_| Ok(())).map_err(|e| Error::output(path, e))?;
+        e.write_all(chunk).map_err(|e| Error::output(path, e))?;
         blocks.push(e.finish().map_err(|e| Error::output(path, e))?);
     }
     let last = if raw.is_empty() { 0 } else { raw.len() - (blocks.len() - 1) * BLOCK };

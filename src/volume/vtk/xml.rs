@@ -350,7 +350,8 @@ pub(crate) fn read(bytes: &[u8], path: &Path) -> Result<RawImage> {
     if !seen_vtkfile {
         return Err(Error::input(path, "not a VTK XML file: no <VTKFile> element"));
     }
-    if !(closed_image || closed_file) || (appended.is_none() && !closed_file) {
+    let complete = if appended.is_some() { closed_image || closed_file } else { closed_file };
+    if !complete {
         return Err(Error::input(
             path,
             "the XML is truncated: the closing </ImageData> or </VTKFile> tag is missing; the file is incomplete",
@@ -504,7 +505,7 @@ fn b64(text: &[u8]) -> std::result::Result<Vec<u8>, String> {
         ENGINE.decode_vec(&tail[..whole], &mut out).map_err(|e| format!("bad base64 data ({e})"))?;
         if whole < tail.len() {
             let mut last = tail[whole..].to_vec();
-            while last.len() % 4 != 0 {
+            while last.len() & 3 != 0 {
                 last.push(b'=');
             }
             if let Ok(v) = ENGINE.decode(&last) {
@@ -564,6 +565,13 @@ fn unpack(b: &[u8], enc: Encoding, expected: usize) -> std::result::Result<Vec<u
         sizes.push(num(3 + k)? as usize);
     }
     let mut pos = (3 + nblocks) * hs;
+    let compressed: usize = sizes.iter().fold(0usize, |t, &s| t.saturating_add(s));
+    if pos.saturating_add(compressed) > b.len() {
+        return Err(format!(
+            "the file is truncated: the {nblocks} compressed blocks need {compressed} bytes, {} are there",
+            b.len().saturating_sub(pos)
+        ));
+    }
     let mut out = vec![0u8; expected];
     let block = block as usize;
     for (k, &cs) in sizes.iter().enumerate() {

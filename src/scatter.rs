@@ -1,0 +1,176 @@
+//! Single scattering (Max 1995, section 5): light from each source, attenuated by the
+//! volume between it and the sample (shadows), scattered once toward the eye by a phase
+//! function. Light transmittance comes from shadow rays or from a per-frame transmittance
+//! grid, whichever costs fewer samples (see [`ShadowMethod`]).
+
+use crate::scene::ShadowMethod;
+use crate::shade::Light;
+use crate::volume::grid::{Field, GridView, Trilinear};
+use glam::{DAffine3, DVec3, Vec3};
+use rayon::prelude::*;
+use std::f32::consts::PI;
+
+/// The angular distribution of scattered light.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Phase {
+    Isotropic,
+    /// Henyey-Greenstein with asymmetry `g` in (-1, 1) (> 0 scatters forward).
+    HenyeyGreenstein { g: f32 },
+}
+
+impl Phase {
+    /// Density per steradian for the cosine between the light's travel direction and
+    /// the scattered direction.
+    #[inline]
+    pub fn eval(&self, cos_theta: f32) -> f32 {
+        match *self {
+            Phase::Isotropic => 1.0 / (4.0 * PI),
+            Phase::HenyeyGreenstein { g } => {
+                let denom = 1.0 + g * g - 2.0 * g * cos_theta;
+                (1.0 - g * g) / (4.0 * PI * denom * denom.sqrt())
+            }
+        }
+    }
+}
+
+/// How extinction is looked up along shadow rays: the caller's classification.
+pub trait Extinction: Sync {
+    /// Extinction at index-space position `p`.
+    fn sigma_t(&self, p: Vec3) -> f32;
+    fn index_max(&self) -> Vec3;
+}
+
+/// Marches shadow rays from a point toward a light through the volume.
+pub struct ShadowRays<'a, E> {
+    pub extinction: &'a E,
+    pub index_from_world: DAffine3,
+    pub clipping: &'a crate::clip::Clipping,
+    /// Segment length in world units.
+    pub step: f64,
+}
+
+impl<E: Extinction> ShadowRays<'_, E> {
+    /// Transmittance from world point `x` toward `light`.
+    pub fn transmittance(&self, x: DVec3, light: &Light) -> f32 {
+        let (dir, reach) = match *light {
+            Light::Directional { direction, .. } => (-direction.as_dvec3(), f64::INFINITY),
+            Light::Point { position, .. } => {
+                let d = position.as_dvec3() - x;
+                (d.normalize_or_zero(), d.length())
+            }
+        };
+        let o = self.index_from_world.transform_point3(x);
+        let d = self.index_from_world.transform_vector3(dir);
+        let hi = self.extinction.index_max().as_dvec3();
+        let Some((t0, t1)) = crate::render::clip_to_box(o, d, hi) else { return 1.0 };
+        let ray = crate::camera::Ray { origin: x, direction: dir };
+        let Some((t0, t1)) = self.clipping.clip(&ray, t0, t1.min(reach)) else { return 1.0 };
+        let n = ((t1 - t0) / self.step).ceil().max(1.0) as u64;
+        let mut tau = 0.0f64;
+        for k in 0..n {
+            let ta = t0 + k as f64 * self.step;
+            let dt = (ta + self.step).min(t1) - ta;
+            if !(dt > 0.0) {
+                break;
+            }
+            let p = o + d * (ta + 0.5 * dt);
+            tau += self.extinction.sigma_t(p.as_vec3()) as f64 * dt;
+            if tau > 50.0 {
+                return 0.0;
+            }
+        }
+        (-tau).exp() as f32
+    }
+}
+
+/// Light transmittance precomputed on a grid covering the volume's index box.
+pub struct TransmittanceGrid {
+    values: Vec<f32>,
+    dims: [usize; 3],
+    /// Grid index per volume index along each axis.
+    scale: Vec3,
+}
+
+/// Largest transmittance grid edge: beyond it the grid costs more than it saves.
+pub const MAX_GRID_EDGE: usize = 128;
+
+impl TransmittanceGrid {
+    /// The grid shape for a volume of `dims` points.
+    pub fn dims_for(volume_dims: [usize; 3]) -> [usize; 3] {
+        volume_dims.map(|d| d.clamp(1, MAX_GRID_EDGE))
+    }
+
+    /// Builds the grid by a shadow ray from every grid point (in parallel over slices).
+    pub fn build<E: Extinction>(rays: &ShadowRays<E>, light: &Light, world_from_index: DAffine3) -> Self {
+        let hi = rays.extinction.index_max();
+        let volume_dims = [hi.x as usize + 1, hi.y as usize + 1, hi.z as usize + 1];
+        let dims = Self::dims_for(volume_dims);
+        let to_volume = Vec3::from_array(std::array::from_fn(|a| {
+            if dims[a] > 1 { hi[a] / (dims[a] - 1) as f32 } else { 0.0 }
+        }));
+        let values: Vec<f32> = (0..dims[2])
+            .into_par_iter()
+            .flat_map_iter(|k| {
+                let mut slice = Vec::with_capacity(dims[0] * dims[1]);
+                for j in 0..dims[1] {
+                    for i in 0..dims[0] {
+                        let p = Vec3::new(i as f32, j as f32, k as f32) * to_volume;
+                        let x = world_from_index.transform_point3(p.as_dvec3());
+                        slice.push(rays.transmittance(x, light));
+                    }
+                }
+                slice
+            })
+            .collect();
+        let scale = Vec3::from_array(std::array::from_fn(|a| if hi[a] > 0.0 { (dims[a] - 1) as f32 / hi[a] } else { 0.0 }));
+        TransmittanceGrid { values, dims, scale }
+    }
+
+    /// Transmittance at a volume index-space position.
+    #[inline]
+    pub fn at(&self, p: Vec3) -> f32 {
+        Trilinear(GridView::new(&self.values, self.dims)).sample(p * self.scale)
+    }
+
+    pub fn point_count(&self) -> usize {
+        self.values.len()
+    }
+}
+
+/// Which shadow method a frame uses: the grid when its points are fewer than the
+/// primary samples that would each need a shadow ray.
+pub fn choose_shadow_method(method: ShadowMethod, volume_dims: [usize; 3], primary_samples: f64) -> ShadowMethod {
+    match method {
+        ShadowMethod::Auto => {
+            let grid: usize = TransmittanceGrid::dims_for(volume_dims).iter().product();
+            if (grid as f64) < primary_samples { ShadowMethod::Volume } else { ShadowMethod::Rays }
+        }
+        m => m,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn phase_functions_integrate_to_one() {
+        for phase in [Phase::Isotropic, Phase::HenyeyGreenstein { g: 0.6 }, Phase::HenyeyGreenstein { g: -0.3 }] {
+            // Integral over the sphere = 2 pi * integral over cos theta in [-1, 1].
+            let n = 20000;
+            let sum: f64 = (0..n)
+                .map(|i| phase.eval(-1.0 + 2.0 * (i as f32 + 0.5) / n as f32) as f64)
+                .sum::<f64>()
+                * 2.0 / n as f64;
+            assert!((sum * 2.0 * std::f64::consts::PI - 1.0).abs() < 1e-3, "{phase:?}: {sum}");
+        }
+        assert_eq!(Phase::HenyeyGreenstein { g: 0.0 }.eval(0.3), Phase::Isotropic.eval(0.7));
+    }
+
+    #[test]
+    fn auto_picks_the_cheaper_method() {
+        assert_eq!(choose_shadow_method(ShadowMethod::Auto, [64; 3], 1e7), ShadowMethod::Volume);
+        assert_eq!(choose_shadow_method(ShadowMethod::Auto, [64; 3], 1e4), ShadowMethod::Rays);
+        assert_eq!(choose_shadow_method(ShadowMethod::Rays, [64; 3], 1e9), ShadowMethod::Rays);
+    }
+}

@@ -1,0 +1,189 @@
+//! Time-varying volume data: which file each frame shows.
+//!
+//! ```toml
+//! [volume]
+//! source = "data/sim.####.vti"   # `#` run or `%04d`: the file number, zero-padded
+//! # sources = ["a.vti", "b.vti"] # or an explicit list, numbered from 0
+//! frame_offset = 0               # file number of frame 0
+//! frame_step = 1.0               # file numbers per frame (0.5: each file shows for 2 frames)
+//! ```
+//!
+//! Frame f shows file number `frame_offset + floor(f * frame_step)`. The planner resolves the
+//! keys into a [`VolumeSequence`]; the job (src/job.rs) loads a file only when a frame needs
+//! it and keeps it while consecutive frames share it.
+
+use crate::error::{Error, Result};
+use crate::farm::OutputPattern;
+use crate::scene::Scene;
+use std::path::PathBuf;
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum SequenceFiles {
+    /// A path with a frame-number placeholder (resolved against the scene's directory).
+    Pattern(OutputPattern),
+    /// An explicit list; file number n is the n-th entry.
+    List(Vec<PathBuf>),
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct VolumeSequence {
+    pub files: SequenceFiles,
+    pub frame_offset: i64,
+    pub frame_step: f64,
+}
+
+impl VolumeSequence {
+    /// The file number frame `frame` shows.
+    pub fn file_number(&self, frame: i64) -> i64 {
+        // The tiny bias keeps exact products like 3 * (1/3) from flooring to 0.
+        self.frame_offset + (frame as f64 * self.frame_step + 1e-9).floor() as i64
+    }
+
+    /// The path of file number `n`, or None past the end of a list.
+    pub fn path(&self, n: i64) -> Option<PathBuf> {
+        match &self.files {
+            SequenceFiles::Pattern(p) => Some(p.path(n)),
+            SequenceFiles::List(l) => usize::try_from(n).ok().and_then(|i| l.get(i)).cloned(),
+        }
+    }
+
+    pub fn path_of_frame(&self, frame: i64) -> Option<PathBuf> {
+        self.path(self.file_number(frame))
+    }
+
+    /// Checks that every frame has a file and that the file exists: a frame past the end
+    /// of `sources` is a usage error (exit 2), a missing file an input error (exit 3).
+    pub fn check_frames(&self, frames: &[i64]) -> Result<()> {
+        let mut missing = Vec::new();
+        for &f in frames {
+            let n = self.file_number(f);
+            match self.path(n) {
+                None => {
+                    return Err(Error::usage(format!(
+                        "frame {f} needs volume file number {n}, but `sources` lists {} files",
+                        match &self.files {
+                            SequenceFiles::List(l) => l.len(),
+                            SequenceFiles::Pattern(_) => 0,
+                        }
+                    )))
+                }
+                Some(p) if !p.is_file() && !missing.contains(&p) => missing.push(p),
+                Some(_) => {}
+            }
+        }
+        if missing.is_empty() {
+            return Ok(());
+        }
+        let shown: Vec<String> = missing.iter().take(5).map(|p| p.display().to_string()).collect();
+        let more = if missing.len() > 5 {
+            format!(" and {} more", missing.len() - 5)
+        } else {
+            String::new()
+        };
+        Err(Error::input(
+            &missing[0],
+            format!(
+                "{} volume file(s) the frames need are missing: {}{more}",
+                missing.len(),
+                shown.join(", ")
+            ),
+        ))
+    }
+}
+
+/// True when a `source` path names a numbered sequence (`#` or `%0Nd`).
+pub fn is_pattern(source: &str) -> bool {
+    OutputPattern::parse(source).is_ok_and(|p| p.has_placeholder())
+}
+
+/// Resolves the sequence keys of `[volume]`, or None for a single file / procedural field.
+pub fn plan_sequence(scene: &Scene) -> Result<Option<VolumeSequence>> {
+    let v = &scene.file.volume;
+    let base = scene.base_dir();
+    let files = match (&v.source, &v.sources) {
+        (Some(_), Some(list)) => {
+            return Err(scene.error_at(list.span(), "use either `source` or `sources`, not both"))
+        }
+        (Some(s), None) if is_pattern(s.get_ref()) => {
+            let full = base.join(s.get_ref());
+            SequenceFiles::Pattern(
+                OutputPattern::parse(&full.to_string_lossy())
+                    .map_err(|m| scene.error_at(s.span(), m))?,
+            )
+        }
+        (None, Some(list)) => {
+            if list.get_ref().is_empty() {
+                return Err(scene.error_at(list.span(), "`sources` is empty"));
+            }
+            SequenceFiles::List(list.get_ref().iter().map(|p| base.join(p)).collect())
+        }
+        _ => {
+            for key in [
+                v.frame_offset.as_ref().map(|k| k.span()),
+                v.frame_step.as_ref().map(|k| k.span()),
+            ]
+            .into_iter()
+            .flatten()
+            {
+                return Err(scene.error_at(
+                    key,
+                    "`frame_offset` and `frame_step` need a numbered `source` (`####`) or `sources`",
+                ));
+            }
+            return Ok(None);
+        }
+    };
+    let procedural = v.gaussian.is_some()
+        || v.sphere.is_some()
+        || v.ramp.is_some()
+        || v.constant_box.is_some()
+        || v.marschner_lobb.is_some()
+        || v.grid.is_some()
+        || v.evaluate == crate::scene::Evaluate::Analytic;
+    if procedural {
+        return Err(scene.error_at(
+            0..0,
+            "[volume] has a file sequence and a procedural table (or `grid`/`evaluate`); keep one",
+        ));
+    }
+    let frame_step = match &v.frame_step {
+        Some(s) if !(s.get_ref().is_finite() && *s.get_ref() != 0.0) => {
+            return Err(scene.error_at(s.span(), "frame_step must be finite and non-zero"))
+        }
+        Some(s) => *s.get_ref(),
+        None => 1.0,
+    };
+    Ok(Some(VolumeSequence {
+        files,
+        frame_offset: v.frame_offset.as_ref().map_or(0, |o| *o.get_ref()),
+        frame_step,
+    }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn frames_map_to_file_numbers() {
+        let s = VolumeSequence {
+            files: SequenceFiles::Pattern(OutputPattern::parse("d/sim.####.vti").unwrap()),
+            frame_offset: 10,
+            frame_step: 0.5,
+        };
+        let numbers: Vec<i64> = (0..5).map(|f| s.file_number(f)).collect();
+        assert_eq!(numbers, [10, 10, 11, 11, 12]);
+        assert_eq!(s.path_of_frame(3), Some(PathBuf::from("d/sim.0011.vti")));
+        let third = VolumeSequence { frame_step: 1.0 / 3.0, frame_offset: 0, ..s.clone() };
+        assert_eq!((0..7).map(|f| third.file_number(f)).collect::<Vec<_>>(), [0, 0, 0, 1, 1, 1, 2]);
+        let list = VolumeSequence {
+            files: SequenceFiles::List(vec!["a".into(), "b".into()]),
+            frame_offset: 0,
+            frame_step: 1.0,
+        };
+        assert_eq!(list.path_of_frame(1), Some(PathBuf::from("b")));
+        assert_eq!(list.path_of_frame(2), None);
+        assert!(list.check_frames(&[0, 2]).unwrap_err().message.contains("frame 2 needs volume file number 2"));
+        assert!(is_pattern("x.####.vti") && is_pattern("x.%04d.vti") && !is_pattern("x.vti"));
+    }
+}
