@@ -13,8 +13,58 @@
 //! infinite non-negative inputs. Accumulators are f64 so that 10^7 tiny segments on one
 //! ray keep their sum (an f32 `1 - alpha` would round to 1 and stop attenuating).
 
-use crate::scene::OpticalModel;
+use crate::scene::{OpticalModel, Order};
 use glam::{DVec3, Vec3};
+
+/// How the volume part of a ray interval is integrated.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MarchSettings {
+    pub model: OpticalModel,
+    pub order: Order,
+    /// Segment length in world units.
+    pub step: f64,
+    /// Front to back: stop when the transmittance falls below this.
+    pub early_termination: f64,
+}
+
+/// The segments of `[t0, t1]`: `step` long from `t0`, the last one shorter; each as
+/// (midpoint distance, length).
+pub fn segments(t0: f64, t1: f64, step: f64) -> impl DoubleEndedIterator<Item = (f64, f64)> {
+    let n = ((t1 - t0) / step).ceil().max(1.0) as u64;
+    (0..n).filter_map(move |k| {
+        let ta = t0 + k as f64 * step;
+        let tb = (ta + step).min(t1);
+        let dt = tb - ta;
+        (dt > 0.0).then(|| (0.5 * (ta + tb), dt))
+    })
+}
+
+/// Integrates `[t0, t1]` into `acc` (behind what it holds, for front to back; in front
+/// of it, for back to front). `source(t)` gives the colour and extinction at distance
+/// `t`, held constant over the segment whose midpoint is `t`. Returns false when early
+/// termination stopped the ray.
+pub fn march(s: &MarchSettings, t0: f64, t1: f64, acc: &mut Accumulator, source: impl Fn(f64) -> (Vec3, f32)) -> bool {
+    let segment = |(tm, dt): (f64, f64)| {
+        let (color, sigma_t) = source(tm);
+        (Segment::new(s.model, color, sigma_t, dt), tm)
+    };
+    match s.order {
+        Order::FrontToBack => {
+            for (seg, tm) in segments(t0, t1, s.step).map(segment) {
+                acc.push_back(seg, tm);
+                if acc.transmittance < s.early_termination {
+                    return false;
+                }
+            }
+        }
+        Order::BackToFront => {
+            for (seg, tm) in segments(t0, t1, s.step).rev().map(segment) {
+                acc.push_front(seg, tm);
+            }
+        }
+    }
+    true
+}
 
 /// What one segment does to the light passing through it.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -13,7 +13,7 @@ use crate::anim::FrameParams;
 use crate::camera::Ray;
 use crate::clip::Clipping;
 use crate::film::{Film, Pixel};
-use crate::integrate::{Accumulator, Segment};
+use crate::integrate::{march, segments, Accumulator, MarchSettings};
 use crate::plan::{Plan, Scattering, VolumeSource};
 use crate::scatter::{choose_shadow_method, Extinction, ShadowRays, TransmittanceGrid};
 use crate::scene::{Blend, Interpolation, OpticalModel, Order, ShadowMethod};
@@ -225,7 +225,7 @@ impl<F: Field> FrameSetup<'_, F> {
         let Some((t0, t1)) = interval else {
             return Pixel { rgba: [self.background.x, self.background.y, self.background.z, 0.0], depth: f32::INFINITY };
         };
-        let march = March { origin, dir, t0, t1, step: self.step };
+        let march = March { origin, dir, t0, t1 };
         let (rgba, depth) = match self.blend {
             Blend::Composite | Blend::Additive => self.composite(&ray, &march),
             Blend::Maximum | Blend::Minimum | Blend::Average => self.projection(&march),
@@ -237,11 +237,11 @@ impl<F: Field> FrameSetup<'_, F> {
     fn composite(&self, ray: &Ray, m: &March) -> ([f32; 4], f32) {
         let model = if self.blend == Blend::Additive { OpticalModel::Emission } else { self.model };
         let to_eye = -ray.direction.as_vec3();
-        let segment = |k: u64| -> Option<(Segment, f64)> {
-            let (tm, dt, p) = m.segment(k)?;
+        let source = |t: f64| -> (Vec3, f32) {
+            let p = m.at(t);
             let (mut color, sigma_t, gradient) = self.classifier.classify(p);
             if sigma_t > 0.0 && (self.shading.is_some() || self.scattering.is_some()) {
-                let x = ray.origin + ray.direction * tm;
+                let x = ray.origin + ray.direction * t;
                 if let Some(s) = &self.shading {
                     color = s.shade(color, gradient, x.as_vec3(), to_eye, self.lights);
                 }
@@ -249,28 +249,16 @@ impl<F: Field> FrameSetup<'_, F> {
                     color = self.in_scattered(color, params, shadows, p, x, to_eye);
                 }
             }
-            Some((Segment::new(model, color, sigma_t, dt), tm))
+            (color, sigma_t)
+        };
+        let settings = MarchSettings {
+            model,
+            order: self.order,
+            step: self.step,
+            early_termination: self.early_termination,
         };
         let mut acc = Accumulator::default();
-        let n = m.count();
-        match self.order {
-            Order::FrontToBack => {
-                for k in 0..n {
-                    let Some((s, tm)) = segment(k) else { break };
-                    acc.push_back(s, tm);
-                    if acc.transmittance < self.early_termination {
-                        break;
-                    }
-                }
-            }
-            Order::BackToFront => {
-                for k in (0..n).rev() {
-                    if let Some((s, tm)) = segment(k) {
-                        acc.push_front(s, tm);
-                    }
-                }
-            }
-        }
+        march(&settings, m.t0, m.t1, &mut acc, source);
         acc.finish(self.background)
     }
 
@@ -292,14 +280,14 @@ impl<F: Field> FrameSetup<'_, F> {
     /// Maximum, minimum or average value on the ray, classified as one sample.
     fn projection(&self, m: &March) -> ([f32; 4], f32) {
         let field = self.classifier.field;
-        let (mut best, mut best_t) = (match self.blend {
+        let mut best = match self.blend {
             Blend::Maximum => f32::NEG_INFINITY,
             _ => f32::INFINITY,
-        }, f64::INFINITY);
+        };
+        let mut best_t = f64::INFINITY;
         let (mut sum, mut length) = (0.0f64, 0.0f64);
-        for k in 0..m.count() {
-            let Some((tm, dt, p)) = m.segment(k) else { break };
-            let v = field.sample(p);
+        for (tm, dt) in segments(m.t0, m.t1, self.step) {
+            let v = field.sample(m.at(tm));
             if !v.is_finite() {
                 continue;
             }
@@ -324,31 +312,19 @@ impl<F: Field> FrameSetup<'_, F> {
     }
 }
 
-/// The segments of a ray's interval `[t0, t1]`: `step` long, the last one shorter.
+/// A ray's interval `[t0, t1]` inside the volume, in index space.
 struct March {
     origin: DVec3,
     dir: DVec3,
     t0: f64,
     t1: f64,
-    step: f64,
 }
 
 impl March {
-    fn count(&self) -> u64 {
-        ((self.t1 - self.t0) / self.step).ceil().max(1.0) as u64
-    }
-
-    /// Segment `k`: its midpoint distance, its length and the midpoint in index space.
+    /// The index-space point at ray distance `t`.
     #[inline]
-    fn segment(&self, k: u64) -> Option<(f64, f64, Vec3)> {
-        let ta = self.t0 + k as f64 * self.step;
-        let tb = (ta + self.step).min(self.t1);
-        let dt = tb - ta;
-        if !(dt > 0.0) {
-            return None;
-        }
-        let tm = 0.5 * (ta + tb);
-        Some((tm, dt, (self.origin + self.dir * tm).as_vec3()))
+    fn at(&self, t: f64) -> Vec3 {
+        (self.origin + self.dir * t).as_vec3()
     }
 }
 
