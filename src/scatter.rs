@@ -93,11 +93,14 @@ pub struct TransmittanceGrid {
 
 /// Largest transmittance grid edge: beyond it the grid costs more than it saves.
 pub const MAX_GRID_EDGE: usize = 128;
+/// Smallest grid edge: transmittance falls exponentially, so even a tiny volume needs
+/// enough points for linear interpolation of it to be accurate.
+pub const MIN_GRID_EDGE: usize = 32;
 
 impl TransmittanceGrid {
     /// The grid shape for a volume of `dims` points.
     pub fn dims_for(volume_dims: [usize; 3]) -> [usize; 3] {
-        volume_dims.map(|d| d.clamp(1, MAX_GRID_EDGE))
+        volume_dims.map(|d| if d == 1 { 1 } else { d.clamp(MIN_GRID_EDGE, MAX_GRID_EDGE) })
     }
 
     /// Builds the grid by a shadow ray from every grid point (in parallel over slices).

@@ -2,6 +2,9 @@
 
 mod cli;
 mod common;
+mod farm;
+mod optical_models;
 mod plan_checks;
 mod render_closed_form;
 mod vtk_io;
+mod vtk_reference;
