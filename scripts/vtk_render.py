@@ -50,6 +50,19 @@ KNOWN = {
                "integrator", "model", "blend", "order", "compat"},
     "shading": {"ambient", "diffuse", "specular", "specular_power", "model", "two_sided"},
 }
+SUB = {
+    ("camera", "orbit"): {"axis", "turns"},
+    ("volume", "gaussian"): {"center", "sigma", "amplitude"},
+    ("volume", "sphere"): {"center", "radius"},
+    ("volume", "ramp"): {"gradient", "offset"},
+    ("volume", "box"): {"value"},
+    ("volume", "marschner-lobb"): {"fm", "alpha"},
+    ("volume", "grid"): {"dimensions", "origin", "spacing"},
+}
+ARRAYS = {
+    "light": {"kind", "direction", "position", "color", "intensity"},
+    "clip_plane": {"origin", "normal"},
+}
 TOP = {"output", "camera", "volume", "transfer", "render", "shading", "light", "clip_plane",
        "crop", "scattering"}
 
@@ -62,6 +75,18 @@ def check_keys(scene):
         for k in scene.get(table, {}):
             if k not in keys:
                 raise SceneError(f"unknown key `{k}` in [{table}]")
+    for (table, sub), keys in SUB.items():
+        for k in scene.get(table, {}).get(sub, {}):
+            if k not in keys:
+                raise SceneError(f"unknown key `{k}` in [{table}.{sub}]")
+    for table, keys in ARRAYS.items():
+        for item in scene.get(table, []):
+            for k in item:
+                if k not in keys:
+                    raise SceneError(f"unknown key `{k}` in [[{table}]]")
+    for k in scene.get("crop", {}):
+        if k not in ("min", "max"):
+            raise SceneError(f"unknown key `{k}` in [crop]")
 
 
 def reject(cond, what):

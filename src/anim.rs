@@ -12,6 +12,7 @@ use crate::error::Result;
 use crate::plan::Plan;
 use crate::scene::Scene;
 use crate::clip::Clipping;
+use crate::overlay::Overlays;
 use crate::plan::LightSpec;
 use crate::shade::Light;
 use crate::track::{catmull_rom, Ease};
@@ -40,6 +41,8 @@ pub struct FrameParams {
     pub lights: Vec<Light>,
     /// Clip planes, crop box and clipping range of this frame.
     pub clipping: Clipping,
+    /// Scalar clipping, slices and isosurfaces of this frame.
+    pub overlays: Overlays,
 }
 
 /// Evaluates frame `frame` of the plan.
@@ -57,6 +60,7 @@ pub fn frame_params(plan: &Plan, frame: i64) -> FrameParams {
             .and_then(|s| s.path_of_frame(frame)),
         lights: Vec::new(),
         clipping: Clipping::default(),
+        overlays: plan.overlays.clone(),
     };
     for track in &plan.tracks {
         track.apply(frame as f64, &mut p);
@@ -450,10 +454,15 @@ mod tests {
         ];
         let path = CameraPath::new(pts.clone(), PathCurve::CatmullRom, 0.0, 40.0, Ease::None);
         let ps: Vec<DVec3> = (0..=40).map(|f| path.position_at(f as f64)).collect();
-        let steps: Vec<f64> = ps.windows(2).map(|w| (w[1] - w[0]).length()).collect();
+        // Arc length from frame to frame (fine chords between fractional frames).
+        let arc = |f: usize| -> f64 {
+            let q: Vec<DVec3> = (0..=50).map(|k| path.position_at(f as f64 + k as f64 / 50.0)).collect();
+            q.windows(2).map(|w| (w[1] - w[0]).length()).sum()
+        };
         let mean = path.length() / 40.0;
-        for s in &steps {
-            assert!((s - mean).abs() < 2e-3 * mean, "step {s} vs {mean}");
+        for f in 0..40 {
+            let s = arc(f);
+            assert!((s - mean).abs() < 1e-4 * mean, "frame {f}: arc {s} vs {mean}");
         }
         assert!((ps[0] - pts[0]).length() < 1e-12);
         assert!((ps[40] - pts[3]).length() < 1e-12);

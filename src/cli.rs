@@ -25,9 +25,18 @@ pub struct Cli {
 pub enum Command {
     /// Render the frames of a scene to EXR.
     Render(RenderArgs),
+    /// Print the SHA-256 of each EXR frame's pixels (R, G, B, A, Z as f32), to check that
+    /// frames from different machines or runs are bit-identical.
+    PixelHash {
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+    },
     /// Compare two images: mean abs, RMS, max abs, PSNR, SSIM and the share of pixels over
     /// the threshold; exit 0 ok, 1 warn, 2 fail, 3 size mismatch, 4 file error (as OIIO idiff).
     Diff(DiffArgs),
+    /// Error against run time per integrator: a ladder of steps, timed, against the
+    /// reference integrator; prints a table, writes converge.csv and converge.png.
+    Converge(ConvergeArgs),
     /// Write EXR frames side by side as one sRGB PNG (for looking at frames and figures).
     Png {
         /// EXR files, placed left to right.
@@ -40,24 +49,109 @@ pub enum Command {
         #[arg(long, default_value_t = 0.0)]
         exposure: f32,
     },
+    /// Describe a volume file: a .vdb file's grids (name, value type, class, voxel size,
+    /// transform, active voxels, bounding box; no voxels are read), or a VTK file's geometry
+    /// and arrays.
+    Info {
+        file: PathBuf,
+        /// Read the file in a child process, so that a corrupt file that crashes the reader
+        /// (OpenVDB's decompressor can abort) ends in an error, not a crash (docs/vdb.md).
+        #[arg(long)]
+        isolate: bool,
+    },
+    /// Convert a volume: IN (.vtk, .vti or .vdb) -> OUT (.vdb float grid, or .vti).
+    Convert(ConvertArgs),
+}
+
+/// `volbatch convert IN OUT`.
+#[derive(Debug, clap::Args)]
+pub struct ConvertArgs {
+    pub input: PathBuf,
+    pub output: PathBuf,
+    /// The VTK array, or the .vdb grid, to read (default: the active scalars; `density`,
+    /// else the first float grid).
+    #[arg(long, alias = "grid")]
+    pub array: Option<String>,
+    /// Name of the grid (.vdb) or array (.vti) written.
+    #[arg(long, default_value = "density")]
+    pub name: String,
+    /// .vdb output: voxels within this of 0 become inactive background, and constant
+    /// regions within it become tiles (0 keeps every value but exact zeros).
+    #[arg(long, default_value_t = 0.0)]
+    pub tolerance: f32,
+    /// Read the input in a child process (see `info --isolate`).
+    #[arg(long)]
+    pub isolate: bool,
 }
 
 #[derive(Debug, clap::Args)]
 pub struct RenderArgs {
     /// The scene file (TOML).
     pub scene: PathBuf,
-    /// Frames to render instead of the scene's, e.g. `0-9`, `1-100x5`, `1,5,10-20`.
+    /// Frames to render instead of the scene's: `1-100`, `1-100x5`, `1,5,10-20`, `0-99:2`.
     #[arg(long)]
     pub frames: Option<String>,
+    /// Render the frames at positions p (in the frame list) with p mod N == I: `I/N`, or
+    /// `slurm` for SLURM_ARRAY_TASK_ID / SLURM_ARRAY_TASK_COUNT.
+    #[arg(long, value_name = "I/N", conflicts_with = "chunk")]
+    pub shard: Option<String>,
+    /// Render the I-th of N contiguous runs of the frame list: `I/N`, or `slurm`.
+    #[arg(long, value_name = "I/N")]
+    pub chunk: Option<String>,
+    /// Skip frames whose EXR exists and is complete (header scene hash and frame match).
+    #[arg(long)]
+    pub resume: bool,
+    /// Print each frame's evaluated camera and parameters as JSON lines; render nothing.
+    #[arg(long)]
+    pub dry_run: bool,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Frames rendered at once (default 0: several when frames are small, else 1).
+    #[arg(long, default_value_t = 0)]
+    pub frames_in_flight: usize,
     /// Output path pattern instead of the scene's (`#` runs are the frame number).
     #[arg(long)]
     pub output: Option<String>,
-    /// No progress output.
+    /// Progress output: a bar on a terminal, JSON lines on stdout otherwise (auto).
+    #[arg(long, value_enum, default_value_t = crate::progress::ProgressMode::Auto)]
+    pub progress: crate::progress::ProgressMode,
+    /// Do not write the manifest JSON next to the frames.
+    #[arg(long)]
+    pub no_manifest: bool,
+    /// No progress output (same as --progress none).
     #[arg(long, short)]
     pub quiet: bool,
+}
+
+/// `volbatch converge scene.toml [--frame N]` (see [`crate::converge`], docs/accuracy.md).
+#[derive(Debug, clap::Args)]
+pub struct ConvergeArgs {
+    pub scene: PathBuf,
+    /// The frame to measure (default: the scene's first).
+    #[arg(long)]
+    pub frame: Option<i64>,
+    /// Directory for converge.csv and converge.png (default out/converge/<scene name>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Fixed-step ladder in voxels, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "4,2,1,0.5,0.25,0.125")]
+    pub steps: Vec<f64>,
+    /// Tolerance ladder of the adaptive integrator, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "3e-2,1e-2,3e-3,1e-3,3e-4,1e-4")]
+    pub tolerances: Vec<f64>,
+    /// Largest step of the adaptive integrator, in voxels.
+    #[arg(long, default_value_t = 2.0)]
+    pub adaptive_step: f64,
+    /// Integrators to measure, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "riemann,exact,preintegrated,adaptive")]
+    pub integrators: Vec<String>,
+    /// Timed runs per point; the median is reported.
+    #[arg(long, default_value_t = 3)]
+    pub runs: usize,
+    /// Also render each step with VTK (scripts/vtk_render.py), when it can.
+    #[arg(long)]
+    pub vtk: bool,
 }
 
 /// `volbatch diff A.exr B.exr ...` (see [`crate::diff`] for the metrics and the decision).
@@ -68,7 +162,8 @@ pub struct DiffArgs {
     /// The figure --fail and --warn apply to.
     #[arg(long, value_enum, default_value_t = crate::diff::Metric::Max)]
     pub metric: crate::diff::Metric,
-    /// Failure threshold (max: per-pixel channel difference; rmse: RMS; psnr/ssim: minimum).
+    /// Failure threshold (max: per-pixel channel difference, default 1e-6; rmse: RMS;
+    /// psnr/ssim: the minimum; without it only max fails).
     #[arg(long)]
     pub fail: Option<f64>,
     /// With --metric max: the percentage of pixels allowed over --fail (or --warn).
@@ -86,7 +181,7 @@ pub struct DiffArgs {
 }
 
 /// Subcommand names, for telling `volbatch scene.toml` from `volbatch render ...`.
-const SUBCOMMANDS: &[&str] = &["render", "diff", "png", "help"];
+const SUBCOMMANDS: &[&str] = &["render", "diff", "png", "pixel-hash", "info", "convert", "converge", "help"];
 
 /// Inserts the implicit `render` when the first argument is a scene file.
 pub fn with_implicit_render(mut args: Vec<OsString>) -> Vec<OsString> {
@@ -112,7 +207,14 @@ pub fn with_implicit_render(mut args: Vec<OsString>) -> Vec<OsString> {
 pub fn run(cli: Cli) -> Result<u8> {
     match cli.command {
         Command::Render(args) => render(args).map(|()| 0),
+        Command::PixelHash { files } => {
+            for f in &files {
+                println!("{}  {}", crate::manifest::exr_pixels_hash(f)?, f.display());
+            }
+            Ok(0)
+        }
         Command::Diff(args) => Ok(diff(args)),
+        Command::Converge(args) => converge(args).map(|()| 0),
         Command::Png {
             inputs,
             output,
@@ -121,7 +223,85 @@ pub fn run(cli: Cli) -> Result<u8> {
             let inputs: Vec<&std::path::Path> = inputs.iter().map(PathBuf::as_path).collect();
             crate::preview::contact_sheet(&inputs, &output, exposure, 4).map(|()| 0)
         }
+        Command::Info { file, isolate } => {
+            if isolate {
+                return isolated(&file);
+            }
+            let text = if crate::volume::vdb::is_vdb_path(&file) {
+                crate::volume::vdb::describe(&file)?
+            } else {
+                crate::volume::vtk::describe(&file)?
+            };
+            print!("{text}");
+            Ok(0)
+        }
+        Command::Convert(args) => {
+            if args.isolate {
+                return isolated(&args.input);
+            }
+            convert(&args).map(|()| 0)
+        }
     }
+}
+
+/// Runs this command again without `--isolate` in a child process; a child killed by a
+/// signal (a crash inside a C++ reader) becomes an input error naming `input`.
+fn isolated(input: &std::path::Path) -> Result<u8> {
+    let exe = std::env::current_exe().map_err(|e| Error::usage(format!("--isolate: cannot find this executable: {e}")))?;
+    let args: Vec<OsString> = std::env::args_os().skip(1).filter(|a| a != "--isolate").collect();
+    let status = std::process::Command::new(exe)
+        .args(&args)
+        .status()
+        .map_err(|e| Error::usage(format!("--isolate: cannot start a child process: {e}")))?;
+    if let Some(code) = status.code() {
+        return Ok(code.clamp(0, 255) as u8);
+    }
+    use std::os::unix::process::ExitStatusExt;
+    Err(Error::input(
+        input,
+        format!("the reader crashed (signal {}) on this file; it is probably corrupt", status.signal().unwrap_or(0)),
+    ))
+}
+
+/// `volbatch convert IN OUT`.
+fn convert(args: &ConvertArgs) -> Result<()> {
+    use crate::volume::vdb;
+    let select = crate::volume::vtk::ArraySelect { array: args.array.clone(), ..Default::default() };
+    let volume = crate::plan::load_file(&args.input, &select)?;
+    let ext = args.output.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    match ext.as_str() {
+        "vdb" => vdb::write(&args.output, &volume, &args.name, args.tolerance),
+        "vti" => crate::volume::vtk::write_vti(&args.output, &volume, &args.name),
+        _ => Err(Error::usage(format!("{}: the output must be a .vdb or .vti file", args.output.display()))),
+    }
+}
+
+fn converge(args: ConvergeArgs) -> Result<()> {
+    use crate::scene::Integrator;
+    let mut opts = crate::converge::ConvergeOptions::new(args.scene);
+    opts.frame = args.frame;
+    opts.out_dir = args.out;
+    opts.steps = args.steps;
+    opts.tolerances = args.tolerances;
+    opts.adaptive_step = args.adaptive_step;
+    opts.runs = args.runs;
+    opts.vtk = args.vtk;
+    opts.integrators = args
+        .integrators
+        .iter()
+        .map(|n| {
+            Integrator::ALL
+                .into_iter()
+                .find(|i| i.name() == n.trim())
+                .ok_or_else(|| Error::usage(format!("--integrators: unknown integrator `{n}`")))
+        })
+        .collect::<Result<_>>()?;
+    if opts.steps.iter().chain(&opts.tolerances).any(|v| !(*v > 0.0 && v.is_finite())) {
+        return Err(Error::usage("--steps and --tolerances must be positive"));
+    }
+    let report = crate::converge::run(&opts)?;
+    print!("{}", crate::converge::to_table(&report));
+    Ok(())
 }
 
 /// `volbatch diff`: prints the report and returns the exit code (0..4, as OIIO idiff).
@@ -136,8 +316,13 @@ fn diff(args: DiffArgs) -> u8 {
         }
     };
     // The per-pixel threshold counted in the report.
+    // With --metric max and no --fail, any difference above float noise fails (as idiff).
+    let fail = match args.metric {
+        Metric::Max => Some(args.fail.unwrap_or(1e-6)),
+        _ => args.fail,
+    };
     let threshold = match args.metric {
-        Metric::Max => args.fail.or(args.warn).unwrap_or(0.0),
+        Metric::Max => fail.unwrap_or(0.0),
         _ => 0.0,
     };
     let stats = match compare(&a, &b, args.mask_border, threshold) {
@@ -166,7 +351,7 @@ fn diff(args: DiffArgs) -> u8 {
             exceeds(&s, args.metric, t, args.fail_percent)
         })
     };
-    let verdict = if over(args.fail) {
+    let verdict = if over(fail) {
         Verdict::Fail
     } else if over(args.warn) {
         Verdict::Warn
@@ -187,12 +372,32 @@ fn diff(args: DiffArgs) -> u8 {
 }
 
 fn render(args: RenderArgs) -> Result<()> {
+    use crate::farm::{parse_split_index, Split};
     let scene = Scene::load(&args.scene)?;
-    let mut plan = Plan::new(&scene)?;
-    let frames = match &args.frames {
+    // The job's frames first: a time-varying source loads the file of the first one.
+    let all_frames = match &args.frames {
         Some(f) => parse_frames(f).map_err(|m| Error::usage(format!("--frames: {m}")))?,
-        None => plan.frames.clone(),
+        None => {
+            let f = &scene.file.output.frames;
+            parse_frames(f.get_ref()).map_err(|m| scene.error_at(f.span(), m))?
+        }
     };
+    let env = |k: &str| std::env::var(k).ok();
+    let split = match (&args.shard, &args.chunk) {
+        (Some(s), _) => {
+            let (index, count) =
+                parse_split_index(s, env).map_err(|m| Error::usage(format!("--shard: {m}")))?;
+            Some(Split::Shard { index, count })
+        }
+        (None, Some(c)) => {
+            let (index, count) =
+                parse_split_index(c, env).map_err(|m| Error::usage(format!("--chunk: {m}")))?;
+            Some(Split::Chunk { index, count })
+        }
+        (None, None) => None,
+    };
+    let frames = split.map_or(all_frames.clone(), |s| s.select(&all_frames));
+    let mut plan = Plan::for_frame(&scene, frames.first().copied())?;
     if let Some(pattern) = &args.output {
         // Relative to the current directory, as a path given on the command line is.
         let cwd_scene = Scene {
@@ -202,7 +407,7 @@ fn render(args: RenderArgs) -> Result<()> {
         plan.output = output_pattern(
             &cwd_scene,
             &Spanned::new(0..0, pattern.clone()),
-            frames.len(),
+            all_frames.len(),
         )
         .map_err(|e| {
             Error::usage(format!(
@@ -211,10 +416,37 @@ fn render(args: RenderArgs) -> Result<()> {
             ))
         })?;
     }
+    if args.dry_run {
+        for &f in &frames {
+            let p = crate::anim::frame_params(&plan, f);
+            let mut v = crate::anim::to_json(&p);
+            v["output"] = plan.output.path(f).display().to_string().into();
+            if let Err(m) = crate::anim::check_frame(&p) {
+                v["error"] = m.into();
+            }
+            println!("{v}");
+        }
+        return Ok(());
+    }
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads.unwrap_or(0))
         .build()
         .map_err(|e| Error::usage(format!("--threads: {e}")))?;
-    pool.install(|| crate::job::render_sequence(&plan, &frames, args.quiet))
+    crate::job::install_signal_handlers()?;
+    let options = crate::job::JobOptions {
+        frames,
+        resume: args.resume,
+        progress: if args.quiet {
+            crate::progress::ProgressMode::None
+        } else {
+            args.progress
+        },
+        frames_in_flight: args.frames_in_flight,
+        split,
+        command: std::env::args().collect(),
+        write_manifest: !args.no_manifest,
+    };
+    pool.install(|| crate::job::run_job(plan, &options))?
+        .into_result()
         .map(|_| ())
 }

@@ -236,6 +236,40 @@ pub fn frame_is_complete(path: &Path, scene_hash: &str, frame: i64, size: (u32, 
     }
 }
 
+/// Removes temporary frame files (`<frame file>.tmp-<pid>`, src/output.rs) that a killed
+/// process left for frames of this job: those whose process is gone (Linux: no /proc/<pid>).
+/// Returns how many were removed. Final frame names are never partial, so only these remain.
+pub fn remove_stale_temps(pattern: &OutputPattern, frames: &[i64]) -> usize {
+    let proc_fs = Path::new("/proc/self").exists();
+    let mut dirs: Vec<(PathBuf, Vec<String>)> = Vec::new();
+    for &f in frames {
+        let path = pattern.path(f);
+        let dir = path.parent().map_or(PathBuf::from("."), |d| {
+            if d.as_os_str().is_empty() { PathBuf::from(".") } else { d.to_path_buf() }
+        });
+        let name = path.file_name().unwrap_or_default().to_string_lossy().into_owned();
+        match dirs.iter_mut().find(|(d, _)| *d == dir) {
+            Some((_, names)) => names.push(name),
+            None => dirs.push((dir, vec![name])),
+        }
+    }
+    let mut removed = 0;
+    for (dir, names) in dirs {
+        let names: std::collections::HashSet<String> = names.into_iter().collect();
+        let Ok(entries) = std::fs::read_dir(&dir) else { continue };
+        for entry in entries.flatten() {
+            let file = entry.file_name().to_string_lossy().into_owned();
+            let Some((frame_name, pid)) = file.rsplit_once(".tmp-") else { continue };
+            let Ok(pid) = pid.parse::<u32>() else { continue };
+            let alive = !proc_fs || Path::new(&format!("/proc/{pid}")).exists();
+            if names.contains(frame_name) && !alive && std::fs::remove_file(entry.path()).is_ok() {
+                removed += 1;
+            }
+        }
+    }
+    removed
+}
+
 /// `%d` or `%0Nd`: (position, length of the directive, width).
 fn find_printf(p: &str) -> Option<(usize, usize, usize)> {
     let at = p.find('%')?;
@@ -311,6 +345,22 @@ mod tests {
         assert!(parse_split_index("slurm", none).unwrap_err().contains("SLURM_ARRAY_TASK_ID"));
         let stepped = env(&[("SLURM_ARRAY_TASK_ID", "2"), ("SLURM_ARRAY_TASK_COUNT", "3"), ("SLURM_ARRAY_TASK_STEP", "2")]);
         assert!(parse_split_index("slurm", stepped).unwrap_err().contains("step 2"));
+    }
+
+    #[test]
+    fn stale_temporary_frames_are_removed_live_ones_kept() {
+        let dir = std::env::temp_dir().join(format!("volbatch-stale-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let pattern = OutputPattern::parse(&format!("{}/f.####.exr", dir.display())).unwrap();
+        let dead = dir.join("f.0001.exr.tmp-4000000000");
+        let live = dir.join(format!("f.0002.exr.tmp-{}", std::process::id()));
+        let other = dir.join("g.0001.exr.tmp-4000000000");
+        for p in [&dead, &live, &other] {
+            std::fs::write(p, b"partial").unwrap();
+        }
+        assert_eq!(remove_stale_temps(&pattern, &[1, 2, 3]), 1);
+        assert!(!dead.exists() && live.exists() && other.exists());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

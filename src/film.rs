@@ -8,6 +8,8 @@ pub struct Pixel {
     pub rgba: [f32; 4],
     /// Distance along the ray to the first sample with non-zero opacity (inf if none).
     pub depth: f32,
+    /// The integrator's estimate of the largest error over R, G, B, A (0 if it has none).
+    pub error: f32,
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -15,6 +17,8 @@ pub struct Film {
     pub width: u32,
     pub height: u32,
     pub pixels: Vec<Pixel>,
+    /// Whether the integrator estimated each pixel's error (written as the EXR channel `E`).
+    pub error_aov: bool,
 }
 
 impl Film {
@@ -29,5 +33,10 @@ impl Film {
 
     pub fn depth(&self) -> Vec<f32> {
         self.pixels.iter().map(|p| p.depth).collect()
+    }
+
+    /// The error-estimate plane, when the integrator produced one.
+    pub fn error(&self) -> Option<Vec<f32>> {
+        self.error_aov.then(|| self.pixels.iter().map(|p| p.error).collect())
     }
 }

@@ -1,30 +1,85 @@
-//! The optical models of Max 1995 along one ray, as the exact solution per segment of
-//! constant extinction `sigma_t` and source colour `c`, composited front to back (with
-//! early termination) or back to front.
+//! The optical models of Max 1995 along one ray, composited front to back (with early
+//! termination) or back to front, by one of five integrators (`[render] integrator`,
+//! docs/accuracy.md):
+//! - `exact`: the exact solution per segment of constant extinction `sigma_t` and source
+//!   colour `c` taken at the segment's midpoint (second order in the step);
+//! - `riemann`: the same per-segment formula with the sample at the segment's front, the
+//!   lattice point `t0 + k step` (VTK's opacity-corrected compositing; first order);
+//! - `preintegrated`: Engel, Kraus, Ertl 2001: the value is linear between the lattice
+//!   points, and the segment's colour and opacity come from a table over (front value,
+//!   back value) built once per frame ([`PreintegrationTable`]);
+//! - `adaptive`: step doubling of `exact` per ray, to a tolerance, with a signed, linearly
+//!   propagated estimate of the pixel's error ([`Accumulator::error_estimate`]);
+//! - `reference`: `exact` on [`REFERENCE_SUBSTEPS`] sub-segments of every step.
 //!
 //! Each model turns a segment into a [`Segment`]: premultiplied radiance it adds and the
 //! factor by which it attenuates what lies behind it:
 //! - emission-absorption: `alpha = -expm1(-sigma_t dt)`, adds `c alpha`, keeps `1 - alpha`;
-//! - emission only: adds `c sigma_t dt`, keeps everything (`I = I0 + integral of g`);
+//! - emission only: adds `c sigma_t dt`, keeps everything (`I = I0 + integral of g`); an
+//!   infinite `sigma_t` (opacity exactly 1) is opaque matter: adds `c`, keeps nothing;
 //! - absorption only: adds nothing, keeps `exp(-sigma_t dt)` (`I = I0 exp(-tau)`).
 //!
 //! This is unconditionally stable: `sigma_t -> 0` gives `c sigma_t dt` without
 //! cancellation, `sigma_t = inf` gives `alpha = 1`, and nothing produces NaN for finite or
-//! infinite non-negative inputs. Accumulators are f64 so that 10^7 tiny segments on one
-//! ray keep their sum (an f32 `1 - alpha` would round to 1 and stop attenuating).
+//! infinite non-negative inputs (NaN extinction is transparent, a non-finite or negative
+//! colour counts as black). Accumulators are f64 so that 10^7 tiny segments on one ray
+//! keep their sum (an f32 `1 - alpha` would round to 1 and stop attenuating); pixels
+//! saturate at `f32::MAX`.
 
-use crate::scene::{OpticalModel, Order};
+use crate::scene::{Integrator, OpticalModel, Order};
+use crate::transfer::TransferFunction;
 use glam::{DVec3, Vec3};
+
+/// Sub-segments per step of the `reference` integrator.
+pub const REFERENCE_SUBSTEPS: u32 = 16;
 
 /// How the volume part of a ray interval is integrated.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct MarchSettings {
+pub struct MarchSettings<'a> {
     pub model: OpticalModel,
     pub order: Order,
-    /// Segment length in world units.
+    /// Segment length in world units (the largest step, for `adaptive`).
     pub step: f64,
     /// Front to back: stop when the transmittance falls below this.
     pub early_termination: f64,
+    pub integrator: Integrator,
+    /// `adaptive`: the error allowed over the interval, in radiance units.
+    pub tolerance: f64,
+    /// `preintegrated`: the frame's table (built for this `step` and `model`); without it
+    /// the integrator falls back to `exact`.
+    pub table: Option<&'a PreintegrationTable>,
+}
+
+impl MarchSettings<'_> {
+    /// The foundation's settings: `exact`, with no table.
+    pub fn exact(model: OpticalModel, order: Order, step: f64, early_termination: f64) -> Self {
+        MarchSettings {
+            model,
+            order,
+            step,
+            early_termination,
+            integrator: Integrator::Exact,
+            tolerance: 1e-3,
+            table: None,
+        }
+    }
+}
+
+/// What a source gives at a ray distance: colour and extinction of the classified (and
+/// shaded) sample, and the scalar value (NaN when unknown; `preintegrated` needs it).
+/// A `(colour, sigma_t)` pair converts into one with an unknown value.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sample {
+    pub color: Vec3,
+    pub sigma_t: f32,
+    pub value: f32,
+}
+
+impl From<(Vec3, f32)> for Sample {
+    #[inline]
+    fn from((color, sigma_t): (Vec3, f32)) -> Self {
+        Sample { color, sigma_t, value: f32::NAN }
+    }
 }
 
 /// The segments of `[t0, t1]`: `step` long from `t0`, the last one shorter; each as
@@ -41,31 +96,142 @@ pub fn segments(t0: f64, t1: f64, step: f64) -> impl DoubleEndedIterator<Item = 
 
 /// Integrates `[t0, t1]` into `acc` (behind what it holds, for front to back; in front
 /// of it, for back to front). `source(t)` gives the colour and extinction at distance
-/// `t`, held constant over the segment whose midpoint is `t`. Returns false when early
-/// termination stopped the ray.
-pub fn march(s: &MarchSettings, t0: f64, t1: f64, acc: &mut Accumulator, source: impl Fn(f64) -> (Vec3, f32)) -> bool {
+/// `t` (and the value, for `preintegrated`). Returns false when early termination stopped
+/// the ray.
+pub fn march<S: Into<Sample>>(s: &MarchSettings, t0: f64, t1: f64, acc: &mut Accumulator, source: impl Fn(f64) -> S) -> bool {
+    if !(t1 > t0) {
+        return true;
+    }
+    let source = |t: f64| -> Sample { source(t).into() };
+    match (s.integrator, s.order) {
+        (Integrator::Exact, _) => march_fixed(s, s.step, 0.5, t0, t1, acc, &source),
+        (Integrator::Reference, _) => march_fixed(s, s.step / REFERENCE_SUBSTEPS as f64, 0.5, t0, t1, acc, &source),
+        (Integrator::Riemann, _) => march_fixed(s, s.step, 0.0, t0, t1, acc, &source),
+        (Integrator::Preintegrated, _) if s.table.is_none() => march_fixed(s, s.step, 0.5, t0, t1, acc, &source),
+        (_, Order::FrontToBack) => match s.integrator {
+            Integrator::Preintegrated => march_preintegrated(s, t0, t1, acc, &source),
+            _ => march_adaptive(s, t0, t1, acc, &source),
+        },
+        (_, Order::BackToFront) => {
+            // Integrated front to back on its own, then put in front of what is behind.
+            let local_settings = MarchSettings { early_termination: 0.0, order: Order::FrontToBack, ..*s };
+            let mut local = Accumulator::default();
+            match s.integrator {
+                Integrator::Preintegrated => march_preintegrated(&local_settings, t0, t1, &mut local, &source),
+                _ => march_adaptive(&local_settings, t0, t1, &mut local, &source),
+            };
+            acc.push_front_all(&local);
+            true
+        }
+    }
+}
+
+/// Fixed steps of `step` with the sample at `at` (0 = front, 0.5 = midpoint) of each.
+fn march_fixed(s: &MarchSettings, step: f64, at: f64, t0: f64, t1: f64, acc: &mut Accumulator, source: &impl Fn(f64) -> Sample) -> bool {
     let segment = |(tm, dt): (f64, f64)| {
-        let (color, sigma_t) = source(tm);
-        (Segment::new(s.model, color, sigma_t, dt), tm)
+        let ts = tm + (at - 0.5) * dt;
+        let x = source(ts);
+        (Segment::new(s.model, x.color, x.sigma_t, dt), ts)
     };
     match s.order {
         Order::FrontToBack => {
-            for (seg, tm) in segments(t0, t1, s.step).map(segment) {
-                acc.push_back(seg, tm);
+            for (seg, ts) in segments(t0, t1, step).map(segment) {
+                acc.push_back(seg, ts);
                 if acc.transmittance < s.early_termination {
                     return false;
                 }
             }
         }
         Order::BackToFront => {
-            for (seg, tm) in segments(t0, t1, s.step).rev().map(segment) {
-                acc.push_front(seg, tm);
+            for (seg, ts) in segments(t0, t1, step).rev().map(segment) {
+                acc.push_front(seg, ts);
             }
         }
     }
     true
 }
 
+/// Pre-integrated segments between the lattice points `t0 + k step`, front to back.
+fn march_preintegrated(s: &MarchSettings, t0: f64, t1: f64, acc: &mut Accumulator, source: &impl Fn(f64) -> Sample) -> bool {
+    let table = s.table.expect("checked by march");
+    let mut front = source(t0).value;
+    for (tm, dt) in segments(t0, t1, s.step) {
+        let tb = tm + 0.5 * dt;
+        let back = source(tb).value;
+        let seg = if dt == s.step { table.lookup(front, back) } else { table.ramp(front, back, dt) };
+        acc.push_back(seg, tm);
+        if acc.transmittance < s.early_termination {
+            return false;
+        }
+        front = back;
+    }
+    true
+}
+
+/// The one-segment and two-half-segment solutions of `[t, t + h]`: (coarse, fine, the
+/// fine halves), from the samples at t + h/2 (given) and t + h/4, t + 3h/4.
+#[inline]
+fn doubled(model: OpticalModel, h: f64, mid: Sample, q1: Sample, q3: Sample) -> (Segment, Segment, Segment) {
+    let coarse = Segment::new(model, mid.color, mid.sigma_t, h);
+    let a = Segment::new(model, q1.color, q1.sigma_t, 0.5 * h);
+    let b = Segment::new(model, q3.color, q3.sigma_t, 0.5 * h);
+    (coarse, a, b)
+}
+
+/// Step doubling of the midpoint exponential integrator, front to back. A step `h` is
+/// accepted when the estimated error of its fine solution (a third of coarse - fine, for a
+/// method with local error O(h^3)), weighted by the transmittance in front of it, is at
+/// most `tolerance * h / (t1 - t0)`; the next step grows by at most 2 and never exceeds
+/// `step`. A rejected step is halved and reuses its samples.
+fn march_adaptive(s: &MarchSettings, t0: f64, t1: f64, acc: &mut Accumulator, source: &impl Fn(f64) -> Sample) -> bool {
+    let length = t1 - t0;
+    let h_max = s.step.min(length);
+    let h_min = h_max * 2f64.powi(-20);
+    let per_length = s.tolerance / length;
+    let mut t = t0;
+    let mut h = h_max;
+    // The midpoint sample of the step to try, when a rejection already took it.
+    let mut known_mid: Option<Sample> = None;
+    while t < t1 {
+        if t + h > t1 || t1 - (t + h) < 1e-9 * h {
+            h = t1 - t;
+            known_mid = None;
+        }
+        let mid = known_mid.take().unwrap_or_else(|| source(t + 0.5 * h));
+        let q1 = source(t + 0.25 * h);
+        let q3 = source(t + 0.75 * h);
+        let (coarse, a, b) = doubled(s.model, h, mid, q1, q3);
+        let fine = Segment { radiance: a.radiance + b.radiance * a.transmittance, transmittance: a.transmittance * b.transmittance };
+        // Error of the fine solution: radiance (signed, per channel) and optical depth.
+        let e_radiance = (coarse.radiance - fine.radiance) / 3.0;
+        let e_depth = match s.model {
+            OpticalModel::Emission => 0.0,
+            _ => {
+                let (m, q) = (mid.sigma_t.max(0.0) as f64, 0.5 * (q1.sigma_t.max(0.0) as f64 + q3.sigma_t.max(0.0) as f64));
+                let d = (m - q) * h / 3.0;
+                if d.is_finite() { d } else { 0.0 }
+            }
+        };
+        let weight = acc.transmittance * (e_radiance.abs().max_element() + e_depth.abs());
+        let allowed = per_length * h;
+        if weight <= allowed || h <= h_min || !weight.is_finite() {
+            let before = acc.transmittance;
+            acc.push_back(a, t + 0.25 * h);
+            acc.push_back(b, t + 0.75 * h);
+            acc.add_step_error(before, e_radiance, e_depth);
+            t += h;
+            if acc.transmittance < s.early_termination {
+                return false;
+            }
+            let grow = if weight > 0.0 { (0.9 * (allowed / weight).sqrt()).clamp(0.5, 2.0) } else { 2.0 };
+            h = (h * grow).min(h_max);
+        } else {
+            h *= 0.5;
+            known_mid = Some(q1);
+        }
+    }
+    true
+}
 /// What one segment does to the light passing through it.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Segment {
@@ -81,16 +247,21 @@ impl Segment {
     /// The segment of length `dt > 0` with colour `color` and extinction `sigma_t`.
     #[inline]
     pub fn new(model: OpticalModel, color: Vec3, sigma_t: f32, dt: f64) -> Segment {
-        if !(sigma_t > 0.0) {
+        if !(sigma_t > 0.0 && dt > 0.0) {
             return Segment::EMPTY;
         }
+        // NaN (a shaded sample next to NaN voxels) or negative colour counts as black.
+        let color = if color.is_finite() { color.max(Vec3::ZERO).as_dvec3() } else { DVec3::ZERO };
         let tau = sigma_t as f64 * dt;
         match model {
             OpticalModel::EmissionAbsorption | OpticalModel::SingleScattering => {
                 let alpha = -(-tau).exp_m1();
-                Segment { radiance: color.as_dvec3() * alpha, transmittance: 1.0 - alpha }
+                Segment { radiance: color * alpha, transmittance: 1.0 - alpha }
             }
-            OpticalModel::Emission => Segment { radiance: color.as_dvec3() * tau, transmittance: 1.0 },
+            // Infinite extinction (opacity exactly 1) is opaque: it shows its colour and
+            // hides what is behind, as in the emission-absorption model.
+            OpticalModel::Emission if tau == f64::INFINITY => Segment { radiance: color, transmittance: 0.0 },
+            OpticalModel::Emission => Segment { radiance: color * tau, transmittance: 1.0 },
             OpticalModel::Absorption => Segment { radiance: DVec3::ZERO, transmittance: (-tau).exp() },
         }
     }
@@ -109,11 +280,25 @@ pub struct Accumulator {
     pub transmittance: f64,
     /// Ray distance of the first non-empty segment's sample (inf if none yet).
     pub depth: f64,
+    /// `adaptive`: sum over steps k of T_before(k) e_k, the radiance error of step k
+    /// seen through what is in front of it (signed, per channel).
+    pub err_radiance: DVec3,
+    /// `adaptive`: sum of the steps' optical-depth errors d_k.
+    pub err_depth: f64,
+    /// `adaptive`: sum of d_k R_k, R_k the radiance gathered up to and including step k.
+    pub err_depth_radiance: DVec3,
 }
 
 impl Default for Accumulator {
     fn default() -> Self {
-        Accumulator { radiance: DVec3::ZERO, transmittance: 1.0, depth: f64::INFINITY }
+        Accumulator {
+            radiance: DVec3::ZERO,
+            transmittance: 1.0,
+            depth: f64::INFINITY,
+            err_radiance: DVec3::ZERO,
+            err_depth: 0.0,
+            err_depth_radiance: DVec3::ZERO,
+        }
     }
 }
 
@@ -143,10 +328,45 @@ impl Accumulator {
         self.depth = t;
     }
 
+    /// Puts everything `front` gathered in front of what this holds (back-to-front
+    /// composition of whole intervals), error terms included.
+    pub fn push_front_all(&mut self, front: &Accumulator) {
+        let back = *self;
+        self.radiance = front.radiance + back.radiance * front.transmittance;
+        self.transmittance = front.transmittance * back.transmittance;
+        if front.depth != f64::INFINITY {
+            self.depth = front.depth;
+        }
+        self.err_radiance = front.err_radiance + back.err_radiance * front.transmittance;
+        self.err_depth = front.err_depth + back.err_depth;
+        self.err_depth_radiance =
+            front.err_depth_radiance + front.radiance * back.err_depth + back.err_depth_radiance * front.transmittance;
+    }
+
+    /// Records the error of the step just pushed: `before` is the transmittance in front
+    /// of it, `e_radiance` the error of its own radiance and `e_depth` of its optical depth.
+    #[inline]
+    pub fn add_step_error(&mut self, before: f64, e_radiance: DVec3, e_depth: f64) {
+        self.err_radiance += e_radiance * before;
+        self.err_depth += e_depth;
+        self.err_depth_radiance += self.radiance * e_depth;
+    }
+
+    /// The estimated error of the pixel [`Self::finish`] gives (largest over R, G, B, A),
+    /// by first-order propagation of the steps' errors: a step's optical-depth error d
+    /// scales all light from behind it by (1 - d).
+    pub fn error_estimate(&self, background: Vec3) -> f32 {
+        let total = self.radiance + background.as_dvec3() * self.transmittance;
+        let d_color = self.err_radiance - total * self.err_depth + self.err_depth_radiance;
+        let d_alpha = self.transmittance * self.err_depth;
+        let e = d_color.abs().max_element().max(d_alpha.abs());
+        if e.is_finite() { e.min(f32::MAX as f64) as f32 } else { f32::MAX }
+    }
+
     /// The pixel: radiance with the background seen through what is left, and the
-    /// volume's own opacity.
+    /// volume's own opacity (radiance saturates at `f32::MAX`).
     pub fn finish(&self, background: Vec3) -> ([f32; 4], f32) {
-        let c = self.radiance + background.as_dvec3() * self.transmittance;
+        let c = (self.radiance + background.as_dvec3() * self.transmittance).min(DVec3::splat(f32::MAX as f64));
         (
             [c.x as f32, c.y as f32, c.z as f32, (1.0 - self.transmittance) as f32],
             self.depth as f32,
@@ -154,6 +374,249 @@ impl Accumulator {
     }
 }
 
+
+/// Value nodes of the pre-integration table (the table has this many squared entries).
+pub const TABLE_RESOLUTION: usize = 512;
+
+/// Optical depths at or above this are stored as this and read back as infinite.
+const TAU_MAX: f64 = 1e30;
+
+/// A pre-integrated transfer function (Engel, Kraus, Ertl 2001) for one segment length and
+/// optical model: entry (i, j) is the segment of length `step` along which the value goes
+/// linearly from node `s_i` to node `s_j`, with emission and self-attenuation inside it.
+///
+/// The value axis spans the transfer function's nodes in `n` equally spaced nodes; between
+/// two nodes, extinction and colour are linear (so a vertical step of the transfer
+/// function becomes a ramp one node spacing wide). A ramp over `d` value bins crosses each
+/// bin in `step / d`, so the entries of one `d` are compositions of a sliding window of
+/// `d` bin pieces; each window is two precomputed block folds (van Herk / Gil-Werman),
+/// which builds the table incrementally in O(n^2) (Lum, Wilson, Ma 2004 build it
+/// incrementally too, with an approximation of the attenuation this does not need).
+/// Lookups interpolate bilinearly between entries; segments with a value outside the
+/// nodes or shorter than `step` are integrated directly over the same bin pieces.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PreintegrationTable {
+    model: OpticalModel,
+    step: f64,
+    lo: f64,
+    spacing: f64,
+    n: usize,
+    sigma: Vec<f64>,
+    color: Vec<DVec3>,
+    /// `n * n` entries, front value major: premultiplied radiance and optical depth.
+    entries: Vec<[f32; 4]>,
+}
+
+/// A segment's radiance and optical depth, composed front to back.
+#[derive(Clone, Copy, Debug)]
+struct Piece {
+    radiance: DVec3,
+    tau: f64,
+}
+
+/// `front` then `back`.
+#[inline]
+fn over(model: OpticalModel, front: Piece, back: Piece) -> Piece {
+    let through = match model {
+        OpticalModel::Emission => if front.tau == f64::INFINITY { 0.0 } else { 1.0 },
+        _ => (-front.tau).exp(),
+    };
+    Piece { radiance: front.radiance + back.radiance * through, tau: front.tau + back.tau }
+}
+
+impl PreintegrationTable {
+    /// Builds the table of `transfer` for segments of length `step` (world units).
+    pub fn build(transfer: &TransferFunction, model: OpticalModel, step: f64, n: usize) -> PreintegrationTable {
+        let n = n.max(2);
+        let mut xs: Vec<f64> = transfer.color.nodes().map(|(x, _)| x as f64).collect();
+        match &transfer.opacity {
+            crate::transfer::Opacity::PerUnitDistance { opacity, .. } | crate::transfer::Opacity::Extinction(opacity) => {
+                xs.extend(opacity.nodes().map(|(x, _)| x as f64))
+            }
+            crate::transfer::Opacity::Levoy { contours, .. } => xs.extend(contours.iter().map(|c| c.value as f64)),
+        }
+        let lo = xs.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = xs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let hi = if hi > lo { hi } else { lo + 1.0 };
+        let spacing = (hi - lo) / (n - 1) as f64;
+        let (mut sigma, mut color) = (Vec::with_capacity(n), Vec::with_capacity(n));
+        for k in 0..n {
+            let (c, s) = transfer.classify((lo + k as f64 * spacing) as f32);
+            sigma.push(s as f64);
+            color.push(c.as_dvec3());
+        }
+        let mut t = PreintegrationTable { model, step, lo, spacing, n, sigma, color, entries: vec![[0.0; 4]; n * n] };
+        t.fill();
+        t
+    }
+
+    /// The value range the table spans.
+    pub fn range(&self) -> (f64, f64) {
+        (self.lo, self.lo + self.spacing * (self.n - 1) as f64)
+    }
+
+    /// The segment length the table is for.
+    pub fn step(&self) -> f64 {
+        self.step
+    }
+
+    /// The piece of length `h` whose ends have (sigma, colour) `a` and `b`, linear between.
+    fn piece(&self, (sa, ca): (f64, DVec3), (sb, cb): (f64, DVec3), h: f64) -> Piece {
+        let (tau, c) = if sa == f64::INFINITY || sb == f64::INFINITY {
+            let c = match (sa == f64::INFINITY, sb == f64::INFINITY) {
+                (true, true) => 0.5 * (ca + cb),
+                (true, false) => ca,
+                _ => cb,
+            };
+            (f64::INFINITY, c)
+        } else {
+            let sum = sa + sb;
+            let c = if sum > 0.0 { (ca * sa + cb * sb) / sum } else { 0.5 * (ca + cb) };
+            (0.5 * sum * h, c)
+        };
+        let radiance = match self.model {
+            OpticalModel::Absorption => DVec3::ZERO,
+            OpticalModel::Emission if tau == f64::INFINITY => c,
+            OpticalModel::Emission => c * tau,
+            _ => c * -(-tau).exp_m1(),
+        };
+        Piece { radiance, tau }
+    }
+
+    #[inline]
+    fn over(&self, front: Piece, back: Piece) -> Piece {
+        over(self.model, front, back)
+    }
+
+    fn node(&self, k: usize) -> (f64, DVec3) {
+        (self.sigma[k], self.color[k])
+    }
+
+    fn store(&mut self, i: usize, j: usize, p: Piece) {
+        let r = p.radiance;
+        self.entries[i * self.n + j] = [r.x as f32, r.y as f32, r.z as f32, p.tau.min(TAU_MAX) as f32];
+    }
+
+    fn fill(&mut self) {
+        let n = self.n;
+        for i in 0..n {
+            let p = self.piece(self.node(i), self.node(i), self.step);
+            self.store(i, i, p);
+        }
+        let m = n - 1; // bin pieces
+        let (mut pre, mut suf) = (vec![Piece { radiance: DVec3::ZERO, tau: 0.0 }; m], vec![Piece { radiance: DVec3::ZERO, tau: 0.0 }; m]);
+        for d in 1..n {
+            let h = self.step / d as f64;
+            let pieces: Vec<Piece> = (0..m).map(|k| self.piece(self.node(k), self.node(k + 1), h)).collect();
+            // Rising values (front i, back i + d): pieces i, ..., i + d - 1 in that order;
+            // falling (front i + d, back i): the same pieces in the reverse order.
+            for rising in [true, false] {
+                let model = self.model;
+                let op = |a: Piece, b: Piece| if rising { over(model, a, b) } else { over(model, b, a) };
+                for k in 0..m {
+                    pre[k] = if k % d == 0 { pieces[k] } else { op(pre[k - 1], pieces[k]) };
+                }
+                for k in (0..m).rev() {
+                    suf[k] = if (k + 1) % d == 0 || k + 1 == m { pieces[k] } else { op(pieces[k], suf[k + 1]) };
+                }
+                for i in 0..=(m - d) {
+                    let last = i + d - 1;
+                    let p = if i % d == 0 { pre[last] } else { op(suf[i], pre[last]) };
+                    if rising {
+                        self.store(i, i + d, p);
+                    } else {
+                        self.store(i + d, i, p);
+                    }
+                }
+            }
+        }
+    }
+
+    fn to_segment(&self, radiance: DVec3, tau: f64) -> Segment {
+        let infinite = tau >= 0.5 * TAU_MAX;
+        let transmittance = match self.model {
+            OpticalModel::Emission => if infinite { 0.0 } else { 1.0 },
+            _ if infinite => 0.0,
+            _ => (-tau).exp(),
+        };
+        Segment { radiance, transmittance }
+    }
+
+    /// The segment of length `step` from value `front` to value `back`.
+    #[inline]
+    pub fn lookup(&self, front: f32, back: f32) -> Segment {
+        if !(front.is_finite() && back.is_finite()) {
+            return Segment::EMPTY;
+        }
+        let x = (front as f64 - self.lo) / self.spacing;
+        let y = (back as f64 - self.lo) / self.spacing;
+        let top = (self.n - 1) as f64;
+        if !(x >= 0.0 && x <= top && y >= 0.0 && y <= top) {
+            return self.ramp(front, back, self.step);
+        }
+        let (i, j) = ((x as usize).min(self.n - 2), (y as usize).min(self.n - 2));
+        let (fx, fy) = (x - i as f64, y - j as f64);
+        let e = |a: usize, b: usize| self.entries[a * self.n + b];
+        let (e00, e01, e10, e11) = (e(i, j), e(i, j + 1), e(i + 1, j), e(i + 1, j + 1));
+        let w = [(1.0 - fx) * (1.0 - fy), (1.0 - fx) * fy, fx * (1.0 - fy), fx * fy];
+        let mut v = [0.0f64; 4];
+        for (k, out) in v.iter_mut().enumerate() {
+            *out = w[0] * e00[k] as f64 + w[1] * e01[k] as f64 + w[2] * e10[k] as f64 + w[3] * e11[k] as f64;
+        }
+        self.to_segment(DVec3::new(v[0], v[1], v[2]), v[3])
+    }
+
+    /// Extinction and colour at value `v` (linear between nodes, clamped outside).
+    fn at(&self, v: f64) -> (f64, DVec3) {
+        let x = ((v - self.lo) / self.spacing).clamp(0.0, (self.n - 1) as f64);
+        let i = (x as usize).min(self.n - 2);
+        let f = x - i as f64;
+        let (s0, s1) = (self.sigma[i], self.sigma[i + 1]);
+        let sigma = if f == 0.0 { s0 } else if f == 1.0 { s1 } else if s0.is_infinite() || s1.is_infinite() { f64::INFINITY } else { s0 + (s1 - s0) * f };
+        (sigma, self.color[i] + (self.color[i + 1] - self.color[i]) * f)
+    }
+
+    /// The segment of any length `d` from value `front` to `back`, integrated over the
+    /// bins it crosses (exact for the table's piecewise-linear transfer function up to the
+    /// per-bin quadrature; values outside the nodes hold the end nodes' classification).
+    pub fn ramp(&self, front: f32, back: f32, d: f64) -> Segment {
+        if !(front.is_finite() && back.is_finite() && d > 0.0) {
+            return Segment::EMPTY;
+        }
+        let (a, b) = (front as f64, back as f64);
+        let span = (b - a).abs();
+        if span <= 1e-9 * self.spacing {
+            let p = self.piece(self.at(a), self.at(a), d);
+            return self.to_segment(p.radiance, p.tau);
+        }
+        let per_value = d / span;
+        let top = (self.n - 1) as f64;
+        // Node positions strictly between a and b, in the order the ray meets them.
+        let (xa, xb) = ((a - self.lo) / self.spacing, (b - self.lo) / self.spacing);
+        let (k0, k1) = (xa.min(xb).max(-1.0).floor() + 1.0, xb.max(xa).min(top + 1.0).ceil() - 1.0);
+        let mut cuts: Vec<f64> = Vec::new();
+        let mut k = k0;
+        while k <= k1 {
+            if k >= 0.0 && k <= top {
+                cuts.push(self.lo + k * self.spacing);
+            }
+            k += 1.0;
+        }
+        if b < a {
+            cuts.reverse();
+        }
+        let mut acc = Piece { radiance: DVec3::ZERO, tau: 0.0 };
+        let mut u = a;
+        for &c in cuts.iter().chain(std::iter::once(&b)) {
+            if c != u {
+                let p = self.piece(self.at(u), self.at(c), per_value * (c - u).abs());
+                acc = self.over(acc, p);
+            }
+            u = c;
+        }
+        self.to_segment(acc.radiance, acc.tau)
+    }
+}
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -213,5 +676,90 @@ mod tests {
         }
         let tiny = Segment::new(EA, Vec3::ONE, 1e-8, 2.0);
         assert!((tiny.radiance.x / 2e-8 - 1.0).abs() < 1e-7);
+    }
+
+    fn tf(nodes: &[(f64, f64)]) -> TransferFunction {
+        use crate::transfer::{Opacity, Piecewise};
+        let color: Vec<(f64, [f64; 3])> = nodes.iter().map(|&(x, _)| (x, [x.clamp(0.0, 1.0), 0.5, 1.0 - x.clamp(0.0, 1.0)])).collect();
+        let opacity: Vec<(f64, [f64; 1])> = nodes.iter().map(|&(x, a)| (x, [a])).collect();
+        TransferFunction::new(
+            Piecewise::new(&color).unwrap(),
+            Opacity::PerUnitDistance { opacity: Piecewise::new(&opacity).unwrap(), unit_distance: 1.0 },
+        )
+    }
+
+    #[test]
+    fn incremental_table_equals_direct_integration_at_the_nodes() {
+        let t = tf(&[(0.0, 0.0), (0.3, 0.6), (0.3, 0.1), (0.7, 0.9), (1.0, 0.2)]);
+        for model in [EA, OpticalModel::Emission, OpticalModel::Absorption] {
+            let table = PreintegrationTable::build(&t, model, 0.8, 33);
+            let (lo, hi) = table.range();
+            let node = |k: usize| (lo + (hi - lo) * k as f64 / 32.0) as f32;
+            for i in (0..33).step_by(3) {
+                for j in 0..33 {
+                    let (a, b) = (table.lookup(node(i), node(j)), table.ramp(node(i), node(j), 0.8));
+                    assert!((a.radiance - b.radiance).abs().max_element() < 1e-6, "{model:?} {i} {j}: {a:?} {b:?}");
+                    assert!((a.transmittance - b.transmittance).abs() < 1e-6, "{model:?} {i} {j}: {a:?} {b:?}");
+                }
+            }
+        }
+    }
+
+    /// The table's error against a 16x finer value axis (the integral of the true
+    /// piecewise-linear transfer function), over random (front, back) pairs; and its build
+    /// time. Stated in docs/accuracy.md.
+    #[test]
+    fn table_resolution_error_is_small() {
+        let t = tf(&[(0.0, 0.0), (0.2, 0.05), (0.5, 0.5), (0.5, 0.1), (0.8, 0.95), (1.0, 0.3)]);
+        for n in [128, 256, TABLE_RESOLUTION] {
+            let start = std::time::Instant::now();
+            let table = PreintegrationTable::build(&t, EA, 1.0, n);
+            let build = start.elapsed().as_secs_f64();
+            let fine = PreintegrationTable::build(&t, EA, 1.0, 16 * TABLE_RESOLUTION.min(256));
+            let mut worst = 0.0f64;
+            let mut x = 0.123f64;
+            for _ in 0..2000 {
+                x = (x * 997.0 + 0.317).fract();
+                let y = (x * 131.0 + 0.71).fract();
+                let (a, b) = (table.lookup(x as f32, y as f32), fine.ramp(x as f32, y as f32, 1.0));
+                worst = worst.max((a.radiance - b.radiance).abs().max_element()).max((a.transmittance - b.transmittance).abs());
+            }
+            eprintln!("table {n}: build {build:.4} s, largest error {worst:.2e}");
+            if n == TABLE_RESOLUTION {
+                assert!(worst < 5e-3, "{worst}");
+            }
+        }
+    }
+
+    #[test]
+    fn preintegrated_is_exact_for_linear_values_and_adaptive_estimates_its_error() {
+        // Value linear along the ray: pre-integration is exact up to the table.
+        let t = tf(&[(0.0, 0.1), (1.0, 0.8)]);
+        let table = PreintegrationTable::build(&t, EA, 0.25, TABLE_RESOLUTION);
+        let src = |x: f64| {
+            let v = (x / 4.0) as f32;
+            let (c, s) = t.classify(v);
+            Sample { color: c, sigma_t: s, value: v }
+        };
+        let mut truth = Accumulator::default();
+        let fine = MarchSettings { integrator: Integrator::Reference, ..MarchSettings::exact(EA, Order::FrontToBack, 0.001, 0.0) };
+        march(&fine, 0.0, 4.0, &mut truth, src);
+        let mut pre = Accumulator::default();
+        let s = MarchSettings { integrator: Integrator::Preintegrated, table: Some(&table), ..MarchSettings::exact(EA, Order::FrontToBack, 0.25, 0.0) };
+        march(&s, 0.0, 4.0, &mut pre, src);
+        assert!((pre.radiance - truth.radiance).abs().max_element() < 2e-3, "{pre:?} {truth:?}");
+        assert!((pre.transmittance - truth.transmittance).abs() < 2e-3);
+        // Adaptive, on a smooth non-linear extinction: estimate against the true error.
+        let src = |x: f64| (Vec3::new(1.0, 0.5, 0.2), (2.0 + 1.5 * (1.3 * x).sin()) as f32);
+        let mut truth = Accumulator::default();
+        march(&MarchSettings { integrator: Integrator::Reference, ..MarchSettings::exact(EA, Order::FrontToBack, 1e-3, 0.0) }, 0.0, 3.0, &mut truth, src);
+        let mut ad = Accumulator::default();
+        let s = MarchSettings { integrator: Integrator::Adaptive, tolerance: 1e-4, ..MarchSettings::exact(EA, Order::FrontToBack, 1.0, 0.0) };
+        march(&s, 0.0, 3.0, &mut ad, src);
+        let bg = Vec3::splat(0.3);
+        let (a, b) = (ad.finish(bg).0, truth.finish(bg).0);
+        let err = (0..4).map(|k| (a[k] - b[k]).abs()).fold(0.0f32, f32::max);
+        let est = ad.error_estimate(bg);
+        assert!(err < 1e-4 && est > err / 3.0 && est < 3.0 * err, "error {err} estimate {est}");
     }
 }

@@ -178,6 +178,7 @@ pub fn frames_in_flight(plan: &Plan, requested: usize) -> usize {
         let bytes = match &plan.volume {
             VolumeSource::Grid(v) => v.data.size_bytes().max(1),
             VolumeSource::Analytic { .. } => 1,
+            VolumeSource::Sparse(v) => v.memory_bytes().max(1),
         };
         k = k.min((VOLUME_MEMORY_BUDGET / bytes).max(1));
     }
@@ -208,6 +209,7 @@ pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
             error: None,
         })
         .collect();
+    let stale = crate::farm::remove_stale_temps(&plan.output, &opts.frames);
     let mut todo = Vec::new();
     for (i, e) in entries.iter_mut().enumerate() {
         let path = PathBuf::from(&e.file);
@@ -228,8 +230,11 @@ pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
     progress.job(json!({
         "frames": opts.frames.len(), "todo": todo.len(), "scene_hash": plan.scene_hash,
         "frames_in_flight": in_flight, "threads": rayon::current_num_threads(),
-        "split": opts.split.map(|s| s.tag()),
+        "split": opts.split.map(|s| s.tag().trim_start_matches('.').to_string()),
     }));
+    if stale > 0 {
+        progress.message(&format!("removed {stale} temporary file(s) left by a killed run"));
+    }
     for e in entries.iter().filter(|e| e.status == "skipped") {
         progress.skipped(e.frame, &e.file);
     }

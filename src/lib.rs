@@ -5,12 +5,16 @@
 //! (ray casting into a [`film::Film`]), [`output`] (EXR files).
 
 pub mod error;
+/// The OpenVDB C shim's bindings (feature `openvdb`).
+#[cfg(feature = "openvdb")]
+mod ffi;
 pub mod scene;
 pub mod sequence;
 pub mod shade;
 pub mod volume;
 
 pub use error::{Error, ErrorKind, Result};
+pub mod accel;
 pub mod anim;
 pub mod camera;
 pub mod clip;
@@ -19,8 +23,10 @@ pub mod diff;
 pub mod farm;
 pub mod film;
 pub mod integrate;
+pub mod converge;
 pub mod job;
 pub mod output;
+pub mod overlay;
 pub mod plan;
 pub mod preview;
 pub mod render;
@@ -29,3 +35,4 @@ pub mod track;
 pub mod transfer;
 pub mod manifest;
 pub mod progress;
+pub mod vtkcompat;

@@ -27,19 +27,26 @@ pub const ATTR_FRAME: &str = "volbatch/frame";
 pub const ATTR_SECONDS: &str = "volbatch/renderSeconds";
 pub const ATTR_STEP: &str = "volbatch/step";
 pub const ATTR_INTEGRATOR: &str = "volbatch/integrator";
+/// The channel of the per-pixel error estimate (`integrator = "adaptive"`).
+pub const ERROR_CHANNEL: &str = "E";
 
 /// Writes `film` to `path` (creating its directory) via a temporary file and a rename.
 pub fn write_frame(path: &Path, film: &Film, meta: &FrameMeta) -> Result<()> {
     let (w, h) = (film.width as usize, film.height as usize);
     let plane =
         |c: usize| AnyChannel::new(["R", "G", "B", "A"][c], FlatSamples::F32(film.channel(c)));
-    let channels = AnyChannels::sort(smallvec::smallvec![
+    let mut list: smallvec::SmallVec<[AnyChannel<FlatSamples>; 4]> = smallvec::smallvec![
         plane(0),
         plane(1),
         plane(2),
         plane(3),
         AnyChannel::new("Z", FlatSamples::F32(film.depth())),
-    ]);
+    ];
+    if let Some(error) = film.error() {
+        // The integrator's per-pixel error estimate (docs/accuracy.md).
+        list.push(AnyChannel::new(ERROR_CHANNEL, FlatSamples::F32(error)));
+    }
+    let channels = AnyChannels::sort(list);
     let mut attributes = LayerAttributes::default();
     let text = |s: &str| AttributeValue::Text(Text::from(s));
     attributes.software_name = Some(Text::from(concat!("volbatch ", env!("CARGO_PKG_VERSION"))));
@@ -159,8 +166,10 @@ mod tests {
                 .map(|i| Pixel {
                     rgba: [i as f32, 0.5, 0.25, 1.0],
                     depth: if i == 2 { f32::INFINITY } else { i as f32 },
+                    error: 0.25 * i as f32,
                 })
                 .collect(),
+            error_aov: true,
         };
         let meta = FrameMeta {
             frame: 3,
@@ -174,6 +183,7 @@ mod tests {
         assert_eq!((img.width, img.height), (3, 2));
         assert_eq!(img.channel("R").unwrap(), &[0.0, 1.0, 2.0, 3.0, 4.0, 5.0]);
         assert_eq!(img.channel("Z").unwrap()[2], f32::INFINITY);
+        assert_eq!(img.channel(ERROR_CHANNEL).unwrap()[4], 1.0);
         assert_eq!(img.attributes[ATTR_SCENE_HASH], "abc");
         assert_eq!(img.attributes[ATTR_FRAME], "3");
         assert_eq!(img.attributes[ATTR_STEP], "0.125");

@@ -7,6 +7,7 @@ use crate::error::{Error, Result};
 use crate::farm::{parse_frames, OutputPattern};
 use crate::scene::{self, Evaluate, Integrator, Interpolation, Scene, StepUnit};
 use crate::clip::ClipPlane;
+use crate::overlay::{Colormap, Contours, Isosurface, Overlays, ScalarClip, Slice, COLORMAP_NAMES};
 use crate::scatter::Phase;
 use crate::scene::{Blend, Compat, LightKind, OpticalModel, Order, PhaseKind, ShadowMethod};
 use crate::shade::{Light, Shading};
@@ -29,13 +30,27 @@ pub enum VolumeSource {
         field: Procedural,
         geometry: Geometry,
     },
+    /// A sparse brick volume (a `.vdb` grid), sampled without a dense copy.
+    Sparse(crate::volume::sparse::SparseVolume),
 }
 
 impl VolumeSource {
+    /// The finite value range (an analytic field's over its grid points).
+    pub fn value_range(&self) -> (f64, f64) {
+        match self {
+            VolumeSource::Grid(v) => v.value_range(),
+            VolumeSource::Sparse(v) => v.stats.range.unwrap_or((0.0, 0.0)),
+            VolumeSource::Analytic { field, geometry } => {
+                field.to_volume(geometry.clone()).map(|v| v.value_range()).unwrap_or((0.0, 0.0))
+            }
+        }
+    }
+
     pub fn geometry(&self) -> &Geometry {
         match self {
             VolumeSource::Grid(v) => &v.geometry,
             VolumeSource::Analytic { geometry, .. } => geometry,
+            VolumeSource::Sparse(v) => &v.geometry,
         }
     }
 }
@@ -51,10 +66,14 @@ pub struct RenderSettings {
     pub early_termination: f64,
     pub background: Vec3,
     pub integrator: Integrator,
+    /// `integrator = "adaptive"`: error allowed per pixel.
+    pub tolerance: f64,
     pub model: OpticalModel,
     pub blend: Blend,
     pub order: Order,
     pub compat: Compat,
+    /// Empty-space skipping with min/max macrocells.
+    pub skip_empty: bool,
 }
 
 /// Resolved `[scattering]`.
@@ -111,6 +130,8 @@ pub struct Plan {
     /// Single scattering, when the model uses it.
     pub scattering: Option<Scattering>,
     pub clip: ClipSpec,
+    /// Scalar clipping, slices and isosurfaces (per-frame copies live in FrameParams).
+    pub overlays: Overlays,
 }
 
 impl Plan {
@@ -161,7 +182,9 @@ impl Plan {
         let shading = f.shading.as_ref().map(|s| shading(scene, s)).transpose()?;
         let lights = lights(scene)?;
         let scattering = scattering(scene, settings.model)?;
+        check_integrator(scene, &settings, &transfer)?;
         let clip = clip_spec(scene)?;
+        let overlays = overlays(scene, &volume)?;
         let step_scale = crate::track::step_scale(
             scene.file.render.step_unit,
             volume.geometry().min_spacing(),
@@ -172,7 +195,7 @@ impl Plan {
             .iter()
             .map(|b| format!("{b:02x}"))
             .collect();
-        Ok(Plan {
+        let plan = Plan {
             scene_path: scene.path.clone(),
             scene_hash,
             output,
@@ -191,7 +214,12 @@ impl Plan {
             lights,
             scattering,
             clip,
-        })
+            overlays,
+        };
+        if plan.settings.compat == Compat::Vtk {
+            crate::vtkcompat::check(scene, &plan)?;
+        }
+        Ok(plan)
     }
 }
 
@@ -219,7 +247,20 @@ pub fn load_file(path: &std::path::Path, select: &crate::volume::vtk::ArraySelec
     if !path.is_file() {
         return Err(Error::input(path, "the volume file does not exist"));
     }
+    if crate::volume::vdb::is_vdb_path(path) {
+        // A dense copy of the grid's box (sequences); single files stay sparse (load_source).
+        return crate::volume::vdb::load_dense(path, select.array.as_deref());
+    }
     crate::volume::vtk::load(path, select)
+}
+
+/// As [`load_file`], keeping a `.vdb` grid sparse ([`VolumeSource::Sparse`]); `select.array`
+/// is the grid name there.
+pub fn load_source(path: &std::path::Path, select: &crate::volume::vtk::ArraySelect) -> Result<VolumeSource> {
+    if crate::volume::vdb::is_vdb_path(path) && path.is_file() {
+        return crate::volume::vdb::load(path, select.array.as_deref()).map(|g| VolumeSource::Sparse(g.volume));
+    }
+    load_file(path, select).map(VolumeSource::Grid)
 }
 
 /// `array` and `component` of `[volume]` as the reader's selection.
@@ -239,10 +280,17 @@ fn array_select(scene: &Scene) -> Result<crate::volume::vtk::ArraySelect> {
             }
         },
     };
-    Ok(ArraySelect {
-        array: v.array.as_ref().map(|a| a.get_ref().clone()),
-        component,
-    })
+    // For a .vdb source the grid name (`grid = "name"`, or `array`) travels as `array`.
+    let grid_name = v.grid.as_ref().and_then(|g| g.get_ref().name().map(|n| (g.span(), n.to_owned())));
+    let array = match (v.array.as_ref(), grid_name) {
+        (Some(_), Some((span, _))) => {
+            return Err(scene.error_at(span, "give the .vdb grid name once: `grid` or `array`, not both"))
+        }
+        (Some(a), None) => Some(a.get_ref().clone()),
+        (None, Some((_, n))) => Some(n),
+        (None, None) => None,
+    };
+    Ok(ArraySelect { array, component })
 }
 
 fn load_volume(scene: &Scene) -> Result<VolumeSource> {
@@ -260,10 +308,23 @@ fn load_volume(scene: &Scene) -> Result<VolumeSource> {
     }
     if let Some(source) = &v.source {
         if let Some(grid) = &v.grid {
-            return Err(scene.error_at(
-                grid.span(),
-                "[volume.grid] is for procedural fields; a file brings its own grid",
-            ));
+            let vdb = crate::volume::vdb::is_vdb_path(std::path::Path::new(source.get_ref()));
+            match grid.get_ref() {
+                scene::GridKey::Params(_) => {
+                    return Err(scene.error_at(
+                        grid.span(),
+                        "[volume.grid] is for procedural fields; a file brings its own grid \
+                         (for a .vdb file, `grid = \"name\"` picks one of its grids)",
+                    ))
+                }
+                scene::GridKey::Name(_) if !vdb => {
+                    return Err(scene.error_at(
+                        grid.span(),
+                        "`grid = \"name\"` picks a grid of a .vdb file; a VTK file's data is chosen with `array`",
+                    ))
+                }
+                scene::GridKey::Name(_) => {}
+            }
         }
         if v.evaluate == Evaluate::Analytic {
             return Err(scene.error_at(
@@ -272,7 +333,7 @@ fn load_volume(scene: &Scene) -> Result<VolumeSource> {
             ));
         }
         let path = scene.base_dir().join(source.get_ref());
-        return load_file(&path, &array_select(scene)?).map(VolumeSource::Grid);
+        return load_source(&path, &array_select(scene)?);
     }
     for key in [
         v.array.as_ref().map(|a| a.span()),
@@ -284,10 +345,13 @@ fn load_volume(scene: &Scene) -> Result<VolumeSource> {
         return Err(scene.error_at(key, "`array` and `component` apply to a file `source` only"));
     }
     let (span, field) = procedural.into_iter().next().expect("one procedural table");
+    if let Some(g) = v.grid.as_ref().filter(|g| g.get_ref().name().is_some()) {
+        return Err(scene.error_at(g.span(), "`grid = \"name\"` picks a grid of a .vdb `source`; a procedural grid is a [volume.grid] table"));
+    }
     let grid = v
         .grid
         .as_ref()
-        .map(|g| g.get_ref().clone())
+        .and_then(|g| g.get_ref().params().cloned())
         .unwrap_or_default();
     let grid_span = v.grid.as_ref().map_or(span.clone(), |g| g.span());
     let geometry = procedural_geometry(&grid).map_err(|m| scene.error_at(grid_span, m))?;
@@ -492,16 +556,22 @@ fn render_settings(scene: &Scene, geometry: &Geometry) -> Result<RenderSettings>
             "[render] background components must be finite and >= 0",
         ));
     }
+    let tolerance = *r.tolerance.get_ref();
+    if !(tolerance > 0.0 && tolerance.is_finite()) {
+        return Err(scene.error_at(r.tolerance.span(), "tolerance must be positive"));
+    }
     Ok(RenderSettings {
         step,
         interpolation: r.interpolation,
         early_termination,
         background: DVec3::from_array(r.background).as_vec3(),
         integrator: r.integrator,
+        tolerance,
         model: r.model,
         blend: r.blend,
         order: r.order,
         compat: r.compat,
+        skip_empty: r.skip_empty,
     })
 }
 
@@ -620,4 +690,115 @@ fn clip_spec(scene: &Scene) -> Result<ClipSpec> {
         }
     };
     Ok(ClipSpec { planes, crop, clipping_range })
+}
+
+/// The pre-integration table is over the value alone: it cannot hold what depends on the
+/// gradient or on lights (docs/accuracy.md).
+fn check_integrator(scene: &Scene, settings: &RenderSettings, transfer: &TransferFunction) -> Result<()> {
+    let f = &scene.file;
+    if settings.integrator != Integrator::Preintegrated {
+        return Ok(());
+    }
+    let why = if f.shading.is_some() {
+        Some("[shading]")
+    } else if settings.model == OpticalModel::SingleScattering {
+        Some("model = \"single-scattering\"")
+    } else if transfer.needs_gradient() {
+        Some("gradient opacity or Levoy contours")
+    } else {
+        None
+    };
+    match why {
+        Some(what) => Err(scene.error_at(
+            0..0,
+            format!("integrator = \"preintegrated\" tables the transfer function of the value alone and cannot be used with {what}; use \"exact\" or \"adaptive\""),
+        )),
+        None => Ok(()),
+    }
+}
+
+fn overlays(scene: &Scene, volume: &VolumeSource) -> Result<Overlays> {
+    let f = &scene.file;
+    let scalar_clip = match &f.scalar_clip {
+        None => None,
+        Some(c) => {
+            let v = c.get_ref();
+            if v.ranges.is_empty() || v.ranges.iter().any(|r| !(r[0] <= r[1] && r[0].is_finite() && r[1].is_finite())) {
+                return Err(scene.error_at(c.span(), "scalar_clip ranges must be non-empty [lo, hi] pairs with lo <= hi"));
+            }
+            if !(v.soft >= 0.0 && v.soft.is_finite()) {
+                return Err(scene.error_at(c.span(), "scalar_clip soft must be >= 0"));
+            }
+            let ranges = v.ranges.iter().map(|r| (r[0] as f32, r[1] as f32)).collect();
+            Some(ScalarClip { ranges, soft: v.soft as f32, slices: v.slices })
+        }
+    };
+    let geometry = volume.geometry();
+    let (lo, hi) = geometry.world_bounds();
+    let data_range = volume.value_range();
+    let mut slices = Vec::new();
+    for s in &f.slice {
+        let v = s.get_ref();
+        let bad = |m: &str| scene.error_at(s.span(), m);
+        let (origin, normal) = match (v.axis, v.origin, v.normal) {
+            (Some(axis), None, None) => {
+                let a = axis as usize;
+                let at = match (v.position, v.fraction) {
+                    (Some(p), None) => p,
+                    (None, Some(t)) => lo[a] + t * (hi[a] - lo[a]),
+                    _ => return Err(bad("an axis slice needs exactly one of `position` (world) or `fraction` (0..1)")),
+                };
+                let mut origin = (lo + hi) * 0.5;
+                origin[a] = at;
+                let mut normal = DVec3::ZERO;
+                normal[a] = 1.0;
+                (origin, normal)
+            }
+            (None, Some(o), Some(n)) if v.position.is_none() && v.fraction.is_none() => {
+                let n = DVec3::from_array(n);
+                if !(n.length() > 0.0 && n.is_finite()) {
+                    return Err(bad("slice normal must be non-zero"));
+                }
+                (DVec3::from_array(o), n.normalize())
+            }
+            _ => return Err(bad("a slice needs `axis` with `position` or `fraction`, or `origin` with `normal`")),
+        };
+        let colormap = match &v.colormap_table {
+            Some(t) => Colormap::from_srgb(t).map_err(|m| bad(&format!("colormap_table: {m}")))?,
+            None => Colormap::named(&v.colormap).ok_or_else(|| {
+                bad(&format!(
+                    "unknown colormap `{}`; use one of {} or a colormap_table",
+                    v.colormap,
+                    COLORMAP_NAMES.join(", ")
+                ))
+            })?,
+        };
+        let range = v.range.map(|r| (r[0] as f32, r[1] as f32)).unwrap_or((data_range.0 as f32, data_range.1 as f32));
+        if !(0.0..=1.0).contains(&v.opacity) {
+            return Err(bad("slice opacity must be in [0, 1]"));
+        }
+        let contours = match &v.contours {
+            None => None,
+            Some(c) if c.interval > 0.0 && c.width > 0.0 => Some(Contours {
+                interval: c.interval as f32,
+                width: c.width as f32,
+                color: DVec3::from_array(c.color).as_vec3(),
+            }),
+            Some(_) => return Err(bad("contour interval and width must be positive")),
+        };
+        slices.push(Slice { origin, normal, colormap, range, opacity: v.opacity as f32, contours });
+    }
+    let mut isosurfaces = Vec::new();
+    for i in &f.isosurface {
+        let v = i.get_ref();
+        if !(v.value.is_finite() && (0.0..=1.0).contains(&v.opacity)) {
+            return Err(scene.error_at(i.span(), "an isosurface needs a finite value and opacity in [0, 1]"));
+        }
+        isosurfaces.push(Isosurface {
+            value: v.value as f32,
+            color: DVec3::from_array(v.color).as_vec3(),
+            opacity: v.opacity as f32,
+        });
+    }
+    Ok(Overlays { scalar_clip, slices, isosurfaces })
 }

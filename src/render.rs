@@ -13,10 +13,13 @@ use crate::anim::FrameParams;
 use crate::camera::Ray;
 use crate::clip::Clipping;
 use crate::film::{Film, Pixel};
-use crate::integrate::{march, segments, Accumulator, MarchSettings};
+use crate::accel::{Macrocells, VisibleRanges};
+use crate::integrate::Segment;
+use crate::overlay::{cell_cubic, cell_gradient, cubic_roots, walk_cells, Overlays, ScalarClip};
+use crate::integrate::{march, segments, Accumulator, MarchSettings, PreintegrationTable, Sample, TABLE_RESOLUTION};
 use crate::plan::{Plan, Scattering, VolumeSource};
 use crate::scatter::{choose_shadow_method, Extinction, ShadowRays, TransmittanceGrid};
-use crate::scene::{Blend, Interpolation, OpticalModel, Order, ShadowMethod};
+use crate::scene::{Blend, Integrator, Interpolation, OpticalModel, Order, ShadowMethod};
 use crate::shade::{world_gradient_matrix, Light, Shading};
 use crate::transfer::TransferFunction;
 use crate::volume::grid::{Field, Nearest, Tricubic, Trilinear};
@@ -36,6 +39,9 @@ pub fn render_frame(plan: &Plan, frame: &FrameParams) -> Film {
 
 /// Renders one frame of `volume` (for sequences whose volume changes per frame).
 pub fn render_volume(plan: &Plan, volume: &VolumeSource, frame: &FrameParams) -> Film {
+    if plan.settings.compat == crate::scene::Compat::Vtk {
+        return crate::vtkcompat::render(plan, volume, frame);
+    }
     match (volume, plan.settings.interpolation) {
         (VolumeSource::Grid(v), Interpolation::Trilinear) => {
             with_grid!(v, g => render_with(&Trilinear(g), volume, plan, frame))
@@ -53,6 +59,15 @@ pub fn render_volume(plan: &Plan, volume: &VolumeSource, frame: &FrameParams) ->
                 index_max: geometry.index_max().as_vec3(),
             };
             render_with(&analytic, volume, plan, frame)
+        }
+        (VolumeSource::Sparse(v), Interpolation::Trilinear) => {
+            render_with(&crate::volume::sparse::SparseTrilinear(v), volume, plan, frame)
+        }
+        (VolumeSource::Sparse(v), Interpolation::Nearest) => {
+            render_with(&crate::volume::sparse::SparseNearest(v), volume, plan, frame)
+        }
+        (VolumeSource::Sparse(v), Interpolation::Tricubic) => {
+            render_with(&crate::volume::sparse::SparseTricubic(v), volume, plan, frame)
         }
     }
 }
@@ -82,6 +97,8 @@ struct Classifier<'a, F> {
     needs_gradient: bool,
     /// Index-space gradient -> world-space gradient.
     grad_world: Mat3,
+    /// Values outside these ranges contribute nothing.
+    scalar_clip: Option<&'a ScalarClip>,
 }
 
 impl<F: Field> Classifier<'_, F> {
@@ -89,13 +106,17 @@ impl<F: Field> Classifier<'_, F> {
     #[inline]
     fn classify(&self, p: Vec3) -> (Vec3, f32, Vec3) {
         let v = self.field.sample(p);
+        let weight = self.scalar_clip.map_or(1.0, |c| c.weight(v));
+        if weight == 0.0 {
+            return (Vec3::ZERO, 0.0, Vec3::ZERO);
+        }
         if !self.needs_gradient {
             let (c, s) = self.transfer.classify(v);
-            return (c, s, Vec3::ZERO);
+            return (c, s * weight, Vec3::ZERO);
         }
         let g = self.grad_world * self.field.gradient(p);
         let (c, s) = self.transfer.classify_with_gradient(v, g.length());
-        (c, s, g)
+        (c, s * weight, g)
     }
 }
 
@@ -132,6 +153,13 @@ struct FrameSetup<'a, F> {
     shading: Option<Shading>,
     lights: &'a [Light],
     scattering: Option<(&'a Scattering, Shadows<'a, F>)>,
+    integrator: Integrator,
+    tolerance: f64,
+    /// `integrator = "preintegrated"`: the frame's table (docs/accuracy.md).
+    table: Option<PreintegrationTable>,
+    overlays: &'a Overlays,
+    /// Empty-space skipping: macrocells and the values that may be visible.
+    skip: Option<(Macrocells, VisibleRanges)>,
 }
 
 fn render_with<F: Field>(field: &F, volume: &VolumeSource, plan: &Plan, frame: &FrameParams) -> Film {
@@ -143,6 +171,7 @@ fn render_with<F: Field>(field: &F, volume: &VolumeSource, plan: &Plan, frame: &
         transfer: &frame.transfer,
         needs_gradient: frame.transfer.needs_gradient() || shading.is_some(),
         grad_world: world_gradient_matrix(index_from_world.matrix3),
+        scalar_clip: frame.overlays.scalar_clip.as_ref(),
     };
     let (w, h) = (plan.width, plan.height);
     let shadow_rays = || ShadowRays {
@@ -171,7 +200,13 @@ fn render_with<F: Field>(field: &F, volume: &VolumeSource, plan: &Plan, frame: &
         }
         _ => None,
     };
+    let skip = (plan.settings.skip_empty && plan.settings.integrator != Integrator::Preintegrated)
+        .then(|| VisibleRanges::of(&frame.transfer, frame.overlays.scalar_clip.as_ref()))
+        .flatten()
+        .and_then(|visible| field.macrocells().map(|m| (m, visible)));
     let setup = FrameSetup {
+        skip,
+        overlays: &frame.overlays,
         classifier: &classifier,
         index_from_world,
         index_max: geometry.index_max(),
@@ -185,6 +220,12 @@ fn render_with<F: Field>(field: &F, volume: &VolumeSource, plan: &Plan, frame: &
         shading,
         lights: &frame.lights,
         scattering,
+        integrator: plan.settings.integrator,
+        tolerance: plan.settings.tolerance,
+        table: (plan.settings.integrator == Integrator::Preintegrated).then(|| {
+            let model = if plan.settings.blend == Blend::Additive { OpticalModel::Emission } else { plan.settings.model };
+            PreintegrationTable::build(&frame.transfer, model, frame.step, TABLE_RESOLUTION)
+        }),
     };
     let rays = frame.camera.rays(w, h);
     let tiles_x = w.div_ceil(TILE);
@@ -202,7 +243,7 @@ fn render_with<F: Field>(field: &F, volume: &VolumeSource, plan: &Plan, frame: &
             (t, px)
         })
         .collect();
-    let mut pixels = vec![Pixel { rgba: [0.0; 4], depth: f32::INFINITY }; (w * h) as usize];
+    let mut pixels = vec![Pixel { rgba: [0.0; 4], depth: f32::INFINITY, error: 0.0 }; (w * h) as usize];
     for (t, px) in rendered {
         let (x0, y0) = ((t % tiles_x) * TILE, (t / tiles_x) * TILE);
         let tw = (x0 + TILE).min(w) - x0;
@@ -211,7 +252,7 @@ fn render_with<F: Field>(field: &F, volume: &VolumeSource, plan: &Plan, frame: &
             pixels[(y * w + x) as usize] = p;
         }
     }
-    Film { width: w, height: h, pixels }
+    Film { width: w, height: h, pixels, error_aov: plan.settings.integrator.estimates_error() }
 }
 
 impl<F: Field> FrameSetup<'_, F> {
@@ -223,22 +264,33 @@ impl<F: Field> FrameSetup<'_, F> {
             if self.clipping.is_empty() { Some((t0, t1)) } else { self.clipping.clip(&ray, t0, t1) }
         });
         let Some((t0, t1)) = interval else {
-            return Pixel { rgba: [self.background.x, self.background.y, self.background.z, 0.0], depth: f32::INFINITY };
+            return Pixel { rgba: [self.background.x, self.background.y, self.background.z, 0.0], depth: f32::INFINITY, error: 0.0 };
         };
         let march = March { origin, dir, t0, t1 };
+        let mut error = 0.0;
         let (rgba, depth) = match self.blend {
-            Blend::Composite | Blend::Additive => self.composite(&ray, &march),
+            Blend::Composite | Blend::Additive => self.composite(&ray, &march, &mut error),
             Blend::Maximum | Blend::Minimum | Blend::Average => self.projection(&march),
         };
-        Pixel { rgba, depth }
+        Pixel { rgba, depth, error }
     }
 
     /// The optical model's integral (or plain emission for the additive blend).
-    fn composite(&self, ray: &Ray, m: &March) -> ([f32; 4], f32) {
+    /// `error` receives the integrator's estimate of the pixel's error (0 if it has none).
+    fn composite(&self, ray: &Ray, m: &March, error: &mut f32) -> ([f32; 4], f32) {
         let model = if self.blend == Blend::Additive { OpticalModel::Emission } else { self.model };
         let to_eye = -ray.direction.as_vec3();
-        let source = |t: f64| -> (Vec3, f32) {
+        let source = |t: f64| -> Sample {
             let p = m.at(t);
+            if let Some((cells, visible)) = &self.skip {
+                if !visible.intersects(cells.range_at(p)) {
+                    return (Vec3::ZERO, 0.0).into();
+                }
+            }
+            if self.table.is_some() {
+                // Pre-integration classifies whole segments from the values at their ends.
+                return Sample { color: Vec3::ZERO, sigma_t: 0.0, value: self.classifier.field.sample(p) };
+            }
             let (mut color, sigma_t, gradient) = self.classifier.classify(p);
             if sigma_t > 0.0 && (self.shading.is_some() || self.scattering.is_some()) {
                 let x = ray.origin + ray.direction * t;
@@ -249,16 +301,27 @@ impl<F: Field> FrameSetup<'_, F> {
                     color = self.in_scattered(color, params, shadows, p, x, to_eye);
                 }
             }
-            (color, sigma_t)
+            (color, sigma_t).into()
         };
         let settings = MarchSettings {
             model,
             order: self.order,
             step: self.step,
             early_termination: self.early_termination,
+            integrator: self.integrator,
+            tolerance: self.tolerance,
+            table: self.table.as_ref(),
         };
         let mut acc = Accumulator::default();
-        march(&settings, m.t0, m.t1, &mut acc, source);
+        if self.overlays.has_surfaces() {
+            let hits = self.surface_hits(ray, m, to_eye);
+            march_around_surfaces(&settings, m.t0, m.t1, &hits, &mut acc, source);
+        } else {
+            march(&settings, m.t0, m.t1, &mut acc, source);
+        }
+        if self.integrator.estimates_error() {
+            *error = acc.error_estimate(self.background);
+        }
         acc.finish(self.background)
     }
 
@@ -366,5 +429,158 @@ mod tests {
         assert!(clip_to_box(DVec3::new(-1.0, 0.0, 2.0 + 1e-9), DVec3::X, hi).is_none());
         // Pointing away.
         assert!(clip_to_box(DVec3::new(-1.0, 1.0, 1.0), -DVec3::X, hi).is_none());
+    }
+}
+
+/// A surface met by a ray: its distance and what it does to the light.
+#[derive(Clone, Copy, Debug)]
+struct SurfaceHit {
+    t: f64,
+    segment: Segment,
+}
+
+/// The volume integral of `[t0, t1]` with the surface hits (sorted by distance)
+/// composited in depth order, in the settings' order; front to back stops at early
+/// termination.
+fn march_around_surfaces<S: Into<crate::integrate::Sample>>(
+    settings: &MarchSettings,
+    t0: f64,
+    t1: f64,
+    hits: &[SurfaceHit],
+    acc: &mut Accumulator,
+    source: impl Fn(f64) -> S + Copy,
+) {
+    match settings.order {
+        Order::FrontToBack => {
+            let mut cursor = t0;
+            for h in hits {
+                if !march(settings, cursor, h.t, acc, source) {
+                    return;
+                }
+                acc.push_back(h.segment, h.t);
+                cursor = h.t;
+                if acc.transmittance < settings.early_termination {
+                    return;
+                }
+            }
+            march(settings, cursor, t1, acc, source);
+        }
+        Order::BackToFront => {
+            let mut cursor = t1;
+            for h in hits.iter().rev() {
+                march(settings, h.t, cursor, acc, source);
+                acc.push_front(h.segment, h.t);
+                cursor = h.t;
+            }
+            march(settings, t0, cursor, acc, source);
+        }
+    }
+}
+
+/// Phong coefficients for isosurfaces when the scene has no `[shading]`.
+const SURFACE_SHADING: Shading = Shading {
+    ambient: 0.1,
+    diffuse: 0.7,
+    specular: 0.2,
+    specular_power: 10.0,
+    model: crate::scene::ShadingModel::BlinnPhong,
+    two_sided: true,
+};
+
+impl<F: Field> FrameSetup<'_, F> {
+    /// Slice and isosurface hits on the ray's interval, sorted by distance.
+    fn surface_hits(&self, ray: &Ray, m: &March, to_eye: Vec3) -> Vec<SurfaceHit> {
+        let field = self.classifier.field;
+        let mut hits = Vec::new();
+        let surface = |color: Vec3, alpha: f32| Segment {
+            radiance: (color * alpha).as_dvec3(),
+            transmittance: 1.0 - alpha as f64,
+        };
+        for slice in &self.overlays.slices {
+            let Some(t) = slice.hit(ray.origin, ray.direction) else { continue };
+            if !(t >= m.t0 && t <= m.t1) {
+                continue;
+            }
+            let p = m.at(t);
+            let v = field.sample(p);
+            if !v.is_finite() {
+                continue;
+            }
+            let g = if slice.contours.is_some() { self.classifier.grad_world * field.gradient(p) } else { Vec3::ZERO };
+            let (color, mut alpha) = slice.shade(v, g);
+            if let Some(clip) = self.overlays.scalar_clip.as_ref().filter(|c| c.slices) {
+                alpha *= clip.weight(v);
+            }
+            if alpha > 0.0 {
+                hits.push(SurfaceHit { t, segment: surface(color, alpha) });
+            }
+        }
+        // Isosurfaces, and the boundaries of hard scalar clip ranges: transparent split
+        // points, so that no segment straddles a boundary and clipping is exact.
+        let mut targets: Vec<(f64, Option<&crate::overlay::Isosurface>)> =
+            self.overlays.isosurfaces.iter().map(|i| (i.value as f64, Some(i))).collect();
+        if let Some(clip) = self.overlays.scalar_clip.as_ref().filter(|c| c.soft == 0.0) {
+            targets.extend(clip.ranges.iter().flat_map(|&(lo, hi)| [(lo as f64, None), (hi as f64, None)]));
+        }
+        if !targets.is_empty() {
+            let shading = self.shading.unwrap_or(SURFACE_SHADING);
+            let tolerance = 1e-9 * (m.t1 - m.t0).max(1e-300);
+            let mut add = |t: f64, gradient_index: Vec3, iso: Option<&crate::overlay::Isosurface>| {
+                let Some(iso) = iso else {
+                    hits.push(SurfaceHit { t, segment: Segment::EMPTY });
+                    return;
+                };
+                let x = ray.origin + ray.direction * t;
+                let g = self.classifier.grad_world * gradient_index;
+                let color = shading.shade(iso.color, g, x.as_vec3(), to_eye, self.lights);
+                hits.push(SurfaceHit { t, segment: surface(color, iso.opacity) });
+            };
+            match field.grid_dims() {
+                Some(dims) => walk_cells(dims, m.origin, m.dir, m.t0, m.t1, |cell, ta, tb| {
+                    let v = field.cell(cell);
+                    let (lo, hi) = v.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
+                    let base = DVec3::new(cell[0] as f64, cell[1] as f64, cell[2] as f64);
+                    for &(value, iso) in &targets {
+                        if !(value >= lo && value <= hi) {
+                            continue;
+                        }
+                        let mut c = cell_cubic(&v, m.origin - base, m.dir);
+                        c[0] -= value;
+                        for t in cubic_roots(c, ta, tb, tolerance) {
+                            let u = m.origin + m.dir * t - base;
+                            add(t, cell_gradient(&v, u).as_vec3(), iso);
+                        }
+                    }
+                    true
+                }),
+                None => {
+                    // No cells: bracket sign changes at half-voxel spacing, then bisect.
+                    let h = (0.5 / m.dir.length()).min(self.step);
+                    for &(value, iso) in &targets {
+                        let f = |t: f64| field.sample(m.at(t)) as f64 - value;
+                        let n = ((m.t1 - m.t0) / h).ceil().max(1.0) as u64;
+                        let (mut ta, mut fa) = (m.t0, f(m.t0));
+                        for k in 1..=n {
+                            let tb = (m.t0 + k as f64 * h).min(m.t1);
+                            let fb = f(tb);
+                            if fa.signum() != fb.signum() && fa.is_finite() && fb.is_finite() {
+                                let (mut lo, mut hi) = (ta, tb);
+                                while hi - lo > tolerance {
+                                    let mid = 0.5 * (lo + hi);
+                                    if (f(mid) > 0.0) == (fb > 0.0) { hi = mid } else { lo = mid }
+                                }
+                                let t = 0.5 * (lo + hi);
+                                add(t, field.gradient(m.at(t)), iso);
+                            }
+                            (ta, fa) = (tb, fb);
+                        }
+                    }
+                }
+            }
+        }
+        hits.sort_by(|a, b| a.t.total_cmp(&b.t));
+        // A root on a face shared by two cells is found in both.
+        hits.dedup_by(|a, b| a.t == b.t && a.segment == b.segment);
+        hits
     }
 }

@@ -35,6 +35,84 @@ pub struct SceneFile {
     pub clip_plane: Vec<Spanned<ClipPlaneSection>>,
     /// An axis-aligned world box kept.
     pub crop: Option<Spanned<CropSection>>,
+    /// Only values inside these ranges contribute.
+    pub scalar_clip: Option<Spanned<ScalarClipSection>>,
+    #[serde(default)]
+    pub slice: Vec<Spanned<SliceSection>>,
+    #[serde(default)]
+    pub isosurface: Vec<Spanned<IsosurfaceSection>>,
+}
+
+/// `[scalar_clip]`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScalarClipSection {
+    /// `[[lo, hi], ...]`: value ranges kept.
+    pub ranges: Vec<[f64; 2]>,
+    /// Width of the linear ramp outside each range (0 = hard).
+    #[serde(default)]
+    pub soft: f64,
+    /// Also clip slice pixels by their value.
+    #[serde(default)]
+    pub slices: bool,
+}
+
+/// `[[slice]]`: axis-aligned (`axis` + `position` or `fraction`) or oblique
+/// (`origin` + `normal`).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SliceSection {
+    pub axis: Option<Axis>,
+    /// World coordinate along `axis`.
+    pub position: Option<f64>,
+    /// Fraction (0..1) of the volume's world extent along `axis`.
+    pub fraction: Option<f64>,
+    pub origin: Option<[f64; 3]>,
+    pub normal: Option<[f64; 3]>,
+    /// `"viridis"`, `"magma"`, `"gray"` or `"cool-warm"`.
+    #[serde(default = "default_colormap")]
+    pub colormap: String,
+    /// `[[t, r, g, b], ...]` with t in [0, 1] and sRGB colours, instead of `colormap`.
+    pub colormap_table: Option<Vec<[f64; 4]>>,
+    /// Values mapped to the ends of the colour map (default: the data range).
+    pub range: Option<[f64; 2]>,
+    #[serde(default = "one")]
+    pub opacity: f64,
+    pub contours: Option<ContourSection>,
+}
+
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum Axis {
+    X,
+    Y,
+    Z,
+}
+
+/// `contours = { interval = .., width = .., color = [..] }` of a slice.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ContourSection {
+    pub interval: f64,
+    /// Line width in world units.
+    pub width: f64,
+    #[serde(default)]
+    pub color: [f64; 3],
+}
+
+fn default_colormap() -> String {
+    "viridis".to_string()
+}
+
+/// `[[isosurface]]`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IsosurfaceSection {
+    pub value: f64,
+    #[serde(default = "white")]
+    pub color: [f64; 3],
+    #[serde(default = "one")]
+    pub opacity: f64,
 }
 
 /// `[shading]`: Phong / Blinn-Phong lighting of the gradient normal (Levoy 1988).
@@ -259,8 +337,10 @@ pub struct VolumeSection {
     pub constant_box: Option<Spanned<BoxParams>>,
     #[serde(rename = "marschner-lobb")]
     pub marschner_lobb: Option<Spanned<MarschnerLobbParams>>,
-    /// The grid a procedural field is sampled on.
-    pub grid: Option<Spanned<GridParams>>,
+    /// Either the grid a procedural field is sampled on (the `[volume.grid]` table), or the
+    /// name of the grid to read from a `.vdb` source (`grid = "density"`; default: `density`,
+    /// else the file's first float grid; docs/vdb.md).
+    pub grid: Option<Spanned<GridKey>>,
     /// `"grid"` (sample on the grid, then interpolate) or `"analytic"` (evaluate the
     /// closed form at every ray sample; procedural fields only).
     #[serde(default)]
@@ -327,8 +407,52 @@ pub struct MarschnerLobbParams {
     pub alpha: f64,
 }
 
+/// `[volume] grid`: a `.vdb` grid name (a string) or a procedural grid (a table).
+#[derive(Clone, Debug, PartialEq)]
+pub enum GridKey {
+    Name(String),
+    Params(GridParams),
+}
+
+impl GridKey {
+    /// The procedural grid, when `grid` is a table.
+    pub fn params(&self) -> Option<&GridParams> {
+        match self {
+            GridKey::Params(p) => Some(p),
+            GridKey::Name(_) => None,
+        }
+    }
+
+    /// The `.vdb` grid name, when `grid` is a string.
+    pub fn name(&self) -> Option<&str> {
+        match self {
+            GridKey::Name(n) => Some(n),
+            GridKey::Params(_) => None,
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for GridKey {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        struct Visit;
+        impl<'de> serde::de::Visitor<'de> for Visit {
+            type Value = GridKey;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a grid name (for a .vdb source) or a [volume.grid] table")
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> std::result::Result<GridKey, E> {
+                Ok(GridKey::Name(v.to_owned()))
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(self, map: A) -> std::result::Result<GridKey, A::Error> {
+                GridParams::deserialize(serde::de::value::MapAccessDeserializer::new(map)).map(GridKey::Params)
+            }
+        }
+        d.deserialize_any(Visit)
+    }
+}
+
 /// `[volume.grid]`: dimensions and placement of a procedural field's grid.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct GridParams {
     #[serde(default = "default_dims")]
@@ -425,6 +549,9 @@ pub struct RenderSection {
     pub background: [f64; 3],
     #[serde(default)]
     pub integrator: Integrator,
+    /// `integrator = "adaptive"`: the error allowed per pixel (radiance units), > 0.
+    #[serde(default = "default_tolerance")]
+    pub tolerance: Spanned<f64>,
     #[serde(default)]
     pub model: OpticalModel,
     #[serde(default)]
@@ -433,6 +560,10 @@ pub struct RenderSection {
     pub order: Order,
     #[serde(default)]
     pub compat: Compat,
+    /// Skip samples in macrocells whose values the transfer function shows as empty
+    /// (never changes a pixel; off only to measure it).
+    #[serde(default = "yes")]
+    pub skip_empty: bool,
 }
 
 /// The optical model of Max 1995 whose equation is integrated along each ray.
@@ -498,16 +629,21 @@ impl Default for RenderSection {
             early_termination: default_early_termination(),
             background: [0.0; 3],
             integrator: Integrator::default(),
+            tolerance: default_tolerance(),
             model: OpticalModel::default(),
             blend: Blend::default(),
             order: Order::default(),
             compat: Compat::default(),
+            skip_empty: true,
         }
     }
 }
 
 fn default_step() -> Spanned<f64> {
     Spanned::new(0..0, 0.5)
+}
+fn default_tolerance() -> Spanned<f64> {
+    Spanned::new(0..0, 1e-3)
 }
 fn default_early_termination() -> Spanned<f64> {
     Spanned::new(0..0, 1e-4)
@@ -533,21 +669,49 @@ pub enum Interpolation {
     Tricubic,
 }
 
-/// How each ray segment is integrated.
+/// How each ray segment is integrated (docs/accuracy.md).
 #[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
 #[serde(rename_all = "kebab-case")]
 pub enum Integrator {
+    /// Opacity-corrected sample compositing at the lattice points t0 + k step, each sample
+    /// standing for the segment after it (VTK's ray caster); first order.
+    Riemann,
     /// Exponential integrator per segment, with extinction and colour constant over the
-    /// segment (sampled at its midpoint): alpha = -expm1(-sigma dt).
+    /// segment (sampled at its midpoint): alpha = -expm1(-sigma dt); second order.
     #[default]
     Exact,
+    /// Pre-integrated transfer function (Engel, Kraus, Ertl 2001): a table over (front
+    /// value, back value) for the frame's step, the value linear in between.
+    Preintegrated,
+    /// Per-ray step control by step doubling of `exact` to `[render] tolerance`, with a
+    /// per-pixel error estimate (EXR channel `E`); `step` is the largest step.
+    Adaptive,
+    /// Ground truth: `exact` on 64 sub-segments of every step (slow).
+    Reference,
 }
 
 impl Integrator {
+    pub const ALL: [Integrator; 5] = [
+        Integrator::Riemann,
+        Integrator::Exact,
+        Integrator::Preintegrated,
+        Integrator::Adaptive,
+        Integrator::Reference,
+    ];
+
     pub fn name(self) -> &'static str {
         match self {
+            Integrator::Riemann => "riemann",
             Integrator::Exact => "exact",
+            Integrator::Preintegrated => "preintegrated",
+            Integrator::Adaptive => "adaptive",
+            Integrator::Reference => "reference",
         }
+    }
+
+    /// Whether the integrator writes a per-pixel error estimate (the EXR channel `E`).
+    pub fn estimates_error(self) -> bool {
+        self == Integrator::Adaptive
     }
 }
 

@@ -118,13 +118,11 @@ pub fn plan_sequence(scene: &Scene) -> Result<Option<VolumeSequence>> {
             SequenceFiles::List(list.get_ref().iter().map(|p| base.join(p)).collect())
         }
         _ => {
-            for key in [
+            let stray = [
                 v.frame_offset.as_ref().map(|k| k.span()),
                 v.frame_step.as_ref().map(|k| k.span()),
-            ]
-            .into_iter()
-            .flatten()
-            {
+            ];
+            if let Some(key) = stray.into_iter().flatten().next() {
                 return Err(scene.error_at(
                     key,
                     "`frame_offset` and `frame_step` need a numbered `source` (`####`) or `sources`",
@@ -138,7 +136,7 @@ pub fn plan_sequence(scene: &Scene) -> Result<Option<VolumeSequence>> {
         || v.ramp.is_some()
         || v.constant_box.is_some()
         || v.marschner_lobb.is_some()
-        || v.grid.is_some()
+        || v.grid.as_ref().is_some_and(|g| g.get_ref().params().is_some())
         || v.evaluate == crate::scene::Evaluate::Analytic;
     if procedural {
         return Err(scene.error_at(

@@ -15,6 +15,22 @@ pub trait Field: Sync {
     /// The largest index coordinate along each axis (the field's domain is `[0, max]`).
     fn index_max(&self) -> Vec3;
 
+    /// Grid points per axis when the field is a dense grid (isosurfaces then use its
+    /// trilinear cells); None for fields without cells.
+    fn grid_dims(&self) -> Option<[usize; 3]> {
+        None
+    }
+
+    /// Min/max macrocells for empty-space skipping, for fields stored as a dense grid.
+    fn macrocells(&self) -> Option<crate::accel::Macrocells> {
+        None
+    }
+
+    /// The 8 corner values of cell `c` (`v[i + 2j + 4k]`), when [`Field::grid_dims`] is Some.
+    fn cell(&self, _c: [usize; 3]) -> [f64; 8] {
+        [0.0; 8]
+    }
+
     /// Gradient in index space (per voxel step) by central differences one voxel apart,
     /// one-sided where the border cuts the stencil; zero along an axis of one point.
     #[inline]
@@ -46,6 +62,12 @@ pub struct GridView<'a, T> {
 }
 
 impl<'a, T: Voxel> GridView<'a, T> {
+    /// The 8 corner values of cell `c`, `v[i + 2j + 4k]`.
+    #[inline]
+    pub fn cell(&self, c: [usize; 3]) -> [f64; 8] {
+        std::array::from_fn(|n| self.data[(c[0] + (n & 1)) + self.dims[0] * ((c[1] + ((n >> 1) & 1)) + self.dims[1] * (c[2] + (n >> 2)))].to_f64())
+    }
+
     pub fn new(data: &'a [T], dims: [usize; 3]) -> Self {
         assert_eq!(
             data.len(),
@@ -95,6 +117,18 @@ impl<T: Voxel> Field for Nearest<'_, T> {
         self.0.max
     }
 
+    fn macrocells(&self) -> Option<crate::accel::Macrocells> {
+        Some(crate::accel::Macrocells::build(&self.0))
+    }
+
+    fn grid_dims(&self) -> Option<[usize; 3]> {
+        Some(self.0.dims)
+    }
+
+    fn cell(&self, c: [usize; 3]) -> [f64; 8] {
+        self.0.cell(c)
+    }
+
     #[inline]
     fn sample(&self, p: Vec3) -> f32 {
         let g = &self.0;
@@ -106,6 +140,18 @@ impl<T: Voxel> Field for Nearest<'_, T> {
 impl<T: Voxel> Field for Trilinear<'_, T> {
     fn index_max(&self) -> Vec3 {
         self.0.max
+    }
+
+    fn macrocells(&self) -> Option<crate::accel::Macrocells> {
+        Some(crate::accel::Macrocells::build(&self.0))
+    }
+
+    fn grid_dims(&self) -> Option<[usize; 3]> {
+        Some(self.0.dims)
+    }
+
+    fn cell(&self, c: [usize; 3]) -> [f64; 8] {
+        self.0.cell(c)
     }
 
     #[inline]
@@ -130,6 +176,18 @@ impl<T: Voxel> Field for Trilinear<'_, T> {
 impl<T: Voxel> Field for Tricubic<'_, T> {
     fn index_max(&self) -> Vec3 {
         self.0.max
+    }
+
+    fn macrocells(&self) -> Option<crate::accel::Macrocells> {
+        Some(crate::accel::Macrocells::build(&self.0))
+    }
+
+    fn grid_dims(&self) -> Option<[usize; 3]> {
+        Some(self.0.dims)
+    }
+
+    fn cell(&self, c: [usize; 3]) -> [f64; 8] {
+        self.0.cell(c)
     }
 
     #[inline]

@@ -7,6 +7,8 @@
 
 pub mod grid;
 pub mod procedural;
+pub mod sparse;
+pub mod vdb;
 pub mod vtk;
 
 use glam::{DAffine3, DMat3, DVec3};

@@ -27,10 +27,10 @@ fn quickstart_renders_frames_with_metadata() {
         pattern.to_str().unwrap(),
     ]);
     assert_eq!(code, 0, "{stderr}");
-    assert!(stdout.contains("frame 5"), "{stdout}");
+    assert!(stdout.contains(r#""event":"frame_finished","frame":5"#), "{stdout}");
     let mut names: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
     names.sort();
-    assert_eq!(names, ["q.02.exr", "q.05.exr"]);
+    assert_eq!(names, ["q.02.exr", "q.05.exr", "q.manifest.json"]);
     let img = read_exr(&dir.join("q.05.exr")).unwrap();
     assert_eq!((img.width, img.height), (256, 256));
     for c in ["R", "G", "B", "A", "Z"] {

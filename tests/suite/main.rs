@@ -4,7 +4,12 @@ mod cli;
 mod common;
 mod farm;
 mod optical_models;
+mod overlays;
 mod plan_checks;
 mod render_closed_form;
+mod stability;
+mod vtk_compat;
 mod vtk_io;
 mod vtk_reference;
+#[cfg(feature = "openvdb")]
+mod vdb;
