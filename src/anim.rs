@@ -8,12 +8,12 @@
 //! `transfer.scale` / `transfer.shift`.
 
 use crate::camera::Camera;
-use crate::error::Result;
-use crate::plan::Plan;
-use crate::scene::Scene;
 use crate::clip::Clipping;
+use crate::error::Result;
 use crate::overlay::Overlays;
 use crate::plan::LightSpec;
+use crate::plan::Plan;
+use crate::scene::Scene;
 use crate::shade::Light;
 use crate::track::{catmull_rom, Ease};
 use crate::transfer::TransferFunction;
@@ -79,7 +79,10 @@ fn resolve_lights(specs: &[LightSpec], camera: &Camera) -> Vec<Light> {
     specs
         .iter()
         .map(|l| match *l {
-            LightSpec::Headlight { radiance } => Light::Directional { direction: forward, radiance },
+            LightSpec::Headlight { radiance } => Light::Directional {
+                direction: forward,
+                radiance,
+            },
             LightSpec::Fixed(light) => light,
         })
         .collect()
@@ -90,7 +93,10 @@ fn resolve_clipping(plan: &Plan, camera: &Camera) -> Clipping {
     Clipping {
         planes: plan.clip.planes.clone(),
         crop: plan.clip.crop,
-        range: plan.clip.clipping_range.map(|(near, far)| (near, far, forward)),
+        range: plan
+            .clip
+            .clipping_range
+            .map(|(near, far)| (near, far, forward)),
     }
 }
 
@@ -298,7 +304,11 @@ impl CameraPath {
         match self.curve {
             PathCurve::Polyline => p1 + (p2 - p1) * t,
             PathCurve::CatmullRom => {
-                let p0 = if i == 0 { 2.0 * p1 - p2 } else { self.points[i - 1] };
+                let p0 = if i == 0 {
+                    2.0 * p1 - p2
+                } else {
+                    self.points[i - 1]
+                };
                 let p3 = self.points.get(i + 2).copied().unwrap_or(2.0 * p2 - p1);
                 let a = [p0, p1, p2, p3].map(|p| p.to_array());
                 let v = catmull_rom([&a[0], &a[1], &a[2], &a[3]], t);
@@ -316,7 +326,10 @@ impl CameraPath {
         if s >= total {
             return *self.points.last().expect("a path has points");
         }
-        let k = self.table.partition_point(|t| t.1 <= s).clamp(1, self.table.len() - 1);
+        let k = self
+            .table
+            .partition_point(|t| t.1 <= s)
+            .clamp(1, self.table.len() - 1);
         let ((u0, s0), (u1, s1)) = (self.table[k - 1], self.table[k]);
         let w = if s1 > s0 { (s - s0) / (s1 - s0) } else { 0.0 };
         self.point(u0 + (u1 - u0) * w)
@@ -372,10 +385,8 @@ pub fn camera_motion(scene: &Scene, base: &Camera, frames: &[i64]) -> Result<Cam
                 };
                 let elevation = match &o.elevation {
                     Some(e) if !(e.get_ref().abs() < 90.0) => {
-                        return Err(scene.error_at(
-                            e.span(),
-                            "orbit elevation must be in (-90, 90) degrees",
-                        ))
+                        return Err(scene
+                            .error_at(e.span(), "orbit elevation must be in (-90, 90) degrees"))
                     }
                     Some(e) => e.get_ref().to_radians(),
                     None => h.atan2(radial.length()),
@@ -431,7 +442,11 @@ mod tests {
 
     #[test]
     fn polyline_path_moves_at_constant_speed() {
-        let pts = vec![DVec3::ZERO, DVec3::new(3.0, 0.0, 0.0), DVec3::new(3.0, 4.0, 0.0)];
+        let pts = vec![
+            DVec3::ZERO,
+            DVec3::new(3.0, 0.0, 0.0),
+            DVec3::new(3.0, 4.0, 0.0),
+        ];
         let path = CameraPath::new(pts, PathCurve::Polyline, 0.0, 7.0, Ease::None);
         assert_eq!(path.length(), 7.0);
         for f in 0..=7 {
@@ -440,7 +455,10 @@ mod tests {
             } else {
                 DVec3::new(3.0, (f - 3) as f64, 0.0)
             };
-            assert!((path.position_at(f as f64) - want).length() < 1e-12, "frame {f}");
+            assert!(
+                (path.position_at(f as f64) - want).length() < 1e-12,
+                "frame {f}"
+            );
         }
     }
 
@@ -456,18 +474,25 @@ mod tests {
         let ps: Vec<DVec3> = (0..=40).map(|f| path.position_at(f as f64)).collect();
         // Arc length from frame to frame (fine chords between fractional frames).
         let arc = |f: usize| -> f64 {
-            let q: Vec<DVec3> = (0..=50).map(|k| path.position_at(f as f64 + k as f64 / 50.0)).collect();
+            let q: Vec<DVec3> = (0..=50)
+                .map(|k| path.position_at(f as f64 + k as f64 / 50.0))
+                .collect();
             q.windows(2).map(|w| (w[1] - w[0]).length()).sum()
         };
         let mean = path.length() / 40.0;
         for f in 0..40 {
             let s = arc(f);
-            assert!((s - mean).abs() < 1e-4 * mean, "frame {f}: arc {s} vs {mean}");
+            assert!(
+                (s - mean).abs() < 1e-4 * mean,
+                "frame {f}: arc {s} vs {mean}"
+            );
         }
         assert!((ps[0] - pts[0]).length() < 1e-12);
         assert!((ps[40] - pts[3]).length() < 1e-12);
         for p in &pts[1..3] {
-            assert!((path.point(pts.iter().position(|q| q == p).unwrap() as f64) - *p).length() < 1e-12);
+            assert!(
+                (path.point(pts.iter().position(|q| q == p).unwrap() as f64) - *p).length() < 1e-12
+            );
         }
     }
 }

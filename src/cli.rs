@@ -61,6 +61,26 @@ pub enum Command {
     },
     /// Convert a volume: IN (.vtk, .vti or .vdb) -> OUT (.vdb float grid, or .vti).
     Convert(ConvertArgs),
+    /// Time a fixed set of generated scenes (and VTK's fixed-point mapper with --vtk);
+    /// prints the table of docs/performance.md.
+    Bench(BenchArgs),
+}
+
+/// `volbatch bench [--quick] [--vtk]` (see [`crate::bench`], docs/performance.md).
+#[derive(Debug, clap::Args)]
+pub struct BenchArgs {
+    /// Only the 256^3, step 0.5, 2-thread scenes (plus the feature rows and the ceiling).
+    #[arg(long)]
+    pub quick: bool,
+    /// Also time VTK's vtkFixedPointVolumeRayCastMapper (scripts/bench_vtk.py) on the same scenes.
+    #[arg(long)]
+    pub vtk: bool,
+    /// Timed renders per scene; the median is reported (one more, first, render is excluded).
+    #[arg(long, default_value_t = 5)]
+    pub runs: usize,
+    /// Directory for the generated scene files and bench.md.
+    #[arg(long, default_value = "out/bench")]
+    pub out: PathBuf,
 }
 
 /// `volbatch convert IN OUT`.
@@ -119,6 +139,16 @@ pub struct RenderArgs {
     /// Do not write the manifest JSON next to the frames.
     #[arg(long)]
     pub no_manifest: bool,
+    /// Progressive preview: every 2^level-th pixel first (written at once), then refined
+    /// where neighbours differ by more than --preview-threshold (src/preview_render.rs).
+    #[arg(long)]
+    pub preview: bool,
+    /// --preview: the first pass traces every 2^level-th pixel.
+    #[arg(long, default_value_t = 3)]
+    pub preview_level: u32,
+    /// --preview: largest neighbour RGBA difference interpolated instead of traced (0: exact).
+    #[arg(long, default_value_t = 0.01)]
+    pub preview_threshold: f32,
     /// No progress output (same as --progress none).
     #[arg(long, short)]
     pub quiet: bool,
@@ -181,7 +211,7 @@ pub struct DiffArgs {
 }
 
 /// Subcommand names, for telling `volbatch scene.toml` from `volbatch render ...`.
-const SUBCOMMANDS: &[&str] = &["render", "diff", "png", "pixel-hash", "info", "convert", "converge", "help"];
+const SUBCOMMANDS: &[&str] = &["render", "diff", "png", "pixel-hash", "info", "convert", "converge", "bench", "help"];
 
 /// Inserts the implicit `render` when the first argument is a scene file.
 pub fn with_implicit_render(mut args: Vec<OsString>) -> Vec<OsString> {
@@ -233,6 +263,11 @@ pub fn run(cli: Cli) -> Result<u8> {
                 crate::volume::vtk::describe(&file)?
             };
             print!("{text}");
+            Ok(0)
+        }
+        Command::Bench(args) => {
+            let opts = crate::bench::BenchOptions { quick: args.quick, vtk: args.vtk, runs: args.runs, out_dir: args.out };
+            print!("{}", crate::bench::run(&opts)?);
             Ok(0)
         }
         Command::Convert(args) => {
@@ -416,6 +451,9 @@ fn render(args: RenderArgs) -> Result<()> {
             ))
         })?;
     }
+    if args.preview && !args.dry_run {
+        return preview(&plan, &frames, &args);
+    }
     if args.dry_run {
         for &f in &frames {
             let p = crate::anim::frame_params(&plan, f);
@@ -449,4 +487,47 @@ fn render(args: RenderArgs) -> Result<()> {
     pool.install(|| crate::job::run_job(plan, &options))?
         .into_result()
         .map(|_| ())
+}
+
+/// `volbatch render --preview`: each frame progressively (the coarse image is written
+/// first, then replaced by the refined one); prints the timings to stderr.
+fn preview(plan: &Plan, frames: &[i64], args: &RenderArgs) -> Result<()> {
+    use crate::output::{write_frame, FrameMeta};
+    let opts = crate::preview_render::PreviewOptions { level: args.preview_level, threshold: args.preview_threshold };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads.unwrap_or(0))
+        .build()
+        .map_err(|e| Error::usage(format!("--threads: {e}")))?;
+    for &f in frames {
+        let params = crate::anim::frame_params(plan, f);
+        crate::anim::check_frame(&params).map_err(|m| Error::usage(format!("frame {f}: {m}")))?;
+        let volume = match (&params.volume_file, &plan.volume_file) {
+            (Some(p), Some(q)) if p != q => crate::plan::load_file(p, &plan.array_select).map(crate::plan::VolumeSource::Grid)?,
+            _ => plan.volume.clone(),
+        };
+        let path = plan.output.path(f);
+        let meta = |seconds: f64| FrameMeta {
+            frame: f,
+            scene_hash: plan.scene_hash.clone(),
+            render_seconds: seconds,
+            step: params.step,
+            integrator: plan.settings.integrator.name().to_string(),
+        };
+        let mut written = Ok(());
+        let (film, stats) = pool.install(|| {
+            crate::preview_render::render_preview(plan, &volume, &params, opts, |first| {
+                written = write_frame(&path, first, &meta(0.0));
+            })
+        });
+        written?;
+        write_frame(&path, &film, &meta(stats.total_seconds))?;
+        eprintln!(
+            "volbatch: preview frame {f}: first image {:.3} s, refined {:.3} s, traced {:.1}% of pixels -> {}",
+            stats.first_image_seconds,
+            stats.total_seconds,
+            100.0 * stats.traced as f64 / (plan.width as f64 * plan.height as f64),
+            path.display()
+        );
+    }
+    Ok(())
 }

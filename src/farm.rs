@@ -195,18 +195,26 @@ pub fn parse_split_index(
     if s.trim() == "slurm" {
         let get = |k: &str| -> Result<i64, String> {
             let v = env(k).ok_or_else(|| format!("`slurm` needs {k} in the environment (run it inside a job array: sbatch --array=0-N)"))?;
-            v.trim().parse().map_err(|_| format!("{k}={v} is not a whole number"))
+            v.trim()
+                .parse()
+                .map_err(|_| format!("{k}={v} is not a whole number"))
         };
         let id = get("SLURM_ARRAY_TASK_ID")?;
         let count = get("SLURM_ARRAY_TASK_COUNT")?;
         let min = env("SLURM_ARRAY_TASK_MIN").map_or(Ok(0), |_| get("SLURM_ARRAY_TASK_MIN"))?;
         let step = env("SLURM_ARRAY_TASK_STEP").map_or(Ok(1), |_| get("SLURM_ARRAY_TASK_STEP"))?;
         if step != 1 {
-            return Err(format!("the job array has step {step}; use a contiguous array such as --array=0-{}", count - 1));
+            return Err(format!(
+                "the job array has step {step}; use a contiguous array such as --array=0-{}",
+                count - 1
+            ));
         }
         let index = id - min;
         if index < 0 || count <= 0 || index >= count {
-            return Err(format!("task {id} (min {min}) is outside an array of {count} tasks; use --array=0-{}", count - 1));
+            return Err(format!(
+                "task {id} (min {min}) is outside an array of {count} tasks; use --array=0-{}",
+                count - 1
+            ));
         }
         return Ok((index as usize, count as usize));
     }
@@ -245,9 +253,17 @@ pub fn remove_stale_temps(pattern: &OutputPattern, frames: &[i64]) -> usize {
     for &f in frames {
         let path = pattern.path(f);
         let dir = path.parent().map_or(PathBuf::from("."), |d| {
-            if d.as_os_str().is_empty() { PathBuf::from(".") } else { d.to_path_buf() }
+            if d.as_os_str().is_empty() {
+                PathBuf::from(".")
+            } else {
+                d.to_path_buf()
+            }
         });
-        let name = path.file_name().unwrap_or_default().to_string_lossy().into_owned();
+        let name = path
+            .file_name()
+            .unwrap_or_default()
+            .to_string_lossy()
+            .into_owned();
         match dirs.iter_mut().find(|(d, _)| *d == dir) {
             Some((_, names)) => names.push(name),
             None => dirs.push((dir, vec![name])),
@@ -256,11 +272,17 @@ pub fn remove_stale_temps(pattern: &OutputPattern, frames: &[i64]) -> usize {
     let mut removed = 0;
     for (dir, names) in dirs {
         let names: std::collections::HashSet<String> = names.into_iter().collect();
-        let Ok(entries) = std::fs::read_dir(&dir) else { continue };
+        let Ok(entries) = std::fs::read_dir(&dir) else {
+            continue;
+        };
         for entry in entries.flatten() {
             let file = entry.file_name().to_string_lossy().into_owned();
-            let Some((frame_name, pid)) = file.rsplit_once(".tmp-") else { continue };
-            let Ok(pid) = pid.parse::<u32>() else { continue };
+            let Some((frame_name, pid)) = file.rsplit_once(".tmp-") else {
+                continue;
+            };
+            let Ok(pid) = pid.parse::<u32>() else {
+                continue;
+            };
             let alive = !proc_fs || Path::new(&format!("/proc/{pid}")).exists();
             if names.contains(frame_name) && !alive && std::fs::remove_file(entry.path()).is_ok() {
                 removed += 1;
@@ -305,10 +327,17 @@ mod tests {
     #[test]
     fn frame_string_errors_say_what_to_write() {
         let e = parse_frames("1-5x0").unwrap_err();
-        assert!(e.contains("bad frame item `1-5x0`: the step must be positive"), "{e}");
+        assert!(
+            e.contains("bad frame item `1-5x0`: the step must be positive"),
+            "{e}"
+        );
         assert!(parse_frames("").unwrap_err().contains("empty"));
-        assert!(parse_frames("5x2").unwrap_err().contains("a step needs a range"));
-        assert!(parse_frames("0-99999999").unwrap_err().contains("10 million"));
+        assert!(parse_frames("5x2")
+            .unwrap_err()
+            .contains("a step needs a range"));
+        assert!(parse_frames("0-99999999")
+            .unwrap_err()
+            .contains("10 million"));
     }
 
     #[test]
@@ -326,8 +355,14 @@ mod tests {
             chunks.sort();
             assert_eq!(all, chunks, "n = {n}");
         }
-        assert_eq!(Split::Shard { index: 1, count: 3 }.select(&[0, 1, 2, 3, 4, 5, 6]), [1, 4]);
-        assert_eq!(Split::Chunk { index: 1, count: 3 }.select(&[0, 1, 2, 3, 4, 5, 6]), [2, 3]);
+        assert_eq!(
+            Split::Shard { index: 1, count: 3 }.select(&[0, 1, 2, 3, 4, 5, 6]),
+            [1, 4]
+        );
+        assert_eq!(
+            Split::Chunk { index: 1, count: 3 }.select(&[0, 1, 2, 3, 4, 5, 6]),
+            [2, 3]
+        );
     }
 
     #[test]
@@ -340,11 +375,23 @@ mod tests {
         let env = |vars: &'static [(&'static str, &'static str)]| {
             move |k: &str| vars.iter().find(|v| v.0 == k).map(|v| v.1.to_string())
         };
-        let slurm = env(&[("SLURM_ARRAY_TASK_ID", "5"), ("SLURM_ARRAY_TASK_MIN", "4"), ("SLURM_ARRAY_TASK_COUNT", "3")]);
+        let slurm = env(&[
+            ("SLURM_ARRAY_TASK_ID", "5"),
+            ("SLURM_ARRAY_TASK_MIN", "4"),
+            ("SLURM_ARRAY_TASK_COUNT", "3"),
+        ]);
         assert_eq!(parse_split_index("slurm", slurm), Ok((1, 3)));
-        assert!(parse_split_index("slurm", none).unwrap_err().contains("SLURM_ARRAY_TASK_ID"));
-        let stepped = env(&[("SLURM_ARRAY_TASK_ID", "2"), ("SLURM_ARRAY_TASK_COUNT", "3"), ("SLURM_ARRAY_TASK_STEP", "2")]);
-        assert!(parse_split_index("slurm", stepped).unwrap_err().contains("step 2"));
+        assert!(parse_split_index("slurm", none)
+            .unwrap_err()
+            .contains("SLURM_ARRAY_TASK_ID"));
+        let stepped = env(&[
+            ("SLURM_ARRAY_TASK_ID", "2"),
+            ("SLURM_ARRAY_TASK_COUNT", "3"),
+            ("SLURM_ARRAY_TASK_STEP", "2"),
+        ]);
+        assert!(parse_split_index("slurm", stepped)
+            .unwrap_err()
+            .contains("step 2"));
     }
 
     #[test]
@@ -371,8 +418,16 @@ mod tests {
             p.manifest_path(&Split::Shard { index: 0, count: 4 }.tag()),
             PathBuf::from("out/f.manifest.shard-0-of-4.json")
         );
-        assert_eq!(OutputPattern::parse("out/####.exr").unwrap().manifest_path(""), PathBuf::from("out/manifest.json"));
-        assert_eq!(OutputPattern::parse("still.exr").unwrap().manifest_path(""), PathBuf::from("still.manifest.json"));
+        assert_eq!(
+            OutputPattern::parse("out/####.exr")
+                .unwrap()
+                .manifest_path(""),
+            PathBuf::from("out/manifest.json")
+        );
+        assert_eq!(
+            OutputPattern::parse("still.exr").unwrap().manifest_path(""),
+            PathBuf::from("still.manifest.json")
+        );
     }
 
     #[test]

@@ -70,7 +70,10 @@ impl JobReport {
     }
 
     pub fn failed(&self) -> Vec<&FrameEntry> {
-        self.entries.iter().filter(|e| e.status == "failed").collect()
+        self.entries
+            .iter()
+            .filter(|e| e.status == "failed")
+            .collect()
     }
 
     /// Ok when every frame is done; else the error whose kind gives the exit code.
@@ -155,7 +158,10 @@ pub fn install_signal_handlers() -> Result<()> {
                 );
             } else {
                 let _writing = WRITE_LOCK.lock().unwrap_or_else(|e| e.into_inner());
-                eprintln!("volbatch: {} again: abandoning the frame(s) in flight", signal_name(sig));
+                eprintln!(
+                    "volbatch: {} again: abandoning the frame(s) in flight",
+                    signal_name(sig)
+                );
                 std::process::exit(128 + sig as i32);
             }
         }
@@ -205,7 +211,9 @@ pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
             seconds: None,
             file_sha256: None,
             pixels_sha256: None,
-            volume: frame_params(&plan, f).volume_file.map(|p| p.display().to_string()),
+            volume: frame_params(&plan, f)
+                .volume_file
+                .map(|p| p.display().to_string()),
             error: None,
         })
         .collect();
@@ -233,7 +241,9 @@ pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
         "split": opts.split.map(|s| s.tag().trim_start_matches('.').to_string()),
     }));
     if stale > 0 {
-        progress.message(&format!("removed {stale} temporary file(s) left by a killed run"));
+        progress.message(&format!(
+            "removed {stale} temporary file(s) left by a killed run"
+        ));
     }
     for e in entries.iter().filter(|e| e.status == "skipped") {
         progress.skipped(e.frame, &e.file);
@@ -292,7 +302,10 @@ pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
                 Some(f) => match cache.iter().find(|(p, _)| p == f) {
                     Some((_, v)) => (i, Some(v.clone()), None),
                     None => {
-                        let msg = load_errors.iter().find(|(p, _)| p == f).map(|e| e.1.clone());
+                        let msg = load_errors
+                            .iter()
+                            .find(|(p, _)| p == f)
+                            .map(|e| e.1.clone());
                         (i, None, msg.or(Some("volume not loaded".into())))
                     }
                 },
@@ -339,10 +352,15 @@ pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
 
     let seconds = start.elapsed().as_secs_f64();
     let count = |s: &str| entries.iter().filter(|e| e.status == s).count();
-    let failed: Vec<i64> = entries.iter().filter(|e| e.status == "failed").map(|e| e.frame).collect();
-    let manifest_path = opts
-        .write_manifest
-        .then(|| plan.output.manifest_path(&opts.split.map_or(String::new(), |s| s.tag())));
+    let failed: Vec<i64> = entries
+        .iter()
+        .filter(|e| e.status == "failed")
+        .map(|e| e.frame)
+        .collect();
+    let manifest_path = opts.write_manifest.then(|| {
+        plan.output
+            .manifest_path(&opts.split.map_or(String::new(), |s| s.tag()))
+    });
     let summary = json!({
         "rendered": count("rendered"), "skipped": count("skipped"), "failed": failed,
         "not_rendered": count("not-rendered"), "seconds": seconds,
@@ -367,7 +385,9 @@ pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
                 "tracks": plan.tracks.iter().map(|t| t.target.name()).collect::<Vec<_>>(),
                 "camera_motion": plan.camera.motion.table(),
             }),
-            split: opts.split.map(|s| s.tag().trim_start_matches('.').to_string()),
+            split: opts
+                .split
+                .map(|s| s.tag().trim_start_matches('.').to_string()),
             frames: entries.clone(),
             summary: summary.clone(),
         };

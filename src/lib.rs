@@ -15,6 +15,7 @@ pub mod volume;
 
 pub use error::{Error, ErrorKind, Result};
 pub mod accel;
+pub mod bench;
 pub mod anim;
 pub mod camera;
 pub mod clip;
@@ -29,6 +30,7 @@ pub mod output;
 pub mod overlay;
 pub mod plan;
 pub mod preview;
+pub mod preview_render;
 pub mod render;
 pub mod scatter;
 pub mod track;

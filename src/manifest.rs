@@ -55,7 +55,9 @@ impl Manifest {
     pub fn write(&self, path: &Path) -> Result<()> {
         let text = serde_json::to_string_pretty(self)
             .map_err(|e| Error::output(path, format!("cannot encode the manifest: {e}")))?;
-        write_atomically(path, |tmp| std::fs::write(tmp, text + "\n").map_err(|e| e.to_string()))
+        write_atomically(path, |tmp| {
+            std::fs::write(tmp, text + "\n").map_err(|e| e.to_string())
+        })
     }
 }
 
@@ -76,7 +78,13 @@ fn planes_hash<'a>(planes: impl IntoIterator<Item = &'a [f32]>) -> String {
 
 /// The pixel hash of a film (R, G, B, A, Z).
 pub fn film_pixels_hash(film: &Film) -> String {
-    let planes = [film.channel(0), film.channel(1), film.channel(2), film.channel(3), film.depth()];
+    let planes = [
+        film.channel(0),
+        film.channel(1),
+        film.channel(2),
+        film.channel(3),
+        film.depth(),
+    ];
     planes_hash(planes.iter().map(Vec::as_slice))
 }
 

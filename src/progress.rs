@@ -152,7 +152,10 @@ impl Progress {
             let s = &summary;
             eprintln!(
                 "{} rendered, {} skipped, {} failed in {:.2} s",
-                s["rendered"], s["skipped"], s["failed"].as_array().map_or(0, Vec::len), s["seconds"].as_f64().unwrap_or(0.0)
+                s["rendered"],
+                s["skipped"],
+                s["failed"].as_array().map_or(0, Vec::len),
+                s["seconds"].as_f64().unwrap_or(0.0)
             );
         }
         let mut v = json!({"event": "summary"});

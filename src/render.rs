@@ -39,18 +39,34 @@ pub fn render_frame(plan: &Plan, frame: &FrameParams) -> Film {
 
 /// Renders one frame of `volume` (for sequences whose volume changes per frame).
 pub fn render_volume(plan: &Plan, volume: &VolumeSource, frame: &FrameParams) -> Film {
+    render_some(plan, volume, frame, None)
+}
+
+/// The pixels `(x, y)` of the frame, in the given order, traced exactly as
+/// [`render_volume`] traces them (bit-identical: each pixel depends only on its ray), for
+/// progressive previews (src/preview_render.rs).
+pub fn render_pixels(plan: &Plan, volume: &VolumeSource, frame: &FrameParams, pixels: &[(u32, u32)]) -> Vec<Pixel> {
+    render_some(plan, volume, frame, Some(pixels)).pixels
+}
+
+/// The whole frame (`only` None), or only the listed pixels (a 1-row film of them).
+fn render_some(plan: &Plan, volume: &VolumeSource, frame: &FrameParams, only: Option<&[(u32, u32)]>) -> Film {
     if plan.settings.compat == crate::scene::Compat::Vtk {
-        return crate::vtkcompat::render(plan, volume, frame);
+        let film = crate::vtkcompat::render(plan, volume, frame);
+        return match only {
+            None => film,
+            Some(px) => Film { width: px.len() as u32, height: 1, pixels: px.iter().map(|&(x, y)| *film.pixel(x, y)).collect(), ..film },
+        };
     }
     match (volume, plan.settings.interpolation) {
         (VolumeSource::Grid(v), Interpolation::Trilinear) => {
-            with_grid!(v, g => render_with(&Trilinear(g), volume, plan, frame))
+            with_grid!(v, g => render_with(&Trilinear(g), volume, plan, frame, only))
         }
         (VolumeSource::Grid(v), Interpolation::Nearest) => {
-            with_grid!(v, g => render_with(&Nearest(g), volume, plan, frame))
+            with_grid!(v, g => render_with(&Nearest(g), volume, plan, frame, only))
         }
         (VolumeSource::Grid(v), Interpolation::Tricubic) => {
-            with_grid!(v, g => render_with(&Tricubic(g), volume, plan, frame))
+            with_grid!(v, g => render_with(&Tricubic(g), volume, plan, frame, only))
         }
         (VolumeSource::Analytic { field, geometry }, _) => {
             let analytic = Analytic {
@@ -58,16 +74,16 @@ pub fn render_volume(plan: &Plan, volume: &VolumeSource, frame: &FrameParams) ->
                 world_from_index: geometry.world_from_index(),
                 index_max: geometry.index_max().as_vec3(),
             };
-            render_with(&analytic, volume, plan, frame)
+            render_with(&analytic, volume, plan, frame, only)
         }
         (VolumeSource::Sparse(v), Interpolation::Trilinear) => {
-            render_with(&crate::volume::sparse::SparseTrilinear(v), volume, plan, frame)
+            render_with(&crate::volume::sparse::SparseTrilinear(v), volume, plan, frame, only)
         }
         (VolumeSource::Sparse(v), Interpolation::Nearest) => {
-            render_with(&crate::volume::sparse::SparseNearest(v), volume, plan, frame)
+            render_with(&crate::volume::sparse::SparseNearest(v), volume, plan, frame, only)
         }
         (VolumeSource::Sparse(v), Interpolation::Tricubic) => {
-            render_with(&crate::volume::sparse::SparseTricubic(v), volume, plan, frame)
+            render_with(&crate::volume::sparse::SparseTricubic(v), volume, plan, frame, only)
         }
     }
 }
@@ -162,7 +178,7 @@ struct FrameSetup<'a, F> {
     skip: Option<(Macrocells, VisibleRanges)>,
 }
 
-fn render_with<F: Field>(field: &F, volume: &VolumeSource, plan: &Plan, frame: &FrameParams) -> Film {
+fn render_with<F: Field>(field: &F, volume: &VolumeSource, plan: &Plan, frame: &FrameParams, only: Option<&[(u32, u32)]>) -> Film {
     let geometry = volume.geometry();
     let index_from_world = geometry.index_from_world();
     let shading = plan.shading;
@@ -228,6 +244,10 @@ fn render_with<F: Field>(field: &F, volume: &VolumeSource, plan: &Plan, frame: &
         }),
     };
     let rays = frame.camera.rays(w, h);
+    if let Some(list) = only {
+        let pixels: Vec<Pixel> = list.par_iter().map(|&(x, y)| setup.trace(rays.ray(x, y))).collect();
+        return Film { width: list.len() as u32, height: 1, pixels, error_aov: plan.settings.integrator.estimates_error() };
+    }
     let tiles_x = w.div_ceil(TILE);
     let tiles = tiles_x * h.div_ceil(TILE);
     let rendered: Vec<(u32, Vec<Pixel>)> = (0..tiles)

@@ -74,7 +74,11 @@ impl VolumeSequence {
         if missing.is_empty() {
             return Ok(());
         }
-        let shown: Vec<String> = missing.iter().take(5).map(|p| p.display().to_string()).collect();
+        let shown: Vec<String> = missing
+            .iter()
+            .take(5)
+            .map(|p| p.display().to_string())
+            .collect();
         let more = if missing.len() > 5 {
             format!(" and {} more", missing.len() - 5)
         } else {
@@ -136,7 +140,9 @@ pub fn plan_sequence(scene: &Scene) -> Result<Option<VolumeSequence>> {
         || v.ramp.is_some()
         || v.constant_box.is_some()
         || v.marschner_lobb.is_some()
-        || v.grid.as_ref().is_some_and(|g| g.get_ref().params().is_some())
+        || v.grid
+            .as_ref()
+            .is_some_and(|g| g.get_ref().params().is_some())
         || v.evaluate == crate::scene::Evaluate::Analytic;
     if procedural {
         return Err(scene.error_at(
@@ -172,8 +178,15 @@ mod tests {
         let numbers: Vec<i64> = (0..5).map(|f| s.file_number(f)).collect();
         assert_eq!(numbers, [10, 10, 11, 11, 12]);
         assert_eq!(s.path_of_frame(3), Some(PathBuf::from("d/sim.0011.vti")));
-        let third = VolumeSequence { frame_step: 1.0 / 3.0, frame_offset: 0, ..s.clone() };
-        assert_eq!((0..7).map(|f| third.file_number(f)).collect::<Vec<_>>(), [0, 0, 0, 1, 1, 1, 2]);
+        let third = VolumeSequence {
+            frame_step: 1.0 / 3.0,
+            frame_offset: 0,
+            ..s.clone()
+        };
+        assert_eq!(
+            (0..7).map(|f| third.file_number(f)).collect::<Vec<_>>(),
+            [0, 0, 0, 1, 1, 1, 2]
+        );
         let list = VolumeSequence {
             files: SequenceFiles::List(vec!["a".into(), "b".into()]),
             frame_offset: 0,
@@ -181,7 +194,11 @@ mod tests {
         };
         assert_eq!(list.path_of_frame(1), Some(PathBuf::from("b")));
         assert_eq!(list.path_of_frame(2), None);
-        assert!(list.check_frames(&[0, 2]).unwrap_err().message.contains("frame 2 needs volume file number 2"));
+        assert!(list
+            .check_frames(&[0, 2])
+            .unwrap_err()
+            .message
+            .contains("frame 2 needs volume file number 2"));
         assert!(is_pattern("x.####.vti") && is_pattern("x.%04d.vti") && !is_pattern("x.vti"));
     }
 }

@@ -128,7 +128,10 @@ impl Target {
     ];
 
     pub fn from_name(name: &str) -> Option<Target> {
-        Target::ALL.iter().find(|(n, _)| *n == name).map(|(_, t)| *t)
+        Target::ALL
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, t)| *t)
     }
 
     pub fn name(self) -> &'static str {
@@ -197,7 +200,11 @@ impl Curve {
                 ));
             }
         }
-        if frames.iter().chain(values.iter().flatten()).any(|x| !x.is_finite()) {
+        if frames
+            .iter()
+            .chain(values.iter().flatten())
+            .any(|x| !x.is_finite())
+        {
             return Err("key frames and values must be finite".into());
         }
         Ok(Curve {
@@ -252,14 +259,22 @@ fn reflect(a: &[f64], b: &[f64]) -> Vec<f64> {
 }
 
 fn distance(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt()
+    a.iter()
+        .zip(b)
+        .map(|(a, b)| (a - b) * (a - b))
+        .sum::<f64>()
+        .sqrt()
 }
 
 /// Centripetal Catmull-Rom between p[1] (u = 0) and p[2] (u = 1), Barry-Goldman pyramid
 /// with knot spacing |p_{i+1} - p_i|^(1/2). Coincident keys get a tiny knot interval, so
 /// the segment between equal keys is constant and nothing divides by zero.
 pub fn catmull_rom(p: [&[f64]; 4], u: f64) -> Vec<f64> {
-    let d = [distance(p[0], p[1]), distance(p[1], p[2]), distance(p[2], p[3])];
+    let d = [
+        distance(p[0], p[1]),
+        distance(p[1], p[2]),
+        distance(p[2], p[3]),
+    ];
     let floor = 1e-12 * d.iter().cloned().fold(1e-300, f64::max);
     let step = |d: f64| d.max(floor).sqrt();
     let t0 = 0.0;
@@ -295,11 +310,7 @@ impl Track {
 /// Resolves `[[track]]` tables. `step_scale` converts `render.step` keys to world units
 /// (the smallest voxel spacing when `step_unit = "voxel"`). `moved_by` names the camera
 /// motion (`[camera.orbit]` / `[camera.path]`) that already sets the position, if any.
-pub fn plan_tracks(
-    scene: &Scene,
-    step_scale: f64,
-    moved_by: Option<&str>,
-) -> Result<Vec<Track>> {
+pub fn plan_tracks(scene: &Scene, step_scale: f64, moved_by: Option<&str>) -> Result<Vec<Track>> {
     let mut tracks: Vec<Track> = Vec::new();
     for t in &scene.file.track {
         let span = t.target.span();
@@ -418,13 +429,19 @@ mod tests {
             assert!((c.eval(f)[0] - v).abs() < 1e-12, "at {f}");
         }
         // Collinear, equally spaced keys: the curve is the line itself.
-        let line = curve(&[(0.0, 0.0), (1.0, 1.0), (2.0, 2.0), (3.0, 3.0)], Interpolation::CatmullRom);
+        let line = curve(
+            &[(0.0, 0.0), (1.0, 1.0), (2.0, 2.0), (3.0, 3.0)],
+            Interpolation::CatmullRom,
+        );
         for k in 0..=30 {
             let f = k as f64 / 10.0;
             assert!((line.eval(f)[0] - f).abs() < 1e-12, "at {f}");
         }
         // Equal neighbouring keys stay constant between them, without NaN.
-        let flat = curve(&[(0.0, 1.0), (1.0, 1.0), (2.0, 4.0)], Interpolation::CatmullRom);
+        let flat = curve(
+            &[(0.0, 1.0), (1.0, 1.0), (2.0, 4.0)],
+            Interpolation::CatmullRom,
+        );
         assert!((flat.eval(0.5)[0] - 1.0).abs() < 1e-9);
         assert!(flat.eval(1.5)[0].is_finite());
     }
@@ -443,7 +460,12 @@ mod tests {
 
     #[test]
     fn bad_keys_are_rejected() {
-        let bad = Curve::new(vec![0.0, 0.0], vec![vec![1.0], vec![2.0]], Interpolation::Linear, Ease::None);
+        let bad = Curve::new(
+            vec![0.0, 0.0],
+            vec![vec![1.0], vec![2.0]],
+            Interpolation::Linear,
+            Ease::None,
+        );
         assert!(bad.unwrap_err().contains("must increase"));
         assert!(Curve::new(vec![], vec![], Interpolation::Linear, Ease::None).is_err());
     }

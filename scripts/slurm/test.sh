@@ -20,18 +20,21 @@ chmod 755 "$scratch"
 say() { echo "slurm-test: $*"; }
 fail() { say "FAIL: $*"; exit 1; }
 
-pids=()
 cleanup() {
   set +e
   if [[ -n "${SLURM_CONF:-}" && -f "${SLURM_CONF:-}" ]]; then
     scancel --quiet --user=root >/dev/null 2>&1
   fi
-  for pidfile in "$scratch/slurmd.pid" "$scratch/slurmctld.pid"; do
-    [[ -f "$pidfile" ]] && kill "$(cat "$pidfile")" 2>/dev/null
+  local daemons=() pidfile p i
+  for pidfile in "$scratch/slurmd.pid" "$scratch/slurmctld.pid" "$scratch/munge/munged.pid"; do
+    [[ -f "$pidfile" ]] && daemons+=("$(cat "$pidfile")")
   done
-  for p in "${pids[@]}"; do kill "$p" 2>/dev/null; done
-  [[ -f "$scratch/munge/munged.pid" ]] && kill "$(cat "$scratch/munge/munged.pid")" 2>/dev/null
-  sleep 0.5
+  for p in "${daemons[@]}"; do
+    kill "$p" 2>/dev/null
+    # Wait for it to exit (daemons are not our children: poll), then insist.
+    for i in $(seq 1 50); do kill -0 "$p" 2>/dev/null || break; sleep 0.1; done
+    kill -9 "$p" 2>/dev/null
+  done
   rm -rf "$scratch"
 }
 trap cleanup EXIT
@@ -141,7 +144,7 @@ else
     fail "the job array failed"
   fi
   cd "$repo"
-  say "array finished: $(sacct -n 2>/dev/null | wc -l) accounting lines (none expected), logs: $(ls "$scratch"/task-*.log | wc -l)"
+  say "array finished: $(ls "$scratch"/task-*.log | wc -l) task logs"
 fi
 ls "$scratch"/task-*.log >/dev/null 2>&1 || fail "no task logs"
 for ((i = 0; i < tasks; i++)); do

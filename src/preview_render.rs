@@ -1,0 +1,199 @@
+//! Progressive preview (`volbatch render --preview`): every 2^n-th pixel of each row and
+//! column first (the gaps filled from the nearest traced pixel above-left: the first image),
+//! then the lattice is halved level by level; a new lattice point is traced only where its
+//! known neighbours on the coarser lattice differ by more than `threshold` (largest RGBA
+//! channel difference), else it takes their mean. Threshold 0 traces every pixel, and the
+//! result is then bit-identical to the full render (pixels come from
+//! [`crate::render::render_pixels`], which traces exactly as the full render does).
+
+use crate::anim::FrameParams;
+use crate::film::{Film, Pixel};
+use crate::plan::{Plan, VolumeSource};
+use crate::render::render_pixels;
+use std::time::Instant;
+
+#[derive(Clone, Copy, Debug)]
+pub struct PreviewOptions {
+    /// The first pass traces every 2^level-th pixel.
+    pub level: u32,
+    /// Largest neighbour RGBA difference that is interpolated instead of traced (0: trace all).
+    pub threshold: f32,
+}
+
+/// What a preview cost.
+#[derive(Clone, Debug)]
+pub struct PreviewStats {
+    /// Seconds to the first (coarse, block-filled) image.
+    pub first_image_seconds: f64,
+    pub total_seconds: f64,
+    /// Pixels traced, of width * height.
+    pub traced: usize,
+}
+
+/// Renders `frame` progressively; `on_first` receives the first image (e.g. to write it).
+pub fn render_preview(
+    plan: &Plan,
+    volume: &VolumeSource,
+    frame: &FrameParams,
+    opts: PreviewOptions,
+    mut on_first: impl FnMut(&Film),
+) -> (Film, PreviewStats) {
+    let start = Instant::now();
+    let (w, h) = (plan.width, plan.height);
+    let idx = |x: u32, y: u32| (y * w + x) as usize;
+    let empty = Pixel { rgba: [0.0; 4], depth: f32::INFINITY, error: 0.0 };
+    let mut pixels = vec![empty; (w * h) as usize];
+    let mut known = vec![false; (w * h) as usize];
+    let mut traced = 0;
+    let mut s = 1u32 << opts.level.min(16);
+    // Coarse pass.
+    let coarse: Vec<(u32, u32)> = (0..h).step_by(s as usize).flat_map(|y| (0..w).step_by(s as usize).map(move |x| (x, y))).collect();
+    for (p, &(x, y)) in render_pixels(plan, volume, frame, &coarse).into_iter().zip(&coarse) {
+        pixels[idx(x, y)] = p;
+        known[idx(x, y)] = true;
+    }
+    traced += coarse.len();
+    let mut first = Film { width: w, height: h, pixels: pixels.clone(), error_aov: plan.settings.integrator.estimates_error() };
+    for y in 0..h {
+        for x in 0..w {
+            first.pixels[idx(x, y)] = pixels[idx(x - x % s, y - y % s)];
+        }
+    }
+    let first_image_seconds = start.elapsed().as_secs_f64();
+    on_first(&first);
+    // Refinement: halve the lattice spacing until every pixel is known.
+    while s > 1 {
+        let half = s / 2;
+        let mut to_trace = Vec::new();
+        let mut interpolated = Vec::new();
+        for y in (0..h).step_by(half as usize) {
+            for x in (0..w).step_by(half as usize) {
+                if known[idx(x, y)] {
+                    continue;
+                }
+                // Known neighbours on the coarser lattice (spacing s): the corners of the
+                // coarse cell holding (x, y), inside the image.
+                let (x0, y0) = (x - x % s, y - y % s);
+                let mut at: smallvec::SmallVec<[(u32, u32); 4]> = smallvec::SmallVec::new();
+                for (cx, cy) in [(x0, y0), (x0 + s, y0), (x0, y0 + s), (x0 + s, y0 + s)] {
+                    // On a coarse row or column, the neighbours are along it only.
+                    let c = (if x % s == 0 { x } else { cx }, if y % s == 0 { y } else { cy });
+                    if c.0 < w && c.1 < h && known[idx(c.0, c.1)] && !at.contains(&c) {
+                        at.push(c);
+                    }
+                }
+                let nb: smallvec::SmallVec<[Pixel; 4]> = at.iter().map(|&(cx, cy)| pixels[idx(cx, cy)]).collect();
+                let spread = (0..4)
+                    .map(|c| {
+                        let (lo, hi) = nb.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), p| (a.min(p.rgba[c]), b.max(p.rgba[c])));
+                        hi - lo
+                    })
+                    .fold(0.0f32, f32::max);
+                if opts.threshold <= 0.0 || nb.len() < 2 || !(spread <= opts.threshold) {
+                    to_trace.push((x, y));
+                } else {
+                    let n = nb.len() as f32;
+                    let mut rgba = [0.0f32; 4];
+                    for p in &nb {
+                        for c in 0..4 {
+                            rgba[c] += p.rgba[c] / n;
+                        }
+                    }
+                    let depth = nb.iter().map(|p| p.depth).fold(f32::INFINITY, f32::min);
+                    interpolated.push(((x, y), Pixel { rgba, depth, error: 0.0 }));
+                }
+            }
+        }
+        for (p, &(x, y)) in render_pixels(plan, volume, frame, &to_trace).into_iter().zip(&to_trace) {
+            pixels[idx(x, y)] = p;
+            known[idx(x, y)] = true;
+        }
+        traced += to_trace.len();
+        for ((x, y), p) in interpolated {
+            pixels[idx(x, y)] = p;
+            known[idx(x, y)] = true;
+        }
+        s = half;
+    }
+    let film = Film { width: w, height: h, pixels, error_aov: plan.settings.integrator.estimates_error() };
+    let stats = PreviewStats { first_image_seconds, total_seconds: start.elapsed().as_secs_f64(), traced };
+    (film, stats)
+}
+
+/// Largest and mean absolute RGBA difference between two films of one size.
+pub fn film_difference(a: &Film, b: &Film) -> (f32, f64) {
+    let mut max = 0.0f32;
+    let mut sum = 0.0f64;
+    for (p, q) in a.pixels.iter().zip(&b.pixels) {
+        for c in 0..4 {
+            let d = (p.rgba[c] - q.rgba[c]).abs();
+            max = max.max(d);
+            sum += d as f64;
+        }
+    }
+    (max, sum / (4 * a.pixels.len().max(1)) as f64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::anim::frame_params;
+    use crate::render::render_frame;
+    use crate::scene::Scene;
+
+    fn plan(width: u32, height: u32) -> Plan {
+        let text = format!(
+            r#"[output]
+path = "f.####.exr"
+width = {width}
+height = {height}
+frames = "0"
+[camera]
+position = [2.4, 1.8, 3.4]
+focal_point = [0.0, 0.0, 0.0]
+fov = 34.0
+[volume.marschner-lobb]
+[volume.grid]
+dimensions = [24, 24, 24]
+[transfer]
+color = [[0.0, 0.1, 0.2, 0.8], [1.0, 1.0, 1.0, 0.9]]
+opacity = [[0.0, 0.0], [0.5, 0.0], [0.6, 0.8], [1.0, 0.8]]
+unit_distance = 0.1
+[shading]
+[render]
+step = 0.5
+"#
+        );
+        Plan::new(&Scene::parse(&std::env::temp_dir().join("preview.toml"), text).unwrap()).unwrap()
+    }
+
+    #[test]
+    fn threshold_zero_equals_the_full_render_bit_for_bit() {
+        // Odd sizes: lattice points do not reach the last row and column.
+        let plan = plan(37, 29);
+        let frame = frame_params(&plan, 0);
+        let full = render_frame(&plan, &frame);
+        let mut first_seen = false;
+        let (film, stats) = render_preview(&plan, &plan.volume, &frame, PreviewOptions { level: 3, threshold: 0.0 }, |f| {
+            first_seen = f.width == 37 && f.height == 29;
+        });
+        assert!(first_seen);
+        assert_eq!(stats.traced, 37 * 29);
+        assert_eq!(film.pixels.len(), full.pixels.len());
+        for (a, b) in film.pixels.iter().zip(&full.pixels) {
+            assert_eq!(a.rgba.map(f32::to_bits), b.rgba.map(f32::to_bits));
+            assert_eq!(a.depth.to_bits(), b.depth.to_bits());
+        }
+    }
+
+    #[test]
+    fn adaptive_preview_traces_fewer_pixels_and_stays_close() {
+        let plan = plan(64, 48);
+        let frame = frame_params(&plan, 0);
+        let full = render_frame(&plan, &frame);
+        let (film, stats) = render_preview(&plan, &plan.volume, &frame, PreviewOptions { level: 3, threshold: 0.05 }, |_| {});
+        assert!(stats.traced < 64 * 48, "traced {}", stats.traced);
+        let (_, mean) = film_difference(&film, &full);
+        assert!(mean < 0.05, "mean error {mean}");
+    }
+}
