@@ -20,7 +20,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 pub struct BenchOptions {
-    /// Only 256^3, step 0.5, 2 threads (plus the feature rows and the ceiling).
+    /// Only step 0.5, 2 threads: 256^3 dense and sparse unshaded, 128^3 dense/sparse x
+    /// shaded/unshaded (plus the feature rows and the ceiling).
     pub quick: bool,
     pub vtk: bool,
     /// Timed renders per scene (the first render is extra and excluded).
@@ -165,9 +166,12 @@ fn specs(quick: bool) -> Vec<Spec> {
     let mut v = Vec::new();
     let base = |n, dense, shaded, step, threads| Spec { n, dense, shaded, step, threads, variant: Variant::Base };
     if quick {
+        // The VTK reference points (256^3, 2 threads, step 0.5), then 128^3.
+        v.push(base(256, true, false, 0.5, 2));
+        v.push(base(256, false, false, 0.5, 2));
         for dense in [true, false] {
             for shaded in [false, true] {
-                v.push(base(256, dense, shaded, 0.5, 2));
+                v.push(base(128, dense, shaded, 0.5, 2));
             }
         }
     } else {
@@ -184,8 +188,9 @@ fn specs(quick: bool) -> Vec<Spec> {
         }
     }
     let with = |s: Spec, variant| Spec { variant, ..s };
-    let dense = base(256, true, false, 0.5, 2);
-    let sparse = base(256, false, false, 0.5, 2);
+    // Feature rows on 128^3 (ratios against the base row of the same size).
+    let dense = base(128, true, false, 0.5, 2);
+    let sparse = base(128, false, false, 0.5, 2);
     v.push(with(dense.clone(), Variant::UnusedClipPlane));
     v.push(with(dense.clone(), Variant::UnusedScalarClip));
     v.push(with(dense.clone(), Variant::UnusedLight));

@@ -413,6 +413,9 @@ mod tests {
         assert_eq!(slice.shade(0.52, Vec3::X).0, Vec3::new(1.0, 0.0, 0.0));
         let (c, a) = slice.shade(0.7, Vec3::X);
         assert_eq!(a, 1.0);
-        assert!((c.x - srgb_to_linear(0.35) as f32).abs() < 1e-6);
+        // Control points are converted from sRGB; between them the map is linear in
+        // linear RGB (gray's two points are 0 and 1 in both).
+        assert!((c.x - 0.35).abs() < 1e-6);
+        assert!((Colormap::named("viridis").unwrap().eval(0.5).y as f64 - srgb_to_linear(0.471133)).abs() < 1e-6);
     }
 }

@@ -19,7 +19,9 @@ use crate::anim::FrameParams;
 use crate::error::Result;
 use crate::film::{Film, Pixel};
 use crate::plan::{LightSpec, Plan, VolumeSource};
-use crate::scene::{Blend, Evaluate, Interpolation, OpticalModel, Order, Projection, Scene, ShadingModel};
+use crate::scene::{
+    Blend, Evaluate, Interpolation, OpticalModel, Order, Projection, Scene, ShadingModel,
+};
 use crate::shade::Light;
 use crate::transfer::{Opacity, TransferFunction};
 use crate::volume::{ScalarType, Volume, Voxel};
@@ -43,7 +45,10 @@ pub const ZERO_NORMAL: u16 = 255 * 256;
 pub fn check(scene: &Scene, plan: &Plan) -> Result<()> {
     let f = &scene.file;
     let no = |key: &str, why: &str| {
-        Err(scene.error_at(0..0, format!("compat = \"vtk\" cannot mimic `{key}`: {why}")))
+        Err(scene.error_at(
+            0..0,
+            format!("compat = \"vtk\" cannot mimic `{key}`: {why}"),
+        ))
     };
     if f.camera.clipping_range.is_none() {
         return Err(scene.error_at(
@@ -54,40 +59,78 @@ pub fn check(scene: &Scene, plan: &Plan) -> Result<()> {
     }
     let s = &plan.settings;
     if s.model != OpticalModel::EmissionAbsorption {
-        return no("render.model", "VTK's mapper has the emission-absorption model only");
+        return no(
+            "render.model",
+            "VTK's mapper has the emission-absorption model only",
+        );
     }
     if s.blend == Blend::Average {
-        return no("render.blend = \"average\"", "the fixed-point mapper has no average blend");
+        return no(
+            "render.blend = \"average\"",
+            "the fixed-point mapper has no average blend",
+        );
     }
     if s.interpolation == Interpolation::Tricubic {
-        return no("render.interpolation = \"tricubic\"", "VTK has nearest and trilinear only");
+        return no(
+            "render.interpolation = \"tricubic\"",
+            "VTK has nearest and trilinear only",
+        );
     }
     if s.order == Order::BackToFront {
-        return no("render.order = \"back-to-front\"", "VTK composites front to back");
+        return no(
+            "render.order = \"back-to-front\"",
+            "VTK composites front to back",
+        );
     }
-    if f.volume.evaluate == Evaluate::Analytic || matches!(plan.volume, VolumeSource::Analytic { .. }) {
-        return no("volume.evaluate = \"analytic\"", "VTK samples a grid; use evaluate = \"grid\"");
+    if f.volume.evaluate == Evaluate::Analytic
+        || matches!(plan.volume, VolumeSource::Analytic { .. })
+    {
+        return no(
+            "volume.evaluate = \"analytic\"",
+            "VTK samples a grid; use evaluate = \"grid\"",
+        );
     }
     match &plan.transfer.opacity {
         Opacity::PerUnitDistance { .. } => {}
         Opacity::Extinction(_) => {
-            return no("transfer.extinction", "VTK's tables hold opacity per unit distance; give `opacity`")
+            return no(
+                "transfer.extinction",
+                "VTK's tables hold opacity per unit distance; give `opacity`",
+            )
         }
-        Opacity::Levoy { .. } => return no("[[transfer.levoy]]", "VTK has no Levoy classification"),
+        Opacity::Levoy { .. } => {
+            return no("[[transfer.levoy]]", "VTK has no Levoy classification")
+        }
     }
     if plan.transfer.gradient_opacity.is_some() {
-        return no("transfer.gradient_opacity", "not implemented in compat mode");
+        return no(
+            "transfer.gradient_opacity",
+            "not implemented in compat mode",
+        );
     }
     if let Some(sh) = &plan.shading {
         if sh.model == ShadingModel::Phong {
-            return no("shading.model = \"phong\"", "VTK shades with the Blinn-Phong half vector");
+            return no(
+                "shading.model = \"phong\"",
+                "VTK shades with the Blinn-Phong half vector",
+            );
         }
         if matches!(s.blend, Blend::Maximum | Blend::Minimum) {
-            return no("[shading] with blend = maximum/minimum", "VTK does not shade projections");
+            return no(
+                "[shading] with blend = maximum/minimum",
+                "VTK does not shade projections",
+            );
         }
     }
-    if plan.lights.iter().any(|l| matches!(l, LightSpec::Fixed(Light::Point { .. }))) {
-        return no("light.kind = \"point\"", "VTK's mapper uses every light as a directional one");
+    if plan
+        .lights
+        .iter()
+        .any(|l| matches!(l, LightSpec::Fixed(Light::Point { .. })))
+    {
+        return no(
+            "light.kind = \"point\"",
+            "VTK's mapper uses every light as a directional one",
+        );
     }
     Ok(())
 }
@@ -144,21 +187,40 @@ fn quantise(x: f64) -> u16 {
 impl Tables {
     /// The tables for data with value range `range` (`integer`: an integer scalar type),
     /// a frame's transfer function, blend mode and sample distance (world units).
-    pub fn new(range: (f64, f64), integer: bool, transfer: &TransferFunction, blend: Blend, sample_distance: f64) -> Tables {
+    pub fn new(
+        range: (f64, f64),
+        integer: bool,
+        transfer: &TransferFunction,
+        blend: Blend,
+        sample_distance: f64,
+    ) -> Tables {
         let (lo, hi) = range;
         let (size, shift, scale) = if integer && hi - lo < 32767.0 {
             ((hi - lo) as usize + 1, (-lo) as f32, 1.0f32)
         } else {
-            let scale = if hi - lo != 0.0 { 32767.0 / (hi - lo) } else { 1.0 };
+            let scale = if hi - lo != 0.0 {
+                32767.0 / (hi - lo)
+            } else {
+                1.0
+            };
             (32768, (-lo) as f32, scale as f32)
         };
         let color_nodes = dedup(transfer.color.nodes());
         let (opacity_nodes, unit) = match &transfer.opacity {
-            Opacity::PerUnitDistance { opacity, unit_distance } => (dedup(opacity.nodes()), *unit_distance as f64),
+            Opacity::PerUnitDistance {
+                opacity,
+                unit_distance,
+            } => (dedup(opacity.nodes()), *unit_distance as f64),
             _ => (vec![(0.0, [0.0])], 1.0),
         };
         let factor = sample_distance / unit;
-        let at = |i: usize| if size > 1 { lo + (i as f64 / (size - 1) as f64) * (hi - lo) } else { 0.5 * (lo + hi) };
+        let at = |i: usize| {
+            if size > 1 {
+                lo + (i as f64 / (size - 1) as f64) * (hi - lo)
+            } else {
+                0.5 * (lo + hi)
+            }
+        };
         let mut color = Vec::with_capacity(size);
         let mut opacity = Vec::with_capacity(size);
         for i in 0..size {
@@ -171,7 +233,13 @@ impl Tables {
             }
             opacity.push(quantise(a as f64));
         }
-        Tables { size, shift, scale, color, opacity }
+        Tables {
+            size,
+            shift,
+            scale,
+            color,
+            opacity,
+        }
     }
 
     /// The table index of a value (f32 arithmetic, as VTK does for all but double data).
@@ -201,9 +269,13 @@ impl Tables {
 /// Table indices of every voxel.
 fn index_grid<T: Voxel>(data: &[T], tables: &Tables) -> Vec<u16> {
     if T::TYPE == ScalarType::F64 {
-        data.par_iter().map(|v| tables.index_f64(v.to_f64())).collect()
+        data.par_iter()
+            .map(|v| tables.index_f64(v.to_f64()))
+            .collect()
     } else {
-        data.par_iter().map(|v| tables.index_f32(v.to_f32())).collect()
+        data.par_iter()
+            .map(|v| tables.index_f32(v.to_f32()))
+            .collect()
     }
 }
 
@@ -244,7 +316,11 @@ pub fn decode_table() -> Vec<[f32; 3]> {
             }
             let theta = (i as f32 * (359.0f32 / 255.0)) as f64;
             let (p, th) = (phi.to_radians(), theta.to_radians());
-            t.push([(p.cos() * th.cos()) as f32, (p.cos() * th.sin()) as f32, p.sin() as f32]);
+            t.push([
+                (p.cos() * th.cos()) as f32,
+                (p.cos() * th.sin()) as f32,
+                p.sin() as f32,
+            ]);
         }
     }
     t
@@ -255,7 +331,11 @@ pub fn decode_table() -> Vec<[f32; 3]> {
 /// with doubled one-sided differences and retries at distance 2 and 3.
 fn normals<T: Voxel>(data: &[T], dims: [usize; 3], spacing: DVec3, range: (f64, f64)) -> Vec<u16> {
     let avg = (spacing.x + spacing.y + spacing.z) / 3.0;
-    let aspect = [spacing.x * 2.0 / avg, spacing.y * 2.0 / avg, spacing.z * 2.0 / avg];
+    let aspect = [
+        spacing.x * 2.0 / avg,
+        spacing.y * 2.0 / avg,
+        spacing.z * 2.0 / avg,
+    ];
     let [nx, ny, nz] = dims;
     let at = |x: usize, y: usize, z: usize| data[x + nx * (y + ny * z)];
     let cs1c = matches!(T::TYPE, ScalarType::U8 | ScalarType::U16 | ScalarType::I16);
@@ -282,7 +362,9 @@ fn normals<T: Voxel>(data: &[T], dims: [usize; 3], spacing: DVec3, range: (f64, 
                         n = [0.0; 3];
                     }
                 } else {
-                    let v = |x: usize, y: usize, z: usize| at(x.min(nx - 1), y.min(ny - 1), z.min(nz - 1)).to_f32();
+                    let v = |x: usize, y: usize, z: usize| {
+                        at(x.min(nx - 1), y.min(ny - 1), z.min(nz - 1)).to_f32()
+                    };
                     for d in 1..=3usize {
                         let p = [x, y, z];
                         for a in 0..3 {
@@ -315,7 +397,11 @@ fn normals<T: Voxel>(data: &[T], dims: [usize; 3], spacing: DVec3, range: (f64, 
         }
         out
     };
-    (0..nz).into_par_iter().map(slice).collect::<Vec<_>>().concat()
+    (0..nz)
+        .into_par_iter()
+        .map(slice)
+        .collect::<Vec<_>>()
+        .concat()
 }
 
 /// Diffuse and specular 15-bit tables per normal code (`BuildShadingTable`, all lights
@@ -329,8 +415,17 @@ pub struct ShadeTables {
 impl ShadeTables {
     /// `lights`: unit direction toward each light and its colour times intensity;
     /// `view`: the unit view direction (camera -> focal point).
-    pub fn new(decoded: &[[f32; 3]], lights: &[(DVec3, DVec3)], view: DVec3, shading: &crate::shade::Shading) -> ShadeTables {
-        let (kd, ks, power) = (shading.diffuse as f64, shading.specular as f64, shading.specular_power as f64);
+    pub fn new(
+        decoded: &[[f32; 3]],
+        lights: &[(DVec3, DVec3)],
+        view: DVec3,
+        shading: &crate::shade::Shading,
+    ) -> ShadeTables {
+        let (kd, ks, power) = (
+            shading.diffuse as f64,
+            shading.specular as f64,
+            shading.specular_power as f64,
+        );
         let mut diffuse = Vec::with_capacity(decoded.len());
         let mut specular = Vec::with_capacity(decoded.len());
         for n in decoded {
@@ -376,7 +471,14 @@ pub struct View {
 }
 
 impl View {
-    pub fn new(camera: &crate::camera::Camera, width: u32, height: u32, near: f64, far: f64, voxels_to_world: DMat4) -> View {
+    pub fn new(
+        camera: &crate::camera::Camera,
+        width: u32,
+        height: u32,
+        near: f64,
+        far: f64,
+        voxels_to_world: DMat4,
+    ) -> View {
         let back = (camera.position - camera.focal_point).normalize();
         let side = camera.up.cross(back).normalize();
         let up = back.cross(side);
@@ -410,9 +512,19 @@ impl View {
             }
         }
         // AdjustZBuffer(-1, 1, 0, 1): z' = (z + w) / 2.
-        let adjust = DMat4::from_cols(DVec4::X, DVec4::Y, DVec4::new(0.0, 0.0, 0.5, 0.0), DVec4::new(0.0, 0.0, 0.5, 1.0));
+        let adjust = DMat4::from_cols(
+            DVec4::X,
+            DVec4::Y,
+            DVec4::new(0.0, 0.0, 0.5, 0.0),
+            DVec4::new(0.0, 0.0, 0.5, 1.0),
+        );
         let voxels_to_view = adjust * p * view * voxels_to_world;
-        View { width, height, voxels_to_view, view_to_voxels: voxels_to_view.inverse() }
+        View {
+            width,
+            height,
+            voxels_to_view,
+            view_to_voxels: voxels_to_view.inverse(),
+        }
     }
 }
 
@@ -432,7 +544,8 @@ pub fn row_bounds(view: &View, bounds: [f64; 6], inside: bool) -> Option<RowBoun
     let (w, h) = (view.width as f32, view.height as f32);
     let m = view.voxels_to_view.as_mat4();
     let mut vp = [[0f32; 3]; 8];
-    let (mut min_x, mut min_y, mut max_x, mut max_y, mut min_z, mut max_z) = (1f32, 1f32, -1f32, -1f32, 1f32, 0f32);
+    let (mut min_x, mut min_y, mut max_x, mut max_y, mut min_z, mut max_z) =
+        (1f32, 1f32, -1f32, -1f32, 1f32, 0f32);
     let mut inside = inside;
     if inside {
         (min_x, max_x, min_y, max_y, min_z, max_z) = (-1.0, 1.0, -1.0, 1.0, 0.001, 0.001);
@@ -441,9 +554,18 @@ pub fn row_bounds(view: &View, bounds: [f64; 6], inside: bool) -> Option<RowBoun
         for k in 0..2 {
             for j in 0..2 {
                 for i in 0..2 {
-                    let p = glam::Vec4::new(bounds[i] as f32, bounds[2 + j] as f32, bounds[4 + k] as f32, 1.0);
+                    let p = glam::Vec4::new(
+                        bounds[i] as f32,
+                        bounds[2 + j] as f32,
+                        bounds[4 + k] as f32,
+                        1.0,
+                    );
                     let b = m * p;
-                    let v = if b.w != 1.0 { [b.x / b.w, b.y / b.w, b.z / b.w] } else { [b.x, b.y, b.z] };
+                    let v = if b.w != 1.0 {
+                        [b.x / b.w, b.y / b.w, b.z / b.w]
+                    } else {
+                        [b.x, b.y, b.z]
+                    };
                     min_x = min_x.min(v[0]);
                     min_y = min_y.min(v[1]);
                     max_x = max_x.max(v[0]);
@@ -478,17 +600,37 @@ pub fn row_bounds(view: &View, bounds: [f64; 6], inside: bool) -> Option<RowBoun
     let size = [(max_x - min_x + 1.0) as i32, (max_y - min_y + 1.0) as i32];
     let origin = [min_x as i32, min_y as i32];
     if inside {
-        return Some(RowBounds { origin, size, rows: vec![(0, size[0] - 1); size[1].max(0) as usize] });
+        return Some(RowBounds {
+            origin,
+            size,
+            rows: vec![(0, size[0] - 1); size[1].max(0) as usize],
+        });
     }
-    const EDGES: [[usize; 2]; 12] =
-        [[0, 1], [2, 3], [4, 5], [6, 7], [0, 2], [1, 3], [4, 6], [5, 7], [0, 4], [1, 5], [2, 6], [3, 7]];
+    const EDGES: [[usize; 2]; 12] = [
+        [0, 1],
+        [2, 3],
+        [4, 5],
+        [6, 7],
+        [0, 2],
+        [1, 3],
+        [4, 6],
+        [5, 7],
+        [0, 4],
+        [1, 5],
+        [2, 6],
+        [3, 7],
+    ];
     let lines: Vec<[f32; 4]> = EDGES
         .iter()
         .map(|e| {
             let px = |i: usize| (vp[i][0] + 1.0) * 0.5 * w - origin[0] as f32;
             let py = |i: usize| (vp[i][1] + 1.0) * 0.5 * h - origin[1] as f32;
             let (x1, y1, x2, y2) = (px(e[0]), py(e[0]), px(e[1]), py(e[1]));
-            if y1 < y2 { [x1, y1, x2, y2] } else { [x2, y2, x1, y1] }
+            if y1 < y2 {
+                [x1, y1, x2, y2]
+            } else {
+                [x2, y2, x1, y1]
+            }
         })
         .collect();
     let clamp = |v: i32| v.clamp(0, size[0] - 1);
@@ -503,7 +645,11 @@ pub fn row_bounds(view: &View, bounds: [f64; 6], inside: bool) -> Option<RowBoun
                     hi = hi.max(clamp((x - 1.0) as i32));
                 }
             }
-            if lo == hi { (size[0], 0) } else { (lo, hi) }
+            if lo == hi {
+                (size[0], 0)
+            } else {
+                (lo, hi)
+            }
         })
         .collect();
     Some(RowBounds { origin, size, rows })
@@ -598,12 +744,27 @@ pub fn clip_to_planes(start: &mut Vec3, end: &mut Vec3, planes: &[(Vec3, f32)]) 
 
 /// `ComputeRayInfo` after clipping: the lattice anchored at `orig_start` (the near plane)
 /// with `sample_distance` world units per step, its first point after `start`.
-pub fn fixed_ray(orig_start: Vec3, orig_end: Vec3, start: Vec3, end: Vec3, spacing: DVec3, sample_distance: f64) -> FixedRay {
-    let none = FixedRay { pos: [0; 3], dir: [0; 3], negative: [false; 3], steps: 0, first: 0 };
+pub fn fixed_ray(
+    orig_start: Vec3,
+    orig_end: Vec3,
+    start: Vec3,
+    end: Vec3,
+    spacing: DVec3,
+    sample_distance: f64,
+) -> FixedRay {
+    let none = FixedRay {
+        pos: [0; 3],
+        dir: [0; 3],
+        negative: [false; 3],
+        steps: 0,
+        first: 0,
+    };
     let dir0 = orig_end - orig_start;
     let world_len = (dir0.as_dvec3() * spacing).length() / sample_distance;
     let step = Vec3::from_array([0, 1, 2].map(|a| (dir0[a] as f64 / world_len) as f32));
-    let diff = Vec3::from_array([0, 1, 2].map(|a| (start[a] - orig_start[a]) * if step[a] < 0.0 { -1.0 } else { 1.0 }));
+    let diff = Vec3::from_array(
+        [0, 1, 2].map(|a| (start[a] - orig_start[a]) * if step[a] < 0.0 { -1.0 } else { 1.0 }),
+    );
     let mut n: i64 = -1;
     for a in 0..3 {
         let (b, c) = ((a + 1) % 3, (a + 2) % 3);
@@ -611,7 +772,11 @@ pub fn fixed_ray(orig_start: Vec3, orig_end: Vec3, start: Vec3, end: Vec3, spaci
             n = 1 + (diff[a] / step[a].abs()) as i64;
         }
     }
-    let first = if n > 0 { orig_start + step * n as f32 } else { start };
+    let first = if n > 0 {
+        orig_start + step * n as f32
+    } else {
+        start
+    };
     if !(first.x > 0.0 && first.y > 0.0 && first.z > 0.0) {
         return none;
     }
@@ -626,7 +791,11 @@ pub fn fixed_ray(orig_start: Vec3, orig_end: Vec3, start: Vec3, end: Vec3, spaci
         }
         let end_fp = fp(end[a].max(0.0));
         let s = if negative[a] {
-            if pos[a] > end_fp { 1 + (pos[a] - end_fp) / dir[a] } else { 0 }
+            if pos[a] > end_fp {
+                1 + (pos[a] - end_fp) / dir[a]
+            } else {
+                0
+            }
         } else if end_fp > pos[a] {
             1 + (end_fp - pos[a]) / dir[a]
         } else {
@@ -634,7 +803,13 @@ pub fn fixed_ray(orig_start: Vec3, orig_end: Vec3, start: Vec3, end: Vec3, spaci
         };
         steps = Some(steps.map_or(s, |m: u32| m.min(s)));
     }
-    FixedRay { pos, dir, negative, steps: steps.unwrap_or(0), first: n.max(0) }
+    FixedRay {
+        pos,
+        dir,
+        negative,
+        steps: steps.unwrap_or(0),
+        first: n.max(0),
+    }
 }
 
 // ------------------------------------------------------------------------ casting
@@ -671,12 +846,25 @@ impl Caster<'_> {
         for k in 0..ray.steps {
             if k > 0 {
                 for a in 0..3 {
-                    pos[a] = if ray.negative[a] { pos[a].wrapping_sub(ray.dir[a]) } else { pos[a].wrapping_add(ray.dir[a]) };
+                    pos[a] = if ray.negative[a] {
+                        pos[a].wrapping_sub(ray.dir[a])
+                    } else {
+                        pos[a].wrapping_add(ray.dir[a])
+                    };
                 }
             }
             let cell = [0, 1, 2].map(|a| ((pos[a] >> FP_SHIFT) as usize).min(hi[a]));
             let base = self.lin(cell);
-            let corners = [base, base + sx, base + sy, base + sx + sy, base + sz, base + sx + sz, base + sy + sz, base + sx + sy + sz];
+            let corners = [
+                base,
+                base + sx,
+                base + sy,
+                base + sx + sy,
+                base + sz,
+                base + sx + sz,
+                base + sy + sz,
+                base + sx + sy + sz,
+            ];
             let (val, weights) = if self.nearest {
                 (self.index[base], [0u32; 8])
             } else {
@@ -688,7 +876,9 @@ impl Caster<'_> {
                     (0x4000 + w1[0] * w2[1]) >> FP_SHIFT,
                     (0x4000 + w2[0] * w2[1]) >> FP_SHIFT,
                 ];
-                let w: [u32; 8] = std::array::from_fn(|c| (0x4000 + xy[c % 4] * if c < 4 { w1[2] } else { w2[2] }) >> FP_SHIFT);
+                let w: [u32; 8] = std::array::from_fn(|c| {
+                    (0x4000 + xy[c % 4] * if c < 4 { w1[2] } else { w2[2] }) >> FP_SHIFT
+                });
                 let mut sum: u64 = 0x7fff;
                 for c in 0..8 {
                     sum += self.index[corners[c]] as u64 * w[c] as u64;
@@ -710,7 +900,10 @@ impl Caster<'_> {
             if let (Some(normals), Some(shade)) = (self.normals, self.shade) {
                 let (d, s) = if self.nearest {
                     let code = normals[base] as usize;
-                    (shade.diffuse[code].map(|v| v as u32), shade.specular[code].map(|v| v as u32))
+                    (
+                        shade.diffuse[code].map(|v| v as u32),
+                        shade.specular[code].map(|v| v as u32),
+                    )
                 } else {
                     let mut d = [0x7fffu64; 3];
                     let mut s = [0x7fffu64; 3];
@@ -721,7 +914,10 @@ impl Caster<'_> {
                             s[ch] += shade.specular[code][ch] as u64 * weights[c] as u64;
                         }
                     }
-                    (d.map(|v| (v >> FP_SHIFT) as u32), s.map(|v| (v >> FP_SHIFT) as u32))
+                    (
+                        d.map(|v| (v >> FP_SHIFT) as u32),
+                        s.map(|v| (v >> FP_SHIFT) as u32),
+                    )
                 };
                 for ch in 0..3 {
                     let c = ((d[ch] * tmp[ch] + 0x7fff) >> FP_SHIFT) as u16;
@@ -743,7 +939,8 @@ impl Caster<'_> {
                 Some(i) => {
                     let a = self.tables.opacity[i as usize] as u32;
                     let c = self.tables.color[i as usize];
-                    let rgb = [0, 1, 2].map(|k| ((c[k] as u32 * a + 0x7fff) >> FP_SHIFT).min(32767));
+                    let rgb =
+                        [0, 1, 2].map(|k| ((c[k] as u32 * a + 0x7fff) >> FP_SHIFT).min(32767));
                     ([rgb[0], rgb[1], rgb[2], a], (a > 0).then_some(0))
                 }
             };
@@ -756,7 +953,9 @@ impl Caster<'_> {
 /// Renders one frame the way `vtkFixedPointVolumeRayCastMapper` does.
 pub fn render(plan: &Plan, volume: &VolumeSource, frame: &FrameParams) -> Film {
     match volume {
-        VolumeSource::Grid(v) => with_voxels!(&v.data, d => render_grid(plan, v, d.as_slice(), frame)),
+        VolumeSource::Grid(v) => {
+            with_voxels!(&v.data, d => render_grid(plan, v, d.as_slice(), frame))
+        }
         VolumeSource::Analytic { field, geometry } => {
             // The planner refuses this in compat mode; sample the field as VTK would see it.
             let v = field.to_volume(geometry.clone()).expect("a valid geometry");
@@ -773,7 +972,11 @@ pub fn render(plan: &Plan, volume: &VolumeSource, frame: &FrameParams) -> Film {
 fn render_grid<T: Voxel>(plan: &Plan, volume: &Volume, data: &[T], frame: &FrameParams) -> Film {
     let (w, h) = (plan.width, plan.height);
     let bg = plan.settings.background;
-    let empty = Pixel { rgba: [bg.x, bg.y, bg.z, 0.0], depth: f32::INFINITY, error: 0.0 };
+    let empty = Pixel {
+        rgba: [bg.x, bg.y, bg.z, 0.0],
+        depth: f32::INFINITY,
+        error: 0.0,
+    };
     let mut pixels = vec![empty; (w * h) as usize];
     let g = &volume.geometry;
     let dims = g.dims;
@@ -790,9 +993,17 @@ fn render_grid<T: Voxel>(plan: &Plan, volume: &Volume, data: &[T], frame: &Frame
     };
     let range = volume.value_range();
     let integer = is_integer(T::TYPE);
-    let tables = Tables::new(range, integer, &frame.transfer, plan.settings.blend, frame.step);
+    let tables = Tables::new(
+        range,
+        integer,
+        &frame.transfer,
+        plan.settings.blend,
+        frame.step,
+    );
     let index = index_grid(data, &tables);
-    let shading = plan.shading.filter(|_| matches!(plan.settings.blend, Blend::Composite | Blend::Additive));
+    let shading = plan
+        .shading
+        .filter(|_| matches!(plan.settings.blend, Blend::Composite | Blend::Additive));
     let normal_codes = shading.map(|_| normals(data, dims, g.spacing, range));
     let view_dir = (camera.focal_point - camera.position).normalize();
     let shade = shading.map(|s| {
@@ -800,10 +1011,14 @@ fn render_grid<T: Voxel>(plan: &Plan, volume: &Volume, data: &[T], frame: &Frame
             .lights
             .iter()
             .map(|l| match *l {
-                Light::Directional { direction, radiance } => (-direction.as_dvec3().normalize(), radiance.as_dvec3()),
-                Light::Point { position, radiance } => {
-                    ((position.as_dvec3() - camera.focal_point).normalize_or_zero(), radiance.as_dvec3())
-                }
+                Light::Directional {
+                    direction,
+                    radiance,
+                } => (-direction.as_dvec3().normalize(), radiance.as_dvec3()),
+                Light::Point { position, radiance } => (
+                    (position.as_dvec3() - camera.focal_point).normalize_or_zero(),
+                    radiance.as_dvec3(),
+                ),
             })
             .collect();
         ShadeTables::new(&decode_table(), &lights, view_dir, &s)
@@ -816,7 +1031,10 @@ fn render_grid<T: Voxel>(plan: &Plan, volume: &Volume, data: &[T], frame: &Frame
     let max = g.index_max();
     let mut bounds = [0.0, max.x, 0.0, max.y, 0.0, max.z];
     if let Some((lo, hi)) = frame.clipping.crop {
-        let (a, b) = (index_from_world.transform_point3(lo), index_from_world.transform_point3(hi));
+        let (a, b) = (
+            index_from_world.transform_point3(lo),
+            index_from_world.transform_point3(hi),
+        );
         for ax in 0..3 {
             bounds[2 * ax] = a[ax].min(b[ax]).clamp(0.0, max[ax]);
             bounds[2 * ax + 1] = a[ax].max(b[ax]).clamp(0.0, max[ax]);
@@ -825,7 +1043,12 @@ fn render_grid<T: Voxel>(plan: &Plan, volume: &Volume, data: &[T], frame: &Frame
     let p = index_from_world.transform_point3(camera.position);
     let inside = (0..3).all(|a| p[a] >= bounds[2 * a] && p[a] <= bounds[2 * a + 1]);
     let Some(rb) = row_bounds(&view, bounds, inside) else {
-        return Film { width: w, height: h, pixels, error_aov: false };
+        return Film {
+            width: w,
+            height: h,
+            pixels,
+            error_aov: false,
+        };
     };
     let planes: Vec<(Vec3, f32)> = frame
         .clipping
@@ -833,7 +1056,8 @@ fn render_grid<T: Voxel>(plan: &Plan, volume: &Volume, data: &[T], frame: &Frame
         .iter()
         .map(|pl| {
             let o = index_from_world.transform_point3(pl.origin);
-            let n = (world_from_index.matrix3.as_mat3().transpose() * pl.normal.as_vec3()).normalize();
+            let n =
+                (world_from_index.matrix3.as_mat3().transpose() * pl.normal.as_vec3()).normalize();
             (n, -(n.as_dvec3().dot(o)) as f32)
         })
         .collect();
@@ -856,31 +1080,48 @@ fn render_grid<T: Voxel>(plan: &Plan, volume: &Volume, data: &[T], frame: &Frame
         .map(|j| {
             let (first, last) = rb.rows[j as usize];
             let mut out = Vec::new();
-            let vy = (((j + rb.origin[1]) as f32 / h as f32) as f64 * 2.0 - 1.0 + (1.0 / h as f32) as f64) as f32;
+            let vy = (((j + rb.origin[1]) as f32 / h as f32) as f64 * 2.0 - 1.0
+                + (1.0 / h as f32) as f64) as f32;
             for i in first..=last {
-                let vx = (((i + rb.origin[0]) as f32 / w as f32) as f64 * 2.0 - 1.0 + (1.0 / w as f32) as f64) as f32;
+                let vx = (((i + rb.origin[0]) as f32 / w as f32) as f64 * 2.0 - 1.0
+                    + (1.0 / w as f32) as f64) as f32;
                 let f = |z: f32| {
                     let b = v2v * glam::Vec4::new(vx, vy, z, 1.0);
-                    if b.w != 1.0 { b.truncate() / b.w } else { b.truncate() }
+                    if b.w != 1.0 {
+                        b.truncate() / b.w
+                    } else {
+                        b.truncate()
+                    }
                 };
                 let (os, oe) = (f(0.0), f(1.0));
                 let (mut s, mut e) = (os, oe);
                 let mut rgba = [0u32; 4];
                 let mut depth = f32::INFINITY;
-                if clip_to_volume(&mut s, &mut e, oe - os, bounds32) && (planes.is_empty() || clip_to_planes(&mut s, &mut e, &planes)) {
+                if clip_to_volume(&mut s, &mut e, oe - os, bounds32)
+                    && (planes.is_empty() || clip_to_planes(&mut s, &mut e, &planes))
+                {
                     let ray = fixed_ray(os, oe, s, e, spacing, sd);
                     let (c, first_visible) = caster.cast(&ray);
                     rgba = c;
                     if let Some(k) = first_visible {
                         let start_world = world_from_index.transform_point3(os.as_dvec3());
-                        let to_near = if ortho { near } else { (start_world - camera.position).length() };
+                        let to_near = if ortho {
+                            near
+                        } else {
+                            (start_world - camera.position).length()
+                        };
                         depth = (to_near + (ray.first + k as i64) as f64 * sd) as f32;
                     }
                 }
                 let src = rgba.map(|v| v as f32 / 32767.0f32);
                 let a = src[3];
                 let px = Pixel {
-                    rgba: [src[0] + (1.0 - a) * bg.x, src[1] + (1.0 - a) * bg.y, src[2] + (1.0 - a) * bg.z, a],
+                    rgba: [
+                        src[0] + (1.0 - a) * bg.x,
+                        src[1] + (1.0 - a) * bg.y,
+                        src[2] + (1.0 - a) * bg.z,
+                        a,
+                    ],
                     depth,
                     error: 0.0,
                 };
@@ -903,7 +1144,12 @@ fn render_grid<T: Voxel>(plan: &Plan, volume: &Volume, data: &[T], frame: &Frame
     }
     // Pixels in the in-use rectangle that were not cast are VTK's (0, 0, 0, 0) over the
     // background, which is what `empty` already is.
-    Film { width: w, height: h, pixels, error_aov: false }
+    Film {
+        width: w,
+        height: h,
+        pixels,
+        error_aov: false,
+    }
 }
 
 #[cfg(test)]
@@ -914,49 +1160,83 @@ mod tests {
     fn tf(color: &[(f64, [f64; 3])], opacity: &[(f64, [f64; 1])], unit: f32) -> TransferFunction {
         TransferFunction::new(
             Piecewise::new(color).unwrap(),
-            Opacity::PerUnitDistance { opacity: Piecewise::new(opacity).unwrap(), unit_distance: unit },
+            Opacity::PerUnitDistance {
+                opacity: Piecewise::new(opacity).unwrap(),
+                unit_distance: unit,
+            },
         )
     }
 
     #[test]
     fn tables_for_u8_data_have_one_entry_per_value() {
-        let t = tf(&[(0.0, [0.0, 0.0, 0.0]), (255.0, [1.0, 1.0, 1.0])], &[(0.0, [0.0]), (255.0, [1.0])], 1.0);
+        let t = tf(
+            &[(0.0, [0.0, 0.0, 0.0]), (255.0, [1.0, 1.0, 1.0])],
+            &[(0.0, [0.0]), (255.0, [1.0])],
+            1.0,
+        );
         let tables = Tables::new((10.0, 200.0), true, &t, Blend::Maximum, 0.5);
         assert_eq!(tables.size, 191);
         assert_eq!(tables.index_f32(10.0), 0);
         assert_eq!(tables.index_f32(11.0), 1);
         assert_eq!(tables.index_f32(200.0), 190);
         // Entry i is the function at value 10 + i, quantised to 15 bits.
-        assert_eq!(tables.opacity[90], quantise((100.0f64 / 255.0) as f32 as f64));
-        assert_eq!(tables.color[190][0], quantise((200.0f64 / 255.0) as f32 as f64));
+        assert_eq!(
+            tables.opacity[90],
+            quantise((100.0f64 / 255.0) as f32 as f64)
+        );
+        assert_eq!(
+            tables.color[190][0],
+            quantise((200.0f64 / 255.0) as f32 as f64)
+        );
     }
 
     #[test]
     fn tables_for_float_data_span_the_data_range_in_32768_entries() {
-        let t = tf(&[(0.0, [1.0, 0.5, 0.0])], &[(-1.0, [0.0]), (3.0, [1.0])], 1.0);
+        let t = tf(
+            &[(0.0, [1.0, 0.5, 0.0])],
+            &[(-1.0, [0.0]), (3.0, [1.0])],
+            1.0,
+        );
         let tables = Tables::new((-1.0, 3.0), false, &t, Blend::Additive, 0.5);
         assert_eq!(tables.size, 32768);
         assert_eq!(tables.index_f32(-1.0), 0);
         assert_eq!(tables.index_f32(1.0), 16383);
         assert!(tables.index_f32(3.0) >= 32766);
-        assert_eq!(tables.index_f32(-5.0), 0, "below the range clamps to entry 0");
+        assert_eq!(
+            tables.index_f32(-5.0),
+            0,
+            "below the range clamps to entry 0"
+        );
         // Uncorrected (additive): a linear ramp 0..1 over the entries, uint16(a * 32767 + 0.5).
         assert_eq!(tables.opacity[0], 0);
         assert_eq!(tables.opacity[32767], 32767);
-        assert_eq!(tables.opacity[16384], quantise((16384.0 / 32767.0) as f32 as f64));
+        assert_eq!(
+            tables.opacity[16384],
+            quantise((16384.0 / 32767.0) as f32 as f64)
+        );
         assert_eq!(tables.color[5], [32767, quantise(0.5), 0]);
         // A wide integer range also uses 32768 scaled entries.
-        assert_eq!(Tables::new((0.0, 70000.0), true, &t, Blend::Additive, 0.5).size, 32768);
+        assert_eq!(
+            Tables::new((0.0, 70000.0), true, &t, Blend::Additive, 0.5).size,
+            32768
+        );
     }
 
     #[test]
     fn opacity_correction_only_in_composite_and_before_quantisation() {
-        let t = tf(&[(0.0, [1.0, 1.0, 1.0])], &[(0.0, [0.00005]), (1.0, [0.3])], 0.25);
+        let t = tf(
+            &[(0.0, [1.0, 1.0, 1.0])],
+            &[(0.0, [0.00005]), (1.0, [0.3])],
+            0.25,
+        );
         let comp = Tables::new((0.0, 1.0), false, &t, Blend::Composite, 0.5);
         let add = Tables::new((0.0, 1.0), false, &t, Blend::Additive, 0.5);
         let max = Tables::new((0.0, 1.0), false, &t, Blend::Maximum, 0.5);
         // factor 2: 1 - 0.7^2 = 0.51.
-        assert_eq!(comp.opacity[32767], quantise((1.0 - 0.7f64.powf(2.0)) as f32 as f64));
+        assert_eq!(
+            comp.opacity[32767],
+            quantise((1.0 - 0.7f64.powf(2.0)) as f32 as f64)
+        );
         assert_eq!(add.opacity[32767], quantise(0.3f32 as f64));
         assert_eq!(add.opacity, max.opacity);
         // Entries <= 0.0001 are not corrected: 0.00005 stays, quantised to 2.
@@ -983,7 +1263,11 @@ mod tests {
         let (first, last) = rb.rows[10];
         assert_eq!((first + rb.origin[0], last + rb.origin[0]), (9, 22));
         // Rows: in-use rows 3 ..= 17 (edges at 2.25 and 17.75) have pixels.
-        assert!(rb.rows[2].0 > rb.rows[2].1 && rb.rows[3].0 <= rb.rows[3].1 && rb.rows[17].0 <= rb.rows[17].1);
+        assert!(
+            rb.rows[2].0 > rb.rows[2].1
+                && rb.rows[3].0 <= rb.rows[3].1
+                && rb.rows[17].0 <= rb.rows[17].1
+        );
         assert!(rb.rows[18].0 > rb.rows[18].1);
     }
 
@@ -992,9 +1276,23 @@ mod tests {
         let t = tf(&[(0.0, [1.0, 1.0, 1.0])], &[(0.0, [0.3])], 1.0);
         let tables = Tables::new((0.0, 0.0), false, &t, Blend::Composite, 1.0);
         let index = vec![0u16; 8 * 8 * 8];
-        let caster = Caster { dims: [8; 3], index: &index, normals: None, shade: None, tables: &tables, blend: Blend::Composite, nearest: false };
+        let caster = Caster {
+            dims: [8; 3],
+            index: &index,
+            normals: None,
+            shade: None,
+            tables: &tables,
+            blend: Blend::Composite,
+            nearest: false,
+        };
         let pos = [(3.5 * FP_SCALE) as u32, (3.5 * FP_SCALE) as u32, 100];
-        let ray = FixedRay { pos, dir: [0, 0, 100], negative: [false; 3], steps: 1000, first: 0 };
+        let ray = FixedRay {
+            pos,
+            dir: [0, 0, 100],
+            negative: [false; 3],
+            steps: 1000,
+            first: 0,
+        };
         let (rgba, _) = caster.cast(&ray);
         let a = quantise(0.3f32 as f64) as u32;
         let mut r = 0x7fffu32;
@@ -1004,7 +1302,10 @@ mod tests {
             n += 1;
         }
         assert_eq!(rgba[3], 0x7fff - r);
-        assert!(n < 20 && r < 0xff && r * 2 > 0xff / 2, "stopped after {n} samples at {r}");
+        assert!(
+            n < 20 && r < 0xff && r * 2 > 0xff / 2,
+            "stopped after {n} samples at {r}"
+        );
     }
 
     #[test]
@@ -1012,7 +1313,12 @@ mod tests {
         let decoded = decode_table();
         assert_eq!(encode_normal([0.0; 3]), ZERO_NORMAL);
         assert_eq!(decoded[ZERO_NORMAL as usize], [0.0; 3]);
-        for n in [[1.0f32, 0.0, 0.0], [0.0, 0.0, 1.0], [0.6, -0.8, 0.0], [0.48, 0.6, -0.64]] {
+        for n in [
+            [1.0f32, 0.0, 0.0],
+            [0.0, 0.0, 1.0],
+            [0.6, -0.8, 0.0],
+            [0.48, 0.6, -0.64],
+        ] {
             let d = decoded[encode_normal(n) as usize];
             let dot = n[0] * d[0] + n[1] * d[1] + n[2] * d[2];
             assert!(dot > 0.9995, "{n:?} -> {d:?}");
@@ -1026,7 +1332,10 @@ mod tests {
         let d = e - s;
         assert!(clip_to_volume(&mut s, &mut e, d, b));
         let len = 9.98;
-        assert!((s.x - (0.01 + 0.001 * len)).abs() < 1e-5 && (e.x - (9.99 - 0.001 * len)).abs() < 1e-5, "{s} {e}");
+        assert!(
+            (s.x - (0.01 + 0.001 * len)).abs() < 1e-5 && (e.x - (9.99 - 0.001 * len)).abs() < 1e-5,
+            "{s} {e}"
+        );
         let (mut s, mut e) = (Vec3::new(-5.0, 11.0, 5.0), Vec3::new(15.0, 11.0, 5.0));
         let d = e - s;
         assert!(!clip_to_volume(&mut s, &mut e, d, b));
@@ -1038,10 +1347,18 @@ mod tests {
         let sp = DVec3::ONE;
         let (os, oe) = (Vec3::new(-2.3, 5.0, 5.0), Vec3::new(17.7, 5.0, 5.0));
         let (mut s, mut e) = (os, oe);
-        assert!(clip_to_volume(&mut s, &mut e, oe - os, [0.0, 10.0, 0.0, 10.0, 0.0, 10.0]));
+        assert!(clip_to_volume(
+            &mut s,
+            &mut e,
+            oe - os,
+            [0.0, 10.0, 0.0, 10.0, 0.0, 10.0]
+        ));
         let r = fixed_ray(os, oe, s, e, sp, 0.5);
         assert_eq!(r.first, 5);
-        assert_eq!(r.pos[0], ((-2.3f32 + 5.0 * 0.5f32) as f64 * FP_SCALE + 0.5) as u32);
+        assert_eq!(
+            r.pos[0],
+            ((-2.3f32 + 5.0 * 0.5f32) as f64 * FP_SCALE + 0.5) as u32
+        );
         assert_eq!(r.dir[0], (0.5 * FP_SCALE + 0.5) as u32);
         // From 0.2 to the exit at about 9.98: 20 samples (0.2, 0.7, ..., 9.7).
         assert_eq!(r.steps, 20);

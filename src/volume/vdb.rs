@@ -355,6 +355,7 @@ pub fn check_layout(bytes: &[u8]) -> std::result::Result<(), String> {
 }
 
 /// Reads the file and runs [`check_layout`].
+#[cfg_attr(not(feature = "openvdb"), allow(dead_code))]
 fn check_file(path: &Path) -> Result<()> {
     let bytes = std::fs::read(path).map_err(|e| Error::input(path, e))?;
     check_layout(&bytes).map_err(|m| Error::input(path, m))

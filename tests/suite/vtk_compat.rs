@@ -67,7 +67,11 @@ compat = "vtk"
 }
 
 fn max_diff(a: &Film, b: &Film) -> f32 {
-    a.pixels.iter().zip(&b.pixels).flat_map(|(p, q)| (0..4).map(move |c| (p.rgba[c] - q.rgba[c]).abs())).fold(0.0, f32::max)
+    a.pixels
+        .iter()
+        .zip(&b.pixels)
+        .flat_map(|(p, q)| (0..4).map(move |c| (p.rgba[c] - q.rgba[c]).abs()))
+        .fold(0.0, f32::max)
 }
 
 #[test]
@@ -89,9 +93,13 @@ fn what_compat_cannot_mimic_is_a_planner_error() {
         let e = plan_error(&box_scene(3.0, 0.05, extra));
         assert!(e.contains(key) && e.contains("compat"), "{extra}: {e}");
     }
-    let ext = box_scene(3.0, 0.05, "").replace("opacity = [[0.0, 0.05]]", "extinction = [[0.0, 0.5]]");
+    let ext =
+        box_scene(3.0, 0.05, "").replace("opacity = [[0.0, 0.05]]", "extinction = [[0.0, 0.5]]");
     assert!(plan_error(&ext).contains("transfer.extinction"));
-    let analytic = box_scene(3.0, 0.05, "").replace("[volume.grid]", "[volume]\nevaluate = \"analytic\"\n[volume.grid]");
+    let analytic = box_scene(3.0, 0.05, "").replace(
+        "[volume.grid]",
+        "[volume]\nevaluate = \"analytic\"\n[volume.grid]",
+    );
     assert!(plan_error(&analytic).contains("analytic"));
 }
 
@@ -103,11 +111,21 @@ fn homogeneous_box_is_vtks_discrete_sum() {
     let film = render(&plan(&box_scene(3.03, 0.05, "")), 0);
     let p = film.pixel(16, 16).rgba;
     let want = 1.0 - 0.95f64.powi(20);
-    assert!((p[3] as f64 - want).abs() < 1e-3, "alpha {} vs 1 - 0.95^20 = {want}", p[3]);
+    assert!(
+        (p[3] as f64 - want).abs() < 1e-3,
+        "alpha {} vs 1 - 0.95^20 = {want}",
+        p[3]
+    );
     // Premultiplied colour (1, 0.5, 0.25) * alpha, over a black background.
-    assert!((p[0] as f64 - want).abs() < 2e-3 && (p[1] as f64 - 0.5 * want).abs() < 2e-3, "{p:?}");
+    assert!(
+        (p[0] as f64 - want).abs() < 2e-3 && (p[1] as f64 - 0.5 * want).abs() < 2e-3,
+        "{p:?}"
+    );
     // Halving the unit distance doubles the optical depth: a' = 1 - 0.95^2 per sample.
-    let thick = render(&plan(&box_scene(3.03, 0.05, "").replace("unit_distance = 0.1", "unit_distance = 0.05")), 0);
+    let thick = render(
+        &plan(&box_scene(3.03, 0.05, "").replace("unit_distance = 0.1", "unit_distance = 0.05")),
+        0,
+    );
     let want2 = 1.0 - 0.95f64.powi(40);
     assert!((thick.pixel(16, 16).rgba[3] as f64 - want2).abs() < 2e-3);
 }
@@ -119,7 +137,10 @@ fn early_termination_below_0xff_of_0x7fff() {
     let film = render(&plan(&box_scene(3.03, 0.3, "")), 0);
     let a = film.pixel(16, 16).rgba[3] as f64;
     let remaining = 1.0 - a;
-    assert!(remaining < 255.0 / 32767.0 && remaining > 0.5 * 0.7f64.powi(14), "alpha {a}");
+    assert!(
+        remaining < 255.0 / 32767.0 && remaining > 0.5 * 0.7f64.powi(14),
+        "alpha {a}"
+    );
     assert!(a < 1.0 - 0.7f64.powi(20));
 }
 
@@ -132,7 +153,10 @@ fn rim_pixels_inside_the_silhouette_are_not_cast() {
     assert_eq!(a(23), 0.0, "right rim");
     assert!(a(9) > 0.5 && a(22) > 0.5);
     // The default mode casts them.
-    let default = render(&plan(&box_scene(3.03, 0.05, "").replace("compat = \"vtk\"", "")), 0);
+    let default = render(
+        &plan(&box_scene(3.03, 0.05, "").replace("compat = \"vtk\"", "")),
+        0,
+    );
     assert!(default.pixel(8, 16).rgba[3] > 0.5 && default.pixel(23, 16).rgba[3] > 0.5);
 }
 
@@ -142,17 +166,33 @@ fn samples_are_anchored_at_the_near_plane() {
     let half = render(&plan(&gauss_scene(2.0 + 0.5 * 2.0 / 23.0 * 0.5, "")), 0);
     let whole = render(&plan(&gauss_scene(2.0 + 0.5 * 2.0 / 23.0, "")), 0);
     let (d_half, d_whole) = (max_diff(&base, &half), max_diff(&base, &whole));
-    assert!(d_half > 1e-3, "half a step moves the samples: {d_half} (whole step {d_whole})");
+    assert!(
+        d_half > 1e-3,
+        "half a step moves the samples: {d_half} (whole step {d_whole})"
+    );
     // A whole step keeps the lattice (up to the float rounding of the positions).
-    assert!(d_whole < 2e-3 && d_whole * 5.0 < d_half, "whole step {d_whole} vs half {d_half}");
+    assert!(
+        d_whole < 2e-3 && d_whole * 5.0 < d_half,
+        "whole step {d_whole} vs half {d_half}"
+    );
 }
 
 #[test]
 fn frames_are_bit_identical_for_any_thread_count() {
     let shaded = gauss_scene(2.0, "").replace("[render]", "[shading]\n[render]");
-    for text in [shaded, gauss_scene(2.0, "interpolation = \"nearest\""), gauss_scene(2.0, "blend = \"maximum\"")] {
+    for text in [
+        shaded,
+        gauss_scene(2.0, "interpolation = \"nearest\""),
+        gauss_scene(2.0, "blend = \"maximum\""),
+    ] {
         let p = plan(&text);
-        let run = |n: usize| rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap().install(|| render(&p, 0));
+        let run = |n: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(n)
+                .build()
+                .unwrap()
+                .install(|| render(&p, 0))
+        };
         let one = run(1);
         assert!(one.pixels.iter().any(|p| p.rgba[3] > 0.0));
         assert_eq!(one, run(3));
