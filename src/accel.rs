@@ -11,23 +11,38 @@ use crate::transfer::{Opacity, TransferFunction};
 use crate::volume::grid::GridView;
 use crate::volume::Voxel;
 use glam::Vec3;
+use std::sync::atomic::{AtomicU32, Ordering};
 
-/// Macrocell edge in voxels (see the bench table in README for the measurement).
+/// Macrocell edge in voxels (a power of two; measured by `volbatch bench`, docs/performance.md).
 pub const SIZE: usize = 8;
+
+/// log2 of the edge the next [`Macrocells::build`] uses: SIZE, unless `volbatch bench` is
+/// measuring another edge (see [`set_edge_for_bench`]).
+static EDGE_LOG2: AtomicU32 = AtomicU32::new(SIZE.trailing_zeros());
+
+/// For `volbatch bench` only: the macrocell edge (4, 8, 16, ...) of the following builds.
+pub fn set_edge_for_bench(edge: usize) {
+    assert!(edge.is_power_of_two(), "macrocell edge {edge} must be a power of two");
+    EDGE_LOG2.store(edge.trailing_zeros(), Ordering::Relaxed);
+}
 
 /// Per-macrocell (min, max) of the finite values a sample there can take.
 #[derive(Clone, Debug)]
 pub struct Macrocells {
     cells: [usize; 3],
+    /// log2 of the edge in voxels.
+    shift: u32,
     ranges: Vec<(f32, f32)>,
 }
 
 impl Macrocells {
     pub fn build<T: Voxel>(g: &GridView<T>) -> Macrocells {
         let dims = g.dims();
-        let cells = dims.map(|d| d.div_ceil(SIZE).max(1));
+        let shift = EDGE_LOG2.load(Ordering::Relaxed);
+        let size = 1usize << shift;
+        let cells = dims.map(|d| d.div_ceil(size).max(1));
         let mut ranges = Vec::with_capacity(cells.iter().product());
-        let span = |b: usize, a: usize| ((b * SIZE).saturating_sub(1), ((b + 1) * SIZE + 1).min(dims[a] - 1));
+        let span = |b: usize, a: usize| ((b * size).saturating_sub(1), ((b + 1) * size + 1).min(dims[a] - 1));
         for bz in 0..cells[2] {
             let (z0, z1) = span(bz, 2);
             for by in 0..cells[1] {
@@ -50,13 +65,13 @@ impl Macrocells {
                 }
             }
         }
-        Macrocells { cells, ranges }
+        Macrocells { cells, shift, ranges }
     }
 
     /// The value range of the macrocell holding index position `p` (empty: lo > hi).
     #[inline]
     pub fn range_at(&self, p: Vec3) -> (f32, f32) {
-        let c = |a: usize| ((p[a].max(0.0) as usize) / SIZE).min(self.cells[a] - 1);
+        let c = |a: usize| ((p[a].max(0.0) as usize) >> self.shift).min(self.cells[a] - 1);
         self.ranges[c(0) + self.cells[0] * (c(1) + self.cells[1] * c(2))]
     }
 }

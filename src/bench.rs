@@ -45,6 +45,8 @@ enum Variant {
     /// `early_termination = 0` and `skip_empty = false`: every nominal sample is taken
     /// (the row the renderer's share of the sampling ceiling is computed from).
     EverySample,
+    /// Macrocells of this edge instead of accel::SIZE.
+    Macrocell(usize),
 }
 
 impl Variant {
@@ -56,6 +58,10 @@ impl Variant {
             Variant::UnusedLight => " +unused light",
             Variant::SkipOff => " skip_empty=off",
             Variant::EverySample => " ET=0 skip=off",
+            Variant::Macrocell(4) => " macrocell 4",
+            Variant::Macrocell(8) => " macrocell 8",
+            Variant::Macrocell(16) => " macrocell 16",
+            Variant::Macrocell(_) => " macrocell other",
         }
     }
 }
@@ -97,6 +103,7 @@ impl Spec {
                 Variant::UnusedLight => "_light",
                 Variant::SkipOff => "_noskip",
                 Variant::EverySample => "_every",
+                Variant::Macrocell(_) => "_mc",
             }
         )
     }
@@ -198,6 +205,10 @@ fn specs(quick: bool) -> Vec<Spec> {
     v.push(with(sparse.clone(), Variant::UnusedScalarClip));
     v.push(with(sparse, Variant::SkipOff));
     v.push(with(Spec { threads: 1, ..dense }, Variant::EverySample));
+    for edge in [4, 8, 16] {
+        v.push(with(base(256, false, false, 0.5, 2), Variant::Macrocell(edge)));
+        v.push(with(base(256, false, true, 0.5, 2), Variant::Macrocell(edge)));
+    }
     v
 }
 
@@ -266,6 +277,10 @@ fn nominal_samples(plan: &Plan, frame: &FrameParams) -> f64 {
 
 fn measure(spec: &Spec, dir: &Path, runs: usize) -> Result<Row> {
     let path = dir.join(format!("{}.toml", spec.slug()));
+    crate::accel::set_edge_for_bench(match spec.variant {
+        Variant::Macrocell(edge) => edge,
+        _ => crate::accel::SIZE,
+    });
     let text = spec.toml();
     std::fs::write(&path, &text).map_err(|e| Error::usage(format!("{}: {e}", path.display())))?;
     reset_peak_rss();

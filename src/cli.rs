@@ -455,6 +455,8 @@ fn render(args: RenderArgs) -> Result<()> {
         return preview(&plan, &frames, &args);
     }
     if args.dry_run {
+        use std::io::Write;
+        let mut out = std::io::stdout().lock();
         for &f in &frames {
             let p = crate::anim::frame_params(&plan, f);
             let mut v = crate::anim::to_json(&p);
@@ -462,7 +464,10 @@ fn render(args: RenderArgs) -> Result<()> {
             if let Err(m) = crate::anim::check_frame(&p) {
                 v["error"] = m.into();
             }
-            println!("{v}");
+            // A closed pipe (`| head`) ends the listing quietly.
+            if writeln!(out, "{v}").is_err() {
+                break;
+            }
         }
         return Ok(());
     }

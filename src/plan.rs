@@ -345,6 +345,7 @@ fn load_volume(scene: &Scene) -> Result<VolumeSource> {
         return Err(scene.error_at(key, "`array` and `component` apply to a file `source` only"));
     }
     let (span, field) = procedural.into_iter().next().expect("one procedural table");
+    check_procedural(&field).map_err(|m| scene.error_at(span.clone(), m))?;
     if let Some(g) = v.grid.as_ref().filter(|g| g.get_ref().name().is_some()) {
         return Err(scene.error_at(g.span(), "`grid = \"name\"` picks a grid of a .vdb `source`; a procedural grid is a [volume.grid] table"));
     }
@@ -611,7 +612,14 @@ fn lights(scene: &Scene) -> Result<Vec<LightSpec>> {
                 }
                 Ok(d.as_vec3())
             };
-            let stray = |ok: bool, key: &str| if ok { Ok(()) } else { Err(scene.error_at(l.span(), format!("`{key}` does not apply to a {:?} light", v.kind))) };
+            let kind = match v.kind {
+                LightKind::Headlight => "headlight",
+                LightKind::Directional => "directional",
+                LightKind::Point => "point",
+            };
+            let stray = |ok: bool, key: &str| {
+                if ok { Ok(()) } else { Err(scene.error_at(l.span(), format!("`{key}` does not apply to a \"{kind}\" light"))) }
+            };
             match v.kind {
                 LightKind::Headlight => {
                     stray(v.direction.is_none(), "direction")?;
@@ -801,4 +809,16 @@ fn overlays(scene: &Scene, volume: &VolumeSource) -> Result<Overlays> {
         });
     }
     Ok(Overlays { scalar_clip, slices, isosurfaces })
+}
+
+/// Parameters for which a procedural field is finite everywhere.
+fn check_procedural(field: &Procedural) -> Result<(), String> {
+    let ok = match *field {
+        Procedural::Gaussian { center, sigma, amplitude } => center.is_finite() && sigma > 0.0 && sigma.is_finite() && amplitude.is_finite(),
+        Procedural::Sphere { center, radius } => center.is_finite() && radius.is_finite(),
+        Procedural::Ramp { gradient, offset } => gradient.is_finite() && offset.is_finite(),
+        Procedural::Constant { value } => value.is_finite(),
+        Procedural::MarschnerLobb { fm, alpha } => fm.is_finite() && alpha.is_finite() && alpha > -1.0,
+    };
+    if ok { Ok(()) } else { Err(format!("procedural parameters {field:?} must be finite (gaussian sigma > 0, marschner-lobb alpha > -1)")) }
 }

@@ -557,6 +557,13 @@ impl<F: Field> FrameSetup<'_, F> {
             };
             match field.grid_dims() {
                 Some(dims) => walk_cells(dims, m.origin, m.dir, m.t0, m.t1, |cell, ta, tb| {
+                    // Macrocells first: most cells cannot hold any target value.
+                    if let Some((cells, _)) = &self.skip {
+                        let (lo, hi) = cells.range_at(Vec3::new(cell[0] as f32, cell[1] as f32, cell[2] as f32));
+                        if !targets.iter().any(|&(value, _)| value >= lo as f64 && value <= hi as f64) {
+                            return true;
+                        }
+                    }
                     let v = field.cell(cell);
                     let (lo, hi) = v.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
                     let base = DVec3::new(cell[0] as f64, cell[1] as f64, cell[2] as f64);

@@ -32,6 +32,8 @@ fn semantic_errors_point_at_the_value() {
         (with("[volume.sphere]", "[volume.sphere]\n[volume.box]"), "[volume] needs exactly one of `source` or a procedural table"),
         (with("[volume.sphere]", "[volume.sphere]\n[volume.grid]\ndimensions = [1, 4, 4]"), "test.toml:8:1: grid dimensions [1, 4, 4]"),
         (with("[volume.sphere]", "[volume]\narray = \"x\"\n[volume.sphere]"), "test.toml:8:9: `array` and `component` apply to a file"),
+        (with("[volume.sphere]", "[volume.gaussian]\nsigma = 0.0"), "test.toml:7:1: procedural parameters"),
+        (with("[transfer]", "[[light]]\nkind = \"point\"\ndirection = [0, 0, 1]\nposition = [0, 0, 2]\n[transfer]"), "`direction` does not apply to a \"point\" light"),
     ];
     for (text, want) in cases {
         let got = plan_error(&text);
