@@ -112,22 +112,29 @@ pub struct Trilinear<'a, T>(pub GridView<'a, T>);
 #[derive(Clone, Copy)]
 pub struct Tricubic<'a, T>(pub GridView<'a, T>);
 
+/// The [`Field`] methods every sampler over a [`GridView`] (its `.0`) shares.
+macro_rules! dense_field_methods {
+    () => {
+        fn index_max(&self) -> Vec3 {
+            self.0.max
+        }
+
+        fn macrocells(&self) -> Option<crate::accel::Macrocells> {
+            Some(crate::accel::Macrocells::build(&self.0))
+        }
+
+        fn grid_dims(&self) -> Option<[usize; 3]> {
+            Some(self.0.dims)
+        }
+
+        fn cell(&self, c: [usize; 3]) -> [f64; 8] {
+            self.0.cell(c)
+        }
+    };
+}
+
 impl<T: Voxel> Field for Nearest<'_, T> {
-    fn index_max(&self) -> Vec3 {
-        self.0.max
-    }
-
-    fn macrocells(&self) -> Option<crate::accel::Macrocells> {
-        Some(crate::accel::Macrocells::build(&self.0))
-    }
-
-    fn grid_dims(&self) -> Option<[usize; 3]> {
-        Some(self.0.dims)
-    }
-
-    fn cell(&self, c: [usize; 3]) -> [f64; 8] {
-        self.0.cell(c)
-    }
+    dense_field_methods!();
 
     #[inline]
     fn sample(&self, p: Vec3) -> f32 {
@@ -138,21 +145,7 @@ impl<T: Voxel> Field for Nearest<'_, T> {
 }
 
 impl<T: Voxel> Field for Trilinear<'_, T> {
-    fn index_max(&self) -> Vec3 {
-        self.0.max
-    }
-
-    fn macrocells(&self) -> Option<crate::accel::Macrocells> {
-        Some(crate::accel::Macrocells::build(&self.0))
-    }
-
-    fn grid_dims(&self) -> Option<[usize; 3]> {
-        Some(self.0.dims)
-    }
-
-    fn cell(&self, c: [usize; 3]) -> [f64; 8] {
-        self.0.cell(c)
-    }
+    dense_field_methods!();
 
     #[inline]
     fn sample(&self, p: Vec3) -> f32 {
@@ -174,46 +167,40 @@ impl<T: Voxel> Field for Trilinear<'_, T> {
 }
 
 impl<T: Voxel> Field for Tricubic<'_, T> {
-    fn index_max(&self) -> Vec3 {
-        self.0.max
-    }
-
-    fn macrocells(&self) -> Option<crate::accel::Macrocells> {
-        Some(crate::accel::Macrocells::build(&self.0))
-    }
-
-    fn grid_dims(&self) -> Option<[usize; 3]> {
-        Some(self.0.dims)
-    }
-
-    fn cell(&self, c: [usize; 3]) -> [f64; 8] {
-        self.0.cell(c)
-    }
+    dense_field_methods!();
 
     #[inline]
     fn sample(&self, p: Vec3) -> f32 {
         let g = &self.0;
-        let p = p.clamp(Vec3::ZERO, g.max);
-        let c = p.floor();
-        let f = p - c;
-        let w = [catmull_rom(f.x), catmull_rom(f.y), catmull_rom(f.z)];
-        let idx = |a: usize, o: i64| -> usize { (c[a] as i64 + o).clamp(0, g.dims[a] as i64 - 1) as usize };
-        let mut sum = 0.0;
-        for (kz, wz) in w[2].iter().enumerate() {
-            let k = idx(2, kz as i64 - 1);
-            let mut sy = 0.0;
-            for (ky, wy) in w[1].iter().enumerate() {
-                let j = idx(1, ky as i64 - 1);
-                let mut sx = 0.0;
-                for (kx, wx) in w[0].iter().enumerate() {
-                    sx += wx * g.at(idx(0, kx as i64 - 1), j, k);
-                }
-                sy += wy * sx;
-            }
-            sum += wz * sy;
-        }
-        sum
+        tricubic_at(g.max, g.dims, p, |i, j, k| g.at(i, j, k))
     }
+}
+
+/// Catmull-Rom interpolation at `p` over a grid of `dims` points whose values `at`
+/// returns (border points repeated); shared by the dense and sparse samplers so both give
+/// identical results.
+#[inline]
+pub(crate) fn tricubic_at(max: Vec3, dims: [usize; 3], p: Vec3, at: impl Fn(usize, usize, usize) -> f32) -> f32 {
+    let p = p.clamp(Vec3::ZERO, max);
+    let c = p.floor();
+    let f = p - c;
+    let w = [catmull_rom(f.x), catmull_rom(f.y), catmull_rom(f.z)];
+    let idx = |a: usize, o: i64| -> usize { (c[a] as i64 + o).clamp(0, dims[a] as i64 - 1) as usize };
+    let mut sum = 0.0;
+    for (kz, wz) in w[2].iter().enumerate() {
+        let k = idx(2, kz as i64 - 1);
+        let mut sy = 0.0;
+        for (ky, wy) in w[1].iter().enumerate() {
+            let j = idx(1, ky as i64 - 1);
+            let mut sx = 0.0;
+            for (kx, wx) in w[0].iter().enumerate() {
+                sx += wx * at(idx(0, kx as i64 - 1), j, k);
+            }
+            sy += wy * sx;
+        }
+        sum += wz * sy;
+    }
+    sum
 }
 
 /// Catmull-Rom weights of the points at offsets -1, 0, 1, 2 for a fraction `t`.

@@ -518,40 +518,8 @@ impl Field for SparseTricubic<'_> {
     #[inline]
     fn sample(&self, p: Vec3) -> f32 {
         let g = self.0;
-        let p = p.clamp(Vec3::ZERO, g.max);
-        let c = p.floor();
-        let f = p - c;
-        let w = [catmull_rom(f.x), catmull_rom(f.y), catmull_rom(f.z)];
-        let dims = g.geometry.dims;
-        let idx = |a: usize, o: i64| -> usize { (c[a] as i64 + o).clamp(0, dims[a] as i64 - 1) as usize };
-        let mut sum = 0.0;
-        for (kz, wz) in w[2].iter().enumerate() {
-            let k = idx(2, kz as i64 - 1);
-            let mut sy = 0.0;
-            for (ky, wy) in w[1].iter().enumerate() {
-                let j = idx(1, ky as i64 - 1);
-                let mut sx = 0.0;
-                for (kx, wx) in w[0].iter().enumerate() {
-                    sx += wx * g.at(idx(0, kx as i64 - 1), j, k);
-                }
-                sy += wy * sx;
-            }
-            sum += wz * sy;
-        }
-        sum
+        crate::volume::grid::tricubic_at(g.max, g.geometry.dims, p, |i, j, k| g.at(i, j, k))
     }
-}
-
-/// Catmull-Rom weights (as in `grid.rs`, so the results are identical).
-#[inline(always)]
-fn catmull_rom(t: f32) -> [f32; 4] {
-    let (t2, t3) = (t * t, t * t * t);
-    [
-        0.5 * (-t3 + 2.0 * t2 - t),
-        0.5 * (3.0 * t3 - 5.0 * t2 + 2.0),
-        0.5 * (-3.0 * t3 + 4.0 * t2 + t),
-        0.5 * (t3 - t2),
-    ]
 }
 
 #[cfg(test)]
