@@ -381,7 +381,9 @@ impl Rng {
 }
 
 /// Trilinear samples per second on one core over an `n`^3 grid of `T`: along coherent
-/// straight rays in random directions at 0.5-voxel steps, or at uniformly random positions.
+/// rays (bundles of 16x16 parallel rays one voxel apart, traced one after the other as the
+/// renderer's 16x16 tiles are, in random directions, at 0.5-voxel steps), or at uniformly
+/// random positions.
 fn ceiling<T: Voxel>(data: &[T], n: usize, coherent: bool) -> f64 {
     let field = Trilinear(GridView::new(data, [n, n, n]));
     let hi = field.index_max();
@@ -395,13 +397,17 @@ fn ceiling<T: Voxel>(data: &[T], n: usize, coherent: bool) -> f64 {
         while count < target {
             let c = DVec3::new(rng.next_f32() as f64, rng.next_f32() as f64, rng.next_f32() as f64) * hi.as_dvec3();
             let d = DVec3::new(rng.next_f32() as f64 - 0.5, rng.next_f32() as f64 - 0.5, rng.next_f32() as f64 - 0.5).normalize_or(DVec3::X);
-            let o = c - d * (4 * n) as f64;
-            let Some((t0, t1)) = clip_to_box(o, d, hi.as_dvec3()) else { continue };
-            let mut t = t0 + 0.25;
-            while t < t1 {
-                sum += field.sample((o + d * t).as_vec3());
-                t += 0.5;
-                count += 1;
+            let u = d.any_orthonormal_vector();
+            let v = d.cross(u);
+            for b in 0..256 {
+                let o = c + u * (b % 16) as f64 + v * (b / 16) as f64 - d * (4 * n) as f64;
+                let Some((t0, t1)) = clip_to_box(o, d, hi.as_dvec3()) else { continue };
+                let mut t = t0 + 0.25;
+                while t < t1 {
+                    sum += field.sample((o + d * t).as_vec3());
+                    t += 0.5;
+                    count += 1;
+                }
             }
         }
     } else {
@@ -419,24 +425,30 @@ fn ceiling<T: Voxel>(data: &[T], n: usize, coherent: bool) -> f64 {
     count as f64 / s
 }
 
-/// (label, samples per second on one core) of the sampling ceiling on a 256^3 grid.
-fn ceilings() -> Vec<(String, f64)> {
-    let n = 256;
-    let mut rng = Rng(7);
-    let f: Vec<f32> = (0..n * n * n).map(|_| rng.next_f32()).collect();
-    let u: Vec<u8> = f.iter().map(|&x| (x * 255.0) as u8).collect();
-    vec![
-        ("f32 coherent rays".into(), ceiling(&f, n, true)),
-        ("f32 random positions".into(), ceiling(&f, n, false)),
-        ("u8 coherent rays".into(), ceiling(&u, n, true)),
-        ("u8 random positions".into(), ceiling(&u, n, false)),
-    ]
+/// (grid edge, label, samples per second on one core) of the sampling ceiling.
+fn ceilings() -> Vec<(usize, String, f64)> {
+    let mut out = Vec::new();
+    for n in [128, 256] {
+        let mut rng = Rng(7);
+        let f: Vec<f32> = (0..n * n * n).map(|_| rng.next_f32()).collect();
+        let u: Vec<u8> = f.iter().map(|&x| (x * 255.0) as u8).collect();
+        out.push((n, "f32 coherent rays".into(), ceiling(&f, n, true)));
+        out.push((n, "f32 random positions".into(), ceiling(&f, n, false)));
+        out.push((n, "u8 coherent rays".into(), ceiling(&u, n, true)));
+        out.push((n, "u8 random positions".into(), ceiling(&u, n, false)));
+        for (_, label, s) in &out[out.len() - 4..] {
+            eprintln!("bench: ceiling {n}^3 {label}: {:.1} Msamples/s", s / 1e6);
+        }
+    }
+    out
 }
 
 /// Runs the bench and prints (and writes `out_dir/bench.md`) the table.
 pub fn run(opts: &BenchOptions) -> Result<String> {
     let dir = opts.out_dir.join("scenes");
     std::fs::create_dir_all(&dir).map_err(|e| Error::usage(format!("{}: {e}", dir.display())))?;
+    eprintln!("bench: trilinear sampling ceiling (1 core, 128^3 and 256^3)...");
+    let ceil = ceilings();
     let mut rows = Vec::new();
     for spec in specs(opts.quick) {
         let row = measure(&spec, &dir, opts.runs.max(1))?;
@@ -454,8 +466,6 @@ pub fn run(opts: &BenchOptions) -> Result<String> {
     } else {
         None
     };
-    eprintln!("bench: sampling ceiling (1 core, 256^3)...");
-    let ceil = ceilings();
     let mut t = String::new();
     t += &format!(
         "volbatch bench{}: 512x512, Marschner-Lobb on a float32 grid, median of {} renders (first excluded)\n\n",
@@ -485,12 +495,12 @@ pub fn run(opts: &BenchOptions) -> Result<String> {
         t += &format!("\nVTK {v} vtkFixedPointVolumeRayCastMapper via scripts/bench_vtk.py, same scene files.\n");
     }
     t += "\nSamples are nominal: every step of each ray through the volume box and clipping (no early termination, no skipping), the same count for both renderers.\n";
-    t += "\nTrilinear sampling ceiling, 1 core, 256^3 grid (Trilinear::sample in a bare loop):\n\n| access | Msamples/s |\n|---|---:|\n";
-    for (label, s) in &ceil {
-        t += &format!("| {label} | {:.1} |\n", s / 1e6);
+    t += "\nTrilinear sampling ceiling, 1 core (Trilinear::sample in a bare loop):\n\n| grid | access | Msamples/s |\n|---|---|---:|\n";
+    for (n, label, s) in &ceil {
+        t += &format!("| {n}^3 | {label} | {:.1} |\n", s / 1e6);
     }
     if let Some(every) = rows.iter().find(|r| r.spec.variant == Variant::EverySample) {
-        let c = ceil[0].1;
+        let c = ceil.iter().find(|(n, l, _)| *n == every.spec.n && l == "f32 coherent rays").map_or(f64::NAN, |c| c.2);
         t += &format!(
             "\nRenderer share of the f32 coherent ceiling ({}, every sample taken): {:.1} / {:.1} Msamples/s/core = {:.0}%\n",
             every.spec.name(),

@@ -258,6 +258,12 @@ pub fn load_file(path: &std::path::Path, select: &crate::volume::vtk::ArraySelec
 /// is the grid name there.
 pub fn load_source(path: &std::path::Path, select: &crate::volume::vtk::ArraySelect) -> Result<VolumeSource> {
     if crate::volume::vdb::is_vdb_path(path) && path.is_file() {
+        if !matches!(select.component, crate::volume::vtk::Component::Index(0)) {
+            return Err(Error::usage(format!(
+                "{}: `component` selects a component of a VTK array; a .vdb grid is scalar (remove the key)",
+                path.display()
+            )));
+        }
         return crate::volume::vdb::load(path, select.array.as_deref()).map(|g| VolumeSource::Sparse(g.volume));
     }
     load_file(path, select).map(VolumeSource::Grid)
