@@ -32,7 +32,9 @@ mod vdb {
 
     fn var(name: &str) -> Option<PathBuf> {
         println!("cargo:rerun-if-env-changed={name}");
-        env::var_os(name).filter(|v| !v.is_empty()).map(PathBuf::from)
+        env::var_os(name)
+            .filter(|v| !v.is_empty())
+            .map(PathBuf::from)
     }
 
     fn find_include() -> PathBuf {
@@ -95,9 +97,16 @@ mod vdb {
 
     /// OpenVDB's headers include Boost's; without them the shim cannot compile.
     fn check_boost(include: &Path) {
-        let dirs = [include.to_path_buf(), "/usr/include".into(), "/usr/local/include".into()];
+        let dirs = [
+            include.to_path_buf(),
+            "/usr/include".into(),
+            "/usr/local/include".into(),
+        ];
         if !dirs.iter().any(|d| d.join("boost/version.hpp").is_file()) {
-            fail(&format!("the Boost headers (boost/version.hpp) are not in {}", list(&dirs)));
+            fail(&format!(
+                "the Boost headers (boost/version.hpp) are not in {}",
+                list(&dirs)
+            ));
         }
     }
 
@@ -106,16 +115,34 @@ mod vdb {
         if var("LIBCLANG_PATH").is_some() {
             return;
         }
-        let mut dirs: Vec<PathBuf> = ["/usr/lib/x86_64-linux-gnu", "/usr/lib/aarch64-linux-gnu", "/usr/lib64", "/usr/lib", "/usr/local/lib"]
-            .iter()
-            .map(PathBuf::from)
-            .collect();
+        let mut dirs: Vec<PathBuf> = [
+            "/usr/lib/x86_64-linux-gnu",
+            "/usr/lib/aarch64-linux-gnu",
+            "/usr/lib64",
+            "/usr/lib",
+            "/usr/local/lib",
+        ]
+        .iter()
+        .map(PathBuf::from)
+        .collect();
         if let Ok(entries) = std::fs::read_dir("/usr/lib") {
-            dirs.extend(entries.flatten().map(|e| e.path()).filter(|p| p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("llvm"))).map(|p| p.join("lib")));
+            dirs.extend(
+                entries
+                    .flatten()
+                    .map(|e| e.path())
+                    .filter(|p| {
+                        p.file_name()
+                            .is_some_and(|n| n.to_string_lossy().starts_with("llvm"))
+                    })
+                    .map(|p| p.join("lib")),
+            );
         }
         let found = dirs.iter().any(|d| {
             std::fs::read_dir(d).is_ok_and(|entries| {
-                entries.flatten().any(|e| e.file_name().to_string_lossy().starts_with("libclang") && e.file_name().to_string_lossy().contains(".so"))
+                entries.flatten().any(|e| {
+                    e.file_name().to_string_lossy().starts_with("libclang")
+                        && e.file_name().to_string_lossy().contains(".so")
+                })
             })
         });
         if !found {
@@ -128,7 +155,9 @@ mod vdb {
         let lib = find_lib();
         check_boost(&include);
         check_libclang();
-        let manifest = PathBuf::from(env::var_os("CARGO_MANIFEST_DIR").expect("cargo sets CARGO_MANIFEST_DIR"));
+        let manifest = PathBuf::from(
+            env::var_os("CARGO_MANIFEST_DIR").expect("cargo sets CARGO_MANIFEST_DIR"),
+        );
         let ffi = manifest.join("src/ffi");
         for f in ["vdb_shim.h", "vdb_shim.cpp"] {
             println!("cargo:rerun-if-changed={}", ffi.join(f).display());
@@ -144,7 +173,10 @@ mod vdb {
             .warnings(false)
             .flag_if_supported("-Wno-deprecated-declarations");
         if let Err(e) = build.try_compile("volbatch_vdb_shim") {
-            fail(&format!("compiling src/ffi/vdb_shim.cpp against {} failed:\n{e}", include.display()));
+            fail(&format!(
+                "compiling src/ffi/vdb_shim.cpp against {} failed:\n{e}",
+                include.display()
+            ));
         }
 
         println!("cargo:rustc-link-search=native={}", lib.display());

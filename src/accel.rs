@@ -22,7 +22,10 @@ static EDGE_LOG2: AtomicU32 = AtomicU32::new(SIZE.trailing_zeros());
 
 /// For `volbatch bench` only: the macrocell edge (4, 8, 16, ...) of the following builds.
 pub fn set_edge_for_bench(edge: usize) {
-    assert!(edge.is_power_of_two(), "macrocell edge {edge} must be a power of two");
+    assert!(
+        edge.is_power_of_two(),
+        "macrocell edge {edge} must be a power of two"
+    );
     EDGE_LOG2.store(edge.trailing_zeros(), Ordering::Relaxed);
 }
 
@@ -42,7 +45,12 @@ impl Macrocells {
         let size = 1usize << shift;
         let cells = dims.map(|d| d.div_ceil(size).max(1));
         let mut ranges = Vec::with_capacity(cells.iter().product());
-        let span = |b: usize, a: usize| ((b * size).saturating_sub(1), ((b + 1) * size + 1).min(dims[a] - 1));
+        let span = |b: usize, a: usize| {
+            (
+                (b * size).saturating_sub(1),
+                ((b + 1) * size + 1).min(dims[a] - 1),
+            )
+        };
         for bz in 0..cells[2] {
             let (z0, z1) = span(bz, 2);
             for by in 0..cells[1] {
@@ -65,7 +73,11 @@ impl Macrocells {
                 }
             }
         }
-        Macrocells { cells, shift, ranges }
+        Macrocells {
+            cells,
+            shift,
+            ranges,
+        }
     }
 
     /// The value range of the macrocell holding index position `p` (empty: lo > hi).
@@ -85,7 +97,9 @@ impl VisibleRanges {
     /// on the gradient only).
     pub fn of(transfer: &TransferFunction, clip: Option<&ScalarClip>) -> Option<VisibleRanges> {
         let nodes: Vec<(f32, f32)> = match &transfer.opacity {
-            Opacity::PerUnitDistance { opacity, .. } => opacity.nodes().map(|(x, y)| (x, y[0])).collect(),
+            Opacity::PerUnitDistance { opacity, .. } => {
+                opacity.nodes().map(|(x, y)| (x, y[0])).collect()
+            }
             Opacity::Extinction(e) => e.nodes().map(|(x, y)| (x, y[0])).collect(),
             Opacity::Levoy { .. } => return None,
         };
@@ -128,7 +142,9 @@ mod tests {
     #[test]
     fn macrocells_bound_their_samples() {
         let dims = [20, 9, 3];
-        let v: Vec<f32> = (0..dims.iter().product::<usize>()).map(|n| (n % 20) as f32).collect();
+        let v: Vec<f32> = (0..dims.iter().product::<usize>())
+            .map(|n| (n % 20) as f32)
+            .collect();
         let g = GridView::new(&v, dims);
         let m = Macrocells::build(&g);
         // Cell 0 along x covers points 0..=9 (with the margin), cell 1 points 7..=17.
@@ -142,14 +158,25 @@ mod tests {
         let tf = TransferFunction::new(
             Piecewise::new(&[(0.0, [1.0, 1.0, 1.0])]).unwrap(),
             Opacity::PerUnitDistance {
-                opacity: Piecewise::new(&[(0.0, [0.0]), (1.0, [0.0]), (2.0, [0.5]), (3.0, [0.0]), (5.0, [0.0])]).unwrap(),
+                opacity: Piecewise::new(&[
+                    (0.0, [0.0]),
+                    (1.0, [0.0]),
+                    (2.0, [0.5]),
+                    (3.0, [0.0]),
+                    (5.0, [0.0]),
+                ])
+                .unwrap(),
                 unit_distance: 1.0,
             },
         );
         let r = VisibleRanges::of(&tf, None).unwrap();
         assert_eq!(r, VisibleRanges(vec![(1.0, 2.0), (2.0, 3.0)]));
         assert!(!r.intersects((3.5, 4.5)) && r.intersects((2.9, 9.0)));
-        let clip = ScalarClip { ranges: vec![(2.5, 10.0)], soft: 0.0, slices: false };
+        let clip = ScalarClip {
+            ranges: vec![(2.5, 10.0)],
+            soft: 0.0,
+            slices: false,
+        };
         let c = VisibleRanges::of(&tf, Some(&clip)).unwrap();
         assert_eq!(c, VisibleRanges(vec![(2.5, 3.0)]));
     }

@@ -8,7 +8,7 @@
 //! empty-space skipping off, and a trilinear-sampling ceiling microbenchmark
 //! (docs/performance.md).
 
-use crate::anim::{frame_params, FrameParams};
+use crate::anim::frame_params;
 use crate::error::{Error, Result};
 use crate::plan::Plan;
 use crate::render::{clip_to_box, render_frame};
@@ -154,14 +154,25 @@ unit_distance = 0.02
             s += "\n[shading]\nambient = 0.1\ndiffuse = 0.7\nspecular = 0.2\nspecular_power = 10.0\n";
         }
         match self.variant {
-            Variant::UnusedClipPlane => s += "\n[[clip_plane]]\norigin = [0.0, -5.0, 0.0]\nnormal = [0.0, 1.0, 0.0]\n",
+            Variant::UnusedClipPlane => {
+                s += "\n[[clip_plane]]\norigin = [0.0, -5.0, 0.0]\nnormal = [0.0, 1.0, 0.0]\n"
+            }
             Variant::UnusedScalarClip => s += "\n[scalar_clip]\nranges = [[-10.0, 10.0]]\n",
-            Variant::UnusedLight => s += "\n[[light]]\nkind = \"directional\"\ndirection = [0.0, -1.0, 0.0]\n",
+            Variant::UnusedLight => {
+                s += "\n[[light]]\nkind = \"directional\"\ndirection = [0.0, -1.0, 0.0]\n"
+            }
             _ => {}
         }
         // VTK stops a ray at transmittance < 255/32767; volbatch is given the same threshold.
-        let et = if self.variant == Variant::EverySample { 0.0 } else { 255.0 / 32767.0 };
-        s += &format!("\n[render]\nstep = {}\nearly_termination = {et}\nbackground = [0.0, 0.0, 0.0]\n", self.step);
+        let et = if self.variant == Variant::EverySample {
+            0.0
+        } else {
+            255.0 / 32767.0
+        };
+        s += &format!(
+            "\n[render]\nstep = {}\nearly_termination = {et}\nbackground = [0.0, 0.0, 0.0]\n",
+            self.step
+        );
         if matches!(self.variant, Variant::SkipOff | Variant::EverySample) {
             s += "skip_empty = false\n";
         }
@@ -171,7 +182,14 @@ unit_distance = 0.02
 
 fn specs(quick: bool) -> Vec<Spec> {
     let mut v = Vec::new();
-    let base = |n, dense, shaded, step, threads| Spec { n, dense, shaded, step, threads, variant: Variant::Base };
+    let base = |n, dense, shaded, step, threads| Spec {
+        n,
+        dense,
+        shaded,
+        step,
+        threads,
+        variant: Variant::Base,
+    };
     if quick {
         // The VTK reference points (256^3, 2 threads, step 0.5), then 128^3.
         v.push(base(256, true, false, 0.5, 2));
@@ -204,10 +222,22 @@ fn specs(quick: bool) -> Vec<Spec> {
     v.push(with(dense.clone(), Variant::SkipOff));
     v.push(with(sparse.clone(), Variant::UnusedScalarClip));
     v.push(with(sparse, Variant::SkipOff));
-    v.push(with(Spec { threads: 1, ..dense }, Variant::EverySample));
+    v.push(with(
+        Spec {
+            threads: 1,
+            ..dense
+        },
+        Variant::EverySample,
+    ));
     for edge in [4, 8, 16] {
-        v.push(with(base(256, false, false, 0.5, 2), Variant::Macrocell(edge)));
-        v.push(with(base(256, false, true, 0.5, 2), Variant::Macrocell(edge)));
+        v.push(with(
+            base(256, false, false, 0.5, 2),
+            Variant::Macrocell(edge),
+        ));
+        v.push(with(
+            base(256, false, true, 0.5, 2),
+            Variant::Macrocell(edge),
+        ));
     }
     v
 }
@@ -243,7 +273,11 @@ fn status_mib(key: &str) -> f64 {
     std::fs::read_to_string("/proc/self/status")
         .ok()
         .and_then(|s| {
-            s.lines().find(|l| l.starts_with(key)).and_then(|l| l.split_whitespace().nth(1).and_then(|kb| kb.parse::<f64>().ok()))
+            s.lines().find(|l| l.starts_with(key)).and_then(|l| {
+                l.split_whitespace()
+                    .nth(1)
+                    .and_then(|kb| kb.parse::<f64>().ok())
+            })
         })
         .map_or(f64::NAN, |kb| kb / 1024.0)
 }
@@ -251,28 +285,11 @@ fn status_mib(key: &str) -> f64 {
 fn median(v: &mut [f64]) -> f64 {
     v.sort_by(f64::total_cmp);
     let n = v.len();
-    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
-}
-
-/// Sum over the frame's rays of the samples at `step` through the volume box and the clipping.
-fn nominal_samples(plan: &Plan, frame: &FrameParams) -> f64 {
-    let g = plan.volume.geometry();
-    let ifw = g.index_from_world();
-    let hi = g.index_max();
-    let rays = frame.camera.rays(plan.width, plan.height);
-    let mut total = 0.0;
-    for y in 0..plan.height {
-        for x in 0..plan.width {
-            let ray = rays.ray(x, y);
-            let o = ifw.transform_point3(ray.origin);
-            let d = ifw.transform_vector3(ray.direction);
-            let iv = clip_to_box(o, d, hi).and_then(|(a, b)| if frame.clipping.is_empty() { Some((a, b)) } else { frame.clipping.clip(&ray, a, b) });
-            if let Some((t0, t1)) = iv {
-                total += ((t1 - t0) / frame.step).ceil();
-            }
-        }
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
     }
-    total
 }
 
 fn measure(spec: &Spec, dir: &Path, runs: usize) -> Result<Row> {
@@ -314,7 +331,12 @@ fn measure(spec: &Spec, dir: &Path, runs: usize) -> Result<Row> {
         scene_path: path,
         median: median(&mut times),
         min,
-        nominal_samples: nominal_samples(&plan, &frame),
+        nominal_samples: crate::render::nominal_samples(
+            plan.volume.geometry(),
+            &frame,
+            plan.width,
+            plan.height,
+        ) as f64,
         peak_mib,
         volume_mib,
         vtk: None,
@@ -327,7 +349,12 @@ fn run_vtk(rows: &mut [Row], runs: usize) -> std::result::Result<String, String>
         .arg("scripts/setup")
         .output()
         .ok()
-        .and_then(|o| o.status.success().then(|| PathBuf::from(String::from_utf8_lossy(&o.stdout).trim().to_string()).join("bin/python")))
+        .and_then(|o| {
+            o.status.success().then(|| {
+                PathBuf::from(String::from_utf8_lossy(&o.stdout).trim().to_string())
+                    .join("bin/python")
+            })
+        })
         .filter(|p| p.exists())
         .ok_or("no Python venv (run scripts/setup from the repository root)")?;
     let args: Vec<String> = rows
@@ -349,7 +376,9 @@ fn run_vtk(rows: &mut [Row], runs: usize) -> std::result::Result<String, String>
     }
     let mut version = String::new();
     for line in String::from_utf8_lossy(&out.stdout).lines() {
-        let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else { continue };
+        let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else {
+            continue;
+        };
         if let Some(ver) = v["vtk_version"].as_str() {
             version = ver.to_string();
             continue;
@@ -358,7 +387,13 @@ fn run_vtk(rows: &mut [Row], runs: usize) -> std::result::Result<String, String>
             eprintln!("bench: VTK: {}: {e}", v["scene"]);
             continue;
         }
-        let (Some(scene), Some(threads), Some(med)) = (v["scene"].as_str(), v["threads"].as_u64(), v["median"].as_f64()) else { continue };
+        let (Some(scene), Some(threads), Some(med)) = (
+            v["scene"].as_str(),
+            v["threads"].as_u64(),
+            v["median"].as_f64(),
+        ) else {
+            continue;
+        };
         for r in rows.iter_mut() {
             if r.scene_path.display().to_string() == scene && r.spec.threads as u64 == threads {
                 r.vtk = Some(med);
@@ -395,13 +430,24 @@ fn ceiling<T: Voxel>(data: &[T], n: usize, coherent: bool) -> f64 {
     if coherent {
         start = Instant::now();
         while count < target {
-            let c = DVec3::new(rng.next_f32() as f64, rng.next_f32() as f64, rng.next_f32() as f64) * hi.as_dvec3();
-            let d = DVec3::new(rng.next_f32() as f64 - 0.5, rng.next_f32() as f64 - 0.5, rng.next_f32() as f64 - 0.5).normalize_or(DVec3::X);
+            let c = DVec3::new(
+                rng.next_f32() as f64,
+                rng.next_f32() as f64,
+                rng.next_f32() as f64,
+            ) * hi.as_dvec3();
+            let d = DVec3::new(
+                rng.next_f32() as f64 - 0.5,
+                rng.next_f32() as f64 - 0.5,
+                rng.next_f32() as f64 - 0.5,
+            )
+            .normalize_or(DVec3::X);
             let u = d.any_orthonormal_vector();
             let v = d.cross(u);
             for b in 0..256 {
                 let o = c + u * (b % 16) as f64 + v * (b / 16) as f64 - d * (4 * n) as f64;
-                let Some((t0, t1)) = clip_to_box(o, d, hi.as_dvec3()) else { continue };
+                let Some((t0, t1)) = clip_to_box(o, d, hi.as_dvec3()) else {
+                    continue;
+                };
                 let mut t = t0 + 0.25;
                 while t < t1 {
                     sum += field.sample((o + d * t).as_vec3());
@@ -411,7 +457,9 @@ fn ceiling<T: Voxel>(data: &[T], n: usize, coherent: bool) -> f64 {
             }
         }
     } else {
-        let points: Vec<Vec3> = (0..(1 << 22)).map(|_| Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * hi).collect();
+        let points: Vec<Vec3> = (0..(1 << 22))
+            .map(|_| Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * hi)
+            .collect();
         start = Instant::now();
         while count < target / 4 {
             for &p in &points {
@@ -500,7 +548,10 @@ pub fn run(opts: &BenchOptions) -> Result<String> {
         t += &format!("| {n}^3 | {label} | {:.1} |\n", s / 1e6);
     }
     if let Some(every) = rows.iter().find(|r| r.spec.variant == Variant::EverySample) {
-        let c = ceil.iter().find(|(n, l, _)| *n == every.spec.n && l == "f32 coherent rays").map_or(f64::NAN, |c| c.2);
+        let c = ceil
+            .iter()
+            .find(|(n, l, _)| *n == every.spec.n && l == "f32 coherent rays")
+            .map_or(f64::NAN, |c| c.2);
         t += &format!(
             "\nRenderer share of the f32 coherent ceiling ({}, every sample taken): {:.1} / {:.1} Msamples/s/core = {:.0}%\n",
             every.spec.name(),

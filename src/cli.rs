@@ -168,13 +168,21 @@ pub struct ConvergeArgs {
     #[arg(long, value_delimiter = ',', default_value = "4,2,1,0.5,0.25,0.125")]
     pub steps: Vec<f64>,
     /// Tolerance ladder of the adaptive integrator, comma-separated.
-    #[arg(long, value_delimiter = ',', default_value = "3e-2,1e-2,3e-3,1e-3,3e-4,1e-4")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "3e-2,1e-2,3e-3,1e-3,3e-4,1e-4"
+    )]
     pub tolerances: Vec<f64>,
     /// Largest step of the adaptive integrator, in voxels.
     #[arg(long, default_value_t = 2.0)]
     pub adaptive_step: f64,
     /// Integrators to measure, comma-separated.
-    #[arg(long, value_delimiter = ',', default_value = "riemann,exact,preintegrated,adaptive")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "riemann,exact,preintegrated,adaptive"
+    )]
     pub integrators: Vec<String>,
     /// Timed runs per point; the median is reported.
     #[arg(long, default_value_t = 3)]
@@ -211,7 +219,17 @@ pub struct DiffArgs {
 }
 
 /// Subcommand names, for telling `volbatch scene.toml` from `volbatch render ...`.
-const SUBCOMMANDS: &[&str] = &["render", "diff", "png", "pixel-hash", "info", "convert", "converge", "bench", "help"];
+const SUBCOMMANDS: &[&str] = &[
+    "render",
+    "diff",
+    "png",
+    "pixel-hash",
+    "info",
+    "convert",
+    "converge",
+    "bench",
+    "help",
+];
 
 /// Inserts the implicit `render` when the first argument is a scene file.
 pub fn with_implicit_render(mut args: Vec<OsString>) -> Vec<OsString> {
@@ -266,7 +284,12 @@ pub fn run(cli: Cli) -> Result<u8> {
             Ok(0)
         }
         Command::Bench(args) => {
-            let opts = crate::bench::BenchOptions { quick: args.quick, vtk: args.vtk, runs: args.runs, out_dir: args.out };
+            let opts = crate::bench::BenchOptions {
+                quick: args.quick,
+                vtk: args.vtk,
+                runs: args.runs,
+                out_dir: args.out,
+            };
             print!("{}", crate::bench::run(&opts)?);
             Ok(0)
         }
@@ -282,8 +305,12 @@ pub fn run(cli: Cli) -> Result<u8> {
 /// Runs this command again without `--isolate` in a child process; a child killed by a
 /// signal (a crash inside a C++ reader) becomes an input error naming `input`.
 fn isolated(input: &std::path::Path) -> Result<u8> {
-    let exe = std::env::current_exe().map_err(|e| Error::usage(format!("--isolate: cannot find this executable: {e}")))?;
-    let args: Vec<OsString> = std::env::args_os().skip(1).filter(|a| a != "--isolate").collect();
+    let exe = std::env::current_exe()
+        .map_err(|e| Error::usage(format!("--isolate: cannot find this executable: {e}")))?;
+    let args: Vec<OsString> = std::env::args_os()
+        .skip(1)
+        .filter(|a| a != "--isolate")
+        .collect();
     let status = std::process::Command::new(exe)
         .args(&args)
         .status()
@@ -294,20 +321,34 @@ fn isolated(input: &std::path::Path) -> Result<u8> {
     use std::os::unix::process::ExitStatusExt;
     Err(Error::input(
         input,
-        format!("the reader crashed (signal {}) on this file; it is probably corrupt", status.signal().unwrap_or(0)),
+        format!(
+            "the reader crashed (signal {}) on this file; it is probably corrupt",
+            status.signal().unwrap_or(0)
+        ),
     ))
 }
 
 /// `volbatch convert IN OUT`.
 fn convert(args: &ConvertArgs) -> Result<()> {
     use crate::volume::vdb;
-    let select = crate::volume::vtk::ArraySelect { array: args.array.clone(), ..Default::default() };
+    let select = crate::volume::vtk::ArraySelect {
+        array: args.array.clone(),
+        ..Default::default()
+    };
     let volume = crate::plan::load_file(&args.input, &select)?;
-    let ext = args.output.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    let ext = args
+        .output
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
     match ext.as_str() {
         "vdb" => vdb::write(&args.output, &volume, &args.name, args.tolerance),
         "vti" => crate::volume::vtk::write_vti(&args.output, &volume, &args.name),
-        _ => Err(Error::usage(format!("{}: the output must be a .vdb or .vti file", args.output.display()))),
+        _ => Err(Error::usage(format!(
+            "{}: the output must be a .vdb or .vti file",
+            args.output.display()
+        ))),
     }
 }
 
@@ -331,7 +372,12 @@ fn converge(args: ConvergeArgs) -> Result<()> {
                 .ok_or_else(|| Error::usage(format!("--integrators: unknown integrator `{n}`")))
         })
         .collect::<Result<_>>()?;
-    if opts.steps.iter().chain(&opts.tolerances).any(|v| !(*v > 0.0 && v.is_finite())) {
+    if opts
+        .steps
+        .iter()
+        .chain(&opts.tolerances)
+        .any(|v| !(*v > 0.0 && v.is_finite()))
+    {
         return Err(Error::usage("--steps and --tolerances must be positive"));
     }
     let report = crate::converge::run(&opts)?;
@@ -364,7 +410,11 @@ fn diff(args: DiffArgs) -> u8 {
         Ok(s) => s,
         Err(e) => {
             eprintln!("volbatch: error: {}: {e}", args.a.display());
-            return if matches!(e, crate::diff::DiffError::SizeMismatch { .. }) { 3 } else { 4 };
+            return if matches!(e, crate::diff::DiffError::SizeMismatch { .. }) {
+                3
+            } else {
+                4
+            };
         }
     };
     if let Some(out) = &args.out {
@@ -498,7 +548,10 @@ fn render(args: RenderArgs) -> Result<()> {
 /// first, then replaced by the refined one); prints the timings to stderr.
 fn preview(plan: &Plan, frames: &[i64], args: &RenderArgs) -> Result<()> {
     use crate::output::{write_frame, FrameMeta};
-    let opts = crate::preview_render::PreviewOptions { level: args.preview_level, threshold: args.preview_threshold };
+    let opts = crate::preview_render::PreviewOptions {
+        level: args.preview_level,
+        threshold: args.preview_threshold,
+    };
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads.unwrap_or(0))
         .build()
@@ -507,7 +560,8 @@ fn preview(plan: &Plan, frames: &[i64], args: &RenderArgs) -> Result<()> {
         let params = crate::anim::frame_params(plan, f);
         crate::anim::check_frame(&params).map_err(|m| Error::usage(format!("frame {f}: {m}")))?;
         let volume = match (&params.volume_file, &plan.volume_file) {
-            (Some(p), Some(q)) if p != q => crate::plan::load_file(p, &plan.array_select).map(crate::plan::VolumeSource::Grid)?,
+            (Some(p), Some(q)) if p != q => crate::plan::load_file(p, &plan.array_select)
+                .map(crate::plan::VolumeSource::Grid)?,
             _ => plan.volume.clone(),
         };
         let path = plan.output.path(f);

@@ -79,24 +79,51 @@ mod tests {
     use super::*;
 
     fn ray() -> Ray {
-        Ray { origin: DVec3::new(0.0, 0.0, 5.0), direction: -DVec3::Z }
+        Ray {
+            origin: DVec3::new(0.0, 0.0, 5.0),
+            direction: -DVec3::Z,
+        }
     }
 
     #[test]
     fn a_plane_keeps_its_positive_side() {
-        let c = Clipping { planes: vec![ClipPlane { origin: DVec3::ZERO, normal: DVec3::Z }], ..Default::default() };
+        let c = Clipping {
+            planes: vec![ClipPlane {
+                origin: DVec3::ZERO,
+                normal: DVec3::Z,
+            }],
+            ..Default::default()
+        };
         assert_eq!(c.clip(&ray(), 4.0, 6.0), Some((4.0, 5.0)));
-        let flipped = Clipping { planes: vec![ClipPlane { origin: DVec3::ZERO, normal: -DVec3::Z }], ..Default::default() };
+        let flipped = Clipping {
+            planes: vec![ClipPlane {
+                origin: DVec3::ZERO,
+                normal: -DVec3::Z,
+            }],
+            ..Default::default()
+        };
         assert_eq!(flipped.clip(&ray(), 4.0, 6.0), Some((5.0, 6.0)));
-        let parallel = Clipping { planes: vec![ClipPlane { origin: DVec3::new(1.0, 0.0, 0.0), normal: DVec3::X }], ..Default::default() };
+        let parallel = Clipping {
+            planes: vec![ClipPlane {
+                origin: DVec3::new(1.0, 0.0, 0.0),
+                normal: DVec3::X,
+            }],
+            ..Default::default()
+        };
         assert_eq!(parallel.clip(&ray(), 4.0, 6.0), None);
     }
 
     #[test]
     fn crop_box_and_clipping_range() {
-        let c = Clipping { crop: Some((DVec3::splat(-1.0), DVec3::new(1.0, 1.0, 0.5))), ..Default::default() };
+        let c = Clipping {
+            crop: Some((DVec3::splat(-1.0), DVec3::new(1.0, 1.0, 0.5))),
+            ..Default::default()
+        };
         assert_eq!(c.clip(&ray(), 0.0, 100.0), Some((4.5, 6.0)));
-        let r = Clipping { range: Some((4.8, 5.5, -DVec3::Z)), ..Default::default() };
+        let r = Clipping {
+            range: Some((4.8, 5.5, -DVec3::Z)),
+            ..Default::default()
+        };
         assert_eq!(r.clip(&ray(), 4.0, 6.0), Some((4.8, 5.5)));
     }
 }

@@ -48,7 +48,12 @@ impl ConvergeOptions {
             tolerances: vec![3e-2, 1e-2, 3e-3, 1e-3, 3e-4, 1e-4],
             adaptive_step: 2.0,
             runs: 3,
-            integrators: vec![Integrator::Riemann, Integrator::Exact, Integrator::Preintegrated, Integrator::Adaptive],
+            integrators: vec![
+                Integrator::Riemann,
+                Integrator::Exact,
+                Integrator::Preintegrated,
+                Integrator::Adaptive,
+            ],
             vtk: false,
         }
     }
@@ -122,12 +127,19 @@ pub fn film_error(a: &Film, b: &Film) -> (f64, f64) {
 
 /// The least-squares slope of log y against log x over the points with y > 0.
 pub fn loglog_slope(xy: &[(f64, f64)]) -> f64 {
-    let pts: Vec<(f64, f64)> = xy.iter().filter(|(x, y)| *x > 0.0 && *y > 0.0).map(|(x, y)| (x.ln(), y.ln())).collect();
+    let pts: Vec<(f64, f64)> = xy
+        .iter()
+        .filter(|(x, y)| *x > 0.0 && *y > 0.0)
+        .map(|(x, y)| (x.ln(), y.ln()))
+        .collect();
     if pts.len() < 2 {
         return f64::NAN;
     }
     let n = pts.len() as f64;
-    let (mx, my) = (pts.iter().map(|p| p.0).sum::<f64>() / n, pts.iter().map(|p| p.1).sum::<f64>() / n);
+    let (mx, my) = (
+        pts.iter().map(|p| p.0).sum::<f64>() / n,
+        pts.iter().map(|p| p.1).sum::<f64>() / n,
+    );
     let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
     let sxx: f64 = pts.iter().map(|p| (p.0 - mx) * (p.0 - mx)).sum();
     sxy / sxx
@@ -135,7 +147,10 @@ pub fn loglog_slope(xy: &[(f64, f64)]) -> f64 {
 
 /// Time `exact` needs for `rmse`, interpolated log-log between its ladder points.
 fn exact_time_at(points: &[Point], rmse: f64) -> Option<f64> {
-    let mut ex: Vec<&Point> = points.iter().filter(|p| p.integrator == "exact" && p.rmse > 0.0).collect();
+    let mut ex: Vec<&Point> = points
+        .iter()
+        .filter(|p| p.integrator == "exact" && p.rmse > 0.0)
+        .collect();
     ex.sort_by(|a, b| b.rmse.partial_cmp(&a.rmse).unwrap());
     ex.windows(2).find_map(|w| {
         let (a, b) = (w[0], w[1]);
@@ -152,9 +167,16 @@ pub fn run(opts: &ConvergeOptions) -> Result<Report> {
     let base = Plan::new(&scene)?;
     let frame = opts.frame.unwrap_or(base.frames[0]);
     let voxel = base.volume.geometry().min_spacing();
-    let name = opts.scene.file_stem().map_or("scene".into(), |s| s.to_string_lossy().to_string());
-    let out_dir = opts.out_dir.clone().unwrap_or_else(|| PathBuf::from("out/converge").join(&name));
-    std::fs::create_dir_all(&out_dir).map_err(|e| Error::output(&out_dir, format!("cannot create: {e}")))?;
+    let name = opts
+        .scene
+        .file_stem()
+        .map_or("scene".into(), |s| s.to_string_lossy().to_string());
+    let out_dir = opts
+        .out_dir
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("out/converge").join(&name));
+    std::fs::create_dir_all(&out_dir)
+        .map_err(|e| Error::output(&out_dir, format!("cannot create: {e}")))?;
     let render = |integrator: Integrator, step_voxels: f64, tolerance: f64| {
         let mut plan = base.clone();
         plan.settings.integrator = integrator;
@@ -165,18 +187,36 @@ pub fn run(opts: &ConvergeOptions) -> Result<Report> {
         move || render_frame(&plan, &params)
     };
     let finest = opts.steps.iter().copied().fold(f64::INFINITY, f64::min);
-    let (reference_seconds, reference) = median_time(1, render(Integrator::Reference, finest / 4.0, 1e-3));
+    let (reference_seconds, reference) =
+        median_time(1, render(Integrator::Reference, finest / 4.0, 1e-3));
     let mut points = Vec::new();
     for &integrator in &opts.integrators {
         let ladder: Vec<(f64, Option<f64>)> = match integrator {
-            Integrator::Adaptive => opts.tolerances.iter().map(|&t| (opts.adaptive_step, Some(t))).collect(),
+            Integrator::Adaptive => opts
+                .tolerances
+                .iter()
+                .map(|&t| (opts.adaptive_step, Some(t)))
+                .collect(),
             _ => opts.steps.iter().map(|&s| (s, None)).collect(),
         };
         for (step, tolerance) in ladder {
-            let (seconds, film) = median_time(opts.runs, render(integrator, step, tolerance.unwrap_or(1e-3)));
+            let (seconds, film) = median_time(
+                opts.runs,
+                render(integrator, step, tolerance.unwrap_or(1e-3)),
+            );
             let (rmse, max) = film_error(&film, &reference);
-            let estimate_rms = film.error().map(|e| (e.iter().map(|v| (*v as f64).powi(2)).sum::<f64>() / e.len().max(1) as f64).sqrt());
-            points.push(Point { integrator: integrator.name().into(), step_voxels: step, tolerance, seconds, rmse, max, estimate_rms });
+            let estimate_rms = film.error().map(|e| {
+                (e.iter().map(|v| (*v as f64).powi(2)).sum::<f64>() / e.len().max(1) as f64).sqrt()
+            });
+            points.push(Point {
+                integrator: integrator.name().into(),
+                step_voxels: step,
+                tolerance,
+                seconds,
+                rmse,
+                max,
+                estimate_rms,
+            });
         }
     }
     if opts.vtk {
@@ -200,11 +240,23 @@ pub fn run(opts: &ConvergeOptions) -> Result<Report> {
     let adaptive_vs_exact = points
         .iter()
         .filter(|p| p.integrator == "adaptive")
-        .map(|p| (p.tolerance.unwrap_or(0.0), exact_time_at(&points, p.rmse).map(|t| p.seconds / t)))
+        .map(|p| {
+            (
+                p.tolerance.unwrap_or(0.0),
+                exact_time_at(&points, p.rmse).map(|t| p.seconds / t),
+            )
+        })
         .collect();
-    let report = Report { scene: name, reference_seconds, points, orders, adaptive_vs_exact };
+    let report = Report {
+        scene: name,
+        reference_seconds,
+        points,
+        orders,
+        adaptive_vs_exact,
+    };
     let csv = out_dir.join("converge.csv");
-    std::fs::write(&csv, to_csv(&report)).map_err(|e| Error::output(&csv, format!("cannot write: {e}")))?;
+    std::fs::write(&csv, to_csv(&report))
+        .map_err(|e| Error::output(&csv, format!("cannot write: {e}")))?;
     let png = out_dir.join("converge.png");
     plot(&report, &png)?;
     Ok(report)
@@ -212,25 +264,47 @@ pub fn run(opts: &ConvergeOptions) -> Result<Report> {
 
 /// VTK at each step of the ladder, through scripts/vtk_render.py on a copy of the scene
 /// with `[render] step` replaced (skipped with a note when VTK is not installed).
-fn vtk_points(opts: &ConvergeOptions, scene: &Scene, frame: i64, reference: &Film) -> Result<Vec<Point>> {
-    let python = std::process::Command::new("bash").arg("scripts/setup").output().ok().and_then(|o| {
-        o.status.success().then(|| PathBuf::from(String::from_utf8_lossy(&o.stdout).trim().to_string()).join("bin/python"))
-    });
+fn vtk_points(
+    opts: &ConvergeOptions,
+    scene: &Scene,
+    frame: i64,
+    reference: &Film,
+) -> Result<Vec<Point>> {
+    let python = std::process::Command::new("bash")
+        .arg("scripts/setup")
+        .output()
+        .ok()
+        .and_then(|o| {
+            o.status.success().then(|| {
+                PathBuf::from(String::from_utf8_lossy(&o.stdout).trim().to_string())
+                    .join("bin/python")
+            })
+        });
     let Some(python) = python.filter(|p| p.exists()) else {
-        eprintln!("volbatch converge: --vtk: scripts/setup found no Python with VTK; VTK points skipped");
+        eprintln!(
+            "volbatch converge: --vtk: scripts/setup found no Python with VTK; VTK points skipped"
+        );
         return Ok(Vec::new());
     };
-    let mut table: toml::Table = scene.text.parse().map_err(|e| Error::usage(format!("{e}")))?;
+    let mut table: toml::Table = scene
+        .text
+        .parse()
+        .map_err(|e| Error::usage(format!("{e}")))?;
     let mut out = Vec::new();
     for &step in &opts.steps {
-        let render = table.entry("render").or_insert(toml::Value::Table(Default::default()));
+        let render = table
+            .entry("render")
+            .or_insert(toml::Value::Table(Default::default()));
         if let Some(r) = render.as_table_mut() {
             r.insert("step".into(), toml::Value::Float(step));
             r.insert("step_unit".into(), toml::Value::String("voxel".into()));
         }
-        let copy = scene.base_dir().join(format!(".converge-vtk-{}.toml", std::process::id()));
+        let copy = scene
+            .base_dir()
+            .join(format!(".converge-vtk-{}.toml", std::process::id()));
         let exr = std::env::temp_dir().join(format!("converge-vtk-{}.exr", std::process::id()));
-        std::fs::write(&copy, toml::to_string(&table).unwrap_or_default()).map_err(|e| Error::output(&copy, e.to_string()))?;
+        std::fs::write(&copy, toml::to_string(&table).unwrap_or_default())
+            .map_err(|e| Error::output(&copy, e.to_string()))?;
         let mut times = Vec::new();
         let mut ok = true;
         for _ in 0..opts.runs.max(1) {
@@ -254,24 +328,43 @@ fn vtk_points(opts: &ConvergeOptions, scene: &Scene, frame: i64, reference: &Fil
         let _ = std::fs::remove_file(&exr);
         times.sort_by(|a, b| a.partial_cmp(b).unwrap());
         let (rmse, max) = film_error(&film, reference);
-        out.push(Point { integrator: "vtk".into(), step_voxels: step, tolerance: None, seconds: times[times.len() / 2], rmse, max, estimate_rms: None });
+        out.push(Point {
+            integrator: "vtk".into(),
+            step_voxels: step,
+            tolerance: None,
+            seconds: times[times.len() / 2],
+            rmse,
+            max,
+            estimate_rms: None,
+        });
     }
     Ok(out)
 }
 
 fn film_from_exr(img: &crate::output::ExrImage) -> Film {
-    let ch = |n: &str| img.channel(n).map(<[f32]>::to_vec).unwrap_or_else(|| vec![0.0; img.width * img.height]);
+    let ch = |n: &str| {
+        img.channel(n)
+            .map(<[f32]>::to_vec)
+            .unwrap_or_else(|| vec![0.0; img.width * img.height])
+    };
     let (r, g, b, a) = (ch("R"), ch("G"), ch("B"), ch("A"));
     Film {
         width: img.width as u32,
         height: img.height as u32,
-        pixels: (0..r.len()).map(|i| crate::film::Pixel { rgba: [r[i], g[i], b[i], a[i]], depth: 0.0, error: 0.0 }).collect(),
+        pixels: (0..r.len())
+            .map(|i| crate::film::Pixel {
+                rgba: [r[i], g[i], b[i], a[i]],
+                depth: 0.0,
+                error: 0.0,
+            })
+            .collect(),
         error_aov: false,
     }
 }
 
 pub fn to_csv(r: &Report) -> String {
-    let mut s = String::from("scene,integrator,step_voxels,tolerance,seconds,rmse,max,estimate_rms\n");
+    let mut s =
+        String::from("scene,integrator,step_voxels,tolerance,seconds,rmse,max,estimate_rms\n");
     for p in &r.points {
         let _ = writeln!(
             s,
@@ -291,7 +384,10 @@ pub fn to_csv(r: &Report) -> String {
 
 /// The printed table (Markdown).
 pub fn to_table(r: &Report) -> String {
-    let mut s = format!("scene `{}`: reference {:.2} s\n\n", r.scene, r.reference_seconds);
+    let mut s = format!(
+        "scene `{}`: reference {:.2} s\n\n",
+        r.scene, r.reference_seconds
+    );
     s.push_str("| integrator | step (voxels) | tolerance | time (s) | RMSE | max | estimate RMS |\n|---|---|---|---|---|---|---|\n");
     for p in &r.points {
         let _ = writeln!(
@@ -313,7 +409,11 @@ pub fn to_table(r: &Report) -> String {
     if !r.adaptive_vs_exact.is_empty() {
         s.push_str("\n| adaptive tolerance | time / exact's time at the same RMSE |\n|---|---|\n");
         for (t, ratio) in &r.adaptive_vs_exact {
-            let _ = writeln!(s, "| {t:e} | {} |", ratio.map_or("outside exact's range".into(), |x| format!("{x:.2}")));
+            let _ = writeln!(
+                s,
+                "| {t:e} | {} |",
+                ratio.map_or("outside exact's range".into(), |x| format!("{x:.2}"))
+            );
         }
     }
     s
@@ -400,7 +500,13 @@ impl Canvas {
         for k in 0..=n {
             let f = k as f64 / n as f64;
             let (x, y) = (x0 + (x1 - x0) * f, y0 + (y1 - y0) * f);
-            self.rect(x.round() as i64 - width / 2, y.round() as i64 - width / 2, width, width, c);
+            self.rect(
+                x.round() as i64 - width / 2,
+                y.round() as i64 - width / 2,
+                width,
+                width,
+                c,
+            );
         }
     }
 
@@ -427,12 +533,25 @@ fn decade_label(e: i32) -> String {
 /// axes, a legend at the top right.
 pub fn plot(r: &Report, path: &Path) -> Result<()> {
     let (w, h) = (820usize, 560usize);
-    let mut cv = Canvas { w, h, rgb: vec![255; w * h * 3] };
+    let mut cv = Canvas {
+        w,
+        h,
+        rgb: vec![255; w * h * 3],
+    };
     let (left, right, top, bottom) = (80.0, 200.0, 30.0, 60.0);
-    let pts: Vec<&Point> = r.points.iter().filter(|p| p.rmse > 0.0 && p.seconds > 0.0).collect();
+    let pts: Vec<&Point> = r
+        .points
+        .iter()
+        .filter(|p| p.rmse > 0.0 && p.seconds > 0.0)
+        .collect();
     let lx = |p: &Point| p.seconds.log10();
     let ly = |p: &Point| p.rmse.log10();
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
     for p in &pts {
         x0 = x0.min(lx(p));
         x1 = x1.max(lx(p));
@@ -442,37 +561,71 @@ pub fn plot(r: &Report, path: &Path) -> Result<()> {
     if pts.is_empty() {
         (x0, x1, y0, y1) = (-3.0, 0.0, -6.0, 0.0);
     }
-    let (x0, x1, y0, y1) = (x0.floor(), x1.ceil().max(x0.floor() + 1.0), y0.floor(), y1.ceil().max(y0.floor() + 1.0));
+    let (x0, x1, y0, y1) = (
+        x0.floor(),
+        x1.ceil().max(x0.floor() + 1.0),
+        y0.floor(),
+        y1.ceil().max(y0.floor() + 1.0),
+    );
     let (pw, ph) = (w as f64 - left - right, h as f64 - top - bottom);
-    let to_px = |x: f64, y: f64| (left + (x - x0) / (x1 - x0) * pw, top + (y1 - y) / (y1 - y0) * ph);
+    let to_px = |x: f64, y: f64| {
+        (
+            left + (x - x0) / (x1 - x0) * pw,
+            top + (y1 - y) / (y1 - y0) * ph,
+        )
+    };
     let grey = [200, 200, 200];
     let black = [0, 0, 0];
     for e in (x0 as i32)..=(x1 as i32) {
         let (px, _) = to_px(e as f64, y0);
         cv.line((px, top), (px, top + ph), grey, 1);
         let label = decade_label(e);
-        cv.text(px as i64 - 4 * label.len() as i64, (top + ph + 8.0) as i64, &label, black);
+        cv.text(
+            px as i64 - 4 * label.len() as i64,
+            (top + ph + 8.0) as i64,
+            &label,
+            black,
+        );
     }
     for e in (y0 as i32)..=(y1 as i32) {
         let (_, py) = to_px(x0, e as f64);
         cv.line((left, py), (left + pw, py), grey, 1);
         let label = decade_label(e);
-        cv.text(left as i64 - 8 * label.len() as i64 - 6, py as i64 - 5, &label, black);
+        cv.text(
+            left as i64 - 8 * label.len() as i64 - 6,
+            py as i64 - 5,
+            &label,
+            black,
+        );
     }
     cv.line((left, top), (left, top + ph), black, 2);
     cv.line((left, top + ph), (left + pw, top + ph), black, 2);
-    cv.text((left + pw / 2.0) as i64 - 40, (top + ph + 30.0) as i64, "TIME (S)", black);
+    cv.text(
+        (left + pw / 2.0) as i64 - 40,
+        (top + ph + 30.0) as i64,
+        "TIME (S)",
+        black,
+    );
     cv.text(8, 8, "RMSE", black);
     let mut legend_y = top as i64 + 10;
     for (name, color) in COLORS {
-        let mut line: Vec<&Point> = pts.iter().copied().filter(|p| p.integrator == name).collect();
+        let mut line: Vec<&Point> = pts
+            .iter()
+            .copied()
+            .filter(|p| p.integrator == name)
+            .collect();
         if line.is_empty() {
             continue;
         }
         line.sort_by(|a, b| a.seconds.partial_cmp(&b.seconds).unwrap());
         for pair in line.windows(2) {
             if name != "vtk" {
-                cv.line(to_px(lx(pair[0]), ly(pair[0])), to_px(lx(pair[1]), ly(pair[1])), color, 2);
+                cv.line(
+                    to_px(lx(pair[0]), ly(pair[0])),
+                    to_px(lx(pair[1]), ly(pair[1])),
+                    color,
+                    2,
+                );
             }
         }
         for p in &line {
@@ -509,14 +662,25 @@ mod tests {
 
     #[test]
     fn slope_of_a_power_law() {
-        let xy: Vec<(f64, f64)> = [1.0, 2.0, 4.0, 8.0].iter().map(|&x| (x, 3.0 * x * x)).collect();
+        let xy: Vec<(f64, f64)> = [1.0, 2.0, 4.0, 8.0]
+            .iter()
+            .map(|&x| (x, 3.0 * x * x))
+            .collect();
         assert!((loglog_slope(&xy) - 2.0).abs() < 1e-12);
         assert!(loglog_slope(&[(1.0, 1.0)]).is_nan());
     }
 
     #[test]
     fn exact_time_is_interpolated_log_log() {
-        let p = |s: f64, r: f64| Point { integrator: "exact".into(), step_voxels: 1.0, tolerance: None, seconds: s, rmse: r, max: r, estimate_rms: None };
+        let p = |s: f64, r: f64| Point {
+            integrator: "exact".into(),
+            step_voxels: 1.0,
+            tolerance: None,
+            seconds: s,
+            rmse: r,
+            max: r,
+            estimate_rms: None,
+        };
         let pts = vec![p(1.0, 1e-2), p(4.0, 1e-4)];
         assert!((exact_time_at(&pts, 1e-3).unwrap() - 2.0).abs() < 1e-9);
         assert!(exact_time_at(&pts, 1e-5).is_none());

@@ -134,7 +134,12 @@ pub struct Stats {
 
 /// Compares `a` with `b`, leaving out `mask_border` pixels at each edge; `threshold` is the
 /// per-pixel difference counted in [`Stats::over`].
-pub fn compare(a: &Planes, b: &Planes, mask_border: usize, threshold: f64) -> Result<Stats, DiffError> {
+pub fn compare(
+    a: &Planes,
+    b: &Planes,
+    mask_border: usize,
+    threshold: f64,
+) -> Result<Stats, DiffError> {
     if (a.width, a.height) != (b.width, b.height) {
         return Err(DiffError::SizeMismatch {
             a: (a.width, a.height),
@@ -227,7 +232,13 @@ fn luminance(p: &Planes) -> Vec<f64> {
 }
 
 /// Mean SSIM (Gaussian 11x11, sigma 1.5, renormalised at the edges) over the pixels `inside`.
-pub fn ssim(a: &[f64], b: &[f64], w: usize, h: usize, inside: &dyn Fn(usize, usize) -> bool) -> f64 {
+pub fn ssim(
+    a: &[f64],
+    b: &[f64],
+    w: usize,
+    h: usize,
+    inside: &dyn Fn(usize, usize) -> bool,
+) -> f64 {
     const R: usize = 5;
     let g: Vec<f64> = (0..=2 * R)
         .map(|i| {
@@ -337,8 +348,13 @@ pub fn abs_difference(a: &Planes, b: &Planes) -> Result<Planes, DiffError> {
     for (i, name) in a.names.iter().enumerate() {
         if let Some(q) = b.channel(name) {
             out.names.push(name.clone());
-            out.channels
-                .push(a.channels[i].iter().zip(q).map(|(x, y)| (x - y).abs()).collect());
+            out.channels.push(
+                a.channels[i]
+                    .iter()
+                    .zip(q)
+                    .map(|(x, y)| (x - y).abs())
+                    .collect(),
+            );
         }
     }
     Ok(out)
@@ -352,7 +368,12 @@ pub fn write_planes(path: &std::path::Path, p: &Planes) -> crate::Result<()> {
             .map(|c| c.to_vec())
             .unwrap_or_else(|| vec![default; p.width * p.height])
     };
-    let list = ["R", "G", "B", "A"].map(|n| AnyChannel::new(n, FlatSamples::F32(get(n, if n == "A" { 1.0 } else { 0.0 }))));
+    let list = ["R", "G", "B", "A"].map(|n| {
+        AnyChannel::new(
+            n,
+            FlatSamples::F32(get(n, if n == "A" { 1.0 } else { 0.0 })),
+        )
+    });
     let channels = AnyChannels::sort(smallvec::SmallVec::from_vec(list.to_vec()));
     let layer = Layer::new(
         (p.width, p.height),
@@ -408,7 +429,10 @@ mod tests {
     fn identical_images_have_zero_error_and_ssim_one() {
         let a = noise(32, 24);
         let s = compare(&a, &a, 0, 0.0).unwrap();
-        assert_eq!((s.mean_abs, s.rmse, s.max_abs, s.over), (0.0, 0.0, 0.0, 0.0));
+        assert_eq!(
+            (s.mean_abs, s.rmse, s.max_abs, s.over),
+            (0.0, 0.0, 0.0, 0.0)
+        );
         assert_eq!(s.psnr, f64::INFINITY);
         assert!((s.ssim - 1.0).abs() < 1e-12, "{}", s.ssim);
         assert!(!exceeds(&s, Metric::Max, 0.0, 0.0));
@@ -450,13 +474,22 @@ mod tests {
         assert!((s.over - 2.0 / 80.0).abs() < 1e-12);
         let s = compare(&a, &b, 1, 0.5).unwrap();
         assert_eq!((s.max_abs, s.over, s.pixels), (0.0, 0.0, 8 * 6));
-        assert!(matches!(compare(&a, &b, 4, 0.5), Err(DiffError::Nothing(_))));
+        assert!(matches!(
+            compare(&a, &b, 4, 0.5),
+            Err(DiffError::Nothing(_))
+        ));
     }
 
     #[test]
     fn a_size_mismatch_is_its_own_error() {
         let e = compare(&constant(4, 4, [0.0; 4]), &constant(4, 5, [0.0; 4]), 0, 0.0).unwrap_err();
-        assert_eq!(e, DiffError::SizeMismatch { a: (4, 4), b: (4, 5) });
+        assert_eq!(
+            e,
+            DiffError::SizeMismatch {
+                a: (4, 4),
+                b: (4, 5)
+            }
+        );
         assert!(e.to_string().contains("4x4 and 4x5"));
     }
 

@@ -37,6 +37,7 @@ impl Film {
 
     /// The error-estimate plane, when the integrator produced one.
     pub fn error(&self) -> Option<Vec<f32>> {
-        self.error_aov.then(|| self.pixels.iter().map(|p| p.error).collect())
+        self.error_aov
+            .then(|| self.pixels.iter().map(|p| p.error).collect())
     }
 }

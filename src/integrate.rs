@@ -78,7 +78,11 @@ pub struct Sample {
 impl From<(Vec3, f32)> for Sample {
     #[inline]
     fn from((color, sigma_t): (Vec3, f32)) -> Self {
-        Sample { color, sigma_t, value: f32::NAN }
+        Sample {
+            color,
+            sigma_t,
+            value: f32::NAN,
+        }
     }
 }
 
@@ -98,26 +102,48 @@ pub fn segments(t0: f64, t1: f64, step: f64) -> impl DoubleEndedIterator<Item = 
 /// of it, for back to front). `source(t)` gives the colour and extinction at distance
 /// `t` (and the value, for `preintegrated`). Returns false when early termination stopped
 /// the ray.
-pub fn march<S: Into<Sample>>(s: &MarchSettings, t0: f64, t1: f64, acc: &mut Accumulator, source: impl Fn(f64) -> S) -> bool {
+pub fn march<S: Into<Sample>>(
+    s: &MarchSettings,
+    t0: f64,
+    t1: f64,
+    acc: &mut Accumulator,
+    source: impl Fn(f64) -> S,
+) -> bool {
     if !(t1 > t0) {
         return true;
     }
     let source = |t: f64| -> Sample { source(t).into() };
     match (s.integrator, s.order) {
         (Integrator::Exact, _) => march_fixed(s, s.step, 0.5, t0, t1, acc, &source),
-        (Integrator::Reference, _) => march_fixed(s, s.step / REFERENCE_SUBSTEPS as f64, 0.5, t0, t1, acc, &source),
+        (Integrator::Reference, _) => march_fixed(
+            s,
+            s.step / REFERENCE_SUBSTEPS as f64,
+            0.5,
+            t0,
+            t1,
+            acc,
+            &source,
+        ),
         (Integrator::Riemann, _) => march_fixed(s, s.step, 0.0, t0, t1, acc, &source),
-        (Integrator::Preintegrated, _) if s.table.is_none() => march_fixed(s, s.step, 0.5, t0, t1, acc, &source),
+        (Integrator::Preintegrated, _) if s.table.is_none() => {
+            march_fixed(s, s.step, 0.5, t0, t1, acc, &source)
+        }
         (_, Order::FrontToBack) => match s.integrator {
             Integrator::Preintegrated => march_preintegrated(s, t0, t1, acc, &source),
             _ => march_adaptive(s, t0, t1, acc, &source),
         },
         (_, Order::BackToFront) => {
             // Integrated front to back on its own, then put in front of what is behind.
-            let local_settings = MarchSettings { early_termination: 0.0, order: Order::FrontToBack, ..*s };
+            let local_settings = MarchSettings {
+                early_termination: 0.0,
+                order: Order::FrontToBack,
+                ..*s
+            };
             let mut local = Accumulator::default();
             match s.integrator {
-                Integrator::Preintegrated => march_preintegrated(&local_settings, t0, t1, &mut local, &source),
+                Integrator::Preintegrated => {
+                    march_preintegrated(&local_settings, t0, t1, &mut local, &source)
+                }
                 _ => march_adaptive(&local_settings, t0, t1, &mut local, &source),
             };
             acc.push_front_all(&local);
@@ -127,7 +153,15 @@ pub fn march<S: Into<Sample>>(s: &MarchSettings, t0: f64, t1: f64, acc: &mut Acc
 }
 
 /// Fixed steps of `step` with the sample at `at` (0 = front, 0.5 = midpoint) of each.
-fn march_fixed(s: &MarchSettings, step: f64, at: f64, t0: f64, t1: f64, acc: &mut Accumulator, source: &impl Fn(f64) -> Sample) -> bool {
+fn march_fixed(
+    s: &MarchSettings,
+    step: f64,
+    at: f64,
+    t0: f64,
+    t1: f64,
+    acc: &mut Accumulator,
+    source: &impl Fn(f64) -> Sample,
+) -> bool {
     let segment = |(tm, dt): (f64, f64)| {
         let ts = tm + (at - 0.5) * dt;
         let x = source(ts);
@@ -152,13 +186,23 @@ fn march_fixed(s: &MarchSettings, step: f64, at: f64, t0: f64, t1: f64, acc: &mu
 }
 
 /// Pre-integrated segments between the lattice points `t0 + k step`, front to back.
-fn march_preintegrated(s: &MarchSettings, t0: f64, t1: f64, acc: &mut Accumulator, source: &impl Fn(f64) -> Sample) -> bool {
+fn march_preintegrated(
+    s: &MarchSettings,
+    t0: f64,
+    t1: f64,
+    acc: &mut Accumulator,
+    source: &impl Fn(f64) -> Sample,
+) -> bool {
     let table = s.table.expect("checked by march");
     let mut front = source(t0).value;
     for (tm, dt) in segments(t0, t1, s.step) {
         let tb = tm + 0.5 * dt;
         let back = source(tb).value;
-        let seg = if dt == s.step { table.lookup(front, back) } else { table.ramp(front, back, dt) };
+        let seg = if dt == s.step {
+            table.lookup(front, back)
+        } else {
+            table.ramp(front, back, dt)
+        };
         acc.push_back(seg, tm);
         if acc.transmittance < s.early_termination {
             return false;
@@ -171,7 +215,13 @@ fn march_preintegrated(s: &MarchSettings, t0: f64, t1: f64, acc: &mut Accumulato
 /// The one-segment and two-half-segment solutions of `[t, t + h]`: (coarse, fine, the
 /// fine halves), from the samples at t + h/2 (given) and t + h/4, t + 3h/4.
 #[inline]
-fn doubled(model: OpticalModel, h: f64, mid: Sample, q1: Sample, q3: Sample) -> (Segment, Segment, Segment) {
+fn doubled(
+    model: OpticalModel,
+    h: f64,
+    mid: Sample,
+    q1: Sample,
+    q3: Sample,
+) -> (Segment, Segment, Segment) {
     let coarse = Segment::new(model, mid.color, mid.sigma_t, h);
     let a = Segment::new(model, q1.color, q1.sigma_t, 0.5 * h);
     let b = Segment::new(model, q3.color, q3.sigma_t, 0.5 * h);
@@ -183,7 +233,13 @@ fn doubled(model: OpticalModel, h: f64, mid: Sample, q1: Sample, q3: Sample) -> 
 /// method with local error O(h^3)), weighted by the transmittance in front of it, is at
 /// most `tolerance * h / (t1 - t0)`; the next step grows by at most 2 and never exceeds
 /// `step`. A rejected step is halved and reuses its samples.
-fn march_adaptive(s: &MarchSettings, t0: f64, t1: f64, acc: &mut Accumulator, source: &impl Fn(f64) -> Sample) -> bool {
+fn march_adaptive(
+    s: &MarchSettings,
+    t0: f64,
+    t1: f64,
+    acc: &mut Accumulator,
+    source: &impl Fn(f64) -> Sample,
+) -> bool {
     let length = t1 - t0;
     let h_max = s.step.min(length);
     let h_min = h_max * 2f64.powi(-20);
@@ -201,15 +257,25 @@ fn march_adaptive(s: &MarchSettings, t0: f64, t1: f64, acc: &mut Accumulator, so
         let q1 = source(t + 0.25 * h);
         let q3 = source(t + 0.75 * h);
         let (coarse, a, b) = doubled(s.model, h, mid, q1, q3);
-        let fine = Segment { radiance: a.radiance + b.radiance * a.transmittance, transmittance: a.transmittance * b.transmittance };
+        let fine = Segment {
+            radiance: a.radiance + b.radiance * a.transmittance,
+            transmittance: a.transmittance * b.transmittance,
+        };
         // Error of the fine solution: radiance (signed, per channel) and optical depth.
         let e_radiance = (coarse.radiance - fine.radiance) / 3.0;
         let e_depth = match s.model {
             OpticalModel::Emission => 0.0,
             _ => {
-                let (m, q) = (mid.sigma_t.max(0.0) as f64, 0.5 * (q1.sigma_t.max(0.0) as f64 + q3.sigma_t.max(0.0) as f64));
+                let (m, q) = (
+                    mid.sigma_t.max(0.0) as f64,
+                    0.5 * (q1.sigma_t.max(0.0) as f64 + q3.sigma_t.max(0.0) as f64),
+                );
                 let d = (m - q) * h / 3.0;
-                if d.is_finite() { d } else { 0.0 }
+                if d.is_finite() {
+                    d
+                } else {
+                    0.0
+                }
             }
         };
         let weight = acc.transmittance * (e_radiance.abs().max_element() + e_depth.abs());
@@ -223,7 +289,11 @@ fn march_adaptive(s: &MarchSettings, t0: f64, t1: f64, acc: &mut Accumulator, so
             if acc.transmittance < s.early_termination {
                 return false;
             }
-            let grow = if weight > 0.0 { (0.9 * (allowed / weight).sqrt()).clamp(0.5, 2.0) } else { 2.0 };
+            let grow = if weight > 0.0 {
+                (0.9 * (allowed / weight).sqrt()).clamp(0.5, 2.0)
+            } else {
+                2.0
+            };
             h = (h * grow).min(h_max);
         } else {
             h *= 0.5;
@@ -242,7 +312,10 @@ pub struct Segment {
 }
 
 impl Segment {
-    pub const EMPTY: Segment = Segment { radiance: DVec3::ZERO, transmittance: 1.0 };
+    pub const EMPTY: Segment = Segment {
+        radiance: DVec3::ZERO,
+        transmittance: 1.0,
+    };
 
     /// The segment of length `dt > 0` with colour `color` and extinction `sigma_t`.
     #[inline]
@@ -251,18 +324,34 @@ impl Segment {
             return Segment::EMPTY;
         }
         // NaN (a shaded sample next to NaN voxels) or negative colour counts as black.
-        let color = if color.is_finite() { color.max(Vec3::ZERO).as_dvec3() } else { DVec3::ZERO };
+        let color = if color.is_finite() {
+            color.max(Vec3::ZERO).as_dvec3()
+        } else {
+            DVec3::ZERO
+        };
         let tau = sigma_t as f64 * dt;
         match model {
             OpticalModel::EmissionAbsorption | OpticalModel::SingleScattering => {
                 let alpha = -(-tau).exp_m1();
-                Segment { radiance: color * alpha, transmittance: 1.0 - alpha }
+                Segment {
+                    radiance: color * alpha,
+                    transmittance: 1.0 - alpha,
+                }
             }
             // Infinite extinction (opacity exactly 1) is opaque: it shows its colour and
             // hides what is behind, as in the emission-absorption model.
-            OpticalModel::Emission if tau == f64::INFINITY => Segment { radiance: color, transmittance: 0.0 },
-            OpticalModel::Emission => Segment { radiance: color * tau, transmittance: 1.0 },
-            OpticalModel::Absorption => Segment { radiance: DVec3::ZERO, transmittance: (-tau).exp() },
+            OpticalModel::Emission if tau == f64::INFINITY => Segment {
+                radiance: color,
+                transmittance: 0.0,
+            },
+            OpticalModel::Emission => Segment {
+                radiance: color * tau,
+                transmittance: 1.0,
+            },
+            OpticalModel::Absorption => Segment {
+                radiance: DVec3::ZERO,
+                transmittance: (-tau).exp(),
+            },
         }
     }
 
@@ -339,8 +428,9 @@ impl Accumulator {
         }
         self.err_radiance = front.err_radiance + back.err_radiance * front.transmittance;
         self.err_depth = front.err_depth + back.err_depth;
-        self.err_depth_radiance =
-            front.err_depth_radiance + front.radiance * back.err_depth + back.err_depth_radiance * front.transmittance;
+        self.err_depth_radiance = front.err_depth_radiance
+            + front.radiance * back.err_depth
+            + back.err_depth_radiance * front.transmittance;
     }
 
     /// Records the error of the step just pushed: `before` is the transmittance in front
@@ -360,20 +450,29 @@ impl Accumulator {
         let d_color = self.err_radiance - total * self.err_depth + self.err_depth_radiance;
         let d_alpha = self.transmittance * self.err_depth;
         let e = d_color.abs().max_element().max(d_alpha.abs());
-        if e.is_finite() { e.min(f32::MAX as f64) as f32 } else { f32::MAX }
+        if e.is_finite() {
+            e.min(f32::MAX as f64) as f32
+        } else {
+            f32::MAX
+        }
     }
 
     /// The pixel: radiance with the background seen through what is left, and the
     /// volume's own opacity (radiance saturates at `f32::MAX`).
     pub fn finish(&self, background: Vec3) -> ([f32; 4], f32) {
-        let c = (self.radiance + background.as_dvec3() * self.transmittance).min(DVec3::splat(f32::MAX as f64));
+        let c = (self.radiance + background.as_dvec3() * self.transmittance)
+            .min(DVec3::splat(f32::MAX as f64));
         (
-            [c.x as f32, c.y as f32, c.z as f32, (1.0 - self.transmittance) as f32],
+            [
+                c.x as f32,
+                c.y as f32,
+                c.z as f32,
+                (1.0 - self.transmittance) as f32,
+            ],
             self.depth as f32,
         )
     }
 }
-
 
 /// Value nodes of the pre-integration table (the table has this many squared entries).
 pub const TABLE_RESOLUTION: usize = 512;
@@ -418,22 +517,39 @@ struct Piece {
 #[inline]
 fn over(model: OpticalModel, front: Piece, back: Piece) -> Piece {
     let through = match model {
-        OpticalModel::Emission => if front.tau == f64::INFINITY { 0.0 } else { 1.0 },
+        OpticalModel::Emission => {
+            if front.tau == f64::INFINITY {
+                0.0
+            } else {
+                1.0
+            }
+        }
         _ => (-front.tau).exp(),
     };
-    Piece { radiance: front.radiance + back.radiance * through, tau: front.tau + back.tau }
+    Piece {
+        radiance: front.radiance + back.radiance * through,
+        tau: front.tau + back.tau,
+    }
 }
 
 impl PreintegrationTable {
     /// Builds the table of `transfer` for segments of length `step` (world units).
-    pub fn build(transfer: &TransferFunction, model: OpticalModel, step: f64, n: usize) -> PreintegrationTable {
+    pub fn build(
+        transfer: &TransferFunction,
+        model: OpticalModel,
+        step: f64,
+        n: usize,
+    ) -> PreintegrationTable {
         let n = n.max(2);
         let mut xs: Vec<f64> = transfer.color.nodes().map(|(x, _)| x as f64).collect();
         match &transfer.opacity {
-            crate::transfer::Opacity::PerUnitDistance { opacity, .. } | crate::transfer::Opacity::Extinction(opacity) => {
+            crate::transfer::Opacity::PerUnitDistance { opacity, .. }
+            | crate::transfer::Opacity::Extinction(opacity) => {
                 xs.extend(opacity.nodes().map(|(x, _)| x as f64))
             }
-            crate::transfer::Opacity::Levoy { contours, .. } => xs.extend(contours.iter().map(|c| c.value as f64)),
+            crate::transfer::Opacity::Levoy { contours, .. } => {
+                xs.extend(contours.iter().map(|c| c.value as f64))
+            }
         }
         let lo = xs.iter().copied().fold(f64::INFINITY, f64::min);
         let hi = xs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
@@ -445,7 +561,16 @@ impl PreintegrationTable {
             sigma.push(s as f64);
             color.push(c.as_dvec3());
         }
-        let mut t = PreintegrationTable { model, step, lo, spacing, n, sigma, color, entries: vec![[0.0; 4]; n * n] };
+        let mut t = PreintegrationTable {
+            model,
+            step,
+            lo,
+            spacing,
+            n,
+            sigma,
+            color,
+            entries: vec![[0.0; 4]; n * n],
+        };
         t.fill();
         t
     }
@@ -471,7 +596,11 @@ impl PreintegrationTable {
             (f64::INFINITY, c)
         } else {
             let sum = sa + sb;
-            let c = if sum > 0.0 { (ca * sa + cb * sb) / sum } else { 0.5 * (ca + cb) };
+            let c = if sum > 0.0 {
+                (ca * sa + cb * sb) / sum
+            } else {
+                0.5 * (ca + cb)
+            };
             (0.5 * sum * h, c)
         };
         let radiance = match self.model {
@@ -494,7 +623,12 @@ impl PreintegrationTable {
 
     fn store(&mut self, i: usize, j: usize, p: Piece) {
         let r = p.radiance;
-        self.entries[i * self.n + j] = [r.x as f32, r.y as f32, r.z as f32, p.tau.min(TAU_MAX) as f32];
+        self.entries[i * self.n + j] = [
+            r.x as f32,
+            r.y as f32,
+            r.z as f32,
+            p.tau.min(TAU_MAX) as f32,
+        ];
     }
 
     fn fill(&mut self) {
@@ -504,24 +638,59 @@ impl PreintegrationTable {
             self.store(i, i, p);
         }
         let m = n - 1; // bin pieces
-        let (mut pre, mut suf) = (vec![Piece { radiance: DVec3::ZERO, tau: 0.0 }; m], vec![Piece { radiance: DVec3::ZERO, tau: 0.0 }; m]);
+        let (mut pre, mut suf) = (
+            vec![
+                Piece {
+                    radiance: DVec3::ZERO,
+                    tau: 0.0
+                };
+                m
+            ],
+            vec![
+                Piece {
+                    radiance: DVec3::ZERO,
+                    tau: 0.0
+                };
+                m
+            ],
+        );
         for d in 1..n {
             let h = self.step / d as f64;
-            let pieces: Vec<Piece> = (0..m).map(|k| self.piece(self.node(k), self.node(k + 1), h)).collect();
+            let pieces: Vec<Piece> = (0..m)
+                .map(|k| self.piece(self.node(k), self.node(k + 1), h))
+                .collect();
             // Rising values (front i, back i + d): pieces i, ..., i + d - 1 in that order;
             // falling (front i + d, back i): the same pieces in the reverse order.
             for rising in [true, false] {
                 let model = self.model;
-                let op = |a: Piece, b: Piece| if rising { over(model, a, b) } else { over(model, b, a) };
+                let op = |a: Piece, b: Piece| {
+                    if rising {
+                        over(model, a, b)
+                    } else {
+                        over(model, b, a)
+                    }
+                };
                 for k in 0..m {
-                    pre[k] = if k % d == 0 { pieces[k] } else { op(pre[k - 1], pieces[k]) };
+                    pre[k] = if k % d == 0 {
+                        pieces[k]
+                    } else {
+                        op(pre[k - 1], pieces[k])
+                    };
                 }
                 for k in (0..m).rev() {
-                    suf[k] = if (k + 1) % d == 0 || k + 1 == m { pieces[k] } else { op(pieces[k], suf[k + 1]) };
+                    suf[k] = if (k + 1) % d == 0 || k + 1 == m {
+                        pieces[k]
+                    } else {
+                        op(pieces[k], suf[k + 1])
+                    };
                 }
                 for i in 0..=(m - d) {
                     let last = i + d - 1;
-                    let p = if i % d == 0 { pre[last] } else { op(suf[i], pre[last]) };
+                    let p = if i % d == 0 {
+                        pre[last]
+                    } else {
+                        op(suf[i], pre[last])
+                    };
                     if rising {
                         self.store(i, i + d, p);
                     } else {
@@ -535,11 +704,20 @@ impl PreintegrationTable {
     fn to_segment(&self, radiance: DVec3, tau: f64) -> Segment {
         let infinite = tau >= 0.5 * TAU_MAX;
         let transmittance = match self.model {
-            OpticalModel::Emission => if infinite { 0.0 } else { 1.0 },
+            OpticalModel::Emission => {
+                if infinite {
+                    0.0
+                } else {
+                    1.0
+                }
+            }
             _ if infinite => 0.0,
             _ => (-tau).exp(),
         };
-        Segment { radiance, transmittance }
+        Segment {
+            radiance,
+            transmittance,
+        }
     }
 
     /// The segment of length `step` from value `front` to value `back`.
@@ -558,10 +736,18 @@ impl PreintegrationTable {
         let (fx, fy) = (x - i as f64, y - j as f64);
         let e = |a: usize, b: usize| self.entries[a * self.n + b];
         let (e00, e01, e10, e11) = (e(i, j), e(i, j + 1), e(i + 1, j), e(i + 1, j + 1));
-        let w = [(1.0 - fx) * (1.0 - fy), (1.0 - fx) * fy, fx * (1.0 - fy), fx * fy];
+        let w = [
+            (1.0 - fx) * (1.0 - fy),
+            (1.0 - fx) * fy,
+            fx * (1.0 - fy),
+            fx * fy,
+        ];
         let mut v = [0.0f64; 4];
         for (k, out) in v.iter_mut().enumerate() {
-            *out = w[0] * e00[k] as f64 + w[1] * e01[k] as f64 + w[2] * e10[k] as f64 + w[3] * e11[k] as f64;
+            *out = w[0] * e00[k] as f64
+                + w[1] * e01[k] as f64
+                + w[2] * e10[k] as f64
+                + w[3] * e11[k] as f64;
         }
         self.to_segment(DVec3::new(v[0], v[1], v[2]), v[3])
     }
@@ -572,8 +758,19 @@ impl PreintegrationTable {
         let i = (x as usize).min(self.n - 2);
         let f = x - i as f64;
         let (s0, s1) = (self.sigma[i], self.sigma[i + 1]);
-        let sigma = if f == 0.0 { s0 } else if f == 1.0 { s1 } else if s0.is_infinite() || s1.is_infinite() { f64::INFINITY } else { s0 + (s1 - s0) * f };
-        (sigma, self.color[i] + (self.color[i + 1] - self.color[i]) * f)
+        let sigma = if f == 0.0 {
+            s0
+        } else if f == 1.0 {
+            s1
+        } else if s0.is_infinite() || s1.is_infinite() {
+            f64::INFINITY
+        } else {
+            s0 + (s1 - s0) * f
+        };
+        (
+            sigma,
+            self.color[i] + (self.color[i + 1] - self.color[i]) * f,
+        )
     }
 
     /// The segment of any length `d` from value `front` to `back`, integrated over the
@@ -593,7 +790,10 @@ impl PreintegrationTable {
         let top = (self.n - 1) as f64;
         // Node positions strictly between a and b, in the order the ray meets them.
         let (xa, xb) = ((a - self.lo) / self.spacing, (b - self.lo) / self.spacing);
-        let (k0, k1) = (xa.min(xb).max(-1.0).floor() + 1.0, xb.max(xa).min(top + 1.0).ceil() - 1.0);
+        let (k0, k1) = (
+            xa.min(xb).max(-1.0).floor() + 1.0,
+            xb.max(xa).min(top + 1.0).ceil() - 1.0,
+        );
         let mut cuts: Vec<f64> = Vec::new();
         let mut k = k0;
         while k <= k1 {
@@ -605,7 +805,10 @@ impl PreintegrationTable {
         if b < a {
             cuts.reverse();
         }
-        let mut acc = Piece { radiance: DVec3::ZERO, tau: 0.0 };
+        let mut acc = Piece {
+            radiance: DVec3::ZERO,
+            tau: 0.0,
+        };
         let mut u = a;
         for &c in cuts.iter().chain(std::iter::once(&b)) {
             if c != u {
@@ -634,14 +837,25 @@ mod tests {
             let t = (-(sigma as f64) * length).exp();
             assert!((acc.transmittance - t).abs() < 1e-12 * n as f64);
             let want = c.as_dvec3() * (1.0 - t);
-            assert!((acc.radiance - want).length() < 1e-7, "{n}: {:?} vs {want:?}", acc.radiance);
+            assert!(
+                (acc.radiance - want).length() < 1e-7,
+                "{n}: {:?} vs {want:?}",
+                acc.radiance
+            );
         }
     }
 
     #[test]
     fn front_to_back_equals_back_to_front() {
         let segs: Vec<Segment> = (0..50)
-            .map(|k| Segment::new(EA, Vec3::new(0.1 * (k % 7) as f32, 0.5, 1.0), 0.3 * (k % 5) as f32, 0.2))
+            .map(|k| {
+                Segment::new(
+                    EA,
+                    Vec3::new(0.1 * (k % 7) as f32, 0.5, 1.0),
+                    0.3 * (k % 5) as f32,
+                    0.2,
+                )
+            })
             .collect();
         let (mut f2b, mut b2f) = (Accumulator::default(), Accumulator::default());
         for (k, s) in segs.iter().enumerate() {
@@ -660,7 +874,10 @@ mod tests {
         let e = Segment::new(OpticalModel::Emission, Vec3::ONE, 2.0, 0.25);
         assert_eq!((e.radiance.x, e.transmittance), (0.5, 1.0));
         let a = Segment::new(OpticalModel::Absorption, Vec3::ONE, 2.0, 0.25);
-        assert_eq!((a.radiance, a.transmittance), (DVec3::ZERO, (-0.5f64).exp()));
+        assert_eq!(
+            (a.radiance, a.transmittance),
+            (DVec3::ZERO, (-0.5f64).exp())
+        );
     }
 
     #[test]
@@ -670,7 +887,10 @@ mod tests {
                 let mut acc = Accumulator::default();
                 acc.push_back(Segment::new(model, Vec3::ONE, sigma, 0.5), 0.0);
                 let (rgba, _) = acc.finish(Vec3::splat(0.25));
-                assert!(rgba.iter().all(|v| v.is_finite() && *v >= 0.0), "{sigma}: {rgba:?}");
+                assert!(
+                    rgba.iter().all(|v| v.is_finite() && *v >= 0.0),
+                    "{sigma}: {rgba:?}"
+                );
                 assert!(acc.transmittance >= 0.0 && acc.transmittance <= 1.0);
             }
         }
@@ -680,11 +900,17 @@ mod tests {
 
     fn tf(nodes: &[(f64, f64)]) -> TransferFunction {
         use crate::transfer::{Opacity, Piecewise};
-        let color: Vec<(f64, [f64; 3])> = nodes.iter().map(|&(x, _)| (x, [x.clamp(0.0, 1.0), 0.5, 1.0 - x.clamp(0.0, 1.0)])).collect();
+        let color: Vec<(f64, [f64; 3])> = nodes
+            .iter()
+            .map(|&(x, _)| (x, [x.clamp(0.0, 1.0), 0.5, 1.0 - x.clamp(0.0, 1.0)]))
+            .collect();
         let opacity: Vec<(f64, [f64; 1])> = nodes.iter().map(|&(x, a)| (x, [a])).collect();
         TransferFunction::new(
             Piecewise::new(&color).unwrap(),
-            Opacity::PerUnitDistance { opacity: Piecewise::new(&opacity).unwrap(), unit_distance: 1.0 },
+            Opacity::PerUnitDistance {
+                opacity: Piecewise::new(&opacity).unwrap(),
+                unit_distance: 1.0,
+            },
         )
     }
 
@@ -697,9 +923,18 @@ mod tests {
             let node = |k: usize| (lo + (hi - lo) * k as f64 / 32.0) as f32;
             for i in (0..33).step_by(3) {
                 for j in 0..33 {
-                    let (a, b) = (table.lookup(node(i), node(j)), table.ramp(node(i), node(j), 0.8));
-                    assert!((a.radiance - b.radiance).abs().max_element() < 1e-6, "{model:?} {i} {j}: {a:?} {b:?}");
-                    assert!((a.transmittance - b.transmittance).abs() < 1e-6, "{model:?} {i} {j}: {a:?} {b:?}");
+                    let (a, b) = (
+                        table.lookup(node(i), node(j)),
+                        table.ramp(node(i), node(j), 0.8),
+                    );
+                    assert!(
+                        (a.radiance - b.radiance).abs().max_element() < 1e-6,
+                        "{model:?} {i} {j}: {a:?} {b:?}"
+                    );
+                    assert!(
+                        (a.transmittance - b.transmittance).abs() < 1e-6,
+                        "{model:?} {i} {j}: {a:?} {b:?}"
+                    );
                 }
             }
         }
@@ -710,7 +945,14 @@ mod tests {
     /// time. Stated in docs/accuracy.md.
     #[test]
     fn table_resolution_error_is_small() {
-        let t = tf(&[(0.0, 0.0), (0.2, 0.05), (0.5, 0.5), (0.5, 0.1), (0.8, 0.95), (1.0, 0.3)]);
+        let t = tf(&[
+            (0.0, 0.0),
+            (0.2, 0.05),
+            (0.5, 0.5),
+            (0.5, 0.1),
+            (0.8, 0.95),
+            (1.0, 0.3),
+        ]);
         for n in [128, 256, TABLE_RESOLUTION] {
             let start = std::time::Instant::now();
             let table = PreintegrationTable::build(&t, EA, 1.0, n);
@@ -721,8 +963,13 @@ mod tests {
             for _ in 0..2000 {
                 x = (x * 997.0 + 0.317).fract();
                 let y = (x * 131.0 + 0.71).fract();
-                let (a, b) = (table.lookup(x as f32, y as f32), fine.ramp(x as f32, y as f32, 1.0));
-                worst = worst.max((a.radiance - b.radiance).abs().max_element()).max((a.transmittance - b.transmittance).abs());
+                let (a, b) = (
+                    table.lookup(x as f32, y as f32),
+                    fine.ramp(x as f32, y as f32, 1.0),
+                );
+                worst = worst
+                    .max((a.radiance - b.radiance).abs().max_element())
+                    .max((a.transmittance - b.transmittance).abs());
             }
             eprintln!("table {n}: build {build:.4} s, largest error {worst:.2e}");
             if n == TABLE_RESOLUTION {
@@ -739,27 +986,62 @@ mod tests {
         let src = |x: f64| {
             let v = (x / 4.0) as f32;
             let (c, s) = t.classify(v);
-            Sample { color: c, sigma_t: s, value: v }
+            Sample {
+                color: c,
+                sigma_t: s,
+                value: v,
+            }
         };
         let mut truth = Accumulator::default();
-        let fine = MarchSettings { integrator: Integrator::Reference, ..MarchSettings::exact(EA, Order::FrontToBack, 0.001, 0.0) };
+        let fine = MarchSettings {
+            integrator: Integrator::Reference,
+            ..MarchSettings::exact(EA, Order::FrontToBack, 0.001, 0.0)
+        };
         march(&fine, 0.0, 4.0, &mut truth, src);
         let mut pre = Accumulator::default();
-        let s = MarchSettings { integrator: Integrator::Preintegrated, table: Some(&table), ..MarchSettings::exact(EA, Order::FrontToBack, 0.25, 0.0) };
+        let s = MarchSettings {
+            integrator: Integrator::Preintegrated,
+            table: Some(&table),
+            ..MarchSettings::exact(EA, Order::FrontToBack, 0.25, 0.0)
+        };
         march(&s, 0.0, 4.0, &mut pre, src);
-        assert!((pre.radiance - truth.radiance).abs().max_element() < 2e-3, "{pre:?} {truth:?}");
+        assert!(
+            (pre.radiance - truth.radiance).abs().max_element() < 2e-3,
+            "{pre:?} {truth:?}"
+        );
         assert!((pre.transmittance - truth.transmittance).abs() < 2e-3);
         // Adaptive, on a smooth non-linear extinction: estimate against the true error.
-        let src = |x: f64| (Vec3::new(1.0, 0.5, 0.2), (2.0 + 1.5 * (1.3 * x).sin()) as f32);
+        let src = |x: f64| {
+            (
+                Vec3::new(1.0, 0.5, 0.2),
+                (2.0 + 1.5 * (1.3 * x).sin()) as f32,
+            )
+        };
         let mut truth = Accumulator::default();
-        march(&MarchSettings { integrator: Integrator::Reference, ..MarchSettings::exact(EA, Order::FrontToBack, 1e-3, 0.0) }, 0.0, 3.0, &mut truth, src);
+        march(
+            &MarchSettings {
+                integrator: Integrator::Reference,
+                ..MarchSettings::exact(EA, Order::FrontToBack, 1e-3, 0.0)
+            },
+            0.0,
+            3.0,
+            &mut truth,
+            src,
+        );
         let mut ad = Accumulator::default();
-        let s = MarchSettings { integrator: Integrator::Adaptive, tolerance: 1e-4, ..MarchSettings::exact(EA, Order::FrontToBack, 1.0, 0.0) };
+        let s = MarchSettings {
+            integrator: Integrator::Adaptive,
+            tolerance: 1e-4,
+            ..MarchSettings::exact(EA, Order::FrontToBack, 1.0, 0.0)
+        };
         march(&s, 0.0, 3.0, &mut ad, src);
         let bg = Vec3::splat(0.3);
         let (a, b) = (ad.finish(bg).0, truth.finish(bg).0);
         let err = (0..4).map(|k| (a[k] - b[k]).abs()).fold(0.0f32, f32::max);
         let est = ad.error_estimate(bg);
-        assert!(err < 1e-4 && est > err / 3.0 && est < 3.0 * err, "error {err} estimate {est}");
+        assert!(
+            err < 1e-4 && est > err / 3.0 && est < 3.0 * err,
+            "error {err} estimate {est}"
+        );
     }
 }

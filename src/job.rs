@@ -335,7 +335,13 @@ pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
                     e.seconds = Some(r.seconds);
                     e.file_sha256 = r.file_sha256;
                     e.pixels_sha256 = Some(r.pixels_sha256);
-                    progress.finished(e.frame, &e.file, r.seconds, None);
+                    progress.finished(
+                        e.frame,
+                        &e.file,
+                        r.seconds,
+                        Some(r.samples),
+                        r.error_estimate,
+                    );
                 }
                 Err(m) => {
                     e.status = "failed";
@@ -406,6 +412,10 @@ pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
 
 struct Rendered {
     seconds: f64,
+    /// Segments the rays asked for (`render::nominal_samples`).
+    samples: u64,
+    /// The integrator's largest per-pixel error estimate, when it makes one.
+    error_estimate: Option<f64>,
     file_sha256: Option<String>,
     pixels_sha256: String,
 }
@@ -431,6 +441,14 @@ fn render_one(
         format!("the renderer panicked: {what}")
     })?;
     let seconds = start.elapsed().as_secs_f64();
+    let samples =
+        crate::render::nominal_samples(volume.geometry(), &params, plan.width, plan.height);
+    let error_estimate = film.error_aov.then(|| {
+        film.pixels
+            .iter()
+            .map(|p| p.error as f64)
+            .fold(0.0, f64::max)
+    });
     let path = plan.output.path(frame);
     let meta = FrameMeta {
         frame,
@@ -446,6 +464,8 @@ fn render_one(
     }
     Ok(Rendered {
         seconds,
+        samples,
+        error_estimate,
         file_sha256: file_hash(&path).ok(),
         pixels_sha256,
     })

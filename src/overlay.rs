@@ -26,7 +26,13 @@ impl ScalarClip {
     pub fn weight(&self, v: f32) -> f32 {
         let mut w = 0.0f32;
         for &(lo, hi) in &self.ranges {
-            let d = if v < lo { lo - v } else if v > hi { v - hi } else { 0.0 };
+            let d = if v < lo {
+                lo - v
+            } else if v > hi {
+                v - hi
+            } else {
+                0.0
+            };
             let this = if d == 0.0 {
                 1.0
             } else if self.soft > 0.0 {
@@ -41,7 +47,10 @@ impl ScalarClip {
 
     /// The value ranges with non-zero weight.
     pub fn support(&self) -> Vec<(f32, f32)> {
-        self.ranges.iter().map(|&(lo, hi)| (lo - self.soft, hi + self.soft)).collect()
+        self.ranges
+            .iter()
+            .map(|&(lo, hi)| (lo - self.soft, hi + self.soft))
+            .collect()
     }
 }
 
@@ -99,8 +108,19 @@ impl Colormap {
 
     /// A map from `[t, r, g, b]` rows with t in [0, 1] increasing and sRGB colours.
     pub fn from_srgb(rows: &[[f64; 4]]) -> Result<Colormap, String> {
-        let nodes: Vec<(f64, [f64; 3])> =
-            rows.iter().map(|r| (r[0], [srgb_to_linear(r[1]), srgb_to_linear(r[2]), srgb_to_linear(r[3])])).collect();
+        let nodes: Vec<(f64, [f64; 3])> = rows
+            .iter()
+            .map(|r| {
+                (
+                    r[0],
+                    [
+                        srgb_to_linear(r[1]),
+                        srgb_to_linear(r[2]),
+                        srgb_to_linear(r[3]),
+                    ],
+                )
+            })
+            .collect();
         Piecewise::new(&nodes).map(Colormap)
     }
 
@@ -156,7 +176,11 @@ impl Slice {
             let n = self.normal.as_vec3();
             let in_plane = (g - n * g.dot(n)).length();
             let nearest = (v / c.interval).round() * c.interval;
-            let distance = if in_plane > 0.0 { (v - nearest).abs() / in_plane } else { f32::INFINITY };
+            let distance = if in_plane > 0.0 {
+                (v - nearest).abs() / in_plane
+            } else {
+                f32::INFINITY
+            };
             if distance <= 0.5 * c.width {
                 color = c.color;
             }
@@ -207,7 +231,12 @@ pub fn cell_cubic(v: &[f64; 8], u0: DVec3, du: DVec3) -> [f64; 4] {
     let xy = mul(x, y);
     let yz = mul(y, z);
     let xz = mul(x, z);
-    let xyz = [xy[0] * z[0], xy[0] * z[1] + xy[1] * z[0], xy[1] * z[1] + xy[2] * z[0], xy[2] * z[1]];
+    let xyz = [
+        xy[0] * z[0],
+        xy[0] * z[1] + xy[1] * z[0],
+        xy[1] * z[1] + xy[2] * z[0],
+        xy[2] * z[1],
+    ];
     [
         a0 + a1 * x[0] + a2 * y[0] + a3 * z[0] + a4 * xy[0] + a5 * yz[0] + a6 * xz[0] + a7 * xyz[0],
         a1 * x[1] + a2 * y[1] + a3 * z[1] + a4 * xy[1] + a5 * yz[1] + a6 * xz[1] + a7 * xyz[1],
@@ -220,9 +249,21 @@ pub fn cell_cubic(v: &[f64; 8], u0: DVec3, du: DVec3) -> [f64; 4] {
 pub fn cell_gradient(v: &[f64; 8], u: DVec3) -> DVec3 {
     let l = |a: f64, b: f64, t: f64| a + (b - a) * t;
     let (x, y, z) = (u.x, u.y, u.z);
-    let dx = l(l(v[1] - v[0], v[3] - v[2], y), l(v[5] - v[4], v[7] - v[6], y), z);
-    let dy = l(l(v[2] - v[0], v[3] - v[1], x), l(v[6] - v[4], v[7] - v[5], x), z);
-    let dz = l(l(v[4] - v[0], v[5] - v[1], x), l(v[6] - v[2], v[7] - v[3], x), y);
+    let dx = l(
+        l(v[1] - v[0], v[3] - v[2], y),
+        l(v[5] - v[4], v[7] - v[6], y),
+        z,
+    );
+    let dy = l(
+        l(v[2] - v[0], v[3] - v[1], x),
+        l(v[6] - v[4], v[7] - v[5], x),
+        z,
+    );
+    let dz = l(
+        l(v[4] - v[0], v[5] - v[1], x),
+        l(v[6] - v[2], v[7] - v[3], x),
+        y,
+    );
     DVec3::new(dx, dy, dz)
 }
 
@@ -234,8 +275,13 @@ pub fn cubic_roots(c: [f64; 4], ta: f64, tb: f64, tolerance: f64) -> Vec<f64> {
         let v = ((c[3] * t + c[2]) * t + c[1]) * t + c[0];
         // Within rounding of zero counts as zero, so a root on a face shared by two
         // cells is found in at least one of them.
-        let scale = ((c[3].abs() * t.abs() + c[2].abs()) * t.abs() + c[1].abs()) * t.abs() + c[0].abs();
-        if v.abs() <= 1e-13 * scale { 0.0 } else { v }
+        let scale =
+            ((c[3].abs() * t.abs() + c[2].abs()) * t.abs() + c[1].abs()) * t.abs() + c[0].abs();
+        if v.abs() <= 1e-13 * scale {
+            0.0
+        } else {
+            v
+        }
     };
     let mut cuts = vec![ta];
     // f' = c1 + 2 c2 t + 3 c3 t^2.
@@ -290,7 +336,14 @@ pub fn cubic_roots(c: [f64; 4], ta: f64, tb: f64, tolerance: f64) -> Vec<f64> {
 /// Walks the cells of a grid (`dims` points) crossed by the index-space ray
 /// `o + t d` for t in `[t0, t1]`, calling `visit(cell, t_enter, t_exit)` in order
 /// until it returns false (Amanatides & Woo).
-pub fn walk_cells(dims: [usize; 3], o: DVec3, d: DVec3, t0: f64, t1: f64, mut visit: impl FnMut([usize; 3], f64, f64) -> bool) {
+pub fn walk_cells(
+    dims: [usize; 3],
+    o: DVec3,
+    d: DVec3,
+    t0: f64,
+    t1: f64,
+    mut visit: impl FnMut([usize; 3], f64, f64) -> bool,
+) {
     if dims.iter().any(|&n| n < 2) || !(t1 > t0) {
         return;
     }
@@ -315,7 +368,9 @@ pub fn walk_cells(dims: [usize; 3], o: DVec3, d: DVec3, t0: f64, t1: f64, mut vi
     }
     let mut t = t0;
     loop {
-        let a = (0..3).min_by(|&i, &j| t_next[i].total_cmp(&t_next[j])).expect("three axes");
+        let a = (0..3)
+            .min_by(|&i, &j| t_next[i].total_cmp(&t_next[j]))
+            .expect("three axes");
         let exit = t_next[a].min(t1);
         if exit > t && !visit(cell, t, exit) {
             return;
@@ -339,8 +394,21 @@ mod tests {
 
     #[test]
     fn scalar_clip_weights() {
-        let c = ScalarClip { ranges: vec![(0.2, 0.4), (0.8, 0.9)], soft: 0.0, slices: false };
-        assert_eq!([c.weight(0.1), c.weight(0.2), c.weight(0.3), c.weight(0.5), c.weight(0.85)], [0.0, 1.0, 1.0, 0.0, 1.0]);
+        let c = ScalarClip {
+            ranges: vec![(0.2, 0.4), (0.8, 0.9)],
+            soft: 0.0,
+            slices: false,
+        };
+        assert_eq!(
+            [
+                c.weight(0.1),
+                c.weight(0.2),
+                c.weight(0.3),
+                c.weight(0.5),
+                c.weight(0.85)
+            ],
+            [0.0, 1.0, 1.0, 0.0, 1.0]
+        );
         let soft = ScalarClip { soft: 0.1, ..c };
         assert!((soft.weight(0.45) - 0.5).abs() < 1e-6);
         assert_eq!(soft.weight(0.6), 0.0);
@@ -353,7 +421,11 @@ mod tests {
         let c = cell_cubic(&v, u0, du);
         let tri = |u: DVec3| {
             let l = |a: f64, b: f64, t: f64| a + (b - a) * t;
-            l(l(l(v[0], v[1], u.x), l(v[2], v[3], u.x), u.y), l(l(v[4], v[5], u.x), l(v[6], v[7], u.x), u.y), u.z)
+            l(
+                l(l(v[0], v[1], u.x), l(v[2], v[3], u.x), u.y),
+                l(l(v[4], v[5], u.x), l(v[6], v[7], u.x), u.y),
+                u.z,
+            )
         };
         for t in [0.0, 0.4, 1.0, 1.3] {
             let want = tri(u0 + du * t);
@@ -374,7 +446,12 @@ mod tests {
     #[test]
     fn cubic_roots_find_every_crossing_including_thin_ones() {
         // (t - 0.2)(t - 0.21)(t - 0.9): two roots 0.01 apart.
-        let c = [-0.2 * 0.21 * 0.9, 0.2 * 0.21 + 0.2 * 0.9 + 0.21 * 0.9, -(0.2 + 0.21 + 0.9), 1.0];
+        let c = [
+            -0.2 * 0.21 * 0.9,
+            0.2 * 0.21 + 0.2 * 0.9 + 0.21 * 0.9,
+            -(0.2 + 0.21 + 0.9),
+            1.0,
+        ];
         let r = cubic_roots(c, 0.0, 1.0, 1e-12);
         assert_eq!(r.len(), 3, "{r:?}");
         for (got, want) in r.iter().zip([0.2, 0.21, 0.9]) {
@@ -386,11 +463,25 @@ mod tests {
     #[test]
     fn cell_walk_visits_cells_in_order() {
         let mut seen = Vec::new();
-        walk_cells([4, 3, 3], DVec3::new(-0.5, 0.5, 0.5), DVec3::new(1.0, 0.0, 0.0), 0.5, 3.5, |c, a, b| {
-            seen.push((c, a, b));
-            true
-        });
-        assert_eq!(seen, vec![([0, 0, 0], 0.5, 1.5), ([1, 0, 0], 1.5, 2.5), ([2, 0, 0], 2.5, 3.5)]);
+        walk_cells(
+            [4, 3, 3],
+            DVec3::new(-0.5, 0.5, 0.5),
+            DVec3::new(1.0, 0.0, 0.0),
+            0.5,
+            3.5,
+            |c, a, b| {
+                seen.push((c, a, b));
+                true
+            },
+        );
+        assert_eq!(
+            seen,
+            vec![
+                ([0, 0, 0], 0.5, 1.5),
+                ([1, 0, 0], 1.5, 2.5),
+                ([2, 0, 0], 2.5, 3.5)
+            ]
+        );
     }
 
     #[test]
@@ -407,7 +498,11 @@ mod tests {
             colormap: gray,
             range: (0.0, 2.0),
             opacity: 1.0,
-            contours: Some(Contours { interval: 0.5, width: 0.1, color: Vec3::new(1.0, 0.0, 0.0) }),
+            contours: Some(Contours {
+                interval: 0.5,
+                width: 0.1,
+                color: Vec3::new(1.0, 0.0, 0.0),
+            }),
         };
         // |grad| 1 in the plane: 0.52 is 0.02 world units from the 0.5 contour.
         assert_eq!(slice.shade(0.52, Vec3::X).0, Vec3::new(1.0, 0.0, 0.0));
@@ -416,6 +511,10 @@ mod tests {
         // Control points are converted from sRGB; between them the map is linear in
         // linear RGB (gray's two points are 0 and 1 in both).
         assert!((c.x - 0.35).abs() < 1e-6);
-        assert!((Colormap::named("viridis").unwrap().eval(0.5).y as f64 - srgb_to_linear(0.471133)).abs() < 1e-6);
+        assert!(
+            (Colormap::named("viridis").unwrap().eval(0.5).y as f64 - srgb_to_linear(0.471133))
+                .abs()
+                < 1e-6
+        );
     }
 }

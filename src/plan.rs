@@ -3,12 +3,12 @@
 //! and the resolved render settings; frames are evaluated from it by `anim`.
 
 use crate::camera::Camera;
+use crate::clip::ClipPlane;
 use crate::error::{Error, Result};
 use crate::farm::{parse_frames, OutputPattern};
-use crate::scene::{self, Evaluate, Integrator, Interpolation, Scene, StepUnit};
-use crate::clip::ClipPlane;
 use crate::overlay::{Colormap, Contours, Isosurface, Overlays, ScalarClip, Slice, COLORMAP_NAMES};
 use crate::scatter::Phase;
+use crate::scene::{self, Evaluate, Integrator, Interpolation, Scene, StepUnit};
 use crate::scene::{Blend, Compat, LightKind, OpticalModel, Order, PhaseKind, ShadowMethod};
 use crate::shade::{Light, Shading};
 use crate::transfer::{LevoyContour, Opacity, Piecewise, TransferFunction};
@@ -40,9 +40,10 @@ impl VolumeSource {
         match self {
             VolumeSource::Grid(v) => v.value_range(),
             VolumeSource::Sparse(v) => v.stats.range.unwrap_or((0.0, 0.0)),
-            VolumeSource::Analytic { field, geometry } => {
-                field.to_volume(geometry.clone()).map(|v| v.value_range()).unwrap_or((0.0, 0.0))
-            }
+            VolumeSource::Analytic { field, geometry } => field
+                .to_volume(geometry.clone())
+                .map(|v| v.value_range())
+                .unwrap_or((0.0, 0.0)),
         }
     }
 
@@ -185,10 +186,8 @@ impl Plan {
         check_integrator(scene, &settings, &transfer)?;
         let clip = clip_spec(scene)?;
         let overlays = overlays(scene, &volume)?;
-        let step_scale = crate::track::step_scale(
-            scene.file.render.step_unit,
-            volume.geometry().min_spacing(),
-        );
+        let step_scale =
+            crate::track::step_scale(scene.file.render.step_unit, volume.geometry().min_spacing());
         let tracks = crate::track::plan_tracks(scene, step_scale, camera.motion.table())?;
 
         let scene_hash = Sha256::digest(scene.text.as_bytes())
@@ -243,7 +242,10 @@ pub fn output_pattern(
 
 /// Reads one volume file: the single place a file source is loaded (also used by the job
 /// for the files of a time-varying source).
-pub fn load_file(path: &std::path::Path, select: &crate::volume::vtk::ArraySelect) -> Result<Volume> {
+pub fn load_file(
+    path: &std::path::Path,
+    select: &crate::volume::vtk::ArraySelect,
+) -> Result<Volume> {
     if !path.is_file() {
         return Err(Error::input(path, "the volume file does not exist"));
     }
@@ -256,7 +258,10 @@ pub fn load_file(path: &std::path::Path, select: &crate::volume::vtk::ArraySelec
 
 /// As [`load_file`], keeping a `.vdb` grid sparse ([`VolumeSource::Sparse`]); `select.array`
 /// is the grid name there.
-pub fn load_source(path: &std::path::Path, select: &crate::volume::vtk::ArraySelect) -> Result<VolumeSource> {
+pub fn load_source(
+    path: &std::path::Path,
+    select: &crate::volume::vtk::ArraySelect,
+) -> Result<VolumeSource> {
     if crate::volume::vdb::is_vdb_path(path) && path.is_file() {
         if !matches!(select.component, crate::volume::vtk::Component::Index(0)) {
             return Err(Error::usage(format!(
@@ -264,7 +269,8 @@ pub fn load_source(path: &std::path::Path, select: &crate::volume::vtk::ArraySel
                 path.display()
             )));
         }
-        return crate::volume::vdb::load(path, select.array.as_deref()).map(|g| VolumeSource::Sparse(g.volume));
+        return crate::volume::vdb::load(path, select.array.as_deref())
+            .map(|g| VolumeSource::Sparse(g.volume));
     }
     load_file(path, select).map(VolumeSource::Grid)
 }
@@ -287,10 +293,16 @@ fn array_select(scene: &Scene) -> Result<crate::volume::vtk::ArraySelect> {
         },
     };
     // For a .vdb source the grid name (`grid = "name"`, or `array`) travels as `array`.
-    let grid_name = v.grid.as_ref().and_then(|g| g.get_ref().name().map(|n| (g.span(), n.to_owned())));
+    let grid_name = v
+        .grid
+        .as_ref()
+        .and_then(|g| g.get_ref().name().map(|n| (g.span(), n.to_owned())));
     let array = match (v.array.as_ref(), grid_name) {
         (Some(_), Some((span, _))) => {
-            return Err(scene.error_at(span, "give the .vdb grid name once: `grid` or `array`, not both"))
+            return Err(scene.error_at(
+                span,
+                "give the .vdb grid name once: `grid` or `array`, not both",
+            ))
         }
         (Some(a), None) => Some(a.get_ref().clone()),
         (None, Some((_, n))) => Some(n),
@@ -520,8 +532,16 @@ fn transfer_function(scene: &Scene) -> Result<TransferFunction> {
             ))
         }
     };
-    let gradient_opacity = t.gradient_opacity.as_ref().map(|g| one(g, "gradient_opacity")).transpose()?;
-    Ok(TransferFunction { color, opacity, gradient_opacity })
+    let gradient_opacity = t
+        .gradient_opacity
+        .as_ref()
+        .map(|g| one(g, "gradient_opacity"))
+        .transpose()?;
+    Ok(TransferFunction {
+        color,
+        opacity,
+        gradient_opacity,
+    })
 }
 
 fn camera_rig(scene: &Scene, frames: &[i64]) -> Result<CameraRig> {
@@ -601,7 +621,9 @@ fn shading(scene: &Scene, s: &Spanned<scene::ShadingSection>) -> Result<Shading>
 fn lights(scene: &Scene) -> Result<Vec<LightSpec>> {
     let f = &scene.file;
     if f.light.is_empty() {
-        return Ok(vec![LightSpec::Headlight { radiance: Vec3::ONE }]);
+        return Ok(vec![LightSpec::Headlight {
+            radiance: Vec3::ONE,
+        }]);
     }
     f.light
         .iter()
@@ -609,12 +631,20 @@ fn lights(scene: &Scene) -> Result<Vec<LightSpec>> {
             let v = l.get_ref();
             let radiance = (DVec3::from_array(v.color) * v.intensity).as_vec3();
             if !(radiance.is_finite() && radiance.min_element() >= 0.0) {
-                return Err(scene.error_at(l.span(), "light color and intensity must be finite and >= 0"));
+                return Err(scene.error_at(
+                    l.span(),
+                    "light color and intensity must be finite and >= 0",
+                ));
             }
             let unit = |d: Option<[f64; 3]>, what: &str| -> Result<Vec3> {
-                let d = d.map(DVec3::from_array).ok_or_else(|| scene.error_at(l.span(), format!("this light needs `{what}`")))?;
+                let d = d.map(DVec3::from_array).ok_or_else(|| {
+                    scene.error_at(l.span(), format!("this light needs `{what}`"))
+                })?;
                 if !(d.length() > 0.0 && d.is_finite()) {
-                    return Err(scene.error_at(l.span(), format!("light `{what}` must be finite and non-zero")));
+                    return Err(scene.error_at(
+                        l.span(),
+                        format!("light `{what}` must be finite and non-zero"),
+                    ));
                 }
                 Ok(d.as_vec3())
             };
@@ -624,7 +654,14 @@ fn lights(scene: &Scene) -> Result<Vec<LightSpec>> {
                 LightKind::Point => "point",
             };
             let stray = |ok: bool, key: &str| {
-                if ok { Ok(()) } else { Err(scene.error_at(l.span(), format!("`{key}` does not apply to a \"{kind}\" light"))) }
+                if ok {
+                    Ok(())
+                } else {
+                    Err(scene.error_at(
+                        l.span(),
+                        format!("`{key}` does not apply to a \"{kind}\" light"),
+                    ))
+                }
             };
             match v.kind {
                 LightKind::Headlight => {
@@ -634,12 +671,21 @@ fn lights(scene: &Scene) -> Result<Vec<LightSpec>> {
                 }
                 LightKind::Directional => {
                     stray(v.position.is_none(), "position")?;
-                    Ok(LightSpec::Fixed(Light::Directional { direction: unit(v.direction, "direction")?.normalize(), radiance }))
+                    Ok(LightSpec::Fixed(Light::Directional {
+                        direction: unit(v.direction, "direction")?.normalize(),
+                        radiance,
+                    }))
                 }
                 LightKind::Point => {
                     stray(v.direction.is_none(), "direction")?;
-                    let position = v.position.map(DVec3::from_array).ok_or_else(|| scene.error_at(l.span(), "this light needs `position`"))?;
-                    Ok(LightSpec::Fixed(Light::Point { position: position.as_vec3(), radiance }))
+                    let position = v
+                        .position
+                        .map(DVec3::from_array)
+                        .ok_or_else(|| scene.error_at(l.span(), "this light needs `position`"))?;
+                    Ok(LightSpec::Fixed(Light::Point {
+                        position: position.as_vec3(),
+                        radiance,
+                    }))
                 }
             }
         })
@@ -661,12 +707,23 @@ fn scattering(scene: &Scene, model: OpticalModel) -> Result<Option<Scattering>> 
                 PhaseKind::Isotropic => Phase::Isotropic,
                 PhaseKind::HenyeyGreenstein => Phase::HenyeyGreenstein { g: v.g as f32 },
             };
-            Ok(Some(Scattering { albedo: v.albedo as f32, phase, shadows: v.shadows, method: v.shadow_method }))
+            Ok(Some(Scattering {
+                albedo: v.albedo as f32,
+                phase,
+                shadows: v.shadows,
+                method: v.shadow_method,
+            }))
         }
-        (None, OpticalModel::SingleScattering) => {
-            Ok(Some(Scattering { albedo: 1.0, phase: Phase::Isotropic, shadows: true, method: ShadowMethod::Auto }))
-        }
-        (Some(s), _) => Err(scene.error_at(s.span(), "[scattering] applies to render.model = \"single-scattering\" only")),
+        (None, OpticalModel::SingleScattering) => Ok(Some(Scattering {
+            albedo: 1.0,
+            phase: Phase::Isotropic,
+            shadows: true,
+            method: ShadowMethod::Auto,
+        })),
+        (Some(s), _) => Err(scene.error_at(
+            s.span(),
+            "[scattering] applies to render.model = \"single-scattering\" only",
+        )),
         (None, _) => Ok(None),
     }
 }
@@ -679,14 +736,23 @@ fn clip_spec(scene: &Scene) -> Result<ClipSpec> {
         let normal = DVec3::from_array(v.normal);
         let origin = DVec3::from_array(v.origin);
         if !(normal.length() > 0.0 && normal.is_finite() && origin.is_finite()) {
-            return Err(scene.error_at(p.span(), "a clip plane needs a finite origin and a non-zero normal"));
+            return Err(scene.error_at(
+                p.span(),
+                "a clip plane needs a finite origin and a non-zero normal",
+            ));
         }
-        planes.push(ClipPlane { origin, normal: normal.normalize() });
+        planes.push(ClipPlane {
+            origin,
+            normal: normal.normalize(),
+        });
     }
     let crop = match &f.crop {
         None => None,
         Some(c) => {
-            let (lo, hi) = (DVec3::from_array(c.get_ref().min), DVec3::from_array(c.get_ref().max));
+            let (lo, hi) = (
+                DVec3::from_array(c.get_ref().min),
+                DVec3::from_array(c.get_ref().max),
+            );
             if !(lo.cmplt(hi).all() && lo.is_finite() && hi.is_finite()) {
                 return Err(scene.error_at(c.span(), "crop min must be below max on every axis"));
             }
@@ -703,12 +769,20 @@ fn clip_spec(scene: &Scene) -> Result<ClipSpec> {
             Some((near, far))
         }
     };
-    Ok(ClipSpec { planes, crop, clipping_range })
+    Ok(ClipSpec {
+        planes,
+        crop,
+        clipping_range,
+    })
 }
 
 /// The pre-integration table is over the value alone: it cannot hold what depends on the
 /// gradient or on lights (docs/accuracy.md).
-fn check_integrator(scene: &Scene, settings: &RenderSettings, transfer: &TransferFunction) -> Result<()> {
+fn check_integrator(
+    scene: &Scene,
+    settings: &RenderSettings,
+    transfer: &TransferFunction,
+) -> Result<()> {
     let f = &scene.file;
     if settings.integrator != Integrator::Preintegrated {
         return Ok(());
@@ -737,14 +811,29 @@ fn overlays(scene: &Scene, volume: &VolumeSource) -> Result<Overlays> {
         None => None,
         Some(c) => {
             let v = c.get_ref();
-            if v.ranges.is_empty() || v.ranges.iter().any(|r| !(r[0] <= r[1] && r[0].is_finite() && r[1].is_finite())) {
-                return Err(scene.error_at(c.span(), "scalar_clip ranges must be non-empty [lo, hi] pairs with lo <= hi"));
+            if v.ranges.is_empty()
+                || v.ranges
+                    .iter()
+                    .any(|r| !(r[0] <= r[1] && r[0].is_finite() && r[1].is_finite()))
+            {
+                return Err(scene.error_at(
+                    c.span(),
+                    "scalar_clip ranges must be non-empty [lo, hi] pairs with lo <= hi",
+                ));
             }
             if !(v.soft >= 0.0 && v.soft.is_finite()) {
                 return Err(scene.error_at(c.span(), "scalar_clip soft must be >= 0"));
             }
-            let ranges = v.ranges.iter().map(|r| (r[0] as f32, r[1] as f32)).collect();
-            Some(ScalarClip { ranges, soft: v.soft as f32, slices: v.slices })
+            let ranges = v
+                .ranges
+                .iter()
+                .map(|r| (r[0] as f32, r[1] as f32))
+                .collect();
+            Some(ScalarClip {
+                ranges,
+                soft: v.soft as f32,
+                slices: v.slices,
+            })
         }
     };
     let geometry = volume.geometry();
@@ -775,7 +864,11 @@ fn overlays(scene: &Scene, volume: &VolumeSource) -> Result<Overlays> {
                 }
                 (DVec3::from_array(o), n.normalize())
             }
-            _ => return Err(bad("a slice needs `axis` with `position` or `fraction`, or `origin` with `normal`")),
+            _ => {
+                return Err(bad(
+                    "a slice needs `axis` with `position` or `fraction`, or `origin` with `normal`",
+                ))
+            }
         };
         let colormap = match &v.colormap_table {
             Some(t) => Colormap::from_srgb(t).map_err(|m| bad(&format!("colormap_table: {m}")))?,
@@ -787,7 +880,10 @@ fn overlays(scene: &Scene, volume: &VolumeSource) -> Result<Overlays> {
                 ))
             })?,
         };
-        let range = v.range.map(|r| (r[0] as f32, r[1] as f32)).unwrap_or((data_range.0 as f32, data_range.1 as f32));
+        let range = v
+            .range
+            .map(|r| (r[0] as f32, r[1] as f32))
+            .unwrap_or((data_range.0 as f32, data_range.1 as f32));
         if !(0.0..=1.0).contains(&v.opacity) {
             return Err(bad("slice opacity must be in [0, 1]"));
         }
@@ -800,13 +896,23 @@ fn overlays(scene: &Scene, volume: &VolumeSource) -> Result<Overlays> {
             }),
             Some(_) => return Err(bad("contour interval and width must be positive")),
         };
-        slices.push(Slice { origin, normal, colormap, range, opacity: v.opacity as f32, contours });
+        slices.push(Slice {
+            origin,
+            normal,
+            colormap,
+            range,
+            opacity: v.opacity as f32,
+            contours,
+        });
     }
     let mut isosurfaces = Vec::new();
     for i in &f.isosurface {
         let v = i.get_ref();
         if !(v.value.is_finite() && (0.0..=1.0).contains(&v.opacity)) {
-            return Err(scene.error_at(i.span(), "an isosurface needs a finite value and opacity in [0, 1]"));
+            return Err(scene.error_at(
+                i.span(),
+                "an isosurface needs a finite value and opacity in [0, 1]",
+            ));
         }
         isosurfaces.push(Isosurface {
             value: v.value as f32,
@@ -814,17 +920,31 @@ fn overlays(scene: &Scene, volume: &VolumeSource) -> Result<Overlays> {
             opacity: v.opacity as f32,
         });
     }
-    Ok(Overlays { scalar_clip, slices, isosurfaces })
+    Ok(Overlays {
+        scalar_clip,
+        slices,
+        isosurfaces,
+    })
 }
 
 /// Parameters for which a procedural field is finite everywhere.
 fn check_procedural(field: &Procedural) -> Result<(), String> {
     let ok = match *field {
-        Procedural::Gaussian { center, sigma, amplitude } => center.is_finite() && sigma > 0.0 && sigma.is_finite() && amplitude.is_finite(),
+        Procedural::Gaussian {
+            center,
+            sigma,
+            amplitude,
+        } => center.is_finite() && sigma > 0.0 && sigma.is_finite() && amplitude.is_finite(),
         Procedural::Sphere { center, radius } => center.is_finite() && radius.is_finite(),
         Procedural::Ramp { gradient, offset } => gradient.is_finite() && offset.is_finite(),
         Procedural::Constant { value } => value.is_finite(),
-        Procedural::MarschnerLobb { fm, alpha } => fm.is_finite() && alpha.is_finite() && alpha > -1.0,
+        Procedural::MarschnerLobb { fm, alpha } => {
+            fm.is_finite() && alpha.is_finite() && alpha > -1.0
+        }
     };
-    if ok { Ok(()) } else { Err(format!("procedural parameters {field:?} must be finite (gaussian sigma > 0, marschner-lobb alpha > -1)")) }
+    if ok {
+        Ok(())
+    } else {
+        Err(format!("procedural parameters {field:?} must be finite (gaussian sigma > 0, marschner-lobb alpha > -1)"))
+    }
 }

@@ -41,19 +41,34 @@ pub fn render_preview(
     let start = Instant::now();
     let (w, h) = (plan.width, plan.height);
     let idx = |x: u32, y: u32| (y * w + x) as usize;
-    let empty = Pixel { rgba: [0.0; 4], depth: f32::INFINITY, error: 0.0 };
+    let empty = Pixel {
+        rgba: [0.0; 4],
+        depth: f32::INFINITY,
+        error: 0.0,
+    };
     let mut pixels = vec![empty; (w * h) as usize];
     let mut known = vec![false; (w * h) as usize];
     let mut traced = 0;
     let mut s = 1u32 << opts.level.min(16);
     // Coarse pass.
-    let coarse: Vec<(u32, u32)> = (0..h).step_by(s as usize).flat_map(|y| (0..w).step_by(s as usize).map(move |x| (x, y))).collect();
-    for (p, &(x, y)) in render_pixels(plan, volume, frame, &coarse).into_iter().zip(&coarse) {
+    let coarse: Vec<(u32, u32)> = (0..h)
+        .step_by(s as usize)
+        .flat_map(|y| (0..w).step_by(s as usize).map(move |x| (x, y)))
+        .collect();
+    for (p, &(x, y)) in render_pixels(plan, volume, frame, &coarse)
+        .into_iter()
+        .zip(&coarse)
+    {
         pixels[idx(x, y)] = p;
         known[idx(x, y)] = true;
     }
     traced += coarse.len();
-    let mut first = Film { width: w, height: h, pixels: pixels.clone(), error_aov: plan.settings.integrator.estimates_error() };
+    let mut first = Film {
+        width: w,
+        height: h,
+        pixels: pixels.clone(),
+        error_aov: plan.settings.integrator.estimates_error(),
+    };
     for y in 0..h {
         for x in 0..w {
             first.pixels[idx(x, y)] = pixels[idx(x - x % s, y - y % s)];
@@ -77,15 +92,23 @@ pub fn render_preview(
                 let mut at: smallvec::SmallVec<[(u32, u32); 4]> = smallvec::SmallVec::new();
                 for (cx, cy) in [(x0, y0), (x0 + s, y0), (x0, y0 + s), (x0 + s, y0 + s)] {
                     // On a coarse row or column, the neighbours are along it only.
-                    let c = (if x % s == 0 { x } else { cx }, if y % s == 0 { y } else { cy });
+                    let c = (
+                        if x % s == 0 { x } else { cx },
+                        if y % s == 0 { y } else { cy },
+                    );
                     if c.0 < w && c.1 < h && known[idx(c.0, c.1)] && !at.contains(&c) {
                         at.push(c);
                     }
                 }
-                let nb: smallvec::SmallVec<[Pixel; 4]> = at.iter().map(|&(cx, cy)| pixels[idx(cx, cy)]).collect();
+                let nb: smallvec::SmallVec<[Pixel; 4]> =
+                    at.iter().map(|&(cx, cy)| pixels[idx(cx, cy)]).collect();
                 let spread = (0..4)
                     .map(|c| {
-                        let (lo, hi) = nb.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), p| (a.min(p.rgba[c]), b.max(p.rgba[c])));
+                        let (lo, hi) = nb
+                            .iter()
+                            .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), p| {
+                                (a.min(p.rgba[c]), b.max(p.rgba[c]))
+                            });
                         hi - lo
                     })
                     .fold(0.0f32, f32::max);
@@ -100,11 +123,21 @@ pub fn render_preview(
                         }
                     }
                     let depth = nb.iter().map(|p| p.depth).fold(f32::INFINITY, f32::min);
-                    interpolated.push(((x, y), Pixel { rgba, depth, error: 0.0 }));
+                    interpolated.push((
+                        (x, y),
+                        Pixel {
+                            rgba,
+                            depth,
+                            error: 0.0,
+                        },
+                    ));
                 }
             }
         }
-        for (p, &(x, y)) in render_pixels(plan, volume, frame, &to_trace).into_iter().zip(&to_trace) {
+        for (p, &(x, y)) in render_pixels(plan, volume, frame, &to_trace)
+            .into_iter()
+            .zip(&to_trace)
+        {
             pixels[idx(x, y)] = p;
             known[idx(x, y)] = true;
         }
@@ -115,8 +148,17 @@ pub fn render_preview(
         }
         s = half;
     }
-    let film = Film { width: w, height: h, pixels, error_aov: plan.settings.integrator.estimates_error() };
-    let stats = PreviewStats { first_image_seconds, total_seconds: start.elapsed().as_secs_f64(), traced };
+    let film = Film {
+        width: w,
+        height: h,
+        pixels,
+        error_aov: plan.settings.integrator.estimates_error(),
+    };
+    let stats = PreviewStats {
+        first_image_seconds,
+        total_seconds: start.elapsed().as_secs_f64(),
+        traced,
+    };
     (film, stats)
 }
 
@@ -174,9 +216,18 @@ step = 0.5
         let frame = frame_params(&plan, 0);
         let full = render_frame(&plan, &frame);
         let mut first_seen = false;
-        let (film, stats) = render_preview(&plan, &plan.volume, &frame, PreviewOptions { level: 3, threshold: 0.0 }, |f| {
-            first_seen = f.width == 37 && f.height == 29;
-        });
+        let (film, stats) = render_preview(
+            &plan,
+            &plan.volume,
+            &frame,
+            PreviewOptions {
+                level: 3,
+                threshold: 0.0,
+            },
+            |f| {
+                first_seen = f.width == 37 && f.height == 29;
+            },
+        );
         assert!(first_seen);
         assert_eq!(stats.traced, 37 * 29);
         assert_eq!(film.pixels.len(), full.pixels.len());
@@ -191,7 +242,16 @@ step = 0.5
         let plan = plan(64, 48);
         let frame = frame_params(&plan, 0);
         let full = render_frame(&plan, &frame);
-        let (film, stats) = render_preview(&plan, &plan.volume, &frame, PreviewOptions { level: 3, threshold: 0.05 }, |_| {});
+        let (film, stats) = render_preview(
+            &plan,
+            &plan.volume,
+            &frame,
+            PreviewOptions {
+                level: 3,
+                threshold: 0.05,
+            },
+            |_| {},
+        );
         assert!(stats.traced < 64 * 48, "traced {}", stats.traced);
         let (_, mean) = film_difference(&film, &full);
         assert!(mean < 0.05, "mean error {mean}");

@@ -96,7 +96,16 @@ impl Progress {
         self.line(json!({"event": "frame_started", "frame": frame}));
     }
 
-    pub fn finished(&self, frame: i64, file: &str, seconds: f64, samples: Option<u64>) {
+    /// A rendered frame: its samples (ray segments asked for) and, for integrators that
+    /// estimate it, the largest per-pixel error estimate.
+    pub fn finished(
+        &self,
+        frame: i64,
+        file: &str,
+        seconds: f64,
+        samples: Option<u64>,
+        error_estimate: Option<f64>,
+    ) {
         let done = self.count();
         match &self.sink {
             Sink::Bar(bar) => {
@@ -105,7 +114,7 @@ impl Progress {
             }
             _ => self.line(json!({
                 "event": "frame_finished", "frame": frame, "file": file, "seconds": seconds,
-                "samples": samples, "done": done, "total": self.total,
+                "samples": samples, "error_estimate": error_estimate, "done": done, "total": self.total,
                 "progress": done as f64 / self.total.max(1) as f64,
             })),
         }

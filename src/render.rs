@@ -9,14 +9,16 @@
 //! gradient opacity or scattering never computes a gradient. Each pixel depends only on
 //! its own ray, so the frame is bit-identical for any thread count.
 
+use crate::accel::{Macrocells, VisibleRanges};
 use crate::anim::FrameParams;
 use crate::camera::Ray;
 use crate::clip::Clipping;
 use crate::film::{Film, Pixel};
-use crate::accel::{Macrocells, VisibleRanges};
 use crate::integrate::Segment;
+use crate::integrate::{
+    march, segments, Accumulator, MarchSettings, PreintegrationTable, Sample, TABLE_RESOLUTION,
+};
 use crate::overlay::{cell_cubic, cell_gradient, cubic_roots, walk_cells, Overlays, ScalarClip};
-use crate::integrate::{march, segments, Accumulator, MarchSettings, PreintegrationTable, Sample, TABLE_RESOLUTION};
 use crate::plan::{Plan, Scattering, VolumeSource};
 use crate::scatter::{choose_shadow_method, Extinction, ShadowRays, TransmittanceGrid};
 use crate::scene::{Blend, Integrator, Interpolation, OpticalModel, Order, ShadowMethod};
@@ -45,17 +47,32 @@ pub fn render_volume(plan: &Plan, volume: &VolumeSource, frame: &FrameParams) ->
 /// The pixels `(x, y)` of the frame, in the given order, traced exactly as
 /// [`render_volume`] traces them (bit-identical: each pixel depends only on its ray), for
 /// progressive previews (src/preview_render.rs).
-pub fn render_pixels(plan: &Plan, volume: &VolumeSource, frame: &FrameParams, pixels: &[(u32, u32)]) -> Vec<Pixel> {
+pub fn render_pixels(
+    plan: &Plan,
+    volume: &VolumeSource,
+    frame: &FrameParams,
+    pixels: &[(u32, u32)],
+) -> Vec<Pixel> {
     render_some(plan, volume, frame, Some(pixels)).pixels
 }
 
 /// The whole frame (`only` None), or only the listed pixels (a 1-row film of them).
-fn render_some(plan: &Plan, volume: &VolumeSource, frame: &FrameParams, only: Option<&[(u32, u32)]>) -> Film {
+fn render_some(
+    plan: &Plan,
+    volume: &VolumeSource,
+    frame: &FrameParams,
+    only: Option<&[(u32, u32)]>,
+) -> Film {
     if plan.settings.compat == crate::scene::Compat::Vtk {
         let film = crate::vtkcompat::render(plan, volume, frame);
         return match only {
             None => film,
-            Some(px) => Film { width: px.len() as u32, height: 1, pixels: px.iter().map(|&(x, y)| *film.pixel(x, y)).collect(), ..film },
+            Some(px) => Film {
+                width: px.len() as u32,
+                height: 1,
+                pixels: px.iter().map(|&(x, y)| *film.pixel(x, y)).collect(),
+                ..film
+            },
         };
     }
     match (volume, plan.settings.interpolation) {
@@ -76,15 +93,27 @@ fn render_some(plan: &Plan, volume: &VolumeSource, frame: &FrameParams, only: Op
             };
             render_with(&analytic, volume, plan, frame, only)
         }
-        (VolumeSource::Sparse(v), Interpolation::Trilinear) => {
-            render_with(&crate::volume::sparse::SparseTrilinear(v), volume, plan, frame, only)
-        }
-        (VolumeSource::Sparse(v), Interpolation::Nearest) => {
-            render_with(&crate::volume::sparse::SparseNearest(v), volume, plan, frame, only)
-        }
-        (VolumeSource::Sparse(v), Interpolation::Tricubic) => {
-            render_with(&crate::volume::sparse::SparseTricubic(v), volume, plan, frame, only)
-        }
+        (VolumeSource::Sparse(v), Interpolation::Trilinear) => render_with(
+            &crate::volume::sparse::SparseTrilinear(v),
+            volume,
+            plan,
+            frame,
+            only,
+        ),
+        (VolumeSource::Sparse(v), Interpolation::Nearest) => render_with(
+            &crate::volume::sparse::SparseNearest(v),
+            volume,
+            plan,
+            frame,
+            only,
+        ),
+        (VolumeSource::Sparse(v), Interpolation::Tricubic) => render_with(
+            &crate::volume::sparse::SparseTricubic(v),
+            volume,
+            plan,
+            frame,
+            only,
+        ),
     }
 }
 
@@ -101,7 +130,8 @@ impl Field for Analytic<'_> {
     }
 
     fn sample(&self, p: Vec3) -> f32 {
-        self.field.eval(self.world_from_index.transform_point3(p.as_dvec3())) as f32
+        self.field
+            .eval(self.world_from_index.transform_point3(p.as_dvec3())) as f32
     }
 }
 
@@ -178,7 +208,13 @@ struct FrameSetup<'a, F> {
     skip: Option<(Macrocells, VisibleRanges)>,
 }
 
-fn render_with<F: Field>(field: &F, volume: &VolumeSource, plan: &Plan, frame: &FrameParams, only: Option<&[(u32, u32)]>) -> Film {
+fn render_with<F: Field>(
+    field: &F,
+    volume: &VolumeSource,
+    plan: &Plan,
+    frame: &FrameParams,
+    only: Option<&[(u32, u32)]>,
+) -> Film {
     let geometry = volume.geometry();
     let index_from_world = geometry.index_from_world();
     let shading = plan.shading;
@@ -208,7 +244,13 @@ fn render_with<F: Field>(field: &F, volume: &VolumeSource, plan: &Plan, frame: &
                     ShadowMethod::Volume => {
                         let rays = shadow_rays();
                         let wfi = geometry.world_from_index();
-                        Shadows::Grids(frame.lights.iter().map(|l| TransmittanceGrid::build(&rays, l, wfi)).collect())
+                        Shadows::Grids(
+                            frame
+                                .lights
+                                .iter()
+                                .map(|l| TransmittanceGrid::build(&rays, l, wfi))
+                                .collect(),
+                        )
                     }
                 }
             };
@@ -239,14 +281,26 @@ fn render_with<F: Field>(field: &F, volume: &VolumeSource, plan: &Plan, frame: &
         integrator: plan.settings.integrator,
         tolerance: plan.settings.tolerance,
         table: (plan.settings.integrator == Integrator::Preintegrated).then(|| {
-            let model = if plan.settings.blend == Blend::Additive { OpticalModel::Emission } else { plan.settings.model };
+            let model = if plan.settings.blend == Blend::Additive {
+                OpticalModel::Emission
+            } else {
+                plan.settings.model
+            };
             PreintegrationTable::build(&frame.transfer, model, frame.step, TABLE_RESOLUTION)
         }),
     };
     let rays = frame.camera.rays(w, h);
     if let Some(list) = only {
-        let pixels: Vec<Pixel> = list.par_iter().map(|&(x, y)| setup.trace(rays.ray(x, y))).collect();
-        return Film { width: list.len() as u32, height: 1, pixels, error_aov: plan.settings.integrator.estimates_error() };
+        let pixels: Vec<Pixel> = list
+            .par_iter()
+            .map(|&(x, y)| setup.trace(rays.ray(x, y)))
+            .collect();
+        return Film {
+            width: list.len() as u32,
+            height: 1,
+            pixels,
+            error_aov: plan.settings.integrator.estimates_error(),
+        };
     }
     let tiles_x = w.div_ceil(TILE);
     let tiles = tiles_x * h.div_ceil(TILE);
@@ -263,7 +317,14 @@ fn render_with<F: Field>(field: &F, volume: &VolumeSource, plan: &Plan, frame: &
             (t, px)
         })
         .collect();
-    let mut pixels = vec![Pixel { rgba: [0.0; 4], depth: f32::INFINITY, error: 0.0 }; (w * h) as usize];
+    let mut pixels = vec![
+        Pixel {
+            rgba: [0.0; 4],
+            depth: f32::INFINITY,
+            error: 0.0
+        };
+        (w * h) as usize
+    ];
     for (t, px) in rendered {
         let (x0, y0) = ((t % tiles_x) * TILE, (t / tiles_x) * TILE);
         let tw = (x0 + TILE).min(w) - x0;
@@ -272,7 +333,12 @@ fn render_with<F: Field>(field: &F, volume: &VolumeSource, plan: &Plan, frame: &
             pixels[(y * w + x) as usize] = p;
         }
     }
-    Film { width: w, height: h, pixels, error_aov: plan.settings.integrator.estimates_error() }
+    Film {
+        width: w,
+        height: h,
+        pixels,
+        error_aov: plan.settings.integrator.estimates_error(),
+    }
 }
 
 impl<F: Field> FrameSetup<'_, F> {
@@ -281,12 +347,25 @@ impl<F: Field> FrameSetup<'_, F> {
         let origin = self.index_from_world.transform_point3(ray.origin);
         let dir = self.index_from_world.transform_vector3(ray.direction);
         let interval = clip_to_box(origin, dir, self.index_max).and_then(|(t0, t1)| {
-            if self.clipping.is_empty() { Some((t0, t1)) } else { self.clipping.clip(&ray, t0, t1) }
+            if self.clipping.is_empty() {
+                Some((t0, t1))
+            } else {
+                self.clipping.clip(&ray, t0, t1)
+            }
         });
         let Some((t0, t1)) = interval else {
-            return Pixel { rgba: [self.background.x, self.background.y, self.background.z, 0.0], depth: f32::INFINITY, error: 0.0 };
+            return Pixel {
+                rgba: [self.background.x, self.background.y, self.background.z, 0.0],
+                depth: f32::INFINITY,
+                error: 0.0,
+            };
         };
-        let march = March { origin, dir, t0, t1 };
+        let march = March {
+            origin,
+            dir,
+            t0,
+            t1,
+        };
         let mut error = 0.0;
         let (rgba, depth) = match self.blend {
             Blend::Composite | Blend::Additive => self.composite(&ray, &march, &mut error),
@@ -298,7 +377,11 @@ impl<F: Field> FrameSetup<'_, F> {
     /// The optical model's integral (or plain emission for the additive blend).
     /// `error` receives the integrator's estimate of the pixel's error (0 if it has none).
     fn composite(&self, ray: &Ray, m: &March, error: &mut f32) -> ([f32; 4], f32) {
-        let model = if self.blend == Blend::Additive { OpticalModel::Emission } else { self.model };
+        let model = if self.blend == Blend::Additive {
+            OpticalModel::Emission
+        } else {
+            self.model
+        };
         let to_eye = -ray.direction.as_vec3();
         let source = |t: f64| -> Sample {
             let p = m.at(t);
@@ -309,7 +392,11 @@ impl<F: Field> FrameSetup<'_, F> {
             }
             if self.table.is_some() {
                 // Pre-integration classifies whole segments from the values at their ends.
-                return Sample { color: Vec3::ZERO, sigma_t: 0.0, value: self.classifier.field.sample(p) };
+                return Sample {
+                    color: Vec3::ZERO,
+                    sigma_t: 0.0,
+                    value: self.classifier.field.sample(p),
+                };
             }
             let (mut color, sigma_t, gradient) = self.classifier.classify(p);
             if sigma_t > 0.0 && (self.shading.is_some() || self.scattering.is_some()) {
@@ -346,7 +433,15 @@ impl<F: Field> FrameSetup<'_, F> {
     }
 
     /// Radiance scattered toward the eye at a sample of base colour `color`.
-    fn in_scattered(&self, color: Vec3, params: &Scattering, shadows: &Shadows<F>, p: Vec3, x: DVec3, to_eye: Vec3) -> Vec3 {
+    fn in_scattered(
+        &self,
+        color: Vec3,
+        params: &Scattering,
+        shadows: &Shadows<F>,
+        p: Vec3,
+        x: DVec3,
+        to_eye: Vec3,
+    ) -> Vec3 {
         let mut sum = Vec3::ZERO;
         for (i, light) in self.lights.iter().enumerate() {
             let (l, radiance) = light.toward(x.as_vec3(), true);
@@ -387,11 +482,21 @@ impl<F: Field> FrameSetup<'_, F> {
             best_t = m.t0;
         }
         if !best.is_finite() {
-            return ([self.background.x, self.background.y, self.background.z, 0.0], f32::INFINITY);
+            return (
+                [self.background.x, self.background.y, self.background.z, 0.0],
+                f32::INFINITY,
+            );
         }
         let (c, a) = self.classifier.transfer.classify_projection(best);
         let out = c + self.background * (1.0 - a);
-        ([out.x, out.y, out.z, a], if a > 0.0 { best_t as f32 } else { f32::INFINITY })
+        (
+            [out.x, out.y, out.z, a],
+            if a > 0.0 {
+                best_t as f32
+            } else {
+                f32::INFINITY
+            },
+        )
     }
 }
 
@@ -409,6 +514,35 @@ impl March {
     fn at(&self, t: f64) -> Vec3 {
         (self.origin + self.dir * t).as_vec3()
     }
+}
+
+/// The number of segments (samples) the frame's rays take through the volume box and the
+/// clipping at the frame's step, before early termination and empty-space skipping: the
+/// work a frame asks for, reported by progress lines and the bench.
+pub fn nominal_samples(
+    geometry: &crate::volume::Geometry,
+    frame: &FrameParams,
+    width: u32,
+    height: u32,
+) -> u64 {
+    let ifw = geometry.index_from_world();
+    let hi = geometry.index_max();
+    let rays = frame.camera.rays(width, height);
+    let mut total = 0u64;
+    for y in 0..height {
+        for x in 0..width {
+            let ray = rays.ray(x, y);
+            let (o, d) = (
+                ifw.transform_point3(ray.origin),
+                ifw.transform_vector3(ray.direction),
+            );
+            let interval = clip_to_box(o, d, hi).and_then(|(a, b)| frame.clipping.clip(&ray, a, b));
+            if let Some((t0, t1)) = interval {
+                total += ((t1 - t0) / frame.step).ceil().max(1.0) as u64;
+            }
+        }
+    }
+    total
 }
 
 /// The part `[t0, t1]` (t0 >= 0) of the ray `o + t d` inside the box `[0, hi]`, by slabs.
@@ -443,7 +577,10 @@ mod tests {
         let (t0, t1) = clip_to_box(DVec3::new(-1.0, 1.0, 1.0), DVec3::X, hi).unwrap();
         assert_eq!((t0, t1), (1.0, 3.0));
         // Starting inside: t0 = 0.
-        assert_eq!(clip_to_box(DVec3::splat(1.0), -DVec3::Z, hi), Some((0.0, 1.0)));
+        assert_eq!(
+            clip_to_box(DVec3::splat(1.0), -DVec3::Z, hi),
+            Some((0.0, 1.0))
+        );
         // Parallel to a face, in its plane: inside; just outside: miss.
         assert!(clip_to_box(DVec3::new(-1.0, 0.0, 2.0), DVec3::X, hi).is_some());
         assert!(clip_to_box(DVec3::new(-1.0, 0.0, 2.0 + 1e-9), DVec3::X, hi).is_none());
@@ -517,7 +654,9 @@ impl<F: Field> FrameSetup<'_, F> {
             transmittance: 1.0 - alpha as f64,
         };
         for slice in &self.overlays.slices {
-            let Some(t) = slice.hit(ray.origin, ray.direction) else { continue };
+            let Some(t) = slice.hit(ray.origin, ray.direction) else {
+                continue;
+            };
             if !(t >= m.t0 && t <= m.t1) {
                 continue;
             }
@@ -526,46 +665,79 @@ impl<F: Field> FrameSetup<'_, F> {
             if !v.is_finite() {
                 continue;
             }
-            let g = if slice.contours.is_some() { self.classifier.grad_world * field.gradient(p) } else { Vec3::ZERO };
+            let g = if slice.contours.is_some() {
+                self.classifier.grad_world * field.gradient(p)
+            } else {
+                Vec3::ZERO
+            };
             let (color, mut alpha) = slice.shade(v, g);
             if let Some(clip) = self.overlays.scalar_clip.as_ref().filter(|c| c.slices) {
                 alpha *= clip.weight(v);
             }
             if alpha > 0.0 {
-                hits.push(SurfaceHit { t, segment: surface(color, alpha) });
+                hits.push(SurfaceHit {
+                    t,
+                    segment: surface(color, alpha),
+                });
             }
         }
         // Isosurfaces, and the boundaries of hard scalar clip ranges: transparent split
         // points, so that no segment straddles a boundary and clipping is exact.
-        let mut targets: Vec<(f64, Option<&crate::overlay::Isosurface>)> =
-            self.overlays.isosurfaces.iter().map(|i| (i.value as f64, Some(i))).collect();
+        let mut targets: Vec<(f64, Option<&crate::overlay::Isosurface>)> = self
+            .overlays
+            .isosurfaces
+            .iter()
+            .map(|i| (i.value as f64, Some(i)))
+            .collect();
         if let Some(clip) = self.overlays.scalar_clip.as_ref().filter(|c| c.soft == 0.0) {
-            targets.extend(clip.ranges.iter().flat_map(|&(lo, hi)| [(lo as f64, None), (hi as f64, None)]));
+            targets.extend(
+                clip.ranges
+                    .iter()
+                    .flat_map(|&(lo, hi)| [(lo as f64, None), (hi as f64, None)]),
+            );
         }
         if !targets.is_empty() {
             let shading = self.shading.unwrap_or(SURFACE_SHADING);
             let tolerance = 1e-9 * (m.t1 - m.t0).max(1e-300);
-            let mut add = |t: f64, gradient_index: Vec3, iso: Option<&crate::overlay::Isosurface>| {
-                let Some(iso) = iso else {
-                    hits.push(SurfaceHit { t, segment: Segment::EMPTY });
-                    return;
+            let mut add =
+                |t: f64, gradient_index: Vec3, iso: Option<&crate::overlay::Isosurface>| {
+                    let Some(iso) = iso else {
+                        hits.push(SurfaceHit {
+                            t,
+                            segment: Segment::EMPTY,
+                        });
+                        return;
+                    };
+                    let x = ray.origin + ray.direction * t;
+                    let g = self.classifier.grad_world * gradient_index;
+                    let color = shading.shade(iso.color, g, x.as_vec3(), to_eye, self.lights);
+                    hits.push(SurfaceHit {
+                        t,
+                        segment: surface(color, iso.opacity),
+                    });
                 };
-                let x = ray.origin + ray.direction * t;
-                let g = self.classifier.grad_world * gradient_index;
-                let color = shading.shade(iso.color, g, x.as_vec3(), to_eye, self.lights);
-                hits.push(SurfaceHit { t, segment: surface(color, iso.opacity) });
-            };
             match field.grid_dims() {
                 Some(dims) => walk_cells(dims, m.origin, m.dir, m.t0, m.t1, |cell, ta, tb| {
                     // Macrocells first: most cells cannot hold any target value.
                     if let Some((cells, _)) = &self.skip {
-                        let (lo, hi) = cells.range_at(Vec3::new(cell[0] as f32, cell[1] as f32, cell[2] as f32));
-                        if !targets.iter().any(|&(value, _)| value >= lo as f64 && value <= hi as f64) {
+                        let (lo, hi) = cells.range_at(Vec3::new(
+                            cell[0] as f32,
+                            cell[1] as f32,
+                            cell[2] as f32,
+                        ));
+                        if !targets
+                            .iter()
+                            .any(|&(value, _)| value >= lo as f64 && value <= hi as f64)
+                        {
                             return true;
                         }
                     }
                     let v = field.cell(cell);
-                    let (lo, hi) = v.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
+                    let (lo, hi) = v
+                        .iter()
+                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+                            (a.min(x), b.max(x))
+                        });
                     let base = DVec3::new(cell[0] as f64, cell[1] as f64, cell[2] as f64);
                     for &(value, iso) in &targets {
                         if !(value >= lo && value <= hi) {
@@ -594,7 +766,11 @@ impl<F: Field> FrameSetup<'_, F> {
                                 let (mut lo, mut hi) = (ta, tb);
                                 while hi - lo > tolerance {
                                     let mid = 0.5 * (lo + hi);
-                                    if (f(mid) > 0.0) == (fb > 0.0) { hi = mid } else { lo = mid }
+                                    if (f(mid) > 0.0) == (fb > 0.0) {
+                                        hi = mid
+                                    } else {
+                                        lo = mid
+                                    }
                                 }
                                 let t = 0.5 * (lo + hi);
                                 add(t, field.gradient(m.at(t)), iso);

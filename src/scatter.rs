@@ -15,7 +15,9 @@ use std::f32::consts::PI;
 pub enum Phase {
     Isotropic,
     /// Henyey-Greenstein with asymmetry `g` in (-1, 1) (> 0 scatters forward).
-    HenyeyGreenstein { g: f32 },
+    HenyeyGreenstein {
+        g: f32,
+    },
 }
 
 impl Phase {
@@ -62,9 +64,16 @@ impl<E: Extinction> ShadowRays<'_, E> {
         let o = self.index_from_world.transform_point3(x);
         let d = self.index_from_world.transform_vector3(dir);
         let hi = self.extinction.index_max().as_dvec3();
-        let Some((t0, t1)) = crate::render::clip_to_box(o, d, hi) else { return 1.0 };
-        let ray = crate::camera::Ray { origin: x, direction: dir };
-        let Some((t0, t1)) = self.clipping.clip(&ray, t0, t1.min(reach)) else { return 1.0 };
+        let Some((t0, t1)) = crate::render::clip_to_box(o, d, hi) else {
+            return 1.0;
+        };
+        let ray = crate::camera::Ray {
+            origin: x,
+            direction: dir,
+        };
+        let Some((t0, t1)) = self.clipping.clip(&ray, t0, t1.min(reach)) else {
+            return 1.0;
+        };
         let n = ((t1 - t0) / self.step).ceil().max(1.0) as u64;
         let mut tau = 0.0f64;
         for k in 0..n {
@@ -100,16 +109,30 @@ pub const MIN_GRID_EDGE: usize = 32;
 impl TransmittanceGrid {
     /// The grid shape for a volume of `dims` points.
     pub fn dims_for(volume_dims: [usize; 3]) -> [usize; 3] {
-        volume_dims.map(|d| if d == 1 { 1 } else { d.clamp(MIN_GRID_EDGE, MAX_GRID_EDGE) })
+        volume_dims.map(|d| {
+            if d == 1 {
+                1
+            } else {
+                d.clamp(MIN_GRID_EDGE, MAX_GRID_EDGE)
+            }
+        })
     }
 
     /// Builds the grid by a shadow ray from every grid point (in parallel over slices).
-    pub fn build<E: Extinction>(rays: &ShadowRays<E>, light: &Light, world_from_index: DAffine3) -> Self {
+    pub fn build<E: Extinction>(
+        rays: &ShadowRays<E>,
+        light: &Light,
+        world_from_index: DAffine3,
+    ) -> Self {
         let hi = rays.extinction.index_max();
         let volume_dims = [hi.x as usize + 1, hi.y as usize + 1, hi.z as usize + 1];
         let dims = Self::dims_for(volume_dims);
         let to_volume = Vec3::from_array(std::array::from_fn(|a| {
-            if dims[a] > 1 { hi[a] / (dims[a] - 1) as f32 } else { 0.0 }
+            if dims[a] > 1 {
+                hi[a] / (dims[a] - 1) as f32
+            } else {
+                0.0
+            }
         }));
         let values: Vec<f32> = (0..dims[2])
             .into_par_iter()
@@ -125,8 +148,18 @@ impl TransmittanceGrid {
                 slice
             })
             .collect();
-        let scale = Vec3::from_array(std::array::from_fn(|a| if hi[a] > 0.0 { (dims[a] - 1) as f32 / hi[a] } else { 0.0 }));
-        TransmittanceGrid { values, dims, scale }
+        let scale = Vec3::from_array(std::array::from_fn(|a| {
+            if hi[a] > 0.0 {
+                (dims[a] - 1) as f32 / hi[a]
+            } else {
+                0.0
+            }
+        }));
+        TransmittanceGrid {
+            values,
+            dims,
+            scale,
+        }
     }
 
     /// Transmittance at a volume index-space position.
@@ -142,11 +175,19 @@ impl TransmittanceGrid {
 
 /// Which shadow method a frame uses: the grid when its points are fewer than the
 /// primary samples that would each need a shadow ray.
-pub fn choose_shadow_method(method: ShadowMethod, volume_dims: [usize; 3], primary_samples: f64) -> ShadowMethod {
+pub fn choose_shadow_method(
+    method: ShadowMethod,
+    volume_dims: [usize; 3],
+    primary_samples: f64,
+) -> ShadowMethod {
     match method {
         ShadowMethod::Auto => {
             let grid: usize = TransmittanceGrid::dims_for(volume_dims).iter().product();
-            if (grid as f64) < primary_samples { ShadowMethod::Volume } else { ShadowMethod::Rays }
+            if (grid as f64) < primary_samples {
+                ShadowMethod::Volume
+            } else {
+                ShadowMethod::Rays
+            }
         }
         m => m,
     }
@@ -158,22 +199,42 @@ mod tests {
 
     #[test]
     fn phase_functions_integrate_to_one() {
-        for phase in [Phase::Isotropic, Phase::HenyeyGreenstein { g: 0.6 }, Phase::HenyeyGreenstein { g: -0.3 }] {
+        for phase in [
+            Phase::Isotropic,
+            Phase::HenyeyGreenstein { g: 0.6 },
+            Phase::HenyeyGreenstein { g: -0.3 },
+        ] {
             // Integral over the sphere = 2 pi * integral over cos theta in [-1, 1].
             let n = 20000;
             let sum: f64 = (0..n)
                 .map(|i| phase.eval(-1.0 + 2.0 * (i as f32 + 0.5) / n as f32) as f64)
                 .sum::<f64>()
-                * 2.0 / n as f64;
-            assert!((sum * 2.0 * std::f64::consts::PI - 1.0).abs() < 1e-3, "{phase:?}: {sum}");
+                * 2.0
+                / n as f64;
+            assert!(
+                (sum * 2.0 * std::f64::consts::PI - 1.0).abs() < 1e-3,
+                "{phase:?}: {sum}"
+            );
         }
-        assert_eq!(Phase::HenyeyGreenstein { g: 0.0 }.eval(0.3), Phase::Isotropic.eval(0.7));
+        assert_eq!(
+            Phase::HenyeyGreenstein { g: 0.0 }.eval(0.3),
+            Phase::Isotropic.eval(0.7)
+        );
     }
 
     #[test]
     fn auto_picks_the_cheaper_method() {
-        assert_eq!(choose_shadow_method(ShadowMethod::Auto, [64; 3], 1e7), ShadowMethod::Volume);
-        assert_eq!(choose_shadow_method(ShadowMethod::Auto, [64; 3], 1e4), ShadowMethod::Rays);
-        assert_eq!(choose_shadow_method(ShadowMethod::Rays, [64; 3], 1e9), ShadowMethod::Rays);
+        assert_eq!(
+            choose_shadow_method(ShadowMethod::Auto, [64; 3], 1e7),
+            ShadowMethod::Volume
+        );
+        assert_eq!(
+            choose_shadow_method(ShadowMethod::Auto, [64; 3], 1e4),
+            ShadowMethod::Rays
+        );
+        assert_eq!(
+            choose_shadow_method(ShadowMethod::Rays, [64; 3], 1e9),
+            ShadowMethod::Rays
+        );
     }
 }

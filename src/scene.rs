@@ -443,8 +443,12 @@ impl<'de> Deserialize<'de> for GridKey {
             fn visit_str<E: serde::de::Error>(self, v: &str) -> std::result::Result<GridKey, E> {
                 Ok(GridKey::Name(v.to_owned()))
             }
-            fn visit_map<A: serde::de::MapAccess<'de>>(self, map: A) -> std::result::Result<GridKey, A::Error> {
-                GridParams::deserialize(serde::de::value::MapAccessDeserializer::new(map)).map(GridKey::Params)
+            fn visit_map<A: serde::de::MapAccess<'de>>(
+                self,
+                map: A,
+            ) -> std::result::Result<GridKey, A::Error> {
+                GridParams::deserialize(serde::de::value::MapAccessDeserializer::new(map))
+                    .map(GridKey::Params)
             }
         }
         d.deserialize_any(Visit)

@@ -20,7 +20,10 @@ impl Light {
     #[inline]
     pub fn toward(&self, x: Vec3, falloff: bool) -> (Vec3, Vec3) {
         match *self {
-            Light::Directional { direction, radiance } => (-direction, radiance),
+            Light::Directional {
+                direction,
+                radiance,
+            } => (-direction, radiance),
             Light::Point { position, radiance } => {
                 let d = position - x;
                 let r2 = d.length_squared().max(1e-30);
@@ -47,7 +50,14 @@ impl Shading {
     /// world position `x` and unit vector `to_eye`. A zero gradient has no normal and
     /// gets the ambient term only.
     #[inline]
-    pub fn shade(&self, color: Vec3, gradient: Vec3, x: Vec3, to_eye: Vec3, lights: &[Light]) -> Vec3 {
+    pub fn shade(
+        &self,
+        color: Vec3,
+        gradient: Vec3,
+        x: Vec3,
+        to_eye: Vec3,
+        lights: &[Light],
+    ) -> Vec3 {
         let len = gradient.length();
         let mut diffuse = Vec3::ZERO;
         let mut specular = Vec3::ZERO;
@@ -86,45 +96,87 @@ mod tests {
     use super::*;
 
     fn phong() -> Shading {
-        Shading { ambient: 0.1, diffuse: 0.7, specular: 0.2, specular_power: 10.0, model: ShadingModel::BlinnPhong, two_sided: false }
+        Shading {
+            ambient: 0.1,
+            diffuse: 0.7,
+            specular: 0.2,
+            specular_power: 10.0,
+            model: ShadingModel::BlinnPhong,
+            two_sided: false,
+        }
     }
 
     #[test]
     fn head_on_light_gives_full_diffuse_and_specular() {
-        let light = [Light::Directional { direction: -Vec3::Z, radiance: Vec3::ONE }];
+        let light = [Light::Directional {
+            direction: -Vec3::Z,
+            radiance: Vec3::ONE,
+        }];
         // Gradient pointing -z: outward normal +z, facing the light and the eye.
-        let c = phong().shade(Vec3::new(1.0, 0.5, 0.0), -Vec3::Z, Vec3::ZERO, Vec3::Z, &light);
-        assert!((c - Vec3::new(0.1 + 0.7 + 0.2, 0.5 * 0.8 + 0.2, 0.2)).length() < 1e-6, "{c}");
+        let c = phong().shade(
+            Vec3::new(1.0, 0.5, 0.0),
+            -Vec3::Z,
+            Vec3::ZERO,
+            Vec3::Z,
+            &light,
+        );
+        assert!(
+            (c - Vec3::new(0.1 + 0.7 + 0.2, 0.5 * 0.8 + 0.2, 0.2)).length() < 1e-6,
+            "{c}"
+        );
     }
 
     #[test]
     fn grazing_and_back_facing_normals() {
-        let light = [Light::Directional { direction: -Vec3::Z, radiance: Vec3::ONE }];
+        let light = [Light::Directional {
+            direction: -Vec3::Z,
+            radiance: Vec3::ONE,
+        }];
         let s = phong();
         let grazing = s.shade(Vec3::ONE, Vec3::X, Vec3::ZERO, Vec3::Z, &light);
         assert!((grazing - Vec3::splat(0.1)).length() < 1e-6);
         // Facing away: one-sided sees ambient only, two-sided sees the full light.
         let back = s.shade(Vec3::ONE, Vec3::Z, Vec3::ZERO, Vec3::Z, &light);
         assert!((back - Vec3::splat(0.1)).length() < 1e-6);
-        let two = Shading { two_sided: true, ..s }.shade(Vec3::ONE, Vec3::Z, Vec3::ZERO, Vec3::Z, &light);
+        let two = Shading {
+            two_sided: true,
+            ..s
+        }
+        .shade(Vec3::ONE, Vec3::Z, Vec3::ZERO, Vec3::Z, &light);
         assert!((two - Vec3::splat(1.0)).length() < 1e-6);
         // No gradient: ambient only.
-        assert_eq!(s.shade(Vec3::ONE, Vec3::ZERO, Vec3::ZERO, Vec3::Z, &light), Vec3::splat(0.1));
+        assert_eq!(
+            s.shade(Vec3::ONE, Vec3::ZERO, Vec3::ZERO, Vec3::Z, &light),
+            Vec3::splat(0.1)
+        );
     }
 
     #[test]
     fn phong_and_blinn_agree_at_the_mirror_direction() {
-        let light = [Light::Directional { direction: Vec3::new(1.0, 0.0, -1.0).normalize(), radiance: Vec3::ONE }];
+        let light = [Light::Directional {
+            direction: Vec3::new(1.0, 0.0, -1.0).normalize(),
+            radiance: Vec3::ONE,
+        }];
         let eye = Vec3::new(1.0, 0.0, 1.0).normalize();
         let s = phong();
         let blinn = s.shade(Vec3::ZERO, -Vec3::Z, Vec3::ZERO, eye, &light);
-        let phong = Shading { model: ShadingModel::Phong, ..s }.shade(Vec3::ZERO, -Vec3::Z, Vec3::ZERO, eye, &light);
-        assert!((blinn - Vec3::splat(0.2)).length() < 1e-5 && (phong - Vec3::splat(0.2)).length() < 1e-5);
+        let phong = Shading {
+            model: ShadingModel::Phong,
+            ..s
+        }
+        .shade(Vec3::ZERO, -Vec3::Z, Vec3::ZERO, eye, &light);
+        assert!(
+            (blinn - Vec3::splat(0.2)).length() < 1e-5
+                && (phong - Vec3::splat(0.2)).length() < 1e-5
+        );
     }
 
     #[test]
     fn point_lights_fall_off_only_when_asked() {
-        let l = Light::Point { position: Vec3::new(0.0, 0.0, 2.0), radiance: Vec3::ONE };
+        let l = Light::Point {
+            position: Vec3::new(0.0, 0.0, 2.0),
+            radiance: Vec3::ONE,
+        };
         assert_eq!(l.toward(Vec3::ZERO, false), (Vec3::Z, Vec3::ONE));
         assert_eq!(l.toward(Vec3::ZERO, true).1, Vec3::splat(0.25));
     }

@@ -62,7 +62,11 @@ impl<const N: usize> Piecewise<N> {
     /// v * scale + shift (`scale` > 0 keeps the nodes in order).
     pub fn remapped(&self, scale: f64, shift: f64) -> Self {
         Piecewise {
-            xs: self.xs.iter().map(|&x| (x as f64 * scale + shift) as f32).collect(),
+            xs: self
+                .xs
+                .iter()
+                .map(|&x| (x as f64 * scale + shift) as f32)
+                .collect(),
             ys: self.ys.clone(),
         }
     }
@@ -72,11 +76,17 @@ impl<const N: usize> Piecewise<N> {
 #[derive(Clone, Debug, PartialEq)]
 pub enum Opacity {
     /// Opacity of a slab `unit_distance` thick, in [0, 1] (VTK's convention).
-    PerUnitDistance { opacity: Piecewise<1>, unit_distance: f32 },
+    PerUnitDistance {
+        opacity: Piecewise<1>,
+        unit_distance: f32,
+    },
     /// Extinction coefficient per world unit, >= 0.
     Extinction(Piecewise<1>),
     /// Levoy's isovalue contours (opacity per `unit_distance`), from value and gradient.
-    Levoy { contours: Vec<LevoyContour>, unit_distance: f32 },
+    Levoy {
+        contours: Vec<LevoyContour>,
+        unit_distance: f32,
+    },
 }
 
 /// One isovalue contour of Levoy 1988 (eq. 3): opacity `opacity` at `value`, falling
@@ -118,7 +128,11 @@ pub struct TransferFunction {
 impl TransferFunction {
     /// A transfer function of the value alone.
     pub fn new(color: Piecewise<3>, opacity: Opacity) -> Self {
-        TransferFunction { color, opacity, gradient_opacity: None }
+        TransferFunction {
+            color,
+            opacity,
+            gradient_opacity: None,
+        }
     }
 
     /// Whether classification needs the gradient magnitude.
@@ -129,7 +143,8 @@ impl TransferFunction {
     /// The distance over which the opacity nodes are given (1 world unit for extinction).
     pub fn unit_distance(&self) -> f32 {
         match &self.opacity {
-            Opacity::PerUnitDistance { unit_distance, .. } | Opacity::Levoy { unit_distance, .. } => *unit_distance,
+            Opacity::PerUnitDistance { unit_distance, .. }
+            | Opacity::Levoy { unit_distance, .. } => *unit_distance,
             Opacity::Extinction(_) => 1.0,
         }
     }
@@ -148,13 +163,25 @@ impl TransferFunction {
         if !v.is_finite() {
             return (Vec3::ZERO, 0.0);
         }
-        let factor = self.gradient_opacity.as_ref().map_or(1.0, |g| g.eval(grad)[0].max(0.0));
+        let factor = self
+            .gradient_opacity
+            .as_ref()
+            .map_or(1.0, |g| g.eval(grad)[0].max(0.0));
         let from_opacity = |a: f32, d: f32| -(-(a * factor).min(1.0)).ln_1p() / d;
         let sigma = match &self.opacity {
-            Opacity::PerUnitDistance { opacity, unit_distance } => from_opacity(opacity.eval(v)[0], *unit_distance),
+            Opacity::PerUnitDistance {
+                opacity,
+                unit_distance,
+            } => from_opacity(opacity.eval(v)[0], *unit_distance),
             Opacity::Extinction(e) => e.eval(v)[0] * factor,
-            Opacity::Levoy { contours, unit_distance } => {
-                let clear: f32 = contours.iter().map(|c| 1.0 - c.opacity_at(v, grad)).product();
+            Opacity::Levoy {
+                contours,
+                unit_distance,
+            } => {
+                let clear: f32 = contours
+                    .iter()
+                    .map(|c| 1.0 - c.opacity_at(v, grad))
+                    .product();
                 from_opacity(1.0 - clear, *unit_distance)
             }
         };
@@ -186,10 +213,17 @@ impl TransferFunction {
                 unit_distance: *unit_distance,
             },
             Opacity::Extinction(e) => Opacity::Extinction(e.remapped(scale, shift)),
-            Opacity::Levoy { contours, unit_distance } => Opacity::Levoy {
+            Opacity::Levoy {
+                contours,
+                unit_distance,
+            } => Opacity::Levoy {
                 contours: contours
                     .iter()
-                    .map(|c| LevoyContour { value: (c.value as f64 * scale + shift) as f32, width: c.width, opacity: c.opacity })
+                    .map(|c| LevoyContour {
+                        value: (c.value as f64 * scale + shift) as f32,
+                        width: c.width,
+                        opacity: c.opacity,
+                    })
                     .collect(),
                 unit_distance: *unit_distance,
             },
@@ -238,7 +272,10 @@ mod tests {
     fn gradient_opacity_scales_the_opacity() {
         let mut tf = TransferFunction::new(
             Piecewise::new(&[(0.0, [1.0, 1.0, 1.0])]).unwrap(),
-            Opacity::PerUnitDistance { opacity: Piecewise::new(&[(0.0, [0.5])]).unwrap(), unit_distance: 1.0 },
+            Opacity::PerUnitDistance {
+                opacity: Piecewise::new(&[(0.0, [0.5])]).unwrap(),
+                unit_distance: 1.0,
+            },
         );
         tf.gradient_opacity = Some(Piecewise::new(&[(0.0, [0.0]), (2.0, [1.0])]).unwrap());
         assert!(tf.needs_gradient());
@@ -250,7 +287,11 @@ mod tests {
 
     #[test]
     fn levoy_contour_opacity_falls_off_over_its_width() {
-        let c = LevoyContour { value: 10.0, width: 2.0, opacity: 0.8 };
+        let c = LevoyContour {
+            value: 10.0,
+            width: 2.0,
+            opacity: 0.8,
+        };
         assert_eq!(c.opacity_at(10.0, 3.0), 0.8);
         // |f - fv| / |grad| = 3 / 3 = 1 world unit from the contour: half of width 2.
         assert!((c.opacity_at(13.0, 3.0) - 0.4).abs() < 1e-6);

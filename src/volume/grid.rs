@@ -65,7 +65,11 @@ impl<'a, T: Voxel> GridView<'a, T> {
     /// The 8 corner values of cell `c`, `v[i + 2j + 4k]`.
     #[inline]
     pub fn cell(&self, c: [usize; 3]) -> [f64; 8] {
-        std::array::from_fn(|n| self.data[(c[0] + (n & 1)) + self.dims[0] * ((c[1] + ((n >> 1) & 1)) + self.dims[1] * (c[2] + (n >> 2)))].to_f64())
+        std::array::from_fn(|n| {
+            self.data[(c[0] + (n & 1))
+                + self.dims[0] * ((c[1] + ((n >> 1) & 1)) + self.dims[1] * (c[2] + (n >> 2)))]
+                .to_f64()
+        })
     }
 
     pub fn new(data: &'a [T], dims: [usize; 3]) -> Self {
@@ -180,12 +184,18 @@ impl<T: Voxel> Field for Tricubic<'_, T> {
 /// returns (border points repeated); shared by the dense and sparse samplers so both give
 /// identical results.
 #[inline]
-pub(crate) fn tricubic_at(max: Vec3, dims: [usize; 3], p: Vec3, at: impl Fn(usize, usize, usize) -> f32) -> f32 {
+pub(crate) fn tricubic_at(
+    max: Vec3,
+    dims: [usize; 3],
+    p: Vec3,
+    at: impl Fn(usize, usize, usize) -> f32,
+) -> f32 {
     let p = p.clamp(Vec3::ZERO, max);
     let c = p.floor();
     let f = p - c;
     let w = [catmull_rom(f.x), catmull_rom(f.y), catmull_rom(f.z)];
-    let idx = |a: usize, o: i64| -> usize { (c[a] as i64 + o).clamp(0, dims[a] as i64 - 1) as usize };
+    let idx =
+        |a: usize, o: i64| -> usize { (c[a] as i64 + o).clamp(0, dims[a] as i64 - 1) as usize };
     let mut sum = 0.0;
     for (kz, wz) in w[2].iter().enumerate() {
         let k = idx(2, kz as i64 - 1);
@@ -282,10 +292,18 @@ mod tests {
     fn gradients_of_a_linear_field_are_its_slope_everywhere() {
         let (v, dims) = ramp_grid();
         let t = Trilinear(GridView::new(&v, dims));
-        for p in [Vec3::new(1.5, 1.0, 2.0), Vec3::ZERO, Vec3::new(3.0, 2.0, 4.0), Vec3::new(0.3, 1.7, 3.9)] {
+        for p in [
+            Vec3::new(1.5, 1.0, 2.0),
+            Vec3::ZERO,
+            Vec3::new(3.0, 2.0, 4.0),
+            Vec3::new(0.3, 1.7, 3.9),
+        ] {
             // Exact up to f32 rounding of the two samples.
             let g = t.gradient(p);
-            assert!((g - Vec3::new(2.0, -3.0, 0.5)).abs().max_element() < 1e-6, "at {p}: {g}");
+            assert!(
+                (g - Vec3::new(2.0, -3.0, 0.5)).abs().max_element() < 1e-6,
+                "at {p}: {g}"
+            );
         }
     }
 
@@ -305,7 +323,12 @@ mod tests {
         assert_eq!(c.sample(Vec3::new(2.0, 3.0, 1.0)), f(2.0, 3.0, 1.0));
         // Away from the border the full stencil is available.
         let p = Vec3::new(2.25, 2.5, 2.75);
-        assert!((c.sample(p) - f(p.x, p.y, p.z)).abs() < 1e-4, "{} vs {}", c.sample(p), f(p.x, p.y, p.z));
+        assert!(
+            (c.sample(p) - f(p.x, p.y, p.z)).abs() < 1e-4,
+            "{} vs {}",
+            c.sample(p),
+            f(p.x, p.y, p.z)
+        );
         let w = catmull_rom(0.3);
         assert!((w.iter().sum::<f32>() - 1.0).abs() < 1e-6);
     }

@@ -67,11 +67,18 @@ pub struct SparseBuilder {
 impl SparseBuilder {
     /// A builder for the box of `geometry.dims` voxels whose first voxel is the file's index
     /// `index_offset`; every voxel starts as `background`.
-    pub fn new(geometry: Geometry, index_offset: [i64; 3], background: f32) -> Result<Self, VolumeError> {
+    pub fn new(
+        geometry: Geometry,
+        index_offset: [i64; 3],
+        background: f32,
+    ) -> Result<Self, VolumeError> {
         geometry.validate()?;
         let shift = [0, 1, 2].map(|a| index_offset[a].rem_euclid(BRICK as i64) as usize);
         let bricks = [0, 1, 2].map(|a| (geometry.dims[a] + shift[a]).div_ceil(BRICK));
-        let count = bricks.iter().try_fold(1usize, |acc, &b| acc.checked_mul(b)).unwrap_or(usize::MAX);
+        let count = bricks
+            .iter()
+            .try_fold(1usize, |acc, &b| acc.checked_mul(b))
+            .unwrap_or(usize::MAX);
         if count > MAX_BRICKS {
             return Err(VolumeError::new(format!(
                 "a box of {:?} voxels needs {count} bricks, more than the {MAX_BRICKS} allowed",
@@ -110,11 +117,13 @@ impl SparseBuilder {
     /// with values x fastest, then y, then z. A leaf of one value is kept as a tile.
     pub fn add_leaf(&mut self, origin: [i64; 3], values: &[f32]) -> Result<(), VolumeError> {
         if values.len() != BRICK_VOXELS || origin.iter().any(|o| o.rem_euclid(BRICK as i64) != 0) {
-            return Err(VolumeError::new(format!("a leaf at {origin:?} is not an aligned 8^3 brick")));
+            return Err(VolumeError::new(format!(
+                "a leaf at {origin:?} is not an aligned 8^3 brick"
+            )));
         }
-        let slot = self
-            .brick_of(origin)
-            .ok_or_else(|| VolumeError::new(format!("a leaf at {origin:?} is outside the grid's box")))?;
+        let slot = self.brick_of(origin).ok_or_else(|| {
+            VolumeError::new(format!("a leaf at {origin:?} is outside the grid's box"))
+        })?;
         let first = values[0];
         if values.iter().all(|v| v.to_bits() == first.to_bits()) {
             self.slots[slot] = self.tile_slot(first);
@@ -135,13 +144,20 @@ impl SparseBuilder {
 
     /// Sets every voxel of the file's inclusive index box `[min, max]` (aligned to bricks, as
     /// VDB tiles are) to `value`; the part outside this volume's box is ignored.
-    pub fn add_tile(&mut self, min: [i64; 3], max: [i64; 3], value: f32) -> Result<(), VolumeError> {
+    pub fn add_tile(
+        &mut self,
+        min: [i64; 3],
+        max: [i64; 3],
+        value: f32,
+    ) -> Result<(), VolumeError> {
         let slot = self.tile_slot(value);
         let mut lo = [0usize; 3];
         let mut hi = [0usize; 3];
         for a in 0..3 {
             if min[a].rem_euclid(BRICK as i64) != 0 || (max[a] + 1).rem_euclid(BRICK as i64) != 0 {
-                return Err(VolumeError::new(format!("a tile {min:?}..{max:?} is not aligned to 8^3 bricks")));
+                return Err(VolumeError::new(format!(
+                    "a tile {min:?}..{max:?} is not aligned to 8^3 bricks"
+                )));
             }
             let g0 = min[a] - self.index_offset[a] + self.shift[a] as i64;
             let g1 = max[a] - self.index_offset[a] + self.shift[a] as i64;
@@ -173,13 +189,21 @@ impl SparseBuilder {
 
     pub fn build(self) -> SparseVolume {
         let dims = self.geometry.dims;
-        let max = Vec3::new((dims[0] - 1) as f32, (dims[1] - 1) as f32, (dims[2] - 1) as f32);
+        let max = Vec3::new(
+            (dims[0] - 1) as f32,
+            (dims[1] - 1) as f32,
+            (dims[2] - 1) as f32,
+        );
         let step = [0, 1, 2].map(|a| usize::from(dims[a] > 1));
         let mut v = SparseVolume {
             geometry: self.geometry,
             index_offset: self.index_offset,
             background: self.background,
-            stats: ValueStats { range: None, nan_count: 0, inf_count: 0 },
+            stats: ValueStats {
+                range: None,
+                nan_count: 0,
+                inf_count: 0,
+            },
             shift: self.shift,
             bricks: self.bricks,
             slots: self.slots,
@@ -231,7 +255,11 @@ impl SparseVolume {
 
     /// Fills a sparse volume from `f(i, j, k)` at local indices, brick by brick, keeping the
     /// bricks that are not all `background` (so a mostly-empty field never exists densely).
-    pub fn from_fn(geometry: Geometry, background: f32, f: impl Fn(usize, usize, usize) -> f32) -> Result<SparseVolume, VolumeError> {
+    pub fn from_fn(
+        geometry: Geometry,
+        background: f32,
+        f: impl Fn(usize, usize, usize) -> f32,
+    ) -> Result<SparseVolume, VolumeError> {
         let mut b = SparseBuilder::new(geometry, [0; 3], background)?;
         let dims = b.geometry.dims;
         let mut brick = vec![background; BRICK_VOXELS];
@@ -243,7 +271,11 @@ impl SparseVolume {
                         for y in 0..BRICK {
                             for x in 0..BRICK {
                                 let (i, j, k) = (bx * BRICK + x, by * BRICK + y, bz * BRICK + z);
-                                let v = if i < dims[0] && j < dims[1] && k < dims[2] { f(i, j, k) } else { background };
+                                let v = if i < dims[0] && j < dims[1] && k < dims[2] {
+                                    f(i, j, k)
+                                } else {
+                                    background
+                                };
                                 any |= v.to_bits() != background.to_bits();
                                 brick[x + BRICK * (y + BRICK * z)] = v;
                             }
@@ -292,16 +324,25 @@ impl SparseVolume {
         if s & TILE_BIT != 0 {
             self.tiles[(s & !TILE_BIT) as usize]
         } else {
-            self.leaves[s as usize * BRICK_VOXELS + gx % BRICK + BRICK * (gy % BRICK + BRICK * (gz % BRICK))]
+            self.leaves[s as usize * BRICK_VOXELS
+                + gx % BRICK
+                + BRICK * (gy % BRICK + BRICK * (gz % BRICK))]
         }
     }
 
     /// The dense f32 copy (x fastest), with the same geometry.
     pub fn to_volume(&self) -> Result<Volume, VolumeError> {
         let [nx, ny, nz] = self.geometry.dims;
-        let total = nx.checked_mul(ny).and_then(|v| v.checked_mul(nz)).filter(|&n| n <= 1 << 32).ok_or_else(|| {
-            VolumeError::new(format!("a dense copy of {:?} voxels is too large", self.geometry.dims))
-        })?;
+        let total = nx
+            .checked_mul(ny)
+            .and_then(|v| v.checked_mul(nz))
+            .filter(|&n| n <= 1 << 32)
+            .ok_or_else(|| {
+                VolumeError::new(format!(
+                    "a dense copy of {:?} voxels is too large",
+                    self.geometry.dims
+                ))
+            })?;
         let mut data = Vec::with_capacity(total);
         for k in 0..nz {
             for j in 0..ny {
@@ -320,7 +361,10 @@ impl SparseVolume {
             return (v, v);
         }
         let leaf = &self.leaves[s as usize * BRICK_VOXELS..][..BRICK_VOXELS];
-        leaf.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)))
+        leaf.iter()
+            .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| {
+                (lo.min(v), hi.max(v))
+            })
     }
 
     fn compute_ranges(&mut self) {
@@ -371,7 +415,11 @@ impl SparseVolume {
         for &v in &self.leaves {
             see(v, 1);
         }
-        self.stats = ValueStats { range: (lo <= hi).then_some((lo, hi)), nan_count, inf_count };
+        self.stats = ValueStats {
+            range: (lo <= hi).then_some((lo, hi)),
+            nan_count,
+            inf_count,
+        };
     }
 
     /// The brick of the cell whose lower corner a trilinear sample at `p` uses.
@@ -384,7 +432,9 @@ impl SparseVolume {
 
     #[inline(always)]
     fn cell_corner(&self, p: Vec3) -> Vec3 {
-        p.clamp(Vec3::ZERO, self.max).floor().min((self.max - 1.0).max(Vec3::ZERO))
+        p.clamp(Vec3::ZERO, self.max)
+            .floor()
+            .min((self.max - 1.0).max(Vec3::ZERO))
     }
 
     /// (min, max) of every value a trilinear sample can take at any point whose cell (lower
@@ -456,39 +506,42 @@ impl Field for SparseTrilinear<'_> {
         let (i, j, k) = (c.x as usize, c.y as usize, c.z as usize);
         let [sx, sy, sz] = g.step;
         let (gx, gy, gz) = (i + g.shift[0], j + g.shift[1], k + g.shift[2]);
-        let v: [f32; 8] = if gx % BRICK != BRICK - 1 && gy % BRICK != BRICK - 1 && gz % BRICK != BRICK - 1 {
-            // All eight corners in one brick.
-            let b = gx / BRICK + g.bricks[0] * (gy / BRICK + g.bricks[1] * (gz / BRICK));
-            let s = g.slots[b];
-            if s & TILE_BIT != 0 {
-                [g.tiles[(s & !TILE_BIT) as usize]; 8]
+        let v: [f32; 8] =
+            if gx % BRICK != BRICK - 1 && gy % BRICK != BRICK - 1 && gz % BRICK != BRICK - 1 {
+                // All eight corners in one brick.
+                let b = gx / BRICK + g.bricks[0] * (gy / BRICK + g.bricks[1] * (gz / BRICK));
+                let s = g.slots[b];
+                if s & TILE_BIT != 0 {
+                    [g.tiles[(s & !TILE_BIT) as usize]; 8]
+                } else {
+                    let base = s as usize * BRICK_VOXELS
+                        + gx % BRICK
+                        + BRICK * (gy % BRICK + BRICK * (gz % BRICK));
+                    let (ox, oy, oz) = (sx, sy * BRICK, sz * BRICK * BRICK);
+                    let l = &g.leaves;
+                    [
+                        l[base],
+                        l[base + ox],
+                        l[base + oy],
+                        l[base + oy + ox],
+                        l[base + oz],
+                        l[base + oz + ox],
+                        l[base + oz + oy],
+                        l[base + oz + oy + ox],
+                    ]
+                }
             } else {
-                let base = s as usize * BRICK_VOXELS + gx % BRICK + BRICK * (gy % BRICK + BRICK * (gz % BRICK));
-                let (ox, oy, oz) = (sx, sy * BRICK, sz * BRICK * BRICK);
-                let l = &g.leaves;
                 [
-                    l[base],
-                    l[base + ox],
-                    l[base + oy],
-                    l[base + oy + ox],
-                    l[base + oz],
-                    l[base + oz + ox],
-                    l[base + oz + oy],
-                    l[base + oz + oy + ox],
+                    g.at(i, j, k),
+                    g.at(i + sx, j, k),
+                    g.at(i, j + sy, k),
+                    g.at(i + sx, j + sy, k),
+                    g.at(i, j, k + sz),
+                    g.at(i + sx, j, k + sz),
+                    g.at(i, j + sy, k + sz),
+                    g.at(i + sx, j + sy, k + sz),
                 ]
-            }
-        } else {
-            [
-                g.at(i, j, k),
-                g.at(i + sx, j, k),
-                g.at(i, j + sy, k),
-                g.at(i + sx, j + sy, k),
-                g.at(i, j, k + sz),
-                g.at(i + sx, j, k + sz),
-                g.at(i, j + sy, k + sz),
-                g.at(i + sx, j + sy, k + sz),
-            ]
-        };
+            };
         let x00 = lerp(v[0], v[1], f.x);
         let x10 = lerp(v[2], v[3], f.x);
         let x01 = lerp(v[4], v[5], f.x);
@@ -531,7 +584,10 @@ mod tests {
     struct Lcg(u64);
     impl Lcg {
         fn next(&mut self) -> f32 {
-            self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((self.0 >> 40) as f32) / (1u64 << 24) as f32
         }
     }
@@ -544,12 +600,22 @@ mod tests {
                 for i in 0..dims[0] {
                     let (x, y, z) = (i as f32, j as f32, k as f32);
                     let r = ((x - 9.0).powi(2) + (y - 7.0).powi(2) + (z - 11.0).powi(2)).sqrt();
-                    let v = if r < 6.0 { 1.0 + 0.3 * (0.9 * x).sin() * (0.4 * y + z).cos() } else if (16..24).contains(&i) { 0.5 } else { 0.0 };
+                    let v = if r < 6.0 {
+                        1.0 + 0.3 * (0.9 * x).sin() * (0.4 * y + z).cos()
+                    } else if (16..24).contains(&i) {
+                        0.5
+                    } else {
+                        0.0
+                    };
                     data.push(v);
                 }
             }
         }
-        Volume::new(Geometry::new(dims, DVec3::new(-1.0, 0.5, 2.0), DVec3::new(0.5, 0.25, 1.0)), VoxelData::F32(data)).unwrap()
+        Volume::new(
+            Geometry::new(dims, DVec3::new(-1.0, 0.5, 2.0), DVec3::new(0.5, 0.25, 1.0)),
+            VoxelData::F32(data),
+        )
+        .unwrap()
     }
 
     #[test]
@@ -559,7 +625,9 @@ mod tests {
         assert!(sparse.leaf_count() > 0 && sparse.leaf_count() < sparse.slots.len());
         let back = sparse.to_volume().unwrap();
         assert_eq!(back.data, dense.data);
-        let VoxelData::F32(v) = &dense.data else { unreachable!() };
+        let VoxelData::F32(v) = &dense.data else {
+            unreachable!()
+        };
         let view = GridView::new(v, dense.geometry.dims);
         let max = Vec3::new(26.0, 18.0, 22.0);
         let mut rng = Lcg(7);
@@ -569,12 +637,27 @@ mod tests {
                 // On and next to brick borders.
                 p.x = (8 * (n % 3) + 7) as f32 + rng.next();
             }
-            let (a, b) = (Trilinear(view).sample(p), SparseTrilinear(&sparse).sample(p));
+            let (a, b) = (
+                Trilinear(view).sample(p),
+                SparseTrilinear(&sparse).sample(p),
+            );
             assert!((a - b).abs() <= 1e-6, "trilinear at {p}: {a} vs {b}");
             assert_eq!(a.to_bits(), b.to_bits(), "trilinear at {p}");
-            assert_eq!(Nearest(view).sample(p), SparseNearest(&sparse).sample(p), "nearest at {p}");
-            assert_eq!(Tricubic(view).sample(p), SparseTricubic(&sparse).sample(p), "tricubic at {p}");
-            assert_eq!(Trilinear(view).gradient(p), SparseTrilinear(&sparse).gradient(p), "gradient at {p}");
+            assert_eq!(
+                Nearest(view).sample(p),
+                SparseNearest(&sparse).sample(p),
+                "nearest at {p}"
+            );
+            assert_eq!(
+                Tricubic(view).sample(p),
+                SparseTricubic(&sparse).sample(p),
+                "tricubic at {p}"
+            );
+            assert_eq!(
+                Trilinear(view).gradient(p),
+                SparseTrilinear(&sparse).gradient(p),
+                "gradient at {p}"
+            );
         }
     }
 
@@ -630,10 +713,21 @@ mod tests {
     fn memory_follows_the_occupied_bricks() {
         let g = Geometry::new([128, 128, 128], DVec3::ZERO, DVec3::ONE);
         let s = SparseVolume::from_fn(g, 0.0, |i, j, k| {
-            let r = ((i as f32 - 64.0).powi(2) + (j as f32 - 64.0).powi(2) + (k as f32 - 64.0).powi(2)).sqrt();
-            if (r - 50.0).abs() < 1.5 { 1.0 } else { 0.0 }
+            let r =
+                ((i as f32 - 64.0).powi(2) + (j as f32 - 64.0).powi(2) + (k as f32 - 64.0).powi(2))
+                    .sqrt();
+            if (r - 50.0).abs() < 1.5 {
+                1.0
+            } else {
+                0.0
+            }
         })
         .unwrap();
-        assert!(s.memory_bytes() * 4 < s.dense_bytes(), "{} vs {}", s.memory_bytes(), s.dense_bytes());
+        assert!(
+            s.memory_bytes() * 4 < s.dense_bytes(),
+            "{} vs {}",
+            s.memory_bytes(),
+            s.dense_bytes()
+        );
     }
 }

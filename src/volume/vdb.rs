@@ -98,7 +98,10 @@ pub struct VdbGrid {
 
 /// Picks the grid to read: `requested`, or [`DEFAULT_GRID`], or the first scalar grid. The
 /// errors list the file's grids.
-pub fn choose_grid<'a>(grids: &'a [GridInfo], requested: Option<&str>) -> std::result::Result<&'a GridInfo, String> {
+pub fn choose_grid<'a>(
+    grids: &'a [GridInfo],
+    requested: Option<&str>,
+) -> std::result::Result<&'a GridInfo, String> {
     let listing = || {
         grids
             .iter()
@@ -110,7 +113,11 @@ pub fn choose_grid<'a>(grids: &'a [GridInfo], requested: Option<&str>) -> std::r
         return Err("the file has no grids".into());
     }
     let scalar_names = || {
-        let names: Vec<String> = grids.iter().filter(|g| g.is_scalar()).map(|g| format!("`{}`", g.name)).collect();
+        let names: Vec<String> = grids
+            .iter()
+            .filter(|g| g.is_scalar())
+            .map(|g| format!("`{}`", g.name))
+            .collect();
         if names.is_empty() {
             "the file has no float or double grid".to_string()
         } else {
@@ -126,7 +133,12 @@ pub fn choose_grid<'a>(grids: &'a [GridInfo], requested: Option<&str>) -> std::r
             .iter()
             .find(|g| g.name == DEFAULT_GRID && g.is_scalar())
             .or_else(|| grids.iter().find(|g| g.is_scalar()))
-            .ok_or_else(|| format!("no float or double grid to render; the file has {}", listing()))?,
+            .ok_or_else(|| {
+                format!(
+                    "no float or double grid to render; the file has {}",
+                    listing()
+                )
+            })?,
     };
     if !chosen.is_scalar() {
         return Err(format!(
@@ -141,7 +153,11 @@ pub fn choose_grid<'a>(grids: &'a [GridInfo], requested: Option<&str>) -> std::r
 
 /// `world_from_index` for the box of `dims` voxels starting at the file's index `lo`, from
 /// OpenVDB's row-vector matrix. Errors on a projective row or non-orthogonal index axes.
-pub fn geometry_of(m: &[[f64; 4]; 4], lo: [i64; 3], dims: [usize; 3]) -> std::result::Result<Geometry, String> {
+pub fn geometry_of(
+    m: &[[f64; 4]; 4],
+    lo: [i64; 3],
+    dims: [usize; 3],
+) -> std::result::Result<Geometry, String> {
     if m.iter().flatten().any(|v| !v.is_finite()) {
         return Err("the grid's transform is not finite".into());
     }
@@ -165,10 +181,20 @@ pub fn geometry_of(m: &[[f64; 4]; 4], lo: [i64; 3], dims: [usize; 3]) -> std::re
             ));
         }
     }
-    let direction = DMat3::from_cols(axes[0] / spacing.x, axes[1] / spacing.y, axes[2] / spacing.z);
+    let direction = DMat3::from_cols(
+        axes[0] / spacing.x,
+        axes[1] / spacing.y,
+        axes[2] / spacing.z,
+    );
     let translation = DVec3::new(m[3][0], m[3][1], m[3][2]);
-    let origin = translation + axes[0] * lo[0] as f64 + axes[1] * lo[1] as f64 + axes[2] * lo[2] as f64;
-    let geometry = Geometry { dims, origin, spacing, direction };
+    let origin =
+        translation + axes[0] * lo[0] as f64 + axes[1] * lo[1] as f64 + axes[2] * lo[2] as f64;
+    let geometry = Geometry {
+        dims,
+        origin,
+        spacing,
+        direction,
+    };
     geometry.validate().map_err(|e| e.message)?;
     Ok(geometry)
 }
@@ -193,7 +219,12 @@ pub fn level_set_density(phi: f32, half_width: f32) -> f32 {
 
 /// A listing of the grids, as `volbatch info` prints it.
 pub fn format_grids(path: &Path, grids: &[GridInfo]) -> String {
-    let mut s = format!("{}: OpenVDB file, {} grid{}\n", path.display(), grids.len(), if grids.len() == 1 { "" } else { "s" });
+    let mut s = format!(
+        "{}: OpenVDB file, {} grid{}\n",
+        path.display(),
+        grids.len(),
+        if grids.len() == 1 { "" } else { "s" }
+    );
     for g in grids {
         let _ = writeln!(s, "grid `{}`: {}, {}", g.name, g.value_type, g.class.name());
         let v = g.voxel_size;
@@ -218,7 +249,11 @@ pub fn format_grids(path: &Path, grids: &[GridInfo]) -> String {
             }
         }
         if let Some((lo, hi)) = g.bbox {
-            let _ = writeln!(s, "  index bbox: [{} {} {}] .. [{} {} {}]", lo[0], lo[1], lo[2], hi[0], hi[1], hi[2]);
+            let _ = writeln!(
+                s,
+                "  index bbox: [{} {} {}] .. [{} {} {}]",
+                lo[0], lo[1], lo[2], hi[0], hi[1], hi[2]
+            );
         }
         if let Some(b) = g.mem_bytes {
             let _ = writeln!(s, "  memory when written: {b} bytes");
@@ -272,7 +307,9 @@ pub fn load_dense(path: &Path, requested: Option<&str>) -> Result<Volume> {
 /// temporary name, then renamed.
 pub fn write(path: &Path, volume: &Volume, name: &str, tolerance: f32) -> Result<()> {
     if !(tolerance >= 0.0 && tolerance.is_finite()) {
-        return Err(Error::usage(format!("tolerance {tolerance} must be finite and >= 0")));
+        return Err(Error::usage(format!(
+            "tolerance {tolerance} must be finite and >= 0"
+        )));
     }
     #[cfg(feature = "openvdb")]
     {
@@ -316,7 +353,10 @@ pub fn check_layout(bytes: &[u8]) -> std::result::Result<(), String> {
         }
     }
     let mut r = R { b: bytes, at: 0 };
-    if r.i64().map_err(|_| "the file is too short to be a VDB file".to_string())? != 0x5644_4220 {
+    if r.i64()
+        .map_err(|_| "the file is too short to be a VDB file".to_string())?
+        != 0x5644_4220
+    {
         return Err("not a VDB file (wrong magic number)".into());
     }
     let version = r.u32()?;
@@ -344,7 +384,9 @@ pub fn check_layout(bytes: &[u8]) -> std::result::Result<(), String> {
         let (grid_pos, block_pos, end_pos) = (r.i64()?, r.i64()?, r.i64()?);
         let len = bytes.len() as i64;
         if !(grid_pos >= 0 && grid_pos <= block_pos && block_pos <= end_pos) {
-            return Err(format!("grid {g}'s descriptor is corrupt (offsets {grid_pos}, {block_pos}, {end_pos})"));
+            return Err(format!(
+                "grid {g}'s descriptor is corrupt (offsets {grid_pos}, {block_pos}, {end_pos})"
+            ));
         }
         if end_pos > len {
             return Err(format!("the file is truncated: grid {g}'s data ends at byte {end_pos} but the file has {len} bytes"));
@@ -363,7 +405,8 @@ fn check_file(path: &Path) -> Result<()> {
 
 /// Whether `path` names an OpenVDB file (by extension).
 pub fn is_vdb_path(path: &Path) -> bool {
-    path.extension().is_some_and(|e| e.eq_ignore_ascii_case("vdb"))
+    path.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("vdb"))
 }
 
 #[cfg(feature = "openvdb")]
@@ -377,18 +420,24 @@ mod native {
     fn message(buf: &[u8]) -> String {
         let end = buf.iter().position(|&b| b == 0).unwrap_or(buf.len());
         // OpenVDB's messages can carry garbage from a corrupt file: keep them printable.
-        let text: String = String::from_utf8_lossy(&buf[..end]).chars().map(|c| if c.is_control() { ' ' } else { c }).collect();
+        let text: String = String::from_utf8_lossy(&buf[..end])
+            .chars()
+            .map(|c| if c.is_control() { ' ' } else { c })
+            .collect();
         text.trim().to_string()
     }
 
     fn c_path(path: &Path) -> Result<CString> {
         use std::os::unix::ffi::OsStrExt;
-        CString::new(path.as_os_str().as_bytes()).map_err(|_| Error::input(path, "the path contains a NUL byte"))
+        CString::new(path.as_os_str().as_bytes())
+            .map_err(|_| Error::input(path, "the path contains a NUL byte"))
     }
 
     fn c_str(buf: &[std::os::raw::c_char]) -> String {
         // SAFETY: the shim NUL-terminates every fixed-size name it fills.
-        unsafe { CStr::from_ptr(buf.as_ptr()) }.to_string_lossy().into_owned()
+        unsafe { CStr::from_ptr(buf.as_ptr()) }
+            .to_string_lossy()
+            .into_owned()
     }
 
     /// An open file (owns the shim's handle).
@@ -421,9 +470,14 @@ mod native {
             let mut handle = std::ptr::null_mut();
             let mut err = [0u8; ERR_LEN];
             // SAFETY: valid C string, out pointer and buffer of ERR_LEN bytes.
-            let code = unsafe { ffi::vdb_file_open(p.as_ptr(), &mut handle, err.as_mut_ptr().cast(), ERR_LEN) };
+            let code = unsafe {
+                ffi::vdb_file_open(p.as_ptr(), &mut handle, err.as_mut_ptr().cast(), ERR_LEN)
+            };
             if code != ffi::VDB_OK as i32 || handle.is_null() {
-                return Err(Error::input(path, format!("OpenVDB cannot read the file: {}", message(&err))));
+                return Err(Error::input(
+                    path,
+                    format!("OpenVDB cannot read the file: {}", message(&err)),
+                ));
             }
             Ok(File(handle))
         }
@@ -437,9 +491,14 @@ mod native {
                 let mut info: ffi::vdb_grid_info = unsafe { std::mem::zeroed() };
                 let mut err = [0u8; ERR_LEN];
                 // SAFETY: live handle, index < count, valid out pointers.
-                let code = unsafe { ffi::vdb_file_grid_info(self.0, i, &mut info, err.as_mut_ptr().cast(), ERR_LEN) };
+                let code = unsafe {
+                    ffi::vdb_file_grid_info(self.0, i, &mut info, err.as_mut_ptr().cast(), ERR_LEN)
+                };
                 if code != ffi::VDB_OK as i32 {
-                    return Err(Error::input(path, format!("OpenVDB cannot read grid {i}'s metadata: {}", message(&err))));
+                    return Err(Error::input(
+                        path,
+                        format!("OpenVDB cannot read grid {i}'s metadata: {}", message(&err)),
+                    ));
                 }
                 let m = info.index_to_world;
                 out.push(GridInfo {
@@ -452,7 +511,8 @@ mod native {
                         _ => GridClass::Unknown,
                     },
                     voxel_size: info.voxel_size,
-                    index_to_world: (info.linear != 0).then(|| std::array::from_fn(|r| std::array::from_fn(|c| m[r * 4 + c]))),
+                    index_to_world: (info.linear != 0)
+                        .then(|| std::array::from_fn(|r| std::array::from_fn(|c| m[r * 4 + c]))),
                     active_voxels: u64::try_from(info.active_voxels).ok(),
                     bbox: (info.has_bbox != 0).then_some((info.bbox_min, info.bbox_max)),
                     mem_bytes: u64::try_from(info.mem_bytes).ok(),
@@ -462,13 +522,25 @@ mod native {
         }
 
         fn read_grid(&self, path: &Path, name: &str) -> Result<Grid> {
-            let n = CString::new(name).map_err(|_| Error::input(path, "a grid name contains a NUL byte"))?;
+            let n = CString::new(name)
+                .map_err(|_| Error::input(path, "a grid name contains a NUL byte"))?;
             let mut handle = std::ptr::null_mut();
             let mut err = [0u8; ERR_LEN];
             // SAFETY: live handle, valid C string, out pointer and buffer.
-            let code = unsafe { ffi::vdb_file_read_grid(self.0, n.as_ptr(), &mut handle, err.as_mut_ptr().cast(), ERR_LEN) };
+            let code = unsafe {
+                ffi::vdb_file_read_grid(
+                    self.0,
+                    n.as_ptr(),
+                    &mut handle,
+                    err.as_mut_ptr().cast(),
+                    ERR_LEN,
+                )
+            };
             if code != ffi::VDB_OK as i32 || handle.is_null() {
-                return Err(Error::input(path, format!("OpenVDB cannot read grid `{name}`: {}", message(&err))));
+                return Err(Error::input(
+                    path,
+                    format!("OpenVDB cannot read grid `{name}`: {}", message(&err)),
+                ));
             }
             Ok(Grid(handle))
         }
@@ -477,7 +549,9 @@ mod native {
     pub fn load(path: &Path, requested: Option<&str>) -> Result<VdbGrid> {
         let file = File::open(path)?;
         let grids = file.grids(path)?;
-        let info = choose_grid(&grids, requested).map_err(|m| Error::input(path, m))?.clone();
+        let info = choose_grid(&grids, requested)
+            .map_err(|m| Error::input(path, m))?
+            .clone();
         let Some(m) = info.index_to_world else {
             return Err(Error::input(path, format!("grid `{}` has a non-linear transform (e.g. a frustum); only affine transforms are supported", info.name)));
         };
@@ -485,60 +559,97 @@ mod native {
         let g = grid.0;
         let (mut lo, mut hi) = ([0i32; 3], [0i32; 3]);
         // SAFETY: live grid handle, 3-element out arrays.
-        if unsafe { ffi::vdb_grid_bounds(g, lo.as_mut_ptr(), hi.as_mut_ptr()) } != ffi::VDB_OK as i32 {
-            return Err(Error::input(path, format!("grid `{}` is empty (no voxels and no tiles)", info.name)));
+        if unsafe { ffi::vdb_grid_bounds(g, lo.as_mut_ptr(), hi.as_mut_ptr()) }
+            != ffi::VDB_OK as i32
+        {
+            return Err(Error::input(
+                path,
+                format!("grid `{}` is empty (no voxels and no tiles)", info.name),
+            ));
         }
         let lo64 = lo.map(i64::from);
         let dims: [usize; 3] = std::array::from_fn(|a| (hi[a] as i64 - lo[a] as i64 + 1) as usize);
-        let geometry = geometry_of(&m, lo64, dims).map_err(|e| Error::input(path, format!("grid `{}`: {e}", info.name)))?;
+        let geometry = geometry_of(&m, lo64, dims)
+            .map_err(|e| Error::input(path, format!("grid `{}`: {e}", info.name)))?;
         // SAFETY: live grid handle.
         let background = unsafe { ffi::vdb_grid_background(g) };
-        let mut builder = SparseBuilder::new(geometry, lo64, background).map_err(|e| Error::input(path, format!("grid `{}`: {e}", info.name)))?;
-        let bad = |e: crate::volume::VolumeError| Error::input(path, format!("grid `{}`: {e}", info.name));
+        let mut builder = SparseBuilder::new(geometry, lo64, background)
+            .map_err(|e| Error::input(path, format!("grid `{}`: {e}", info.name)))?;
+        let bad = |e: crate::volume::VolumeError| {
+            Error::input(path, format!("grid `{}`: {e}", info.name))
+        };
         // SAFETY: live grid handle.
         let (leaves, tiles) = unsafe { (ffi::vdb_grid_leaf_count(g), ffi::vdb_grid_tile_count(g)) };
         let mut values = vec![0f32; 512];
         for i in 0..leaves {
             let mut origin = [0i32; 3];
             // SAFETY: index < count, 3- and 512-element buffers.
-            if unsafe { ffi::vdb_grid_leaf(g, i, origin.as_mut_ptr(), values.as_mut_ptr()) } != ffi::VDB_OK as i32 {
-                return Err(Error::input(path, format!("grid `{}`: cannot copy leaf {i}", info.name)));
+            if unsafe { ffi::vdb_grid_leaf(g, i, origin.as_mut_ptr(), values.as_mut_ptr()) }
+                != ffi::VDB_OK as i32
+            {
+                return Err(Error::input(
+                    path,
+                    format!("grid `{}`: cannot copy leaf {i}", info.name),
+                ));
             }
-            builder.add_leaf(origin.map(i64::from), &values).map_err(bad)?;
+            builder
+                .add_leaf(origin.map(i64::from), &values)
+                .map_err(bad)?;
         }
         for i in 0..tiles {
             let (mut a, mut b, mut v) = ([0i32; 3], [0i32; 3], 0f32);
             // SAFETY: index < count, valid out pointers.
-            if unsafe { ffi::vdb_grid_tile(g, i, a.as_mut_ptr(), b.as_mut_ptr(), &mut v) } != ffi::VDB_OK as i32 {
-                return Err(Error::input(path, format!("grid `{}`: cannot copy tile {i}", info.name)));
+            if unsafe { ffi::vdb_grid_tile(g, i, a.as_mut_ptr(), b.as_mut_ptr(), &mut v) }
+                != ffi::VDB_OK as i32
+            {
+                return Err(Error::input(
+                    path,
+                    format!("grid `{}`: cannot copy tile {i}", info.name),
+                ));
             }
-            builder.add_tile(a.map(i64::from), b.map(i64::from), v).map_err(bad)?;
+            builder
+                .add_tile(a.map(i64::from), b.map(i64::from), v)
+                .map_err(bad)?;
         }
         drop(grid);
         let mapping = if info.class == GridClass::LevelSet {
             // The background of a level set is its narrow-band half-width (world units).
-            let half_width = if background > 0.0 && background.is_finite() { background } else { 3.0 * info.voxel_size[0] as f32 };
+            let half_width = if background > 0.0 && background.is_finite() {
+                background
+            } else {
+                3.0 * info.voxel_size[0] as f32
+            };
             builder.map_values(|phi| level_set_density(phi, half_width));
             ValueMapping::LevelSetDensity { half_width }
         } else {
             ValueMapping::Identity
         };
-        Ok(VdbGrid { info, volume: builder.build(), mapping })
+        Ok(VdbGrid {
+            info,
+            volume: builder.build(),
+            mapping,
+        })
     }
 
     pub fn write(path: &Path, volume: &Volume, name: &str, tolerance: f32) -> Result<()> {
         let g = &volume.geometry;
-        let values: Vec<f32> = (0..volume.data.len()).map(|i| volume.data.get_f64(i) as f32).collect();
+        let values: Vec<f32> = (0..volume.data.len())
+            .map(|i| volume.data.get_f64(i) as f32)
+            .collect();
         let m = index_to_world_of(g);
         let flat: Vec<f64> = m.iter().flatten().copied().collect();
         let class = match volume.stats.range {
             Some((lo, _)) if lo >= 0.0 => ffi::VDB_CLASS_FOG_VOLUME,
             _ => ffi::VDB_CLASS_UNKNOWN,
         };
-        let file_name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let file_name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
         let tmp = path.with_file_name(format!(".{file_name}.tmp-{}", std::process::id()));
         let c_tmp = c_path(&tmp)?;
-        let c_name = CString::new(name).map_err(|_| Error::usage("the grid name contains a NUL byte"))?;
+        let c_name =
+            CString::new(name).map_err(|_| Error::usage("the grid name contains a NUL byte"))?;
         let mut err = [0u8; ERR_LEN];
         let offset = [0i32; 3];
         // SAFETY: valid C strings; dims (3), offset (3), values (dims product) and matrix (16)
@@ -560,7 +671,10 @@ mod native {
         };
         if code != ffi::VDB_OK as i32 {
             let _ = std::fs::remove_file(&tmp);
-            return Err(Error::output(path, format!("OpenVDB cannot write the file: {}", message(&err))));
+            return Err(Error::output(
+                path,
+                format!("OpenVDB cannot write the file: {}", message(&err)),
+            ));
         }
         std::fs::rename(&tmp, path).map_err(|e| {
             let _ = std::fs::remove_file(&tmp);
@@ -588,32 +702,64 @@ mod tests {
 
     #[test]
     fn grid_choice() {
-        let grids = [info("temperature", "float"), info("vel", "vec3s"), info("density", "double")];
+        let grids = [
+            info("temperature", "float"),
+            info("vel", "vec3s"),
+            info("density", "double"),
+        ];
         assert_eq!(choose_grid(&grids, None).unwrap().name, "density");
         assert_eq!(choose_grid(&grids[..2], None).unwrap().name, "temperature");
-        assert_eq!(choose_grid(&grids, Some("temperature")).unwrap().name, "temperature");
+        assert_eq!(
+            choose_grid(&grids, Some("temperature")).unwrap().name,
+            "temperature"
+        );
         let e = choose_grid(&grids, Some("smoke")).unwrap_err();
-        assert!(e.contains("no grid named `smoke`") && e.contains("`vel` (vec3s, fog volume)"), "{e}");
+        assert!(
+            e.contains("no grid named `smoke`") && e.contains("`vel` (vec3s, fog volume)"),
+            "{e}"
+        );
         let e = choose_grid(&grids, Some("vel")).unwrap_err();
-        assert!(e.contains("vec3s") && e.contains("`temperature`, `density`"), "{e}");
-        assert!(choose_grid(&grids[1..2], None).unwrap_err().contains("no float or double grid"));
+        assert!(
+            e.contains("vec3s") && e.contains("`temperature`, `density`"),
+            "{e}"
+        );
+        assert!(choose_grid(&grids[1..2], None)
+            .unwrap_err()
+            .contains("no float or double grid"));
     }
 
     #[test]
     fn transforms_round_trip_and_shear_is_refused() {
         let (c, s) = (0.6f64, 0.8f64);
-        let m = [[c * 0.5, s * 0.5, 0.0, 0.0], [-s * 2.0, c * 2.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.0], [1.0, 2.0, 3.0, 1.0]];
+        let m = [
+            [c * 0.5, s * 0.5, 0.0, 0.0],
+            [-s * 2.0, c * 2.0, 0.0, 0.0],
+            [0.0, 0.0, -1.0, 0.0],
+            [1.0, 2.0, 3.0, 1.0],
+        ];
         let g = geometry_of(&m, [-4, 8, 2], [10, 10, 10]).unwrap();
         assert!((g.spacing - DVec3::new(0.5, 2.0, 1.0)).length() < 1e-12);
         // Local index 0 is file index (-4, 8, 2): world = [-4 8 2 1] * m.
         let w = g.world_from_index().transform_point3(DVec3::ZERO);
-        let want = DVec3::new(1.0 - 4.0 * c * 0.5 - 8.0 * s * 2.0, 2.0 - 4.0 * s * 0.5 + 8.0 * c * 2.0, 3.0 - 2.0);
+        let want = DVec3::new(
+            1.0 - 4.0 * c * 0.5 - 8.0 * s * 2.0,
+            2.0 - 4.0 * s * 0.5 + 8.0 * c * 2.0,
+            3.0 - 2.0,
+        );
         assert!((w - want).length() < 1e-12, "{w} vs {want}");
         let back = geometry_of(&index_to_world_of(&g), [0; 3], g.dims).unwrap();
-        assert!((back.origin - g.origin).length() < 1e-12 && (back.direction - g.direction).to_cols_array().iter().all(|e| e.abs() < 1e-12));
+        assert!(
+            (back.origin - g.origin).length() < 1e-12
+                && (back.direction - g.direction)
+                    .to_cols_array()
+                    .iter()
+                    .all(|e| e.abs() < 1e-12)
+        );
         let mut sheared = m;
         sheared[1][0] += 0.3;
-        assert!(geometry_of(&sheared, [0; 3], [2, 2, 2]).unwrap_err().contains("shear"));
+        assert!(geometry_of(&sheared, [0; 3], [2, 2, 2])
+            .unwrap_err()
+            .contains("shear"));
     }
 
     #[cfg(not(feature = "openvdb"))]
@@ -621,14 +767,20 @@ mod tests {
     fn without_the_feature_files_are_an_error_naming_it() {
         let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/vdb/fog_sphere.vdb");
         let e = load(&p, None).unwrap_err();
-        assert!(e.message.contains("`openvdb` cargo feature") && e.message.contains("libopenvdb-dev"), "{}", e.message);
+        assert!(
+            e.message.contains("`openvdb` cargo feature") && e.message.contains("libopenvdb-dev"),
+            "{}",
+            e.message
+        );
         assert!(list_grids(&p).is_err());
     }
 
     #[test]
     fn layout_check_catches_truncation() {
         assert!(check_layout(b"").unwrap_err().contains("too short"));
-        assert!(check_layout(&[0u8; 16]).unwrap_err().contains("not a VDB file"));
+        assert!(check_layout(&[0u8; 16])
+            .unwrap_err()
+            .contains("not a VDB file"));
         let mut header = 0x5644_4220i64.to_le_bytes().to_vec();
         header.extend(224u32.to_le_bytes());
         assert!(check_layout(&header).unwrap_err().contains("truncated"));

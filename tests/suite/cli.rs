@@ -5,7 +5,11 @@ use std::process::Command;
 use volbatch::output::{read_exr, ATTR_FRAME, ATTR_INTEGRATOR, ATTR_SCENE_HASH, ATTR_STEP};
 
 fn volbatch(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_volbatch")).args(args).current_dir(repo()).output().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_volbatch"))
+        .args(args)
+        .current_dir(repo())
+        .output()
+        .unwrap();
     (
         out.status.code().unwrap_or(-1),
         String::from_utf8_lossy(&out.stdout).into_owned(),
@@ -27,8 +31,14 @@ fn quickstart_renders_frames_with_metadata() {
         pattern.to_str().unwrap(),
     ]);
     assert_eq!(code, 0, "{stderr}");
-    assert!(stdout.contains(r#""event":"frame_finished","frame":5"#), "{stdout}");
-    let mut names: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+    assert!(
+        stdout.contains(r#""event":"frame_finished","frame":5"#),
+        "{stdout}"
+    );
+    let mut names: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
     names.sort();
     assert_eq!(names, ["q.02.exr", "q.05.exr", "q.manifest.json"]);
     let img = read_exr(&dir.join("q.05.exr")).unwrap();
@@ -51,23 +61,35 @@ fn a_bad_scene_exits_2_naming_file_line_and_column() {
     std::fs::write(&scene, text.replace("fov = 30.0", "fov = 30.0\nzoom = 2")).unwrap();
     let (code, _, stderr) = volbatch(&[scene.to_str().unwrap()]);
     assert_eq!(code, 2);
-    let want = format!("volbatch: error: {}:15:1: unknown field `zoom`", scene.display());
+    let want = format!(
+        "volbatch: error: {}:15:1: unknown field `zoom`",
+        scene.display()
+    );
     assert!(stderr.starts_with(&want), "{stderr}");
 
     std::fs::write(&scene, text.replace("step = 0.5", "step = -1.0")).unwrap();
     let (code, _, stderr) = volbatch(&["render", scene.to_str().unwrap()]);
     assert_eq!(code, 2);
-    assert!(stderr.contains("bad.toml:33:8: step -1 must be positive"), "{stderr}");
+    assert!(
+        stderr.contains("bad.toml:33:8: step -1 must be positive"),
+        "{stderr}"
+    );
 }
 
 #[test]
 fn bad_arguments_and_missing_files_fail_cleanly() {
     let (code, _, stderr) = volbatch(&["scenes/quickstart.toml", "--frames", "3-x"]);
     assert_eq!(code, 2);
-    assert!(stderr.contains("--frames: bad frame item `3-x`"), "{stderr}");
+    assert!(
+        stderr.contains("--frames: bad frame item `3-x`"),
+        "{stderr}"
+    );
     let (code, _, stderr) = volbatch(&["no/such/scene.toml"]);
     assert_eq!(code, 2);
-    assert!(stderr.starts_with("volbatch: error: no/such/scene.toml: cannot read the scene file"), "{stderr}");
+    assert!(
+        stderr.starts_with("volbatch: error: no/such/scene.toml: cannot read the scene file"),
+        "{stderr}"
+    );
     let (code, _, _) = volbatch(&["render", "--no-such-flag", "x.toml"]);
     assert_eq!(code, 2);
 }

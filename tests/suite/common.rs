@@ -22,7 +22,8 @@ pub fn scratch(name: &str) -> PathBuf {
 
 /// The plan of a scene given as text (paths relative to the repository root).
 pub fn plan(text: &str) -> Plan {
-    let scene = Scene::parse(&repo().join("test.toml"), text.to_string()).unwrap_or_else(|e| panic!("{e}"));
+    let scene =
+        Scene::parse(&repo().join("test.toml"), text.to_string()).unwrap_or_else(|e| panic!("{e}"));
     Plan::new(&scene).unwrap_or_else(|e| panic!("{e}"))
 }
 
@@ -32,7 +33,9 @@ pub fn plan_error(text: &str) -> String {
         Ok(s) => s,
         Err(e) => return e.message,
     };
-    Plan::new(&scene).expect_err("the scene should be rejected").message
+    Plan::new(&scene)
+        .expect_err("the scene should be rejected")
+        .message
 }
 
 /// Renders frame `frame` of a plan.

@@ -8,8 +8,8 @@ mod overlays;
 mod plan_checks;
 mod render_closed_form;
 mod stability;
+#[cfg(feature = "openvdb")]
+mod vdb;
 mod vtk_compat;
 mod vtk_io;
 mod vtk_reference;
-#[cfg(feature = "openvdb")]
-mod vdb;

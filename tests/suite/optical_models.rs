@@ -35,7 +35,12 @@ fn assert_all(film: &Film, want: [f64; 4], tol: f64, what: &str) {
     for p in &film.pixels {
         for k in 0..4 {
             let err = (p.rgba[k] as f64 - want[k]).abs();
-            assert!(err <= tol * want[k].abs().max(1e-3), "{what}: channel {k} = {} want {}", p.rgba[k], want[k]);
+            assert!(
+                err <= tol * want[k].abs().max(1e-3),
+                "{what}: channel {k} = {} want {}",
+                p.rgba[k],
+                want[k]
+            );
         }
     }
 }
@@ -43,7 +48,10 @@ fn assert_all(film: &Film, want: [f64; 4], tol: f64, what: &str) {
 #[test]
 fn absorption_only_sees_the_background_through_beer_lambert() {
     for step in ["step = 0.3", "step = 2.5", "step = 50.0"] {
-        let film = render(&plan(&slab(0.9, &format!("model = \"absorption\"\n{step}"), "")), 0);
+        let film = render(
+            &plan(&slab(0.9, &format!("model = \"absorption\"\n{step}"), "")),
+            0,
+        );
         let t = (-0.9f64 * 2.0).exp();
         assert_all(&film, [0.2 * t, 0.3 * t, 0.5 * t, 1.0 - t], 1e-6, step);
     }
@@ -52,11 +60,22 @@ fn absorption_only_sees_the_background_through_beer_lambert() {
 #[test]
 fn emission_only_adds_the_integral_of_the_source() {
     for step in ["step = 0.3", "step = 50.0"] {
-        let film = render(&plan(&slab(0.7, &format!("model = \"emission\"\n{step}"), "")), 0);
+        let film = render(
+            &plan(&slab(0.7, &format!("model = \"emission\"\n{step}"), "")),
+            0,
+        );
         let l = 2.0 * 0.7;
-        assert_all(&film, [0.2 + 0.8 * l, 0.3 + 0.6 * l, 0.5 + 0.4 * l, 0.0], 1e-6, step);
+        assert_all(
+            &film,
+            [0.2 + 0.8 * l, 0.3 + 0.6 * l, 0.5 + 0.4 * l, 0.0],
+            1e-6,
+            step,
+        );
         // The additive blend is the same integral.
-        let additive = render(&plan(&slab(0.7, &format!("blend = \"additive\"\n{step}"), "")), 0);
+        let additive = render(
+            &plan(&slab(0.7, &format!("blend = \"additive\"\n{step}"), "")),
+            0,
+        );
         assert_eq!(additive, film);
     }
 }
@@ -75,16 +94,35 @@ fn single_scattering_slab_matches_its_closed_form() {
     );
     let t = (-sigma * length).exp();
     let cases = [
-        ("shadows = true\nshadow_method = \"rays\"", (1.0 - (-2.0 * sigma * length).exp()) / 2.0, 2e-4),
-        ("shadows = true\nshadow_method = \"volume\"", (1.0 - (-2.0 * sigma * length).exp()) / 2.0, 5e-3),
+        (
+            "shadows = true\nshadow_method = \"rays\"",
+            (1.0 - (-2.0 * sigma * length).exp()) / 2.0,
+            2e-4,
+        ),
+        (
+            "shadows = true\nshadow_method = \"volume\"",
+            (1.0 - (-2.0 * sigma * length).exp()) / 2.0,
+            5e-3,
+        ),
         ("shadows = false", 1.0 - t, 1e-5),
     ];
     for (shadow_keys, factor, tol) in cases {
-        let text = slab(sigma, "model = \"single-scattering\"\nstep = 0.02", &format!("{light}{shadow_keys}"));
+        let text = slab(
+            sigma,
+            "model = \"single-scattering\"\nstep = 0.02",
+            &format!("{light}{shadow_keys}"),
+        );
         let film = render(&plan(&text), 0);
         let c = [0.8, 0.6, 0.4];
-        let want: Vec<f64> = (0..3).map(|k| albedo * c[k] * p * e * factor + [0.2, 0.3, 0.5][k] * t).collect();
-        assert_all(&film, [want[0], want[1], want[2], 1.0 - t], tol, shadow_keys);
+        let want: Vec<f64> = (0..3)
+            .map(|k| albedo * c[k] * p * e * factor + [0.2, 0.3, 0.5][k] * t)
+            .collect();
+        assert_all(
+            &film,
+            [want[0], want[1], want[2], 1.0 - t],
+            tol,
+            shadow_keys,
+        );
     }
 }
 
@@ -132,24 +170,45 @@ fn mip_of_a_gaussian_is_its_peak_and_minip_its_tail() {
     // step (0.05 voxel of 0.05) inside z = 1.
     let z = 1.0 - 0.5 * 0.05 * 0.05;
     let want = (-z * z / 0.18f64).exp();
-    assert!((min.pixels[1].rgba[0] as f64 - want).abs() < 1e-6, "{}", min.pixels[1].rgba[0]);
+    assert!(
+        (min.pixels[1].rgba[0] as f64 - want).abs() < 1e-6,
+        "{}",
+        min.pixels[1].rgba[0]
+    );
 }
 
 #[test]
 fn average_of_a_gaussian_is_its_line_integral_over_the_length() {
     let film = render(&plan(&gaussian("blend = \"average\"")), 0);
     let s = 0.3f64;
-    let integral = s * (2.0 * std::f64::consts::PI).sqrt() * libm::erf(1.0 / (s * std::f64::consts::SQRT_2));
+    let integral =
+        s * (2.0 * std::f64::consts::PI).sqrt() * libm::erf(1.0 / (s * std::f64::consts::SQRT_2));
     let want = integral / 2.0;
-    assert!((film.pixels[1].rgba[0] as f64 - want).abs() < 1e-4, "{} want {want}", film.pixels[1].rgba[0]);
+    assert!(
+        (film.pixels[1].rgba[0] as f64 - want).abs() < 1e-4,
+        "{} want {want}",
+        film.pixels[1].rgba[0]
+    );
 }
 
 #[test]
 fn back_to_front_equals_front_to_back_without_early_termination() {
-    let text = std::fs::read_to_string(crate::common::repo().join("scenes/quickstart.toml")).unwrap();
-    let small = text.replace("width = 256", "width = 40").replace("height = 256", "height = 30");
-    let f2b = render(&plan(&small.replace("step = 0.5", "step = 0.5\nearly_termination = 0.0")), 1);
-    let b2f = render(&plan(&small.replace("step = 0.5", "step = 0.5\nearly_termination = 0.0\norder = \"back-to-front\"")), 1);
+    let text =
+        std::fs::read_to_string(crate::common::repo().join("scenes/quickstart.toml")).unwrap();
+    let small = text
+        .replace("width = 256", "width = 40")
+        .replace("height = 256", "height = 30");
+    let f2b = render(
+        &plan(&small.replace("step = 0.5", "step = 0.5\nearly_termination = 0.0")),
+        1,
+    );
+    let b2f = render(
+        &plan(&small.replace(
+            "step = 0.5",
+            "step = 0.5\nearly_termination = 0.0\norder = \"back-to-front\"",
+        )),
+        1,
+    );
     let mut worst = 0.0f32;
     for (a, b) in f2b.pixels.iter().zip(&b2f.pixels) {
         for k in 0..4 {
@@ -204,7 +263,11 @@ step = 0.02
         let z = 5.0 - px.depth as f64;
         let n_dot_l = z / (wx * wx + wy * wy + z * z).sqrt();
         let want = ka + kd * n_dot_l + ks * n_dot_l.powf(power);
-        assert!((px.rgba[0] as f64 - want).abs() < 2e-3, "pixel ({x}, {y}) r = {r}: {} want {want}", px.rgba[0]);
+        assert!(
+            (px.rgba[0] as f64 - want).abs() < 2e-3,
+            "pixel ({x}, {y}) r = {r}: {} want {want}",
+            px.rgba[0]
+        );
         checked += 1;
     }
     assert!(checked >= 19, "only {checked} pixels checked");
@@ -215,10 +278,23 @@ step = 0.02
 #[test]
 fn tricubic_and_nearest_render_a_constant_field_exactly() {
     for interp in ["nearest", "tricubic"] {
-        let film = render(&plan(&slab(0.9, &format!("interpolation = \"{interp}\""), "")), 0);
+        let film = render(
+            &plan(&slab(0.9, &format!("interpolation = \"{interp}\""), "")),
+            0,
+        );
         let t = (-0.9f64 * 2.0).exp();
         let c = [0.8, 0.6, 0.4];
         let bg = [0.2, 0.3, 0.5];
-        assert_all(&film, [c[0] * (1.0 - t) + bg[0] * t, c[1] * (1.0 - t) + bg[1] * t, c[2] * (1.0 - t) + bg[2] * t, 1.0 - t], 1e-5, interp);
+        assert_all(
+            &film,
+            [
+                c[0] * (1.0 - t) + bg[0] * t,
+                c[1] * (1.0 - t) + bg[1] * t,
+                c[2] * (1.0 - t) + bg[2] * t,
+                1.0 - t,
+            ],
+            1e-5,
+            interp,
+        );
     }
 }

@@ -52,7 +52,12 @@ value = 0.0
             let x = px(i, 7);
             let z = (0.64 - x * x).sqrt();
             let err = (p.depth as f64 - (5.0 - z)).abs() / voxel;
-            assert!(err < 1e-4, "step {step}, pixel {i}: depth {} want {} ({err} voxel)", p.depth, 5.0 - z);
+            assert!(
+                err < 1e-4,
+                "step {step}, pixel {i}: depth {} want {} ({err} voxel)",
+                p.depth,
+                5.0 - z
+            );
             assert_eq!(p.rgba[3], 1.0);
         }
     }
@@ -65,7 +70,11 @@ fn spike_vti(dir: &std::path::Path) -> std::path::PathBuf {
     let dims = [9, 9, 9];
     let mut v = vec![0.0f32; 729];
     v[4 + 9 * (4 + 9 * 4)] = 1.0;
-    let vol = Volume::new(Geometry::new(dims, DVec3::splat(-1.0), DVec3::splat(0.25)), VoxelData::F32(v)).unwrap();
+    let vol = Volume::new(
+        Geometry::new(dims, DVec3::splat(-1.0), DVec3::splat(0.25)),
+        VoxelData::F32(v),
+    )
+    .unwrap();
     let path = dir.join("spike.vti");
     volbatch::volume::vtk::write_vti(&path, &vol, "s").unwrap();
     path
@@ -85,7 +94,11 @@ fn thin_features_are_never_missed_at_large_steps() {
     let p = film.pixels[0];
     assert_eq!(p.rgba[3], 1.0, "the ray through the spike missed it");
     // Along the centre ray the field is 1 - 4|z| near the spike: the hit is at z = 0.025.
-    assert!((p.depth as f64 - (5.0 - 0.025)).abs() < 1e-6, "depth {}", p.depth);
+    assert!(
+        (p.depth as f64 - (5.0 - 0.025)).abs() < 1e-6,
+        "depth {}",
+        p.depth
+    );
 }
 
 #[test]
@@ -111,7 +124,11 @@ range = [0.0, 1.0]
         let v = 0.5 + 0.5 * px(i, 9);
         let want = cmap.eval(v as f32);
         for k in 0..3 {
-            assert!((p.rgba[k] - want[k]).abs() < 1e-6, "pixel {i}: {:?} want {want}", p.rgba);
+            assert!(
+                (p.rgba[k] - want[k]).abs() < 1e-6,
+                "pixel {i}: {:?} want {want}",
+                p.rgba
+            );
         }
         assert_eq!(p.depth, 4.9);
     }
@@ -125,21 +142,32 @@ fn homogeneous_box(extra: &str) -> String {
 fn a_clip_plane_through_a_homogeneous_box_halves_its_optical_depth() {
     for step in [0.3, 1.0, 3.7] {
         for normal in ["[0.0, 0.0, 1.0]", "[0.0, 0.0, -1.0]"] {
-            let body = homogeneous_box(&format!("[[clip_plane]]\norigin = [0.0, 0.0, 0.0]\nnormal = {normal}"));
+            let body = homogeneous_box(&format!(
+                "[[clip_plane]]\norigin = [0.0, 0.0, 0.0]\nnormal = {normal}"
+            ));
             let film = render(&plan(&scene(3, step, &body)), 0);
             let want = 1.0 - (-1.5f64 * 1.0).exp();
             for p in &film.pixels {
-                assert!((p.rgba[3] as f64 - want).abs() < 1e-6, "step {step} normal {normal}: {}", p.rgba[3]);
+                assert!(
+                    (p.rgba[3] as f64 - want).abs() < 1e-6,
+                    "step {step} normal {normal}: {}",
+                    p.rgba[3]
+                );
             }
         }
     }
     // An oblique plane through the centre: the ray x = const keeps z >= -x.
-    let body = homogeneous_box("[[clip_plane]]\norigin = [0.0, 0.0, 0.0]\nnormal = [1.0, 0.0, 1.0]");
+    let body =
+        homogeneous_box("[[clip_plane]]\norigin = [0.0, 0.0, 0.0]\nnormal = [1.0, 0.0, 1.0]");
     let film = render(&plan(&scene(5, 0.7, &body)), 0);
     for (i, p) in film.pixels.iter().enumerate() {
         let length = 1.0 - (-px(i, 5));
         let want = 1.0 - (-1.5 * length).exp();
-        assert!((p.rgba[3] as f64 - want).abs() < 1e-6, "pixel {i}: {} want {want}", p.rgba[3]);
+        assert!(
+            (p.rgba[3] as f64 - want).abs() < 1e-6,
+            "pixel {i}: {} want {want}",
+            p.rgba[3]
+        );
     }
 }
 
@@ -158,10 +186,17 @@ extinction = [[0.0, 0.5]]
 [scalar_clip]
 ranges = [[-0.5, 0.25], [0.6, 0.7]]
 "#;
-        let text = scene(1, step, &format!("{body}")).replace("early_termination = 0.0", "early_termination = 0.0\nmodel = \"emission\"");
+        let text = scene(1, step, &format!("{body}")).replace(
+            "early_termination = 0.0",
+            "early_termination = 0.0\nmodel = \"emission\"",
+        );
         let film = render(&plan(&text), 0);
         let want = 0.5 * (0.75 + 0.1);
-        assert!((film.pixels[0].rgba[0] as f64 - want).abs() < 1e-6, "step {step}: {} want {want}", film.pixels[0].rgba[0]);
+        assert!(
+            (film.pixels[0].rgba[0] as f64 - want).abs() < 1e-6,
+            "step {step}: {} want {want}",
+            film.pixels[0].rgba[0]
+        );
     }
 }
 
@@ -193,16 +228,29 @@ diffuse = 1.0
 specular = 0.0
 "#;
     for order in ["front-to-back", "back-to-front"] {
-        let text = scene(1, 0.25, body).replace("early_termination = 0.0", &format!("early_termination = 0.0\norder = \"{order}\""));
+        let text = scene(1, 0.25, body).replace(
+            "early_termination = 0.0",
+            &format!("early_termination = 0.0\norder = \"{order}\""),
+        );
         let p = render(&plan(&text), 0).pixels[0];
-        let gray = volbatch::overlay::Colormap::named("gray").unwrap().eval(0.5).x as f64;
+        let gray = volbatch::overlay::Colormap::named("gray")
+            .unwrap()
+            .eval(0.5)
+            .x as f64;
         // Behind the slice: v in [-1, -0.01) has extinction 2 ramping to 0 at v = 0; its
         // optical depth is 2 * 0.99 + 2 * 0.01 / 2.
         let tau = 2.0 * 0.99 + 0.01;
-        let volume: Vec<f64> = [0.2, 0.4, 0.6].iter().map(|c| c * (1.0 - (-tau as f64).exp())).collect();
+        let volume: Vec<f64> = [0.2, 0.4, 0.6]
+            .iter()
+            .map(|c| c * (1.0 - (-tau as f64).exp()))
+            .collect();
         for k in 0..3 {
             let want = 0.25 * 1.0 + 0.75 * (0.5 * gray + 0.5 * volume[k]);
-            assert!((p.rgba[k] as f64 - want).abs() < 2e-3, "{order} channel {k}: {} want {want}", p.rgba[k]);
+            assert!(
+                (p.rgba[k] as f64 - want).abs() < 2e-3,
+                "{order} channel {k}: {} want {want}",
+                p.rgba[k]
+            );
         }
         assert!((p.depth as f64 - 4.5).abs() < 1e-6, "depth {}", p.depth);
     }
@@ -210,18 +258,33 @@ specular = 0.0
 
 #[test]
 fn empty_space_skipping_changes_no_pixel() {
-    let text = std::fs::read_to_string(crate::common::repo().join("scenes/quickstart.toml")).unwrap();
-    let small = text.replace("width = 256", "width = 48").replace("height = 256", "height = 40");
+    let text =
+        std::fs::read_to_string(crate::common::repo().join("scenes/quickstart.toml")).unwrap();
+    let small = text
+        .replace("width = 256", "width = 48")
+        .replace("height = 256", "height = 40");
     let variants = [
         small.clone(),
         small.replace("[render]", "[scalar_clip]\nranges = [[0.3, 0.52]]\nsoft = 0.02\n[render]\ninterpolation = \"tricubic\""),
         small.replace("[render]", "[[isosurface]]\nvalue = 0.7\nopacity = 0.5\n[render]\ninterpolation = \"nearest\""),
     ];
     for (i, text) in variants.iter().enumerate() {
-        let with = render(&plan(&text.replace("[render]", "[render]\nskip_empty = true")), 2);
-        let without = render(&plan(&text.replace("[render]", "[render]\nskip_empty = false")), 2);
-        assert!(with.pixels.iter().any(|p| p.rgba[3] > 0.05), "variant {i} shows nothing");
-        let same = with.pixels.iter().zip(&without.pixels).all(|(a, b)| a.rgba.map(f32::to_bits) == b.rgba.map(f32::to_bits) && a.depth.to_bits() == b.depth.to_bits());
+        let with = render(
+            &plan(&text.replace("[render]", "[render]\nskip_empty = true")),
+            2,
+        );
+        let without = render(
+            &plan(&text.replace("[render]", "[render]\nskip_empty = false")),
+            2,
+        );
+        assert!(
+            with.pixels.iter().any(|p| p.rgba[3] > 0.05),
+            "variant {i} shows nothing"
+        );
+        let same = with.pixels.iter().zip(&without.pixels).all(|(a, b)| {
+            a.rgba.map(f32::to_bits) == b.rgba.map(f32::to_bits)
+                && a.depth.to_bits() == b.depth.to_bits()
+        });
         assert!(same, "variant {i}: skipping changed pixels");
     }
 }

@@ -36,7 +36,7 @@ const STEPS: &[&str] = &[
     "step = 0.37",
     "step = 1.0",
     "step = 3.3",
-    "step = 7.9",  // more than the 8 voxels across
+    "step = 7.9", // more than the 8 voxels across
     "step = 100.0\nstep_unit = \"world\"",
 ];
 
@@ -47,13 +47,20 @@ fn homogeneous_box_matches_beer_lambert_at_every_step() {
     let bg = [0.25, 0.5, 0.75];
     let t = (-sigma * length).exp();
     for step in STEPS {
-        let tf = format!("color = [[0.0, {}, {}, {}]]\nextinction = [[0.0, {sigma}]]", c[0], c[1], c[2]);
+        let tf = format!(
+            "color = [[0.0, {}, {}, {}]]\nextinction = [[0.0, {sigma}]]",
+            c[0], c[1], c[2]
+        );
         let film = render(&plan(&box_scene(&tf, step)), 0);
         for p in &film.pixels {
             for k in 0..3 {
                 let want = c[k] * (1.0 - t) + bg[k] * t;
                 let rel = (p.rgba[k] as f64 - want).abs() / want;
-                assert!(rel < 1e-5, "{step}: channel {k} is {} want {want}", p.rgba[k]);
+                assert!(
+                    rel < 1e-5,
+                    "{step}: channel {k} is {} want {want}",
+                    p.rgba[k]
+                );
             }
             assert!(((p.rgba[3] as f64) - (1.0 - t)).abs() < 1e-6);
             // The first sample is at the middle of the first segment.
@@ -70,14 +77,21 @@ fn opacity_per_unit_distance_follows_vtk_convention() {
     for step in STEPS {
         let film = render(&plan(&box_scene(tf, step)), 0);
         let a = film.pixels[0].rgba[3] as f64;
-        assert!((a - (1.0 - t)).abs() < 1e-6, "{step}: alpha {a} want {}", 1.0 - t);
+        assert!(
+            (a - (1.0 - t)).abs() < 1e-6,
+            "{step}: alpha {a} want {}",
+            1.0 - t
+        );
     }
 }
 
 #[test]
 fn a_ray_that_misses_gives_exactly_the_background() {
     let tf = "color = [[0.0, 1.0, 1.0, 1.0]]\nextinction = [[0.0, 50.0]]";
-    let text = box_scene(tf, "step = 0.5").replace("position = [0.0, 0.0, 5.0]", "position = [3.0, 0.0, 5.0]\nfocal_point = [3.0, 0.0, 0.0]");
+    let text = box_scene(tf, "step = 0.5").replace(
+        "position = [0.0, 0.0, 5.0]",
+        "position = [3.0, 0.0, 5.0]\nfocal_point = [3.0, 0.0, 0.0]",
+    );
     let film = render(&plan(&text), 0);
     for p in &film.pixels {
         assert_eq!(p.rgba, [0.25, 0.5, 0.75, 0.0]);
@@ -90,12 +104,18 @@ fn emission_only_limit_is_c_sigma_l() {
     let sigma = 1e-8;
     let tf = format!("color = [[0.0, 0.8, 0.4, 0.2]]\nextinction = [[0.0, {sigma}]]");
     for step in STEPS {
-        let text = box_scene(&tf, step).replace("background = [0.25, 0.5, 0.75]", "background = [0.0, 0.0, 0.0]");
+        let text = box_scene(&tf, step).replace(
+            "background = [0.25, 0.5, 0.75]",
+            "background = [0.0, 0.0, 0.0]",
+        );
         let film = render(&plan(&text), 0);
         for (k, c) in [0.8, 0.4, 0.2].iter().enumerate() {
             let want = c * sigma * 2.0;
             let got = film.pixels[3].rgba[k] as f64;
-            assert!((got - want).abs() / want < 1e-6, "{step}: {got} want {want}");
+            assert!(
+                (got - want).abs() / want < 1e-6,
+                "{step}: {got} want {want}"
+            );
         }
     }
 }
@@ -104,7 +124,10 @@ fn emission_only_limit_is_c_sigma_l() {
 /// of width s centred at the origin, with sigma_t = k * value.
 fn gaussian_depth(k: f64, s: f64, r: f64, z0: f64, z1: f64) -> f64 {
     let q = s * std::f64::consts::SQRT_2;
-    k * s * (std::f64::consts::PI / 2.0).sqrt() * (-r * r / (2.0 * s * s)).exp() * (erf(z1 / q) - erf(z0 / q))
+    k * s
+        * (std::f64::consts::PI / 2.0).sqrt()
+        * (-r * r / (2.0 * s * s)).exp()
+        * (erf(z1 / q) - erf(z0 / q))
 }
 
 #[test]
@@ -153,27 +176,40 @@ early_termination = 0.0
     }
     // Midpoint rule: second order, the error falls about 4x per halving.
     for w in errors.windows(2) {
-        assert!(w[1] < w[0] / 3.0, "errors {errors:?} do not converge at second order");
+        assert!(
+            w[1] < w[0] / 3.0,
+            "errors {errors:?} do not converge at second order"
+        );
     }
     assert!(errors[3] < 5e-6, "errors {errors:?}");
 }
 
 #[test]
 fn frames_are_bit_identical_for_any_thread_count() {
-    let text = std::fs::read_to_string(crate::common::repo().join("scenes/quickstart.toml")).unwrap();
-    let text = text.replace("width = 256", "width = 97").replace("height = 256", "height = 61");
+    let text =
+        std::fs::read_to_string(crate::common::repo().join("scenes/quickstart.toml")).unwrap();
+    let text = text
+        .replace("width = 256", "width = 97")
+        .replace("height = 256", "height = 61");
     let p = plan(&text);
     let films: Vec<_> = [1, 2, 8]
         .iter()
         .map(|&n| {
-            let pool = rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap();
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(n)
+                .build()
+                .unwrap();
             pool.install(|| render(&p, 3))
         })
         .collect();
-    assert!(films[0].pixels.iter().any(|p| p.rgba[3] > 0.1), "the test frame should show the volume");
+    assert!(
+        films[0].pixels.iter().any(|p| p.rgba[3] > 0.1),
+        "the test frame should show the volume"
+    );
     for f in &films[1..] {
         let same = f.pixels.iter().zip(&films[0].pixels).all(|(a, b)| {
-            a.rgba.map(f32::to_bits) == b.rgba.map(f32::to_bits) && a.depth.to_bits() == b.depth.to_bits()
+            a.rgba.map(f32::to_bits) == b.rgba.map(f32::to_bits)
+                && a.depth.to_bits() == b.depth.to_bits()
         });
         assert!(same, "frames differ between thread counts");
     }

@@ -9,7 +9,9 @@ use glam::{DVec3, Vec3};
 use libm::erf;
 use proptest::prelude::*;
 use volbatch::film::Film;
-use volbatch::integrate::{march, Accumulator, MarchSettings, PreintegrationTable, Sample, TABLE_RESOLUTION};
+use volbatch::integrate::{
+    march, Accumulator, MarchSettings, PreintegrationTable, Sample, TABLE_RESOLUTION,
+};
 use volbatch::scene::{Integrator, OpticalModel, Order};
 use volbatch::transfer::{Opacity, Piecewise, TransferFunction};
 use volbatch::volume::{Geometry, Volume, VoxelData};
@@ -48,7 +50,11 @@ fn assert_sane(film: &Film, what: &str) {
             assert!(v.is_finite() && v >= 0.0, "{what}: pixel {:?}", p.rgba);
         }
         assert!(p.rgba[3] <= 1.0, "{what}: alpha {}", p.rgba[3]);
-        assert!(p.error.is_finite() && p.error >= 0.0, "{what}: error {}", p.error);
+        assert!(
+            p.error.is_finite() && p.error >= 0.0,
+            "{what}: error {}",
+            p.error
+        );
     }
 }
 
@@ -66,17 +72,36 @@ fn extinction_from_zero_to_infinity_every_integrator_and_model() {
     let c = 0.8f64;
     let length = 2.0f64;
     // sigma * dt from 0 to +inf (dt = 0.125 world units at step 0.5 voxel).
-    let sigmas = [0.0, 1e-30, 1e-8, 1e-4, 1e-2, 1.0, 8.0, 1e3, 1e30, f64::INFINITY];
+    let sigmas = [
+        0.0,
+        1e-30,
+        1e-8,
+        1e-4,
+        1e-2,
+        1.0,
+        8.0,
+        1e3,
+        1e30,
+        f64::INFINITY,
+    ];
     for &sigma in &sigmas {
         let tf = if sigma.is_infinite() {
             format!("color = [[0.0, {c}, {c}, {c}]]\nopacity = [[0.0, 1.0]]")
         } else {
             format!("color = [[0.0, {c}, {c}, {c}]]\nextinction = [[0.0, {sigma:e}]]")
         };
-        for model in [OpticalModel::EmissionAbsorption, OpticalModel::Emission, OpticalModel::Absorption] {
+        for model in [
+            OpticalModel::EmissionAbsorption,
+            OpticalModel::Emission,
+            OpticalModel::Absorption,
+        ] {
             for integrator in Integrator::ALL {
                 for step in ["step = 0.5", "step = 100.0"] {
-                    let keys = format!("{step}\nintegrator = \"{}\"\nmodel = \"{}\"", integrator.name(), model_name(model));
+                    let keys = format!(
+                        "{step}\nintegrator = \"{}\"\nmodel = \"{}\"",
+                        integrator.name(),
+                        model_name(model)
+                    );
                     let film = render(&plan(&box_scene(&tf, &keys)), 0);
                     let what = format!("sigma {sigma:e} {model:?} {} {step}", integrator.name());
                     assert_sane(&film, &what);
@@ -90,7 +115,10 @@ fn extinction_from_zero_to_infinity_every_integrator_and_model() {
                                 _ => c * (1.0 - t) + BG[k] * t,
                             };
                             let got = p.rgba[k] as f64;
-                            assert!((got - want).abs() <= 1e-5 * want.max(1.0), "{what}: channel {k} {got} want {want}");
+                            assert!(
+                                (got - want).abs() <= 1e-5 * want.max(1.0),
+                                "{what}: channel {k} {got} want {want}"
+                            );
                         }
                     }
                 }
@@ -103,7 +131,13 @@ fn extinction_from_zero_to_infinity_every_integrator_and_model() {
 fn zero_extinction_with_emission_colour_shows_exactly_the_background() {
     for integrator in Integrator::ALL {
         let keys = format!("step = 0.37\nintegrator = \"{}\"", integrator.name());
-        let film = render(&plan(&box_scene("color = [[0.0, 1.0, 1.0, 1.0]]\nextinction = [[0.0, 0.0]]", &keys)), 0);
+        let film = render(
+            &plan(&box_scene(
+                "color = [[0.0, 1.0, 1.0, 1.0]]\nextinction = [[0.0, 0.0]]",
+                &keys,
+            )),
+            0,
+        );
         for p in &film.pixels {
             assert_eq!(p.rgba, [0.25, 0.5, 0.75, 0.0], "{}", integrator.name());
         }
@@ -146,9 +180,20 @@ background = [0.25, 0.5, 0.75]
     eprintln!("1e7 steps: largest error {worst:e}");
     assert!(worst < 1e-4, "{worst}");
     // The same ray in the emission-only limit (sigma tiny): the sum of 1e7 tiny terms.
-    let film = render(&plan(&text.replace("0.7]]", "1e-6]]").replace("[render]", "[render]\nmodel = \"emission\"")), 0);
+    let film = render(
+        &plan(
+            &text
+                .replace("0.7]]", "1e-6]]")
+                .replace("[render]", "[render]\nmodel = \"emission\""),
+        ),
+        0,
+    );
     let want = BG[0] + 0.9 * 1e-6 * 2.0;
-    assert!((film.pixels[0].rgba[0] as f64 - want).abs() < 1e-6, "{:?}", film.pixels[0]);
+    assert!(
+        (film.pixels[0].rgba[0] as f64 - want).abs() < 1e-6,
+        "{:?}",
+        film.pixels[0]
+    );
 }
 
 #[test]
@@ -179,11 +224,22 @@ early_termination = 0.0
 background = [0.25, 0.5, 0.75]
 "#;
     for integrator in Integrator::ALL {
-        let film = render(&plan(&text.replace("step = 0.5", &format!("step = 0.5\nintegrator = \"{}\"", integrator.name()))), 0);
+        let film = render(
+            &plan(&text.replace(
+                "step = 0.5",
+                &format!("step = 0.5\nintegrator = \"{}\"", integrator.name()),
+            )),
+            0,
+        );
         assert_sane(&film, integrator.name());
         let t = (-200000.0f64 * 8e-6).exp();
         let a = film.pixels[4].rgba[3] as f64;
-        assert!((a - (1.0 - t)).abs() < 1e-4, "{}: alpha {a} want {}", integrator.name(), 1.0 - t);
+        assert!(
+            (a - (1.0 - t)).abs() < 1e-4,
+            "{}: alpha {a} want {}",
+            integrator.name(),
+            1.0 - t
+        );
     }
 }
 
@@ -222,10 +278,25 @@ background = [0.25, 0.5, 0.75]
 
 #[test]
 fn degenerate_volumes_nan_inf_voxels_and_vertical_steps() {
-    let nan_inf: Vec<f32> = (0..64).map(|i| match i % 7 { 0 => f32::NAN, 3 => f32::INFINITY, 5 => f32::NEG_INFINITY, _ => (i % 5) as f32 / 4.0 }).collect();
+    let nan_inf: Vec<f32> = (0..64)
+        .map(|i| match i % 7 {
+            0 => f32::NAN,
+            3 => f32::INFINITY,
+            5 => f32::NEG_INFINITY,
+            _ => (i % 5) as f32 / 4.0,
+        })
+        .collect();
     let volumes = [
-        ("stab-1x1xN", [1, 1, 16], (0..16).map(|i| i as f32 / 15.0).collect::<Vec<f32>>()),
-        ("stab-2x2x2", [2, 2, 2], vec![0.0, 1.0, 0.5, 0.75, 1.0, 0.0, 0.25, 0.6]),
+        (
+            "stab-1x1xN",
+            [1, 1, 16],
+            (0..16).map(|i| i as f32 / 15.0).collect::<Vec<f32>>(),
+        ),
+        (
+            "stab-2x2x2",
+            [2, 2, 2],
+            vec![0.0, 1.0, 0.5, 0.75, 1.0, 0.0, 0.25, 0.6],
+        ),
         ("stab-naninf", [4, 4, 4], nan_inf),
     ];
     let cameras = [
@@ -248,7 +319,10 @@ fn degenerate_volumes_nan_inf_voxels_and_vertical_steps() {
                     }
                     let keys = format!("integrator = \"{}\"\n{extra}", integrator.name());
                     let film = render(&plan(&file_scene(&path, camera, &keys)), 0);
-                    assert_sane(&film, &format!("{name} {camera} {} {extra}", integrator.name()));
+                    assert_sane(
+                        &film,
+                        &format!("{name} {camera} {} {extra}", integrator.name()),
+                    );
                 }
             }
         }
@@ -266,14 +340,24 @@ fn camera_inside_and_on_a_face_and_rays_along_a_face_match_the_closed_form() {
     ];
     for (camera, length) in cases {
         for integrator in Integrator::ALL {
-            let text = box_scene(tf, &format!("step = 0.5\nintegrator = \"{}\"", integrator.name()))
-                .replace("width = 4\nheight = 3", "width = 1\nheight = 1")
-                .replace("projection = \"orthographic\"\nposition = [0.0, 0.0, 5.0]\nparallel_scale = 0.5", camera);
+            let text = box_scene(
+                tf,
+                &format!("step = 0.5\nintegrator = \"{}\"", integrator.name()),
+            )
+            .replace("width = 4\nheight = 3", "width = 1\nheight = 1")
+            .replace(
+                "projection = \"orthographic\"\nposition = [0.0, 0.0, 5.0]\nparallel_scale = 0.5",
+                camera,
+            );
             let film = render(&plan(&text), 0);
             assert_sane(&film, camera);
             let a = film.pixels[0].rgba[3] as f64;
             let want = 1.0 - (-0.9f64 * length).exp();
-            assert!((a - want).abs() < 1e-5, "{camera} {}: alpha {a} want {want}", integrator.name());
+            assert!(
+                (a - want).abs() < 1e-5,
+                "{camera} {}: alpha {a} want {want}",
+                integrator.name()
+            );
         }
     }
 }
@@ -323,19 +407,47 @@ fn each_integrator_converges_at_its_expected_order_on_a_smooth_field() {
     // slope ~1.4 here).
     let steps = [1.0, 0.5, 0.25, 0.125];
     let mut failures = Vec::new();
-    for (integrator, lo, hi) in [(Integrator::Riemann, 0.8, 1.3), (Integrator::Exact, 1.7, 2.3), (Integrator::Preintegrated, 1.7, 2.4)] {
-        let xy: Vec<(f64, f64)> = steps.iter().map(|&s| (s, rmse(&render(&plan(&gauss_scene(integrator, s, "")), 0), &reference))).collect();
+    for (integrator, lo, hi) in [
+        (Integrator::Riemann, 0.8, 1.3),
+        (Integrator::Exact, 1.7, 2.3),
+        (Integrator::Preintegrated, 1.7, 2.4),
+    ] {
+        let xy: Vec<(f64, f64)> = steps
+            .iter()
+            .map(|&s| {
+                (
+                    s,
+                    rmse(
+                        &render(&plan(&gauss_scene(integrator, s, "")), 0),
+                        &reference,
+                    ),
+                )
+            })
+            .collect();
         let slope = volbatch::converge::loglog_slope(&xy);
         eprintln!("{}: {xy:?} slope {slope:.2}", integrator.name());
         if !(slope > lo && slope < hi) {
-            failures.push(format!("{}: slope {slope} not in ({lo}, {hi}): {xy:?}", integrator.name()));
+            failures.push(format!(
+                "{}: slope {slope} not in ({lo}, {hi}): {xy:?}",
+                integrator.name()
+            ));
         }
     }
     assert!(failures.is_empty(), "{failures:?}");
     // Adaptive: the error falls with the tolerance and stays below it.
     let mut last = f64::INFINITY;
     for tol in [1e-2, 1e-3, 1e-4] {
-        let e = rmse(&render(&plan(&gauss_scene(Integrator::Adaptive, 4.0, &format!("tolerance = {tol}"))), 0), &reference);
+        let e = rmse(
+            &render(
+                &plan(&gauss_scene(
+                    Integrator::Adaptive,
+                    4.0,
+                    &format!("tolerance = {tol}"),
+                )),
+                0,
+            ),
+            &reference,
+        );
         eprintln!("adaptive tol {tol}: rmse {e:e}");
         assert!(e < tol && e < last, "tolerance {tol}: rmse {e}");
         last = e;
@@ -345,7 +457,10 @@ fn each_integrator_converges_at_its_expected_order_on_a_smooth_field() {
 /// Optical depth along x = (r, 0, z), z from z0 to z1, through exp(-|x|^2 / 2 s^2) * k.
 fn gaussian_depth(k: f64, s: f64, r: f64, z0: f64, z1: f64) -> f64 {
     let q = s * std::f64::consts::SQRT_2;
-    k * s * (std::f64::consts::PI / 2.0).sqrt() * (-r * r / (2.0 * s * s)).exp() * (erf(z1 / q) - erf(z0 / q))
+    k * s
+        * (std::f64::consts::PI / 2.0).sqrt()
+        * (-r * r / (2.0 * s * s)).exp()
+        * (erf(z1 / q) - erf(z0 / q))
 }
 
 #[test]
@@ -400,16 +515,29 @@ background = [0.25, 0.5, 0.75]
             if truth > 2e-6 {
                 let ratio = px.error as f64 / truth;
                 eprintln!("tol {tol} step {step} pixel {x}: true {truth:.3e} estimate {:.3e} ratio {ratio:.2}", px.error);
-                assert!(ratio > 1.0 / 3.0 && ratio < 3.0, "tol {tol} pixel {x}: estimate {} true {truth}", px.error);
+                assert!(
+                    ratio > 1.0 / 3.0 && ratio < 3.0,
+                    "tol {tol} pixel {x}: estimate {} true {truth}",
+                    px.error
+                );
                 checked += 1;
             }
         }
         // The estimate reaches the EXR as channel E.
         let path = p.output.path(0);
-        let meta = volbatch::output::FrameMeta { frame: 0, scene_hash: "x".into(), render_seconds: 0.0, step: p.settings.step, integrator: "adaptive".into() };
+        let meta = volbatch::output::FrameMeta {
+            frame: 0,
+            scene_hash: "x".into(),
+            render_seconds: 0.0,
+            step: p.settings.step,
+            integrator: "adaptive".into(),
+        };
         volbatch::output::write_frame(&path, &film, &meta).unwrap();
         let img = volbatch::output::read_exr(&path).unwrap();
-        assert_eq!(img.channel(volbatch::output::ERROR_CHANNEL).unwrap()[3], film.pixel(3, 0).error);
+        assert_eq!(
+            img.channel(volbatch::output::ERROR_CHANNEL).unwrap()[3],
+            film.pixel(3, 0).error
+        );
     }
     assert!(checked >= 8, "only {checked} pixels had a measurable error");
 }
@@ -421,11 +549,18 @@ background = [0.25, 0.5, 0.75]
 fn transfer(nodes: &[(f64, f64, f64)]) -> TransferFunction {
     let mut xs: Vec<f64> = nodes.iter().map(|n| n.0).collect();
     xs.sort_by(|a, b| a.partial_cmp(b).unwrap());
-    let color: Vec<(f64, [f64; 3])> = xs.iter().zip(nodes).map(|(&x, n)| (x, [n.1, 1.0 - n.1, 0.5])).collect();
+    let color: Vec<(f64, [f64; 3])> = xs
+        .iter()
+        .zip(nodes)
+        .map(|(&x, n)| (x, [n.1, 1.0 - n.1, 0.5]))
+        .collect();
     let opacity: Vec<(f64, [f64; 1])> = xs.iter().zip(nodes).map(|(&x, n)| (x, [n.2])).collect();
     TransferFunction::new(
         Piecewise::new(&color).unwrap(),
-        Opacity::PerUnitDistance { opacity: Piecewise::new(&opacity).unwrap(), unit_distance: 1.0 },
+        Opacity::PerUnitDistance {
+            opacity: Piecewise::new(&opacity).unwrap(),
+            unit_distance: 1.0,
+        },
     )
 }
 

@@ -25,7 +25,10 @@ fn facts() -> serde_json::Value {
 struct Lcg(u64);
 impl Lcg {
     fn next(&mut self) -> f32 {
-        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         ((self.0 >> 40) as f32) / (1u64 << 24) as f32
     }
 }
@@ -38,11 +41,25 @@ fn lists_grids_as_pyopenvdb_wrote_them() {
         let want = facts[file].as_array().unwrap();
         assert_eq!(grids.len(), want.len(), "{file}");
         for w in want {
-            let g = grids.iter().find(|g| g.name == w["name"].as_str().unwrap()).unwrap_or_else(|| panic!("{file}: {w}"));
+            let g = grids
+                .iter()
+                .find(|g| g.name == w["name"].as_str().unwrap())
+                .unwrap_or_else(|| panic!("{file}: {w}"));
             assert_eq!(g.value_type, w["value_type"].as_str().unwrap(), "{file}");
-            assert_eq!(g.active_voxels, Some(w["active_voxels"].as_u64().unwrap()), "{file} {}", g.name);
-            let v3 = |k: &str| -> [i32; 3] { std::array::from_fn(|a| w[k][a].as_i64().unwrap() as i32) };
-            assert_eq!(g.bbox, Some((v3("bbox_min"), v3("bbox_max"))), "{file} {}", g.name);
+            assert_eq!(
+                g.active_voxels,
+                Some(w["active_voxels"].as_u64().unwrap()),
+                "{file} {}",
+                g.name
+            );
+            let v3 =
+                |k: &str| -> [i32; 3] { std::array::from_fn(|a| w[k][a].as_i64().unwrap() as i32) };
+            assert_eq!(
+                g.bbox,
+                Some((v3("bbox_min"), v3("bbox_max"))),
+                "{file} {}",
+                g.name
+            );
             for a in 0..3 {
                 assert!((g.voxel_size[a] - w["voxel_size"][a].as_f64().unwrap()).abs() < 1e-12);
             }
@@ -55,7 +72,12 @@ fn lists_grids_as_pyopenvdb_wrote_them() {
         }
     }
     let text = vdb::describe(&fixture("multi.vdb")).unwrap();
-    assert!(text.contains("3 grids") && text.contains("grid `vel`: vec3s") && text.contains("active voxels: 6496"), "{text}");
+    assert!(
+        text.contains("3 grids")
+            && text.contains("grid `vel`: vec3s")
+            && text.contains("active voxels: 6496"),
+        "{text}"
+    );
 }
 
 #[test]
@@ -68,8 +90,15 @@ fn fog_sphere_loads_with_its_transform() {
     assert_eq!(v.index_offset, [-8, -8, -8]);
     assert_eq!(v.geometry.dims, [16, 16, 16]);
     // World = 0.25 * index + (1, 2, 3).
-    assert!((v.geometry.origin - DVec3::new(-1.0, 0.0, 1.0)).length() < 1e-12, "{}", v.geometry.origin);
-    let centre = v.geometry.index_from_world().transform_point3(DVec3::new(1.0, 2.0, 3.0));
+    assert!(
+        (v.geometry.origin - DVec3::new(-1.0, 0.0, 1.0)).length() < 1e-12,
+        "{}",
+        v.geometry.origin
+    );
+    let centre = v
+        .geometry
+        .index_from_world()
+        .transform_point3(DVec3::new(1.0, 2.0, 3.0));
     assert!((centre - DVec3::splat(8.0)).length() < 1e-12);
     let f = SparseTrilinear(v);
     assert_eq!(f.sample(centre.as_vec3()), 1.0);
@@ -84,10 +113,14 @@ fn level_sets_become_a_documented_density() {
     let g = vdb::load(&fixture("ls_sphere.vdb"), None).unwrap();
     assert_eq!(g.info.class, GridClass::LevelSet);
     // Half-width 3 voxels of 0.1.
-    let ValueMapping::LevelSetDensity { half_width } = g.mapping else { panic!("{:?}", g.mapping) };
+    let ValueMapping::LevelSetDensity { half_width } = g.mapping else {
+        panic!("{:?}", g.mapping)
+    };
     assert!((half_width - 0.3).abs() < 1e-6, "{half_width}");
     let v = &g.volume;
-    let at = |w: DVec3| SparseTrilinear(v).sample(v.geometry.index_from_world().transform_point3(w).as_vec3());
+    let at = |w: DVec3| {
+        SparseTrilinear(v).sample(v.geometry.index_from_world().transform_point3(w).as_vec3())
+    };
     // Centre (0.5, 0, 0), radius 1.5: inside (interior tiles too) 1, outside 0, surface 0.5.
     assert_eq!(at(DVec3::new(0.5, 0.0, 0.0)), 1.0);
     assert_eq!(at(DVec3::new(0.5, 0.7, 0.2)), 1.0);
@@ -106,7 +139,11 @@ fn affine_transforms_map_index_to_world() {
     let wfi = g.volume.geometry.world_from_index();
     let o = g.volume.index_offset;
     for ijk in [[0.0, 0.0, 0.0], [3.0, 1.0, 2.0], [10.5, 7.25, 3.0]] {
-        let file = [ijk[0] + o[0] as f64, ijk[1] + o[1] as f64, ijk[2] + o[2] as f64];
+        let file = [
+            ijk[0] + o[0] as f64,
+            ijk[1] + o[1] as f64,
+            ijk[2] + o[2] as f64,
+        ];
         let want = DVec3::new(
             (0..3).map(|r| file[r] * m[r][0]).sum::<f64>() + m[3][0],
             (0..3).map(|r| file[r] * m[r][1]).sum::<f64>() + m[3][1],
@@ -118,7 +155,11 @@ fn affine_transforms_map_index_to_world() {
     // The copied block: value at file index (-5 + i, 3 + j, 2 + k).
     let (i, j, k) = (4usize, 5usize, 6usize);
     let want = 0.01 * (i + 1) as f32 + 0.1 * (0.7 * j as f32).sin() + 0.02 * (k * k) as f32;
-    let local = [(-5 - o[0]) as usize + i, (3 - o[1]) as usize + j, (2 - o[2]) as usize + k];
+    let local = [
+        (-5 - o[0]) as usize + i,
+        (3 - o[1]) as usize + j,
+        (2 - o[2]) as usize + k,
+    ];
     assert!((g.volume.at(local[0], local[1], local[2]) - want).abs() < 1e-6);
     // Named grids.
     let t = vdb::load(&fixture("multi.vdb"), Some("temperature")).unwrap();
@@ -128,12 +169,30 @@ fn affine_transforms_map_index_to_world() {
 #[test]
 fn grid_choice_errors_name_the_grids() {
     let e = vdb::load(&fixture("vec3.vdb"), None).unwrap_err().message;
-    assert!(e.contains("vec3.vdb") && e.contains("no float or double grid") && e.contains("`vel` (vec3s"), "{e}");
-    let e = vdb::load(&fixture("multi.vdb"), Some("vel")).unwrap_err().message;
-    assert!(e.contains("grid `vel` holds vec3s values") && e.contains("`density`") && e.contains("`temperature`"), "{e}");
-    let e = vdb::load(&fixture("multi.vdb"), Some("smoke")).unwrap_err().message;
+    assert!(
+        e.contains("vec3.vdb")
+            && e.contains("no float or double grid")
+            && e.contains("`vel` (vec3s"),
+        "{e}"
+    );
+    let e = vdb::load(&fixture("multi.vdb"), Some("vel"))
+        .unwrap_err()
+        .message;
+    assert!(
+        e.contains("grid `vel` holds vec3s values")
+            && e.contains("`density`")
+            && e.contains("`temperature`"),
+        "{e}"
+    );
+    let e = vdb::load(&fixture("multi.vdb"), Some("smoke"))
+        .unwrap_err()
+        .message;
     assert!(e.contains("no grid named `smoke`"), "{e}");
-    for g in ["`density` (float, fog volume)", "`temperature` (float, fog volume)", "`vel` (vec3s, unknown class)"] {
+    for g in [
+        "`density` (float, fog volume)",
+        "`temperature` (float, fog volume)",
+        "`vel` (vec3s, unknown class)",
+    ] {
         assert!(e.contains(g), "{e}");
     }
 }
@@ -148,7 +207,11 @@ fn truncated_and_corrupt_files_are_errors() {
         let p = dir.join(format!("t{len}.vdb"));
         std::fs::write(&p, &bytes[..len]).unwrap();
         let e = vdb::load(&p, None).expect_err(&format!("{len} bytes"));
-        assert!(e.message.contains(&format!("t{len}.vdb")), "{len}: {}", e.message);
+        assert!(
+            e.message.contains(&format!("t{len}.vdb")),
+            "{len}: {}",
+            e.message
+        );
         assert!(vdb::list_grids(&p).is_err(), "{len} bytes listed");
     }
     // Not a VDB file at all; and a descriptor whose end offset points past the file.
@@ -156,7 +219,10 @@ fn truncated_and_corrupt_files_are_errors() {
     let mut bad = bytes.clone();
     bad[0] ^= 0xff;
     std::fs::write(&p, &bad).unwrap();
-    assert!(vdb::load(&p, None).unwrap_err().message.contains("not a VDB file"));
+    assert!(vdb::load(&p, None)
+        .unwrap_err()
+        .message
+        .contains("not a VDB file"));
     let p = dir.join("text.vdb");
     std::fs::write(&p, "hello, I am not a volume\n").unwrap();
     assert!(vdb::list_grids(&p).is_err());
@@ -169,7 +235,9 @@ fn sparse_sampling_equals_the_dense_copy() {
     for file in ["fog_sphere.vdb", "ls_sphere.vdb", "multi.vdb"] {
         let g = vdb::load(&fixture(file), None).unwrap();
         let dense = g.volume.to_volume().unwrap();
-        let VoxelData::F32(values) = &dense.data else { panic!() };
+        let VoxelData::F32(values) = &dense.data else {
+            panic!()
+        };
         let view = Trilinear(GridView::new(values, dense.geometry.dims));
         let sparse = SparseTrilinear(&g.volume);
         let max = dense.geometry.index_max().as_vec3();
@@ -180,7 +248,10 @@ fn sparse_sampling_equals_the_dense_copy() {
             assert!((a - b).abs() <= 1e-6, "{file} at {p}: dense {a} sparse {b}");
         }
         // The sparse copy is smaller than the dense box except for tiny grids.
-        assert!(g.volume.memory_bytes() <= g.volume.dense_bytes() * 2, "{file}");
+        assert!(
+            g.volume.memory_bytes() <= g.volume.dense_bytes() * 2,
+            "{file}"
+        );
     }
 }
 
@@ -210,7 +281,9 @@ step = 0.5
 #[test]
 fn scenes_render_vdb_sparse_exactly_as_dense() {
     let p = plan(&vdb_scene("tests/fixtures/vdb/fog_sphere.vdb", ""));
-    let VolumeSource::Sparse(sparse) = &p.volume else { panic!("a .vdb source stays sparse") };
+    let VolumeSource::Sparse(sparse) = &p.volume else {
+        panic!("a .vdb source stays sparse")
+    };
     let film = render(&p, p.frames[0]);
     let mut dense_plan = p.clone();
     dense_plan.volume = VolumeSource::Grid(sparse.to_volume().unwrap());
@@ -223,20 +296,36 @@ fn scenes_render_vdb_sparse_exactly_as_dense() {
     }
     assert!(lit > 20, "the sphere is in view: {lit} pixels");
     // The `grid` key picks a grid; a wrong one is an error that lists them.
-    let p = plan(&vdb_scene("tests/fixtures/vdb/multi.vdb", "grid = \"temperature\""));
+    let p = plan(&vdb_scene(
+        "tests/fixtures/vdb/multi.vdb",
+        "grid = \"temperature\"",
+    ));
     assert_eq!(p.volume.geometry().dims, [8, 8, 8]);
-    let e = crate::common::plan_error(&vdb_scene(&fixture("multi.vdb").display().to_string(), "grid = \"smoke\""));
-    assert!(e.contains("no grid named `smoke`") && e.contains("`temperature`"), "{e}");
+    let e = crate::common::plan_error(&vdb_scene(
+        &fixture("multi.vdb").display().to_string(),
+        "grid = \"smoke\"",
+    ));
+    assert!(
+        e.contains("no grid named `smoke`") && e.contains("`temperature`"),
+        "{e}"
+    );
     let e = crate::common::plan_error(&vdb_scene("x.vti", "grid = \"density\""));
     assert!(e.contains("picks a grid of a .vdb file"), "{e}");
 }
 
 fn pyopenvdb_available() -> bool {
-    Command::new("/usr/bin/python3").args(["-c", "import pyopenvdb"]).output().is_ok_and(|o| o.status.success())
+    Command::new("/usr/bin/python3")
+        .args(["-c", "import pyopenvdb"])
+        .output()
+        .is_ok_and(|o| o.status.success())
 }
 
 fn run(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_volbatch")).args(args).current_dir(repo()).output().unwrap()
+    Command::new(env!("CARGO_BIN_EXE_volbatch"))
+        .args(args)
+        .current_dir(repo())
+        .output()
+        .unwrap()
 }
 
 #[test]
@@ -268,7 +357,10 @@ fn convert_writes_vdb_that_openvdb_reads() {
     // OpenVDB's own Python module reads it. The .vti lost the file's index offset (-8): the
     // sphere's centre, world (1, 2, 3), is index (8, 8, 8) of the written grid.
     if !pyopenvdb_available() {
-        assert!(std::env::var_os("VOLBATCH_REQUIRE_PYOPENVDB").is_none(), "pyopenvdb is required (apt-get install python3-openvdb)");
+        assert!(
+            std::env::var_os("VOLBATCH_REQUIRE_PYOPENVDB").is_none(),
+            "pyopenvdb is required (apt-get install python3-openvdb)"
+        );
         eprintln!("skipping the pyopenvdb check: /usr/bin/python3 has no pyopenvdb");
         return;
     }
@@ -276,10 +368,17 @@ fn convert_writes_vdb_that_openvdb_reads() {
         "import pyopenvdb as v\ng = v.read({:?}, 'smoke')\nprint(g.valueTypeName, g.activeVoxelCount(), g.gridClass, g.getConstAccessor().getValue((8, 8, 8)), g.transform.indexToWorld((8, 8, 8)))",
         s(&out)
     );
-    let o = Command::new("/usr/bin/python3").args(["-c", &script]).output().unwrap();
+    let o = Command::new("/usr/bin/python3")
+        .args(["-c", &script])
+        .output()
+        .unwrap();
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert_eq!(text.trim(), "float 2103 fog volume 1.0 (1.0, 2.0, 3.0)", "{text}");
+    assert_eq!(
+        text.trim(),
+        "float 2103 fog volume 1.0 (1.0, 2.0, 3.0)",
+        "{text}"
+    );
 }
 
 #[test]
@@ -288,7 +387,11 @@ fn cli_info_and_isolated_reads() {
     let o = run(&["info", &s(&fixture("multi.vdb"))]);
     assert!(o.status.success());
     let text = String::from_utf8_lossy(&o.stdout);
-    assert!(text.contains("grid `density`: float, fog volume") && text.contains("index bbox: [-5 3 2] .. [31 31 31]"), "{text}");
+    assert!(
+        text.contains("grid `density`: float, fog volume")
+            && text.contains("index bbox: [-5 3 2] .. [31 31 31]"),
+        "{text}"
+    );
     let o = run(&["info", "--isolate", &s(&fixture("ls_sphere.vdb"))]);
     assert!(o.status.success() && String::from_utf8_lossy(&o.stdout).contains("level set"));
     let dir = scratch("vdb_cli");
@@ -296,5 +399,9 @@ fn cli_info_and_isolated_reads() {
     std::fs::write(&p, &std::fs::read(fixture("multi.vdb")).unwrap()[..5000]).unwrap();
     let o = run(&["convert", "--isolate", &s(&p), &s(&dir.join("x.vti"))]);
     assert_eq!(o.status.code(), Some(3), "an input error");
-    assert!(String::from_utf8_lossy(&o.stderr).contains("truncated"), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("truncated"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
 }

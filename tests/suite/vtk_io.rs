@@ -62,8 +62,15 @@ fn vtk_type(name: &str) -> ScalarType {
 }
 
 fn select(name: &str, cell: bool, c: usize) -> ArraySelect {
-    let array = Some(if cell { format!("cell:{name}") } else { name.to_string() });
-    ArraySelect { array, component: Component::Index(c) }
+    let array = Some(if cell {
+        format!("cell:{name}")
+    } else {
+        name.to_string()
+    });
+    ArraySelect {
+        array,
+        component: Component::Index(c),
+    }
 }
 
 /// Value `i` exactly as an f64 or, for 64-bit integers, compared exactly against JSON ints.
@@ -85,8 +92,12 @@ fn same_value(data: &VoxelData, i: usize, want: &Value) -> bool {
 /// Bit-exact equality of two voxel arrays (NaN == NaN with the same payload).
 fn bits_equal(a: &VoxelData, b: &VoxelData) -> bool {
     match (a, b) {
-        (VoxelData::F32(x), VoxelData::F32(y)) => x.len() == y.len() && x.iter().zip(y).all(|(p, q)| p.to_bits() == q.to_bits()),
-        (VoxelData::F64(x), VoxelData::F64(y)) => x.len() == y.len() && x.iter().zip(y).all(|(p, q)| p.to_bits() == q.to_bits()),
+        (VoxelData::F32(x), VoxelData::F32(y)) => {
+            x.len() == y.len() && x.iter().zip(y).all(|(p, q)| p.to_bits() == q.to_bits())
+        }
+        (VoxelData::F64(x), VoxelData::F64(y)) => {
+            x.len() == y.len() && x.iter().zip(y).all(|(p, q)| p.to_bits() == q.to_bits())
+        }
         (a, b) => a == b,
     }
 }
@@ -118,13 +129,22 @@ fn check_geometry(v: &Volume, f: &Value, cell: bool, what: &str) {
     let (d, o, s, m) = expected_geometry(f, cell);
     assert_eq!(v.geometry.dims, d, "{what}: dims");
     assert_eq!(v.geometry.spacing, s, "{what}: spacing");
-    assert!(close(v.geometry.origin, o), "{what}: origin {} vs {o}", v.geometry.origin);
+    assert!(
+        close(v.geometry.origin, o),
+        "{what}: origin {} vs {o}",
+        v.geometry.origin
+    );
     assert_eq!(v.geometry.direction, m, "{what}: direction");
 }
 
 fn finite_range(values: &[f64]) -> Option<(f64, f64)> {
     let f: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
-    (!f.is_empty()).then(|| (f.iter().copied().fold(f64::INFINITY, f64::min), f.iter().copied().fold(f64::NEG_INFINITY, f64::max)))
+    (!f.is_empty()).then(|| {
+        (
+            f.iter().copied().fold(f64::INFINITY, f64::min),
+            f.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        )
+    })
 }
 
 fn real_dir() -> Option<PathBuf> {
@@ -132,7 +152,10 @@ fn real_dir() -> Option<PathBuf> {
     if d.is_dir() {
         Some(d)
     } else {
-        eprintln!("skipping: {} is absent (the real VTK files live in the shared data folder)", d.display());
+        eprintln!(
+            "skipping: {} is absent (the real VTK files live in the shared data folder)",
+            d.display()
+        );
         None
     }
 }
@@ -161,39 +184,79 @@ fn real_files_match_what_vtk_reports() {
                     let what = format!("{name} {aname}[{c}]");
                     let v = load(&path, &select(aname, cell, c)).unwrap();
                     check_geometry(&v, f, cell, &what);
-                    assert_eq!(v.data.scalar_type(), vtk_type(a["type"].as_str().unwrap()), "{what}: type");
+                    assert_eq!(
+                        v.data.scalar_type(),
+                        vtk_type(a["type"].as_str().unwrap()),
+                        "{what}: type"
+                    );
                     let r = &a["range"][c];
-                    assert_eq!(v.stats.range, Some((num(&r[0]), num(&r[1]))), "{what}: range");
+                    assert_eq!(
+                        v.stats.range,
+                        Some((num(&r[0]), num(&r[1]))),
+                        "{what}: range"
+                    );
                     let d = v.geometry.dims;
                     for s in a["samples"].as_array().unwrap() {
                         let ijk = dims(&s["ijk"]);
                         let lin = ijk[0] + d[0] * (ijk[1] + d[1] * ijk[2]);
-                        assert!(same_value(&v.data, lin, &s["value"][c]), "{what} at {ijk:?}: {} vs {}", v.data.get_f64(lin), s["value"][c]);
+                        assert!(
+                            same_value(&v.data, lin, &s["value"][c]),
+                            "{what} at {ijk:?}: {} vs {}",
+                            v.data.get_f64(lin),
+                            s["value"][c]
+                        );
                     }
                     checked += 1;
                 }
                 if let Some(mr) = a.get("magnitude_range") {
-                    let m = load(&path, &ArraySelect { array: Some(aname.into()), component: Component::Magnitude }).unwrap();
-                    let want = if vtk_type(a["type"].as_str().unwrap()) == ScalarType::F64 { ScalarType::F64 } else { ScalarType::F32 };
+                    let m = load(
+                        &path,
+                        &ArraySelect {
+                            array: Some(aname.into()),
+                            component: Component::Magnitude,
+                        },
+                    )
+                    .unwrap();
+                    let want = if vtk_type(a["type"].as_str().unwrap()) == ScalarType::F64 {
+                        ScalarType::F64
+                    } else {
+                        ScalarType::F32
+                    };
                     assert_eq!(m.data.scalar_type(), want);
                     let (lo, hi) = m.stats.range.unwrap();
                     let tol = 1e-6 * (1.0 + num(&mr[1]).abs());
-                    assert!((lo - num(&mr[0])).abs() <= tol && (hi - num(&mr[1])).abs() <= tol, "{name} {aname} magnitude range {lo}..{hi} vs {mr}");
+                    assert!(
+                        (lo - num(&mr[0])).abs() <= tol && (hi - num(&mr[1])).abs() <= tol,
+                        "{name} {aname} magnitude range {lo}..{hi} vs {mr}"
+                    );
                 }
             }
         }
         assert!(checked > 0, "{name}: no arrays checked");
         // The default is the active scalars, else the first point array, else the first cell array.
-        let first = f["active_scalars"].as_str().map(|s| (s.to_string(), false)).unwrap_or_else(|| {
-            match f["point_arrays"].as_array().unwrap().first() {
+        let first = f["active_scalars"]
+            .as_str()
+            .map(|s| (s.to_string(), false))
+            .unwrap_or_else(|| match f["point_arrays"].as_array().unwrap().first() {
                 Some(a) => (a["name"].as_str().unwrap().to_string(), false),
-                None => (f["cell_arrays"][0]["name"].as_str().unwrap().to_string(), true),
-            }
-        });
+                None => (
+                    f["cell_arrays"][0]["name"].as_str().unwrap().to_string(),
+                    true,
+                ),
+            });
         let expect = load(&path, &select(&first.0, first.1, 0)).unwrap();
-        assert!(bits_equal(&default.data, &expect.data), "{name}: default array");
+        assert!(
+            bits_equal(&default.data, &expect.data),
+            "{name}: default array"
+        );
         let text = describe(&path).unwrap();
-        assert!(text.contains(&format!("{} x {} x {} points", f["dims"][0], f["dims"][1], f["dims"][2])), "{text}");
+        assert!(
+            text.contains(&format!(
+                "{} x {} x {} points",
+                f["dims"][0], f["dims"][1], f["dims"][2]
+            )),
+            "{text}"
+        );
     }
 }
 
@@ -201,19 +264,55 @@ fn real_files_match_what_vtk_reports() {
 fn real_files_known_shapes() {
     let Some(dir) = real_dir() else { return };
     let iron = load(&dir.join("ironProt.vtk"), &ArraySelect::default()).unwrap();
-    assert_eq!((iron.geometry.dims, iron.data.scalar_type()), ([68, 68, 68], ScalarType::U8));
+    assert_eq!(
+        (iron.geometry.dims, iron.data.scalar_type()),
+        ([68, 68, 68], ScalarType::U8)
+    );
     let chombo = load(&dir.join("chombo3d_1.vti"), &ArraySelect::default()).unwrap();
     // 17^3 points -> 16^3 cells, centres half a cell (0.25) in from the corner.
-    assert_eq!((chombo.geometry.dims, chombo.data.scalar_type()), ([16, 16, 16], ScalarType::F64));
-    assert_eq!((chombo.geometry.spacing, chombo.geometry.origin), (DVec3::splat(0.5), DVec3::splat(0.25)));
+    assert_eq!(
+        (chombo.geometry.dims, chombo.data.scalar_type()),
+        ([16, 16, 16], ScalarType::F64)
+    );
+    assert_eq!(
+        (chombo.geometry.spacing, chombo.geometry.origin),
+        (DVec3::splat(0.5), DVec3::splat(0.25))
+    );
     let carotid = describe(&dir.join("carotid.vtk")).unwrap();
-    assert!(carotid.contains("point \"vectors\": Float32 x 167580, 3 components"), "{carotid}");
+    assert!(
+        carotid.contains("point \"vectors\": Float32 x 167580, 3 components"),
+        "{carotid}"
+    );
     assert!(carotid.contains("magnitude: range"), "{carotid}");
-    let e = load(&dir.join("carotid.vtk"), &ArraySelect { array: Some("pressure".into()), component: Component::Index(0) }).unwrap_err();
+    let e = load(
+        &dir.join("carotid.vtk"),
+        &ArraySelect {
+            array: Some("pressure".into()),
+            component: Component::Index(0),
+        },
+    )
+    .unwrap_err();
     assert_eq!(e.kind, ErrorKind::Input);
-    assert!(e.message.contains("carotid.vtk") && e.message.contains("\"scalars\"") && e.message.contains("\"vectors\""), "{}", e.message);
-    let e = load(&dir.join("vase_4comp.vti"), &ArraySelect { array: None, component: Component::Index(4) }).unwrap_err();
-    assert!(e.message.contains("out of range") && e.message.contains("4 components"), "{}", e.message);
+    assert!(
+        e.message.contains("carotid.vtk")
+            && e.message.contains("\"scalars\"")
+            && e.message.contains("\"vectors\""),
+        "{}",
+        e.message
+    );
+    let e = load(
+        &dir.join("vase_4comp.vti"),
+        &ArraySelect {
+            array: None,
+            component: Component::Index(4),
+        },
+    )
+    .unwrap_err();
+    assert!(
+        e.message.contains("out of range") && e.message.contains("4 components"),
+        "{}",
+        e.message
+    );
 }
 
 fn fixtures() -> (PathBuf, Value) {
@@ -227,7 +326,11 @@ fn every_fixture_matches_what_vtk_reads() {
     let (dir, exp) = fixtures();
     let values = exp["values"].as_object().unwrap();
     let good = exp["good"].as_object().unwrap();
-    assert!(good.len() >= 70, "expected.json lists {} good fixtures", good.len());
+    assert!(
+        good.len() >= 70,
+        "expected.json lists {} good fixtures",
+        good.len()
+    );
     let mut arrays = 0;
     for (name, f) in good {
         let path = dir.join(name);
@@ -240,28 +343,52 @@ fn every_fixture_matches_what_vtk_reads() {
                 assert_eq!(all.len(), ncomp * a["tuples"].as_u64().unwrap() as usize);
                 for c in 0..ncomp {
                     let what = format!("{name} {aname}[{c}]");
-                    let v = load(&path, &select(aname, cell, c)).unwrap_or_else(|e| panic!("{what}: {}", e.message));
+                    let v = load(&path, &select(aname, cell, c))
+                        .unwrap_or_else(|e| panic!("{what}: {}", e.message));
                     check_geometry(&v, f, cell, &what);
-                    assert_eq!(v.data.scalar_type(), vtk_type(a["type"].as_str().unwrap()), "{what}: type");
+                    assert_eq!(
+                        v.data.scalar_type(),
+                        vtk_type(a["type"].as_str().unwrap()),
+                        "{what}: type"
+                    );
                     let want: Vec<&Value> = all.iter().skip(c).step_by(ncomp).collect();
                     assert_eq!(v.data.len(), want.len(), "{what}: count");
                     for (i, w) in want.iter().enumerate() {
                         // VTK 9.7's XML ASCII reader turns the "-inf" its writer wrote into +inf;
                         // we keep -inf, as every binary encoding of the same array says.
-                        let vtk_bug = name.ends_with("ascii.vti") && num(w) == f64::INFINITY && v.data.get_f64(i) == f64::NEG_INFINITY;
-                        assert!(vtk_bug || same_value(&v.data, i, w), "{what} value {i}: {} vs {w}", v.data.get_f64(i));
+                        let vtk_bug = name.ends_with("ascii.vti")
+                            && num(w) == f64::INFINITY
+                            && v.data.get_f64(i) == f64::NEG_INFINITY;
+                        assert!(
+                            vtk_bug || same_value(&v.data, i, w),
+                            "{what} value {i}: {} vs {w}",
+                            v.data.get_f64(i)
+                        );
                     }
                     let fl: Vec<f64> = want.iter().map(|w| num(w)).collect();
                     let fr = finite_range(&fl);
-                    if matches!(v.data, VoxelData::F32(_) | VoxelData::F64(_)) || fr.is_some_and(|(lo, hi)| lo.abs() < 9e15 && hi.abs() < 9e15) {
+                    if matches!(v.data, VoxelData::F32(_) | VoxelData::F64(_))
+                        || fr.is_some_and(|(lo, hi)| lo.abs() < 9e15 && hi.abs() < 9e15)
+                    {
                         assert_eq!(v.stats.range, fr, "{what}: range");
                     }
                     let nan = fl.iter().filter(|x| x.is_nan()).count();
                     let inf = fl.iter().filter(|x| x.is_infinite()).count();
-                    assert_eq!((v.stats.nan_count, v.stats.inf_count), (nan, inf), "{what}: NaN/Inf counts");
-                    if nan == 0 && inf == 0 && matches!(v.data, VoxelData::F32(_) | VoxelData::F64(_)) {
+                    assert_eq!(
+                        (v.stats.nan_count, v.stats.inf_count),
+                        (nan, inf),
+                        "{what}: NaN/Inf counts"
+                    );
+                    if nan == 0
+                        && inf == 0
+                        && matches!(v.data, VoxelData::F32(_) | VoxelData::F64(_))
+                    {
                         let r = &a["range"][c];
-                        assert_eq!(v.stats.range, Some((num(&r[0]), num(&r[1]))), "{what}: VTK's range");
+                        assert_eq!(
+                            v.stats.range,
+                            Some((num(&r[0]), num(&r[1]))),
+                            "{what}: VTK's range"
+                        );
                     }
                     arrays += 1;
                 }
@@ -270,22 +397,57 @@ fn every_fixture_matches_what_vtk_reads() {
         if let Some(active) = f["active_scalars"].as_str() {
             let d = load(&path, &ArraySelect::default()).unwrap();
             let n = load(&path, &select(active, false, 0)).unwrap();
-            assert!(bits_equal(&d.data, &n.data), "{name}: default is not the active scalars {active}");
+            assert!(
+                bits_equal(&d.data, &n.data),
+                "{name}: default is not the active scalars {active}"
+            );
         }
     }
-    eprintln!("checked {arrays} array components in {} fixtures", good.len());
+    eprintln!(
+        "checked {arrays} array components in {} fixtures",
+        good.len()
+    );
 }
 
 #[test]
 fn fixture_coverage_is_what_the_issue_asks() {
     let (dir, exp) = fixtures();
     let good = exp["good"].as_object().unwrap();
-    for needle in ["big", "uint64", "lz4", "lzma", "zlib", "appended_raw", "appended_b64", "binary", "ascii", "direction", "extent"] {
-        assert!(good.keys().any(|k| k.starts_with("xml_") && k.contains(needle)), "no .vti fixture for {needle}");
+    for needle in [
+        "big",
+        "uint64",
+        "lz4",
+        "lzma",
+        "zlib",
+        "appended_raw",
+        "appended_b64",
+        "binary",
+        "ascii",
+        "direction",
+        "extent",
+    ] {
+        assert!(
+            good.keys()
+                .any(|k| k.starts_with("xml_") && k.contains(needle)),
+            "no .vti fixture for {needle}"
+        );
     }
-    for t in ["unsigned_char", "char", "short", "unsigned_short", "int", "unsigned_int", "long", "float", "double"] {
+    for t in [
+        "unsigned_char",
+        "char",
+        "short",
+        "unsigned_short",
+        "int",
+        "unsigned_int",
+        "long",
+        "float",
+        "double",
+    ] {
         for enc in ["binary", "ascii"] {
-            assert!(good.contains_key(&format!("legacy_{t}_{enc}.vtk")), "no legacy {t} {enc}");
+            assert!(
+                good.contains_key(&format!("legacy_{t}_{enc}.vtk")),
+                "no legacy {t} {enc}"
+            );
         }
     }
     let v1 = std::fs::read_to_string(dir.join("legacy_v1_aspect_ratio.vtk")).unwrap();
@@ -298,9 +460,17 @@ fn fixture_coverage_is_what_the_issue_asks() {
 fn oriented_volume_maps_index_to_world_like_vtk() {
     let (dir, exp) = fixtures();
     let f = &exp["good"]["xml_extent_direction_ascii.vti"];
-    let v = load(&dir.join("xml_extent_direction_ascii.vti"), &ArraySelect::default()).unwrap();
+    let v = load(
+        &dir.join("xml_extent_direction_ascii.vti"),
+        &ArraySelect::default(),
+    )
+    .unwrap();
     // VTK: world = origin + D * (spacing * (extent_start + ijk)).
-    let (o, s, d) = (vec3(&f["origin"]), vec3(&f["spacing"]), direction(&f["direction"]));
+    let (o, s, d) = (
+        vec3(&f["origin"]),
+        vec3(&f["spacing"]),
+        direction(&f["direction"]),
+    );
     let e = &f["extent"];
     let ijk = DVec3::new(1.0, 2.0, 3.0);
     let abs = DVec3::new(num(&e[0]), num(&e[2]), num(&e[4])) + ijk;
@@ -317,11 +487,22 @@ fn bad_files_give_clear_input_errors() {
     for (name, must) in bad {
         let path = dir.join(name);
         let must = must.as_str().unwrap();
-        for r in [load(&path, &ArraySelect::default()).map(|_| ()), describe(&path).map(|_| ())] {
+        for r in [
+            load(&path, &ArraySelect::default()).map(|_| ()),
+            describe(&path).map(|_| ()),
+        ] {
             let e = r.expect_err(name);
             assert_eq!(e.kind, ErrorKind::Input, "{name}");
-            assert!(e.message.contains(name.as_str()), "{name}: message does not name the file: {}", e.message);
-            assert!(e.message.contains(must), "{name}: expected \"{must}\" in: {}", e.message);
+            assert!(
+                e.message.contains(name.as_str()),
+                "{name}: message does not name the file: {}",
+                e.message
+            );
+            assert!(
+                e.message.contains(must),
+                "{name}: expected \"{must}\" in: {}",
+                e.message
+            );
         }
     }
     let e = load(&dir.join("does-not-exist.vti"), &ArraySelect::default()).unwrap_err();
@@ -366,7 +547,11 @@ fn write_vti_round_trips_bit_exact() {
     let mut sources: Vec<(PathBuf, String, bool)> = Vec::new();
     let f = &exp["good"]["xml_extent_direction_ascii.vti"];
     for a in f["point_arrays"].as_array().unwrap() {
-        sources.push((dir.join("xml_extent_direction_ascii.vti"), a["name"].as_str().unwrap().into(), false));
+        sources.push((
+            dir.join("xml_extent_direction_ascii.vti"),
+            a["name"].as_str().unwrap().into(),
+            false,
+        ));
     }
     sources.push((dir.join("xml_direction.vti"), "cell_Float64".into(), true));
     if let Some(real) = real_dir() {
@@ -375,23 +560,42 @@ fn write_vti_round_trips_bit_exact() {
         }
     }
     for (k, (src, name, cell)) in sources.iter().enumerate() {
-        let sel = if name.is_empty() { ArraySelect::default() } else { select(name, *cell, 0) };
+        let sel = if name.is_empty() {
+            ArraySelect::default()
+        } else {
+            select(name, *cell, 0)
+        };
         let v = load(src, &sel).unwrap();
         let out = tmp.join(format!("rt{k}.vti"));
         write_vti(&out, &v, if name.is_empty() { "values" } else { name }).unwrap();
         let back = load(&out, &ArraySelect::default()).unwrap();
         let what = format!("{} {name}", src.display());
         assert_eq!(back.geometry, v.geometry, "{what}: geometry");
-        assert_eq!(back.data.scalar_type(), v.data.scalar_type(), "{what}: type");
+        assert_eq!(
+            back.data.scalar_type(),
+            v.data.scalar_type(),
+            "{what}: type"
+        );
         assert!(bits_equal(&back.data, &v.data), "{what}: values");
-        assert_eq!((back.stats.nan_count, back.stats.inf_count), (v.stats.nan_count, v.stats.inf_count));
-        let leftovers: Vec<_> = std::fs::read_dir(&tmp).unwrap().filter_map(|e| e.ok()).filter(|e| e.file_name().to_string_lossy().contains(".tmp-")).collect();
+        assert_eq!(
+            (back.stats.nan_count, back.stats.inf_count),
+            (v.stats.nan_count, v.stats.inf_count)
+        );
+        let leftovers: Vec<_> = std::fs::read_dir(&tmp)
+            .unwrap()
+            .filter_map(|e| e.ok())
+            .filter(|e| e.file_name().to_string_lossy().contains(".tmp-"))
+            .collect();
         assert!(leftovers.is_empty(), "temporary file left behind");
     }
     // The written file is one VTK reads too: appended raw, zlib, UInt64 header.
     let text = std::fs::read(tmp.join("rt0.vti")).unwrap();
     let head = String::from_utf8_lossy(&text[..text.len().min(2000)]);
-    assert!(head.contains("compressor=\"vtkZLibDataCompressor\"") && head.contains("header_type=\"UInt64\"") && head.contains("encoding=\"raw\""));
+    assert!(
+        head.contains("compressor=\"vtkZLibDataCompressor\"")
+            && head.contains("header_type=\"UInt64\"")
+            && head.contains("encoding=\"raw\"")
+    );
     std::fs::remove_dir_all(&tmp).unwrap();
 }
 
@@ -414,6 +618,12 @@ fn describe_reports_nan_inf_and_memory() {
         assert!(text.contains(needle), "missing \"{needle}\" in:\n{text}");
     }
     let legacy = describe(&dir.join("legacy_multi_binary_v51.vtk")).unwrap();
-    assert!(legacy.contains("legacy VTK 5.1 BINARY (big-endian) STRUCTURED_POINTS"), "{legacy}");
-    assert!(legacy.contains("point \"rgba\": UInt8 x 60, 4 components"), "{legacy}");
+    assert!(
+        legacy.contains("legacy VTK 5.1 BINARY (big-endian) STRUCTURED_POINTS"),
+        "{legacy}"
+    );
+    assert!(
+        legacy.contains("point \"rgba\": UInt8 x 60, 4 components"),
+        "{legacy}"
+    );
 }

@@ -82,11 +82,14 @@ fn check(scene_name: &str, frame: i64, reference: &Path) -> Result<Stats, String
         film.height as usize,
         film.pixels.iter().map(|p| p.rgba),
     );
-    let theirs = Planes::from_exr(
-        &volbatch::output::read_exr(reference).map_err(|e| e.message)?,
-    );
-    let stats = compare(&ours, &theirs, tol.mask_border, tol.max_abs.unwrap_or(f64::INFINITY))
-        .map_err(|e| e.to_string())?;
+    let theirs = Planes::from_exr(&volbatch::output::read_exr(reference).map_err(|e| e.message)?);
+    let stats = compare(
+        &ours,
+        &theirs,
+        tol.mask_border,
+        tol.max_abs.unwrap_or(f64::INFINITY),
+    )
+    .map_err(|e| e.to_string())?;
     let mut failed = Vec::new();
     if let Some(t) = tol.max_abs {
         if exceeds(&stats, Metric::Max, t, tol.max_percent) {
@@ -179,9 +182,15 @@ fn every_reference_folder_says_how_it_was_made() {
                 "{scene}/README.md does not mention {word}"
             );
         }
-        assert!(dir.join("tolerance.toml").is_file(), "{scene}: no tolerance.toml");
         assert!(
-            repo().join("scenes").join(format!("{scene}.toml")).is_file(),
+            dir.join("tolerance.toml").is_file(),
+            "{scene}: no tolerance.toml"
+        );
+        assert!(
+            repo()
+                .join("scenes")
+                .join(format!("{scene}.toml"))
+                .is_file(),
             "{scene}: no scenes/{scene}.toml"
         );
     }
@@ -204,7 +213,10 @@ fn diff_cli_exit_codes_follow_idiff() {
             .args(args)
             .output()
             .unwrap();
-        (out.status.code().unwrap(), String::from_utf8_lossy(&out.stdout).to_string())
+        (
+            out.status.code().unwrap(),
+            String::from_utf8_lossy(&out.stdout).to_string(),
+        )
     };
     let s = |p: &PathBuf| p.to_str().unwrap().to_string();
     let (code, text) = run(&[&s(&a), &s(&a)]);
@@ -212,13 +224,29 @@ fn diff_cli_exit_codes_follow_idiff() {
     assert!(text.contains("SSIM") && text.contains("PASS"), "{text}");
     assert_eq!(run(&[&s(&a), &s(&b)]).0, 2, "default --fail 1e-6");
     assert_eq!(run(&[&s(&a), &s(&b), "--fail", "0.05"]).0, 0);
-    assert_eq!(run(&[&s(&a), &s(&b), "--fail", "0.05", "--warn", "0.01"]).0, 1);
-    assert_eq!(run(&[&s(&a), &s(&b), "--metric", "rmse", "--fail", "0.01"]).0, 2);
-    assert_eq!(run(&[&s(&a), &s(&b), "--metric", "psnr", "--fail", "30"]).0, 0);
+    assert_eq!(
+        run(&[&s(&a), &s(&b), "--fail", "0.05", "--warn", "0.01"]).0,
+        1
+    );
+    assert_eq!(
+        run(&[&s(&a), &s(&b), "--metric", "rmse", "--fail", "0.01"]).0,
+        2
+    );
+    assert_eq!(
+        run(&[&s(&a), &s(&b), "--metric", "psnr", "--fail", "30"]).0,
+        0
+    );
     assert_eq!(run(&[&s(&a), &s(&c)]).0, 3, "size mismatch");
-    assert_eq!(run(&[&s(&a), &s(&dir.join("missing.exr"))]).0, 4, "file error");
+    assert_eq!(
+        run(&[&s(&a), &s(&dir.join("missing.exr"))]).0,
+        4,
+        "file error"
+    );
     let d = dir.join("d.exr");
-    assert_eq!(run(&[&s(&a), &s(&b), "--fail", "0.05", "--out", &s(&d)]).0, 0);
+    assert_eq!(
+        run(&[&s(&a), &s(&b), "--fail", "0.05", "--out", &s(&d)]).0,
+        0
+    );
     let img = volbatch::output::read_exr(&d).unwrap();
     assert!((img.channel("R").unwrap()[0] - 0.02).abs() < 1e-6);
 }

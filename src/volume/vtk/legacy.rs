@@ -29,11 +29,15 @@ impl<'a> Cursor<'a> {
                 return None;
             }
             let rest = &self.b[self.pos..];
-            let end = rest.iter().position(|&c| c == b'\n').map_or(rest.len(), |e| e + 1);
+            let end = rest
+                .iter()
+                .position(|&c| c == b'\n')
+                .map_or(rest.len(), |e| e + 1);
             let line = &rest[..end];
             self.pos += end;
-            let words: Vec<String> =
-                super::tokens(line).map(|t| String::from_utf8_lossy(t).into_owned()).collect();
+            let words: Vec<String> = super::tokens(line)
+                .map(|t| String::from_utf8_lossy(t).into_owned())
+                .collect();
             if !words.is_empty() {
                 return Some(words);
             }
@@ -85,7 +89,19 @@ impl<'a> Cursor<'a> {
             let r = parse_ascii(ty, &mut iter, n);
             consumed += iter.pos;
             self.pos += consumed;
-            r.map_err(|e| Error::input(path, format!("{what}: {e}{}", if e.starts_with("truncated") { " (the file is truncated)" } else { "" })))
+            r.map_err(|e| {
+                Error::input(
+                    path,
+                    format!(
+                        "{what}: {e}{}",
+                        if e.starts_with("truncated") {
+                            " (the file is truncated)"
+                        } else {
+                            ""
+                        }
+                    ),
+                )
+            })
         }
     }
 
@@ -97,7 +113,10 @@ impl<'a> Cursor<'a> {
         self.words();
         while self.pos < self.b.len() {
             let rest = &self.b[self.pos..];
-            let end = rest.iter().position(|&c| c == b'\n').map_or(rest.len(), |e| e + 1);
+            let end = rest
+                .iter()
+                .position(|&c| c == b'\n')
+                .map_or(rest.len(), |e| e + 1);
             let blank = rest[..end].iter().all(|c| c.is_ascii_whitespace());
             self.pos += end;
             if blank {
@@ -149,15 +168,13 @@ fn scalar_type(name: &str, path: &Path) -> Result<ScalarType> {
         "unsigned_long" | "vtktypeuint64" => ScalarType::U64,
         "float" => ScalarType::F32,
         "double" => ScalarType::F64,
-        other => {
-            return Err(Error::input(
-                path,
-                format!(
-                    "unsupported legacy data type \"{other}\" (supported: unsigned_char, char, short, \
+        other => return Err(Error::input(
+            path,
+            format!(
+                "unsupported legacy data type \"{other}\" (supported: unsigned_char, char, short, \
                      unsigned_short, int, unsigned_int, long, unsigned_long, float, double)"
-                ),
-            ))
-        }
+            ),
+        )),
     })
 }
 
@@ -194,14 +211,24 @@ fn parse_count(w: &[String], i: usize, what: &str, path: &Path) -> Result<usize>
 }
 
 pub(crate) fn read(bytes: &[u8], path: &Path) -> Result<RawImage> {
-    let mut c = Cursor { b: bytes, pos: 0, binary: false };
+    let mut c = Cursor {
+        b: bytes,
+        pos: 0,
+        binary: false,
+    };
     let version_line = c.words().unwrap_or_default().join(" ");
     let version = version_line.rsplit(' ').next().unwrap_or("?").to_string();
     // The title line may be empty: take the raw line, not the next non-blank one.
     let rest = &bytes[c.pos..];
-    let end = rest.iter().position(|&b| b == b'\n').map_or(rest.len(), |e| e + 1);
+    let end = rest
+        .iter()
+        .position(|&b| b == b'\n')
+        .map_or(rest.len(), |e| e + 1);
     c.pos += end;
-    let kind = c.words().map(|w| w[0].to_ascii_uppercase()).unwrap_or_default();
+    let kind = c
+        .words()
+        .map(|w| w[0].to_ascii_uppercase())
+        .unwrap_or_default();
     c.binary = match kind.as_str() {
         "ASCII" => false,
         "BINARY" => true,
@@ -213,7 +240,11 @@ pub(crate) fn read(bytes: &[u8], path: &Path) -> Result<RawImage> {
         }
     };
     let ds = c.words().unwrap_or_default();
-    let up = |i: usize| ds.get(i).map(|s| s.to_ascii_uppercase()).unwrap_or_default();
+    let up = |i: usize| {
+        ds.get(i)
+            .map(|s| s.to_ascii_uppercase())
+            .unwrap_or_default()
+    };
     if up(0) != "DATASET" {
         return Err(Error::input(
             path,
@@ -240,7 +271,8 @@ pub(crate) fn read(bytes: &[u8], path: &Path) -> Result<RawImage> {
     let mut arrays = Vec::new();
     let mut active = None;
     let mut assoc: Option<(Assoc, usize)> = None;
-    let point_count = |d: Option<[usize; 3]>| d.map(|d| d[0].saturating_mul(d[1]).saturating_mul(d[2]));
+    let point_count =
+        |d: Option<[usize; 3]>| d.map(|d| d[0].saturating_mul(d[1]).saturating_mul(d[2]));
 
     while let Some(w) = c.words() {
         let key = w[0].to_ascii_uppercase();
@@ -251,7 +283,10 @@ pub(crate) fn read(bytes: &[u8], path: &Path) -> Result<RawImage> {
                     *v = parse_count(&w, a + 1, "DIMENSIONS", path)?;
                 }
                 if d.contains(&0) {
-                    return Err(Error::input(path, format!("DIMENSIONS {d:?} contain a zero")));
+                    return Err(Error::input(
+                        path,
+                        format!("DIMENSIONS {d:?} contain a zero"),
+                    ));
                 }
                 dims = Some(d);
             }
@@ -305,7 +340,10 @@ pub(crate) fn read(bytes: &[u8], path: &Path) -> Result<RawImage> {
                 // Consume to the blank line.
                 while c.pos < c.b.len() {
                     let rest = &c.b[c.pos..];
-                    let end = rest.iter().position(|&x| x == b'\n').map_or(rest.len(), |e| e + 1);
+                    let end = rest
+                        .iter()
+                        .position(|&x| x == b'\n')
+                        .map_or(rest.len(), |e| e + 1);
                     let blank = rest[..end].iter().all(|x| x.is_ascii_whitespace());
                     c.pos += end;
                     if blank {
@@ -315,19 +353,29 @@ pub(crate) fn read(bytes: &[u8], path: &Path) -> Result<RawImage> {
             }
             _ => {
                 let Some((a, n)) = assoc else {
-                    return Err(Error::input(path, format!("unexpected line \"{}\" in the header", w.join(" "))));
+                    return Err(Error::input(
+                        path,
+                        format!("unexpected line \"{}\" in the header", w.join(" ")),
+                    ));
                 };
                 read_attribute(&mut c, &w, &key, a, n, &mut arrays, &mut active, path)?;
             }
         }
     }
     let Some(d) = dims else {
-        return Err(Error::input(path, "no DIMENSIONS line: the header is incomplete"));
+        return Err(Error::input(
+            path,
+            "no DIMENSIONS line: the header is incomplete",
+        ));
     };
     Ok(RawImage {
         format: format!(
             "legacy VTK {version} {} STRUCTURED_POINTS",
-            if c.binary { "BINARY (big-endian)" } else { "ASCII" }
+            if c.binary {
+                "BINARY (big-endian)"
+            } else {
+                "ASCII"
+            }
         ),
         extent: [0, d[0] as i64 - 1, 0, d[1] as i64 - 1, 0, d[2] as i64 - 1],
         origin,
@@ -339,18 +387,31 @@ pub(crate) fn read(bytes: &[u8], path: &Path) -> Result<RawImage> {
 }
 
 fn read_field_array(c: &mut Cursor, path: &Path) -> Result<RawArray> {
-    let w = c.words().ok_or_else(|| Error::input(path, "FIELD: the file is truncated (array header missing)"))?;
+    let w = c
+        .words()
+        .ok_or_else(|| Error::input(path, "FIELD: the file is truncated (array header missing)"))?;
     if w.len() < 4 {
-        return Err(Error::input(path, format!("bad FIELD array line \"{}\"", w.join(" "))));
+        return Err(Error::input(
+            path,
+            format!("bad FIELD array line \"{}\"", w.join(" ")),
+        ));
     }
     let name = decode_name(&w[0]);
     let ncomp = parse_count(&w, 1, "FIELD array", path)?;
     let ntup = parse_count(&w, 2, "FIELD array", path)?;
     let ty = scalar_type(&w[3], path)?;
-    let n = ncomp.checked_mul(ntup).ok_or_else(|| Error::input(path, "FIELD array size overflows"))?;
+    let n = ncomp
+        .checked_mul(ntup)
+        .ok_or_else(|| Error::input(path, "FIELD array size overflows"))?;
     let data = c.values(ty, n, &format!("FIELD array \"{name}\""), path)?;
     c.skip_metadata();
-    Ok(RawArray { name, assoc: Assoc::Point, components: ncomp.max(1), data, encoding: String::new() })
+    Ok(RawArray {
+        name,
+        assoc: Assoc::Point,
+        components: ncomp.max(1),
+        data,
+        encoding: String::new(),
+    })
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -364,13 +425,28 @@ fn read_attribute(
     active: &mut Option<String>,
     path: &Path,
 ) -> Result<()> {
-    let enc = if c.binary { "legacy binary" } else { "legacy ascii" }.to_string();
+    let enc = if c.binary {
+        "legacy binary"
+    } else {
+        "legacy ascii"
+    }
+    .to_string();
     let name = || w.get(1).map(|s| decode_name(s)).unwrap_or_default();
-    let mut push = |name: String, comps: usize, data: VoxelData, is_scalars: bool, active: &mut Option<String>| {
+    let mut push = |name: String,
+                    comps: usize,
+                    data: VoxelData,
+                    is_scalars: bool,
+                    active: &mut Option<String>| {
         if is_scalars && assoc == Assoc::Point && active.is_none() {
             *active = Some(name.clone());
         }
-        arrays.push(RawArray { name, assoc, components: comps, data, encoding: enc.clone() });
+        arrays.push(RawArray {
+            name,
+            assoc,
+            components: comps,
+            data,
+            encoding: enc.clone(),
+        });
     };
     let bad = || Error::input(path, format!("bad {key} line \"{}\"", w.join(" ")));
     match key {
@@ -384,7 +460,10 @@ fn read_attribute(
                 None => 1,
             };
             if !(1..=4).contains(&comps) {
-                return Err(Error::input(path, format!("SCALARS with {comps} components (1 to 4 allowed)")));
+                return Err(Error::input(
+                    path,
+                    format!("SCALARS with {comps} components (1 to 4 allowed)"),
+                ));
             }
             if c.peek_keyword().as_deref() == Some("LOOKUP_TABLE") {
                 c.words();
@@ -396,19 +475,36 @@ fn read_attribute(
         }
         "COLOR_SCALARS" => {
             let comps = parse_count(w, 2, key, path)?;
-            let ty = if c.binary { ScalarType::U8 } else { ScalarType::F32 };
+            let ty = if c.binary {
+                ScalarType::U8
+            } else {
+                ScalarType::F32
+            };
             let nm = name();
-            let mut data = c.values(ty, n.saturating_mul(comps), &format!("COLOR_SCALARS \"{nm}\""), path)?;
+            let mut data = c.values(
+                ty,
+                n.saturating_mul(comps),
+                &format!("COLOR_SCALARS \"{nm}\""),
+                path,
+            )?;
             if let VoxelData::F32(v) = &data {
                 // As VTK reads them: ASCII colours are floats in [0, 1] for unsigned chars.
-                data = VoxelData::U8(v.iter().map(|&f| (255.0 * f + 0.5).clamp(0.0, 255.0) as u8).collect());
+                data = VoxelData::U8(
+                    v.iter()
+                        .map(|&f| (255.0 * f + 0.5).clamp(0.0, 255.0) as u8)
+                        .collect(),
+                );
             }
             c.skip_metadata();
             push(nm, comps.max(1), data, false, active);
         }
         "LOOKUP_TABLE" => {
             let size = parse_count(w, 2, key, path)?;
-            let ty = if c.binary { ScalarType::U8 } else { ScalarType::F32 };
+            let ty = if c.binary {
+                ScalarType::U8
+            } else {
+                ScalarType::F32
+            };
             c.values(ty, size.saturating_mul(4), "LOOKUP_TABLE", path)?;
         }
         "VECTORS" | "NORMALS" | "TENSORS" | "TENSORS6" => {
@@ -419,7 +515,12 @@ fn read_attribute(
                 _ => 3,
             };
             let nm = name();
-            let data = c.values(ty, n.saturating_mul(comps), &format!("{key} \"{nm}\""), path)?;
+            let data = c.values(
+                ty,
+                n.saturating_mul(comps),
+                &format!("{key} \"{nm}\""),
+                path,
+            )?;
             c.skip_metadata();
             push(nm, comps, data, false, active);
         }
@@ -427,7 +528,12 @@ fn read_attribute(
             let comps = parse_count(w, 2, key, path)?;
             let ty = scalar_type(w.get(3).ok_or_else(bad)?, path)?;
             let nm = name();
-            let data = c.values(ty, n.saturating_mul(comps), &format!("{key} \"{nm}\""), path)?;
+            let data = c.values(
+                ty,
+                n.saturating_mul(comps),
+                &format!("{key} \"{nm}\""),
+                path,
+            )?;
             c.skip_metadata();
             push(nm, comps.max(1), data, false, active);
         }
@@ -440,7 +546,12 @@ fn read_attribute(
                 if a.data.len() != n * a.components {
                     return Err(Error::input(
                         path,
-                        format!("FIELD array \"{}\" has {} tuples but the {} data has {n}", a.name, a.data.len() / a.components, assoc.name()),
+                        format!(
+                            "FIELD array \"{}\" has {} tuples but the {} data has {n}",
+                            a.name,
+                            a.data.len() / a.components,
+                            assoc.name()
+                        ),
                     ));
                 }
                 arrays.push(a);
@@ -449,7 +560,10 @@ fn read_attribute(
         other => {
             return Err(Error::input(
                 path,
-                format!("unknown keyword \"{other}\" in the {} data section", assoc.name()),
+                format!(
+                    "unknown keyword \"{other}\" in the {} data section",
+                    assoc.name()
+                ),
             ))
         }
     }
@@ -476,7 +590,10 @@ mod tests {
         assert_eq!(r.origin, DVec3::new(1.0, 2.0, 3.0));
         assert_eq!(r.arrays[0].name, "a b");
         assert_eq!(r.arrays[0].data, VoxelData::I16(vec![1, -2, 3, -4]));
-        assert_eq!(r.arrays[1].data, VoxelData::F64(vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0]));
+        assert_eq!(
+            r.arrays[1].data,
+            VoxelData::F64(vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
+        );
         assert_eq!(r.active_scalars.as_deref(), Some("a b"));
     }
 
@@ -486,14 +603,19 @@ mod tests {
                       SPACING 1 1 1\nORIGIN 0 0 0\nPOINT_DATA 2\nSCALARS s unsigned_short\nLOOKUP_TABLE default\n"
             .to_vec();
         f.extend_from_slice(&[0x01, 0x02, 0xff, 0xfe, b'\n']);
-        assert_eq!(read_str(&f).unwrap().arrays[0].data, VoxelData::U16(vec![0x0102, 0xfffe]));
+        assert_eq!(
+            read_str(&f).unwrap().arrays[0].data,
+            VoxelData::U16(vec![0x0102, 0xfffe])
+        );
         let e = read_str(&f[..f.len() - 3]).unwrap_err();
         assert!(e.message.contains("truncated"), "{}", e.message);
     }
 
     #[test]
     fn polydata_is_refused() {
-        let e = read_str(b"# vtk DataFile Version 3.0\nt\nASCII\nDATASET POLYDATA\nPOINTS 0 float\n").unwrap_err();
+        let e =
+            read_str(b"# vtk DataFile Version 3.0\nt\nASCII\nDATASET POLYDATA\nPOINTS 0 float\n")
+                .unwrap_err();
         assert!(e.message.contains("only image data"), "{}", e.message);
     }
 }

@@ -130,7 +130,11 @@ impl RawImage {
             }
         }
         let pdims = self.point_dims();
-        let start = DVec3::new(self.extent[0] as f64, self.extent[2] as f64, self.extent[4] as f64);
+        let start = DVec3::new(
+            self.extent[0] as f64,
+            self.extent[2] as f64,
+            self.extent[4] as f64,
+        );
         // Work in the file's signed spacing so the shift is exact.
         let mut first = start * self.spacing;
         let mut dims = pdims;
@@ -142,15 +146,27 @@ impl RawImage {
                 }
             }
         }
-        let origin = if first == DVec3::ZERO { self.origin } else { self.origin + self.direction * first };
-        let g = Geometry { dims, origin, spacing, direction };
-        g.validate().map_err(|e| Error::input(path, format!("unusable image geometry: {e}")))?;
+        let origin = if first == DVec3::ZERO {
+            self.origin
+        } else {
+            self.origin + self.direction * first
+        };
+        let g = Geometry {
+            dims,
+            origin,
+            spacing,
+            direction,
+        };
+        g.validate()
+            .map_err(|e| Error::input(path, format!("unusable image geometry: {e}")))?;
         Ok(g)
     }
 
     fn find(&self, select: &ArraySelect, path: &Path) -> Result<&RawArray> {
         let by = |assoc: Option<Assoc>, name: &str| {
-            self.arrays.iter().find(|a| a.name == name && assoc.is_none_or(|s| s == a.assoc))
+            self.arrays
+                .iter()
+                .find(|a| a.name == name && assoc.is_none_or(|s| s == a.assoc))
         };
         let found = match &select.array {
             None => self
@@ -196,7 +212,10 @@ impl RawImage {
                 )
             })
             .collect();
-        format!("the file has: {} (set `array` in [volume] to one of them)", names.join(", "))
+        format!(
+            "the file has: {} (set `array` in [volume] to one of them)",
+            names.join(", ")
+        )
     }
 }
 
@@ -232,12 +251,20 @@ pub fn describe(path: &Path) -> Result<String> {
         cd[2],
         cd[0] * cd[1] * cd[2]
     );
-    let _ = writeln!(s, "extent:     {} {} {} {} {} {}", e[0], e[1], e[2], e[3], e[4], e[5]);
+    let _ = writeln!(
+        s,
+        "extent:     {} {} {} {} {} {}",
+        e[0], e[1], e[2], e[3], e[4], e[5]
+    );
     let _ = writeln!(s, "spacing:    {}", v3(raw.spacing));
     let _ = writeln!(s, "origin:     {}", v3(raw.origin));
     if let Ok(g) = raw.geometry(Assoc::Point, path) {
         if g.origin != raw.origin {
-            let _ = writeln!(s, "first point: {} (extent does not start at 0)", v3(g.origin));
+            let _ = writeln!(
+                s,
+                "first point: {} (extent does not start at 0)",
+                v3(g.origin)
+            );
         }
         let (lo, hi) = g.world_bounds();
         let _ = writeln!(s, "bounds:     {} .. {}", v3(lo), v3(hi));
@@ -246,8 +273,15 @@ pub fn describe(path: &Path) -> Result<String> {
     let _ = writeln!(
         s,
         "direction:  {} {} {} / {} {} {} / {} {} {} (rows; columns are the i, j, k axes)",
-        d.x_axis.x, d.y_axis.x, d.z_axis.x, d.x_axis.y, d.y_axis.y, d.z_axis.y, d.x_axis.z,
-        d.y_axis.z, d.z_axis.z
+        d.x_axis.x,
+        d.y_axis.x,
+        d.z_axis.x,
+        d.x_axis.y,
+        d.y_axis.y,
+        d.z_axis.y,
+        d.x_axis.z,
+        d.y_axis.z,
+        d.z_axis.z
     );
     let _ = writeln!(s, "arrays:     {}", raw.arrays.len());
     let mut total = 0usize;
@@ -276,7 +310,9 @@ pub fn describe(path: &Path) -> Result<String> {
             comps.push(Component::Magnitude);
         }
         for c in comps {
-            let Ok(v) = pick_component(a, c, path) else { continue };
+            let Ok(v) = pick_component(a, c, path) else {
+                continue;
+            };
             let st = ValueStats::of(&v);
             let label = match c {
                 Component::Index(i) => format!("component {i}"),
@@ -286,10 +322,18 @@ pub fn describe(path: &Path) -> Result<String> {
                 Some((lo, hi)) => format!("[{lo}, {hi}]"),
                 None => "no finite value".to_string(),
             };
-            let _ = writeln!(s, "      {label}: range {range}, NaN {}, Inf {}", st.nan_count, st.inf_count);
+            let _ = writeln!(
+                s,
+                "      {label}: range {range}, NaN {}, Inf {}",
+                st.nan_count, st.inf_count
+            );
         }
     }
-    let _ = writeln!(s, "memory:     {} for all arrays as loaded", fmt_bytes(total));
+    let _ = writeln!(
+        s,
+        "memory:     {} for all arrays as loaded",
+        fmt_bytes(total)
+    );
     Ok(s)
 }
 
@@ -308,11 +352,18 @@ fn fmt_bytes(n: usize) -> String {
 
 /// Reads any supported file into a [`RawImage`], checking that every array fills its grid.
 pub(crate) fn read(path: &Path) -> Result<RawImage> {
-    let bytes = std::fs::read(path).map_err(|e| Error::input(path, format!("cannot read the file: {e}")))?;
-    let start = bytes.iter().position(|b| !b.is_ascii_whitespace()).unwrap_or(bytes.len());
+    let bytes = std::fs::read(path)
+        .map_err(|e| Error::input(path, format!("cannot read the file: {e}")))?;
+    let start = bytes
+        .iter()
+        .position(|b| !b.is_ascii_whitespace())
+        .unwrap_or(bytes.len());
     let head = &bytes[start..];
     let raw = if head.is_empty() {
-        return Err(Error::input(path, "the file is empty; expected a VTK .vtk or .vti file"));
+        return Err(Error::input(
+            path,
+            "the file is empty; expected a VTK .vtk or .vti file",
+        ));
     } else if head.starts_with(b"<") {
         xml::read(&bytes, path)?
     } else if starts_with_ci(head, b"# vtk datafile") {
@@ -478,7 +529,12 @@ pub(crate) fn parse_ascii<'a>(
                 };
                 let s = std::str::from_utf8(tok).map_err(|_| "a value is not text".to_string())?;
                 let x = parse_num::<$t>(s).ok_or_else(|| {
-                    format!("value {} (\"{}\") is not a valid {}", v.len(), s.chars().take(40).collect::<String>(), ty.vtk_name())
+                    format!(
+                        "value {} (\"{}\") is not a valid {}",
+                        v.len(),
+                        s.chars().take(40).collect::<String>(),
+                        ty.vtk_name()
+                    )
                 })?;
                 v.push(x);
             }
@@ -518,7 +574,9 @@ macro_rules! parse_int {
 parse_int!(u8, i8, u16, i16, u32, i32, u64, i64);
 impl ParseNum for f32 {
     fn parse_num(s: &str) -> Option<Self> {
-        s.parse().ok().or_else(|| parse_special(s).map(|f| f as f32))
+        s.parse()
+            .ok()
+            .or_else(|| parse_special(s).map(|f| f as f32))
     }
 }
 impl ParseNum for f64 {
@@ -545,7 +603,8 @@ fn parse_num<T: ParseNum>(s: &str) -> Option<T> {
 
 /// Whitespace-separated tokens of a byte slice.
 pub(crate) fn tokens(b: &[u8]) -> impl Iterator<Item = &[u8]> {
-    b.split(|c| c.is_ascii_whitespace()).filter(|t| !t.is_empty())
+    b.split(|c| c.is_ascii_whitespace())
+        .filter(|t| !t.is_empty())
 }
 
 #[cfg(test)]
@@ -574,12 +633,28 @@ mod tests {
             encoding: String::new(),
         };
         let p = Path::new("x.vtk");
-        assert_eq!(pick_component(&a, Component::Index(1), p).unwrap(), VoxelData::I16(vec![4, 8]));
-        assert_eq!(pick_component(&a, Component::Magnitude, p).unwrap(), VoxelData::F32(vec![5.0, 10.0]));
+        assert_eq!(
+            pick_component(&a, Component::Index(1), p).unwrap(),
+            VoxelData::I16(vec![4, 8])
+        );
+        assert_eq!(
+            pick_component(&a, Component::Magnitude, p).unwrap(),
+            VoxelData::F32(vec![5.0, 10.0])
+        );
         let e = pick_component(&a, Component::Index(2), p).unwrap_err();
-        assert!(e.message.contains("out of range") && e.message.contains("2 components"), "{}", e.message);
-        let f = RawArray { data: VoxelData::F64(vec![3.0, 4.0, 0.0, 0.5]), ..a };
-        assert_eq!(pick_component(&f, Component::Magnitude, p).unwrap(), VoxelData::F64(vec![5.0, 0.5]));
+        assert!(
+            e.message.contains("out of range") && e.message.contains("2 components"),
+            "{}",
+            e.message
+        );
+        let f = RawArray {
+            data: VoxelData::F64(vec![3.0, 4.0, 0.0, 0.5]),
+            ..a
+        };
+        assert_eq!(
+            pick_component(&f, Component::Magnitude, p).unwrap(),
+            VoxelData::F64(vec![5.0, 0.5])
+        );
     }
 
     #[test]
@@ -591,9 +666,15 @@ mod tests {
             data: VoxelData::U8(vec![1, 2]),
             encoding: String::new(),
         }]);
-        let sel = ArraySelect { array: Some("nope".into()), component: Component::Index(0) };
+        let sel = ArraySelect {
+            array: Some("nope".into()),
+            component: Component::Index(0),
+        };
         let e = raw.find(&sel, Path::new("f.vti")).unwrap_err();
-        assert!(e.message.contains("\"nope\"") && e.message.contains("\"density\" (point UInt8, 1 component)"));
+        assert!(
+            e.message.contains("\"nope\"")
+                && e.message.contains("\"density\" (point UInt8, 1 component)")
+        );
     }
 
     #[test]
@@ -616,17 +697,30 @@ mod tests {
         let mut t = tokens(b"1.5 nan -inf Infinity\n-NaN 3");
         let v = parse_ascii(ScalarType::F32, &mut t, 6).unwrap();
         let VoxelData::F32(v) = v else { panic!() };
-        assert!(v[1].is_nan() && v[2] == f32::NEG_INFINITY && v[3] == f32::INFINITY && v[4].is_nan());
+        assert!(
+            v[1].is_nan() && v[2] == f32::NEG_INFINITY && v[3] == f32::INFINITY && v[4].is_nan()
+        );
         let mut t = tokens(b"1 2");
-        assert!(parse_ascii(ScalarType::U8, &mut t, 3).unwrap_err().contains("truncated"));
+        assert!(parse_ascii(ScalarType::U8, &mut t, 3)
+            .unwrap_err()
+            .contains("truncated"));
         let mut t = tokens(b"300");
         assert!(parse_ascii(ScalarType::U8, &mut t, 1).is_err());
     }
 
     #[test]
     fn big_and_little_endian_bytes() {
-        assert_eq!(decode_bytes(ScalarType::U16, &[1, 2], true), VoxelData::U16(vec![0x0102]));
-        assert_eq!(decode_bytes(ScalarType::U16, &[1, 2], false), VoxelData::U16(vec![0x0201]));
-        assert_eq!(decode_bytes(ScalarType::I8, &[255], false), VoxelData::I8(vec![-1]));
+        assert_eq!(
+            decode_bytes(ScalarType::U16, &[1, 2], true),
+            VoxelData::U16(vec![0x0102])
+        );
+        assert_eq!(
+            decode_bytes(ScalarType::U16, &[1, 2], false),
+            VoxelData::U16(vec![0x0201])
+        );
+        assert_eq!(
+            decode_bytes(ScalarType::I8, &[255], false),
+            VoxelData::I8(vec![-1])
+        );
     }
 }

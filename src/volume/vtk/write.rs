@@ -32,7 +32,10 @@ fn le_bytes(data: &VoxelData) -> Vec<u8> {
 }
 
 fn escape(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
 }
 
 /// Writes `volume` to `path` as a `.vti` with one point array named `array_name`.
@@ -48,7 +51,11 @@ pub fn write_vti(path: &Path, volume: &Volume, array_name: &str) -> Result<()> {
         e.write_all(chunk).map_err(|e| Error::output(path, e))?;
         blocks.push(e.finish().map_err(|e| Error::output(path, e))?);
     }
-    let last = if raw.is_empty() { 0 } else { raw.len() - (blocks.len() - 1) * BLOCK };
+    let last = if raw.is_empty() {
+        0
+    } else {
+        raw.len() - (blocks.len() - 1) * BLOCK
+    };
     let mut header: Vec<u8> = Vec::new();
     for v in [blocks.len() as u64, BLOCK as u64, last as u64] {
         header.extend_from_slice(&v.to_le_bytes());
@@ -59,7 +66,10 @@ pub fn write_vti(path: &Path, volume: &Volume, array_name: &str) -> Result<()> {
     let [nx, ny, nz] = g.dims;
     let d = g.direction;
     // Row-major: rows are world axes, columns the i, j, k directions.
-    let dir = [d.x_axis.x, d.y_axis.x, d.z_axis.x, d.x_axis.y, d.y_axis.y, d.z_axis.y, d.x_axis.z, d.y_axis.z, d.z_axis.z];
+    let dir = [
+        d.x_axis.x, d.y_axis.x, d.z_axis.x, d.x_axis.y, d.y_axis.y, d.z_axis.y, d.x_axis.z,
+        d.y_axis.z, d.z_axis.z,
+    ];
     let dir: Vec<String> = dir.iter().map(|v| format!("{v:?}")).collect();
     let range = match volume.stats.range {
         Some((lo, hi)) => format!(" RangeMin=\"{lo:?}\" RangeMax=\"{hi:?}\""),
@@ -94,7 +104,10 @@ pub fn write_vti(path: &Path, volume: &Volume, array_name: &str) -> Result<()> {
         nz - 1,
         volume.data.scalar_type().vtk_name(),
     );
-    let file_name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let file_name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let tmp = path.with_file_name(format!(".{file_name}.tmp-{}", std::process::id()));
     let result = (|| -> std::io::Result<()> {
         let f = std::fs::File::create(&tmp)?;
@@ -115,7 +128,10 @@ pub fn write_vti(path: &Path, volume: &Volume, array_name: &str) -> Result<()> {
     }
     std::fs::rename(&tmp, path).map_err(|e| {
         let _ = std::fs::remove_file(&tmp);
-        Error::output(path, format!("cannot rename {} into place: {e}", tmp.display()))
+        Error::output(
+            path,
+            format!("cannot rename {} into place: {e}", tmp.display()),
+        )
     })
 }
 
@@ -128,7 +144,11 @@ mod tests {
 
     #[test]
     fn round_trip_keeps_type_geometry_and_bits() {
-        let mut g = Geometry::new([3, 2, 2], DVec3::new(0.1, -2.5, 1e-7), DVec3::new(0.3, 1.0 / 3.0, 2.0));
+        let mut g = Geometry::new(
+            [3, 2, 2],
+            DVec3::new(0.1, -2.5, 1e-7),
+            DVec3::new(0.3, 1.0 / 3.0, 2.0),
+        );
         g.direction = DMat3::from_cols(DVec3::Y, -DVec3::X, DVec3::Z);
         let vals: Vec<f64> = (0..12).map(|i| (i as f64).sqrt() / 7.0).collect();
         let mut vals2 = vals.clone();
@@ -140,7 +160,9 @@ mod tests {
         write_vti(&p, &v, "x<y").unwrap();
         let back = load(&p, &ArraySelect::default()).unwrap();
         assert_eq!(back.geometry, v.geometry);
-        let (VoxelData::F64(a), VoxelData::F64(b)) = (&back.data, &v.data) else { panic!() };
+        let (VoxelData::F64(a), VoxelData::F64(b)) = (&back.data, &v.data) else {
+            panic!()
+        };
         assert!(a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()));
         std::fs::remove_dir_all(&dir).unwrap();
     }

@@ -45,7 +45,10 @@ struct Tag<'a> {
 
 impl Tag<'_> {
     fn get(&self, k: &str) -> Option<&str> {
-        self.attrs.iter().find(|(n, _)| *n == k).map(|(_, v)| v.as_str())
+        self.attrs
+            .iter()
+            .find(|(n, _)| *n == k)
+            .map(|(_, v)| v.as_str())
     }
 }
 
@@ -53,7 +56,11 @@ fn unescape(s: &str) -> String {
     if !s.contains('&') {
         return s.to_string();
     }
-    s.replace("&lt;", "<").replace("&gt;", ">").replace("&quot;", "\"").replace("&apos;", "'").replace("&amp;", "&")
+    s.replace("&lt;", "<")
+        .replace("&gt;", ">")
+        .replace("&quot;", "\"")
+        .replace("&apos;", "'")
+        .replace("&amp;", "&")
 }
 
 /// Parses the tag starting at `b[0] == b'<'`; returns it and its length, or `None` when the
@@ -91,13 +98,29 @@ fn parse_tag(b: &[u8]) -> Option<(Option<Tag<'_>>, usize)> {
         }
         match b[i] {
             b'>' => {
-                return Some((Some(Tag { name, attrs, closing, self_closing: false }), i + 1));
+                return Some((
+                    Some(Tag {
+                        name,
+                        attrs,
+                        closing,
+                        self_closing: false,
+                    }),
+                    i + 1,
+                ));
             }
             b'/' => {
                 if b.get(i + 1) != Some(&b'>') {
                     return None;
                 }
-                return Some((Some(Tag { name, attrs, closing, self_closing: true }), i + 2));
+                return Some((
+                    Some(Tag {
+                        name,
+                        attrs,
+                        closing,
+                        self_closing: true,
+                    }),
+                    i + 2,
+                ));
             }
             _ => {
                 let ks = i;
@@ -169,22 +192,37 @@ fn scalar_type(t: &str, path: &Path) -> Result<ScalarType> {
 }
 
 fn numbers<const N: usize>(v: &str, what: &str, path: &Path) -> Result<[f64; N]> {
-    let parts: Vec<f64> = v.split_whitespace().filter_map(|x| x.parse().ok()).collect();
+    let parts: Vec<f64> = v
+        .split_whitespace()
+        .filter_map(|x| x.parse().ok())
+        .collect();
     if parts.len() != N || v.split_whitespace().count() != N {
-        return Err(Error::input(path, format!("{what}=\"{v}\" must hold {N} numbers")));
+        return Err(Error::input(
+            path,
+            format!("{what}=\"{v}\" must hold {N} numbers"),
+        ));
     }
     Ok(parts.try_into().unwrap())
 }
 
 fn extent(v: &str, what: &str, path: &Path) -> Result<[i64; 6]> {
-    let parts: Vec<i64> = v.split_whitespace().filter_map(|x| x.parse().ok()).collect();
+    let parts: Vec<i64> = v
+        .split_whitespace()
+        .filter_map(|x| x.parse().ok())
+        .collect();
     if parts.len() != 6 || v.split_whitespace().count() != 6 {
-        return Err(Error::input(path, format!("{what}=\"{v}\" must hold 6 integers")));
+        return Err(Error::input(
+            path,
+            format!("{what}=\"{v}\" must hold 6 integers"),
+        ));
     }
     let e: [i64; 6] = parts.try_into().unwrap();
     for a in 0..3 {
         if e[2 * a + 1] < e[2 * a] {
-            return Err(Error::input(path, format!("{what}=\"{v}\" is empty along axis {a}")));
+            return Err(Error::input(
+                path,
+                format!("{what}=\"{v}\" is empty along axis {a}"),
+            ));
         }
     }
     Ok(e)
@@ -195,14 +233,24 @@ pub(crate) fn read(bytes: &[u8], path: &Path) -> Result<RawImage> {
     // Split off the appended data: everything after the `_` that follows <AppendedData ...>.
     let (head, appended) = match find(bytes, b"<AppendedData") {
         Some(p) => {
-            let (tag, len) = parse_tag(&bytes[p..])
-                .ok_or_else(|| Error::input(path, "the file is truncated inside the <AppendedData> tag"))?;
-            let raw = tag.as_ref().and_then(|t| t.get("encoding")).unwrap_or("raw") == "raw";
+            let (tag, len) = parse_tag(&bytes[p..]).ok_or_else(|| {
+                Error::input(path, "the file is truncated inside the <AppendedData> tag")
+            })?;
+            let raw = tag
+                .as_ref()
+                .and_then(|t| t.get("encoding"))
+                .unwrap_or("raw")
+                == "raw";
             let after = p + len;
             let us = bytes[after..]
                 .iter()
                 .position(|&c| c == b'_')
-                .ok_or_else(|| Error::input(path, "the file is truncated: <AppendedData> has no '_' marker"))?;
+                .ok_or_else(|| {
+                    Error::input(
+                        path,
+                        "the file is truncated: <AppendedData> has no '_' marker",
+                    )
+                })?;
             let start = after + us + 1;
             let end = rfind(&bytes[start..], b"</AppendedData>").map_or(file_len, |e| start + e);
             (&bytes[..p], Some((raw, &bytes[start..end])))
@@ -210,7 +258,11 @@ pub(crate) fn read(bytes: &[u8], path: &Path) -> Result<RawImage> {
         None => (bytes, None),
     };
 
-    let mut enc = Encoding { big_endian: false, header64: false, compressor: Compressor::None };
+    let mut enc = Encoding {
+        big_endian: false,
+        header64: false,
+        compressor: Compressor::None,
+    };
     let mut version = String::from("?");
     let mut whole: Option<[i64; 6]> = None;
     let mut origin = DVec3::ZERO;
@@ -233,7 +285,10 @@ pub(crate) fn read(bytes: &[u8], path: &Path) -> Result<RawImage> {
             pending[k].text = (i, at);
         }
         let Some((tag, len)) = parse_tag(&head[at..]) else {
-            return Err(Error::input(path, "the XML is truncated or damaged (an unclosed tag); the file is incomplete"));
+            return Err(Error::input(
+                path,
+                "the XML is truncated or damaged (an unclosed tag); the file is incomplete",
+            ));
         };
         i = at + len;
         let Some(tag) = tag else { continue };
@@ -270,23 +325,31 @@ pub(crate) fn read(bytes: &[u8], path: &Path) -> Result<RawImage> {
                 enc.header64 = match tag.get("header_type").unwrap_or("UInt32") {
                     "UInt32" => false,
                     "UInt64" => true,
-                    o => return Err(Error::input(path, format!("unsupported header_type \"{o}\" (UInt32 or UInt64)"))),
-                };
-                enc.compressor = match tag.get("compressor").unwrap_or("") {
-                    "" => Compressor::None,
-                    "vtkZLibDataCompressor" => Compressor::Zlib,
-                    "vtkLZ4DataCompressor" => Compressor::Lz4,
-                    "vtkLZMADataCompressor" => Compressor::Lzma,
                     o => {
                         return Err(Error::input(
                             path,
-                            format!("unsupported compressor \"{o}\" (zlib, lz4 and lzma are supported)"),
+                            format!("unsupported header_type \"{o}\" (UInt32 or UInt64)"),
                         ))
                     }
                 };
+                enc.compressor =
+                    match tag.get("compressor").unwrap_or("") {
+                        "" => Compressor::None,
+                        "vtkZLibDataCompressor" => Compressor::Zlib,
+                        "vtkLZ4DataCompressor" => Compressor::Lz4,
+                        "vtkLZMADataCompressor" => Compressor::Lzma,
+                        o => return Err(Error::input(
+                            path,
+                            format!(
+                                "unsupported compressor \"{o}\" (zlib, lz4 and lzma are supported)"
+                            ),
+                        )),
+                    };
             }
             "ImageData" => {
-                let we = tag.get("WholeExtent").ok_or_else(|| Error::input(path, "<ImageData> has no WholeExtent"))?;
+                let we = tag
+                    .get("WholeExtent")
+                    .ok_or_else(|| Error::input(path, "<ImageData> has no WholeExtent"))?;
                 whole = Some(extent(we, "WholeExtent", path)?);
                 if let Some(v) = tag.get("Origin") {
                     origin = DVec3::from_array(numbers::<3>(v, "Origin", path)?);
@@ -307,7 +370,11 @@ pub(crate) fn read(bytes: &[u8], path: &Path) -> Result<RawImage> {
                 }
             }
             "PointData" | "CellData" => {
-                let a = if tag.name == "PointData" { Assoc::Point } else { Assoc::Cell };
+                let a = if tag.name == "PointData" {
+                    Assoc::Point
+                } else {
+                    Assoc::Cell
+                };
                 if a == Assoc::Point {
                     active = tag.get("Scalars").map(str::to_string);
                 }
@@ -322,12 +389,16 @@ pub(crate) fn read(bytes: &[u8], path: &Path) -> Result<RawImage> {
                         .parse::<usize>()
                         .ok()
                         .filter(|&n| n >= 1)
-                        .ok_or_else(|| Error::input(path, format!("bad NumberOfComponents=\"{v}\"")))?,
+                        .ok_or_else(|| {
+                            Error::input(path, format!("bad NumberOfComponents=\"{v}\""))
+                        })?,
                     None => 1,
                 };
                 let offset = match tag.get("offset") {
                     Some(v) => Some(
-                        v.trim().parse::<usize>().map_err(|_| Error::input(path, format!("bad offset=\"{v}\"")))?,
+                        v.trim()
+                            .parse::<usize>()
+                            .map_err(|_| Error::input(path, format!("bad offset=\"{v}\"")))?,
                     ),
                     None => None,
                 };
@@ -348,9 +419,16 @@ pub(crate) fn read(bytes: &[u8], path: &Path) -> Result<RawImage> {
         }
     }
     if !seen_vtkfile {
-        return Err(Error::input(path, "not a VTK XML file: no <VTKFile> element"));
+        return Err(Error::input(
+            path,
+            "not a VTK XML file: no <VTKFile> element",
+        ));
     }
-    let complete = if appended.is_some() { closed_image || closed_file } else { closed_file };
+    let complete = if appended.is_some() {
+        closed_image || closed_file
+    } else {
+        closed_file
+    };
     if !complete {
         return Err(Error::input(
             path,
@@ -359,7 +437,10 @@ pub(crate) fn read(bytes: &[u8], path: &Path) -> Result<RawImage> {
     }
     let whole = whole.ok_or_else(|| Error::input(path, "no <ImageData> element"))?;
     if pieces > 1 {
-        return Err(Error::input(path, format!("the image has {pieces} pieces; only single-piece .vti files are supported")));
+        return Err(Error::input(
+            path,
+            format!("the image has {pieces} pieces; only single-piece .vti files are supported"),
+        ));
     }
     if let Some(pe) = piece_extent {
         if pe != whole {
@@ -373,7 +454,11 @@ pub(crate) fn read(bytes: &[u8], path: &Path) -> Result<RawImage> {
     let mut raw = RawImage {
         format: format!(
             "VTK XML ImageData {version}, {}, header {}, {}",
-            if enc.big_endian { "BigEndian" } else { "LittleEndian" },
+            if enc.big_endian {
+                "BigEndian"
+            } else {
+                "LittleEndian"
+            },
             if enc.header64 { "UInt64" } else { "UInt32" },
             match enc.compressor {
                 Compressor::None => "not compressed",
@@ -390,7 +475,11 @@ pub(crate) fn read(bytes: &[u8], path: &Path) -> Result<RawImage> {
         active_scalars: active,
     };
 
-    let mut offsets: Vec<usize> = pending.iter().filter(|p| p.format == "appended").filter_map(|p| p.offset).collect();
+    let mut offsets: Vec<usize> = pending
+        .iter()
+        .filter(|p| p.format == "appended")
+        .filter_map(|p| p.offset)
+        .collect();
     offsets.sort_unstable();
     offsets.dedup();
     for p in &pending {
@@ -425,17 +514,23 @@ pub(crate) fn read(bytes: &[u8], path: &Path) -> Result<RawImage> {
             "ascii" => {
                 enc_name = "ascii".to_string();
                 let text = &head[p.text.0..p.text.1];
-                parse_ascii(p.ty, &mut tokens(text), n).map_err(|e| Error::input(path, format!("{what}: {e}")))?
+                parse_ascii(p.ty, &mut tokens(text), n)
+                    .map_err(|e| Error::input(path, format!("{what}: {e}")))?
             }
             "binary" => {
                 enc_name = format!("binary (base64){}", comp_suffix(enc.compressor));
-                let decoded = b64(&head[p.text.0..p.text.1]).map_err(|e| Error::input(path, format!("{what}: {e}")))?;
-                let bytes = unpack(&decoded, enc, expected).map_err(|e| Error::input(path, format!("{what}: {e}")))?;
+                let decoded = b64(&head[p.text.0..p.text.1])
+                    .map_err(|e| Error::input(path, format!("{what}: {e}")))?;
+                let bytes = unpack(&decoded, enc, expected)
+                    .map_err(|e| Error::input(path, format!("{what}: {e}")))?;
                 decode_bytes(p.ty, &bytes, enc.big_endian)
             }
             "appended" => {
                 let Some((is_raw, app)) = appended else {
-                    return Err(Error::input(path, format!("{what} is appended but the file has no <AppendedData>")));
+                    return Err(Error::input(
+                        path,
+                        format!("{what} is appended but the file has no <AppendedData>"),
+                    ));
                 };
                 let off = p.offset.unwrap_or(0);
                 if off > app.len() {
@@ -444,7 +539,12 @@ pub(crate) fn read(bytes: &[u8], path: &Path) -> Result<RawImage> {
                         format!("{what}: offset {off} is past the end of the appended data ({} bytes); the file is truncated", app.len()),
                     ));
                 }
-                let end = offsets.iter().copied().find(|&o| o > off).unwrap_or(app.len()).min(app.len());
+                let end = offsets
+                    .iter()
+                    .copied()
+                    .find(|&o| o > off)
+                    .unwrap_or(app.len())
+                    .min(app.len());
                 let region = &app[off..end];
                 let decoded;
                 let region = if is_raw {
@@ -452,15 +552,28 @@ pub(crate) fn read(bytes: &[u8], path: &Path) -> Result<RawImage> {
                     region
                 } else {
                     enc_name = format!("appended base64{}", comp_suffix(enc.compressor));
-                    decoded = b64(region).map_err(|e| Error::input(path, format!("{what}: {e}")))?;
+                    decoded =
+                        b64(region).map_err(|e| Error::input(path, format!("{what}: {e}")))?;
                     &decoded[..]
                 };
-                let bytes = unpack(region, enc, expected).map_err(|e| Error::input(path, format!("{what}: {e}")))?;
+                let bytes = unpack(region, enc, expected)
+                    .map_err(|e| Error::input(path, format!("{what}: {e}")))?;
                 decode_bytes(p.ty, &bytes, enc.big_endian)
             }
-            other => return Err(Error::input(path, format!("{what}: unknown format=\"{other}\""))),
+            other => {
+                return Err(Error::input(
+                    path,
+                    format!("{what}: unknown format=\"{other}\""),
+                ))
+            }
         };
-        raw.arrays.push(RawArray { name: p.name.clone(), assoc: p.assoc, components: p.components, data, encoding: enc_name });
+        raw.arrays.push(RawArray {
+            name: p.name.clone(),
+            assoc: p.assoc,
+            components: p.components,
+            data,
+            encoding: enc_name,
+        });
     }
     Ok(raw)
 }
@@ -483,7 +596,11 @@ fn b64(text: &[u8]) -> std::result::Result<Vec<u8>, String> {
             .with_decode_allow_trailing_bits(true)
             .with_decode_padding_mode(DecodePaddingMode::Indifferent),
     );
-    let clean: Vec<u8> = text.iter().copied().filter(|c| !c.is_ascii_whitespace()).collect();
+    let clean: Vec<u8> = text
+        .iter()
+        .copied()
+        .filter(|c| !c.is_ascii_whitespace())
+        .collect();
     let mut out = Vec::with_capacity(clean.len() / 4 * 3 + 3);
     let mut start = 0;
     let mut i = 0;
@@ -492,7 +609,9 @@ fn b64(text: &[u8]) -> std::result::Result<Vec<u8>, String> {
             while i < clean.len() && clean[i] == b'=' {
                 i += 1;
             }
-            ENGINE.decode_vec(&clean[start..i], &mut out).map_err(|e| format!("bad base64 data ({e})"))?;
+            ENGINE
+                .decode_vec(&clean[start..i], &mut out)
+                .map_err(|e| format!("bad base64 data ({e})"))?;
             start = i;
         } else {
             i += 1;
@@ -502,7 +621,9 @@ fn b64(text: &[u8]) -> std::result::Result<Vec<u8>, String> {
         let tail = &clean[start..];
         // A chunk cut short (a truncated file) cannot be decoded in full: keep the whole groups.
         let whole = tail.len() / 4 * 4;
-        ENGINE.decode_vec(&tail[..whole], &mut out).map_err(|e| format!("bad base64 data ({e})"))?;
+        ENGINE
+            .decode_vec(&tail[..whole], &mut out)
+            .map_err(|e| format!("bad base64 data ({e})"))?;
         if whole < tail.len() {
             let mut last = tail[whole..].to_vec();
             while last.len() & 3 != 0 {
@@ -521,7 +642,11 @@ fn unpack(b: &[u8], enc: Encoding, expected: usize) -> std::result::Result<Vec<u
     let hs = if enc.header64 { 8 } else { 4 };
     let num = |i: usize| -> std::result::Result<u64, String> {
         let s = b.get(i * hs..(i + 1) * hs).ok_or_else(|| {
-            format!("the file is truncated: the data header needs {} bytes, only {} are there", (i + 1) * hs, b.len())
+            format!(
+                "the file is truncated: the data header needs {} bytes, only {} are there",
+                (i + 1) * hs,
+                b.len()
+            )
         })?;
         Ok(match (enc.header64, enc.big_endian) {
             (true, true) => u64::from_be_bytes(s.try_into().unwrap()),
@@ -539,13 +664,18 @@ fn unpack(b: &[u8], enc: Encoding, expected: usize) -> std::result::Result<Vec<u
         }
         let data = &b[hs..];
         if data.len() < expected {
-            return Err(format!("the file is truncated: {expected} bytes of values needed, {} found", data.len()));
+            return Err(format!(
+                "the file is truncated: {expected} bytes of values needed, {} found",
+                data.len()
+            ));
         }
         return Ok(data[..expected].to_vec());
     }
     let nblocks = num(0)?;
     if nblocks.saturating_mul(hs as u64) > b.len() as u64 {
-        return Err(format!("the file is truncated or damaged: the header claims {nblocks} compressed blocks"));
+        return Err(format!(
+            "the file is truncated or damaged: the header claims {nblocks} compressed blocks"
+        ));
     }
     let nblocks = nblocks as usize;
     let block = num(1)?;
@@ -553,7 +683,9 @@ fn unpack(b: &[u8], enc: Encoding, expected: usize) -> std::result::Result<Vec<u
     let total: u64 = if nblocks == 0 {
         0
     } else {
-        (nblocks as u64 - 1).saturating_mul(block).saturating_add(if last == 0 { block } else { last })
+        (nblocks as u64 - 1)
+            .saturating_mul(block)
+            .saturating_add(if last == 0 { block } else { last })
     };
     if total != expected as u64 {
         return Err(format!(
@@ -580,7 +712,11 @@ fn unpack(b: &[u8], enc: Encoding, expected: usize) -> std::result::Result<Vec<u
         })?;
         pos += cs;
         let lo = k * block;
-        let hi = if k + 1 == nblocks { expected } else { lo + block };
+        let hi = if k + 1 == nblocks {
+            expected
+        } else {
+            lo + block
+        };
         let dst = &mut out[lo..hi];
         match enc.compressor {
             Compressor::Zlib => flate2::read::ZlibDecoder::new(input)
@@ -593,7 +729,10 @@ fn unpack(b: &[u8], enc: Encoding, expected: usize) -> std::result::Result<Vec<u
                 let got = lz4_flex::block::decompress_into(input, dst)
                     .map_err(|e| format!("lz4 block {k} is damaged or truncated ({e})"))?;
                 if got != dst.len() {
-                    return Err(format!("lz4 block {k} gave {got} bytes, {} expected", dst.len()));
+                    return Err(format!(
+                        "lz4 block {k} gave {got} bytes, {} expected",
+                        dst.len()
+                    ));
                 }
             }
             Compressor::None => unreachable!(),
@@ -622,7 +761,9 @@ mod tests {
         assert_eq!(r.origin.x, 0.1);
         // Row-major (0 -1 0 / 1 0 0 / 0 0 1): the i axis points along +y.
         assert_eq!(r.direction.x_axis, DVec3::new(0.0, 1.0, 0.0));
-        let VoxelData::F64(v) = &r.arrays[0].data else { panic!() };
+        let VoxelData::F64(v) = &r.arrays[0].data else {
+            panic!()
+        };
         assert_eq!(v[0], 0.1);
         assert!(v[1].is_nan());
     }
@@ -631,12 +772,19 @@ mod tests {
     fn base64_in_separately_padded_chunks() {
         let a = base64::engine::general_purpose::STANDARD.encode([1u8, 2, 3, 4]);
         let b = base64::engine::general_purpose::STANDARD.encode([5u8, 6]);
-        assert_eq!(b64(format!("{a}\n {b}").as_bytes()).unwrap(), vec![1, 2, 3, 4, 5, 6]);
+        assert_eq!(
+            b64(format!("{a}\n {b}").as_bytes()).unwrap(),
+            vec![1, 2, 3, 4, 5, 6]
+        );
     }
 
     #[test]
     fn compressed_header_must_match_the_extent() {
-        let enc = Encoding { big_endian: false, header64: false, compressor: Compressor::Zlib };
+        let enc = Encoding {
+            big_endian: false,
+            header64: false,
+            compressor: Compressor::Zlib,
+        };
         let mut h = Vec::new();
         for v in [1u32, 1 << 30, 1 << 30, 10] {
             h.extend_from_slice(&v.to_le_bytes());
