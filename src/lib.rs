@@ -4,6 +4,9 @@
 //! [`plan`] (all I/O and validation), [`anim`] (per-frame parameters), [`render`]
 //! (ray casting into a [`film::Film`]), [`output`] (EXR files).
 
+// `!(x > 0.0)` is how this crate rejects NaN together with the out-of-range values.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod error;
 /// The OpenVDB C shim's bindings (feature `openvdb`).
 #[cfg(feature = "openvdb")]

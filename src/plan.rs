@@ -353,13 +353,12 @@ fn load_volume(scene: &Scene) -> Result<VolumeSource> {
         let path = scene.base_dir().join(source.get_ref());
         return load_source(&path, &array_select(scene)?);
     }
-    for key in [
-        v.array.as_ref().map(|a| a.span()),
-        v.component.as_ref().map(|c| c.span()),
-    ]
-    .into_iter()
-    .flatten()
-    {
+    let file_key = v
+        .array
+        .as_ref()
+        .map(|a| a.span())
+        .or_else(|| v.component.as_ref().map(|c| c.span()));
+    if let Some(key) = file_key {
         return Err(scene.error_at(key, "`array` and `component` apply to a file `source` only"));
     }
     let (span, field) = procedural.into_iter().next().expect("one procedural table");

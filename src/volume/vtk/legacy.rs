@@ -168,13 +168,15 @@ fn scalar_type(name: &str, path: &Path) -> Result<ScalarType> {
         "unsigned_long" | "vtktypeuint64" => ScalarType::U64,
         "float" => ScalarType::F32,
         "double" => ScalarType::F64,
-        other => return Err(Error::input(
-            path,
-            format!(
+        other => {
+            return Err(Error::input(
+                path,
+                format!(
                 "unsupported legacy data type \"{other}\" (supported: unsigned_char, char, short, \
                      unsigned_short, int, unsigned_int, long, unsigned_long, float, double)"
             ),
-        )),
+            ))
+        }
     })
 }
 

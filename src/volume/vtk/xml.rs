@@ -332,19 +332,20 @@ pub(crate) fn read(bytes: &[u8], path: &Path) -> Result<RawImage> {
                         ))
                     }
                 };
-                enc.compressor =
-                    match tag.get("compressor").unwrap_or("") {
-                        "" => Compressor::None,
-                        "vtkZLibDataCompressor" => Compressor::Zlib,
-                        "vtkLZ4DataCompressor" => Compressor::Lz4,
-                        "vtkLZMADataCompressor" => Compressor::Lzma,
-                        o => return Err(Error::input(
+                enc.compressor = match tag.get("compressor").unwrap_or("") {
+                    "" => Compressor::None,
+                    "vtkZLibDataCompressor" => Compressor::Zlib,
+                    "vtkLZ4DataCompressor" => Compressor::Lz4,
+                    "vtkLZMADataCompressor" => Compressor::Lzma,
+                    o => {
+                        return Err(Error::input(
                             path,
                             format!(
                                 "unsupported compressor \"{o}\" (zlib, lz4 and lzma are supported)"
                             ),
-                        )),
-                    };
+                        ))
+                    }
+                };
             }
             "ImageData" => {
                 let we = tag
