@@ -1,21 +1,7 @@
 //! The `volbatch` binary end to end: exit codes, error messages, frames on disk.
 
-use crate::common::{repo, scratch};
-use std::process::Command;
+use crate::common::{repo, scratch, volbatch};
 use volbatch::output::{read_exr, ATTR_FRAME, ATTR_INTEGRATOR, ATTR_SCENE_HASH, ATTR_STEP};
-
-fn volbatch(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_volbatch"))
-        .args(args)
-        .current_dir(repo())
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
 
 #[test]
 fn quickstart_renders_frames_with_metadata() {

@@ -1,6 +1,7 @@
 //! Shared helpers for the integration tests: scenes from TOML text, rendering a frame.
 
 use std::path::{Path, PathBuf};
+use std::process::Command;
 use volbatch::anim::frame_params;
 use volbatch::film::Film;
 use volbatch::plan::Plan;
@@ -41,4 +42,18 @@ pub fn plan_error(text: &str) -> String {
 /// Renders frame `frame` of a plan.
 pub fn render(plan: &Plan, frame: i64) -> Film {
     render_frame(plan, &frame_params(plan, frame))
+}
+
+/// Runs the `volbatch` binary in the repository root: (exit code, stdout, stderr).
+pub fn volbatch(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_volbatch"))
+        .args(args)
+        .current_dir(repo())
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
 }

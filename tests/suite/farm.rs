@@ -2,7 +2,7 @@
 //! `--dry-run` JSON, shards covering a sequence, `--resume` after SIGKILL, SIGTERM, exit
 //! codes, time-varying volume files, the manifest.
 
-use crate::common::{plan, plan_error, repo, scratch};
+use crate::common::{plan, plan_error, repo, scratch, volbatch};
 use glam::DVec3;
 use serde_json::Value;
 use std::io::{BufRead, BufReader};
@@ -33,19 +33,6 @@ opacity = [[0.0, 0.0], [0.5, 0.3], [1.0, 0.6]]
 unit_distance = 0.2
 {extra}
 "#
-    )
-}
-
-fn volbatch(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_volbatch"))
-        .args(args)
-        .current_dir(repo())
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
     )
 }
 
