@@ -344,16 +344,8 @@ fn render_with<F: Field>(
 impl<F: Field> FrameSetup<'_, F> {
     /// Integrates one primary ray.
     fn trace(&self, ray: Ray) -> Pixel {
-        let origin = self.index_from_world.transform_point3(ray.origin);
-        let dir = self.index_from_world.transform_vector3(ray.direction);
-        let interval = clip_to_box(origin, dir, self.index_max).and_then(|(t0, t1)| {
-            if self.clipping.is_empty() {
-                Some((t0, t1))
-            } else {
-                self.clipping.clip(&ray, t0, t1)
-            }
-        });
-        let Some((t0, t1)) = interval else {
+        let interval = ray_interval(&self.index_from_world, self.index_max, self.clipping, &ray);
+        let Some((origin, dir, t0, t1)) = interval else {
             return Pixel {
                 rgba: [self.background.x, self.background.y, self.background.z, 0.0],
                 depth: f32::INFINITY,
@@ -531,18 +523,27 @@ pub fn nominal_samples(
     let mut total = 0u64;
     for y in 0..height {
         for x in 0..width {
-            let ray = rays.ray(x, y);
-            let (o, d) = (
-                ifw.transform_point3(ray.origin),
-                ifw.transform_vector3(ray.direction),
-            );
-            let interval = clip_to_box(o, d, hi).and_then(|(a, b)| frame.clipping.clip(&ray, a, b));
-            if let Some((t0, t1)) = interval {
+            if let Some((_, _, t0, t1)) = ray_interval(&ifw, hi, &frame.clipping, &rays.ray(x, y)) {
                 total += ((t1 - t0) / frame.step).ceil().max(1.0) as u64;
             }
         }
     }
     total
+}
+
+/// The ray in index space (origin, direction per world unit of `t`) and the interval
+/// `[t0, t1]` of it inside the volume box `[0, index_max]` that `clipping` keeps.
+pub fn ray_interval(
+    index_from_world: &DAffine3,
+    index_max: DVec3,
+    clipping: &Clipping,
+    ray: &Ray,
+) -> Option<(DVec3, DVec3, f64, f64)> {
+    let origin = index_from_world.transform_point3(ray.origin);
+    let dir = index_from_world.transform_vector3(ray.direction);
+    let (t0, t1) = clip_to_box(origin, dir, index_max)?;
+    let (t0, t1) = clipping.clip(ray, t0, t1)?;
+    Some((origin, dir, t0, t1))
 }
 
 /// The part `[t0, t1]` (t0 >= 0) of the ray `o + t d` inside the box `[0, hi]`, by slabs.

@@ -61,29 +61,23 @@ impl<E: Extinction> ShadowRays<'_, E> {
                 (d.normalize_or_zero(), d.length())
             }
         };
-        let o = self.index_from_world.transform_point3(x);
-        let d = self.index_from_world.transform_vector3(dir);
-        let hi = self.extinction.index_max().as_dvec3();
-        let Some((t0, t1)) = crate::render::clip_to_box(o, d, hi) else {
-            return 1.0;
-        };
         let ray = crate::camera::Ray {
             origin: x,
             direction: dir,
         };
-        let Some((t0, t1)) = self.clipping.clip(&ray, t0, t1.min(reach)) else {
+        let hi = self.extinction.index_max().as_dvec3();
+        let Some((o, d, t0, t1)) =
+            crate::render::ray_interval(&self.index_from_world, hi, self.clipping, &ray)
+        else {
             return 1.0;
         };
-        let n = ((t1 - t0) / self.step).ceil().max(1.0) as u64;
+        let t1 = t1.min(reach);
+        if !(t1 > t0) {
+            return 1.0;
+        }
         let mut tau = 0.0f64;
-        for k in 0..n {
-            let ta = t0 + k as f64 * self.step;
-            let dt = (ta + self.step).min(t1) - ta;
-            if !(dt > 0.0) {
-                break;
-            }
-            let p = o + d * (ta + 0.5 * dt);
-            tau += self.extinction.sigma_t(p.as_vec3()) as f64 * dt;
+        for (tm, dt) in crate::integrate::segments(t0, t1, self.step) {
+            tau += self.extinction.sigma_t((o + d * tm).as_vec3()) as f64 * dt;
             if tau > 50.0 {
                 return 0.0;
             }

@@ -222,35 +222,10 @@ impl SparseVolume {
     /// Builds a sparse volume from a dense one, keeping as leaves the bricks that hold any
     /// value other than `background` (tests, and `convert` of procedural fields).
     pub fn from_volume(volume: &Volume, background: f32) -> Result<SparseVolume, VolumeError> {
-        let mut b = SparseBuilder::new(volume.geometry.clone(), [0; 3], background)?;
-        let dims = volume.geometry.dims;
-        let mut brick = vec![background; BRICK_VOXELS];
-        for bz in 0..b.bricks[2] {
-            for by in 0..b.bricks[1] {
-                for bx in 0..b.bricks[0] {
-                    let mut any = false;
-                    for z in 0..BRICK {
-                        for y in 0..BRICK {
-                            for x in 0..BRICK {
-                                let (i, j, k) = (bx * BRICK + x, by * BRICK + y, bz * BRICK + z);
-                                let v = if i < dims[0] && j < dims[1] && k < dims[2] {
-                                    volume.data.get_f64(i + dims[0] * (j + dims[1] * k)) as f32
-                                } else {
-                                    background
-                                };
-                                any |= v.to_bits() != background.to_bits();
-                                brick[x + BRICK * (y + BRICK * z)] = v;
-                            }
-                        }
-                    }
-                    if any {
-                        let o = |n: usize| (n * BRICK) as i64;
-                        b.add_leaf([o(bx), o(by), o(bz)], &brick)?;
-                    }
-                }
-            }
-        }
-        Ok(b.build())
+        let [nx, ny, _] = volume.geometry.dims;
+        SparseVolume::from_fn(volume.geometry.clone(), background, |i, j, k| {
+            volume.data.get_f64(i + nx * (j + ny * k)) as f32
+        })
     }
 
     /// Fills a sparse volume from `f(i, j, k)` at local indices, brick by brick, keeping the

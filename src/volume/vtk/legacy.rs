@@ -111,6 +111,11 @@ impl<'a> Cursor<'a> {
             return;
         }
         self.words();
+        self.skip_to_blank_line();
+    }
+
+    /// Moves past the next blank line (the end of a `METADATA` block).
+    fn skip_to_blank_line(&mut self) {
         while self.pos < self.b.len() {
             let rest = &self.b[self.pos..];
             let end = rest
@@ -338,21 +343,7 @@ pub(crate) fn read(bytes: &[u8], path: &Path) -> Result<RawImage> {
                     read_field_array(&mut c, path)?;
                 }
             }
-            "METADATA" => {
-                // Consume to the blank line.
-                while c.pos < c.b.len() {
-                    let rest = &c.b[c.pos..];
-                    let end = rest
-                        .iter()
-                        .position(|&x| x == b'\n')
-                        .map_or(rest.len(), |e| e + 1);
-                    let blank = rest[..end].iter().all(|x| x.is_ascii_whitespace());
-                    c.pos += end;
-                    if blank {
-                        break;
-                    }
-                }
-            }
+            "METADATA" => c.skip_to_blank_line(),
             _ => {
                 let Some((a, n)) = assoc else {
                     return Err(Error::input(
