@@ -89,13 +89,47 @@ impl From<(Vec3, f32)> for Sample {
 /// The segments of `[t0, t1]`: `step` long from `t0`, the last one shorter; each as
 /// (midpoint distance, length).
 pub fn segments(t0: f64, t1: f64, step: f64) -> impl DoubleEndedIterator<Item = (f64, f64)> {
-    let n = ((t1 - t0) / step).ceil().max(1.0) as u64;
-    (0..n).filter_map(move |k| {
-        let ta = t0 + k as f64 * step;
-        let tb = (ta + step).min(t1);
-        let dt = tb - ta;
-        (dt > 0.0).then(|| (0.5 * (ta + tb), dt))
-    })
+    (0..segment_count(t0, t1, step)).filter_map(move |k| segment(t0, t1, step, k))
+}
+
+/// How many segments [`segments`] cuts `[t0, t1]` into.
+#[inline]
+fn segment_count(t0: f64, t1: f64, step: f64) -> u64 {
+    ((t1 - t0) / step).ceil().max(1.0) as u64
+}
+
+/// Segment `k` of [`segments`] (None if it is empty).
+#[inline]
+fn segment(t0: f64, t1: f64, step: f64, k: u64) -> Option<(f64, f64)> {
+    let ta = t0 + k as f64 * step;
+    let tb = (ta + step).min(t1);
+    let dt = tb - ta;
+    (dt > 0.0).then(|| (0.5 * (ta + tb), dt))
+}
+
+/// The numbers of the segments of `[t0, t1]` whose sample may lie in one of `runs` (sorted,
+/// disjoint), as merged ranges; one segment of slack on each side of a run.
+fn lattice_ranges(
+    t0: f64,
+    t1: f64,
+    step: f64,
+    runs: &[(f64, f64)],
+) -> smallvec::SmallVec<[std::ops::Range<u64>; 8]> {
+    let n = segment_count(t0, t1, step);
+    let mut out: smallvec::SmallVec<[std::ops::Range<u64>; 8]> = smallvec::SmallVec::new();
+    for &(ra, rb) in runs {
+        if !(rb >= t0 && ra <= t1) {
+            continue;
+        }
+        let k = |t: f64| ((t - t0) / step).floor().clamp(0.0, n as f64) as u64;
+        let (a, b) = (k(ra).saturating_sub(1), (k(rb) + 2).min(n));
+        match out.last_mut() {
+            Some(last) if last.end >= a => last.end = last.end.max(b),
+            _ if a < b => out.push(a..b),
+            _ => {}
+        }
+    }
+    out
 }
 
 /// Integrates `[t0, t1]` into `acc` (behind what it holds, for front to back; in front
@@ -109,28 +143,72 @@ pub fn march<S: Into<Sample>>(
     acc: &mut Accumulator,
     source: impl Fn(f64) -> S,
 ) -> bool {
+    march_in(s, t0, t1, None, acc, source)
+}
+
+/// [`march`], where only the parts of `[t0, t1]` inside `runs` (sorted, disjoint; None: all
+/// of it) can be non-empty (empty-space skipping, src/accel.rs). The fixed-step integrators
+/// keep the lattice of `[t0, t1]` and take only the segments whose sample may lie in a run, so
+/// the result is bit-identical to marching everything; `adaptive` and `preintegrated` march
+/// each run on its own.
+pub fn march_in<S: Into<Sample>>(
+    s: &MarchSettings,
+    t0: f64,
+    t1: f64,
+    runs: Option<&[(f64, f64)]>,
+    acc: &mut Accumulator,
+    source: impl Fn(f64) -> S,
+) -> bool {
+    march_interval(s, t0, t1, runs, acc, &|t: f64| -> Sample {
+        source(t).into()
+    })
+}
+
+/// [`march_in`] with the source's samples converted.
+fn march_interval(
+    s: &MarchSettings,
+    t0: f64,
+    t1: f64,
+    runs: Option<&[(f64, f64)]>,
+    acc: &mut Accumulator,
+    source: &impl Fn(f64) -> Sample,
+) -> bool {
     if !(t1 > t0) {
         return true;
     }
-    let source = |t: f64| -> Sample { source(t).into() };
+    let fixed = |step: f64, at: f64, acc: &mut Accumulator| {
+        march_fixed(s, step, at, t0, t1, runs, acc, source)
+    };
     match (s.integrator, s.order) {
-        (Integrator::Exact, _) => march_fixed(s, s.step, 0.5, t0, t1, acc, &source),
-        (Integrator::Reference, _) => march_fixed(
-            s,
-            s.step / REFERENCE_SUBSTEPS as f64,
-            0.5,
-            t0,
-            t1,
-            acc,
-            &source,
-        ),
-        (Integrator::Riemann, _) => march_fixed(s, s.step, 0.0, t0, t1, acc, &source),
-        (Integrator::Preintegrated, _) if s.table.is_none() => {
-            march_fixed(s, s.step, 0.5, t0, t1, acc, &source)
+        (Integrator::Exact, _) => fixed(s.step, 0.5, acc),
+        (Integrator::Reference, _) => fixed(s.step / REFERENCE_SUBSTEPS as f64, 0.5, acc),
+        (Integrator::Riemann, _) => fixed(s.step, 0.0, acc),
+        (Integrator::Preintegrated, _) if s.table.is_none() => fixed(s.step, 0.5, acc),
+        _ if runs.is_some() => {
+            let clipped = runs
+                .into_iter()
+                .flatten()
+                .map(|&(a, b)| (a.max(t0), b.min(t1)))
+                .filter(|(a, b)| b > a);
+            match s.order {
+                Order::FrontToBack => {
+                    for (a, b) in clipped {
+                        if !march_interval(s, a, b, None, acc, source) {
+                            return false;
+                        }
+                    }
+                }
+                Order::BackToFront => {
+                    for (a, b) in clipped.rev() {
+                        march_interval(s, a, b, None, acc, source);
+                    }
+                }
+            }
+            true
         }
         (_, Order::FrontToBack) => match s.integrator {
-            Integrator::Preintegrated => march_preintegrated(s, t0, t1, acc, &source),
-            _ => march_adaptive(s, t0, t1, acc, &source),
+            Integrator::Preintegrated => march_preintegrated(s, t0, t1, acc, source),
+            _ => march_adaptive(s, t0, t1, acc, source),
         },
         (_, Order::BackToFront) => {
             // Integrated front to back on its own, then put in front of what is behind.
@@ -142,9 +220,9 @@ pub fn march<S: Into<Sample>>(
             let mut local = Accumulator::default();
             match s.integrator {
                 Integrator::Preintegrated => {
-                    march_preintegrated(&local_settings, t0, t1, &mut local, &source)
+                    march_preintegrated(&local_settings, t0, t1, &mut local, source)
                 }
-                _ => march_adaptive(&local_settings, t0, t1, &mut local, &source),
+                _ => march_adaptive(&local_settings, t0, t1, &mut local, source),
             };
             acc.push_front_all(&local);
             true
@@ -152,24 +230,32 @@ pub fn march<S: Into<Sample>>(
     }
 }
 
-/// Fixed steps of `step` with the sample at `at` (0 = front, 0.5 = midpoint) of each.
+/// Fixed steps of `step` with the sample at `at` (0 = front, 0.5 = midpoint) of each; with
+/// `runs`, only the segments [`lattice_ranges`] picks.
+#[allow(clippy::too_many_arguments)]
 fn march_fixed(
     s: &MarchSettings,
     step: f64,
     at: f64,
     t0: f64,
     t1: f64,
+    runs: Option<&[(f64, f64)]>,
     acc: &mut Accumulator,
     source: &impl Fn(f64) -> Sample,
 ) -> bool {
-    let segment = |(tm, dt): (f64, f64)| {
+    let segment = |k: u64| {
+        let (tm, dt) = segment(t0, t1, step, k)?;
         let ts = tm + (at - 0.5) * dt;
         let x = source(ts);
-        (Segment::new(s.model, x.color, x.sigma_t, dt), ts)
+        Some((Segment::new(s.model, x.color, x.sigma_t, dt), ts))
+    };
+    let ranges = match runs {
+        None => smallvec::smallvec![0..segment_count(t0, t1, step)],
+        Some(runs) => lattice_ranges(t0, t1, step, runs),
     };
     match s.order {
         Order::FrontToBack => {
-            for (seg, ts) in segments(t0, t1, step).map(segment) {
+            for (seg, ts) in ranges.into_iter().flatten().filter_map(segment) {
                 acc.push_back(seg, ts);
                 if acc.transmittance < s.early_termination {
                     return false;
@@ -177,8 +263,10 @@ fn march_fixed(
             }
         }
         Order::BackToFront => {
-            for (seg, ts) in segments(t0, t1, step).rev().map(segment) {
-                acc.push_front(seg, ts);
+            for range in ranges.into_iter().rev() {
+                for (seg, ts) in range.rev().filter_map(segment) {
+                    acc.push_front(seg, ts);
+                }
             }
         }
     }
@@ -212,6 +300,14 @@ fn march_preintegrated(
     true
 }
 
+/// The smallest step `adaptive` refines to, as a fraction of `step`.
+const MIN_STEP_FRACTION: f64 = 1.0 / 1024.0;
+
+/// `adaptive`: the share of `tolerance` a rough step (one whose error does not shrink like
+/// a smooth integrand's when it is halved: a jump of the classified sample inside it) may
+/// spend on its own.
+const ROUGH_SHARE: f64 = 0.25;
+
 /// The one-segment and two-half-segment solutions of `[t, t + h]`: (coarse, fine, the
 /// fine halves), from the samples at t + h/2 (given) and t + h/4, t + 3h/4.
 #[inline]
@@ -228,11 +324,17 @@ fn doubled(
     (coarse, a, b)
 }
 
-/// Step doubling of the midpoint exponential integrator, front to back. A step `h` is
-/// accepted when the estimated error of its fine solution (a third of coarse - fine, for a
-/// method with local error O(h^3)), weighted by the transmittance in front of it, is at
-/// most `tolerance * h / (t1 - t0)`; the next step grows by at most 2 and never exceeds
-/// `step`. A rejected step is halved and reuses its samples.
+/// Step doubling of the midpoint exponential integrator, front to back, like an embedded
+/// ODE solver. The estimated error of a step's fine solution is a third of coarse - fine
+/// (local error O(h^3)), in radiance and in transmittance (which carries the optical-depth
+/// error to what is behind: it vanishes behind opaque matter), weighted by the
+/// transmittance in front of it. The step is smooth when that is at most
+/// `tolerance * h / (t1 - t0)`; the next step is then `h * 0.9 / sqrt(ratio)` (at most 2 h
+/// and `step`). Otherwise the step is halved (reusing its samples) until it is smooth, or
+/// rough (halving shrank the weighted error by less than 1.5x, as at a jump, and it is at
+/// most `ROUGH_SHARE * tolerance`), or `step * MIN_STEP_FRACTION` long; rough and smallest
+/// steps are accepted and let the next step double. Every step adds its fine solution and
+/// records its error for [`Accumulator::error_estimate`].
 fn march_adaptive(
     s: &MarchSettings,
     t0: f64,
@@ -242,12 +344,14 @@ fn march_adaptive(
 ) -> bool {
     let length = t1 - t0;
     let h_max = s.step.min(length);
-    let h_min = h_max * 2f64.powi(-20);
+    let h_min = s.step * MIN_STEP_FRACTION;
     let per_length = s.tolerance / length;
     let mut t = t0;
     let mut h = h_max;
-    // The midpoint sample of the step to try, when a rejection already took it.
+    // The midpoint sample of the step to try, when a rejection already took it, and the
+    // error ratio of that rejected try.
     let mut known_mid: Option<Sample> = None;
+    let mut rejected_ratio = f64::INFINITY;
     while t < t1 {
         if t + h > t1 || t1 - (t + h) < 1e-9 * h {
             h = t1 - t;
@@ -261,8 +365,10 @@ fn march_adaptive(
             radiance: a.radiance + b.radiance * a.transmittance,
             transmittance: a.transmittance * b.transmittance,
         };
-        // Error of the fine solution: radiance (signed, per channel) and optical depth.
+        // Error of the fine solution: radiance (signed, per channel), transmittance and
+        // optical depth.
         let e_radiance = (coarse.radiance - fine.radiance) / 3.0;
+        let e_transmittance = (coarse.transmittance - fine.transmittance) / 3.0;
         let e_depth = match s.model {
             OpticalModel::Emission => 0.0,
             _ => {
@@ -278,9 +384,11 @@ fn march_adaptive(
                 }
             }
         };
-        let weight = acc.transmittance * (e_radiance.abs().max_element() + e_depth.abs());
-        let allowed = per_length * h;
-        if weight <= allowed || h <= h_min || !weight.is_finite() {
+        let weight = acc.transmittance * (e_radiance.abs().max_element() + e_transmittance.abs());
+        let ratio = weight / (per_length * h);
+        let smooth = ratio <= 1.0;
+        let rough = 1.5 * ratio > rejected_ratio && weight <= ROUGH_SHARE * s.tolerance;
+        if smooth || rough || h <= h_min || !weight.is_finite() {
             let before = acc.transmittance;
             acc.push_back(a, t + 0.25 * h);
             acc.push_back(b, t + 0.75 * h);
@@ -289,19 +397,22 @@ fn march_adaptive(
             if acc.transmittance < s.early_termination {
                 return false;
             }
-            let grow = if weight > 0.0 {
-                (0.9 * (allowed / weight).sqrt()).clamp(0.5, 2.0)
+            let grow = if smooth {
+                (0.9 / ratio.sqrt()).min(2.0)
             } else {
                 2.0
             };
             h = (h * grow).min(h_max);
+            rejected_ratio = f64::INFINITY;
         } else {
             h *= 0.5;
             known_mid = Some(q1);
+            rejected_ratio = ratio;
         }
     }
     true
 }
+
 /// What one segment does to the light passing through it.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Segment {
@@ -332,7 +443,7 @@ impl Segment {
         let tau = sigma_t as f64 * dt;
         match model {
             OpticalModel::EmissionAbsorption | OpticalModel::SingleScattering => {
-                let alpha = -(-tau).exp_m1();
+                let alpha = opacity(tau);
                 Segment {
                     radiance: color * alpha,
                     transmittance: 1.0 - alpha,
@@ -357,6 +468,17 @@ impl Segment {
 
     pub fn is_empty(&self) -> bool {
         self.transmittance == 1.0 && self.radiance == DVec3::ZERO
+    }
+}
+
+/// `-expm1(-tau)` for `tau > 0` (1 for infinity), faster than `expm1`: a series below 1e-3
+/// (relative error below 1e-14), else `1 - exp(-tau)` (relative error below 2e-13).
+#[inline]
+pub fn opacity(tau: f64) -> f64 {
+    if tau < 1e-3 {
+        tau * (1.0 - tau * (0.5 - tau * (1.0 / 6.0 - tau * (1.0 / 24.0))))
+    } else {
+        1.0 - (-tau).exp()
     }
 }
 
@@ -477,7 +599,7 @@ impl Accumulator {
 /// Value nodes of the pre-integration table (the table has this many squared entries).
 pub const TABLE_RESOLUTION: usize = 512;
 
-/// Optical depths at or above this are stored as this and read back as infinite.
+/// Optical depths at or above this are taken as infinite.
 const TAU_MAX: f64 = 1e30;
 
 /// A pre-integrated transfer function (Engel, Kraus, Ertl 2001) for one segment length and
@@ -491,8 +613,13 @@ const TAU_MAX: f64 = 1e30;
 /// `d` bin pieces; each window is two precomputed block folds (van Herk / Gil-Werman),
 /// which builds the table incrementally in O(n^2) (Lum, Wilson, Ma 2004 build it
 /// incrementally too, with an approximation of the attenuation this does not need).
-/// Lookups interpolate bilinearly between entries; segments with a value outside the
-/// nodes or shorter than `step` are integrated directly over the same bin pieces.
+/// A lookup's optical depth is exact for the table's transfer function, from the integral
+/// of the extinction over the value (`step (F(back) - F(front)) / (back - front)`); its
+/// radiance is the bilinear interpolation of the entries' radiance, scaled by that exact
+/// opacity over the interpolated opacity (for emission-absorption: the interpolated
+/// opacity-weighted colour), since opacity is far from linear between entries where the
+/// optical depth changes steeply. Segments with a value outside the nodes, shorter than
+/// `step`, or with infinite extinction are integrated directly over the same bin pieces.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PreintegrationTable {
     model: OpticalModel,
@@ -502,7 +629,10 @@ pub struct PreintegrationTable {
     n: usize,
     sigma: Vec<f64>,
     color: Vec<DVec3>,
-    /// `n * n` entries, front value major: premultiplied radiance and optical depth.
+    /// The integral of the extinction over the value from the first node to each node
+    /// (infinite from an infinite extinction on).
+    depth: Vec<f64>,
+    /// `n * n` entries, front value major: premultiplied radiance and opacity.
     entries: Vec<[f32; 4]>,
 }
 
@@ -561,6 +691,10 @@ impl PreintegrationTable {
             sigma.push(s as f64);
             color.push(c.as_dvec3());
         }
+        let mut depth = vec![0.0; n];
+        for k in 1..n {
+            depth[k] = depth[k - 1] + 0.5 * (sigma[k - 1] + sigma[k]) * spacing;
+        }
         let mut t = PreintegrationTable {
             model,
             step,
@@ -569,6 +703,7 @@ impl PreintegrationTable {
             n,
             sigma,
             color,
+            depth,
             entries: vec![[0.0; 4]; n * n],
         };
         t.fill();
@@ -586,28 +721,35 @@ impl PreintegrationTable {
     }
 
     /// The piece of length `h` whose ends have (sigma, colour) `a` and `b`, linear between.
+    /// Emission is the exact integral of the product of the two lines; with absorption,
+    /// integrating by parts, `R = c_b alpha - (c_b - c_a) mean(alpha(s))` with `alpha(s)`
+    /// the opacity of the first `s` of the piece, its mean by Simpson's rule (exact for
+    /// small optical depth, and always between the end colours' `c alpha`, however stiff).
     fn piece(&self, (sa, ca): (f64, DVec3), (sb, cb): (f64, DVec3), h: f64) -> Piece {
-        let (tau, c) = if sa == f64::INFINITY || sb == f64::INFINITY {
+        if sa == f64::INFINITY || sb == f64::INFINITY {
             let c = match (sa == f64::INFINITY, sb == f64::INFINITY) {
                 (true, true) => 0.5 * (ca + cb),
                 (true, false) => ca,
                 _ => cb,
             };
-            (f64::INFINITY, c)
-        } else {
-            let sum = sa + sb;
-            let c = if sum > 0.0 {
-                (ca * sa + cb * sb) / sum
-            } else {
-                0.5 * (ca + cb)
+            let radiance = match self.model {
+                OpticalModel::Absorption => DVec3::ZERO,
+                _ => c,
             };
-            (0.5 * sum * h, c)
-        };
+            return Piece {
+                radiance,
+                tau: f64::INFINITY,
+            };
+        }
+        let tau = 0.5 * (sa + sb) * h;
         let radiance = match self.model {
             OpticalModel::Absorption => DVec3::ZERO,
-            OpticalModel::Emission if tau == f64::INFINITY => c,
-            OpticalModel::Emission => c * tau,
-            _ => c * -(-tau).exp_m1(),
+            OpticalModel::Emission => (ca * (2.0 * sa + sb) + cb * (sa + 2.0 * sb)) * (h / 6.0),
+            _ => {
+                let alpha = -(-tau).exp_m1();
+                let half = -(-(3.0 * sa + sb) * h / 8.0).exp_m1();
+                cb * alpha - (cb - ca) * ((4.0 * half + alpha) / 6.0)
+            }
         };
         Piece { radiance, tau }
     }
@@ -627,7 +769,7 @@ impl PreintegrationTable {
             r.x as f32,
             r.y as f32,
             r.z as f32,
-            p.tau.min(TAU_MAX) as f32,
+            -(-p.tau).exp_m1() as f32,
         ];
     }
 
@@ -732,6 +874,9 @@ impl PreintegrationTable {
         if !(x >= 0.0 && x <= top && y >= 0.0 && y <= top) {
             return self.ramp(front, back, self.step);
         }
+        let Some(tau) = self.optical_depth(x, y) else {
+            return self.ramp(front, back, self.step);
+        };
         let (i, j) = ((x as usize).min(self.n - 2), (y as usize).min(self.n - 2));
         let (fx, fy) = (x - i as f64, y - j as f64);
         let e = |a: usize, b: usize| self.entries[a * self.n + b];
@@ -749,7 +894,40 @@ impl PreintegrationTable {
                 + w[2] * e10[k] as f64
                 + w[3] * e11[k] as f64;
         }
-        self.to_segment(DVec3::new(v[0], v[1], v[2]), v[3])
+        let radiance = DVec3::new(v[0], v[1], v[2]);
+        match self.model {
+            OpticalModel::EmissionAbsorption | OpticalModel::SingleScattering => {
+                let alpha = -(-tau).exp_m1();
+                Segment {
+                    radiance: if v[3] > 0.0 {
+                        radiance * (alpha / v[3])
+                    } else {
+                        radiance
+                    },
+                    transmittance: 1.0 - alpha,
+                }
+            }
+            _ => self.to_segment(radiance, tau),
+        }
+    }
+
+    /// The optical depth of the segment of length `step` along which the value goes
+    /// linearly from node position `x` to `y` (in node spacings, inside the nodes): the
+    /// mean of the extinction over the values crossed, from its integral (exact for the
+    /// extinction linear between nodes). None when an infinite extinction is crossed.
+    fn optical_depth(&self, x: f64, y: f64) -> Option<f64> {
+        let integral = |x: f64| {
+            let i = (x as usize).min(self.n - 2);
+            let f = x - i as f64;
+            let (s0, s1) = (self.sigma[i], self.sigma[i + 1]);
+            self.depth[i] + self.spacing * f * (s0 + 0.5 * (s1 - s0) * f)
+        };
+        let tau = if (y - x).abs() > 1e-3 {
+            self.step * (integral(y) - integral(x)) / ((y - x) * self.spacing)
+        } else {
+            self.step * self.at(self.lo + 0.5 * (x + y) * self.spacing).0
+        };
+        tau.is_finite().then_some(tau.max(0.0))
     }
 
     /// Extinction and colour at value `v` (linear between nodes, clamped outside).
@@ -825,6 +1003,18 @@ mod tests {
     use super::*;
 
     const EA: OpticalModel = OpticalModel::EmissionAbsorption;
+
+    #[test]
+    fn opacity_matches_expm1() {
+        let mut worst = 0.0f64;
+        for k in 0..=4000 {
+            let tau = 10f64.powf(-35.0 + 38.0 * k as f64 / 4000.0);
+            let want = -(-tau).exp_m1();
+            worst = worst.max((opacity(tau) - want).abs() / want);
+        }
+        assert!(worst < 2e-13, "worst relative error {worst}");
+        assert_eq!(opacity(f64::INFINITY), 1.0);
+    }
 
     #[test]
     fn homogeneous_segments_compose_to_the_closed_form() {

@@ -47,6 +47,15 @@ impl VolumeSource {
         }
     }
 
+    /// Min/max macrocells for empty-space skipping (none for analytic fields).
+    pub fn macrocells(&self) -> Option<&crate::accel::Macrocells> {
+        match self {
+            VolumeSource::Grid(v) => Some(v.macrocells()),
+            VolumeSource::Sparse(v) => Some(v.macrocells()),
+            VolumeSource::Analytic { .. } => None,
+        }
+    }
+
     pub fn geometry(&self) -> &Geometry {
         match self {
             VolumeSource::Grid(v) => &v.geometry,

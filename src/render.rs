@@ -9,21 +9,21 @@
 //! gradient opacity or scattering never computes a gradient. Each pixel depends only on
 //! its own ray, so the frame is bit-identical for any thread count.
 
-use crate::accel::{Macrocells, VisibleRanges};
+use crate::accel::{VisibleCells, VisibleRanges};
 use crate::anim::FrameParams;
 use crate::camera::Ray;
 use crate::clip::Clipping;
 use crate::film::{Film, Pixel};
 use crate::integrate::Segment;
 use crate::integrate::{
-    march, segments, Accumulator, MarchSettings, PreintegrationTable, Sample, TABLE_RESOLUTION,
+    march_in, segments, Accumulator, MarchSettings, PreintegrationTable, Sample, TABLE_RESOLUTION,
 };
 use crate::overlay::{cell_cubic, cell_gradient, cubic_roots, walk_cells, Overlays, ScalarClip};
 use crate::plan::{Plan, Scattering, VolumeSource};
 use crate::scatter::{choose_shadow_method, Extinction, ShadowRays, TransmittanceGrid};
 use crate::scene::{Blend, Integrator, Interpolation, OpticalModel, Order, ShadowMethod};
 use crate::shade::{world_gradient_matrix, Light, Shading};
-use crate::transfer::TransferFunction;
+use crate::transfer::{ClassTable, TransferFunction};
 use crate::volume::grid::{Field, Nearest, Tricubic, Trilinear};
 use crate::volume::procedural::Procedural;
 use crate::with_grid;
@@ -139,6 +139,8 @@ impl Field for Analytic<'_> {
 struct Classifier<'a, F> {
     field: &'a F,
     transfer: &'a TransferFunction,
+    /// The value-only classification, tabulated (None when it needs the gradient).
+    table: Option<ClassTable<'a>>,
     /// Whether anything (gradient opacity, Levoy contours, shading) needs the gradient.
     needs_gradient: bool,
     /// Index-space gradient -> world-space gradient.
@@ -155,6 +157,16 @@ impl<F: Field> Classifier<'_, F> {
         let weight = self.scalar_clip.map_or(1.0, |c| c.weight(v));
         if weight == 0.0 {
             return (Vec3::ZERO, 0.0, Vec3::ZERO);
+        }
+        if let Some(table) = &self.table {
+            // Only shading needs the gradient here: taken where the sample is visible.
+            let (c, s) = table.classify(v);
+            let g = if self.needs_gradient && s > 0.0 {
+                self.grad_world * self.field.gradient(p)
+            } else {
+                Vec3::ZERO
+            };
+            return (c, s * weight, g);
         }
         if !self.needs_gradient {
             let (c, s) = self.transfer.classify(v);
@@ -204,8 +216,8 @@ struct FrameSetup<'a, F> {
     /// `integrator = "preintegrated"`: the frame's table (docs/accuracy.md).
     table: Option<PreintegrationTable>,
     overlays: &'a Overlays,
-    /// Empty-space skipping: macrocells and the values that may be visible.
-    skip: Option<(Macrocells, VisibleRanges)>,
+    /// Empty-space skipping: the macrocells that may hold visible values.
+    skip: Option<VisibleCells<'a>>,
 }
 
 fn render_with<F: Field>(
@@ -221,6 +233,7 @@ fn render_with<F: Field>(
     let classifier = Classifier {
         field,
         transfer: &frame.transfer,
+        table: ClassTable::build(&frame.transfer),
         needs_gradient: frame.transfer.needs_gradient() || shading.is_some(),
         grad_world: world_gradient_matrix(index_from_world.matrix3),
         scalar_clip: frame.overlays.scalar_clip.as_ref(),
@@ -261,7 +274,10 @@ fn render_with<F: Field>(
     let skip = (plan.settings.skip_empty && plan.settings.integrator != Integrator::Preintegrated)
         .then(|| VisibleRanges::of(&frame.transfer, frame.overlays.scalar_clip.as_ref()))
         .flatten()
-        .and_then(|visible| field.macrocells().map(|m| (m, visible)));
+        .and_then(|visible| {
+            let tricubic = plan.settings.interpolation == Interpolation::Tricubic;
+            Some(volume.macrocells()?.visible(&visible, tricubic))
+        });
     let setup = FrameSetup {
         skip,
         overlays: &frame.overlays,
@@ -377,11 +393,6 @@ impl<F: Field> FrameSetup<'_, F> {
         let to_eye = -ray.direction.as_vec3();
         let source = |t: f64| -> Sample {
             let p = m.at(t);
-            if let Some((cells, visible)) = &self.skip {
-                if !visible.intersects(cells.range_at(p)) {
-                    return (Vec3::ZERO, 0.0).into();
-                }
-            }
             if self.table.is_some() {
                 // Pre-integration classifies whole segments from the values at their ends.
                 return Sample {
@@ -411,12 +422,17 @@ impl<F: Field> FrameSetup<'_, F> {
             tolerance: self.tolerance,
             table: self.table.as_ref(),
         };
+        let runs = self
+            .skip
+            .as_ref()
+            .map(|cells| cells.runs(m.origin, m.dir, m.t0, m.t1));
+        let runs = runs.as_deref();
         let mut acc = Accumulator::default();
         if self.overlays.has_surfaces() {
             let hits = self.surface_hits(ray, m, to_eye);
-            march_around_surfaces(&settings, m.t0, m.t1, &hits, &mut acc, source);
+            march_around_surfaces(&settings, m.t0, m.t1, runs, &hits, &mut acc, source);
         } else {
-            march(&settings, m.t0, m.t1, &mut acc, source);
+            march_in(&settings, m.t0, m.t1, runs, &mut acc, source);
         }
         if self.integrator.estimates_error() {
             *error = acc.error_estimate(self.background);
@@ -597,13 +613,14 @@ struct SurfaceHit {
     segment: Segment,
 }
 
-/// The volume integral of `[t0, t1]` with the surface hits (sorted by distance)
-/// composited in depth order, in the settings' order; front to back stops at early
-/// termination.
+/// The volume integral of `[t0, t1]` (visible only inside `runs`, when given) with the
+/// surface hits (sorted by distance) composited in depth order, in the settings' order;
+/// front to back stops at early termination.
 fn march_around_surfaces<S: Into<crate::integrate::Sample>>(
     settings: &MarchSettings,
     t0: f64,
     t1: f64,
+    runs: Option<&[(f64, f64)]>,
     hits: &[SurfaceHit],
     acc: &mut Accumulator,
     source: impl Fn(f64) -> S + Copy,
@@ -612,7 +629,7 @@ fn march_around_surfaces<S: Into<crate::integrate::Sample>>(
         Order::FrontToBack => {
             let mut cursor = t0;
             for h in hits {
-                if !march(settings, cursor, h.t, acc, source) {
+                if !march_in(settings, cursor, h.t, runs, acc, source) {
                     return;
                 }
                 acc.push_back(h.segment, h.t);
@@ -621,16 +638,16 @@ fn march_around_surfaces<S: Into<crate::integrate::Sample>>(
                     return;
                 }
             }
-            march(settings, cursor, t1, acc, source);
+            march_in(settings, cursor, t1, runs, acc, source);
         }
         Order::BackToFront => {
             let mut cursor = t1;
             for h in hits.iter().rev() {
-                march(settings, h.t, cursor, acc, source);
+                march_in(settings, h.t, cursor, runs, acc, source);
                 acc.push_front(h.segment, h.t);
                 cursor = h.t;
             }
-            march(settings, t0, cursor, acc, source);
+            march_in(settings, t0, cursor, runs, acc, source);
         }
     }
 }
@@ -720,7 +737,7 @@ impl<F: Field> FrameSetup<'_, F> {
             match field.grid_dims() {
                 Some(dims) => walk_cells(dims, m.origin, m.dir, m.t0, m.t1, |cell, ta, tb| {
                     // Macrocells first: most cells cannot hold any target value.
-                    if let Some((cells, _)) = &self.skip {
+                    if let Some(cells) = &self.skip {
                         let (lo, hi) = cells.range_at(Vec3::new(
                             cell[0] as f32,
                             cell[1] as f32,

@@ -197,6 +197,126 @@ impl TransferFunction {
     }
 }
 
+/// Bins of a [`ClassTable`] over the transfer function's node range.
+pub const CLASS_TABLE_BINS: usize = 4096;
+
+/// Largest relative error a [`ClassTable`] bin may make (checked at the bin's midpoint,
+/// where linear interpolation of a smooth function errs most); other bins are exact.
+pub const CLASS_TABLE_TOLERANCE: f32 = 1e-6;
+
+/// A transfer function of the value alone, tabulated for the per-sample path: the node range
+/// cut into [`CLASS_TABLE_BINS`] bins, each either interpolated linearly between colour and
+/// extinction at its ends, or marked exact and evaluated by [`TransferFunction::classify`].
+/// A bin is exact when a node lies in it or within 1e-3 bin of it (so kinks and vertical steps
+/// are never smeared), when an end is opaque (infinite extinction), or when interpolation
+/// errs by more than [`CLASS_TABLE_TOLERANCE`] (relative) at its midpoint. Colour is linear
+/// between nodes, so only `-ln(1 - a)` of per-unit-distance opacity is ever approximated.
+#[derive(Clone, Debug)]
+pub struct ClassTable<'a> {
+    transfer: &'a TransferFunction,
+    lo: f64,
+    per_bin: f64,
+    /// Per bin: colour and extinction at its start, then their change over the bin; a NaN
+    /// change of extinction marks an exact bin.
+    bins: Vec<[f32; 8]>,
+}
+
+impl<'a> ClassTable<'a> {
+    /// None when the transfer function needs the gradient or has no value range to tabulate.
+    pub fn build(transfer: &'a TransferFunction) -> Option<ClassTable<'a>> {
+        if transfer.needs_gradient() {
+            return None;
+        }
+        let xs: Vec<f32> = match &transfer.opacity {
+            Opacity::PerUnitDistance { opacity: o, .. } | Opacity::Extinction(o) => o
+                .nodes()
+                .map(|n| n.0)
+                .chain(transfer.color.nodes().map(|n| n.0))
+                .collect(),
+            Opacity::Levoy { .. } => return None,
+        };
+        let lo = xs.iter().copied().fold(f32::INFINITY, f32::min) as f64;
+        let hi = xs.iter().copied().fold(f32::NEG_INFINITY, f32::max) as f64;
+        let n = CLASS_TABLE_BINS;
+        let h = (hi - lo) / n as f64;
+        if !(h > 0.0) || !((lo + h) as f32 > lo as f32) {
+            return None;
+        }
+        let at = |i: f64| (lo + i * h) as f32;
+        let eval = |v: f32| {
+            let (c, s) = transfer.classify(v);
+            [c.x, c.y, c.z, s]
+        };
+        let ends: Vec<[f32; 4]> = (0..=n).map(|i| eval(at(i as f64))).collect();
+        let mut exact = vec![false; n];
+        for x in xs {
+            let u = (x as f64 - lo) / h;
+            let (a, b) = ((u - 1e-3).floor(), (u + 1e-3).floor());
+            for i in [a, b] {
+                if i >= 0.0 && (i as usize) < n {
+                    exact[i as usize] = true;
+                }
+            }
+        }
+        for (i, e) in exact.iter_mut().enumerate() {
+            let (a, b) = (ends[i], ends[i + 1]);
+            let mid = eval(at(i as f64 + 0.5));
+            *e = *e
+                || (0..4).any(|k| {
+                    let lin = 0.5 * (a[k] + b[k]);
+                    !(a[k].is_finite() && b[k].is_finite())
+                        || (lin - mid[k]).abs() > CLASS_TABLE_TOLERANCE * mid[k].abs()
+                });
+        }
+        let bins = exact
+            .iter()
+            .enumerate()
+            .map(|(i, &e)| {
+                let (a, b) = (ends[i], ends[i + 1]);
+                let mut bin = [0.0; 8];
+                for k in 0..4 {
+                    bin[k] = a[k];
+                    bin[4 + k] = b[k] - a[k];
+                }
+                if e {
+                    bin[7] = f32::NAN;
+                }
+                bin
+            })
+            .collect();
+        Some(ClassTable {
+            transfer,
+            lo,
+            per_bin: 1.0 / h,
+            bins,
+        })
+    }
+
+    /// [`TransferFunction::classify`] of `v`, within [`CLASS_TABLE_TOLERANCE`].
+    #[inline]
+    pub fn classify(&self, v: f32) -> (Vec3, f32) {
+        // In f64: an f32 bin position would be off by up to 1/2048 of a bin.
+        let u = (v as f64 - self.lo) * self.per_bin;
+        // Also false for NaN; values outside the nodes go to the exact path.
+        if u >= 0.0 {
+            let i = u as usize;
+            if let Some(b) = self.bins.get(i) {
+                if !b[7].is_nan() {
+                    let f = (u - i as f64) as f32;
+                    let e: [f32; 4] = std::array::from_fn(|k| b[k] + b[4 + k] * f);
+                    return (Vec3::new(e[0], e[1], e[2]), e[3]);
+                }
+            }
+        }
+        self.transfer.classify(v)
+    }
+
+    /// The share of bins interpolated (not exact), for tests and docs.
+    pub fn interpolated_share(&self) -> f64 {
+        self.bins.iter().filter(|b| !b[7].is_nan()).count() as f64 / self.bins.len() as f64
+    }
+}
+
 /// Animation of the value axis (tracks `transfer.scale` / `transfer.shift`, src/track.rs).
 impl TransferFunction {
     /// This function with every node value v (colour and opacity/extinction) moved to
@@ -298,5 +418,65 @@ mod tests {
         assert_eq!(c.opacity_at(17.0, 3.0), 0.0);
         assert_eq!(c.opacity_at(10.0, 0.0), 0.8);
         assert_eq!(c.opacity_at(10.5, 0.0), 0.0);
+    }
+
+    #[test]
+    fn class_table_agrees_with_the_transfer_function() {
+        // Smooth pieces, vertical steps (one to opaque), colour nodes between opacity nodes.
+        // (Opacity stays <= 0.9 on the smooth pieces: closer to 1, the f32 `1 - a` of the
+        // exact path itself is off by more than the tolerance.)
+        let tf = TransferFunction::new(
+            Piecewise::new(&[
+                (-2.0, [0.0, 0.2, 1.0]),
+                (0.37, [1.0, 0.5, 0.0]),
+                (3.0, [0.1, 0.9, 0.3]),
+            ])
+            .unwrap(),
+            Opacity::PerUnitDistance {
+                opacity: Piecewise::new(&[
+                    (-1.0, [0.0]),
+                    (0.5, [0.3]),
+                    (0.5, [0.9]),
+                    (2.0, [0.9]),
+                    (2.0, [1.0]),
+                ])
+                .unwrap(),
+                unit_distance: 0.7,
+            },
+        );
+        let table = ClassTable::build(&tf).unwrap();
+        // Exact: the opaque fifth of the range, and the bins at nodes.
+        assert!(
+            table.interpolated_share() > 0.75,
+            "{}",
+            table.interpolated_share()
+        );
+        let mut worst = 0.0f32;
+        for k in 0..200_001 {
+            let v = -3.0 + 7.0 * k as f32 / 200_000.0;
+            let (c0, s0) = tf.classify(v);
+            let (c1, s1) = table.classify(v);
+            if s0.is_infinite() {
+                assert_eq!(s1, s0, "at {v}");
+                continue;
+            }
+            let rel = |a: f32, b: f32| (a - b).abs() / b.abs().max(1e-30);
+            worst = worst.max(rel(s1, s0));
+            assert!((c1 - c0).abs().max_element() < 1e-6, "colour at {v}");
+        }
+        // Interpolation errs most at bin midpoints, where the build checked it.
+        assert!(
+            worst <= 1.5 * CLASS_TABLE_TOLERANCE,
+            "worst relative error {worst}"
+        );
+        // Exactly at and around the vertical step, and outside the nodes: exact.
+        for v in [0.5, 0.5 - 1e-7, 0.5 + 1e-7, -9.0, 9.0, 2.0, 2.0 - 1e-7] {
+            assert_eq!(table.classify(v), tf.classify(v), "at {v}");
+        }
+        assert_eq!(table.classify(f32::NAN), (Vec3::ZERO, 0.0));
+        // Gradient-dependent classification is not tabulated.
+        let mut g = tf.clone();
+        g.gradient_opacity = Some(Piecewise::new(&[(0.0, [1.0])]).unwrap());
+        assert!(ClassTable::build(&g).is_none());
     }
 }

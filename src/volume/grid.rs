@@ -21,11 +21,6 @@ pub trait Field: Sync {
         None
     }
 
-    /// Min/max macrocells for empty-space skipping, for fields stored as a dense grid.
-    fn macrocells(&self) -> Option<crate::accel::Macrocells> {
-        None
-    }
-
     /// The 8 corner values of cell `c` (`v[i + 2j + 4k]`), when [`Field::grid_dims`] is Some.
     fn cell(&self, _c: [usize; 3]) -> [f64; 8] {
         [0.0; 8]
@@ -123,10 +118,6 @@ macro_rules! dense_field_methods {
             self.0.max
         }
 
-        fn macrocells(&self) -> Option<crate::accel::Macrocells> {
-            Some(crate::accel::Macrocells::build(&self.0))
-        }
-
         fn grid_dims(&self) -> Option<[usize; 3]> {
             Some(self.0.dims)
         }
@@ -155,8 +146,9 @@ impl<T: Voxel> Field for Trilinear<'_, T> {
     fn sample(&self, p: Vec3) -> f32 {
         let g = &self.0;
         let p = p.clamp(Vec3::ZERO, g.max);
-        // The cell's lower corner; on the upper border, the last cell with fraction 1.
-        let c = p.floor().min((g.max - 1.0).max(Vec3::ZERO));
+        // The cell's lower corner (truncation is floor here: p >= 0); on the upper border,
+        // the last cell with fraction 1.
+        let c = p.as_uvec3().as_vec3().min((g.max - 1.0).max(Vec3::ZERO));
         let f = p - c;
         let base = c.x as usize + g.dims[0] * (c.y as usize + g.dims[1] * c.z as usize);
         let [sx, sy, sz] = g.step;

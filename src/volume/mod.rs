@@ -292,6 +292,8 @@ pub struct Volume {
     pub geometry: Geometry,
     pub data: VoxelData,
     pub stats: ValueStats,
+    /// Min/max macrocells for empty-space skipping, built on first use.
+    macrocells: std::sync::OnceLock<crate::accel::Macrocells>,
 }
 
 impl Volume {
@@ -311,7 +313,14 @@ impl Volume {
             geometry,
             data,
             stats,
+            macrocells: std::sync::OnceLock::new(),
         })
+    }
+
+    /// The volume's min/max macrocells (built once, on first use).
+    pub fn macrocells(&self) -> &crate::accel::Macrocells {
+        self.macrocells
+            .get_or_init(|| crate::with_grid!(self, g => crate::accel::Macrocells::build(&g)))
     }
 
     /// The finite value range, or (0, 0) when no voxel is finite.

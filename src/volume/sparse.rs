@@ -5,9 +5,8 @@
 //! In: bricks from [`SparseBuilder`] (the VDB reader, or a procedural fill). Out:
 //! [`SparseVolume`], a [`Field`] whose nearest / trilinear / tricubic samples are exactly
 //! those of the dense copy ([`SparseVolume::to_volume`]) -- the same arithmetic on the same
-//! values -- and which answers, per brick, the range of values any trilinear sample there can
-//! take ([`SparseVolume::support_range`]), so a ray marcher can skip empty bricks
-//! ([`SparseVolume::brick_is_empty`], [`SparseVolume::brick_exit`]).
+//! values -- and whose macrocells are its bricks ([`SparseVolume::macrocells`]), so a ray
+//! marcher skips bricks that the transfer function shows as empty.
 //!
 //! Index space is the renderer's: voxel centres on integer coordinates `[0, dims-1]`, local
 //! index (0, 0, 0) being the file's index `index_offset`. Bricks are aligned to the file's
@@ -17,7 +16,7 @@
 
 use super::grid::Field;
 use super::{Geometry, ScalarType, ValueStats, Volume, VolumeError, VoxelData};
-use glam::{DVec3, Vec3};
+use glam::Vec3;
 
 /// Brick edge in voxels (OpenVDB's leaf size).
 pub const BRICK: usize = 8;
@@ -45,8 +44,8 @@ pub struct SparseVolume {
     leaves: Vec<f32>,
     /// Tile values; tile 0 is the background.
     tiles: Vec<f32>,
-    /// Per brick: (min, max) of every trilinear sample whose cell's lower corner is in it.
-    support: Vec<(f32, f32)>,
+    /// One macrocell per brick: (min, max) of every value a sample in it can read.
+    macrocells: crate::accel::Macrocells,
     max: Vec3,
     /// Offset to the +1 neighbour along each axis (0 on an axis of one point).
     step: [usize; 3],
@@ -209,7 +208,7 @@ impl SparseBuilder {
             slots: self.slots,
             leaves: self.leaves,
             tiles: self.tiles,
-            support: Vec::new(),
+            macrocells: crate::accel::Macrocells::from_ranges([1; 3], 3, [0; 3], vec![(0.0, 0.0)]),
             max,
             step,
         };
@@ -282,7 +281,7 @@ impl SparseVolume {
         self.slots.len() * size_of::<u32>()
             + self.leaves.len() * size_of::<f32>()
             + self.tiles.len() * size_of::<f32>()
-            + self.support.len() * size_of::<(f32, f32)>()
+            + self.slots.len() * size_of::<(f32, f32)>()
     }
 
     /// Bytes of the dense f32 copy of the box.
@@ -345,27 +344,31 @@ impl SparseVolume {
     fn compute_ranges(&mut self) {
         let [nx, ny, nz] = self.bricks;
         let own: Vec<(f32, f32)> = (0..self.slots.len()).map(|b| self.brick_range(b)).collect();
-        let mut support = vec![(f32::INFINITY, f32::NEG_INFINITY); own.len()];
+        // A sample in brick b reads points of b and of its neighbours (the tricubic stencil
+        // reaches one point below and two above), so each cell is the union of 3^3 bricks.
+        let mut union = vec![(f32::INFINITY, f32::NEG_INFINITY); own.len()];
         for bz in 0..nz {
             for by in 0..ny {
                 for bx in 0..nx {
                     let mut r = (f32::INFINITY, f32::NEG_INFINITY);
-                    for dz in 0..2 {
-                        for dy in 0..2 {
-                            for dx in 0..2 {
-                                let (x, y, z) = (bx + dx, by + dy, bz + dz);
-                                if x < nx && y < ny && z < nz {
-                                    let o = own[x + nx * (y + ny * z)];
-                                    r = (r.0.min(o.0), r.1.max(o.1));
-                                }
+                    for z in bz.saturating_sub(1)..(bz + 2).min(nz) {
+                        for y in by.saturating_sub(1)..(by + 2).min(ny) {
+                            for x in bx.saturating_sub(1)..(bx + 2).min(nx) {
+                                let o = own[x + nx * (y + ny * z)];
+                                r = (r.0.min(o.0), r.1.max(o.1));
                             }
                         }
                     }
-                    support[bx + nx * (by + ny * bz)] = r;
+                    union[bx + nx * (by + ny * bz)] = r;
                 }
             }
         }
-        self.support = support;
+        self.macrocells = crate::accel::Macrocells::from_ranges(
+            self.bricks,
+            BRICK.trailing_zeros(),
+            self.shift,
+            union,
+        );
         // Value statistics over the voxels of the box (leaves, tiles, background bricks).
         let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
         let (mut nan_count, mut inf_count) = (0usize, 0usize);
@@ -397,55 +400,9 @@ impl SparseVolume {
         };
     }
 
-    /// The brick of the cell whose lower corner a trilinear sample at `p` uses.
-    #[inline]
-    fn cell_brick(&self, p: Vec3) -> usize {
-        let c = self.cell_corner(p);
-        let g = [0, 1, 2].map(|a| (c[a] as usize + self.shift[a]) / BRICK);
-        g[0] + self.bricks[0] * (g[1] + self.bricks[1] * g[2])
-    }
-
-    #[inline(always)]
-    fn cell_corner(&self, p: Vec3) -> Vec3 {
-        p.clamp(Vec3::ZERO, self.max)
-            .floor()
-            .min((self.max - 1.0).max(Vec3::ZERO))
-    }
-
-    /// (min, max) of every value a trilinear sample can take at any point whose cell (lower
-    /// corner) lies in the same brick as `p`'s: the brick of `p` and its +x, +y, +z
-    /// neighbours. For skipping: if the transfer function is invisible on this range, the
-    /// ray can jump to [`SparseVolume::brick_exit`].
-    #[inline]
-    pub fn support_range(&self, p: Vec3) -> (f32, f32) {
-        self.support[self.cell_brick(p)]
-    }
-
-    /// Whether every trilinear sample in `p`'s brick is exactly the background value.
-    #[inline]
-    pub fn brick_is_empty(&self, p: Vec3) -> bool {
-        let (lo, hi) = self.support_range(p);
-        lo.to_bits() == self.background.to_bits() && hi.to_bits() == self.background.to_bits()
-    }
-
-    /// The ray parameter at which the index-space ray `o + t d` leaves the brick of cells that
-    /// contains the point at parameter `t` (>= t; the support region of
-    /// [`SparseVolume::support_range`] is a box of 8 cells per axis).
-    pub fn brick_exit(&self, o: DVec3, d: DVec3, t: f64) -> f64 {
-        let p = o + d * t;
-        let c = self.cell_corner(p.as_vec3());
-        let mut exit = f64::INFINITY;
-        for a in 0..3 {
-            let g = c[a] as usize + self.shift[a];
-            let lo = (g / BRICK * BRICK) as f64 - self.shift[a] as f64;
-            let hi = lo + BRICK as f64;
-            if d[a] > 0.0 {
-                exit = exit.min((hi - o[a]) / d[a]);
-            } else if d[a] < 0.0 {
-                exit = exit.min((lo - o[a]) / d[a]);
-            }
-        }
-        exit.max(t)
+    /// The bricks as macrocells, for empty-space skipping.
+    pub fn macrocells(&self) -> &crate::accel::Macrocells {
+        &self.macrocells
     }
 }
 
@@ -554,6 +511,7 @@ impl Field for SparseTricubic<'_> {
 mod tests {
     use super::*;
     use crate::volume::grid::{GridView, Nearest, Tricubic, Trilinear};
+    use glam::DVec3;
 
     /// A small deterministic generator (no dependency).
     struct Lcg(u64);
@@ -656,31 +614,22 @@ mod tests {
     }
 
     #[test]
-    fn empty_bricks_and_exits() {
+    fn bricks_are_macrocells_that_bound_their_samples() {
         let dense = test_volume([40, 16, 16]);
         let s = SparseVolume::from_volume(&dense, 0.0).unwrap();
-        // x in [32, 40): zero everywhere, and its +x neighbour does not exist.
-        assert!(s.brick_is_empty(Vec3::new(35.0, 3.0, 3.0)));
-        // x in [8, 16) holds the sphere; x in [24, 32) touches the 0.5 slab on its -x side
-        // only through brick [16, 24), which is not its support.
-        assert!(!s.brick_is_empty(Vec3::new(9.0, 7.0, 11.0)));
-        assert!(s.brick_is_empty(Vec3::new(25.0, 1.0, 1.0)));
-        // [8, 16) has [16, 24) as its +x neighbour: the cell at x = 15 reads x = 16.
-        assert!(s.support_range(Vec3::new(15.5, 0.0, 0.0)).1 >= 0.5);
-        let exit = s.brick_exit(DVec3::new(-1.0, 1.0, 1.0), DVec3::X, 2.0);
-        assert_eq!(exit, 9.0);
-        let exit = s.brick_exit(DVec3::new(30.0, 1.0, 1.0), -DVec3::X, 1.0);
-        assert_eq!(exit, 6.0);
-        // Every sample in an empty brick is the background.
+        let m = s.macrocells();
+        // x in [32, 40) and its neighbour [24, 32) are zero everywhere.
+        assert_eq!(m.range_at(Vec3::new(35.0, 3.0, 3.0)), (0.0, 0.0));
+        // [8, 16) holds the sphere.
+        assert!(m.range_at(Vec3::new(9.0, 7.0, 11.0)).1 > 0.0);
+        // Every sample lies in its brick's range.
         let mut rng = Lcg(3);
         for _ in 0..2000 {
             let p = Vec3::new(rng.next() * 39.0, rng.next() * 15.0, rng.next() * 15.0);
-            if s.brick_is_empty(p) {
-                assert_eq!(SparseTrilinear(&s).sample(p), 0.0, "{p}");
+            let (lo, hi) = m.range_at(p);
+            for v in [SparseTrilinear(&s).sample(p), SparseNearest(&s).sample(p)] {
+                assert!(lo <= v && v <= hi, "{p}: {v} outside {lo}..{hi}");
             }
-            let (lo, hi) = s.support_range(p);
-            let v = SparseTrilinear(&s).sample(p);
-            assert!(lo <= v && v <= hi, "{p}: {v} outside {lo}..{hi}");
         }
     }
 
