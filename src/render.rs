@@ -24,7 +24,7 @@ use crate::scatter::{choose_shadow_method, Extinction, ShadowRays, Transmittance
 use crate::scene::{Blend, Integrator, Interpolation, OpticalModel, Order, ShadowMethod};
 use crate::shade::{world_gradient_matrix, Light, Shading};
 use crate::transfer::{ClassTable, TransferFunction};
-use crate::volume::grid::{Field, Nearest, Tricubic, Trilinear};
+use crate::volume::grid::{Field, Nearest, Tricubic, Trilinear, TrilinearWithGradients};
 use crate::volume::procedural::Procedural;
 use crate::with_grid;
 use glam::{DAffine3, DVec3, Mat3, Vec3};
@@ -75,10 +75,18 @@ fn render_some(
             },
         };
     }
+    let needs_gradient = frame.transfer.needs_gradient() || plan.shading.is_some();
     match (volume, plan.settings.interpolation) {
-        (VolumeSource::Grid(v), Interpolation::Trilinear) => {
-            with_grid!(v, g => render_with(&Trilinear(g), volume, plan, frame, only))
-        }
+        (VolumeSource::Grid(v), Interpolation::Trilinear) => match v.point_gradients() {
+            Some(gradients) if needs_gradient => with_grid!(v, g => render_with(
+                &TrilinearWithGradients(g, gradients),
+                volume,
+                plan,
+                frame,
+                only
+            )),
+            _ => with_grid!(v, g => render_with(&Trilinear(g), volume, plan, frame, only)),
+        },
         (VolumeSource::Grid(v), Interpolation::Nearest) => {
             with_grid!(v, g => render_with(&Nearest(g), volume, plan, frame, only))
         }

@@ -134,8 +134,83 @@ impl<T: Voxel> Field for Nearest<'_, T> {
     #[inline]
     fn sample(&self, p: Vec3) -> f32 {
         let g = &self.0;
-        let q = (p.clamp(Vec3::ZERO, g.max) + 0.5).floor().min(g.max);
+        // Truncation is floor here: the position is >= 0.5.
+        let q = (p.clamp(Vec3::ZERO, g.max) + 0.5)
+            .as_uvec3()
+            .as_vec3()
+            .min(g.max);
         g.at(q.x as usize, q.y as usize, q.z as usize)
+    }
+}
+
+impl<T: Voxel> GridView<'_, T> {
+    /// Trilinear interpolation at index position `p` of the per-point quantity `v(linear
+    /// index)` (the voxels, or their gradients).
+    #[inline(always)]
+    fn trilinear<Q: Lerp>(&self, p: Vec3, v: impl Fn(usize) -> Q) -> Q {
+        let p = p.clamp(Vec3::ZERO, self.max);
+        // The cell's lower corner (truncation is floor here: p >= 0); on the upper border,
+        // the last cell with fraction 1.
+        let c = p.as_uvec3().as_vec3().min((self.max - 1.0).max(Vec3::ZERO));
+        let f = p - c;
+        let base = c.x as usize + self.dims[0] * (c.y as usize + self.dims[1] * c.z as usize);
+        let [sx, sy, sz] = self.step;
+        let v = |o: usize| v(base + o);
+        let x00 = Q::lerp(v(0), v(sx), f.x);
+        let x10 = Q::lerp(v(sy), v(sy + sx), f.x);
+        let x01 = Q::lerp(v(sz), v(sz + sx), f.x);
+        let x11 = Q::lerp(v(sz + sy), v(sz + sy + sx), f.x);
+        Q::lerp(Q::lerp(x00, x10, f.y), Q::lerp(x01, x11, f.y), f.z)
+    }
+
+    /// The index-space gradient at every grid point, by central differences (one-sided on
+    /// the border, zero along an axis of one point): what [`Field::gradient`] gives there.
+    pub fn point_gradients(&self) -> Vec<Vec3> {
+        use rayon::prelude::*;
+        let [nx, ny, nz] = self.dims;
+        let mut out = vec![Vec3::ZERO; nx * ny * nz];
+        out.par_chunks_mut(nx * ny)
+            .enumerate()
+            .for_each(|(k, slab)| {
+                let d = |i: usize, n: usize| (i.saturating_sub(1), (i + 1).min(n - 1));
+                for j in 0..ny {
+                    for i in 0..nx {
+                        let mut g = Vec3::ZERO;
+                        let axes = [(d(i, nx), 0), (d(j, ny), 1), (d(k, nz), 2)];
+                        for ((lo, hi), a) in axes {
+                            if hi > lo {
+                                let at = |x: usize| match a {
+                                    0 => self.at(x, j, k),
+                                    1 => self.at(i, x, k),
+                                    _ => self.at(i, j, x),
+                                };
+                                g[a] = (at(hi) - at(lo)) / (hi - lo) as f32;
+                            }
+                        }
+                        slab[i + nx * j] = g;
+                    }
+                }
+            });
+        out
+    }
+}
+
+/// Linear interpolation, for [`GridView::trilinear`].
+trait Lerp: Copy {
+    fn lerp(a: Self, b: Self, t: f32) -> Self;
+}
+
+impl Lerp for f32 {
+    #[inline(always)]
+    fn lerp(a: f32, b: f32, t: f32) -> f32 {
+        a + (b - a) * t
+    }
+}
+
+impl Lerp for Vec3 {
+    #[inline(always)]
+    fn lerp(a: Vec3, b: Vec3, t: f32) -> Vec3 {
+        a + (b - a) * t
     }
 }
 
@@ -144,21 +219,27 @@ impl<T: Voxel> Field for Trilinear<'_, T> {
 
     #[inline]
     fn sample(&self, p: Vec3) -> f32 {
-        let g = &self.0;
-        let p = p.clamp(Vec3::ZERO, g.max);
-        // The cell's lower corner (truncation is floor here: p >= 0); on the upper border,
-        // the last cell with fraction 1.
-        let c = p.as_uvec3().as_vec3().min((g.max - 1.0).max(Vec3::ZERO));
-        let f = p - c;
-        let base = c.x as usize + g.dims[0] * (c.y as usize + g.dims[1] * c.z as usize);
-        let [sx, sy, sz] = g.step;
-        let d = g.data;
-        let v = |o: usize| d[base + o].to_f32();
-        let x00 = lerp(v(0), v(sx), f.x);
-        let x10 = lerp(v(sy), v(sy + sx), f.x);
-        let x01 = lerp(v(sz), v(sz + sx), f.x);
-        let x11 = lerp(v(sz + sy), v(sz + sy + sx), f.x);
-        lerp(lerp(x00, x10, f.y), lerp(x01, x11, f.y), f.z)
+        self.0.trilinear(p, |i| self.0.data[i].to_f32())
+    }
+}
+
+/// Trilinear interpolation with precomputed gradients ([`GridView::point_gradients`]):
+/// the gradient at `p` is the trilinear interpolation of the points' gradients (8 reads
+/// instead of 6 trilinear samples), for shading and gradient opacity.
+#[derive(Clone, Copy)]
+pub struct TrilinearWithGradients<'a, T>(pub GridView<'a, T>, pub &'a [Vec3]);
+
+impl<T: Voxel> Field for TrilinearWithGradients<'_, T> {
+    dense_field_methods!();
+
+    #[inline]
+    fn sample(&self, p: Vec3) -> f32 {
+        self.0.trilinear(p, |i| self.0.data[i].to_f32())
+    }
+
+    #[inline]
+    fn gradient(&self, p: Vec3) -> Vec3 {
+        self.0.trilinear(p, |i| self.1[i])
     }
 }
 
@@ -215,11 +296,6 @@ fn catmull_rom(t: f32) -> [f32; 4] {
         0.5 * (-3.0 * t3 + 4.0 * t2 + t),
         0.5 * (t3 - t2),
     ]
-}
-
-#[inline(always)]
-fn lerp(a: f32, b: f32, t: f32) -> f32 {
-    a + (b - a) * t
 }
 
 /// Runs `$body` with `$g` bound to a [`GridView`] of the volume's own voxel type.
@@ -296,6 +372,49 @@ mod tests {
                 (g - Vec3::new(2.0, -3.0, 0.5)).abs().max_element() < 1e-6,
                 "at {p}: {g}"
             );
+        }
+    }
+
+    #[test]
+    fn precomputed_gradients_match_central_differences() {
+        // Linear field: the slope everywhere.
+        let (v, dims) = ramp_grid();
+        let g = GridView::new(&v, dims);
+        let grads = g.point_gradients();
+        let t = TrilinearWithGradients(g, &grads);
+        for p in [
+            Vec3::new(0.3, 1.7, 3.9),
+            Vec3::ZERO,
+            Vec3::new(3.0, 2.0, 4.0),
+        ] {
+            assert!(
+                (t.gradient(p) - Vec3::new(2.0, -3.0, 0.5))
+                    .abs()
+                    .max_element()
+                    < 1e-6
+            );
+            assert_eq!(t.sample(p), Trilinear(g).sample(p));
+        }
+        // A curved field: at grid points, the on-the-fly gradient (border included; up to
+        // the rounding of a trilinear sample with fraction 1 on the upper border).
+        let dims = [5, 4, 3];
+        let w: Vec<f32> = (0..60)
+            .map(|n| {
+                let (i, j, k) = ((n % 5) as f32, ((n / 5) % 4) as f32, (n / 20) as f32);
+                i * i * 0.5 - j * k + (0.7 * i).sin()
+            })
+            .collect();
+        let g = GridView::new(&w, dims);
+        let grads = g.point_gradients();
+        for k in 0..3 {
+            for j in 0..4 {
+                for i in 0..5 {
+                    let p = Vec3::new(i as f32, j as f32, k as f32);
+                    let want = Trilinear(g).gradient(p);
+                    let got = TrilinearWithGradients(g, &grads).gradient(p);
+                    assert!((got - want).abs().max_element() <= 1e-6 * want.abs().max_element());
+                }
+            }
         }
     }
 

@@ -294,7 +294,14 @@ pub struct Volume {
     pub stats: ValueStats,
     /// Min/max macrocells for empty-space skipping, built on first use.
     macrocells: std::sync::OnceLock<crate::accel::Macrocells>,
+    /// Index-space gradients at the grid points, built on first use by shading or
+    /// gradient opacity (None: over [`GRADIENT_BYTES_LIMIT`]).
+    gradients: std::sync::OnceLock<Option<Vec<glam::Vec3>>>,
 }
+
+/// The largest precomputed gradient volume (12 bytes per voxel); larger volumes compute
+/// gradients on the fly from six samples.
+pub const GRADIENT_BYTES_LIMIT: usize = 2 << 30;
 
 impl Volume {
     /// Builds a volume, checking that the data fills the grid and the geometry is valid.
@@ -314,7 +321,20 @@ impl Volume {
             data,
             stats,
             macrocells: std::sync::OnceLock::new(),
+            gradients: std::sync::OnceLock::new(),
         })
+    }
+
+    /// The grid points' gradients ([`grid::GridView::point_gradients`]), built once; None
+    /// when they would take more than [`GRADIENT_BYTES_LIMIT`].
+    pub fn point_gradients(&self) -> Option<&[glam::Vec3]> {
+        self.gradients
+            .get_or_init(|| {
+                (self.geometry.voxel_count() * std::mem::size_of::<glam::Vec3>()
+                    <= GRADIENT_BYTES_LIMIT)
+                    .then(|| crate::with_grid!(self, g => g.point_gradients()))
+            })
+            .as_deref()
     }
 
     /// The volume's min/max macrocells (built once, on first use).
