@@ -77,11 +77,22 @@ impl Shading {
                 }
                 diffuse += radiance * ndl.max(0.0);
                 if ndl > 0.0 && spec > 0.0 {
-                    specular += radiance * spec.powf(self.specular_power);
+                    specular += radiance * power(spec, self.specular_power);
                 }
             }
         }
         color * (self.ambient + self.diffuse * diffuse) + self.specular * specular
+    }
+}
+
+/// `x^p` for `x > 0`: by repeated squaring when `p` is a whole number up to 256 (the usual
+/// specular powers; within a few ulps of `powf`, and several times faster), else `powf`.
+#[inline]
+fn power(x: f32, p: f32) -> f32 {
+    if p.fract() == 0.0 && (0.0..=256.0).contains(&p) {
+        x.powi(p as i32)
+    } else {
+        x.powf(p)
     }
 }
 
@@ -103,6 +114,16 @@ mod tests {
             specular_power: 10.0,
             model: ShadingModel::BlinnPhong,
             two_sided: false,
+        }
+    }
+
+    #[test]
+    fn whole_powers_agree_with_powf() {
+        for p in [1.0f32, 2.0, 10.0, 37.0, 128.0, 256.0, 10.5, 300.0] {
+            for x in [1e-3f32, 0.2, 0.5, 0.93, 0.999, 1.0] {
+                let (got, want) = (power(x, p), x.powf(p));
+                assert!((got - want).abs() <= 1e-5 * want + 1e-37, "{x}^{p}: {got} vs {want}");
+            }
         }
     }
 
