@@ -10,10 +10,11 @@
 
 use crate::anim::frame_params;
 use crate::error::{Error, Result};
-use crate::plan::Plan;
+use crate::plan::{Plan, VolumeSource};
 use crate::render::{clip_to_box, render_frame};
 use crate::scene::Scene;
 use crate::volume::grid::{Field, GridView, Trilinear};
+use crate::volume::sparse::SparseVolume;
 use crate::volume::Voxel;
 use glam::{DVec3, Vec3};
 use std::path::{Path, PathBuf};
@@ -28,6 +29,8 @@ pub struct BenchOptions {
     pub runs: usize,
     /// Where the scene files and bench.md go.
     pub out_dir: PathBuf,
+    /// Only the rows whose name contains this text.
+    pub only: Option<String>,
 }
 
 /// What a row changes against its base scene.
@@ -47,21 +50,55 @@ enum Variant {
     EverySample,
     /// Macrocells of this edge instead of accel::SIZE.
     Macrocell(usize),
+    /// The volume in linear or 8^3-bricked layout (a SparseVolume), seen from `view`.
+    Layout {
+        bricked: bool,
+        view: View,
+    },
+}
+
+/// Where the camera looks from, for the layout rows: rays along the grid's rows (x, the
+/// linear layout's best case), across slices (z, its worst) or diagonally (the base camera).
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum View {
+    Diagonal,
+    AlongX,
+    AlongZ,
+}
+
+impl View {
+    fn name(self) -> &'static str {
+        match self {
+            View::Diagonal => "diagonal",
+            View::AlongX => "x",
+            View::AlongZ => "z",
+        }
+    }
+
+    fn position(self) -> &'static str {
+        match self {
+            View::Diagonal => "[2.4, 1.8, 3.4]",
+            View::AlongX => "[4.5, 0.3, 0.2]",
+            View::AlongZ => "[0.2, 0.3, 4.5]",
+        }
+    }
 }
 
 impl Variant {
-    fn label(self) -> &'static str {
+    fn label(self) -> String {
         match self {
-            Variant::Base => "",
-            Variant::UnusedClipPlane => " +unused clip plane",
-            Variant::UnusedScalarClip => " +unused scalar_clip",
-            Variant::UnusedLight => " +unused light",
-            Variant::SkipOff => " skip_empty=off",
-            Variant::EverySample => " ET=0 skip=off",
-            Variant::Macrocell(4) => " macrocell 4",
-            Variant::Macrocell(8) => " macrocell 8",
-            Variant::Macrocell(16) => " macrocell 16",
-            Variant::Macrocell(_) => " macrocell other",
+            Variant::Base => "".into(),
+            Variant::UnusedClipPlane => " +unused clip plane".into(),
+            Variant::UnusedScalarClip => " +unused scalar_clip".into(),
+            Variant::UnusedLight => " +unused light".into(),
+            Variant::SkipOff => " skip_empty=off".into(),
+            Variant::EverySample => " ET=0 skip=off".into(),
+            Variant::Macrocell(edge) => format!(" macrocell {edge}"),
+            Variant::Layout { bricked, view } => format!(
+                " {} layout, view {}",
+                if bricked { "bricked" } else { "linear" },
+                view.name()
+            ),
         }
     }
 }
@@ -90,6 +127,7 @@ impl Spec {
     }
 
     fn slug(&self) -> String {
+        let layout;
         format!(
             "ml{}_{}_{}_s{}{}",
             self.n,
@@ -104,6 +142,14 @@ impl Spec {
                 Variant::SkipOff => "_noskip",
                 Variant::EverySample => "_every",
                 Variant::Macrocell(_) => "_mc",
+                Variant::Layout { bricked, view } => {
+                    layout = format!(
+                        "_{}_{}",
+                        if bricked { "bricked" } else { "linear" },
+                        view.name()
+                    );
+                    &layout
+                }
             }
         )
     }
@@ -129,7 +175,7 @@ height = 512
 frames = "0"
 
 [camera]
-position = [2.4, 1.8, 3.4]
+position = {position}
 focal_point = [0.0, 0.0, 0.0]
 up = [0.0, 1.0, 0.0]
 fov = 34.0
@@ -149,6 +195,10 @@ unit_distance = 0.02
 "#,
             name = self.name(),
             n = self.n,
+            position = match self.variant {
+                Variant::Layout { view, .. } => view.position(),
+                _ => View::Diagonal.position(),
+            },
         );
         if self.shaded {
             s += "\n[shading]\nambient = 0.1\ndiffuse = 0.7\nspecular = 0.2\nspecular_power = 10.0\n";
@@ -229,6 +279,19 @@ fn specs(quick: bool) -> Vec<Spec> {
         },
         Variant::EverySample,
     ));
+    // Layouts: linear (the base row is linear, diagonal) and bricked, three views.
+    for (bricked, view) in [
+        (false, View::AlongX),
+        (false, View::AlongZ),
+        (true, View::Diagonal),
+        (true, View::AlongX),
+        (true, View::AlongZ),
+    ] {
+        v.push(with(
+            base(256, true, false, 0.5, 2),
+            Variant::Layout { bricked, view },
+        ));
+    }
     for edge in [4, 8, 16] {
         v.push(with(
             base(256, false, false, 0.5, 2),
@@ -302,7 +365,16 @@ fn measure(spec: &Spec, dir: &Path, runs: usize) -> Result<Row> {
     std::fs::write(&path, &text).map_err(|e| Error::usage(format!("{}: {e}", path.display())))?;
     reset_peak_rss();
     let scene = Scene::parse(&path, text)?;
-    let plan = Plan::new(&scene)?;
+    let mut plan = Plan::new(&scene)?;
+    if let (Variant::Layout { bricked: true, .. }, VolumeSource::Grid(v)) =
+        (spec.variant, &plan.volume)
+    {
+        // The Marschner-Lobb field has no constant brick: every brick becomes a leaf.
+        plan.volume = VolumeSource::Sparse(
+            SparseVolume::from_volume(v, 0.0)
+                .map_err(|e| Error::usage(format!("{}: {}", path.display(), e.message)))?,
+        );
+    }
     let frame = frame_params(&plan, plan.frames[0]);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(spec.threads)
@@ -322,8 +394,9 @@ fn measure(spec: &Spec, dir: &Path, runs: usize) -> Result<Row> {
     });
     let peak_mib = status_mib("VmHWM:");
     let volume_mib = match &plan.volume {
-        crate::plan::VolumeSource::Grid(v) => v.data.size_bytes() as f64 / (1024.0 * 1024.0),
-        _ => f64::NAN,
+        VolumeSource::Grid(v) => v.data.size_bytes() as f64 / (1024.0 * 1024.0),
+        VolumeSource::Sparse(v) => v.memory_bytes() as f64 / (1024.0 * 1024.0),
+        VolumeSource::Analytic { .. } => f64::NAN,
     };
     let min = times.iter().cloned().fold(f64::INFINITY, f64::min);
     Ok(Row {
@@ -498,7 +571,12 @@ pub fn run(opts: &BenchOptions) -> Result<String> {
     eprintln!("bench: trilinear sampling ceiling (1 core, 128^3 and 256^3)...");
     let ceil = ceilings();
     let mut rows = Vec::new();
-    for spec in specs(opts.quick) {
+    let wanted = |s: &Spec| {
+        opts.only
+            .as_ref()
+            .is_none_or(|o| s.name().contains(o.as_str()))
+    };
+    for spec in specs(opts.quick).into_iter().filter(wanted) {
         let row = measure(&spec, &dir, opts.runs.max(1))?;
         eprintln!("bench: {:<44} {:>8.4} s", spec.name(), row.median);
         rows.push(row);

@@ -81,6 +81,9 @@ pub struct BenchArgs {
     /// Directory for the generated scene files and bench.md.
     #[arg(long, default_value = "out/bench")]
     pub out: PathBuf,
+    /// Only the rows whose name contains this text (e.g. "layout", "256^3 dense").
+    #[arg(long)]
+    pub only: Option<String>,
 }
 
 /// `volbatch convert IN OUT`.
@@ -289,6 +292,7 @@ pub fn run(cli: Cli) -> Result<u8> {
                 vtk: args.vtk,
                 runs: args.runs,
                 out_dir: args.out,
+                only: args.only,
             };
             print!("{}", crate::bench::run(&opts)?);
             Ok(0)

@@ -45,6 +45,12 @@ impl ScalarClip {
         w
     }
 
+    /// Whether one range holds every value in `[lo, hi]` strictly inside (so it never clips
+    /// a sample there, and no range boundary is crossed).
+    pub fn keeps_all_of(&self, lo: f32, hi: f32) -> bool {
+        self.ranges.iter().any(|&(a, b)| a < lo && hi < b)
+    }
+
     /// The value ranges with non-zero weight.
     pub fn support(&self) -> Vec<(f32, f32)> {
         self.ranges
@@ -206,6 +212,23 @@ pub struct Overlays {
 }
 
 impl Overlays {
+    /// These overlays without a scalar clip that keeps every value a sample of the volume
+    /// can take (`values`; None when unknown): such a clip costs time and changes nothing.
+    pub fn without_unused_clip(
+        &self,
+        values: Option<(f32, f32)>,
+    ) -> std::borrow::Cow<'_, Overlays> {
+        match (&self.scalar_clip, values) {
+            (Some(c), Some((lo, hi))) if c.keeps_all_of(lo, hi) => {
+                std::borrow::Cow::Owned(Overlays {
+                    scalar_clip: None,
+                    ..self.clone()
+                })
+            }
+            _ => std::borrow::Cow::Borrowed(self),
+        }
+    }
+
     /// Whether rays must look for surface hits: slices, isosurfaces, or the boundaries
     /// of hard scalar clip ranges (which split segments so clipping is exact).
     pub fn has_surfaces(&self) -> bool {

@@ -238,13 +238,24 @@ fn render_with<F: Field>(
     let geometry = volume.geometry();
     let index_from_world = geometry.index_from_world();
     let shading = plan.shading;
+    let tricubic = plan.settings.interpolation == Interpolation::Tricubic;
+    // The values samples can take: the data's range (widened by Catmull-Rom overshoot).
+    let values = match volume {
+        VolumeSource::Analytic { .. } => None,
+        _ => {
+            let (lo, hi) = volume.value_range();
+            let w = if tricubic { hi - lo } else { 0.0 };
+            Some(((lo - w) as f32, (hi + w) as f32))
+        }
+    };
+    let overlays = frame.overlays.without_unused_clip(values);
     let classifier = Classifier {
         field,
         transfer: &frame.transfer,
         table: ClassTable::build(&frame.transfer),
         needs_gradient: frame.transfer.needs_gradient() || shading.is_some(),
         grad_world: world_gradient_matrix(index_from_world.matrix3),
-        scalar_clip: frame.overlays.scalar_clip.as_ref(),
+        scalar_clip: overlays.scalar_clip.as_ref(),
     };
     let (w, h) = (plan.width, plan.height);
     let shadow_rays = || ShadowRays {
@@ -280,15 +291,12 @@ fn render_with<F: Field>(
         _ => None,
     };
     let skip = (plan.settings.skip_empty && plan.settings.integrator != Integrator::Preintegrated)
-        .then(|| VisibleRanges::of(&frame.transfer, frame.overlays.scalar_clip.as_ref()))
+        .then(|| VisibleRanges::of(&frame.transfer, overlays.scalar_clip.as_ref()))
         .flatten()
-        .and_then(|visible| {
-            let tricubic = plan.settings.interpolation == Interpolation::Tricubic;
-            Some(volume.macrocells()?.visible(&visible, tricubic))
-        });
+        .and_then(|visible| Some(volume.macrocells()?.visible(&visible, tricubic)));
     let setup = FrameSetup {
         skip,
-        overlays: &frame.overlays,
+        overlays: &overlays,
         classifier: &classifier,
         index_from_world,
         index_max: geometry.index_max(),
