@@ -122,7 +122,10 @@ mod tests {
         for p in [1.0f32, 2.0, 10.0, 37.0, 128.0, 256.0, 10.5, 300.0] {
             for x in [1e-3f32, 0.2, 0.5, 0.93, 0.999, 1.0] {
                 let (got, want) = (power(x, p), x.powf(p));
-                assert!((got - want).abs() <= 1e-5 * want + 1e-37, "{x}^{p}: {got} vs {want}");
+                assert!(
+                    (got - want).abs() <= 1e-5 * want + 1e-37,
+                    "{x}^{p}: {got} vs {want}"
+                );
             }
         }
     }
