@@ -259,10 +259,14 @@ def transfer_functions(t, step_world):
     reject("levoy" in t, "[[transfer.levoy]] classification")
     reject("gradient_opacity" in t,
            "gradient_opacity (VTK's is an 8-bit table over a quarter of the data range, not comparable)")
+    # Repeated node values are vertical steps: without AllowDuplicateScalars VTK replaces
+    # the earlier node of the pair, turning the step into a ramp.
     ctf = vtk.vtkColorTransferFunction()
+    ctf.AllowDuplicateScalarsOn()
     for v, r, g, b in t["color"]:
         ctf.AddRGBPoint(float(v), float(r), float(g), float(b))
     otf = vtk.vtkPiecewiseFunction()
+    otf.AllowDuplicateScalarsOn()
     unit = float(t.get("unit_distance", 1.0))
     if ("opacity" in t) == ("extinction" in t):
         raise SceneError("[transfer] needs exactly one of opacity or extinction")

@@ -50,8 +50,11 @@ pub struct Macrocells {
     ranges: Vec<(f32, f32)>,
     /// The last frame's visibility mask and what it was computed from: consecutive frames
     /// with the same transfer function and clip ranges share it.
-    last_mask: Mutex<Option<(VisibleRanges, bool, Arc<Vec<bool>>)>>,
+    last_mask: Mutex<Option<MaskKey>>,
 }
+
+/// What a visibility mask was computed from (visible ranges, tricubic), and the mask.
+type MaskKey = (VisibleRanges, bool, Arc<Vec<bool>>);
 
 impl Clone for Macrocells {
     fn clone(&self) -> Self {
@@ -177,6 +180,11 @@ pub struct VisibleCells<'a> {
 pub type Runs = SmallVec<[(f64, f64); 8]>;
 
 impl VisibleCells<'_> {
+    /// Whether every macrocell may be visible (then skipping would only cost time).
+    pub fn all_visible(&self) -> bool {
+        self.mask.iter().all(|&v| v)
+    }
+
     /// The value range of the macrocell holding index position `p`.
     #[inline]
     pub fn range_at(&self, p: Vec3) -> (f32, f32) {

@@ -68,7 +68,8 @@ impl Planes {
 
     /// An RGBA image from interleaved pixels (e.g. a [`crate::film::Film`]).
     pub fn from_rgba(width: usize, height: usize, rgba: impl Iterator<Item = [f32; 4]>) -> Planes {
-        let mut channels = vec![Vec::with_capacity(width * height); 4];
+        let mut channels: Vec<Vec<_>> =
+            (0..4).map(|_| Vec::with_capacity(width * height)).collect();
         for p in rgba {
             for c in 0..4 {
                 channels[c].push(p[c]);

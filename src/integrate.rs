@@ -51,6 +51,17 @@ pub struct MarchSettings<'a> {
 }
 
 impl MarchSettings<'_> {
+    /// The settings for `[a, b]`, a part of an interval `[t0, t1]` marched piece by piece:
+    /// `adaptive`'s tolerance (the error allowed over the whole interval) shrinks to the
+    /// part's share of the length, so the pieces together keep the interval's budget.
+    pub fn part(&self, a: f64, b: f64, t0: f64, t1: f64) -> Self {
+        let share = ((b - a) / (t1 - t0)).clamp(0.0, 1.0);
+        MarchSettings {
+            tolerance: self.tolerance * if share.is_finite() { share } else { 1.0 },
+            ..*self
+        }
+    }
+
     /// The foundation's settings: `exact`, with no table.
     pub fn exact(model: OpticalModel, order: Order, step: f64, early_termination: f64) -> Self {
         MarchSettings {
@@ -104,7 +115,7 @@ fn segment(t0: f64, t1: f64, step: f64, k: u64) -> Option<(f64, f64)> {
     let ta = t0 + k as f64 * step;
     let tb = (ta + step).min(t1);
     let dt = tb - ta;
-    (dt > 0.0).then(|| (0.5 * (ta + tb), dt))
+    (dt > 0.0).then_some((0.5 * (ta + tb), dt))
 }
 
 /// The numbers of the segments of `[t0, t1]` whose sample may lie in one of `runs` (sorted,
@@ -190,17 +201,21 @@ fn march_interval(
                 .flatten()
                 .map(|&(a, b)| (a.max(t0), b.min(t1)))
                 .filter(|(a, b)| b > a);
+            // Each run gets its share of the error budget (all of it goes to the runs: the
+            // rest of the interval is empty).
+            let visible: f64 = clipped.clone().map(|(a, b)| b - a).sum();
+            let part = |a: f64, b: f64| s.part(a, b, 0.0, visible);
             match s.order {
                 Order::FrontToBack => {
                     for (a, b) in clipped {
-                        if !march_interval(s, a, b, None, acc, source) {
+                        if !march_interval(&part(a, b), a, b, None, acc, source) {
                             return false;
                         }
                     }
                 }
                 Order::BackToFront => {
                     for (a, b) in clipped.rev() {
-                        march_interval(s, a, b, None, acc, source);
+                        march_interval(&part(a, b), a, b, None, acc, source);
                     }
                 }
             }
@@ -286,7 +301,7 @@ fn march_preintegrated(
     for (tm, dt) in segments(t0, t1, s.step) {
         let tb = tm + 0.5 * dt;
         let back = source(tb).value;
-        let seg = if dt == s.step {
+        let seg = if (dt - s.step).abs() <= 1e-9 * s.step {
             table.lookup(front, back)
         } else {
             table.ramp(front, back, dt)
@@ -671,19 +686,50 @@ impl PreintegrationTable {
         n: usize,
     ) -> PreintegrationTable {
         let n = n.max(2);
-        let mut xs: Vec<f64> = transfer.color.nodes().map(|(x, _)| x as f64).collect();
+        // The transfer function's nodes, each with where it is best put between two table
+        // nodes: a kink on a node (offset 0), a vertical step (a repeated node value) in
+        // the middle of a bin (offset 1/2), so that its one-bin ramp is centred on it.
+        let mut targets: Vec<(f64, f64)> = Vec::new();
+        let mut add = |xs: &mut dyn Iterator<Item = f64>| {
+            let xs: Vec<f64> = xs.collect();
+            for (k, &x) in xs.iter().enumerate() {
+                let step = (k > 0 && xs[k - 1] == x) || xs.get(k + 1) == Some(&x);
+                targets.push((x, if step { 0.5 } else { 0.0 }));
+            }
+        };
+        add(&mut transfer.color.nodes().map(|(x, _)| x as f64));
         match &transfer.opacity {
             crate::transfer::Opacity::PerUnitDistance { opacity, .. }
             | crate::transfer::Opacity::Extinction(opacity) => {
-                xs.extend(opacity.nodes().map(|(x, _)| x as f64))
+                add(&mut opacity.nodes().map(|(x, _)| x as f64))
             }
             crate::transfer::Opacity::Levoy { contours, .. } => {
-                xs.extend(contours.iter().map(|c| c.value as f64))
+                add(&mut contours.iter().map(|c| c.value as f64))
             }
         }
-        let lo = xs.iter().copied().fold(f64::INFINITY, f64::min);
-        let hi = xs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let lo = targets.iter().map(|t| t.0).fold(f64::INFINITY, f64::min);
+        let hi = targets
+            .iter()
+            .map(|t| t.0)
+            .fold(f64::NEG_INFINITY, f64::max);
         let hi = if hi > lo { hi } else { lo + 1.0 };
+        // The node count, from 7/8 n to n, that puts the targets where they are best put,
+        // or nearest to it (the largest count on a tie).
+        let misalignment = |m: usize| {
+            let worst = targets
+                .iter()
+                .map(|&(x, offset)| {
+                    let p = (x - lo) / (hi - lo) * m as f64 - offset;
+                    (p - p.round()).abs()
+                })
+                .fold(0.0, f64::max);
+            (worst * 1e6).round() as u64
+        };
+        let n = 1
+            + ((n - 1) - (n - 1) / 8..n)
+                .rev()
+                .min_by_key(|&m| misalignment(m))
+                .unwrap_or(n - 1);
         let spacing = (hi - lo) / (n - 1) as f64;
         let (mut sigma, mut color) = (Vec::with_capacity(n), Vec::with_capacity(n));
         for k in 0..n {
@@ -798,12 +844,19 @@ impl PreintegrationTable {
         );
         for d in 1..n {
             let h = self.step / d as f64;
-            let pieces: Vec<Piece> = (0..m)
-                .map(|k| self.piece(self.node(k), self.node(k + 1), h))
-                .collect();
             // Rising values (front i, back i + d): pieces i, ..., i + d - 1 in that order;
-            // falling (front i + d, back i): the same pieces in the reverse order.
+            // falling (front i + d, back i): the bins crossed downward, in the reverse order.
             for rising in [true, false] {
+                let pieces: Vec<Piece> = (0..m)
+                    .map(|k| {
+                        let (lower, upper) = (self.node(k), self.node(k + 1));
+                        if rising {
+                            self.piece(lower, upper, h)
+                        } else {
+                            self.piece(upper, lower, h)
+                        }
+                    })
+                    .collect();
                 let model = self.model;
                 let op = |a: Piece, b: Piece| {
                     if rising {
@@ -826,12 +879,12 @@ impl PreintegrationTable {
                         op(pieces[k], suf[k + 1])
                     };
                 }
-                for i in 0..=(m - d) {
+                for (i, &front) in suf.iter().enumerate().take(m - d + 1) {
                     let last = i + d - 1;
                     let p = if i % d == 0 {
                         pre[last]
                     } else {
-                        op(suf[i], pre[last])
+                        op(front, pre[last])
                     };
                     if rising {
                         self.store(i, i + d, p);
@@ -1110,9 +1163,10 @@ mod tests {
         for model in [EA, OpticalModel::Emission, OpticalModel::Absorption] {
             let table = PreintegrationTable::build(&t, model, 0.8, 33);
             let (lo, hi) = table.range();
-            let node = |k: usize| (lo + (hi - lo) * k as f64 / 32.0) as f32;
-            for i in (0..33).step_by(3) {
-                for j in 0..33 {
+            let m = table.n - 1;
+            let node = |k: usize| (lo + (hi - lo) * k as f64 / m as f64) as f32;
+            for i in (0..=m).step_by(3) {
+                for j in 0..=m {
                     let (a, b) = (
                         table.lookup(node(i), node(j)),
                         table.ramp(node(i), node(j), 0.8),
@@ -1233,5 +1287,103 @@ mod tests {
             err < 1e-4 && est > err / 3.0 && est < 3.0 * err,
             "error {err} estimate {est}"
         );
+    }
+
+    /// The node count puts kinks on table nodes and vertical steps mid-bin.
+    #[test]
+    fn table_nodes_follow_the_transfer_function() {
+        let t = tf(&[
+            (0.0, 0.0),
+            (0.3, 0.6),
+            (0.5, 0.6),
+            (0.75, 0.1),
+            (0.75, 0.9),
+            (1.0, 0.2),
+        ]);
+        let table = PreintegrationTable::build(&t, EA, 1.0, TABLE_RESOLUTION);
+        let at = |x: f64| (x - table.lo) / table.spacing;
+        assert!(table.n <= TABLE_RESOLUTION && table.n > TABLE_RESOLUTION * 7 / 8);
+        for kink in [0.3, 0.5] {
+            assert!((at(kink) - at(kink).round()).abs() < 1e-6, "{}", at(kink));
+        }
+        assert!(
+            (at(0.75) - at(0.75).floor() - 0.5).abs() < 1e-6,
+            "{}",
+            at(0.75)
+        );
+    }
+
+    /// Emission of a piece is the exact integral of colour times extinction, both linear.
+    #[test]
+    fn emission_pieces_are_exact_for_linear_colour_and_extinction() {
+        let t = tf(&[(0.0, 0.1), (1.0, 0.9)]);
+        let table = PreintegrationTable::build(&t, OpticalModel::Emission, 1.0, 64);
+        let (a, b) = (
+            (2.0, DVec3::new(0.1, 0.5, 1.0)),
+            (6.0, DVec3::new(0.9, 0.5, 0.0)),
+        );
+        let p = table.piece(a, b, 0.5);
+        // integral over s in [0, 1] of (ca + (cb - ca) s)(sa + (sb - sa) s) * 0.5
+        let want = |ca: f64, cb: f64| {
+            0.5 * (ca * a.0
+                + (ca * (b.0 - a.0) + (cb - ca) * a.0) / 2.0
+                + (cb - ca) * (b.0 - a.0) / 3.0)
+        };
+        for k in 0..3 {
+            assert!(
+                (p.radiance[k] - want(a.1[k], b.1[k])).abs() < 1e-12,
+                "{p:?}"
+            );
+        }
+    }
+
+    /// Adaptive at a jump of the extinction and at a stiff ramp to opacity: a bounded
+    /// number of samples and a small error. Not asserted: the error estimate, which misses
+    /// a jump in the first or last quarter of a step, where coarse and fine put the same
+    /// sample (docs/accuracy.md, known limits; here the jump at 1.3 ends up in the first
+    /// quarter of [1.25, 1.5]).
+    #[test]
+    fn adaptive_does_not_collapse_at_jumps_and_stiff_ramps() {
+        let c = Vec3::new(0.9, 0.6, 0.3);
+        let bg = Vec3::splat(0.2);
+        for (name, sigma, tol) in [
+            (
+                "jump",
+                (|x: f64| if x > 1.3 { 5.0 } else { 0.0 }) as fn(f64) -> f64,
+                1e-6,
+            ),
+            ("stiff ramp", |x: f64| 2e4 * (x - 1.3).max(0.0), 1e-5),
+        ] {
+            let count = std::cell::Cell::new(0usize);
+            let src = |x: f64| {
+                count.set(count.get() + 1);
+                (c, sigma(x) as f32)
+            };
+            let mut ad = Accumulator::default();
+            let s = MarchSettings {
+                integrator: Integrator::Adaptive,
+                tolerance: tol,
+                ..MarchSettings::exact(EA, Order::FrontToBack, 1.0, 0.0)
+            };
+            march(&s, 0.0, 3.0, &mut ad, src);
+            let samples = count.get();
+            let mut truth = Accumulator::default();
+            march(
+                &MarchSettings {
+                    integrator: Integrator::Reference,
+                    ..MarchSettings::exact(EA, Order::FrontToBack, 1e-5, 0.0)
+                },
+                0.0,
+                3.0,
+                &mut truth,
+                |x: f64| (c, sigma(x) as f32),
+            );
+            let (a, b) = (ad.finish(bg).0, truth.finish(bg).0);
+            let err = (0..4).map(|k| (a[k] - b[k]).abs()).fold(0.0f32, f32::max);
+            let est = ad.error_estimate(bg);
+            eprintln!("{name}: {samples} samples, error {err:.2e}, estimate {est:.2e}");
+            assert!(samples < 400, "{name}: {samples} samples");
+            assert!(err < 1e-3, "{name}: error {err}");
+        }
     }
 }

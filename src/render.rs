@@ -293,7 +293,8 @@ fn render_with<F: Field>(
     let skip = (plan.settings.skip_empty && plan.settings.integrator != Integrator::Preintegrated)
         .then(|| VisibleRanges::of(&frame.transfer, overlays.scalar_clip.as_ref()))
         .flatten()
-        .and_then(|visible| Some(volume.macrocells()?.visible(&visible, tricubic)));
+        .and_then(|visible| Some(volume.macrocells()?.visible(&visible, tricubic)))
+        .filter(|cells| !cells.all_visible() || frame.overlays.has_surfaces());
     let setup = FrameSetup {
         skip,
         overlays: &overlays,
@@ -644,8 +645,9 @@ fn march_around_surfaces<S: Into<crate::integrate::Sample>>(
     match settings.order {
         Order::FrontToBack => {
             let mut cursor = t0;
+            let part = |a: f64, b: f64| settings.part(a, b, t0, t1);
             for h in hits {
-                if !march_in(settings, cursor, h.t, runs, acc, source) {
+                if !march_in(&part(cursor, h.t), cursor, h.t, runs, acc, source) {
                     return;
                 }
                 acc.push_back(h.segment, h.t);
@@ -654,16 +656,17 @@ fn march_around_surfaces<S: Into<crate::integrate::Sample>>(
                     return;
                 }
             }
-            march_in(settings, cursor, t1, runs, acc, source);
+            march_in(&part(cursor, t1), cursor, t1, runs, acc, source);
         }
         Order::BackToFront => {
             let mut cursor = t1;
+            let part = |a: f64, b: f64| settings.part(a, b, t0, t1);
             for h in hits.iter().rev() {
-                march_in(settings, h.t, cursor, runs, acc, source);
+                march_in(&part(h.t, cursor), h.t, cursor, runs, acc, source);
                 acc.push_front(h.segment, h.t);
                 cursor = h.t;
             }
-            march_in(settings, t0, cursor, runs, acc, source);
+            march_in(&part(t0, cursor), t0, cursor, runs, acc, source);
         }
     }
 }

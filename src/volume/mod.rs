@@ -41,7 +41,7 @@ impl Geometry {
 
     /// Checks the invariants every renderer relies on.
     pub fn validate(&self) -> Result<(), VolumeError> {
-        if self.dims.iter().any(|&d| d == 0) {
+        if self.dims.contains(&0) {
             return Err(VolumeError::new(format!(
                 "dimensions {:?} contain a zero",
                 self.dims

@@ -107,12 +107,12 @@ fn extinction_from_zero_to_infinity_every_integrator_and_model() {
                     assert_sane(&film, &what);
                     let t = (-sigma * length).exp();
                     for p in &film.pixels {
-                        for k in 0..3 {
+                        for (k, bg) in BG.iter().enumerate() {
                             let want = match model {
                                 OpticalModel::Emission if sigma.is_infinite() => c,
-                                OpticalModel::Emission => BG[k] + c * sigma * length,
-                                OpticalModel::Absorption => BG[k] * t,
-                                _ => c * (1.0 - t) + BG[k] * t,
+                                OpticalModel::Emission => bg + c * sigma * length,
+                                OpticalModel::Absorption => bg * t,
+                                _ => c * (1.0 - t) + bg * t,
                             };
                             let got = p.rgba[k] as f64;
                             assert!(
@@ -454,6 +454,76 @@ fn each_integrator_converges_at_its_expected_order_on_a_smooth_field() {
     }
 }
 
+/// Pre-integration with a stiff transfer function (extinction 0 up to the value 0.3, then
+/// rising to 2e4 per unit length, the kinks off the old table's nodes) along a ray that
+/// grazes the 0.3 contour of a Gaussian (its value linearised per segment misses the peak
+/// at coarse steps): the error keeps falling with the step at second order. With the kink
+/// between table nodes it was smeared over a bin, and `scenes/accuracy_stiff.toml` showed an
+/// error floor (2.3e-3 RMSE from 1 voxel down).
+#[test]
+fn preintegrated_has_no_error_floor_on_a_stiff_transfer_function() {
+    let tf = TransferFunction::new(
+        Piecewise::new(&[
+            (0.0, [0.1, 0.2, 0.8]),
+            (0.5, [0.9, 0.6, 0.2]),
+            (1.0, [1.0, 1.0, 0.9]),
+        ])
+        .unwrap(),
+        Opacity::Extinction(
+            Piecewise::new(&[
+                (0.0, [0.0]),
+                (0.3, [0.0]),
+                (0.5, [2000.0]),
+                (1.0, [20000.0]),
+            ])
+            .unwrap(),
+        ),
+    );
+    let source = |t: f64| {
+        let v = (0.3005 * (-t * t / (2.0 * 0.35 * 0.35)).exp()) as f32;
+        let (color, sigma_t) = tf.classify(v);
+        Sample {
+            color,
+            sigma_t,
+            value: v,
+        }
+    };
+    let ea = OpticalModel::EmissionAbsorption;
+    let bg = Vec3::splat(0.1);
+    let mut truth = Accumulator::default();
+    let reference = MarchSettings {
+        integrator: Integrator::Reference,
+        ..MarchSettings::exact(ea, Order::FrontToBack, 1e-4, 0.0)
+    };
+    march(&reference, -1.0, 1.0, &mut truth, source);
+    let want = truth.finish(bg).0;
+    let errors: Vec<f64> = [0.01, 0.005, 0.0025]
+        .iter()
+        .map(|&step| {
+            let table = PreintegrationTable::build(&tf, ea, step, TABLE_RESOLUTION);
+            let s = MarchSettings {
+                integrator: Integrator::Preintegrated,
+                table: Some(&table),
+                ..MarchSettings::exact(ea, Order::FrontToBack, step, 0.0)
+            };
+            let mut acc = Accumulator::default();
+            march(&s, -1.0, 1.0, &mut acc, source);
+            let got = acc.finish(bg).0;
+            (0..4)
+                .map(|k| (got[k] as f64 - want[k] as f64).abs())
+                .fold(0.0, f64::max)
+        })
+        .collect();
+    let slope = (errors[0] / errors[2]).log2() / 2.0;
+    eprintln!("alpha {}: errors {errors:?}, slope {slope:.2}", want[3]);
+    assert!(
+        want[3] > 0.05,
+        "the ray must see the fringe: alpha {}",
+        want[3]
+    );
+    assert!(slope > 1.5 && errors[2] < 2e-3, "{errors:?}");
+}
+
 /// Optical depth along x = (r, 0, z), z from z0 to z1, through exp(-|x|^2 / 2 s^2) * k.
 fn gaussian_depth(k: f64, s: f64, r: f64, z0: f64, z1: f64) -> f64 {
     let q = s * std::f64::consts::SQRT_2;
@@ -621,8 +691,8 @@ proptest! {
         let e = acc.error_estimate(bg);
         prop_assert!(e.is_finite() && e >= 0.0);
         if model == OpticalModel::EmissionAbsorption {
-            for k in 0..3 {
-                prop_assert!(rgba[k] <= 1.0 + 1e-4, "channel {} = {}", k, rgba[k]);
+            for (k, v) in rgba.iter().take(3).enumerate() {
+                prop_assert!(*v <= 1.0 + 1e-4, "channel {} = {}", k, v);
             }
         }
     }
