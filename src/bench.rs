@@ -5,7 +5,8 @@
 //! the peak resident memory of each scene, and with `--vtk` VTK's
 //! vtkFixedPointVolumeRayCastMapper timed on the same scene files by
 //! `scripts/bench_vtk.py` in the same run. Also rows for features declared but unused,
-//! empty-space skipping off, and a trilinear-sampling ceiling microbenchmark
+//! empty-space skipping off, linear vs 8^3-bricked layout from three views, macrocell
+//! edges, and a trilinear-sampling ceiling microbenchmark
 //! (docs/performance.md).
 
 use crate::anim::frame_params;
