@@ -75,10 +75,9 @@ fn render_some(
             },
         };
     }
-    let needs_gradient = frame.transfer.needs_gradient() || plan.shading.is_some();
     match (volume, plan.settings.interpolation) {
         (VolumeSource::Grid(v), Interpolation::Trilinear) => match v.point_gradients() {
-            Some(gradients) if needs_gradient => with_grid!(v, g => render_with(
+            Some(gradients) if needs_gradient(plan, frame) => with_grid!(v, g => render_with(
                 &TrilinearWithGradients(g, gradients),
                 volume,
                 plan,
@@ -123,6 +122,11 @@ fn render_some(
             only,
         ),
     }
+}
+
+/// Whether anything in the frame (gradient opacity, Levoy contours, shading) needs gradients.
+fn needs_gradient(plan: &Plan, frame: &FrameParams) -> bool {
+    frame.transfer.needs_gradient() || plan.shading.is_some()
 }
 
 /// A procedural field evaluated in closed form at index-space positions.
@@ -253,7 +257,7 @@ fn render_with<F: Field>(
         field,
         transfer: &frame.transfer,
         table: ClassTable::build(&frame.transfer),
-        needs_gradient: frame.transfer.needs_gradient() || shading.is_some(),
+        needs_gradient: needs_gradient(plan, frame),
         grad_world: world_gradient_matrix(index_from_world.matrix3),
         scalar_clip: overlays.scalar_clip.as_ref(),
     };
@@ -294,7 +298,7 @@ fn render_with<F: Field>(
         .then(|| VisibleRanges::of(&frame.transfer, overlays.scalar_clip.as_ref()))
         .flatten()
         .and_then(|visible| Some(volume.macrocells()?.visible(&visible, tricubic)))
-        .filter(|cells| !cells.all_visible() || frame.overlays.has_surfaces());
+        .filter(|cells| !cells.all_visible() || overlays.has_surfaces());
     let setup = FrameSetup {
         skip,
         overlays: &overlays,
