@@ -268,15 +268,44 @@ fn empty_space_skipping_changes_no_pixel() {
         small.replace("[render]", "[scalar_clip]\nranges = [[0.3, 0.52]]\nsoft = 0.02\n[render]\ninterpolation = \"tricubic\""),
         small.replace("[render]", "[[isosurface]]\nvalue = 0.7\nopacity = 0.5\n[render]\ninterpolation = \"nearest\""),
     ];
-    for (i, text) in variants.iter().enumerate() {
-        let with = render(
-            &plan(&text.replace("[render]", "[render]\nskip_empty = true")),
-            2,
+    // Each variant on its dense grid, and the first also as a sparse brick volume (whose
+    // macrocells are its bricks).
+    let sparse = |mut p: volbatch::plan::Plan| {
+        let volbatch::plan::VolumeSource::Grid(v) = &p.volume else {
+            panic!("the quickstart field is sampled on a grid")
+        };
+        p.volume = volbatch::plan::VolumeSource::Sparse(
+            volbatch::volume::sparse::SparseVolume::from_volume(v, 0.0).unwrap(),
         );
-        let without = render(
-            &plan(&text.replace("[render]", "[render]\nskip_empty = false")),
-            2,
+        p
+    };
+    let cases = variants
+        .iter()
+        .map(|t| (t, false))
+        .chain([(&variants[0], true)]);
+    for (i, (text, as_sparse)) in cases.enumerate() {
+        let make = |skip: &str| {
+            let p = plan(&text.replace("[render]", &format!("[render]\nskip_empty = {skip}")));
+            if as_sparse {
+                sparse(p)
+            } else {
+                p
+            }
+        };
+        let (with_plan, without_plan) = (make("true"), make("false"));
+        // Skipping has something to skip: some macrocells are invisible.
+        let visible = volbatch::accel::VisibleRanges::of(&with_plan.transfer, None).unwrap();
+        let cells = with_plan
+            .volume
+            .macrocells()
+            .unwrap()
+            .visible(&visible, false);
+        assert!(
+            !cells.all_visible(),
+            "variant {i}: every macrocell is visible"
         );
+        let with = render(&with_plan, 2);
+        let without = render(&without_plan, 2);
         assert!(
             with.pixels.iter().any(|p| p.rgba[3] > 0.05),
             "variant {i} shows nothing"
