@@ -414,7 +414,7 @@ mod tests {
     use super::*;
 
     fn constant(w: usize, h: usize, rgba: [f32; 4]) -> Planes {
-        Planes::from_rgba(w, h, std::iter::repeat(rgba).take(w * h))
+        Planes::from_rgba(w, h, std::iter::repeat_n(rgba, w * h))
     }
 
     fn noise(w: usize, h: usize) -> Planes {

@@ -118,8 +118,8 @@ pub fn render_preview(
                     let n = nb.len() as f32;
                     let mut rgba = [0.0f32; 4];
                     for p in &nb {
-                        for c in 0..4 {
-                            rgba[c] += p.rgba[c] / n;
+                        for (sum, v) in rgba.iter_mut().zip(p.rgba) {
+                            *sum += v / n;
                         }
                     }
                     let depth = nb.iter().map(|p| p.depth).fold(f32::INFINITY, f32::min);

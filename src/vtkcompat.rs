@@ -845,13 +845,13 @@ impl Caster<'_> {
         let mut best: Option<u16> = None;
         for k in 0..ray.steps {
             if k > 0 {
-                for a in 0..3 {
-                    pos[a] = if ray.negative[a] {
+                pos = [0, 1, 2].map(|a| {
+                    if ray.negative[a] {
                         pos[a].wrapping_sub(ray.dir[a])
                     } else {
                         pos[a].wrapping_add(ray.dir[a])
-                    };
-                }
+                    }
+                });
             }
             let cell = [0, 1, 2].map(|a| ((pos[a] >> FP_SHIFT) as usize).min(hi[a]));
             let base = self.lin(cell);

@@ -186,7 +186,7 @@ extinction = [[0.0, 0.5]]
 [scalar_clip]
 ranges = [[-0.5, 0.25], [0.6, 0.7]]
 "#;
-        let text = scene(1, step, &format!("{body}")).replace(
+        let text = scene(1, step, &body.to_string()).replace(
             "early_termination = 0.0",
             "early_termination = 0.0\nmodel = \"emission\"",
         );
@@ -239,10 +239,10 @@ specular = 0.0
             .x as f64;
         // Behind the slice: v in [-1, -0.01) has extinction 2 ramping to 0 at v = 0; its
         // optical depth is 2 * 0.99 + 2 * 0.01 / 2.
-        let tau = 2.0 * 0.99 + 0.01;
+        let tau: f64 = 2.0 * 0.99 + 0.01;
         let volume: Vec<f64> = [0.2, 0.4, 0.6]
             .iter()
-            .map(|c| c * (1.0 - (-tau as f64).exp()))
+            .map(|c| c * (1.0 - (-tau).exp()))
             .collect();
         for k in 0..3 {
             let want = 0.25 * 1.0 + 0.75 * (0.5 * gray + 0.5 * volume[k]);
