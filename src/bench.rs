@@ -419,17 +419,7 @@ fn measure(spec: &Spec, dir: &Path, runs: usize) -> Result<Row> {
 
 /// Times the VTK-comparable rows with scripts/bench_vtk.py (run from the repository root).
 fn run_vtk(rows: &mut [Row], runs: usize) -> std::result::Result<String, String> {
-    let python = std::process::Command::new("bash")
-        .arg("scripts/setup")
-        .output()
-        .ok()
-        .and_then(|o| {
-            o.status.success().then(|| {
-                PathBuf::from(String::from_utf8_lossy(&o.stdout).trim().to_string())
-                    .join("bin/python")
-            })
-        })
-        .filter(|p| p.exists())
+    let python = crate::converge::vtk_python()
         .ok_or("no Python venv (run scripts/setup from the repository root)")?;
     let args: Vec<String> = rows
         .iter()

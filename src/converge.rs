@@ -262,6 +262,19 @@ pub fn run(opts: &ConvergeOptions) -> Result<Report> {
     Ok(report)
 }
 
+/// The Python of `scripts/setup`'s venv (which has VTK), run from the repository root; None
+/// when the script fails or prints no venv with a `bin/python`.
+pub fn vtk_python() -> Option<PathBuf> {
+    let out = std::process::Command::new("bash")
+        .arg("scripts/setup")
+        .output()
+        .ok()?;
+    out.status
+        .success()
+        .then(|| PathBuf::from(String::from_utf8_lossy(&out.stdout).trim()).join("bin/python"))
+        .filter(|p| p.exists())
+}
+
 /// VTK at each step of the ladder, through scripts/vtk_render.py on a copy of the scene
 /// with `[render] step` replaced (skipped with a note when VTK is not installed).
 fn vtk_points(
@@ -270,17 +283,7 @@ fn vtk_points(
     frame: i64,
     reference: &Film,
 ) -> Result<Vec<Point>> {
-    let python = std::process::Command::new("bash")
-        .arg("scripts/setup")
-        .output()
-        .ok()
-        .and_then(|o| {
-            o.status.success().then(|| {
-                PathBuf::from(String::from_utf8_lossy(&o.stdout).trim().to_string())
-                    .join("bin/python")
-            })
-        });
-    let Some(python) = python.filter(|p| p.exists()) else {
+    let Some(python) = vtk_python() else {
         eprintln!(
             "volbatch converge: --vtk: scripts/setup found no Python with VTK; VTK points skipped"
         );

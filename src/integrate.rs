@@ -1141,6 +1141,23 @@ mod tests {
         assert!((tiny.radiance.x / 2e-8 - 1.0).abs() < 1e-7);
     }
 
+    /// The `reference` integral (emission-absorption, front to back) of `source` over
+    /// `[t0, t1]` at `step`.
+    fn reference<S: Into<Sample>>(
+        step: f64,
+        t0: f64,
+        t1: f64,
+        source: impl Fn(f64) -> S,
+    ) -> Accumulator {
+        let mut acc = Accumulator::default();
+        let s = MarchSettings {
+            integrator: Integrator::Reference,
+            ..MarchSettings::exact(EA, Order::FrontToBack, step, 0.0)
+        };
+        march(&s, t0, t1, &mut acc, source);
+        acc
+    }
+
     fn tf(nodes: &[(f64, f64)]) -> TransferFunction {
         use crate::transfer::{Opacity, Piecewise};
         let color: Vec<(f64, [f64; 3])> = nodes
@@ -1236,12 +1253,7 @@ mod tests {
                 value: v,
             }
         };
-        let mut truth = Accumulator::default();
-        let fine = MarchSettings {
-            integrator: Integrator::Reference,
-            ..MarchSettings::exact(EA, Order::FrontToBack, 0.001, 0.0)
-        };
-        march(&fine, 0.0, 4.0, &mut truth, src);
+        let truth = reference(0.001, 0.0, 4.0, src);
         let mut pre = Accumulator::default();
         let s = MarchSettings {
             integrator: Integrator::Preintegrated,
@@ -1261,17 +1273,7 @@ mod tests {
                 (2.0 + 1.5 * (1.3 * x).sin()) as f32,
             )
         };
-        let mut truth = Accumulator::default();
-        march(
-            &MarchSettings {
-                integrator: Integrator::Reference,
-                ..MarchSettings::exact(EA, Order::FrontToBack, 1e-3, 0.0)
-            },
-            0.0,
-            3.0,
-            &mut truth,
-            src,
-        );
+        let truth = reference(1e-3, 0.0, 3.0, src);
         let mut ad = Accumulator::default();
         let s = MarchSettings {
             integrator: Integrator::Adaptive,
@@ -1367,17 +1369,7 @@ mod tests {
             };
             march(&s, 0.0, 3.0, &mut ad, src);
             let samples = count.get();
-            let mut truth = Accumulator::default();
-            march(
-                &MarchSettings {
-                    integrator: Integrator::Reference,
-                    ..MarchSettings::exact(EA, Order::FrontToBack, 1e-5, 0.0)
-                },
-                0.0,
-                3.0,
-                &mut truth,
-                |x: f64| (c, sigma(x) as f32),
-            );
+            let truth = reference(1e-5, 0.0, 3.0, |x: f64| (c, sigma(x) as f32));
             let (a, b) = (ad.finish(bg).0, truth.finish(bg).0);
             let err = (0..4).map(|k| (a[k] - b[k]).abs()).fold(0.0f32, f32::max);
             let est = ad.error_estimate(bg);

@@ -57,3 +57,30 @@ pub fn volbatch(args: &[&str]) -> (i32, String, String) {
         String::from_utf8_lossy(&out.stderr).into_owned(),
     )
 }
+
+/// A box of value 1 spanning [-1, 1]^3 (9^3 grid), seen orthographically along -z so every
+/// ray crosses it, on a `width` x `height` film with background (0.25, 0.5, 0.75).
+pub fn box_scene(transfer: &str, render_keys: &str, width: u32, height: u32) -> String {
+    format!(
+        r#"
+[output]
+path = "target/test-scratch/box.exr"
+width = {width}
+height = {height}
+[camera]
+projection = "orthographic"
+position = [0.0, 0.0, 5.0]
+parallel_scale = 0.5
+[volume.box]
+value = 1.0
+[volume.grid]
+dimensions = [9, 9, 9]
+[transfer]
+{transfer}
+[render]
+early_termination = 0.0
+background = [0.25, 0.5, 0.75]
+{render_keys}
+"#
+    )
+}

@@ -186,7 +186,7 @@ extinction = [[0.0, 0.5]]
 [scalar_clip]
 ranges = [[-0.5, 0.25], [0.6, 0.7]]
 "#;
-        let text = scene(1, step, &body.to_string()).replace(
+        let text = scene(1, step, body).replace(
             "early_termination = 0.0",
             "early_termination = 0.0\nmodel = \"emission\"",
         );

@@ -2,34 +2,8 @@
 //! emission-only limit, a Gaussian's erf integral; and bit-identical frames for any
 //! number of threads.
 
-use crate::common::{plan, render};
+use crate::common::{box_scene, plan, render};
 use libm::erf;
-
-/// A box spanning [-1, 1]^3 seen orthographically along -z, every ray through the box.
-fn box_scene(transfer: &str, step: &str) -> String {
-    format!(
-        r#"
-[output]
-path = "target/test-scratch/box.exr"
-width = 8
-height = 6
-[camera]
-projection = "orthographic"
-position = [0.0, 0.0, 5.0]
-parallel_scale = 0.5
-[volume.box]
-value = 1.0
-[volume.grid]
-dimensions = [9, 9, 9]
-[transfer]
-{transfer}
-[render]
-{step}
-early_termination = 0.0
-background = [0.25, 0.5, 0.75]
-"#
-    )
-}
 
 const STEPS: &[&str] = &[
     "step = 0.1",
@@ -51,7 +25,7 @@ fn homogeneous_box_matches_beer_lambert_at_every_step() {
             "color = [[0.0, {}, {}, {}]]\nextinction = [[0.0, {sigma}]]",
             c[0], c[1], c[2]
         );
-        let film = render(&plan(&box_scene(&tf, step)), 0);
+        let film = render(&plan(&box_scene(&tf, step, 8, 6)), 0);
         for p in &film.pixels {
             for k in 0..3 {
                 let want = c[k] * (1.0 - t) + bg[k] * t;
@@ -75,7 +49,7 @@ fn opacity_per_unit_distance_follows_vtk_convention() {
     let tf = "color = [[0.0, 1.0, 1.0, 1.0]]\nopacity = [[0.0, 0.4]]\nunit_distance = 0.5";
     let t = 0.6f64.powf(2.0 / 0.5);
     for step in STEPS {
-        let film = render(&plan(&box_scene(tf, step)), 0);
+        let film = render(&plan(&box_scene(tf, step, 8, 6)), 0);
         let a = film.pixels[0].rgba[3] as f64;
         assert!(
             (a - (1.0 - t)).abs() < 1e-6,
@@ -88,7 +62,7 @@ fn opacity_per_unit_distance_follows_vtk_convention() {
 #[test]
 fn a_ray_that_misses_gives_exactly_the_background() {
     let tf = "color = [[0.0, 1.0, 1.0, 1.0]]\nextinction = [[0.0, 50.0]]";
-    let text = box_scene(tf, "step = 0.5").replace(
+    let text = box_scene(tf, "step = 0.5", 8, 6).replace(
         "position = [0.0, 0.0, 5.0]",
         "position = [3.0, 0.0, 5.0]\nfocal_point = [3.0, 0.0, 0.0]",
     );
@@ -104,7 +78,7 @@ fn emission_only_limit_is_c_sigma_l() {
     let sigma = 1e-8;
     let tf = format!("color = [[0.0, 0.8, 0.4, 0.2]]\nextinction = [[0.0, {sigma}]]");
     for step in STEPS {
-        let text = box_scene(&tf, step).replace(
+        let text = box_scene(&tf, step, 8, 6).replace(
             "background = [0.25, 0.5, 0.75]",
             "background = [0.0, 0.0, 0.0]",
         );

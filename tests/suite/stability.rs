@@ -4,7 +4,7 @@
 //! face, rays parallel to a face, NaN and Inf voxels, vertical transfer-function steps;
 //! property tests of the invariants; convergence orders and the error estimate.
 
-use crate::common::{plan, render, scratch};
+use crate::common::{box_scene, plan, render, scratch};
 use glam::{DVec3, Vec3};
 use libm::erf;
 use proptest::prelude::*;
@@ -17,32 +17,6 @@ use volbatch::transfer::{Opacity, Piecewise, TransferFunction};
 use volbatch::volume::{Geometry, Volume, VoxelData};
 
 const BG: [f64; 3] = [0.25, 0.5, 0.75];
-
-/// A box of value 1 over [-1, 1]^3 (9^3 grid), seen orthographically along -z.
-fn box_scene(transfer: &str, render_keys: &str) -> String {
-    format!(
-        r#"
-[output]
-path = "target/test-scratch/stability.exr"
-width = 4
-height = 3
-[camera]
-projection = "orthographic"
-position = [0.0, 0.0, 5.0]
-parallel_scale = 0.5
-[volume.box]
-value = 1.0
-[volume.grid]
-dimensions = [9, 9, 9]
-[transfer]
-{transfer}
-[render]
-early_termination = 0.0
-background = [0.25, 0.5, 0.75]
-{render_keys}
-"#
-    )
-}
 
 fn assert_sane(film: &Film, what: &str) {
     for p in &film.pixels {
@@ -102,7 +76,7 @@ fn extinction_from_zero_to_infinity_every_integrator_and_model() {
                         integrator.name(),
                         model_name(model)
                     );
-                    let film = render(&plan(&box_scene(&tf, &keys)), 0);
+                    let film = render(&plan(&box_scene(&tf, &keys, 4, 3)), 0);
                     let what = format!("sigma {sigma:e} {model:?} {} {step}", integrator.name());
                     assert_sane(&film, &what);
                     let t = (-sigma * length).exp();
@@ -135,6 +109,8 @@ fn zero_extinction_with_emission_colour_shows_exactly_the_background() {
             &plan(&box_scene(
                 "color = [[0.0, 1.0, 1.0, 1.0]]\nextinction = [[0.0, 0.0]]",
                 &keys,
+                4,
+                3,
             )),
             0,
         );
@@ -343,8 +319,9 @@ fn camera_inside_and_on_a_face_and_rays_along_a_face_match_the_closed_form() {
             let text = box_scene(
                 tf,
                 &format!("step = 0.5\nintegrator = \"{}\"", integrator.name()),
+                1,
+                1,
             )
-            .replace("width = 4\nheight = 3", "width = 1\nheight = 1")
             .replace(
                 "projection = \"orthographic\"\nposition = [0.0, 0.0, 5.0]\nparallel_scale = 0.5",
                 camera,
