@@ -8,7 +8,7 @@
 //! - `preintegrated`: Engel, Kraus, Ertl 2001: the value is linear between the lattice
 //!   points, and the segment's colour and opacity come from a table over (front value,
 //!   back value) built once per frame ([`PreintegrationTable`]);
-//! - `adaptive`: step doubling of `exact` per ray, to a tolerance, with a signed, linearly
+//! - `adaptive`: step tripling of `exact` per ray, to a tolerance, with a signed, linearly
 //!   propagated estimate of the pixel's error ([`Accumulator::error_estimate`]);
 //! - `reference`: `exact` on [`REFERENCE_SUBSTEPS`] sub-segments of every step.
 //!
@@ -48,6 +48,10 @@ pub struct MarchSettings<'a> {
     /// `preintegrated`: the frame's table (built for this `step` and `model`); without it
     /// the integrator falls back to `exact`.
     pub table: Option<&'a PreintegrationTable>,
+    /// `adaptive`: the values at which the classification may not be smooth (sorted;
+    /// [`crate::transfer::TransferFunction::kinks`] and the scalar clip's ends), to find
+    /// kinks and steps that lie between a step's samples.
+    pub kinks: &'a [f32],
 }
 
 impl MarchSettings<'_> {
@@ -72,6 +76,7 @@ impl MarchSettings<'_> {
             integrator: Integrator::Exact,
             tolerance: 1e-3,
             table: None,
+            kinks: &[],
         }
     }
 }
@@ -319,37 +324,24 @@ fn march_preintegrated(
 const MIN_STEP_FRACTION: f64 = 1.0 / 1024.0;
 
 /// `adaptive`: the share of `tolerance` a rough step (one whose error does not shrink like
-/// a smooth integrand's when it is halved: a jump of the classified sample inside it) may
+/// a smooth integrand's when it is refined: a jump of the classified sample inside it) may
 /// spend on its own.
 const ROUGH_SHARE: f64 = 0.25;
 
-/// The one-segment and two-half-segment solutions of `[t, t + h]`: (coarse, fine, the
-/// fine halves), from the samples at t + h/2 (given) and t + h/4, t + 3h/4.
-#[inline]
-fn doubled(
-    model: OpticalModel,
-    h: f64,
-    mid: Sample,
-    q1: Sample,
-    q3: Sample,
-) -> (Segment, Segment, Segment) {
-    let coarse = Segment::new(model, mid.color, mid.sigma_t, h);
-    let a = Segment::new(model, q1.color, q1.sigma_t, 0.5 * h);
-    let b = Segment::new(model, q3.color, q3.sigma_t, 0.5 * h);
-    (coarse, a, b)
-}
-
-/// Step doubling of the midpoint exponential integrator, front to back, like an embedded
-/// ODE solver. The estimated error of a step's fine solution is a third of coarse - fine
-/// (local error O(h^3)), in radiance and in transmittance (which carries the optical-depth
-/// error to what is behind: it vanishes behind opaque matter), weighted by the
-/// transmittance in front of it. The step is smooth when that is at most
-/// `tolerance * h / (t1 - t0)`; the next step is then `h * 0.9 / sqrt(ratio)` (at most 2 h
-/// and `step`). Otherwise the step is halved (reusing its samples) until it is smooth, or
-/// rough (halving shrank the weighted error by less than 1.5x, as at a jump, and it is at
-/// most `ROUGH_SHARE * tolerance`), or `step * MIN_STEP_FRACTION` long; rough and smallest
-/// steps are accepted and let the next step double. Every step adds its fine solution and
-/// records its error for [`Accumulator::error_estimate`].
+/// Step tripling of the midpoint exponential integrator, front to back, like an embedded
+/// ODE solver. A step `[t, t + h]` takes samples at `t + h/6`, `t + h/2` and `t + 5h/6`: the
+/// fine solution is three segments of `h/3` (the fixed-step `exact` at `h/3`), the coarse
+/// one is one segment from the middle sample alone, so the estimate costs no sample and one
+/// segment. With a local error O(h^3), the fine solution's error is an eighth of
+/// coarse - fine, in radiance and in transmittance (which carries the optical-depth error to
+/// what is behind: it vanishes behind opaque matter), weighted by the transmittance in front
+/// of it. The step is smooth when that is at most `tolerance * h / (t1 - t0)`; the next step
+/// is then `h * 0.9 / sqrt(ratio)` (at most 3 h and `step`). Otherwise the step is cut to a
+/// third (its first sample is the middle one of the new step) until it is smooth, or rough
+/// (refining shrank the weighted error by less than 1.5x, as at a jump, and it is at most
+/// `ROUGH_SHARE * tolerance`), or `step * MIN_STEP_FRACTION` long; rough and smallest steps
+/// are accepted and let the next step triple. Every step adds its fine solution and records
+/// its error for [`Accumulator::error_estimate`].
 fn march_adaptive(
     s: &MarchSettings,
     t0: f64,
@@ -363,7 +355,7 @@ fn march_adaptive(
     let per_length = s.tolerance / length;
     let mut t = t0;
     let mut h = h_max;
-    // The midpoint sample of the step to try, when a rejection already took it, and the
+    // The middle sample of the step to try, when a rejection already took it, and the
     // error ratio of that rejected try.
     let mut known_mid: Option<Sample> = None;
     let mut rejected_ratio = f64::INFINITY;
@@ -372,26 +364,32 @@ fn march_adaptive(
             h = t1 - t;
             known_mid = None;
         }
+        let third = h / 3.0;
         let mid = known_mid.take().unwrap_or_else(|| source(t + 0.5 * h));
-        let q1 = source(t + 0.25 * h);
-        let q3 = source(t + 0.75 * h);
-        let (coarse, a, b) = doubled(s.model, h, mid, q1, q3);
-        let fine = Segment {
-            radiance: a.radiance + b.radiance * a.transmittance,
-            transmittance: a.transmittance * b.transmittance,
-        };
+        let first = source(t + 0.5 * third);
+        let last = source(t + 2.5 * third);
+        let coarse = Segment::new(s.model, mid.color, mid.sigma_t, h);
+        let pieces = [first, mid, last].map(|x| Segment::new(s.model, x.color, x.sigma_t, third));
+        let fine = pieces.iter().fold(Segment::EMPTY, |f, p| Segment {
+            radiance: f.radiance + p.radiance * f.transmittance,
+            transmittance: f.transmittance * p.transmittance,
+        });
         // Error of the fine solution: radiance (signed, per channel), transmittance and
-        // optical depth.
-        let e_radiance = (coarse.radiance - fine.radiance) / 3.0;
-        let e_transmittance = (coarse.transmittance - fine.transmittance) / 3.0;
+        // optical depth. Where stiff pieces show the colour at their sample instead of their
+        // front, the placement estimate is larger and taken instead.
+        let e_radiance = (coarse.radiance - fine.radiance) / 8.0;
+        let e_placement = placement_error(s.model, [first, mid, last], &pieces, third);
+        let e_radiance = if e_placement.abs().max_element() > e_radiance.abs().max_element() {
+            e_placement
+        } else {
+            e_radiance
+        };
+        let e_transmittance = (coarse.transmittance - fine.transmittance) / 8.0;
         let e_depth = match s.model {
             OpticalModel::Emission => 0.0,
             _ => {
-                let (m, q) = (
-                    mid.sigma_t.max(0.0) as f64,
-                    0.5 * (q1.sigma_t.max(0.0) as f64 + q3.sigma_t.max(0.0) as f64),
-                );
-                let d = (m - q) * h / 3.0;
+                let sigma = |x: Sample| x.sigma_t.max(0.0) as f64;
+                let d = (sigma(mid) - (sigma(first) + sigma(mid) + sigma(last)) / 3.0) * h / 8.0;
                 if d.is_finite() {
                     d
                 } else {
@@ -401,31 +399,113 @@ fn march_adaptive(
         };
         let weight = acc.transmittance * (e_radiance.abs().max_element() + e_transmittance.abs());
         let ratio = weight / (per_length * h);
-        let smooth = ratio <= 1.0;
+        let hidden = hides_a_kink(s.kinks, [first.value, mid.value, last.value]);
+        let smooth = ratio <= 1.0 && !hidden;
         let rough = 1.5 * ratio > rejected_ratio && weight <= ROUGH_SHARE * s.tolerance;
         if smooth || rough || h <= h_min || !weight.is_finite() {
             let before = acc.transmittance;
-            acc.push_back(a, t + 0.25 * h);
-            acc.push_back(b, t + 0.75 * h);
+            for (k, p) in pieces.into_iter().enumerate() {
+                acc.push_back(p, t + (k as f64 + 0.5) * third);
+            }
             acc.add_step_error(before, e_radiance, e_depth);
             t += h;
             if acc.transmittance < s.early_termination {
                 return false;
             }
             let grow = if smooth {
-                (0.9 / ratio.sqrt()).min(2.0)
+                (0.9 / ratio.sqrt()).min(3.0)
             } else {
-                2.0
+                3.0
             };
             h = (h * grow).min(h_max);
             rejected_ratio = f64::INFINITY;
         } else {
-            h *= 0.5;
-            known_mid = Some(q1);
-            rejected_ratio = ratio;
+            h = third;
+            known_mid = Some(first);
+            // A hidden kink is no evidence of roughness.
+            rejected_ratio = if hidden { f64::INFINITY } else { ratio };
         }
     }
     true
+}
+
+/// The error of the fine pieces' radiance (three pieces of length `d`, from the samples `x`)
+/// that comes from where along each piece its opacity lies: with colour c changing at a slope
+/// c' (from the neighbouring samples), a piece's radiance is `c alpha + c' M` to first order,
+/// where `M = integral over the piece of (s - d/2) sigma exp(-sigma s) ds` is the first
+/// moment of its opacity about the sample. `M` is `-sigma^2 d^3 / 12` for thin pieces, but
+/// `1/sigma - d/2` for stiff ones (optical depth >> 1), which show the colour of their front:
+/// there the midpoint rule is only first order and coarse - fine, sharing the middle sample,
+/// does not see it. Emission-absorption models only.
+fn placement_error(model: OpticalModel, x: [Sample; 3], pieces: &[Segment; 3], d: f64) -> DVec3 {
+    if !matches!(
+        model,
+        OpticalModel::EmissionAbsorption | OpticalModel::SingleScattering
+    ) {
+        return DVec3::ZERO;
+    }
+    let c = x.map(|x| {
+        if x.color.is_finite() {
+            x.color.max(Vec3::ZERO).as_dvec3()
+        } else {
+            DVec3::ZERO
+        }
+    });
+    let slopes = [
+        (c[1] - c[0]) / d,
+        (c[2] - c[0]) / (2.0 * d),
+        (c[2] - c[1]) / d,
+    ];
+    let mut front = 1.0;
+    let mut e = DVec3::ZERO;
+    for k in 0..3 {
+        let sigma = x[k].sigma_t as f64;
+        let tau = sigma * d;
+        let alpha = 1.0 - pieces[k].transmittance;
+        let m = if !(sigma > 0.0) {
+            0.0
+        } else if tau == f64::INFINITY {
+            -0.5 * d
+        } else if tau < 1e-3 {
+            -d * tau * tau / 12.0
+        } else {
+            (alpha - tau * (1.0 - alpha)) / sigma - 0.5 * alpha * d
+        };
+        e -= slopes[k] * (m * front);
+        front *= pieces[k].transmittance;
+    }
+    e
+}
+
+/// Whether the values at 1/6, 1/2 and 5/6 of a step, continued as the parabola through
+/// them, cross a kink of the classification (`kinks`, sorted) beyond the samples' own range:
+/// a kink, a step of the transfer function or a thin crossing that no sample sees (false
+/// when a value is unknown).
+fn hides_a_kink(kinks: &[f32], [v1, v2, v3]: [f32; 3]) -> bool {
+    if kinks.is_empty() || !(v1.is_finite() && v2.is_finite() && v3.is_finite()) {
+        return false;
+    }
+    let (v1, v2, v3) = (v1 as f64, v2 as f64, v3 as f64);
+    // q(u) = v2 + b u + a u^2 on u in [-1/2, 1/2], with q(-1/3) = v1, q(1/3) = v3.
+    let (b, a) = (1.5 * (v3 - v1), 4.5 * (v1 + v3 - 2.0 * v2));
+    let q = |u: f64| v2 + u * (b + a * u);
+    let mut lo = q(-0.5).min(q(0.5));
+    let mut hi = q(-0.5).max(q(0.5));
+    if a != 0.0 {
+        let u = -b / (2.0 * a);
+        if u.abs() < 0.5 {
+            lo = lo.min(q(u));
+            hi = hi.max(q(u));
+        }
+    }
+    let seen_lo = v1.min(v2).min(v3);
+    let seen_hi = v1.max(v2).max(v3);
+    // A kink strictly between a and b.
+    let crosses = |a: f64, b: f64| {
+        let i = kinks.partition_point(|&k| (k as f64) <= a);
+        kinks.get(i).is_some_and(|&k| (k as f64) < b)
+    };
+    (lo < seen_lo && crosses(lo, seen_lo)) || (hi > seen_hi && crosses(seen_hi, hi))
 }
 
 /// What one segment does to the light passing through it.

@@ -124,6 +124,27 @@ fn render_some(
     }
 }
 
+/// The values at which classification with `clip` may not be smooth, sorted; only those next
+/// to visible values (a kink between two transparent values changes nothing).
+fn classification_kinks(transfer: &TransferFunction, clip: Option<&ScalarClip>) -> Vec<f32> {
+    let mut kinks = transfer.kinks();
+    if let Some(c) = clip {
+        for &(lo, hi) in &c.ranges {
+            kinks.extend([lo - c.soft, lo, hi, hi + c.soft]);
+        }
+    }
+    kinks.retain(|&k| {
+        let e = 1e-5 * k.abs().max(1.0);
+        k.is_finite()
+            && [k - e, k, k + e]
+                .iter()
+                .any(|&v| transfer.classify(v).1 > 0.0)
+    });
+    kinks.sort_by(f32::total_cmp);
+    kinks.dedup();
+    kinks
+}
+
 /// Whether anything in the frame (gradient opacity, Levoy contours, shading) needs gradients.
 fn needs_gradient(plan: &Plan, frame: &FrameParams) -> bool {
     frame.transfer.needs_gradient() || plan.shading.is_some()
@@ -162,13 +183,14 @@ struct Classifier<'a, F> {
 }
 
 impl<F: Field> Classifier<'_, F> {
-    /// Colour, extinction and world gradient (zero when not needed) at index position `p`.
+    /// Colour, extinction, world gradient (zero when not needed) and value at index
+    /// position `p`.
     #[inline]
-    fn classify(&self, p: Vec3) -> (Vec3, f32, Vec3) {
+    fn classify(&self, p: Vec3) -> (Vec3, f32, Vec3, f32) {
         let v = self.field.sample(p);
         let weight = self.scalar_clip.map_or(1.0, |c| c.weight(v));
         if weight == 0.0 {
-            return (Vec3::ZERO, 0.0, Vec3::ZERO);
+            return (Vec3::ZERO, 0.0, Vec3::ZERO, v);
         }
         if let Some(table) = &self.table {
             // Only shading needs the gradient here: taken where the sample is visible.
@@ -178,15 +200,15 @@ impl<F: Field> Classifier<'_, F> {
             } else {
                 Vec3::ZERO
             };
-            return (c, s * weight, g);
+            return (c, s * weight, g, v);
         }
         if !self.needs_gradient {
             let (c, s) = self.transfer.classify(v);
-            return (c, s * weight, Vec3::ZERO);
+            return (c, s * weight, Vec3::ZERO, v);
         }
         let g = self.grad_world * self.field.gradient(p);
         let (c, s) = self.transfer.classify_with_gradient(v, g.length());
-        (c, s * weight, g)
+        (c, s * weight, g, v)
     }
 }
 
@@ -227,6 +249,11 @@ struct FrameSetup<'a, F> {
     tolerance: f64,
     /// `integrator = "preintegrated"`: the frame's table (docs/accuracy.md).
     table: Option<PreintegrationTable>,
+    /// `adaptive` and `reference`: where the classification may not be smooth. On a grid
+    /// the rays are split where the trilinear value crosses one
+    /// ([`FrameSetup::surface_hits`]), so no kink, step or thin crossing lies inside a piece;
+    /// elsewhere `adaptive` looks for them between its samples.
+    kinks: Vec<f32>,
     overlays: &'a Overlays,
     /// Empty-space skipping: the macrocells that may hold visible values.
     skip: Option<VisibleCells<'a>>,
@@ -297,9 +324,20 @@ fn render_with<F: Field>(
     let skip = (plan.settings.skip_empty && plan.settings.integrator != Integrator::Preintegrated)
         .then(|| VisibleRanges::of(&frame.transfer, overlays.scalar_clip.as_ref()))
         .flatten()
-        .and_then(|visible| Some(volume.macrocells()?.visible(&visible, tricubic)))
-        .filter(|cells| !cells.all_visible() || overlays.has_surfaces());
+        .and_then(|visible| Some(volume.macrocells()?.visible(&visible, tricubic)));
+    let kinks = if matches!(
+        plan.settings.integrator,
+        Integrator::Adaptive | Integrator::Reference
+    ) {
+        classification_kinks(&frame.transfer, overlays.scalar_clip.as_ref())
+    } else {
+        Vec::new()
+    };
+    // Kinks split rays on grids (below): the walk then skips by macrocells too.
+    let splits = !kinks.is_empty() && field.grid_dims().is_some();
+    let skip = skip.filter(|cells| !cells.all_visible() || overlays.has_surfaces() || splits);
     let setup = FrameSetup {
+        kinks,
         skip,
         overlays: &overlays,
         classifier: &classifier,
@@ -422,7 +460,7 @@ impl<F: Field> FrameSetup<'_, F> {
                     value: self.classifier.field.sample(p),
                 };
             }
-            let (mut color, sigma_t, gradient) = self.classifier.classify(p);
+            let (mut color, sigma_t, gradient, value) = self.classifier.classify(p);
             if sigma_t > 0.0 && (self.shading.is_some() || self.scattering.is_some()) {
                 let x = ray.origin + ray.direction * t;
                 if let Some(s) = &self.shading {
@@ -432,7 +470,11 @@ impl<F: Field> FrameSetup<'_, F> {
                     color = self.in_scattered(color, params, shadows, p, x, to_eye);
                 }
             }
-            (color, sigma_t).into()
+            Sample {
+                color,
+                sigma_t,
+                value,
+            }
         };
         let settings = MarchSettings {
             model,
@@ -442,6 +484,11 @@ impl<F: Field> FrameSetup<'_, F> {
             integrator: self.integrator,
             tolerance: self.tolerance,
             table: self.table.as_ref(),
+            kinks: if self.splits_at_kinks() {
+                &[]
+            } else {
+                &self.kinks
+            },
         };
         let runs = self
             .skip
@@ -449,7 +496,7 @@ impl<F: Field> FrameSetup<'_, F> {
             .map(|cells| cells.runs(m.origin, m.dir, m.t0, m.t1));
         let runs = runs.as_deref();
         let mut acc = Accumulator::default();
-        if self.overlays.has_surfaces() {
+        if self.overlays.has_surfaces() || self.splits_at_kinks() {
             let hits = self.surface_hits(ray, m, to_eye);
             march_around_surfaces(&settings, m.t0, m.t1, runs, &hits, &mut acc, source);
         } else {
@@ -686,6 +733,11 @@ const SURFACE_SHADING: Shading = Shading {
 };
 
 impl<F: Field> FrameSetup<'_, F> {
+    /// Whether rays are split where the value crosses a kink of the classification.
+    fn splits_at_kinks(&self) -> bool {
+        !self.kinks.is_empty() && self.classifier.field.grid_dims().is_some()
+    }
+
     /// Slice and isosurface hits on the ray's interval, sorted by distance.
     fn surface_hits(&self, ray: &Ray, m: &March, to_eye: Vec3) -> Vec<SurfaceHit> {
         let field = self.classifier.field;
@@ -730,6 +782,9 @@ impl<F: Field> FrameSetup<'_, F> {
             .iter()
             .map(|i| (i.value as f64, Some(i)))
             .collect();
+        if self.splits_at_kinks() {
+            targets.extend(self.kinks.iter().map(|&k| (k as f64, None)));
+        }
         if let Some(clip) = self.overlays.scalar_clip.as_ref().filter(|c| c.soft == 0.0) {
             targets.extend(
                 clip.ranges

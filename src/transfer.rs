@@ -140,6 +140,24 @@ impl TransferFunction {
         self.gradient_opacity.is_some() || matches!(self.opacity, Opacity::Levoy { .. })
     }
 
+    /// The values at which the classification may not be smooth (colour and opacity node
+    /// values, Levoy contour values), sorted, without repeats.
+    pub fn kinks(&self) -> Vec<f32> {
+        let opacity: Vec<f32> = match &self.opacity {
+            Opacity::PerUnitDistance { opacity: o, .. } | Opacity::Extinction(o) => {
+                o.nodes().map(|n| n.0).collect()
+            }
+            Opacity::Levoy { contours, .. } => contours.iter().map(|c| c.value).collect(),
+        };
+        let mut xs: Vec<f32> = opacity
+            .into_iter()
+            .chain(self.color.nodes().map(|n| n.0))
+            .collect();
+        xs.sort_by(f32::total_cmp);
+        xs.dedup();
+        xs
+    }
+
     /// The distance over which the opacity nodes are given (1 world unit for extinction).
     pub fn unit_distance(&self) -> f32 {
         match &self.opacity {
@@ -227,16 +245,8 @@ impl<'a> ClassTable<'a> {
         if transfer.needs_gradient() {
             return None;
         }
-        let xs: Vec<f32> = match &transfer.opacity {
-            Opacity::PerUnitDistance { opacity: o, .. } | Opacity::Extinction(o) => o
-                .nodes()
-                .map(|n| n.0)
-                .chain(transfer.color.nodes().map(|n| n.0))
-                .collect(),
-            Opacity::Levoy { .. } => return None,
-        };
-        let lo = xs.iter().copied().fold(f32::INFINITY, f32::min) as f64;
-        let hi = xs.iter().copied().fold(f32::NEG_INFINITY, f32::max) as f64;
+        let xs = transfer.kinks();
+        let (lo, hi) = (xs[0] as f64, xs[xs.len() - 1] as f64);
         let n = CLASS_TABLE_BINS;
         let h = (hi - lo) / n as f64;
         if !(h > 0.0) || !((lo + h) as f32 > lo as f32) {

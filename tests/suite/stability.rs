@@ -634,7 +634,7 @@ proptest! {
     ) {
         let tf = transfer(&nodes);
         let table = (integrator == Integrator::Preintegrated).then(|| PreintegrationTable::build(&tf, model, step, 64));
-        let settings = MarchSettings { model, order, step, early_termination: 0.0, integrator, tolerance: 1e-3, table: table.as_ref() };
+        let settings = MarchSettings { model, order, step, early_termination: 0.0, integrator, tolerance: 1e-3, table: table.as_ref(), kinks: &[] };
         let value = |t: f64| (0.5 + 0.8 * (freq * t).sin()) as f32;
         let source = |t: f64| {
             let v = value(t);
