@@ -1421,9 +1421,8 @@ mod tests {
 
     /// Adaptive at a jump of the extinction and at a stiff ramp to opacity: a bounded
     /// number of samples and a small error. Not asserted: the error estimate, which misses
-    /// a jump in the first or last quarter of a step, where coarse and fine put the same
-    /// sample (docs/accuracy.md, known limits; here the jump at 1.3 ends up in the first
-    /// quarter of [1.25, 1.5]).
+    /// a jump in the first or last sixth of a step, where coarse and fine put the same
+    /// sample (docs/accuracy.md, known limits).
     #[test]
     fn adaptive_does_not_collapse_at_jumps_and_stiff_ramps() {
         let c = Vec3::new(0.9, 0.6, 0.3);
@@ -1457,5 +1456,77 @@ mod tests {
             assert!(samples < 400, "{name}: {samples} samples");
             assert!(err < 1e-3, "{name}: error {err}");
         }
+    }
+
+    /// Adaptive (largest step 1) on one ray with colour changing along it, against the
+    /// reference, and whether the error estimate is within 3x of the true error.
+    fn adaptive_against_reference(
+        kinks: &[f32],
+        tolerance: f64,
+        src: impl Fn(f64) -> Sample + Copy,
+    ) -> (f32, f32) {
+        let mut ad = Accumulator::default();
+        let s = MarchSettings {
+            integrator: Integrator::Adaptive,
+            tolerance,
+            kinks,
+            ..MarchSettings::exact(EA, Order::FrontToBack, 1.0, 0.0)
+        };
+        march(&s, 0.0, 3.0, &mut ad, src);
+        let truth = reference(1e-4, 0.0, 3.0, src);
+        let bg = Vec3::splat(0.2);
+        let (a, b) = (ad.finish(bg).0, truth.finish(bg).0);
+        let err = (0..4).map(|k| (a[k] - b[k]).abs()).fold(0.0f32, f32::max);
+        (err, ad.error_estimate(bg))
+    }
+
+    /// Matter that turns opaque within a fraction of a step shows the colour where it
+    /// begins. Here it begins at 1.25, between the first and middle samples of the step
+    /// [1, 2]: coarse and fine share the opaque middle sample and agree, the placement
+    /// estimate sees it and refines.
+    #[test]
+    fn adaptive_places_the_front_of_stiff_matter() {
+        let src = |x: f64| Sample {
+            color: Vec3::new((x / 3.0) as f32, 0.5, 1.0 - (x / 3.0) as f32),
+            sigma_t: (2e4 * (x - 1.25).max(0.0)) as f32,
+            value: f32::NAN,
+        };
+        let (err, est) = adaptive_against_reference(&[], 1e-4, src);
+        assert!(err < 1e-4, "error {err}");
+        assert!(est < 1e-4, "estimate {est}");
+        // The same ray with the colour held constant over the step in front of it: the front
+        // is seen as by the midpoint rule, with an error the test above would catch.
+        let mut exact = Accumulator::default();
+        march(
+            &MarchSettings::exact(EA, Order::FrontToBack, 1.0 / 3.0, 0.0),
+            0.0,
+            3.0,
+            &mut exact,
+            src,
+        );
+        let truth = reference(1e-4, 0.0, 3.0, src);
+        let bg = Vec3::splat(0.2);
+        let (a, b) = (exact.finish(bg).0, truth.finish(bg).0);
+        assert!((a[0] - b[0]).abs() > 1e-2, "{a:?} {b:?}");
+    }
+
+    /// A thin crossing of a kink that lies between all samples of a step (the value peaks
+    /// at 0.31 at x = 1.33, above the kink at 0.3 only for |x - 1.33| < 0.1) is found from
+    /// the parabola through the step's values, and only with the kinks given.
+    #[test]
+    fn adaptive_finds_a_kink_crossing_between_its_samples() {
+        let src = |x: f64| {
+            let v = 0.31 - (x - 1.33) * (x - 1.33);
+            Sample {
+                color: Vec3::new(1.0, 0.6, 0.2),
+                sigma_t: (2e3 * (v - 0.3).max(0.0)) as f32,
+                value: v as f32,
+            }
+        };
+        let (blind, _) = adaptive_against_reference(&[], 1e-4, src);
+        let (err, est) = adaptive_against_reference(&[0.3], 1e-4, src);
+        assert!(blind > 1e-2, "without kinks: error {blind}");
+        assert!(err < 1e-4, "with kinks: error {err}");
+        assert!(est < 3.0 * err.max(1e-6), "estimate {est}, error {err}");
     }
 }

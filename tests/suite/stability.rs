@@ -691,3 +691,56 @@ proptest! {
         prop_assert!((a.radiance - b.radiance).abs().max_element() < 2e-3, "{:?} {:?}", a, b);
     }
 }
+
+/// Thin features of a grid: a Gaussian sampled on a 12^3 grid under a transfer function
+/// that is transparent up to 0.93 and then steps to opacity 0.9 (the grid's peak is about
+/// 0.97, so the visible blob is under a voxel thick on most rays). `adaptive` with a
+/// largest step of 4 voxels splits each ray where the trilinear value crosses 0.93, so it
+/// sees the blob on every ray; `exact` at 4/3 voxel (the pieces `adaptive` would take
+/// without the split) misses it on many.
+#[test]
+fn adaptive_sees_thin_features_of_a_grid() {
+    let scene = |keys: &str| {
+        format!(
+            r#"
+[output]
+path = "target/test-scratch/thin.exr"
+width = 24
+height = 24
+[camera]
+projection = "orthographic"
+position = [3.0, 2.0, 4.0]
+parallel_scale = 0.3
+[volume.gaussian]
+center = [0.03, -0.02, 0.01]
+sigma = 0.5
+[volume.grid]
+dimensions = [12, 12, 12]
+[transfer]
+color = [[0.0, 0.2, 0.4, 1.0], [1.0, 1.0, 0.6, 0.2]]
+opacity = [[0.0, 0.0], [0.93, 0.0], [0.93, 0.9], [1.0, 0.9]]
+[render]
+early_termination = 0.0
+background = [0.0, 0.0, 0.0]
+{keys}
+"#
+        )
+    };
+    let reference = render(&plan(&scene("integrator = \"reference\"\nstep = 0.01")), 0);
+    let blob = reference.pixels.iter().filter(|p| p.rgba[3] > 1e-3).count();
+    assert!(blob > 20, "the blob covers {blob} pixels");
+    let exact = rmse(
+        &render(&plan(&scene("integrator = \"exact\"\nstep = 1.3333")), 0),
+        &reference,
+    );
+    let adaptive = render(
+        &plan(&scene(
+            "integrator = \"adaptive\"\nstep = 4.0\ntolerance = 1e-4",
+        )),
+        0,
+    );
+    let err = rmse(&adaptive, &reference);
+    eprintln!("thin blob ({blob} pixels): exact rmse {exact:e}, adaptive rmse {err:e}");
+    assert!(exact > 1e-2, "exact rmse {exact}");
+    assert!(err < 1e-4, "adaptive rmse {err}");
+}
