@@ -93,8 +93,9 @@ pub struct Report {
     /// Observed order per integrator (slope of log RMSE against log step, or log tolerance).
     pub orders: Vec<(String, f64)>,
     /// For each adaptive point: time over the time `exact` needs for the same RMSE
-    /// (interpolated log-log on the exact ladder), when that RMSE is inside the ladder.
-    pub adaptive_vs_exact: Vec<(f64, Option<f64>)>,
+    /// (interpolated log-log on the exact ladder; true when extrapolated below its smallest
+    /// error), when that RMSE is not above the ladder.
+    pub adaptive_vs_exact: Vec<(f64, Option<(f64, bool)>)>,
 }
 
 fn median_time(runs: usize, mut f: impl FnMut() -> Film) -> (f64, Film) {
@@ -145,20 +146,28 @@ pub fn loglog_slope(xy: &[(f64, f64)]) -> f64 {
     sxy / sxx
 }
 
-/// Time `exact` needs for `rmse`, interpolated log-log between its ladder points.
-fn exact_time_at(points: &[Point], rmse: f64) -> Option<f64> {
+/// Time `exact` needs for `rmse`, interpolated log-log between its ladder points, or below
+/// its smallest error extrapolated log-log from its two finest points (then flagged true).
+fn exact_time_at(points: &[Point], rmse: f64) -> Option<(f64, bool)> {
     let mut ex: Vec<&Point> = points
         .iter()
         .filter(|p| p.integrator == "exact" && p.rmse > 0.0)
         .collect();
     ex.sort_by(|a, b| b.rmse.partial_cmp(&a.rmse).unwrap());
-    ex.windows(2).find_map(|w| {
+    let at = |a: &Point, b: &Point| {
+        let f = (rmse.ln() - a.rmse.ln()) / (b.rmse.ln() - a.rmse.ln());
+        (a.seconds.ln() + f * (b.seconds.ln() - a.seconds.ln())).exp()
+    };
+    let inside = ex.windows(2).find_map(|w| {
         let (a, b) = (w[0], w[1]);
-        (rmse <= a.rmse && rmse >= b.rmse).then(|| {
-            let f = (rmse.ln() - a.rmse.ln()) / (b.rmse.ln() - a.rmse.ln());
-            (a.seconds.ln() + f * (b.seconds.ln() - a.seconds.ln())).exp()
-        })
-    })
+        (rmse <= a.rmse && rmse >= b.rmse).then(|| (at(a, b), false))
+    });
+    match ex.as_slice() {
+        [.., a, b] if inside.is_none() && rmse < b.rmse && b.rmse < a.rmse => {
+            Some((at(a, b), true))
+        }
+        _ => inside,
+    }
 }
 
 /// Runs the measurement and writes the CSV and PNG.
@@ -243,7 +252,7 @@ pub fn run(opts: &ConvergeOptions) -> Result<Report> {
         .map(|p| {
             (
                 p.tolerance.unwrap_or(0.0),
-                exact_time_at(&points, p.rmse).map(|t| p.seconds / t),
+                exact_time_at(&points, p.rmse).map(|(t, beyond)| (p.seconds / t, beyond)),
             )
         })
         .collect();
@@ -415,7 +424,12 @@ pub fn to_table(r: &Report) -> String {
             let _ = writeln!(
                 s,
                 "| {t:e} | {} |",
-                ratio.map_or("outside exact's range".into(), |x| format!("{x:.2}"))
+                match ratio {
+                    None => "above exact's range".into(),
+                    Some((x, false)) => format!("{x:.2}"),
+                    Some((x, true)) =>
+                        format!("{x:.2e} (exact extrapolated below its finest step)"),
+                }
             );
         }
     }
@@ -685,7 +699,10 @@ mod tests {
             estimate_rms: None,
         };
         let pts = vec![p(1.0, 1e-2), p(4.0, 1e-4)];
-        assert!((exact_time_at(&pts, 1e-3).unwrap() - 2.0).abs() < 1e-9);
-        assert!(exact_time_at(&pts, 1e-5).is_none());
+        let (t, beyond) = exact_time_at(&pts, 1e-3).unwrap();
+        assert!((t - 2.0).abs() < 1e-9 && !beyond);
+        let (t, beyond) = exact_time_at(&pts, 1e-5).unwrap();
+        assert!((t - 8.0).abs() < 1e-9 && beyond);
+        assert!(exact_time_at(&pts, 1e-1).is_none());
     }
 }

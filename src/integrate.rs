@@ -359,17 +359,34 @@ fn march_adaptive(
     // error ratio of that rejected try.
     let mut known_mid: Option<Sample> = None;
     let mut rejected_ratio = f64::INFINITY;
+    let mut kink_interval = 0;
+    // The last accepted step's errors (radiance, optical depth) over its length cubed.
+    let mut last_error: Option<(DVec3, f64)> = None;
     while t < t1 {
         if t + h > t1 || t1 - (t + h) < 1e-9 * h {
-            h = t1 - t;
+            let rest = t1 - t;
+            if let Some((e_radiance, e_depth)) = last_error.filter(|_| rest <= h / 3.0) {
+                // A rest no longer than a piece is one piece, as `exact` would take it, with
+                // the local error O(h^3) of the step before.
+                let x = source(t + 0.5 * rest);
+                let before = acc.transmittance;
+                acc.push_back(
+                    Segment::new(s.model, x.color, x.sigma_t, rest),
+                    t + 0.5 * rest,
+                );
+                let cube = rest * rest * rest;
+                acc.add_step_error(before, e_radiance * cube, e_depth * cube);
+                return acc.transmittance >= s.early_termination;
+            }
+            h = rest;
             known_mid = None;
         }
         let third = h / 3.0;
         let mid = known_mid.take().unwrap_or_else(|| source(t + 0.5 * h));
         let first = source(t + 0.5 * third);
         let last = source(t + 2.5 * third);
-        let coarse = Segment::new(s.model, mid.color, mid.sigma_t, h);
         let pieces = [first, mid, last].map(|x| Segment::new(s.model, x.color, x.sigma_t, third));
+        let coarse = pieces[1].tripled();
         let fine = pieces.iter().fold(Segment::EMPTY, |f, p| Segment {
             radiance: f.radiance + p.radiance * f.transmittance,
             transmittance: f.transmittance * p.transmittance,
@@ -399,7 +416,11 @@ fn march_adaptive(
         };
         let weight = acc.transmittance * (e_radiance.abs().max_element() + e_transmittance.abs());
         let ratio = weight / (per_length * h);
-        let hidden = hides_a_kink(s.kinks, [first.value, mid.value, last.value]);
+        let hidden = hides_a_kink(
+            s.kinks,
+            [first.value, mid.value, last.value],
+            &mut kink_interval,
+        );
         let smooth = ratio <= 1.0 && !hidden;
         let rough = 1.5 * ratio > rejected_ratio && weight <= ROUGH_SHARE * s.tolerance;
         if smooth || rough || h <= h_min || !weight.is_finite() {
@@ -408,6 +429,8 @@ fn march_adaptive(
                 acc.push_back(p, t + (k as f64 + 0.5) * third);
             }
             acc.add_step_error(before, e_radiance, e_depth);
+            let cube = h * h * h;
+            last_error = Some((e_radiance / cube, e_depth / cube));
             t += h;
             if acc.transmittance < s.early_termination {
                 return false;
@@ -429,6 +452,10 @@ fn march_adaptive(
     true
 }
 
+/// [`placement_error`] is taken only where a piece keeps less than this (optical depth
+/// above 1): for thinner pieces it is a part of the O(h^3) error coarse - fine estimates.
+const STIFF_TRANSMITTANCE: f64 = 0.367_879_441_171_442_33;
+
 /// The error of the fine pieces' radiance (three pieces of length `d`, from the samples `x`)
 /// that comes from where along each piece its opacity lies: with colour c changing at a slope
 /// c' (from the neighbouring samples), a piece's radiance is `c alpha + c' M` to first order,
@@ -441,7 +468,8 @@ fn placement_error(model: OpticalModel, x: [Sample; 3], pieces: &[Segment; 3], d
     if !matches!(
         model,
         OpticalModel::EmissionAbsorption | OpticalModel::SingleScattering
-    ) {
+    ) || pieces.iter().all(|p| p.transmittance > STIFF_TRANSMITTANCE)
+    {
         return DVec3::ZERO;
     }
     let c = x.map(|x| {
@@ -481,11 +509,32 @@ fn placement_error(model: OpticalModel, x: [Sample; 3], pieces: &[Segment; 3], d
 /// them, cross a kink of the classification (`kinks`, sorted) beyond the samples' own range:
 /// a kink, a step of the transfer function or a thin crossing that no sample sees (false
 /// when a value is unknown).
-fn hides_a_kink(kinks: &[f32], [v1, v2, v3]: [f32; 3]) -> bool {
+/// `interval` is the number of kinks at or below the last middle value, kept along the ray
+/// (values change little from step to step).
+#[inline]
+fn hides_a_kink(kinks: &[f32], [v1, v2, v3]: [f32; 3], interval: &mut usize) -> bool {
     if kinks.is_empty() || !(v1.is_finite() && v2.is_finite() && v3.is_finite()) {
         return false;
     }
     let (v1, v2, v3) = (v1 as f64, v2 as f64, v3 as f64);
+    // Most steps lie between two kinks with room to spare: on the step the parabola stays
+    // within |b|/2 + |a|/4 <= 1.875 (|v1 - v2| + |v3 - v2|) of v2.
+    let mut i = (*interval).min(kinks.len());
+    while i > 0 && kinks[i - 1] as f64 > v2 {
+        i -= 1;
+    }
+    while i < kinks.len() && kinks[i] as f64 <= v2 {
+        i += 1;
+    }
+    *interval = i;
+    let below = i
+        .checked_sub(1)
+        .map_or(f64::NEG_INFINITY, |j| kinks[j] as f64);
+    let above = kinks.get(i).map_or(f64::INFINITY, |&k| k as f64);
+    let spread = 2.0 * ((v1 - v2).abs() + (v3 - v2).abs());
+    if v2 - spread > below && v2 + spread < above {
+        return false;
+    }
     // q(u) = v2 + b u + a u^2 on u in [-1/2, 1/2], with q(-1/3) = v1, q(1/3) = v3.
     let (b, a) = (1.5 * (v3 - v1), 4.5 * (v1 + v3 - 2.0 * v2));
     let q = |u: f64| v2 + u * (b + a * u);
@@ -558,6 +607,18 @@ impl Segment {
                 radiance: DVec3::ZERO,
                 transmittance: (-tau).exp(),
             },
+        }
+    }
+
+    /// The segment of the same sample three times as long, without an exponential: the
+    /// transmittance cubed, the radiance times `1 + (1 - alpha) + (1 - alpha)^2` (the
+    /// opacity's growth, or 3 for emission only, where the transmittance is 1).
+    #[inline]
+    pub fn tripled(&self) -> Segment {
+        let t = self.transmittance;
+        Segment {
+            radiance: self.radiance * (1.0 + t + t * t),
+            transmittance: t * t * t,
         }
     }
 
