@@ -77,13 +77,18 @@ impl MarchSettings<'_> {
 }
 
 /// What a source gives at a ray distance: colour and extinction of the classified (and
-/// shaded) sample, and the scalar value (NaN when unknown; `preintegrated` needs it).
-/// A `(colour, sigma_t)` pair converts into one with an unknown value.
+/// shaded) sample, the scalar value (NaN when unknown; `preintegrated` needs it), and the
+/// opacity `1 - exp(-sigma_t step)` of a segment of the nominal step
+/// ([`MarchSettings::step`]) when the source has it tabulated
+/// ([`crate::transfer::ClassTable`]; NaN when unknown), which spares `exact` and `riemann`
+/// the `exp` of their full-length segments. A `(colour, sigma_t)` pair converts into one
+/// with an unknown value and opacity.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Sample {
     pub color: Vec3,
     pub sigma_t: f32,
     pub value: f32,
+    pub step_opacity: f32,
 }
 
 impl From<(Vec3, f32)> for Sample {
@@ -93,6 +98,7 @@ impl From<(Vec3, f32)> for Sample {
             color,
             sigma_t,
             value: f32::NAN,
+            step_opacity: f32::NAN,
         }
     }
 }
@@ -258,11 +264,23 @@ fn march_fixed(
     acc: &mut Accumulator,
     source: &impl Fn(f64) -> Sample,
 ) -> bool {
+    // Full-length segments of the nominal step take the source's tabulated opacity (if it
+    // has one: the emission-absorption models only), within 1e-9 of the length.
+    let nominal = step == s.step
+        && matches!(
+            s.model,
+            OpticalModel::EmissionAbsorption | OpticalModel::SingleScattering
+        );
     let segment = |k: u64| {
         let (tm, dt) = segment(t0, t1, step, k)?;
         let ts = tm + (at - 0.5) * dt;
         let x = source(ts);
-        Some((Segment::new(s.model, x.color, x.sigma_t, dt), ts))
+        let seg = if nominal && x.step_opacity >= 0.0 && (dt - step).abs() <= 1e-9 * step {
+            Segment::absorbing(x.color, x.step_opacity as f64)
+        } else {
+            Segment::new(s.model, x.color, x.sigma_t, dt)
+        };
+        Some((seg, ts))
     };
     let ranges = match runs {
         None => smallvec::smallvec![0..segment_count(t0, t1, step)],
@@ -449,29 +467,19 @@ impl Segment {
         if !(sigma_t > 0.0 && dt > 0.0) {
             return Segment::EMPTY;
         }
-        // NaN (a shaded sample next to NaN voxels) or negative colour counts as black.
-        let color = if color.is_finite() {
-            color.max(Vec3::ZERO).as_dvec3()
-        } else {
-            DVec3::ZERO
-        };
         let tau = sigma_t as f64 * dt;
         match model {
             OpticalModel::EmissionAbsorption | OpticalModel::SingleScattering => {
-                let alpha = opacity(tau);
-                Segment {
-                    radiance: color * alpha,
-                    transmittance: 1.0 - alpha,
-                }
+                Segment::absorbing(color, opacity(tau))
             }
             // Infinite extinction (opacity exactly 1) is opaque: it shows its colour and
             // hides what is behind, as in the emission-absorption model.
             OpticalModel::Emission if tau == f64::INFINITY => Segment {
-                radiance: color,
+                radiance: visible(color),
                 transmittance: 0.0,
             },
             OpticalModel::Emission => Segment {
-                radiance: color * tau,
+                radiance: visible(color) * tau,
                 transmittance: 1.0,
             },
             OpticalModel::Absorption => Segment {
@@ -481,8 +489,29 @@ impl Segment {
         }
     }
 
+    /// The emission-absorption segment of colour `color` and opacity `alpha` in [0, 1]:
+    /// what [`Segment::new`] makes of `alpha = opacity(sigma_t dt)`.
+    #[inline]
+    pub fn absorbing(color: Vec3, alpha: f64) -> Segment {
+        Segment {
+            radiance: visible(color) * alpha,
+            transmittance: 1.0 - alpha,
+        }
+    }
+
     pub fn is_empty(&self) -> bool {
         self.transmittance == 1.0 && self.radiance == DVec3::ZERO
+    }
+}
+
+/// A source colour as emitted light: NaN (a shaded sample next to NaN voxels) or negative
+/// colour counts as black.
+#[inline]
+fn visible(color: Vec3) -> DVec3 {
+    if color.is_finite() {
+        color.max(Vec3::ZERO).as_dvec3()
+    } else {
+        DVec3::ZERO
     }
 }
 
@@ -1251,6 +1280,7 @@ mod tests {
                 color: c,
                 sigma_t: s,
                 value: v,
+                step_opacity: f32::NAN,
             }
         };
         let truth = reference(0.001, 0.0, 4.0, src);

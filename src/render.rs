@@ -161,38 +161,70 @@ struct Classifier<'a, F> {
     scalar_clip: Option<&'a ScalarClip>,
 }
 
+/// A classified sample: colour, extinction, world gradient (zero when not needed) and the
+/// opacity of a segment of the frame's step (NaN when the table does not know it).
+struct Classified {
+    color: Vec3,
+    sigma_t: f32,
+    gradient: Vec3,
+    step_opacity: f32,
+}
+
 impl<F: Field> Classifier<'_, F> {
-    /// Colour, extinction and world gradient (zero when not needed) at index position `p`.
-    #[inline]
-    fn classify(&self, p: Vec3) -> (Vec3, f32, Vec3) {
+    /// The classified sample at index position `p`.
+    #[inline(always)]
+    fn classify(&self, p: Vec3) -> Classified {
         let v = self.field.sample(p);
         let weight = self.scalar_clip.map_or(1.0, |c| c.weight(v));
-        if weight == 0.0 {
-            return (Vec3::ZERO, 0.0, Vec3::ZERO);
-        }
-        if let Some(table) = &self.table {
-            // Only shading needs the gradient here: taken where the sample is visible.
-            let (c, s) = table.classify(v);
-            let g = if self.needs_gradient && s > 0.0 {
+        let gradient = |visible: bool| {
+            if self.needs_gradient && visible {
                 self.grad_world * self.field.gradient(p)
             } else {
                 Vec3::ZERO
+            }
+        };
+        if weight == 0.0 {
+            return Classified {
+                color: Vec3::ZERO,
+                sigma_t: 0.0,
+                gradient: Vec3::ZERO,
+                step_opacity: f32::NAN,
             };
-            return (c, s * weight, g);
+        }
+        if let Some(table) = &self.table {
+            // Only shading needs the gradient here: taken where the sample is visible.
+            let (color, s, alpha) = table.classify(v);
+            return Classified {
+                color,
+                sigma_t: s * weight,
+                gradient: gradient(s > 0.0),
+                // A soft clip's weight scales the extinction, not the opacity.
+                step_opacity: if weight == 1.0 { alpha } else { f32::NAN },
+            };
         }
         if !self.needs_gradient {
-            let (c, s) = self.transfer.classify(v);
-            return (c, s * weight, Vec3::ZERO);
+            let (color, s) = self.transfer.classify(v);
+            return Classified {
+                color,
+                sigma_t: s * weight,
+                gradient: Vec3::ZERO,
+                step_opacity: f32::NAN,
+            };
         }
-        let g = self.grad_world * self.field.gradient(p);
-        let (c, s) = self.transfer.classify_with_gradient(v, g.length());
-        (c, s * weight, g)
+        let g = gradient(true);
+        let (color, s) = self.transfer.classify_with_gradient(v, g.length());
+        Classified {
+            color,
+            sigma_t: s * weight,
+            gradient: g,
+            step_opacity: f32::NAN,
+        }
     }
 }
 
 impl<F: Field> Extinction for Classifier<'_, F> {
     fn sigma_t(&self, p: Vec3) -> f32 {
-        self.classify(p).1
+        self.classify(p).sigma_t
     }
 
     fn index_max(&self) -> Vec3 {
@@ -256,7 +288,19 @@ fn render_with<F: Field>(
     let classifier = Classifier {
         field,
         transfer: &frame.transfer,
-        table: ClassTable::build(&frame.transfer),
+        // The fixed-step integrators' full segments take their opacity from the table.
+        table: ClassTable::build(
+            &frame.transfer,
+            (matches!(
+                plan.settings.integrator,
+                Integrator::Exact | Integrator::Riemann
+            ) && plan.settings.blend != Blend::Additive
+                && matches!(
+                    plan.settings.model,
+                    OpticalModel::EmissionAbsorption | OpticalModel::SingleScattering
+                ))
+            .then_some(frame.step),
+        ),
         needs_gradient: needs_gradient(plan, frame),
         grad_world: world_gradient_matrix(index_from_world.matrix3),
         scalar_clip: overlays.scalar_clip.as_ref(),
@@ -420,9 +464,15 @@ impl<F: Field> FrameSetup<'_, F> {
                     color: Vec3::ZERO,
                     sigma_t: 0.0,
                     value: self.classifier.field.sample(p),
+                    step_opacity: f32::NAN,
                 };
             }
-            let (mut color, sigma_t, gradient) = self.classifier.classify(p);
+            let Classified {
+                mut color,
+                sigma_t,
+                gradient,
+                step_opacity,
+            } = self.classifier.classify(p);
             if sigma_t > 0.0 && (self.shading.is_some() || self.scattering.is_some()) {
                 let x = ray.origin + ray.direction * t;
                 if let Some(s) = &self.shading {
@@ -432,7 +482,12 @@ impl<F: Field> FrameSetup<'_, F> {
                     color = self.in_scattered(color, params, shadows, p, x, to_eye);
                 }
             }
-            (color, sigma_t).into()
+            Sample {
+                color,
+                sigma_t,
+                value: f32::NAN,
+                step_opacity,
+            }
         };
         let settings = MarchSettings {
             model,

@@ -6,6 +6,7 @@
 //! `1 - (1 - a)^(dt / unit_distance) = 1 - exp(-sigma_t dt)`. Values outside the nodes
 //! clamp to the end nodes; two nodes at the same value make a vertical step.
 
+use crate::integrate::opacity;
 use glam::Vec3;
 
 /// A piecewise-linear function of the scalar value with `N` outputs.
@@ -211,19 +212,26 @@ pub const CLASS_TABLE_TOLERANCE: f32 = 1e-6;
 /// are never smeared), when an end is opaque (infinite extinction), or when interpolation
 /// errs by more than [`CLASS_TABLE_TOLERANCE`] (relative) at its midpoint. Colour is linear
 /// between nodes, so only `-ln(1 - a)` of per-unit-distance opacity is ever approximated.
+///
+/// Built for a nominal step `dt`, the table also interpolates the opacity `1 - exp(-sigma_t
+/// dt)` of a segment `dt` long (what [`crate::integrate::Segment::new`] computes with an
+/// `exp`), in the interpolated bins whose midpoint it meets within
+/// [`CLASS_TABLE_TOLERANCE`] (relative); elsewhere that opacity is unknown (NaN).
 #[derive(Clone, Debug)]
 pub struct ClassTable<'a> {
     transfer: &'a TransferFunction,
     lo: f64,
     per_bin: f64,
-    /// Per bin: colour and extinction at its start, then their change over the bin; a NaN
-    /// change of extinction marks an exact bin.
-    bins: Vec<[f32; 8]>,
+    /// Per bin: colour and extinction at its start, then their change over the bin, then
+    /// the nominal step's opacity at its start and its change; a NaN change of extinction
+    /// marks an exact bin, a NaN opacity one without it.
+    bins: Vec<[f32; 10]>,
 }
 
 impl<'a> ClassTable<'a> {
     /// None when the transfer function needs the gradient or has no value range to tabulate.
-    pub fn build(transfer: &'a TransferFunction) -> Option<ClassTable<'a>> {
+    /// With `step`, the bins also hold the opacity of a segment `step` long.
+    pub fn build(transfer: &'a TransferFunction, step: Option<f64>) -> Option<ClassTable<'a>> {
         if transfer.needs_gradient() {
             return None;
         }
@@ -268,16 +276,25 @@ impl<'a> ClassTable<'a> {
                         || (lin - mid[k]).abs() > CLASS_TABLE_TOLERANCE * mid[k].abs()
                 });
         }
+        let alpha = |sigma: f32| step.map_or(f32::NAN, |dt| opacity(sigma as f64 * dt) as f32);
         let bins = exact
             .iter()
             .enumerate()
             .map(|(i, &e)| {
                 let (a, b) = (ends[i], ends[i + 1]);
-                let mut bin = [0.0; 8];
+                let mut bin = [0.0; 10];
                 for k in 0..4 {
                     bin[k] = a[k];
                     bin[4 + k] = b[k] - a[k];
                 }
+                let (a0, a1) = (alpha(a[3]), alpha(b[3]));
+                let mid = alpha(eval(at(i as f64 + 0.5))[3]);
+                let lin = 0.5 * (a0 + a1);
+                (bin[8], bin[9]) = if (lin - mid).abs() <= CLASS_TABLE_TOLERANCE * mid {
+                    (a0, a1 - a0)
+                } else {
+                    (f32::NAN, f32::NAN)
+                };
                 if e {
                     bin[7] = f32::NAN;
                 }
@@ -292,9 +309,11 @@ impl<'a> ClassTable<'a> {
         })
     }
 
-    /// [`TransferFunction::classify`] of `v`, within [`CLASS_TABLE_TOLERANCE`].
-    #[inline]
-    pub fn classify(&self, v: f32) -> (Vec3, f32) {
+    /// [`TransferFunction::classify`] of `v`, within [`CLASS_TABLE_TOLERANCE`], and the
+    /// opacity of a segment of the table's step (NaN when unknown: no step, or not
+    /// tabulated for `v`), within [`CLASS_TABLE_TOLERANCE`] (relative).
+    #[inline(always)]
+    pub fn classify(&self, v: f32) -> (Vec3, f32, f32) {
         // In f64: an f32 bin position would be off by up to 1/2048 of a bin.
         let u = (v as f64 - self.lo) * self.per_bin;
         // Also false for NaN; values outside the nodes go to the exact path.
@@ -303,12 +322,14 @@ impl<'a> ClassTable<'a> {
             if let Some(b) = self.bins.get(i) {
                 if !b[7].is_nan() {
                     let f = (u - i as f64) as f32;
-                    let e: [f32; 4] = std::array::from_fn(|k| b[k] + b[4 + k] * f);
-                    return (Vec3::new(e[0], e[1], e[2]), e[3]);
+                    let lerp = |start: usize, change: usize| b[start] + b[change] * f;
+                    let color = Vec3::new(lerp(0, 4), lerp(1, 5), lerp(2, 6));
+                    return (color, lerp(3, 7), lerp(8, 9));
                 }
             }
         }
-        self.transfer.classify(v)
+        let (c, s) = self.transfer.classify(v);
+        (c, s, f32::NAN)
     }
 
     /// The share of bins interpolated (not exact), for tests and docs.
@@ -444,7 +465,7 @@ mod tests {
                 unit_distance: 0.7,
             },
         );
-        let table = ClassTable::build(&tf).unwrap();
+        let table = ClassTable::build(&tf, None).unwrap();
         // Exact: the opaque fifth of the range, and the bins at nodes.
         assert!(
             table.interpolated_share() > 0.75,
@@ -455,7 +476,8 @@ mod tests {
         for k in 0..200_001 {
             let v = -3.0 + 7.0 * k as f32 / 200_000.0;
             let (c0, s0) = tf.classify(v);
-            let (c1, s1) = table.classify(v);
+            let (c1, s1, a1) = table.classify(v);
+            assert!(a1.is_nan(), "no step, no opacity");
             if s0.is_infinite() {
                 assert_eq!(s1, s0, "at {v}");
                 continue;
@@ -471,12 +493,75 @@ mod tests {
         );
         // Exactly at and around the vertical step, and outside the nodes: exact.
         for v in [0.5, 0.5 - 1e-7, 0.5 + 1e-7, -9.0, 9.0, 2.0, 2.0 - 1e-7] {
-            assert_eq!(table.classify(v), tf.classify(v), "at {v}");
+            let (c, s, _) = table.classify(v);
+            assert_eq!((c, s), tf.classify(v), "at {v}");
         }
-        assert_eq!(table.classify(f32::NAN), (Vec3::ZERO, 0.0));
+        let (c, s, a) = table.classify(f32::NAN);
+        assert_eq!((c, s), (Vec3::ZERO, 0.0));
+        assert!(a.is_nan());
         // Gradient-dependent classification is not tabulated.
         let mut g = tf.clone();
         g.gradient_opacity = Some(Piecewise::new(&[(0.0, [1.0])]).unwrap());
-        assert!(ClassTable::build(&g).is_none());
+        assert!(ClassTable::build(&g, None).is_none());
+    }
+
+    #[test]
+    fn class_table_step_opacity_agrees_with_segment_new() {
+        use crate::integrate::Segment;
+        use crate::scene::OpticalModel::EmissionAbsorption as EA;
+        // Thin to nearly opaque segments: opacity 0.001..0.95 per unit distance, a
+        // vertical step, steps of a tenth to twice the unit distance.
+        let tf = TransferFunction::new(
+            Piecewise::new(&[(-1.0, [0.0, 0.2, 1.0]), (2.0, [1.0, 0.5, 0.0])]).unwrap(),
+            Opacity::PerUnitDistance {
+                opacity: Piecewise::new(&[
+                    (-1.0, [0.001]),
+                    (0.5, [0.3]),
+                    (0.5, [0.6]),
+                    (2.0, [0.95]),
+                ])
+                .unwrap(),
+                unit_distance: 0.5,
+            },
+        );
+        for dt in [0.05, 0.5, 1.0] {
+            let table = ClassTable::build(&tf, Some(dt)).unwrap();
+            let (mut known, mut worst, mut worst_radiance) = (0, 0.0f64, 0.0f64);
+            for k in 0..100_001 {
+                let v = -1.5 + 4.0 * k as f32 / 100_000.0;
+                let (c, s, a) = table.classify(v);
+                if a.is_nan() {
+                    continue;
+                }
+                known += 1;
+                let (c0, s0) = tf.classify(v);
+                let want = Segment::new(EA, c0, s0, dt);
+                let got = Segment::absorbing(c, a as f64);
+                let alpha = 1.0 - want.transmittance;
+                let rel = |x: f64, y: f64| (x - y).abs() / y.abs().max(1e-300);
+                worst = worst.max(rel(1.0 - got.transmittance, alpha));
+                // Radiance against the segment's opacity (colours are at most 1): the
+                // colour itself is the table's, within 1e-7 absolute.
+                let e = (got.radiance - want.radiance).abs().max_element() / alpha;
+                worst_radiance = worst_radiance.max(e);
+                // What the table's own extinction gives through `Segment::new`.
+                let from_sigma = Segment::new(EA, c, s, dt);
+                worst = worst.max(rel(1.0 - got.transmittance, 1.0 - from_sigma.transmittance));
+            }
+            eprintln!(
+                "dt {dt}: {known} of 100001 tabulated, worst relative error {worst:.2e}, \
+                 radiance {worst_radiance:.2e}"
+            );
+            // Only bins at the nodes (and outside them) are left to `exp`.
+            assert!(known > 70_000, "dt {dt}: {known} known");
+            assert!(
+                worst <= 2.5 * CLASS_TABLE_TOLERANCE as f64,
+                "dt {dt}: {worst:e}"
+            );
+            assert!(
+                worst_radiance <= 2.5 * CLASS_TABLE_TOLERANCE as f64,
+                "dt {dt}"
+            );
+        }
     }
 }

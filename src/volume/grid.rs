@@ -217,7 +217,7 @@ impl Lerp for Vec3 {
 impl<T: Voxel> Field for Trilinear<'_, T> {
     dense_field_methods!();
 
-    #[inline]
+    #[inline(always)]
     fn sample(&self, p: Vec3) -> f32 {
         self.0.trilinear(p, |i| self.0.data[i].to_f32())
     }
@@ -232,7 +232,7 @@ pub struct TrilinearWithGradients<'a, T>(pub GridView<'a, T>, pub &'a [Vec3]);
 impl<T: Voxel> Field for TrilinearWithGradients<'_, T> {
     dense_field_methods!();
 
-    #[inline]
+    #[inline(always)]
     fn sample(&self, p: Vec3) -> f32 {
         self.0.trilinear(p, |i| self.0.data[i].to_f32())
     }

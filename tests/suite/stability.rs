@@ -463,6 +463,7 @@ fn preintegrated_has_no_error_floor_on_a_stiff_transfer_function() {
             color,
             sigma_t,
             value: v,
+            step_opacity: f32::NAN,
         }
     };
     let ea = OpticalModel::EmissionAbsorption;
@@ -639,7 +640,7 @@ proptest! {
         let source = |t: f64| {
             let v = value(t);
             let (color, sigma_t) = tf.classify(v);
-            Sample { color, sigma_t, value: v }
+            Sample { color, sigma_t, value: v, step_opacity: f32::NAN }
         };
         let mut acc = Accumulator::default();
         let mut last_t = 1.0f64;
