@@ -317,8 +317,9 @@ impl<'a> ClassTable<'a> {
         // In f64: an f32 bin position would be off by up to 1/2048 of a bin.
         let u = (v as f64 - self.lo) * self.per_bin;
         // Also false for NaN; values outside the nodes go to the exact path.
-        if u >= 0.0 {
-            let i = u as usize;
+        if u >= 0.0 && u < CLASS_TABLE_BINS as f64 {
+            // In range: a 32-bit conversion, no 64-bit unsigned one.
+            let i = u as u32 as usize;
             if let Some(b) = self.bins.get(i) {
                 if !b[7].is_nan() {
                     let f = (u - i as f64) as f32;

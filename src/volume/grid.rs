@@ -6,7 +6,7 @@
 //! An axis with a single grid point is constant along that axis.
 
 use super::{Volume, Voxel};
-use glam::Vec3;
+use glam::{UVec3, Vec3};
 
 /// A scalar field the renderer can sample at continuous index positions.
 pub trait Field: Sync {
@@ -54,6 +54,8 @@ pub struct GridView<'a, T> {
     max: Vec3,
     /// Stride to the +1 neighbour along each axis (0 for an axis of one point).
     step: [usize; 3],
+    /// The last cell's lower corner along each axis (0 for an axis of one point).
+    last_cell: UVec3,
 }
 
 impl<'a, T: Voxel> GridView<'a, T> {
@@ -85,6 +87,7 @@ impl<'a, T: Voxel> GridView<'a, T> {
             dims,
             max,
             step,
+            last_cell: UVec3::from_array(dims.map(|n| n.saturating_sub(2) as u32)),
         }
     }
 
@@ -151,8 +154,8 @@ impl<T: Voxel> GridView<'_, T> {
         let p = p.clamp(Vec3::ZERO, self.max);
         // The cell's lower corner (truncation is floor here: p >= 0); on the upper border,
         // the last cell with fraction 1.
-        let c = p.as_uvec3().as_vec3().min((self.max - 1.0).max(Vec3::ZERO));
-        let f = p - c;
+        let c = p.as_uvec3().min(self.last_cell);
+        let f = p - c.as_vec3();
         let base = c.x as usize + self.dims[0] * (c.y as usize + self.dims[1] * c.z as usize);
         let [sx, sy, sz] = self.step;
         let v = |o: usize| v(base + o);
