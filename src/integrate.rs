@@ -288,10 +288,12 @@ fn march_fixed(
     };
     match s.order {
         Order::FrontToBack => {
-            for (seg, ts) in ranges.into_iter().flatten().filter_map(segment) {
-                acc.push_back(seg, ts);
-                if acc.transmittance < s.early_termination {
-                    return false;
+            for k in ranges.into_iter().flatten() {
+                if let Some((seg, ts)) = segment(k) {
+                    acc.push_back(seg, ts);
+                    if acc.transmittance < s.early_termination {
+                        return false;
+                    }
                 }
             }
         }
