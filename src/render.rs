@@ -456,6 +456,10 @@ impl<F: Field> FrameSetup<'_, F> {
             self.model
         };
         let to_eye = -ray.direction.as_vec3();
+        let shading = self
+            .shading
+            .as_ref()
+            .map(|s| s.for_ray(self.lights, to_eye));
         let source = |t: f64| -> Sample {
             let p = m.at(t);
             if self.table.is_some() {
@@ -475,8 +479,8 @@ impl<F: Field> FrameSetup<'_, F> {
             } = self.classifier.classify(p);
             if sigma_t > 0.0 && (self.shading.is_some() || self.scattering.is_some()) {
                 let x = ray.origin + ray.direction * t;
-                if let Some(s) = &self.shading {
-                    color = s.shade(color, gradient, x.as_vec3(), to_eye, self.lights);
+                if let Some(s) = &shading {
+                    color = s.shade(color, gradient, x.as_vec3());
                 }
                 if let Some((params, shadows)) = &self.scattering {
                     color = self.in_scattered(color, params, shadows, p, x, to_eye);

@@ -49,7 +49,6 @@ impl Shading {
     /// Shaded colour of a sample with base colour `color`, world gradient `gradient`,
     /// world position `x` and unit vector `to_eye`. A zero gradient has no normal and
     /// gets the ambient term only.
-    #[inline]
     pub fn shade(
         &self,
         color: Vec3,
@@ -58,31 +57,79 @@ impl Shading {
         to_eye: Vec3,
         lights: &[Light],
     ) -> Vec3 {
+        self.for_ray(lights, to_eye).shade(color, gradient, x)
+    }
+
+    /// This shading along one ray (`to_eye` fixed), for many samples.
+    pub fn for_ray<'a>(&'a self, lights: &'a [Light], to_eye: Vec3) -> RayShading<'a> {
+        let halves = lights
+            .iter()
+            .map(|light| match (self.model, light) {
+                (ShadingModel::BlinnPhong, Light::Directional { .. }) => {
+                    let (l, _) = light.toward(Vec3::ZERO, false);
+                    Some(half_vector(l, to_eye))
+                }
+                _ => None,
+            })
+            .collect();
+        RayShading {
+            shading: self,
+            lights,
+            to_eye,
+            halves,
+        }
+    }
+}
+
+/// A [`Shading`] along one ray: the Blinn-Phong half vectors of directional lights depend
+/// only on the ray's direction, so they are computed once per ray (the same bits as per
+/// sample).
+pub struct RayShading<'a> {
+    shading: &'a Shading,
+    lights: &'a [Light],
+    to_eye: Vec3,
+    /// Per light: its half vector when it is fixed along the ray.
+    halves: smallvec::SmallVec<[Option<Vec3>; 4]>,
+}
+
+impl RayShading<'_> {
+    /// [`Shading::shade`] of a sample of this ray.
+    #[inline]
+    pub fn shade(&self, color: Vec3, gradient: Vec3, x: Vec3) -> Vec3 {
+        let s = self.shading;
         let len = gradient.length();
         let mut diffuse = Vec3::ZERO;
         let mut specular = Vec3::ZERO;
         if len > 1e-20 && len.is_finite() {
             // The outward normal of a dense region points down the gradient.
             let n = -gradient / len;
-            for light in lights {
+            for (light, half) in self.lights.iter().zip(&self.halves) {
                 let (l, radiance) = light.toward(x, false);
                 let mut ndl = n.dot(l);
-                let mut spec = match self.model {
-                    ShadingModel::BlinnPhong => n.dot((l + to_eye).normalize_or_zero()),
-                    ShadingModel::Phong => (2.0 * ndl * n - l).dot(to_eye),
+                let mut spec = match s.model {
+                    ShadingModel::BlinnPhong => {
+                        n.dot(half.unwrap_or_else(|| half_vector(l, self.to_eye)))
+                    }
+                    ShadingModel::Phong => (2.0 * ndl * n - l).dot(self.to_eye),
                 };
-                if self.two_sided {
+                if s.two_sided {
                     ndl = ndl.abs();
                     spec = spec.abs();
                 }
                 diffuse += radiance * ndl.max(0.0);
                 if ndl > 0.0 && spec > 0.0 {
-                    specular += radiance * power(spec, self.specular_power);
+                    specular += radiance * power(spec, s.specular_power);
                 }
             }
         }
-        color * (self.ambient + self.diffuse * diffuse) + self.specular * specular
+        color * (s.ambient + s.diffuse * diffuse) + s.specular * specular
     }
+}
+
+/// Blinn's half vector between the directions to the light and to the eye.
+#[inline]
+fn half_vector(l: Vec3, to_eye: Vec3) -> Vec3 {
+    (l + to_eye).normalize_or_zero()
 }
 
 /// `x^p` for `x > 0`: by repeated squaring when `p` is a whole number up to 256 (the usual
