@@ -82,13 +82,18 @@ impl MarchSettings<'_> {
 }
 
 /// What a source gives at a ray distance: colour and extinction of the classified (and
-/// shaded) sample, and the scalar value (NaN when unknown; `preintegrated` needs it).
-/// A `(colour, sigma_t)` pair converts into one with an unknown value.
+/// shaded) sample, the scalar value (NaN when unknown; `preintegrated` needs it), and the
+/// opacity `1 - exp(-sigma_t step)` of a segment of the nominal step
+/// ([`MarchSettings::step`]) when the source has it tabulated
+/// ([`crate::transfer::ClassTable`]; NaN when unknown), which spares `exact` and `riemann`
+/// the `exp` of their full-length segments. A `(colour, sigma_t)` pair converts into one
+/// with an unknown value and opacity.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Sample {
     pub color: Vec3,
     pub sigma_t: f32,
     pub value: f32,
+    pub step_opacity: f32,
 }
 
 impl From<(Vec3, f32)> for Sample {
@@ -98,6 +103,7 @@ impl From<(Vec3, f32)> for Sample {
             color,
             sigma_t,
             value: f32::NAN,
+            step_opacity: f32::NAN,
         }
     }
 }
@@ -263,11 +269,23 @@ fn march_fixed(
     acc: &mut Accumulator,
     source: &impl Fn(f64) -> Sample,
 ) -> bool {
+    // Full-length segments of the nominal step take the source's tabulated opacity (if it
+    // has one: the emission-absorption models only), within 1e-9 of the length.
+    let nominal = step == s.step
+        && matches!(
+            s.model,
+            OpticalModel::EmissionAbsorption | OpticalModel::SingleScattering
+        );
     let segment = |k: u64| {
         let (tm, dt) = segment(t0, t1, step, k)?;
         let ts = tm + (at - 0.5) * dt;
         let x = source(ts);
-        Some((Segment::new(s.model, x.color, x.sigma_t, dt), ts))
+        let seg = if nominal && x.step_opacity >= 0.0 && (dt - step).abs() <= 1e-9 * step {
+            Segment::absorbing(x.color, x.step_opacity as f64)
+        } else {
+            Segment::new(s.model, x.color, x.sigma_t, dt)
+        };
+        Some((seg, ts))
     };
     let ranges = match runs {
         None => smallvec::smallvec![0..segment_count(t0, t1, step)],
@@ -275,10 +293,12 @@ fn march_fixed(
     };
     match s.order {
         Order::FrontToBack => {
-            for (seg, ts) in ranges.into_iter().flatten().filter_map(segment) {
-                acc.push_back(seg, ts);
-                if acc.transmittance < s.early_termination {
-                    return false;
+            for k in ranges.into_iter().flatten() {
+                if let Some((seg, ts)) = segment(k) {
+                    acc.push_back(seg, ts);
+                    if acc.transmittance < s.early_termination {
+                        return false;
+                    }
                 }
             }
         }
@@ -472,13 +492,7 @@ fn placement_error(model: OpticalModel, x: [Sample; 3], pieces: &[Segment; 3], d
     {
         return DVec3::ZERO;
     }
-    let c = x.map(|x| {
-        if x.color.is_finite() {
-            x.color.max(Vec3::ZERO).as_dvec3()
-        } else {
-            DVec3::ZERO
-        }
-    });
+    let c = x.map(|x| visible(x.color));
     let slopes = [
         (c[1] - c[0]) / d,
         (c[2] - c[0]) / (2.0 * d),
@@ -578,29 +592,19 @@ impl Segment {
         if !(sigma_t > 0.0 && dt > 0.0) {
             return Segment::EMPTY;
         }
-        // NaN (a shaded sample next to NaN voxels) or negative colour counts as black.
-        let color = if color.is_finite() {
-            color.max(Vec3::ZERO).as_dvec3()
-        } else {
-            DVec3::ZERO
-        };
         let tau = sigma_t as f64 * dt;
         match model {
             OpticalModel::EmissionAbsorption | OpticalModel::SingleScattering => {
-                let alpha = opacity(tau);
-                Segment {
-                    radiance: color * alpha,
-                    transmittance: 1.0 - alpha,
-                }
+                Segment::absorbing(color, opacity(tau))
             }
             // Infinite extinction (opacity exactly 1) is opaque: it shows its colour and
             // hides what is behind, as in the emission-absorption model.
             OpticalModel::Emission if tau == f64::INFINITY => Segment {
-                radiance: color,
+                radiance: visible(color),
                 transmittance: 0.0,
             },
             OpticalModel::Emission => Segment {
-                radiance: color * tau,
+                radiance: visible(color) * tau,
                 transmittance: 1.0,
             },
             OpticalModel::Absorption => Segment {
@@ -622,8 +626,29 @@ impl Segment {
         }
     }
 
+    /// The emission-absorption segment of colour `color` and opacity `alpha` in [0, 1]:
+    /// what [`Segment::new`] makes of `alpha = opacity(sigma_t dt)`.
+    #[inline]
+    pub fn absorbing(color: Vec3, alpha: f64) -> Segment {
+        Segment {
+            radiance: visible(color) * alpha,
+            transmittance: 1.0 - alpha,
+        }
+    }
+
     pub fn is_empty(&self) -> bool {
         self.transmittance == 1.0 && self.radiance == DVec3::ZERO
+    }
+}
+
+/// A source colour as emitted light: NaN (a shaded sample next to NaN voxels) or negative
+/// colour counts as black.
+#[inline]
+fn visible(color: Vec3) -> DVec3 {
+    if color.is_finite() {
+        color.max(Vec3::ZERO).as_dvec3()
+    } else {
+        DVec3::ZERO
     }
 }
 
@@ -1392,6 +1417,7 @@ mod tests {
                 color: c,
                 sigma_t: s,
                 value: v,
+                step_opacity: f32::NAN,
             }
         };
         let truth = reference(0.001, 0.0, 4.0, src);
@@ -1551,6 +1577,7 @@ mod tests {
             color: Vec3::new((x / 3.0) as f32, 0.5, 1.0 - (x / 3.0) as f32),
             sigma_t: (2e4 * (x - 1.25).max(0.0)) as f32,
             value: f32::NAN,
+            step_opacity: f32::NAN,
         };
         let (err, est) = adaptive_against_reference(&[], 1e-4, src);
         assert!(err < 1e-4, "error {err}");
@@ -1582,6 +1609,7 @@ mod tests {
                 color: Vec3::new(1.0, 0.6, 0.2),
                 sigma_t: (2e3 * (v - 0.3).max(0.0)) as f32,
                 value: v as f32,
+                step_opacity: f32::NAN,
             }
         };
         let (blind, _) = adaptive_against_reference(&[], 1e-4, src);
