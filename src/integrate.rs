@@ -269,23 +269,12 @@ fn march_fixed(
     acc: &mut Accumulator,
     source: &impl Fn(f64) -> Sample,
 ) -> bool {
-    // Full-length segments of the nominal step take the source's tabulated opacity (if it
-    // has one: the emission-absorption models only), within 1e-9 of the length.
-    let nominal = step == s.step
-        && matches!(
-            s.model,
-            OpticalModel::EmissionAbsorption | OpticalModel::SingleScattering
-        );
+    // Full-length segments of the nominal step take the source's tabulated opacity.
+    let tabulated = (step == s.step).then_some(step);
     let segment = |k: u64| {
         let (tm, dt) = segment(t0, t1, step, k)?;
         let ts = tm + (at - 0.5) * dt;
-        let x = source(ts);
-        let seg = if nominal && x.step_opacity >= 0.0 && (dt - step).abs() <= 1e-9 * step {
-            Segment::absorbing(x.color, x.step_opacity as f64)
-        } else {
-            Segment::new(s.model, x.color, x.sigma_t, dt)
-        };
-        Some((seg, ts))
+        Some((segment_of(s.model, source(ts), dt, tabulated), ts))
     };
     let ranges = match runs {
         None => smallvec::smallvec![0..segment_count(t0, t1, step)],
@@ -311,6 +300,36 @@ fn march_fixed(
         }
     }
     true
+}
+
+/// The length the sources' tabulated opacity ([`Sample::step_opacity`]) is for, with
+/// `integrator` at `step`: the step of the fixed-step integrators, a third of it for
+/// `adaptive` (the pieces of a full step); None for the others.
+pub fn tabulated_length(integrator: Integrator, step: f64) -> Option<f64> {
+    match integrator {
+        Integrator::Exact | Integrator::Riemann => Some(step),
+        Integrator::Adaptive => Some(step / 3.0),
+        Integrator::Preintegrated | Integrator::Reference => None,
+    }
+}
+
+/// The segment of sample `x` over `dt`: from its tabulated opacity when `dt` is within 1e-9
+/// of the `tabulated` length and the model is emission-absorption, else [`Segment::new`].
+#[inline]
+fn segment_of(model: OpticalModel, x: Sample, dt: f64, tabulated: Option<f64>) -> Segment {
+    match tabulated {
+        Some(l)
+            if x.step_opacity >= 0.0
+                && (dt - l).abs() <= 1e-9 * l
+                && matches!(
+                    model,
+                    OpticalModel::EmissionAbsorption | OpticalModel::SingleScattering
+                ) =>
+        {
+            Segment::absorbing(x.color, x.step_opacity as f64)
+        }
+        _ => Segment::new(model, x.color, x.sigma_t, dt),
+    }
 }
 
 /// Pre-integrated segments between the lattice points `t0 + k step`, front to back.
@@ -379,13 +398,14 @@ fn march_adaptive(
     // error ratio of that rejected try.
     let mut known_mid: Option<Sample> = None;
     let mut rejected_ratio = f64::INFINITY;
-    let mut kink_interval = 0;
-    // The last accepted step's errors (radiance, optical depth) over its length cubed.
-    let mut last_error: Option<(DVec3, f64)> = None;
+    let mut kinks = KinkWatch::new(s.kinks);
+    let tabulated = tabulated_length(Integrator::Adaptive, s.step);
+    // The last accepted step's errors (radiance, optical depth) and length.
+    let mut last_error: Option<(DVec3, f64, f64)> = None;
     while t < t1 {
         if t + h > t1 || t1 - (t + h) < 1e-9 * h {
             let rest = t1 - t;
-            if let Some((e_radiance, e_depth)) = last_error.filter(|_| rest <= h / 3.0) {
+            if let Some((e_radiance, e_depth, last_h)) = last_error.filter(|_| rest <= h / 3.0) {
                 // A rest no longer than a piece is one piece, as `exact` would take it, with
                 // the local error O(h^3) of the step before.
                 let x = source(t + 0.5 * rest);
@@ -394,7 +414,7 @@ fn march_adaptive(
                     Segment::new(s.model, x.color, x.sigma_t, rest),
                     t + 0.5 * rest,
                 );
-                let cube = rest * rest * rest;
+                let cube = (rest / last_h).powi(3);
                 acc.add_step_error(before, e_radiance * cube, e_depth * cube);
                 return acc.transmittance >= s.early_termination;
             }
@@ -405,7 +425,7 @@ fn march_adaptive(
         let mid = known_mid.take().unwrap_or_else(|| source(t + 0.5 * h));
         let first = source(t + 0.5 * third);
         let last = source(t + 2.5 * third);
-        let pieces = [first, mid, last].map(|x| Segment::new(s.model, x.color, x.sigma_t, third));
+        let pieces = [first, mid, last].map(|x| segment_of(s.model, x, third, tabulated));
         let coarse = pieces[1].tripled();
         let fine = pieces.iter().fold(Segment::EMPTY, |f, p| Segment {
             radiance: f.radiance + p.radiance * f.transmittance,
@@ -422,35 +442,32 @@ fn march_adaptive(
             e_radiance
         };
         let e_transmittance = (coarse.transmittance - fine.transmittance) / 8.0;
-        let e_depth = match s.model {
-            OpticalModel::Emission => 0.0,
-            _ => {
-                let sigma = |x: Sample| x.sigma_t.max(0.0) as f64;
-                let d = (sigma(mid) - (sigma(first) + sigma(mid) + sigma(last)) / 3.0) * h / 8.0;
-                if d.is_finite() {
-                    d
-                } else {
-                    0.0
-                }
-            }
-        };
         let weight = acc.transmittance * (e_radiance.abs().max_element() + e_transmittance.abs());
         let ratio = weight / (per_length * h);
-        let hidden = hides_a_kink(
-            s.kinks,
-            [first.value, mid.value, last.value],
-            &mut kink_interval,
-        );
+        let hidden = kinks.hides_a_kink([first.value, mid.value, last.value]);
         let smooth = ratio <= 1.0 && !hidden;
         let rough = 1.5 * ratio > rejected_ratio && weight <= ROUGH_SHARE * s.tolerance;
         if smooth || rough || h <= h_min || !weight.is_finite() {
+            let e_depth = match s.model {
+                OpticalModel::Emission => 0.0,
+                _ => {
+                    let sigma = |x: Sample| x.sigma_t.max(0.0) as f64;
+                    let d =
+                        (sigma(mid) - (sigma(first) + sigma(mid) + sigma(last)) / 3.0) * h / 8.0;
+                    if d.is_finite() {
+                        d
+                    } else {
+                        0.0
+                    }
+                }
+            };
             let before = acc.transmittance;
-            for (k, p) in pieces.into_iter().enumerate() {
-                acc.push_back(p, t + (k as f64 + 0.5) * third);
+            // The fine solution at once, its sample where the first non-empty piece's is.
+            if let Some(k) = pieces.iter().position(|p| !p.is_empty()) {
+                acc.push_back(fine, t + (k as f64 + 0.5) * third);
             }
             acc.add_step_error(before, e_radiance, e_depth);
-            let cube = h * h * h;
-            last_error = Some((e_radiance / cube, e_depth / cube));
+            last_error = Some((e_radiance, e_depth, h));
             t += h;
             if acc.transmittance < s.early_termination {
                 return false;
@@ -488,7 +505,9 @@ fn placement_error(model: OpticalModel, x: [Sample; 3], pieces: &[Segment; 3], d
     if !matches!(
         model,
         OpticalModel::EmissionAbsorption | OpticalModel::SingleScattering
-    ) || pieces.iter().all(|p| p.transmittance > STIFF_TRANSMITTANCE)
+    ) || (pieces[0].transmittance > STIFF_TRANSMITTANCE
+        && pieces[1].transmittance > STIFF_TRANSMITTANCE
+        && pieces[2].transmittance > STIFF_TRANSMITTANCE)
     {
         return DVec3::ZERO;
     }
@@ -519,56 +538,84 @@ fn placement_error(model: OpticalModel, x: [Sample; 3], pieces: &[Segment; 3], d
     e
 }
 
-/// Whether the values at 1/6, 1/2 and 5/6 of a step, continued as the parabola through
-/// them, cross a kink of the classification (`kinks`, sorted) beyond the samples' own range:
-/// a kink, a step of the transfer function or a thin crossing that no sample sees (false
-/// when a value is unknown).
-/// `interval` is the number of kinks at or below the last middle value, kept along the ray
-/// (values change little from step to step).
-#[inline]
-fn hides_a_kink(kinks: &[f32], [v1, v2, v3]: [f32; 3], interval: &mut usize) -> bool {
-    if kinks.is_empty() || !(v1.is_finite() && v2.is_finite() && v3.is_finite()) {
-        return false;
-    }
-    let (v1, v2, v3) = (v1 as f64, v2 as f64, v3 as f64);
-    // Most steps lie between two kinks with room to spare: on the step the parabola stays
-    // within |b|/2 + |a|/4 <= 1.875 (|v1 - v2| + |v3 - v2|) of v2.
-    let mut i = (*interval).min(kinks.len());
-    while i > 0 && kinks[i - 1] as f64 > v2 {
-        i -= 1;
-    }
-    while i < kinks.len() && kinks[i] as f64 <= v2 {
-        i += 1;
-    }
-    *interval = i;
-    let below = i
-        .checked_sub(1)
-        .map_or(f64::NEG_INFINITY, |j| kinks[j] as f64);
-    let above = kinks.get(i).map_or(f64::INFINITY, |&k| k as f64);
-    let spread = 2.0 * ((v1 - v2).abs() + (v3 - v2).abs());
-    if v2 - spread > below && v2 + spread < above {
-        return false;
-    }
-    // q(u) = v2 + b u + a u^2 on u in [-1/2, 1/2], with q(-1/3) = v1, q(1/3) = v3.
-    let (b, a) = (1.5 * (v3 - v1), 4.5 * (v1 + v3 - 2.0 * v2));
-    let q = |u: f64| v2 + u * (b + a * u);
-    let mut lo = q(-0.5).min(q(0.5));
-    let mut hi = q(-0.5).max(q(0.5));
-    if a != 0.0 {
-        let u = -b / (2.0 * a);
-        if u.abs() < 0.5 {
-            lo = lo.min(q(u));
-            hi = hi.max(q(u));
+/// The kinks of the classification along one ray, with the interval between two of them
+/// that the last middle value fell in (values change little from step to step).
+struct KinkWatch<'a> {
+    kinks: &'a [f32],
+    /// The number of kinks at or below the interval, and the interval's ends.
+    i: usize,
+    below: f32,
+    above: f32,
+}
+
+impl<'a> KinkWatch<'a> {
+    fn new(kinks: &'a [f32]) -> Self {
+        KinkWatch {
+            kinks,
+            i: 0,
+            below: f32::INFINITY,
+            above: f32::NEG_INFINITY,
         }
     }
-    let seen_lo = v1.min(v2).min(v3);
-    let seen_hi = v1.max(v2).max(v3);
-    // A kink strictly between a and b.
-    let crosses = |a: f64, b: f64| {
-        let i = kinks.partition_point(|&k| (k as f64) <= a);
-        kinks.get(i).is_some_and(|&k| (k as f64) < b)
-    };
-    (lo < seen_lo && crosses(lo, seen_lo)) || (hi > seen_hi && crosses(seen_hi, hi))
+
+    /// Whether the values at 1/6, 1/2 and 5/6 of a step, continued as the parabola through
+    /// them, cross a kink beyond the samples' own range: a kink, a step of the transfer
+    /// function or a thin crossing that no sample sees (false when a value is unknown).
+    #[inline]
+    fn hides_a_kink(&mut self, [v1, v2, v3]: [f32; 3]) -> bool {
+        if self.kinks.is_empty() {
+            return false;
+        }
+        // Most steps lie between two kinks with room to spare: on the step the parabola
+        // stays within |b|/2 + |a|/4 <= 1.875 (|v1 - v2| + |v3 - v2|) of v2 (NaN: false).
+        let spread = 2.0 * ((v1 - v2).abs() + (v3 - v2).abs());
+        if v2 - spread > self.below && v2 + spread < self.above {
+            return false;
+        }
+        if !(v1.is_finite() && v2.is_finite() && v3.is_finite()) {
+            return false;
+        }
+        self.locate(v2);
+        if v2 - spread > self.below && v2 + spread < self.above {
+            return false;
+        }
+        let (v1, v2, v3) = (v1 as f64, v2 as f64, v3 as f64);
+        // q(u) = v2 + b u + a u^2 on u in [-1/2, 1/2], with q(-1/3) = v1, q(1/3) = v3.
+        let (b, a) = (1.5 * (v3 - v1), 4.5 * (v1 + v3 - 2.0 * v2));
+        let q = |u: f64| v2 + u * (b + a * u);
+        let mut lo = q(-0.5).min(q(0.5));
+        let mut hi = q(-0.5).max(q(0.5));
+        if a != 0.0 {
+            let u = -b / (2.0 * a);
+            if u.abs() < 0.5 {
+                lo = lo.min(q(u));
+                hi = hi.max(q(u));
+            }
+        }
+        let seen_lo = v1.min(v2).min(v3);
+        let seen_hi = v1.max(v2).max(v3);
+        // A kink strictly between a and b.
+        let crosses = |a: f64, b: f64| {
+            let i = self.kinks.partition_point(|&k| (k as f64) <= a);
+            self.kinks.get(i).is_some_and(|&k| (k as f64) < b)
+        };
+        (lo < seen_lo && crosses(lo, seen_lo)) || (hi > seen_hi && crosses(seen_hi, hi))
+    }
+
+    /// Moves the interval to the one holding `v`.
+    fn locate(&mut self, v: f32) {
+        let k = self.kinks;
+        let mut i = self.i.min(k.len());
+        while i > 0 && k[i - 1] > v {
+            i -= 1;
+        }
+        while i < k.len() && k[i] <= v {
+            i += 1;
+        }
+        self.i = i;
+        self.below = i.checked_sub(1).map_or(f32::NEG_INFINITY, |j| k[j]);
+        self.above = k.get(i).copied().unwrap_or(f32::INFINITY);
+    }
 }
 
 /// What one segment does to the light passing through it.

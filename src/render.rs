@@ -16,7 +16,8 @@ use crate::clip::Clipping;
 use crate::film::{Film, Pixel};
 use crate::integrate::Segment;
 use crate::integrate::{
-    march_in, segments, Accumulator, MarchSettings, PreintegrationTable, Sample, TABLE_RESOLUTION,
+    march_in, segments, tabulated_length, Accumulator, MarchSettings, PreintegrationTable, Sample,
+    TABLE_RESOLUTION,
 };
 use crate::overlay::{cell_cubic, cell_gradient, cubic_roots, walk_cells, Overlays, ScalarClip};
 use crate::plan::{Plan, Scattering, VolumeSource};
@@ -320,18 +321,16 @@ fn render_with<F: Field>(
     let classifier = Classifier {
         field,
         transfer: &frame.transfer,
-        // The fixed-step integrators' full segments take their opacity from the table.
+        // Full segments (adaptive: pieces) take their opacity from the table.
         table: ClassTable::build(
             &frame.transfer,
-            (matches!(
-                plan.settings.integrator,
-                Integrator::Exact | Integrator::Riemann
-            ) && plan.settings.blend != Blend::Additive
-                && matches!(
-                    plan.settings.model,
-                    OpticalModel::EmissionAbsorption | OpticalModel::SingleScattering
-                ))
-            .then_some(frame.step),
+            tabulated_length(plan.settings.integrator, frame.step).filter(|_| {
+                plan.settings.blend != Blend::Additive
+                    && matches!(
+                        plan.settings.model,
+                        OpticalModel::EmissionAbsorption | OpticalModel::SingleScattering
+                    )
+            }),
         ),
         needs_gradient: needs_gradient(plan, frame),
         grad_world: world_gradient_matrix(index_from_world.matrix3),
