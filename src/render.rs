@@ -287,10 +287,13 @@ struct FrameSetup<'a, F> {
     tolerance: f64,
     /// `integrator = "preintegrated"`: the frame's table (docs/accuracy.md).
     table: Option<PreintegrationTable>,
-    /// `adaptive` and `reference`: where the classification may not be smooth. On a grid
-    /// the rays are split where the trilinear value crosses one
-    /// ([`FrameSetup::surface_hits`]), so no kink, step or thin crossing lies inside a piece;
-    /// elsewhere `adaptive` looks for them between its samples.
+    /// `adaptive` and `reference` on a grid: the values at which the classification jumps
+    /// (vertical steps of the transfer function). Rays are split where the trilinear value
+    /// crosses one ([`FrameSetup::surface_hits`]), so no step or thin crossing of one lies
+    /// inside a piece.
+    splits: Vec<f32>,
+    /// `adaptive`: the other values at which the classification may not be smooth (and the
+    /// steps too, on fields without cells), which it looks for between its samples.
     kinks: Vec<f32>,
     overlays: &'a Overlays,
     /// Empty-space skipping: the macrocells that may hold visible values.
@@ -373,7 +376,7 @@ fn render_with<F: Field>(
         .then(|| VisibleRanges::of(&frame.transfer, overlays.scalar_clip.as_ref()))
         .flatten()
         .and_then(|visible| Some(volume.macrocells()?.visible(&visible, tricubic)));
-    let kinks = if matches!(
+    let mut kinks = if matches!(
         plan.settings.integrator,
         Integrator::Adaptive | Integrator::Reference
     ) {
@@ -381,10 +384,16 @@ fn render_with<F: Field>(
     } else {
         Vec::new()
     };
-    // Kinks split rays on grids (below): the walk then skips by macrocells too.
-    let splits = !kinks.is_empty() && field.grid_dims().is_some();
-    let skip = skip.filter(|cells| !cells.all_visible() || overlays.has_surfaces() || splits);
+    // Steps split rays on grids (below): the walk then skips by macrocells too.
+    let mut splits = Vec::new();
+    if field.grid_dims().is_some() {
+        let steps = frame.transfer.steps();
+        (splits, kinks) = kinks.into_iter().partition(|k| steps.contains(k));
+    }
+    let skip =
+        skip.filter(|cells| !cells.all_visible() || overlays.has_surfaces() || !splits.is_empty());
     let setup = FrameSetup {
+        splits,
         kinks,
         skip,
         overlays: &overlays,
@@ -544,11 +553,7 @@ impl<F: Field> FrameSetup<'_, F> {
             integrator: self.integrator,
             tolerance: self.tolerance,
             table: self.table.as_ref(),
-            kinks: if self.splits_at_kinks() {
-                &[]
-            } else {
-                &self.kinks
-            },
+            kinks: &self.kinks,
         };
         let runs = self
             .skip
@@ -556,7 +561,7 @@ impl<F: Field> FrameSetup<'_, F> {
             .map(|cells| cells.runs(m.origin, m.dir, m.t0, m.t1));
         let runs = runs.as_deref();
         let mut acc = Accumulator::default();
-        if self.overlays.has_surfaces() || self.splits_at_kinks() {
+        if self.overlays.has_surfaces() || !self.splits.is_empty() {
             let hits = self.surface_hits(ray, m, to_eye);
             march_around_surfaces(&settings, m.t0, m.t1, runs, &hits, &mut acc, source);
         } else {
@@ -793,11 +798,6 @@ const SURFACE_SHADING: Shading = Shading {
 };
 
 impl<F: Field> FrameSetup<'_, F> {
-    /// Whether rays are split where the value crosses a kink of the classification.
-    fn splits_at_kinks(&self) -> bool {
-        !self.kinks.is_empty() && self.classifier.field.grid_dims().is_some()
-    }
-
     /// Slice and isosurface hits on the ray's interval, sorted by distance.
     fn surface_hits(&self, ray: &Ray, m: &March, to_eye: Vec3) -> Vec<SurfaceHit> {
         let field = self.classifier.field;
@@ -842,9 +842,7 @@ impl<F: Field> FrameSetup<'_, F> {
             .iter()
             .map(|i| (i.value as f64, Some(i)))
             .collect();
-        if self.splits_at_kinks() {
-            targets.extend(self.kinks.iter().map(|&k| (k as f64, None)));
-        }
+        targets.extend(self.splits.iter().map(|&k| (k as f64, None)));
         if let Some(clip) = self.overlays.scalar_clip.as_ref().filter(|c| c.soft == 0.0) {
             targets.extend(
                 clip.ranges

@@ -687,10 +687,11 @@ pub enum Integrator {
     /// Pre-integrated transfer function (Engel, Kraus, Ertl 2001): a table over (front
     /// value, back value) for the frame's step, the value linear in between.
     Preintegrated,
-    /// Per-ray step control by step doubling of `exact` to `[render] tolerance`, with a
+    /// Per-ray step control by step tripling of `exact` to `[render] tolerance`, with a
     /// per-pixel error estimate (EXR channel `E`); `step` is the largest step.
     Adaptive,
-    /// Ground truth: `exact` on 64 sub-segments of every step (slow).
+    /// Ground truth: `exact` on 16 sub-segments of every step, rays on grids split at the
+    /// classification's kinks (slow).
     Reference,
 }
 

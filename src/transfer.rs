@@ -159,6 +159,25 @@ impl TransferFunction {
         xs
     }
 
+    /// The values at which the classification jumps: repeated colour or opacity node values
+    /// (vertical steps), sorted, without repeats.
+    pub fn steps(&self) -> Vec<f32> {
+        let repeated = |xs: Vec<f32>| -> Vec<f32> {
+            xs.windows(2)
+                .filter(|w| w[0] == w[1])
+                .map(|w| w[0])
+                .collect()
+        };
+        let mut steps = repeated(self.color.nodes().map(|n| n.0).collect());
+        if let Opacity::PerUnitDistance { opacity: o, .. } | Opacity::Extinction(o) = &self.opacity
+        {
+            steps.extend(repeated(o.nodes().map(|n| n.0).collect()));
+        }
+        steps.sort_by(f32::total_cmp);
+        steps.dedup();
+        steps
+    }
+
     /// The distance over which the opacity nodes are given (1 world unit for extinction).
     pub fn unit_distance(&self) -> f32 {
         match &self.opacity {
