@@ -285,6 +285,7 @@ impl<'a> ClassTable<'a> {
             [c.x, c.y, c.z, s]
         };
         let ends: Vec<[f32; 4]> = (0..=n).map(|i| eval(at(i as f64))).collect();
+        let mids: Vec<[f32; 4]> = (0..n).map(|i| eval(at(i as f64 + 0.5))).collect();
         let mut exact = vec![false; n];
         for x in xs {
             let u = (x as f64 - lo) / h;
@@ -296,8 +297,7 @@ impl<'a> ClassTable<'a> {
             }
         }
         for (i, e) in exact.iter_mut().enumerate() {
-            let (a, b) = (ends[i], ends[i + 1]);
-            let mid = eval(at(i as f64 + 0.5));
+            let (a, b, mid) = (ends[i], ends[i + 1], mids[i]);
             *e = *e
                 || (0..4).any(|k| {
                     let lin = 0.5 * (a[k] + b[k]);
@@ -317,7 +317,7 @@ impl<'a> ClassTable<'a> {
                     bin[4 + k] = b[k] - a[k];
                 }
                 let (a0, a1) = (alpha(a[3]), alpha(b[3]));
-                let mid = alpha(eval(at(i as f64 + 0.5))[3]);
+                let mid = alpha(mids[i][3]);
                 let lin = 0.5 * (a0 + a1);
                 (bin[8], bin[9]) = if (lin - mid).abs() <= CLASS_TABLE_TOLERANCE * mid {
                     (a0, a1 - a0)
