@@ -274,7 +274,8 @@ fn march_fixed(
     let segment = |k: u64| {
         let (tm, dt) = segment(t0, t1, step, k)?;
         let ts = tm + (at - 0.5) * dt;
-        Some((segment_of(s.model, source(ts), dt, tabulated), ts))
+        let table = tabulates(s.model, dt, tabulated);
+        Some((segment_of(s.model, source(ts), dt, table), ts))
     };
     let ranges = match runs {
         None => smallvec::smallvec![0..segment_count(t0, t1, step)],
@@ -313,22 +314,25 @@ pub fn tabulated_length(integrator: Integrator, step: f64) -> Option<f64> {
     }
 }
 
-/// The segment of sample `x` over `dt`: from its tabulated opacity when `dt` is within 1e-9
-/// of the `tabulated` length and the model is emission-absorption, else [`Segment::new`].
+/// Whether a segment of length `dt` takes its sample's tabulated opacity: `dt` is within
+/// 1e-9 of the `tabulated` length and the model is emission-absorption.
 #[inline]
-fn segment_of(model: OpticalModel, x: Sample, dt: f64, tabulated: Option<f64>) -> Segment {
-    match tabulated {
-        Some(l)
-            if x.step_opacity >= 0.0
-                && (dt - l).abs() <= 1e-9 * l
-                && matches!(
-                    model,
-                    OpticalModel::EmissionAbsorption | OpticalModel::SingleScattering
-                ) =>
-        {
-            Segment::absorbing(x.color, x.step_opacity as f64)
-        }
-        _ => Segment::new(model, x.color, x.sigma_t, dt),
+fn tabulates(model: OpticalModel, dt: f64, tabulated: Option<f64>) -> bool {
+    tabulated.is_some_and(|l| (dt - l).abs() <= 1e-9 * l)
+        && matches!(
+            model,
+            OpticalModel::EmissionAbsorption | OpticalModel::SingleScattering
+        )
+}
+
+/// The segment of sample `x` over `dt`: from its tabulated opacity where [`tabulates`]
+/// says so (and the sample has one), else [`Segment::new`].
+#[inline]
+fn segment_of(model: OpticalModel, x: Sample, dt: f64, table: bool) -> Segment {
+    if table && x.step_opacity >= 0.0 {
+        Segment::absorbing(x.color, x.step_opacity as f64)
+    } else {
+        Segment::new(model, x.color, x.sigma_t, dt)
     }
 }
 
@@ -425,7 +429,12 @@ fn march_adaptive(
         let mid = known_mid.take().unwrap_or_else(|| source(t + 0.5 * h));
         let first = source(t + 0.5 * third);
         let last = source(t + 2.5 * third);
-        let pieces = [first, mid, last].map(|x| segment_of(s.model, x, third, tabulated));
+        let table = tabulates(s.model, third, tabulated);
+        let pieces = [
+            segment_of(s.model, first, third, table),
+            segment_of(s.model, mid, third, table),
+            segment_of(s.model, last, third, table),
+        ];
         let coarse = pieces[1].tripled();
         let fine = pieces.iter().fold(Segment::EMPTY, |f, p| Segment {
             radiance: f.radiance + p.radiance * f.transmittance,
@@ -472,12 +481,14 @@ fn march_adaptive(
             if acc.transmittance < s.early_termination {
                 return false;
             }
-            let grow = if smooth {
-                (0.9 / ratio.sqrt()).min(3.0)
-            } else {
-                3.0
-            };
-            h = (h * grow).min(h_max);
+            if h < h_max {
+                let grow = if smooth {
+                    (0.9 / ratio.sqrt()).min(3.0)
+                } else {
+                    3.0
+                };
+                h = (h * grow).min(h_max);
+            }
             rejected_ratio = f64::INFINITY;
         } else {
             h = third;
@@ -561,43 +572,39 @@ impl<'a> KinkWatch<'a> {
     /// Whether the values at 1/6, 1/2 and 5/6 of a step, continued as the parabola through
     /// them, cross a kink beyond the samples' own range: a kink, a step of the transfer
     /// function or a thin crossing that no sample sees (false when a value is unknown).
-    #[inline]
+    #[inline(always)]
     fn hides_a_kink(&mut self, [v1, v2, v3]: [f32; 3]) -> bool {
         if self.kinks.is_empty() {
             return false;
         }
-        // Most steps lie between two kinks with room to spare: on the step the parabola
-        // stays within |b|/2 + |a|/4 <= 1.875 (|v1 - v2| + |v3 - v2|) of v2 (NaN: false).
-        let spread = 2.0 * ((v1 - v2).abs() + (v3 - v2).abs());
-        if v2 - spread > self.below && v2 + spread < self.above {
+        // q(u) = v2 + b u + a u^2 on u in [-1/2, 1/2], with q(-1/3) = v1, q(1/3) = v3; its
+        // range there is that of its ends and, when inside, its vertex (|b| < |a|).
+        let b = 1.5 * (v3 - v1);
+        let a = 4.5 * (v1 + v3 - 2.0 * v2);
+        let (q_front, q_back) = (v2 + 0.25 * a - 0.5 * b, v2 + 0.25 * a + 0.5 * b);
+        let (mut lo, mut hi) = (q_front.min(q_back), q_front.max(q_back));
+        if b.abs() < a.abs() {
+            let vertex = v2 - 0.25 * b * b / a;
+            lo = lo.min(vertex);
+            hi = hi.max(vertex);
+        }
+        // Most steps lie between two kinks (NaN: false).
+        if lo > self.below && hi < self.above {
             return false;
         }
         if !(v1.is_finite() && v2.is_finite() && v3.is_finite()) {
             return false;
         }
         self.locate(v2);
-        if v2 - spread > self.below && v2 + spread < self.above {
+        if lo > self.below && hi < self.above {
             return false;
-        }
-        let (v1, v2, v3) = (v1 as f64, v2 as f64, v3 as f64);
-        // q(u) = v2 + b u + a u^2 on u in [-1/2, 1/2], with q(-1/3) = v1, q(1/3) = v3.
-        let (b, a) = (1.5 * (v3 - v1), 4.5 * (v1 + v3 - 2.0 * v2));
-        let q = |u: f64| v2 + u * (b + a * u);
-        let mut lo = q(-0.5).min(q(0.5));
-        let mut hi = q(-0.5).max(q(0.5));
-        if a != 0.0 {
-            let u = -b / (2.0 * a);
-            if u.abs() < 0.5 {
-                lo = lo.min(q(u));
-                hi = hi.max(q(u));
-            }
         }
         let seen_lo = v1.min(v2).min(v3);
         let seen_hi = v1.max(v2).max(v3);
         // A kink strictly between a and b.
-        let crosses = |a: f64, b: f64| {
-            let i = self.kinks.partition_point(|&k| (k as f64) <= a);
-            self.kinks.get(i).is_some_and(|&k| (k as f64) < b)
+        let crosses = |a: f32, b: f32| {
+            let i = self.kinks.partition_point(|&k| k <= a);
+            self.kinks.get(i).is_some_and(|&k| k < b)
         };
         (lo < seen_lo && crosses(lo, seen_lo)) || (hi > seen_hi && crosses(seen_hi, hi))
     }
