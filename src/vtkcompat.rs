@@ -1075,8 +1075,10 @@ fn render_grid<T: Voxel>(plan: &Plan, volume: &Volume, data: &[T], frame: &Frame
     let spacing = g.spacing;
     let sd = frame.step;
     let ortho = camera.projection == Projection::Orthographic;
+    // One row per job, so that rows of expensive rays are shared out (as in `render`).
     let rows: Vec<(i32, Vec<(i32, Pixel)>)> = (0..rb.size[1])
         .into_par_iter()
+        .with_max_len(1)
         .map(|j| {
             let (first, last) = rb.rows[j as usize];
             let mut out = Vec::new();
