@@ -1290,6 +1290,26 @@ mod tests {
     }
 
     #[test]
+    fn the_kink_watch_flags_only_crossings_no_sample_straddles() {
+        let mut watch = KinkWatch::new(&[0.5]);
+        // Between kinks with room to spare (parabola range 0.295 .. 0.325).
+        assert!(!watch.hides_a_kink([0.30, 0.31, 0.32]));
+        // The samples straddle the kink: coarse - fine sees it.
+        assert!(!watch.hides_a_kink([0.48, 0.52, 0.56]));
+        // The parabola reaches 0.519 past the last sample (0.49) at the step's end.
+        assert!(watch.hides_a_kink([0.40, 0.44, 0.49]));
+        // A thin crossing: every sample below 0.5, the vertex (u = 0.15) at 0.505.
+        assert!(watch.hides_a_kink([0.40, 0.495, 0.49]));
+        // The same shape a little lower peaks at 0.495: nothing hidden.
+        assert!(!watch.hides_a_kink([0.39, 0.485, 0.48]));
+        // Unknown values hide nothing; then the watch still works.
+        assert!(!watch.hides_a_kink([f32::NAN, 0.495, 0.49]));
+        assert!(!watch.hides_a_kink([0.40, f32::INFINITY, 0.49]));
+        assert!(watch.hides_a_kink([0.60, 0.505, 0.51]));
+        assert!(!KinkWatch::new(&[]).hides_a_kink([0.40, 0.495, 0.49]));
+    }
+
+    #[test]
     fn homogeneous_segments_compose_to_the_closed_form() {
         let (sigma, length, c) = (1.7f32, 2.5, Vec3::new(0.2, 0.5, 1.0));
         for n in [1, 3, 100] {
