@@ -675,15 +675,16 @@ pub fn nominal_samples(
     let ifw = geometry.index_from_world();
     let hi = geometry.index_max();
     let rays = frame.camera.rays(width, height);
-    let mut total = 0u64;
-    for y in 0..height {
-        for x in 0..width {
-            if let Some((_, _, t0, t1)) = ray_interval(&ifw, hi, &frame.clipping, &rays.ray(x, y)) {
-                total += ((t1 - t0) / frame.step).ceil().max(1.0) as u64;
-            }
-        }
-    }
-    total
+    // Row by row in parallel (an exact integer sum): it retraces every ray's interval.
+    (0..height)
+        .into_par_iter()
+        .map(|y| {
+            (0..width)
+                .filter_map(|x| ray_interval(&ifw, hi, &frame.clipping, &rays.ray(x, y)))
+                .map(|(_, _, t0, t1)| ((t1 - t0) / frame.step).ceil().max(1.0) as u64)
+                .sum::<u64>()
+        })
+        .sum()
 }
 
 /// The ray in index space (origin, direction per world unit of `t`) and the interval
