@@ -116,7 +116,7 @@ pub fn segments(t0: f64, t1: f64, step: f64) -> impl DoubleEndedIterator<Item = 
 
 /// How many segments [`segments`] cuts `[t0, t1]` into.
 #[inline]
-fn segment_count(t0: f64, t1: f64, step: f64) -> u64 {
+pub fn segment_count(t0: f64, t1: f64, step: f64) -> u64 {
     ((t1 - t0) / step).ceil().max(1.0) as u64
 }
 

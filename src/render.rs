@@ -16,8 +16,8 @@ use crate::clip::Clipping;
 use crate::film::{Film, Pixel};
 use crate::integrate::Segment;
 use crate::integrate::{
-    march_in, segments, tabulated_length, Accumulator, MarchSettings, PreintegrationTable, Sample,
-    TABLE_RESOLUTION,
+    march_in, segment_count, segments, tabulated_length, Accumulator, MarchSettings,
+    PreintegrationTable, Sample, TABLE_RESOLUTION,
 };
 use crate::overlay::{cell_cubic, cell_gradient, cubic_roots, walk_cells, Overlays, ScalarClip};
 use crate::plan::{Plan, Scattering, VolumeSource};
@@ -681,7 +681,7 @@ pub fn nominal_samples(
         .map(|y| {
             (0..width)
                 .filter_map(|x| ray_interval(&ifw, hi, &frame.clipping, &rays.ray(x, y)))
-                .map(|(_, _, t0, t1)| ((t1 - t0) / frame.step).ceil().max(1.0) as u64)
+                .map(|(_, _, t0, t1)| segment_count(t0, t1, frame.step))
                 .sum::<u64>()
         })
         .sum()
