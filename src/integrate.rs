@@ -981,6 +981,11 @@ impl PreintegrationTable {
         (self.lo, self.lo + self.spacing * (self.n - 1) as f64)
     }
 
+    /// The number of value nodes (equally spaced over `range()`, both ends included).
+    pub fn node_count(&self) -> usize {
+        self.n
+    }
+
     /// The segment length the table is for.
     pub fn step(&self) -> f64 {
         self.step

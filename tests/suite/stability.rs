@@ -675,21 +675,55 @@ proptest! {
         }
     }
 
-    /// The table's entries at its nodes are the direct integral over the same bins, and a
-    /// lookup between nodes stays close to the direct integral.
+    /// The table's entries are the direct integral: at two node values a lookup is the
+    /// direct integral over the same bins; between nodes it is the bilinear interpolation
+    /// of the four surrounding entries with its opacity made exact, so its transmittance is
+    /// the direct integral's and its colour (radiance over opacity) lies within the four
+    /// entries' colours. (How close the interpolation comes to the direct integral depends
+    /// on the transfer function's slopes; the unit test `table_resolution_error_is_small`
+    /// measures it.)
     #[test]
     fn table_lookups_match_direct_integration(
         nodes in prop::collection::vec((0.0..1.0f64, 0.0..1.0f64, 0.0..0.95f64), 2..6),
         step in 0.05..4.0f64,
-        front in 0.0..1.0f32,
-        back in 0.0..1.0f32,
+        front in 0.0..1.0f64,
+        back in 0.0..1.0f64,
     ) {
         let tf = transfer(&nodes);
         let table = PreintegrationTable::build(&tf, OpticalModel::EmissionAbsorption, step, TABLE_RESOLUTION);
-        let a = table.lookup(front, back);
-        let b = table.ramp(front, back, step);
-        prop_assert!((a.transmittance - b.transmittance).abs() < 2e-3, "{:?} {:?}", a, b);
-        prop_assert!((a.radiance - b.radiance).abs().max_element() < 2e-3, "{:?} {:?}", a, b);
+        let (lo, hi) = table.range();
+        let top = (table.node_count() - 1) as f64;
+        let node = |k: f64| (lo + (hi - lo) * k / top) as f32;
+        let (x, y) = (front * top, back * top);
+        let (i, j) = (x.floor().min(top - 1.0), y.floor().min(top - 1.0));
+        // At nodes: the entry is the direct integral (f32 storage).
+        let (a, b) = (table.lookup(node(i), node(j)), table.ramp(node(i), node(j), step));
+        prop_assert!((a.transmittance - b.transmittance).abs() < 1e-6, "{:?} {:?}", a, b);
+        prop_assert!((a.radiance - b.radiance).abs().max_element() < 1e-5, "{:?} {:?}", a, b);
+        // Between nodes.
+        let (f, g) = (lo + (hi - lo) * front, lo + (hi - lo) * back);
+        let (f, g) = (f as f32, g as f32);
+        let (a, b) = (table.lookup(f, g), table.ramp(f, g, step));
+        prop_assert!((a.transmittance - b.transmittance).abs() < 1e-6, "{:?} {:?}", a, b);
+        let (mut cmin, mut cmax) = (DVec3::INFINITY, DVec3::NEG_INFINITY);
+        for (p, q) in [(i, j), (i, j + 1.0), (i + 1.0, j), (i + 1.0, j + 1.0)] {
+            let c = table.ramp(node(p), node(q), step);
+            let alpha = 1.0 - c.transmittance;
+            if alpha > 1e-6 {
+                cmin = cmin.min(c.radiance / alpha);
+                cmax = cmax.max(c.radiance / alpha);
+            }
+        }
+        let alpha = 1.0 - a.transmittance;
+        if cmin.x.is_finite() {
+            let slack = 1e-5 * (1.0 + cmax.max_element());
+            prop_assert!(
+                (a.radiance - cmin * alpha).min_element() > -slack && (cmax * alpha - a.radiance).min_element() > -slack,
+                "{:?} outside colours {} .. {} at opacity {}", a, cmin, cmax, alpha
+            );
+        } else {
+            prop_assert!(a.radiance.max_element() < 1e-5, "{:?}", a);
+        }
     }
 }
 
