@@ -77,8 +77,11 @@ fn render_some(
         };
     }
     match (volume, plan.settings.interpolation) {
-        (VolumeSource::Grid(v), Interpolation::Trilinear) => match v.point_gradients() {
-            Some(gradients) if needs_gradient(plan, frame) => with_grid!(v, g => render_with(
+        (VolumeSource::Grid(v), Interpolation::Trilinear) => match needs_gradient(plan, frame)
+            .then(|| v.point_gradients())
+            .flatten()
+        {
+            Some(gradients) => with_grid!(v, g => render_with(
                 &TrilinearWithGradients(g, gradients),
                 volume,
                 plan,

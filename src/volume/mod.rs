@@ -337,6 +337,12 @@ impl Volume {
             .as_deref()
     }
 
+    /// Whether [`Volume::point_gradients`] has been asked for (and so built, when within
+    /// the limit): a frame without shading or gradient opacity must not build it.
+    pub fn gradients_built(&self) -> bool {
+        self.gradients.get().is_some()
+    }
+
     /// The volume's min/max macrocells (built once, on first use).
     pub fn macrocells(&self) -> &crate::accel::Macrocells {
         self.macrocells

@@ -298,3 +298,32 @@ fn tricubic_and_nearest_render_a_constant_field_exactly() {
         );
     }
 }
+
+/// The gradient volume (12 bytes per voxel) is built for a frame with shading and not for
+/// an unshaded one; shading's frame differs from the unshaded one, so it used them.
+#[test]
+fn the_gradient_volume_is_built_only_when_shading_uses_it() {
+    let text = crate::common::box_scene(
+        "color = [[0, 1, 1, 1]]\nopacity = [[0, 0.5]]",
+        "step = 0.1",
+        8,
+        8,
+    );
+    let grid = |p: &volbatch::plan::Plan| match &p.volume {
+        volbatch::plan::VolumeSource::Grid(v) => v.gradients_built(),
+        _ => panic!("the box scene is sampled on a grid"),
+    };
+    let unshaded = plan(&text);
+    let plain = render(&unshaded, 0);
+    assert!(
+        !grid(&unshaded),
+        "an unshaded frame built the gradient volume"
+    );
+    let shaded = plan(&text.replace("[render]", "[shading]\n[render]"));
+    let lit = render(&shaded, 0);
+    assert!(
+        grid(&shaded),
+        "a shaded frame did not build the gradient volume"
+    );
+    assert_ne!(plain.pixels[27].rgba, lit.pixels[27].rgba);
+}
