@@ -147,18 +147,31 @@ impl<T: Voxel> Field for Nearest<'_, T> {
 }
 
 impl<T: Voxel> GridView<'_, T> {
-    /// Trilinear interpolation at index position `p` of the per-point quantity `v(linear
-    /// index)` (the voxels, or their gradients).
+    /// Trilinear interpolation at index position `p` of `v` of the per-point `points` (the
+    /// voxels, or their gradients; one per grid point).
     #[inline(always)]
-    fn trilinear<Q: Lerp>(&self, p: Vec3, v: impl Fn(usize) -> Q) -> Q {
+    fn trilinear<S, Q: Lerp>(&self, p: Vec3, points: &[S], v: impl Fn(&S) -> Q) -> Q {
+        // Clamped, so finite and in [0, max] (NaN goes to 0).
         let p = p.clamp(Vec3::ZERO, self.max);
         // The cell's lower corner (truncation is floor here: p >= 0); on the upper border,
-        // the last cell with fraction 1.
-        let c = p.as_uvec3().min(self.last_cell);
+        // the last cell with fraction 1. SAFETY: each coordinate is finite, >= 0 and at
+        // most the grid's largest index (below 2^32), so the conversion is exact.
+        let c = unsafe {
+            UVec3::new(
+                p.x.to_int_unchecked(),
+                p.y.to_int_unchecked(),
+                p.z.to_int_unchecked(),
+            )
+        }
+        .min(self.last_cell);
         let f = p - c.as_vec3();
         let base = c.x as usize + self.dims[0] * (c.y as usize + self.dims[1] * c.z as usize);
         let [sx, sy, sz] = self.step;
-        let v = |o: usize| v(base + o);
+        // The cell's far corner is a grid point (c <= last_cell; a step is 0 along an axis
+        // of one point), so every corner's index is below the point count.
+        assert!(points.len() == self.data.len() && base + sx + sy + sz < points.len());
+        // SAFETY: o <= sx + sy + sz, checked just above.
+        let v = |o: usize| v(unsafe { points.get_unchecked(base + o) });
         let x00 = Q::lerp(v(0), v(sx), f.x);
         let x10 = Q::lerp(v(sy), v(sy + sx), f.x);
         let x01 = Q::lerp(v(sz), v(sz + sx), f.x);
@@ -222,7 +235,7 @@ impl<T: Voxel> Field for Trilinear<'_, T> {
 
     #[inline(always)]
     fn sample(&self, p: Vec3) -> f32 {
-        self.0.trilinear(p, |i| self.0.data[i].to_f32())
+        self.0.trilinear(p, self.0.data, |x| x.to_f32())
     }
 }
 
@@ -237,12 +250,12 @@ impl<T: Voxel> Field for TrilinearWithGradients<'_, T> {
 
     #[inline(always)]
     fn sample(&self, p: Vec3) -> f32 {
-        self.0.trilinear(p, |i| self.0.data[i].to_f32())
+        self.0.trilinear(p, self.0.data, |x| x.to_f32())
     }
 
     #[inline]
     fn gradient(&self, p: Vec3) -> Vec3 {
-        self.0.trilinear(p, |i| self.1[i])
+        self.0.trilinear(p, self.1, |&g| g)
     }
 }
 
