@@ -277,30 +277,38 @@ fn march_fixed(
         let table = tabulates(s.model, dt, tabulated);
         Some((segment_of(s.model, source(ts), dt, table), ts))
     };
-    let ranges = match runs {
-        None => smallvec::smallvec![0..segment_count(t0, t1, step)],
-        Some(runs) => lattice_ranges(t0, t1, step, runs),
-    };
     match s.order {
         Order::FrontToBack => {
-            for k in ranges.into_iter().flatten() {
-                if let Some((seg, ts)) = segment(k) {
-                    acc.push_back(seg, ts);
-                    if acc.transmittance < s.early_termination {
-                        return false;
+            let mut front = |range: std::ops::Range<u64>| {
+                for k in range {
+                    if let Some((seg, ts)) = segment(k) {
+                        acc.push_back(seg, ts);
+                        if acc.transmittance < s.early_termination {
+                            return false;
+                        }
                     }
                 }
+                true
+            };
+            // Without runs, one range: no list of ranges to build and walk.
+            match runs {
+                None => front(0..segment_count(t0, t1, step)),
+                Some(runs) => lattice_ranges(t0, t1, step, runs).into_iter().all(front),
             }
         }
         Order::BackToFront => {
+            let ranges = match runs {
+                None => smallvec::smallvec![0..segment_count(t0, t1, step)],
+                Some(runs) => lattice_ranges(t0, t1, step, runs),
+            };
             for range in ranges.into_iter().rev() {
                 for (seg, ts) in range.rev().filter_map(segment) {
                     acc.push_front(seg, ts);
                 }
             }
+            true
         }
     }
-    true
 }
 
 /// The length the sources' tabulated opacity ([`Sample::step_opacity`]) is for, with

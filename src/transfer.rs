@@ -347,8 +347,8 @@ impl<'a> ClassTable<'a> {
         let u = (v as f64 - self.lo) * self.per_bin;
         // Also false for NaN; values outside the nodes go to the exact path.
         if u >= 0.0 && u < CLASS_TABLE_BINS as f64 {
-            // In range: a 32-bit conversion, no 64-bit unsigned one.
-            let i = u as u32 as usize;
+            // SAFETY: 0 <= u < CLASS_TABLE_BINS (not NaN), so truncation is exact.
+            let i = unsafe { u.to_int_unchecked::<u32>() } as usize;
             if let Some(b) = self.bins.get(i) {
                 if !b[7].is_nan() {
                     let f = (u - i as f64) as f32;
