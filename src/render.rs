@@ -201,15 +201,26 @@ impl<F: Field> Classifier<'_, F> {
     /// The classified sample at index position `p`.
     #[inline(always)]
     fn classify(&self, p: Vec3) -> Classified {
-        let v = self.field.sample(p);
-        let weight = self.scalar_clip.map_or(1.0, |c| c.weight(v));
+        // Where the grid stores gradients with the values, one interpolation gives both;
+        // elsewhere the gradient is taken only for visible samples.
+        let (v, stored) = if F::GRADIENT_WITH_SAMPLE && self.needs_gradient {
+            self.field.sample_with_gradient(p)
+        } else {
+            (self.field.sample(p), Vec3::ZERO)
+        };
         let gradient = |visible: bool| {
             if self.needs_gradient && visible {
-                self.grad_world * self.field.gradient(p)
+                self.grad_world
+                    * if F::GRADIENT_WITH_SAMPLE {
+                        stored
+                    } else {
+                        self.field.gradient(p)
+                    }
             } else {
                 Vec3::ZERO
             }
         };
+        let weight = self.scalar_clip.map_or(1.0, |c| c.weight(v));
         if weight == 0.0 {
             return Classified {
                 color: Vec3::ZERO,

@@ -6,7 +6,7 @@
 //! An axis with a single grid point is constant along that axis.
 
 use super::{Volume, Voxel};
-use glam::{UVec3, Vec3};
+use glam::{UVec3, Vec3, Vec4};
 
 /// A scalar field the renderer can sample at continuous index positions.
 pub trait Field: Sync {
@@ -24,6 +24,18 @@ pub trait Field: Sync {
     /// The 8 corner values of cell `c` (`v[i + 2j + 4k]`), when [`Field::grid_dims`] is Some.
     fn cell(&self, _c: [usize; 3]) -> [f64; 8] {
         [0.0; 8]
+    }
+
+    /// Whether [`Field::sample_with_gradient`] costs about one sample (the grid stores each
+    /// point's gradient with its value), so that a classifier may take the gradient with
+    /// every sample rather than only with the visible ones.
+    const GRADIENT_WITH_SAMPLE: bool = false;
+
+    /// [`Field::sample`] and [`Field::gradient`] at `p` together (one interpolation where
+    /// the grid stores both per point).
+    #[inline(always)]
+    fn sample_with_gradient(&self, p: Vec3) -> (f32, Vec3) {
+        (self.sample(p), self.gradient(p))
     }
 
     /// Gradient in index space (per voxel step) by central differences one voxel apart,
@@ -180,11 +192,12 @@ impl<T: Voxel> GridView<'_, T> {
     }
 
     /// The index-space gradient at every grid point, by central differences (one-sided on
-    /// the border, zero along an axis of one point): what [`Field::gradient`] gives there.
-    pub fn point_gradients(&self) -> Vec<Vec3> {
+    /// the border, zero along an axis of one point): what [`Field::gradient`] gives there;
+    /// with the point's value as `w`, so that one interpolation gives both.
+    pub fn point_gradients(&self) -> Vec<Vec4> {
         use rayon::prelude::*;
         let [nx, ny, nz] = self.dims;
-        let mut out = vec![Vec3::ZERO; nx * ny * nz];
+        let mut out = vec![Vec4::ZERO; nx * ny * nz];
         out.par_chunks_mut(nx * ny)
             .enumerate()
             .for_each(|(k, slab)| {
@@ -203,7 +216,7 @@ impl<T: Voxel> GridView<'_, T> {
                                 g[a] = (at(hi) - at(lo)) / (hi - lo) as f32;
                             }
                         }
-                        slab[i + nx * j] = g;
+                        slab[i + nx * j] = g.extend(self.at(i, j, k));
                     }
                 }
             });
@@ -223,9 +236,10 @@ impl Lerp for f32 {
     }
 }
 
-impl Lerp for Vec3 {
+impl Lerp for Vec4 {
+    /// Per lane the same operations as `f32`'s (so the same bits).
     #[inline(always)]
-    fn lerp(a: Vec3, b: Vec3, t: f32) -> Vec3 {
+    fn lerp(a: Vec4, b: Vec4, t: f32) -> Vec4 {
         a + (b - a) * t
     }
 }
@@ -243,10 +257,12 @@ impl<T: Voxel> Field for Trilinear<'_, T> {
 /// the gradient at `p` is the trilinear interpolation of the points' gradients (8 reads
 /// instead of 6 trilinear samples), for shading and gradient opacity.
 #[derive(Clone, Copy)]
-pub struct TrilinearWithGradients<'a, T>(pub GridView<'a, T>, pub &'a [Vec3]);
+pub struct TrilinearWithGradients<'a, T>(pub GridView<'a, T>, pub &'a [Vec4]);
 
 impl<T: Voxel> Field for TrilinearWithGradients<'_, T> {
     dense_field_methods!();
+
+    const GRADIENT_WITH_SAMPLE: bool = true;
 
     #[inline(always)]
     fn sample(&self, p: Vec3) -> f32 {
@@ -255,7 +271,13 @@ impl<T: Voxel> Field for TrilinearWithGradients<'_, T> {
 
     #[inline]
     fn gradient(&self, p: Vec3) -> Vec3 {
-        self.0.trilinear(p, self.1, |&g| g)
+        self.0.trilinear(p, self.1, |&g| g).truncate()
+    }
+
+    #[inline(always)]
+    fn sample_with_gradient(&self, p: Vec3) -> (f32, Vec3) {
+        let q = self.0.trilinear(p, self.1, |&g| g);
+        (q.w, q.truncate())
     }
 }
 
@@ -410,6 +432,10 @@ mod tests {
                     < 1e-6
             );
             assert_eq!(t.sample(p), Trilinear(g).sample(p));
+            // Interpolated together, the value and the gradient are the same bits.
+            let (value, gradient) = t.sample_with_gradient(p);
+            assert_eq!(value.to_bits(), t.sample(p).to_bits());
+            assert_eq!(gradient, t.gradient(p));
         }
         // A curved field: at grid points, the on-the-fly gradient (border included; up to
         // the rounding of a trilinear sample with fraction 1 on the upper border).

@@ -296,10 +296,11 @@ pub struct Volume {
     macrocells: std::sync::OnceLock<crate::accel::Macrocells>,
     /// Index-space gradients at the grid points, built on first use by shading or
     /// gradient opacity (None: over [`GRADIENT_BYTES_LIMIT`]).
-    gradients: std::sync::OnceLock<Option<Vec<glam::Vec3>>>,
+    gradients: std::sync::OnceLock<Option<Vec<glam::Vec4>>>,
 }
 
-/// The largest precomputed gradient volume (12 bytes per voxel); larger volumes compute
+/// The largest precomputed gradient volume (16 bytes per voxel: the gradient and the value);
+/// larger volumes compute
 /// gradients on the fly from six samples.
 pub const GRADIENT_BYTES_LIMIT: usize = 2 << 30;
 
@@ -327,10 +328,10 @@ impl Volume {
 
     /// The grid points' gradients ([`grid::GridView::point_gradients`]), built once; None
     /// when they would take more than [`GRADIENT_BYTES_LIMIT`].
-    pub fn point_gradients(&self) -> Option<&[glam::Vec3]> {
+    pub fn point_gradients(&self) -> Option<&[glam::Vec4]> {
         self.gradients
             .get_or_init(|| {
-                (self.geometry.voxel_count() * std::mem::size_of::<glam::Vec3>()
+                (self.geometry.voxel_count() * std::mem::size_of::<glam::Vec4>()
                     <= GRADIENT_BYTES_LIMIT)
                     .then(|| crate::with_grid!(self, g => g.point_gradients()))
             })

@@ -33,13 +33,13 @@ background = [0.2, 0.3, 0.5]
 
 fn assert_all(film: &Film, want: [f64; 4], tol: f64, what: &str) {
     for p in &film.pixels {
-        for k in 0..4 {
-            let err = (p.rgba[k] as f64 - want[k]).abs();
+        for (k, &w) in want.iter().enumerate() {
+            let err = (p.rgba[k] as f64 - w).abs();
             assert!(
-                err <= tol * want[k].abs().max(1e-3),
+                err <= tol * w.abs().max(1e-3),
                 "{what}: channel {k} = {} want {}",
                 p.rgba[k],
-                want[k]
+                w
             );
         }
     }

@@ -244,8 +244,8 @@ specular = 0.0
             .iter()
             .map(|c| c * (1.0 - (-tau).exp()))
             .collect();
-        for k in 0..3 {
-            let want = 0.25 * 1.0 + 0.75 * (0.5 * gray + 0.5 * volume[k]);
+        for (k, v) in volume.iter().enumerate() {
+            let want = 0.25 * 1.0 + 0.75 * (0.5 * gray + 0.5 * v);
             assert!(
                 (p.rgba[k] as f64 - want).abs() < 2e-3,
                 "{order} channel {k}: {} want {want}",

@@ -201,7 +201,7 @@ fn diff_cli_exit_codes_follow_idiff() {
     use volbatch::diff::write_planes;
     let dir = crate::common::scratch("diff_cli_exit_codes");
     let flat = |w: usize, h: usize, v: f32| {
-        Planes::from_rgba(w, h, std::iter::repeat([v, v, v, 1.0]).take(w * h))
+        Planes::from_rgba(w, h, std::iter::repeat_n([v, v, v, 1.0], w * h))
     };
     let (a, b, c) = (dir.join("a.exr"), dir.join("b.exr"), dir.join("c.exr"));
     write_planes(&a, &flat(8, 6, 0.5)).unwrap();
