@@ -373,6 +373,23 @@ mod tests {
         (v, dims)
     }
 
+    /// Positions outside the grid, infinite or NaN are clamped to it (NaN to 0) before the
+    /// unchecked corner conversion and reads; grids of one point along an axis too.
+    #[test]
+    fn trilinear_clamps_every_position_into_the_grid() {
+        let (v, dims) = ramp_grid();
+        let t = Trilinear(GridView::new(&v, dims));
+        let at = |x: f32, y: f32, z: f32| t.sample(Vec3::new(x, y, z));
+        assert_eq!(at(f32::NAN, 1e30, -1e30), at(0.0, 2.0, 0.0));
+        assert_eq!(at(f32::INFINITY, f32::NEG_INFINITY, f32::NAN), at(3.0, 0.0, 0.0));
+        assert_eq!(at(-0.5, 7.0, 4.0000005), at(0.0, 2.0, 4.0));
+        assert_eq!(at(3.0, 2.0, 4.0), 1.0 + 6.0 - 6.0 + 2.0);
+        let line = [1.0f32, 3.0, 7.0];
+        let t = Trilinear(GridView::new(&line, [1, 3, 1]));
+        assert_eq!(t.sample(Vec3::new(5.0, 1.5, f32::NAN)), 5.0);
+        assert_eq!(t.sample(Vec3::new(0.0, 9.0, 0.0)), 7.0);
+    }
+
     #[test]
     fn trilinear_reproduces_a_linear_field_exactly() {
         let (v, dims) = ramp_grid();
