@@ -575,6 +575,7 @@ fn preview(plan: &Plan, frames: &[i64], args: &RenderArgs) -> Result<()> {
             render_seconds: seconds,
             step: params.step,
             integrator: plan.settings.integrator.name().to_string(),
+            compression: plan.compression,
         };
         let mut written = Ok(());
         let (film, stats) = pool.install(|| {

@@ -456,6 +456,7 @@ fn render_one(
         render_seconds: seconds,
         step: params.step,
         integrator: plan.settings.integrator.name().to_string(),
+        compression: plan.compression,
     };
     let pixels_sha256 = film_pixels_hash(&film);
     {

@@ -18,6 +18,8 @@ pub struct FrameMeta {
     /// Segment length in world units.
     pub step: f64,
     pub integrator: String,
+    /// How the file is compressed (not a header attribute of its own: EXR records it).
+    pub compression: crate::scene::Compression,
 }
 
 /// Header attribute names (prefixed so they do not collide with other tools').
@@ -62,7 +64,18 @@ pub fn write_frame(path: &Path, film: &Film, meta: &FrameMeta) -> Result<()> {
     );
     other.insert(Text::from(ATTR_STEP), AttributeValue::F64(meta.step));
     other.insert(Text::from(ATTR_INTEGRATOR), text(&meta.integrator));
-    let layer = Layer::new((w, h), attributes, Encoding::SMALL_LOSSLESS, channels);
+    use crate::scene::Compression as C;
+    let encoding = Encoding {
+        compression: match meta.compression {
+            C::None => Compression::Uncompressed,
+            C::Rle => Compression::RLE,
+            C::Zips => Compression::ZIP1,
+            C::Zip => Compression::ZIP16,
+            C::Piz => Compression::PIZ,
+        },
+        ..Encoding::SMALL_LOSSLESS
+    };
+    let layer = Layer::new((w, h), attributes, encoding, channels);
     write_atomically(path, |tmp| {
         Image::from_layer(layer)
             .write()
@@ -177,6 +190,7 @@ mod tests {
             render_seconds: 0.5,
             step: 0.125,
             integrator: "exact".into(),
+            compression: Default::default(),
         };
         write_frame(&path, &film, &meta).unwrap();
         let img = read_exr(&path).unwrap();

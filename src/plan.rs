@@ -116,6 +116,8 @@ pub struct Plan {
     /// SHA-256 of the scene file text, hex.
     pub scene_hash: String,
     pub output: OutputPattern,
+    /// The frames' EXR compression (`[output] compression`).
+    pub compression: crate::scene::Compression,
     pub width: u32,
     pub height: u32,
     /// The scene's frames, in order.
@@ -207,6 +209,7 @@ impl Plan {
             scene_path: scene.path.clone(),
             scene_hash,
             output,
+            compression: f.output.compression,
             width,
             height,
             frames,

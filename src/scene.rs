@@ -255,6 +255,26 @@ pub struct OutputSection {
     /// Frame list, e.g. `"0-9"`, `"1-100x5"`, `"1,5,10-20"`.
     #[serde(default = "default_frames")]
     pub frames: Spanned<String>,
+    /// The EXR files' lossless compression.
+    #[serde(default)]
+    pub compression: Compression,
+}
+
+/// `[output] compression`: lossless OpenEXR compressions (every one gives the same pixels).
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum Compression {
+    /// No compression.
+    None,
+    /// Run-length encoding.
+    Rle,
+    /// Deflate, one scan line per block.
+    Zips,
+    /// Deflate, 16 scan lines per block.
+    #[default]
+    Zip,
+    /// Wavelet and Huffman coding, 32 scan lines per block.
+    Piz,
 }
 
 fn default_width() -> Spanned<u32> {

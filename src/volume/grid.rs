@@ -381,7 +381,10 @@ mod tests {
         let t = Trilinear(GridView::new(&v, dims));
         let at = |x: f32, y: f32, z: f32| t.sample(Vec3::new(x, y, z));
         assert_eq!(at(f32::NAN, 1e30, -1e30), at(0.0, 2.0, 0.0));
-        assert_eq!(at(f32::INFINITY, f32::NEG_INFINITY, f32::NAN), at(3.0, 0.0, 0.0));
+        assert_eq!(
+            at(f32::INFINITY, f32::NEG_INFINITY, f32::NAN),
+            at(3.0, 0.0, 0.0)
+        );
         assert_eq!(at(-0.5, 7.0, 4.0000005), at(0.0, 2.0, 4.0));
         assert_eq!(at(3.0, 2.0, 4.0), 1.0 + 6.0 - 6.0 + 2.0);
         let line = [1.0f32, 3.0, 7.0];

@@ -79,3 +79,44 @@ fn bad_arguments_and_missing_files_fail_cleanly() {
     let (code, _, _) = volbatch(&["render", "--no-such-flag", "x.toml"]);
     assert_eq!(code, 2);
 }
+
+/// `[output] compression`: each choice is what the file's header records, every file holds
+/// the same pixels, and the uncompressed file is the largest.
+#[test]
+fn every_compression_writes_the_same_pixels() {
+    let dir = scratch("cli-compression");
+    let scene = std::fs::read_to_string(repo().join("scenes/quickstart.toml")).unwrap();
+    let mut hashes = Vec::new();
+    let mut sizes = Vec::new();
+    for (key, want) in [
+        ("none", exr::compression::Compression::Uncompressed),
+        ("rle", exr::compression::Compression::RLE),
+        ("zips", exr::compression::Compression::ZIP1),
+        ("zip", exr::compression::Compression::ZIP16),
+        ("piz", exr::compression::Compression::PIZ),
+    ] {
+        let path = dir.join(format!("{key}.toml"));
+        let out = dir.join(format!("{key}.#.exr"));
+        let text = scene.replacen("[output]", &format!("[output]\ncompression = \"{key}\""), 1);
+        std::fs::write(&path, text).unwrap();
+        let (code, _, stderr) = volbatch(&[
+            path.to_str().unwrap(),
+            "--frames",
+            "3",
+            "--output",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(code, 0, "{key}: {stderr}");
+        let file = dir.join(format!("{key}.3.exr"));
+        let meta = exr::meta::MetaData::read_from_file(&file, false).unwrap();
+        assert_eq!(meta.headers[0].compression, want, "{key}");
+        let (_, stdout, _) = volbatch(&["pixel-hash", file.to_str().unwrap()]);
+        hashes.push(stdout.split_whitespace().next().unwrap().to_string());
+        sizes.push(std::fs::metadata(&file).unwrap().len());
+    }
+    assert!(
+        hashes.iter().all(|h| h == &hashes[0] && h.len() == 64),
+        "{hashes:?}"
+    );
+    assert!(sizes[1..].iter().all(|&s| s < sizes[0]), "{sizes:?}");
+}

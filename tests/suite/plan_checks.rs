@@ -28,6 +28,7 @@ fn semantic_errors_point_at_the_value() {
         (with("opacity = [[0, 0.5]]", "opacity = [[1, 0.5], [0, 0.2]]"), "test.toml:10:11: opacity: node values must not decrease"),
         (with("opacity = [[0, 0.5]]", "extinction = [[0, 1]]\nopacity = [[0, 0.5]]"), "test.toml:9:9: [transfer] needs exactly one of"),
         (with("frames = \"0-3\"", "frames = \"0-3x0\""), "test.toml:4:10: bad frame item `0-3x0`"),
+        (with("frames = \"0-3\"", "frames = \"0-3\"\ncompression = \"b44\""), "test.toml:5:15: unknown variant `b44`, expected one of `none`, `rle`, `zips`, `zip`, `piz`"),
         (with("path = \"f.####.exr\"", "path = \"f.exr\""), "test.toml:3:8: the output path has no `#`"),
         (with("[volume.sphere]", "[volume.sphere]\n[volume.box]"), "[volume] needs exactly one of `source` or a procedural table"),
         (with("[volume.sphere]", "[volume.sphere]\n[volume.grid]\ndimensions = [1, 4, 4]"), "test.toml:8:1: grid dimensions [1, 4, 4]"),

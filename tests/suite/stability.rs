@@ -579,6 +579,7 @@ background = [0.25, 0.5, 0.75]
             render_seconds: 0.0,
             step: p.settings.step,
             integrator: "adaptive".into(),
+            compression: Default::default(),
         };
         volbatch::output::write_frame(&path, &film, &meta).unwrap();
         let img = volbatch::output::read_exr(&path).unwrap();
