@@ -569,14 +569,7 @@ fn preview(plan: &Plan, frames: &[i64], args: &RenderArgs) -> Result<()> {
             _ => plan.volume.clone(),
         };
         let path = plan.output.path(f);
-        let meta = |seconds: f64| FrameMeta {
-            frame: f,
-            scene_hash: plan.scene_hash.clone(),
-            render_seconds: seconds,
-            step: params.step,
-            integrator: plan.settings.integrator.name().to_string(),
-            compression: plan.compression,
-        };
+        let meta = |seconds: f64| FrameMeta::of(plan, f, params.step, seconds);
         let mut written = Ok(());
         let (film, stats) = pool.install(|| {
             crate::preview_render::render_preview(plan, &volume, &params, opts, |first| {

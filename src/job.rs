@@ -450,14 +450,7 @@ fn render_one(
             .fold(0.0, f64::max)
     });
     let path = plan.output.path(frame);
-    let meta = FrameMeta {
-        frame,
-        scene_hash: plan.scene_hash.clone(),
-        render_seconds: seconds,
-        step: params.step,
-        integrator: plan.settings.integrator.name().to_string(),
-        compression: plan.compression,
-    };
+    let meta = FrameMeta::of(plan, frame, params.step, seconds);
     let pixels_sha256 = film_pixels_hash(&film);
     {
         let _writing = WRITE_LOCK.lock().unwrap_or_else(|e| e.into_inner());

@@ -22,6 +22,21 @@ pub struct FrameMeta {
     pub compression: crate::scene::Compression,
 }
 
+impl FrameMeta {
+    /// The header of `plan`'s frame `frame`, rendered at segment length `step` in
+    /// `render_seconds`.
+    pub fn of(plan: &crate::plan::Plan, frame: i64, step: f64, render_seconds: f64) -> FrameMeta {
+        FrameMeta {
+            frame,
+            scene_hash: plan.scene_hash.clone(),
+            render_seconds,
+            step,
+            integrator: plan.settings.integrator.name().to_string(),
+            compression: plan.compression,
+        }
+    }
+}
+
 /// Header attribute names (prefixed so they do not collide with other tools').
 pub const ATTR_SOFTWARE: &str = "software";
 pub const ATTR_SCENE_HASH: &str = "volbatch/sceneHash";
