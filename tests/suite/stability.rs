@@ -573,14 +573,7 @@ background = [0.25, 0.5, 0.75]
         }
         // The estimate reaches the EXR as channel E.
         let path = p.output.path(0);
-        let meta = volbatch::output::FrameMeta {
-            frame: 0,
-            scene_hash: "x".into(),
-            render_seconds: 0.0,
-            step: p.settings.step,
-            integrator: "adaptive".into(),
-            compression: Default::default(),
-        };
+        let meta = volbatch::output::FrameMeta::of(&p, 0, p.settings.step, 0.0);
         volbatch::output::write_frame(&path, &film, &meta).unwrap();
         let img = volbatch::output::read_exr(&path).unwrap();
         assert_eq!(
