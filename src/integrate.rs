@@ -96,6 +96,16 @@ pub struct Sample {
     pub step_opacity: f32,
 }
 
+impl Sample {
+    /// Nothing: no colour, no extinction, value and opacity unknown.
+    pub const EMPTY: Sample = Sample {
+        color: Vec3::ZERO,
+        sigma_t: 0.0,
+        value: f32::NAN,
+        step_opacity: f32::NAN,
+    };
+}
+
 impl From<(Vec3, f32)> for Sample {
     #[inline]
     fn from((color, sigma_t): (Vec3, f32)) -> Self {
@@ -123,10 +133,16 @@ pub fn segment_count(t0: f64, t1: f64, step: f64) -> u64 {
 /// Segment `k` of [`segments`] (None if it is empty).
 #[inline]
 fn segment(t0: f64, t1: f64, step: f64, k: u64) -> Option<(f64, f64)> {
+    let (tm, dt) = segment_or_empty(t0, t1, step, k);
+    (dt > 0.0).then_some((tm, dt))
+}
+
+/// Segment `k` as [`segment`] cuts it, also when it is empty (a length that is not > 0).
+#[inline(always)]
+fn segment_or_empty(t0: f64, t1: f64, step: f64, k: u64) -> (f64, f64) {
     let ta = t0 + k as f64 * step;
     let tb = (ta + step).min(t1);
-    let dt = tb - ta;
-    (dt > 0.0).then_some((0.5 * (ta + tb), dt))
+    (0.5 * (ta + tb), tb - ta)
 }
 
 /// The numbers of the segments of `[t0, t1]` whose sample may lie in one of `runs` (sorted,
@@ -181,19 +197,61 @@ pub fn march_in<S: Into<Sample>>(
     acc: &mut Accumulator,
     source: impl Fn(f64) -> S,
 ) -> bool {
-    march_interval(s, t0, t1, runs, acc, &|t: f64| -> Sample {
-        source(t).into()
-    })
+    march_source(s, t0, t1, runs, acc, &FnSource(source))
 }
 
-/// [`march_in`] with the source's samples converted.
-fn march_interval(
+/// How many samples a [`Source::samples`] block holds.
+pub const LANES: usize = 8;
+
+/// A ray's integrand: the [`Sample`] at a ray distance, and optionally the segments of a
+/// block of them.
+pub trait Source {
+    fn at(&self, t: f64) -> Sample;
+
+    /// Whether [`Source::segments`] is cheaper than [`LANES`] calls of [`Source::at`]. Then
+    /// the fixed-step integrators take their samples in blocks, up to `LANES - 1` of them
+    /// past early termination (which composites none of them, so no pixel changes).
+    fn batched(&self) -> bool {
+        false
+    }
+
+    /// The segment of `model` of the sample at each distance `ts[j]`, `dts[j]` long (lanes
+    /// whose length is not > 0 are not used), bit-identical to [`segment_for`] of
+    /// [`Source::at`].
+    #[inline(always)]
+    fn segments(
+        &self,
+        ts: &[f64; LANES],
+        dts: &[f64; LANES],
+        model: OpticalModel,
+        tabulated: Option<f64>,
+    ) -> [Segment; LANES] {
+        let mut out = [Segment::EMPTY; LANES];
+        for j in 0..LANES {
+            out[j] = segment_for(model, self.at(ts[j]), dts[j], tabulated);
+        }
+        out
+    }
+}
+
+/// A closure as a [`Source`] (not batched).
+struct FnSource<F>(F);
+
+impl<S: Into<Sample>, F: Fn(f64) -> S> Source for FnSource<F> {
+    #[inline(always)]
+    fn at(&self, t: f64) -> Sample {
+        (self.0)(t).into()
+    }
+}
+
+/// [`march_in`] of a [`Source`].
+pub fn march_source(
     s: &MarchSettings,
     t0: f64,
     t1: f64,
     runs: Option<&[(f64, f64)]>,
     acc: &mut Accumulator,
-    source: &impl Fn(f64) -> Sample,
+    source: &impl Source,
 ) -> bool {
     if !(t1 > t0) {
         return true;
@@ -219,14 +277,14 @@ fn march_interval(
             match s.order {
                 Order::FrontToBack => {
                     for (a, b) in clipped {
-                        if !march_interval(&part(a, b), a, b, None, acc, source) {
+                        if !march_source(&part(a, b), a, b, None, acc, source) {
                             return false;
                         }
                     }
                 }
                 Order::BackToFront => {
                     for (a, b) in clipped.rev() {
-                        march_interval(&part(a, b), a, b, None, acc, source);
+                        march_source(&part(a, b), a, b, None, acc, source);
                     }
                 }
             }
@@ -267,19 +325,21 @@ fn march_fixed(
     t1: f64,
     runs: Option<&[(f64, f64)]>,
     acc: &mut Accumulator,
-    source: &impl Fn(f64) -> Sample,
+    source: &impl Source,
 ) -> bool {
-    // Full-length segments of the nominal step take the source's tabulated opacity.
-    let tabulated = (step == s.step).then_some(step);
+    let tabulated = tabulated_step(s, step);
     let segment = |k: u64| {
         let (tm, dt) = segment(t0, t1, step, k)?;
         let ts = tm + (at - 0.5) * dt;
-        let table = tabulates(s.model, dt, tabulated);
-        Some((segment_of(s.model, source(ts), dt, table), ts))
+        Some((segment_for(s.model, source.at(ts), dt, tabulated), ts))
     };
     match s.order {
         Order::FrontToBack => {
+            let batched = source.batched();
             let mut front = |range: std::ops::Range<u64>| {
+                if batched {
+                    return march_blocks(s, step, at, (t0, t1), range, acc, source);
+                }
                 for k in range {
                     if let Some((seg, ts)) = segment(k) {
                         acc.push_back(seg, ts);
@@ -311,6 +371,49 @@ fn march_fixed(
     }
 }
 
+/// The length whose segments take the source's tabulated opacity, marching at `step`: the
+/// nominal step's full-length segments.
+#[inline]
+fn tabulated_step(s: &MarchSettings, step: f64) -> Option<f64> {
+    (step == s.step).then_some(step)
+}
+
+/// [`march_fixed`]'s segments `range` of `[t0, t1]` front to back, in blocks of [`LANES`]
+/// from [`Source::segments`]; past the range's end (and for empty segments) a block repeats
+/// a sample it composites no more than once.
+fn march_blocks(
+    s: &MarchSettings,
+    step: f64,
+    at: f64,
+    (t0, t1): (f64, f64),
+    range: std::ops::Range<u64>,
+    acc: &mut Accumulator,
+    source: &impl Source,
+) -> bool {
+    let tabulated = tabulated_step(s, step);
+    let mut k = range.start;
+    while k < range.end {
+        let n = (range.end - k).min(LANES as u64) as usize;
+        let (mut ts, mut dts) = ([0.0; LANES], [0.0; LANES]);
+        for j in 0..LANES {
+            let (tm, dt) = segment_or_empty(t0, t1, step, k + j.min(n - 1) as u64);
+            (ts[j], dts[j]) = (tm + (at - 0.5) * dt, dt);
+        }
+        let segments = source.segments(&ts, &dts, s.model, tabulated);
+        for j in 0..n {
+            // What `segment` keeps: a length > 0.
+            if dts[j] > 0.0 {
+                acc.push_back(segments[j], ts[j]);
+                if acc.transmittance < s.early_termination {
+                    return false;
+                }
+            }
+        }
+        k += n as u64;
+    }
+    true
+}
+
 /// The length the sources' tabulated opacity ([`Sample::step_opacity`]) is for, with
 /// `integrator` at `step`: the step of the fixed-step integrators, a third of it for
 /// `adaptive` (the pieces of a full step); None for the others.
@@ -333,6 +436,13 @@ fn tabulates(model: OpticalModel, dt: f64, tabulated: Option<f64>) -> bool {
         )
 }
 
+/// The segment of `model` of sample `x` over `dt`, from its tabulated opacity where `dt` is
+/// the `tabulated` length ([`tabulates`], [`segment_of`]).
+#[inline(always)]
+pub fn segment_for(model: OpticalModel, x: Sample, dt: f64, tabulated: Option<f64>) -> Segment {
+    segment_of(model, x, dt, tabulates(model, dt, tabulated))
+}
+
 /// The segment of sample `x` over `dt`: from its tabulated opacity where [`tabulates`]
 /// says so (and the sample has one), else [`Segment::new`].
 #[inline]
@@ -350,13 +460,13 @@ fn march_preintegrated(
     t0: f64,
     t1: f64,
     acc: &mut Accumulator,
-    source: &impl Fn(f64) -> Sample,
+    source: &impl Source,
 ) -> bool {
     let table = s.table.expect("checked by march");
-    let mut front = source(t0).value;
+    let mut front = source.at(t0).value;
     for (tm, dt) in segments(t0, t1, s.step) {
         let tb = tm + 0.5 * dt;
-        let back = source(tb).value;
+        let back = source.at(tb).value;
         let seg = if (dt - s.step).abs() <= 1e-9 * s.step {
             table.lookup(front, back)
         } else {
@@ -398,7 +508,7 @@ fn march_adaptive(
     t0: f64,
     t1: f64,
     acc: &mut Accumulator,
-    source: &impl Fn(f64) -> Sample,
+    source: &impl Source,
 ) -> bool {
     let length = t1 - t0;
     let h_max = s.step.min(length);
@@ -420,7 +530,7 @@ fn march_adaptive(
             if let Some((e_radiance, e_depth, last_h)) = last_error.filter(|_| rest <= h / 3.0) {
                 // A rest no longer than a piece is one piece, as `exact` would take it, with
                 // the local error O(h^3) of the step before.
-                let x = source(t + 0.5 * rest);
+                let x = source.at(t + 0.5 * rest);
                 let before = acc.transmittance;
                 acc.push_back(
                     Segment::new(s.model, x.color, x.sigma_t, rest),
@@ -434,9 +544,9 @@ fn march_adaptive(
             known_mid = None;
         }
         let third = h / 3.0;
-        let mid = known_mid.take().unwrap_or_else(|| source(t + 0.5 * h));
-        let first = source(t + 0.5 * third);
-        let last = source(t + 2.5 * third);
+        let mid = known_mid.take().unwrap_or_else(|| source.at(t + 0.5 * h));
+        let first = source.at(t + 0.5 * third);
+        let last = source.at(t + 2.5 * third);
         let table = tabulates(s.model, third, tabulated);
         let pieces = [
             segment_of(s.model, first, third, table),

@@ -29,6 +29,7 @@ pub mod farm;
 pub mod film;
 pub mod integrate;
 pub mod job;
+pub mod lanes;
 pub mod manifest;
 pub mod output;
 pub mod overlay;

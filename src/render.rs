@@ -16,14 +16,15 @@ use crate::clip::Clipping;
 use crate::film::{Film, Pixel};
 use crate::integrate::Segment;
 use crate::integrate::{
-    march_in, segment_count, segments, tabulated_length, Accumulator, MarchSettings,
-    PreintegrationTable, Sample, TABLE_RESOLUTION,
+    march_source, segment_count, segment_for, segments, tabulated_length, Accumulator,
+    MarchSettings, PreintegrationTable, Sample, Source, LANES, TABLE_RESOLUTION,
 };
+use crate::lanes::{Block, TableLanes};
 use crate::overlay::{cell_cubic, cell_gradient, cubic_roots, walk_cells, Overlays, ScalarClip};
 use crate::plan::{Plan, Scattering, VolumeSource};
 use crate::scatter::{choose_shadow_method, Extinction, ShadowRays, TransmittanceGrid};
 use crate::scene::{Blend, Integrator, Interpolation, OpticalModel, Order, ShadowMethod};
-use crate::shade::{world_gradient_matrix, Light, Shading};
+use crate::shade::{world_gradient_matrix, Light, RayShading, Shading};
 use crate::transfer::{ClassTable, TransferFunction};
 use crate::volume::grid::{Field, Nearest, Tricubic, Trilinear, TrilinearWithGradients};
 use crate::volume::procedural::Procedural;
@@ -312,6 +313,10 @@ struct FrameSetup<'a, F> {
     overlays: &'a Overlays,
     /// Empty-space skipping: the macrocells that may hold visible values.
     skip: Option<VisibleCells<'a>>,
+    /// Blocks of segments in vector code ([`crate::lanes`]), where the frame is an
+    /// unshaded, unclipped emission-absorption composite of an f32 grid by a fixed-step
+    /// integrator front to back, with a class table, and the CPU has AVX2.
+    lanes: Option<TableLanes<'a>>,
 }
 
 fn render_with<F: Field>(
@@ -406,7 +411,19 @@ fn render_with<F: Field>(
     }
     let skip =
         skip.filter(|cells| !cells.all_visible() || overlays.has_surfaces() || !splits.is_empty());
+    let settings = &plan.settings;
+    let lanes = (settings.model == OpticalModel::EmissionAbsorption
+        && settings.blend == Blend::Composite
+        && settings.order == Order::FrontToBack
+        && matches!(settings.integrator, Integrator::Exact | Integrator::Riemann)
+        && shading.is_none()
+        && scattering.is_none()
+        && classifier.scalar_clip.is_none()
+        && !classifier.needs_gradient)
+        .then(|| TableLanes::new(field.f32_grid()?, classifier.table.as_ref()?, frame.step))
+        .flatten();
     let setup = FrameSetup {
+        lanes,
         splits,
         kinks,
         skip,
@@ -527,43 +544,15 @@ impl<F: Field> FrameSetup<'_, F> {
             self.model
         };
         let to_eye = -ray.direction.as_vec3();
-        let shading = self
-            .shading
-            .as_ref()
-            .map(|s| s.for_ray(self.lights, to_eye));
-        let source = |t: f64| -> Sample {
-            let p = m.at(t);
-            if self.table.is_some() {
-                // Pre-integration classifies whole segments from the values at their ends.
-                return Sample {
-                    color: Vec3::ZERO,
-                    sigma_t: 0.0,
-                    value: self.classifier.field.sample(p),
-                    step_opacity: f32::NAN,
-                };
-            }
-            let Classified {
-                mut color,
-                sigma_t,
-                gradient,
-                step_opacity,
-                value,
-            } = self.classifier.classify(p);
-            if sigma_t > 0.0 && (self.shading.is_some() || self.scattering.is_some()) {
-                let x = ray.origin + ray.direction * t;
-                if let Some(s) = &shading {
-                    color = s.shade(color, gradient, x.as_vec3());
-                }
-                if let Some((params, shadows)) = &self.scattering {
-                    color = self.in_scattered(color, params, shadows, p, x, to_eye);
-                }
-            }
-            Sample {
-                color,
-                sigma_t,
-                value,
-                step_opacity,
-            }
+        let source = RaySource {
+            setup: self,
+            ray,
+            m,
+            to_eye,
+            shading: self
+                .shading
+                .as_ref()
+                .map(|s| s.for_ray(self.lights, to_eye)),
         };
         let settings = MarchSettings {
             model,
@@ -583,9 +572,9 @@ impl<F: Field> FrameSetup<'_, F> {
         let mut acc = Accumulator::default();
         if self.overlays.has_surfaces() || !self.splits.is_empty() {
             let hits = self.surface_hits(ray, m, to_eye);
-            march_around_surfaces(&settings, m.t0, m.t1, runs, &hits, &mut acc, source);
+            march_around_surfaces(&settings, m.t0, m.t1, runs, &hits, &mut acc, &source);
         } else {
-            march_in(&settings, m.t0, m.t1, runs, &mut acc, source);
+            march_source(&settings, m.t0, m.t1, runs, &mut acc, &source);
         }
         if self.integrator.estimates_error() {
             *error = acc.error_estimate(self.background);
@@ -674,6 +663,77 @@ impl March {
     #[inline]
     fn at(&self, t: f64) -> Vec3 {
         (self.origin + self.dir * t).as_vec3()
+    }
+}
+
+/// One primary ray's integrand: the frame's classified (shaded, scattered) samples.
+struct RaySource<'a, F> {
+    setup: &'a FrameSetup<'a, F>,
+    ray: &'a Ray,
+    m: &'a March,
+    to_eye: Vec3,
+    shading: Option<RayShading<'a>>,
+}
+
+impl<F: Field> Source for RaySource<'_, F> {
+    #[inline(always)]
+    fn at(&self, t: f64) -> Sample {
+        let setup = self.setup;
+        let p = self.m.at(t);
+        if setup.table.is_some() {
+            // Pre-integration classifies whole segments from the values at their ends.
+            return Sample {
+                color: Vec3::ZERO,
+                sigma_t: 0.0,
+                value: setup.classifier.field.sample(p),
+                step_opacity: f32::NAN,
+            };
+        }
+        let Classified {
+            mut color,
+            sigma_t,
+            gradient,
+            step_opacity,
+            value,
+        } = setup.classifier.classify(p);
+        if sigma_t > 0.0 && (setup.shading.is_some() || setup.scattering.is_some()) {
+            let x = self.ray.origin + self.ray.direction * t;
+            if let Some(s) = &self.shading {
+                color = s.shade(color, gradient, x.as_vec3());
+            }
+            if let Some((params, shadows)) = &setup.scattering {
+                color = setup.in_scattered(color, params, shadows, p, x, self.to_eye);
+            }
+        }
+        Sample {
+            color,
+            sigma_t,
+            value,
+            step_opacity,
+        }
+    }
+
+    fn batched(&self) -> bool {
+        self.setup.lanes.is_some()
+    }
+
+    /// The lanes' segments, and the scalar path's for the lanes they leave.
+    #[inline(always)]
+    fn segments(
+        &self,
+        ts: &[f64; LANES],
+        dts: &[f64; LANES],
+        model: OpticalModel,
+        tabulated: Option<f64>,
+    ) -> [Segment; LANES] {
+        let lanes = self.setup.lanes.as_ref().expect("batched only with lanes");
+        let Block { mut segments, done } = lanes.block(self.m.origin, self.m.dir, ts, dts);
+        for j in 0..LANES {
+            if done & (1 << j) == 0 {
+                segments[j] = segment_for(model, self.at(ts[j]), dts[j], tabulated);
+            }
+        }
+        segments
     }
 }
 
@@ -770,21 +830,21 @@ struct SurfaceHit {
 /// The volume integral of `[t0, t1]` (visible only inside `runs`, when given) with the
 /// surface hits (sorted by distance) composited in depth order, in the settings' order;
 /// front to back stops at early termination.
-fn march_around_surfaces<S: Into<crate::integrate::Sample>>(
+fn march_around_surfaces(
     settings: &MarchSettings,
     t0: f64,
     t1: f64,
     runs: Option<&[(f64, f64)]>,
     hits: &[SurfaceHit],
     acc: &mut Accumulator,
-    source: impl Fn(f64) -> S + Copy,
+    source: &impl Source,
 ) {
     match settings.order {
         Order::FrontToBack => {
             let mut cursor = t0;
             let part = |a: f64, b: f64| settings.part(a, b, t0, t1);
             for h in hits {
-                if !march_in(&part(cursor, h.t), cursor, h.t, runs, acc, source) {
+                if !march_source(&part(cursor, h.t), cursor, h.t, runs, acc, source) {
                     return;
                 }
                 acc.push_back(h.segment, h.t);
@@ -793,17 +853,17 @@ fn march_around_surfaces<S: Into<crate::integrate::Sample>>(
                     return;
                 }
             }
-            march_in(&part(cursor, t1), cursor, t1, runs, acc, source);
+            march_source(&part(cursor, t1), cursor, t1, runs, acc, source);
         }
         Order::BackToFront => {
             let mut cursor = t1;
             let part = |a: f64, b: f64| settings.part(a, b, t0, t1);
             for h in hits.iter().rev() {
-                march_in(&part(h.t, cursor), h.t, cursor, runs, acc, source);
+                march_source(&part(h.t, cursor), h.t, cursor, runs, acc, source);
                 acc.push_front(h.segment, h.t);
                 cursor = h.t;
             }
-            march_in(&part(t0, cursor), t0, cursor, runs, acc, source);
+            march_source(&part(t0, cursor), t0, cursor, runs, acc, source);
         }
     }
 }

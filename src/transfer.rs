@@ -362,6 +362,12 @@ impl<'a> ClassTable<'a> {
         (c, s, f32::NAN)
     }
 
+    /// The bins' first value, bins per value unit and the bins (their layout is in
+    /// [`ClassTable`]), for [`crate::lanes`].
+    pub(crate) fn bins(&self) -> (f64, f64, &[[f32; 10]]) {
+        (self.lo, self.per_bin, &self.bins)
+    }
+
     /// The share of bins interpolated (not exact), for tests and docs.
     pub fn interpolated_share(&self) -> f64 {
         self.bins.iter().filter(|b| !b[7].is_nan()).count() as f64 / self.bins.len() as f64

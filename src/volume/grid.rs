@@ -8,6 +8,8 @@
 use super::{Volume, Voxel};
 use glam::{UVec3, Vec3, Vec4};
 
+pub(crate) mod avx2;
+
 /// A scalar field the renderer can sample at continuous index positions.
 pub trait Field: Sync {
     fn sample(&self, p: Vec3) -> f32;
@@ -36,6 +38,11 @@ pub trait Field: Sync {
     #[inline(always)]
     fn sample_with_gradient(&self, p: Vec3) -> (f32, Vec3) {
         (self.sample(p), self.gradient(p))
+    }
+
+    /// This field as a trilinear f32 grid, for vector kernels ([`crate::lanes`]).
+    fn f32_grid(&self) -> Option<GridView<'_, f32>> {
+        None
     }
 
     /// Gradient in index space (per voxel step) by central differences one voxel apart,
@@ -110,6 +117,23 @@ impl<'a, T: Voxel> GridView<'a, T> {
 
     pub fn dims(&self) -> [usize; 3] {
         self.dims
+    }
+
+    /// This view as one of f32 voxels, when `T` is f32.
+    fn as_f32(&self) -> Option<GridView<'a, f32>> {
+        (std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>()).then(|| {
+            // SAFETY: T is f32, so the slice is one of f32.
+            let data = unsafe {
+                std::slice::from_raw_parts(self.data.as_ptr().cast::<f32>(), self.data.len())
+            };
+            GridView {
+                data,
+                dims: self.dims,
+                max: self.max,
+                step: self.step,
+                last_cell: self.last_cell,
+            }
+        })
     }
 }
 
@@ -250,6 +274,10 @@ impl<T: Voxel> Field for Trilinear<'_, T> {
     #[inline(always)]
     fn sample(&self, p: Vec3) -> f32 {
         self.0.trilinear(p, self.0.data, |x| x.to_f32())
+    }
+
+    fn f32_grid(&self) -> Option<GridView<'_, f32>> {
+        self.0.as_f32()
     }
 }
 

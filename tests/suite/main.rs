@@ -10,6 +10,7 @@ mod render_closed_form;
 mod stability;
 #[cfg(feature = "openvdb")]
 mod vdb;
+mod vector_kernel;
 mod vtk_compat;
 mod vtk_io;
 mod vtk_reference;

@@ -1,0 +1,255 @@
+//! Eight emission-absorption segments at once along a ray through an f32 grid classified by
+//! a [`ClassTable`], with AVX2: trilinear values ([`crate::volume::grid::avx2`]), the
+//! table's colour and step opacity, and [`Segment::absorbing`], per lane the same IEEE
+//! operations as the scalar path (so frames do not depend on the CPU). Lanes the table does
+//! not cover (exact bins, values outside it, no step opacity, a segment shorter than the
+//! step) are left to the scalar path.
+
+use crate::integrate::{Segment, LANES};
+use crate::transfer::{ClassTable, CLASS_TABLE_BINS};
+use crate::volume::grid::{avx2, GridView};
+
+/// Whether this CPU runs the kernel (else every frame takes the scalar path).
+pub use crate::volume::grid::avx2::available;
+use glam::DVec3;
+
+/// A frame's grid and class table, for blocks of a ray's segments of the nominal `step`.
+pub struct TableLanes<'a> {
+    grid: GridView<'a, f32>,
+    /// The table's first value, bins per value unit and, per bin, colour and step opacity
+    /// at its start, then their change over the bin; the opacity is NaN where the table
+    /// evaluates the bin exactly or has no opacity for it.
+    lo: f64,
+    per_bin: f64,
+    rows: Vec<Row>,
+    step: f64,
+}
+
+/// One bin's channels, for one aligned load of each half.
+#[derive(Clone, Copy)]
+#[repr(C, align(32))]
+struct Row([f32; 8]);
+
+/// The segments of a block, and which lanes hold one (bit j for lane j); the others are
+/// for the scalar path.
+pub struct Block {
+    pub segments: [Segment; LANES],
+    pub done: u32,
+}
+
+impl<'a> TableLanes<'a> {
+    /// None where this CPU has no AVX2 or the grid is too large for i32 lanes.
+    pub fn new(grid: GridView<'a, f32>, table: &ClassTable, step: f64) -> Option<Self> {
+        let (lo, per_bin, bins) = table.bins();
+        let rows = bins
+            .iter()
+            .map(|b| {
+                let exact = b[7].is_nan();
+                let (alpha, change) = if exact {
+                    (f32::NAN, f32::NAN)
+                } else {
+                    (b[8], b[9])
+                };
+                Row([b[0], b[1], b[2], alpha, b[4], b[5], b[6], change])
+            })
+            .collect();
+        (avx2::available() && grid.fits_lanes()).then_some(TableLanes {
+            grid,
+            lo,
+            per_bin,
+            rows,
+            step,
+        })
+    }
+
+    /// The segments of the samples at the ray distances `ts` (index position `o + d t`),
+    /// `dts` long.
+    #[inline(always)]
+    pub fn block(&self, o: DVec3, d: DVec3, ts: &[f64; LANES], dts: &[f64; LANES]) -> Block {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `new` checked AVX2 and `fits_lanes`.
+        unsafe {
+            self.kernel(o, d, ts, dts)
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        unreachable!("no TableLanes without AVX2")
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn kernel(&self, o: DVec3, d: DVec3, ts: &[f64; LANES], dts: &[f64; LANES]) -> Block {
+        use std::arch::x86_64::*;
+        // SAFETY: the caller's contract is `values`'s.
+        let v = unsafe { avx2::values(&self.grid, o, d, ts) };
+        let (lo, per_bin) = (self.lo, self.per_bin);
+        // Per half of the lanes (f64): the bin position u = (v - lo) per_bin, whether it is
+        // in the table (false for NaN), its bin (clamped so that every lane reads a bin) and
+        // the fraction (u - bin) as f32; and whether the length is the step's
+        // (`tabulates`: |dt - step| <= 1e-9 step).
+        let half = |v: __m128, dt: __m256d| {
+            let u = _mm256_mul_pd(
+                _mm256_sub_pd(_mm256_cvtps_pd(v), _mm256_set1_pd(lo)),
+                _mm256_set1_pd(per_bin),
+            );
+            let bins_f = _mm256_set1_pd(CLASS_TABLE_BINS as f64);
+            let inside = _mm256_and_pd(
+                _mm256_cmp_pd::<_CMP_GE_OQ>(u, _mm256_setzero_pd()),
+                _mm256_cmp_pd::<_CMP_LT_OQ>(u, bins_f),
+            );
+            let clamped = _mm256_min_pd(
+                _mm256_max_pd(u, _mm256_setzero_pd()),
+                _mm256_set1_pd(CLASS_TABLE_BINS as f64 - 1.0),
+            );
+            let bin = _mm256_cvttpd_epi32(clamped);
+            let f = _mm256_cvtpd_ps(_mm256_sub_pd(u, _mm256_cvtepi32_pd(bin)));
+            let off = _mm256_andnot_pd(
+                _mm256_set1_pd(-0.0),
+                _mm256_sub_pd(dt, _mm256_set1_pd(self.step)),
+            );
+            let full = _mm256_cmp_pd::<_CMP_LE_OQ>(off, _mm256_set1_pd(1e-9 * self.step));
+            (
+                _mm256_movemask_pd(_mm256_and_pd(inside, full)) as u32,
+                bin,
+                f,
+            )
+        };
+        // SAFETY: `dts` holds 8 f64.
+        let (dt_lo, dt_hi) = unsafe {
+            (
+                _mm256_loadu_pd(dts.as_ptr()),
+                _mm256_loadu_pd(dts.as_ptr().add(4)),
+            )
+        };
+        let (m_lo, bin_lo, f_lo) = half(_mm256_castps256_ps128(v), dt_lo);
+        let (m_hi, bin_hi, f_hi) = half(_mm256_extractf128_ps::<1>(v), dt_hi);
+        let mut bins = [0i32; LANES];
+        let mut fs = [0.0f32; LANES];
+        // SAFETY: 4 i32 and 4 f32 per half.
+        unsafe {
+            _mm_storeu_si128(bins.as_mut_ptr().cast(), bin_lo);
+            _mm_storeu_si128(bins.as_mut_ptr().add(4).cast(), bin_hi);
+            _mm_storeu_ps(fs.as_mut_ptr(), f_lo);
+            _mm_storeu_ps(fs.as_mut_ptr().add(4), f_hi);
+        }
+        let mut done = m_hi << 4 | m_lo;
+        let mut segments = [Segment::EMPTY; LANES];
+        let (zero, inf) = (_mm_setzero_ps(), _mm_set1_ps(f32::INFINITY));
+        for j in 0..LANES {
+            // Per lane, the four channels (colour, step opacity) of its bin at once: start +
+            // change f; a NaN opacity (exact bin, none tabulated) or one below 0 is left.
+            let row = &self.rows[bins[j] as usize].0;
+            // SAFETY: a row is 8 f32.
+            let (start, change) = unsafe {
+                (
+                    _mm_loadu_ps(row.as_ptr()),
+                    _mm_loadu_ps(row.as_ptr().add(4)),
+                )
+            };
+            let x = _mm_add_ps(start, _mm_mul_ps(change, _mm_set1_ps(fs[j])));
+            let alpha = _mm_cvtss_f32(_mm_shuffle_ps::<0b11_11_11_11>(x, x));
+            if !(alpha >= 0.0) {
+                done &= !(1 << j);
+                continue;
+            }
+            // `visible`: a colour with a non-finite channel is black, else max(c, 0); then
+            // radiance c alpha and transmittance 1 - alpha, in f64.
+            let finite = _mm_movemask_ps(_mm_cmplt_ps(_mm_andnot_ps(_mm_set1_ps(-0.0), x), inf))
+                & 0b111
+                == 0b111;
+            let color = if finite { _mm_max_ps(x, zero) } else { zero };
+            let alpha = alpha as f64;
+            let mut r = [0.0f64; 4];
+            // SAFETY: 4 f64.
+            unsafe {
+                _mm256_storeu_pd(
+                    r.as_mut_ptr(),
+                    _mm256_mul_pd(_mm256_cvtps_pd(color), _mm256_set1_pd(alpha)),
+                )
+            };
+            segments[j] = Segment {
+                radiance: DVec3::new(r[0], r[1], r[2]),
+                transmittance: 1.0 - alpha,
+            };
+        }
+        Block { segments, done }
+    }
+}
+
+/// The scalar path's segment of a full step at value `v` where the table has its opacity.
+#[cfg(test)]
+fn scalar_segment(table: &ClassTable, v: f32) -> Option<Segment> {
+    let (color, _, alpha) = table.classify(v);
+    (alpha >= 0.0).then(|| Segment::absorbing(color, alpha as f64))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::transfer::{Opacity, Piecewise, TransferFunction};
+    use crate::volume::grid::{Field, Trilinear};
+
+    /// Every lane the kernel composites is the scalar path's segment, bit for bit, on rays
+    /// through a grid with values outside the table, NaN voxels and short segments.
+    #[test]
+    fn lanes_match_the_scalar_segments() {
+        if !avx2::available() {
+            eprintln!("skipped: this CPU has no AVX2 (the scalar path is the only one)");
+            return;
+        }
+        let dims = [9usize, 7, 6];
+        let n = dims[0] * dims[1] * dims[2];
+        let data: Vec<f32> = (0..n)
+            .map(|i| match i % 61 {
+                0 => f32::NAN,
+                5 => -3.0,
+                7 => 9.0,
+                _ => (i as f32 * 0.37).sin() * 0.45 + 0.5,
+            })
+            .collect();
+        let grid = GridView::new(&data, dims);
+        let tf = TransferFunction::new(
+            Piecewise::new(&[
+                (0.0, [0.1, 0.2, 0.9]),
+                (0.4, [1.0, 0.3, 0.0]),
+                (1.0, [0.9, 0.9, 0.9]),
+            ])
+            .unwrap(),
+            Opacity::PerUnitDistance {
+                opacity: Piecewise::new(&[(0.0, [0.0]), (0.3, [0.0]), (0.31, [0.6]), (1.0, [0.2])])
+                    .unwrap(),
+                unit_distance: 0.5,
+            },
+        );
+        let step = 0.37;
+        let table = ClassTable::build(&tf, Some(step)).unwrap();
+        let lanes = TableLanes::new(grid, &table, step).unwrap();
+        let field = Trilinear(grid);
+        let (mut checked, mut left) = (0, 0);
+        for r in 0..40 {
+            let o = DVec3::new(-1.0 + 0.3 * r as f64, 0.2 * r as f64 % 7.0, -0.5);
+            let d = DVec3::new(0.6, 0.33 - 0.01 * r as f64, 0.7).normalize();
+            let ts: [f64; LANES] = std::array::from_fn(|j| 0.5 + step * j as f64 + 0.01 * r as f64);
+            let dts: [f64; LANES] = std::array::from_fn(|j| if j == 3 { 0.5 * step } else { step });
+            let block = lanes.block(o, d, &ts, &dts);
+            for (j, t) in ts.iter().enumerate() {
+                let v = field.sample((o + d * *t).as_vec3());
+                if block.done & (1 << j) != 0 {
+                    assert_eq!(
+                        Some(block.segments[j]),
+                        scalar_segment(&table, v),
+                        "ray {r} lane {j} v {v}"
+                    );
+                    checked += 1;
+                } else {
+                    left += 1;
+                }
+            }
+        }
+        // Most lanes are in interpolated bins; the short segments, NaN values and the steep
+        // ramp (no step opacity tabulated) are left.
+        assert!(
+            checked > 150 && left >= 40,
+            "{checked} checked, {left} left"
+        );
+    }
+}

@@ -1,0 +1,98 @@
+//! The AVX2 kernel of f32 grids (src/lanes.rs) against the scalar path: an f32 grid and the
+//! same values stored as f64 (which only the scalar path samples; each voxel converts back
+//! to the same f32) render bit-identical frames, with skipping, early termination, clip
+//! planes, isosurfaces, out-of-range values and vertical steps of the transfer function.
+
+use crate::common::{plan, render};
+use volbatch::plan::{Plan, VolumeSource};
+use volbatch::volume::{Volume, VoxelData};
+
+/// A Marschner-Lobb field on a 40^3 f32 grid, 48x40 pixels in perspective; `extra` adds
+/// keys ([render] keys go last).
+fn scene(transfer: &str, extra: &str) -> String {
+    format!(
+        r#"
+[output]
+path = "target/test-scratch/lanes.exr"
+width = 48
+height = 40
+[camera]
+position = [2.4, 1.8, 3.4]
+focal_point = [0.0, 0.0, 0.0]
+up = [0.0, 1.0, 0.0]
+fov = 34.0
+[volume.marschner-lobb]
+[volume.grid]
+dimensions = [40, 40, 40]
+[transfer]
+{transfer}
+{extra}
+"#
+    )
+}
+
+/// `p` with its f32 grid stored as f64.
+fn as_f64(p: &Plan) -> Plan {
+    let VolumeSource::Grid(v) = &p.volume else {
+        panic!("the scene is sampled on a grid")
+    };
+    let VoxelData::F32(data) = &v.data else {
+        panic!("procedural grids are f32")
+    };
+    let wide = data.iter().map(|&x| x as f64).collect();
+    Plan {
+        volume: VolumeSource::Grid(Volume::new(v.geometry.clone(), VoxelData::F64(wide)).unwrap()),
+        ..p.clone()
+    }
+}
+
+#[test]
+fn f32_grids_render_the_scalar_paths_bits() {
+    if !volbatch::lanes::available() {
+        eprintln!("skipped: this CPU has no AVX2, so only the scalar path runs");
+        return;
+    }
+    let dense = "color = [[0.0, 0.1, 0.2, 0.8], [0.5, 0.9, 0.6, 0.2], [1.0, 1.0, 1.0, 0.9]]\n\
+                 opacity = [[0.0, 0.01], [0.5, 0.03], [1.0, 0.08]]\nunit_distance = 0.02";
+    // Visible only in [0.55, 0.8], with a vertical step at 0.7 (exact bins) and node values
+    // inside the data range (values below the first node classify outside the table).
+    let sparse = "color = [[0.55, 1.0, 0.5, 0.1], [0.8, 0.2, 0.4, 1.0]]\n\
+                  opacity = [[0.55, 0.0], [0.6, 0.4], [0.7, 0.4], [0.7, 0.9], [0.8, 0.0]]\n\
+                  unit_distance = 0.05";
+    let cases = [
+        ("dense", scene(dense, "[render]\nstep = 0.5")),
+        (
+            "dense, no early termination",
+            scene(dense, "[render]\nstep = 0.7\nearly_termination = 0.0"),
+        ),
+        ("sparse, skipping", scene(sparse, "[render]\nstep = 0.5")),
+        (
+            "sparse, riemann",
+            scene(sparse, "[render]\nstep = 0.9\nintegrator = \"riemann\""),
+        ),
+        (
+            "clip plane and isosurface",
+            scene(
+                dense,
+                "[[clip_plane]]\norigin = [0.0, 0.0, 0.1]\nnormal = [0.3, 0.0, 1.0]\n\
+                 [[isosurface]]\nvalue = 0.6\ncolor = [0.9, 0.7, 0.4]\nopacity = 0.5\n\
+                 [render]\nstep = 0.5",
+            ),
+        ),
+    ];
+    for (name, text) in cases {
+        let p = plan(&text);
+        let (vector, scalar) = (render(&p, 0), render(&as_f64(&p), 0));
+        let bits = |f: &volbatch::film::Film| -> Vec<u32> {
+            f.pixels
+                .iter()
+                .flat_map(|x| x.rgba.into_iter().chain([x.depth]))
+                .map(f32::to_bits)
+                .collect()
+        };
+        assert_eq!(bits(&vector), bits(&scalar), "{name}: the frames differ");
+        // Not a blank frame: the case composites matter.
+        let lit = vector.pixels.iter().filter(|x| x.rgba[3] > 0.01).count();
+        assert!(lit > 100, "{name}: only {lit} pixels show matter");
+    }
+}
