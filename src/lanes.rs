@@ -1,13 +1,14 @@
-//! Eight emission-absorption segments at once along a ray through an f32 grid classified by
-//! a [`ClassTable`], with AVX2: trilinear values ([`crate::volume::grid::avx2`]), the
+//! Eight emission-absorption segments at once along a ray through a grid of f32 or 8- or
+//! 16-bit integers classified by a [`ClassTable`], with AVX2: trilinear values ([`crate::volume::grid::avx2`]), the
 //! table's colour and step opacity, and [`Segment::absorbing`], per lane the same IEEE
 //! operations as the scalar path (so frames do not depend on the CPU). Lanes the table does
 //! not cover (exact bins, values outside it, no step opacity, a segment shorter than the
 //! step) are left to the scalar path.
 
+use crate::accel::VisibleRanges;
 use crate::integrate::{Segment, LANES};
 use crate::transfer::{ClassTable, CLASS_TABLE_BINS};
-use crate::volume::grid::{avx2, GridView};
+use crate::volume::grid::avx2::{self, LaneGrid};
 
 /// Whether this CPU runs the kernel (else every frame takes the scalar path).
 pub use crate::volume::grid::avx2::available;
@@ -15,10 +16,11 @@ use glam::DVec3;
 
 /// A frame's grid and class table, for blocks of a ray's segments of the nominal `step`.
 pub struct TableLanes<'a> {
-    grid: GridView<'a, f32>,
+    grid: LaneGrid<'a>,
     /// The table's first value, bins per value unit and, per bin, colour and step opacity
     /// at its start, then their change over the bin; the opacity is NaN where the table
-    /// evaluates the bin exactly or has no opacity for it.
+    /// evaluates the bin exactly (unless it is transparent: then all is 0) or has no
+    /// opacity for it.
     lo: f64,
     per_bin: f64,
     rows: Vec<Row>,
@@ -38,22 +40,28 @@ pub struct Block {
 }
 
 impl<'a> TableLanes<'a> {
-    /// None where this CPU has no AVX2 or the grid is too large for i32 lanes.
-    pub fn new(grid: GridView<'a, f32>, table: &ClassTable, step: f64) -> Option<Self> {
-        let (lo, per_bin, bins) = table.bins();
+    /// None where this CPU has no AVX2.
+    pub fn new(grid: LaneGrid<'a>, table: &ClassTable, step: f64) -> Option<Self> {
+        let (transfer, lo, per_bin, bins) = table.parts();
+        // An exact bin where the transfer function is transparent (with a hundredth of a
+        // bin to spare on each side) gives empty segments, which compositing skips: no need
+        // to evaluate it (values at a node, such as the zeros around a CT scan, are common).
+        let visible = VisibleRanges::of(transfer, None);
+        let at = |i: f64| (lo + i / per_bin) as f32;
+        let transparent = |i: usize| {
+            let bin = (at(i as f64 - 0.01), at(i as f64 + 1.01));
+            visible.as_ref().is_some_and(|v| !v.intersects(bin))
+        };
         let rows = bins
             .iter()
-            .map(|b| {
-                let exact = b[7].is_nan();
-                let (alpha, change) = if exact {
-                    (f32::NAN, f32::NAN)
-                } else {
-                    (b[8], b[9])
-                };
-                Row([b[0], b[1], b[2], alpha, b[4], b[5], b[6], change])
+            .enumerate()
+            .map(|(i, b)| match b[7].is_nan() {
+                false => Row([b[0], b[1], b[2], b[8], b[4], b[5], b[6], b[9]]),
+                true if transparent(i) => Row([0.0; 8]),
+                true => Row([f32::NAN; 8]),
             })
             .collect();
-        (avx2::available() && grid.fits_lanes()).then_some(TableLanes {
+        avx2::available().then_some(TableLanes {
             grid,
             lo,
             per_bin,
@@ -67,7 +75,7 @@ impl<'a> TableLanes<'a> {
     #[inline(always)]
     pub fn block(&self, o: DVec3, d: DVec3, ts: &[f64; LANES], dts: &[f64; LANES]) -> Block {
         #[cfg(target_arch = "x86_64")]
-        // SAFETY: `new` checked AVX2 and `fits_lanes`.
+        // SAFETY: `new` checked AVX2.
         unsafe {
             self.kernel(o, d, ts, dts)
         }
@@ -80,7 +88,21 @@ impl<'a> TableLanes<'a> {
     unsafe fn kernel(&self, o: DVec3, d: DVec3, ts: &[f64; LANES], dts: &[f64; LANES]) -> Block {
         use std::arch::x86_64::*;
         // SAFETY: the caller's contract is `values`'s.
-        let v = unsafe { avx2::values(&self.grid, o, d, ts) };
+        let v = unsafe {
+            match &self.grid {
+                LaneGrid::F32(g) => avx2::values(g, o, d, ts),
+                LaneGrid::U8(g) => avx2::values(g, o, d, ts),
+                LaneGrid::I8(g) => avx2::values(g, o, d, ts),
+                LaneGrid::U16(g) => avx2::values(g, o, d, ts),
+                LaneGrid::I16(g) => avx2::values(g, o, d, ts),
+            }
+        };
+        let Some(v) = v else {
+            return Block {
+                segments: [Segment::EMPTY; LANES],
+                done: 0,
+            };
+        };
         let (lo, per_bin) = (self.lo, self.per_bin);
         // Per half of the lanes (f64): the bin position u = (v - lo) per_bin, whether it is
         // in the table (false for NaN), its bin (clamped so that every lane reads a bin) and
@@ -186,7 +208,7 @@ fn scalar_segment(table: &ClassTable, v: f32) -> Option<Segment> {
 mod tests {
     use super::*;
     use crate::transfer::{Opacity, Piecewise, TransferFunction};
-    use crate::volume::grid::{Field, Trilinear};
+    use crate::volume::grid::{Field, GridView, Trilinear};
 
     /// Every lane the kernel composites is the scalar path's segment, bit for bit, on rays
     /// through a grid with values outside the table, NaN voxels and short segments.
@@ -222,7 +244,7 @@ mod tests {
         );
         let step = 0.37;
         let table = ClassTable::build(&tf, Some(step)).unwrap();
-        let lanes = TableLanes::new(grid, &table, step).unwrap();
+        let lanes = TableLanes::new(grid.lane_grid().unwrap(), &table, step).unwrap();
         let field = Trilinear(grid);
         let (mut checked, mut left) = (0, 0);
         for r in 0..40 {

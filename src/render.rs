@@ -314,8 +314,9 @@ struct FrameSetup<'a, F> {
     /// Empty-space skipping: the macrocells that may hold visible values.
     skip: Option<VisibleCells<'a>>,
     /// Blocks of segments in vector code ([`crate::lanes`]), where the frame is an
-    /// unshaded, unclipped emission-absorption composite of an f32 grid by a fixed-step
-    /// integrator front to back, with a class table, and the CPU has AVX2.
+    /// unshaded, unclipped emission-absorption composite of a trilinear grid (f32, 8- or
+    /// 16-bit integers) by a fixed-step integrator front to back, with a class table, and
+    /// the CPU has AVX2.
     lanes: Option<TableLanes<'a>>,
 }
 
@@ -420,7 +421,7 @@ fn render_with<F: Field>(
         && scattering.is_none()
         && classifier.scalar_clip.is_none()
         && !classifier.needs_gradient)
-        .then(|| TableLanes::new(field.f32_grid()?, classifier.table.as_ref()?, frame.step))
+        .then(|| TableLanes::new(field.lane_grid()?, classifier.table.as_ref()?, frame.step))
         .flatten();
     let setup = FrameSetup {
         lanes,

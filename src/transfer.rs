@@ -362,10 +362,10 @@ impl<'a> ClassTable<'a> {
         (c, s, f32::NAN)
     }
 
-    /// The bins' first value, bins per value unit and the bins (their layout is in
-    /// [`ClassTable`]), for [`crate::lanes`].
-    pub(crate) fn bins(&self) -> (f64, f64, &[[f32; 10]]) {
-        (self.lo, self.per_bin, &self.bins)
+    /// The transfer function, the bins' first value, bins per value unit and the bins
+    /// (their layout is in [`ClassTable`]), for [`crate::lanes`].
+    pub(crate) fn parts(&self) -> (&TransferFunction, f64, f64, &[[f32; 10]]) {
+        (self.transfer, self.lo, self.per_bin, &self.bins)
     }
 
     /// The share of bins interpolated (not exact), for tests and docs.

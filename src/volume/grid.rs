@@ -40,8 +40,8 @@ pub trait Field: Sync {
         (self.sample(p), self.gradient(p))
     }
 
-    /// This field as a trilinear f32 grid, for vector kernels ([`crate::lanes`]).
-    fn f32_grid(&self) -> Option<GridView<'_, f32>> {
+    /// This field as a trilinear grid the vector kernels sample ([`crate::lanes`]).
+    fn lane_grid(&self) -> Option<avx2::LaneGrid<'_>> {
         None
     }
 
@@ -117,23 +117,6 @@ impl<'a, T: Voxel> GridView<'a, T> {
 
     pub fn dims(&self) -> [usize; 3] {
         self.dims
-    }
-
-    /// This view as one of f32 voxels, when `T` is f32.
-    fn as_f32(&self) -> Option<GridView<'a, f32>> {
-        (std::any::TypeId::of::<T>() == std::any::TypeId::of::<f32>()).then(|| {
-            // SAFETY: T is f32, so the slice is one of f32.
-            let data = unsafe {
-                std::slice::from_raw_parts(self.data.as_ptr().cast::<f32>(), self.data.len())
-            };
-            GridView {
-                data,
-                dims: self.dims,
-                max: self.max,
-                step: self.step,
-                last_cell: self.last_cell,
-            }
-        })
     }
 }
 
@@ -276,8 +259,8 @@ impl<T: Voxel> Field for Trilinear<'_, T> {
         self.0.trilinear(p, self.0.data, |x| x.to_f32())
     }
 
-    fn f32_grid(&self) -> Option<GridView<'_, f32>> {
-        self.0.as_f32()
+    fn lane_grid(&self) -> Option<avx2::LaneGrid<'_>> {
+        self.0.lane_grid()
     }
 }
 

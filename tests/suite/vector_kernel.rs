@@ -1,7 +1,8 @@
-//! The AVX2 kernel of f32 grids (src/lanes.rs) against the scalar path: an f32 grid and the
-//! same values stored as f64 (which only the scalar path samples; each voxel converts back
-//! to the same f32) render bit-identical frames, with skipping, early termination, clip
-//! planes, isosurfaces, out-of-range values and vertical steps of the transfer function.
+//! The AVX2 kernel (src/lanes.rs) against the scalar path: a grid of f32 or 8- or 16-bit
+//! integers and the same values stored as f64 (which only the scalar path samples; each
+//! voxel converts to the same f32) render bit-identical frames, with skipping, early
+//! termination, clip planes, isosurfaces, out-of-range values and vertical steps of the
+//! transfer function.
 
 use crate::common::{plan, render};
 use volbatch::plan::{Plan, VolumeSource};
@@ -31,23 +32,58 @@ dimensions = [40, 40, 40]
     )
 }
 
-/// `p` with its f32 grid stored as f64.
+/// `p`'s grid.
+fn grid(p: &Plan) -> &Volume {
+    match &p.volume {
+        VolumeSource::Grid(v) => v,
+        _ => panic!("the scene is sampled on a grid"),
+    }
+}
+
+/// `p` with its grid's values stored as f64.
 fn as_f64(p: &Plan) -> Plan {
-    let VolumeSource::Grid(v) = &p.volume else {
-        panic!("the scene is sampled on a grid")
-    };
-    let VoxelData::F32(data) = &v.data else {
-        panic!("procedural grids are f32")
-    };
-    let wide = data.iter().map(|&x| x as f64).collect();
+    let v = grid(p);
+    let wide = (0..v.data.len()).map(|i| v.data.get_f64(i)).collect();
     Plan {
         volume: VolumeSource::Grid(Volume::new(v.geometry.clone(), VoxelData::F64(wide)).unwrap()),
         ..p.clone()
     }
 }
 
+/// `p` (values in [0, 1]) with its values quantised to `round(100 v) + shift` in the integer
+/// type `wrap` stores, and its transfer function moved along.
+fn quantised(p: &Plan, shift: f64, wrap: fn(Vec<f64>) -> VoxelData) -> Plan {
+    let v = grid(p);
+    let q = (0..v.data.len())
+        .map(|i| (100.0 * v.data.get_f64(i)).round() + shift)
+        .collect();
+    Plan {
+        volume: VolumeSource::Grid(Volume::new(v.geometry.clone(), wrap(q)).unwrap()),
+        transfer: p.transfer.remapped(100.0, shift),
+        ..p.clone()
+    }
+}
+
+/// The frame's channels as bits.
+fn bits(f: &volbatch::film::Film) -> Vec<u32> {
+    f.pixels
+        .iter()
+        .flat_map(|x| x.rgba.into_iter().chain([x.depth]))
+        .map(f32::to_bits)
+        .collect()
+}
+
+/// `p`'s frame and its f64 copy's are the same bits, and show matter.
+fn same_as_scalar(name: &str, p: &Plan) {
+    let (vector, scalar) = (render(p, 0), render(&as_f64(p), 0));
+    assert_eq!(bits(&vector), bits(&scalar), "{name}: the frames differ");
+    // Not a blank frame: the case composites matter.
+    let lit = vector.pixels.iter().filter(|x| x.rgba[3] > 0.01).count();
+    assert!(lit > 100, "{name}: only {lit} pixels show matter");
+}
+
 #[test]
-fn f32_grids_render_the_scalar_paths_bits() {
+fn lane_grids_render_the_scalar_paths_bits() {
     if !volbatch::lanes::available() {
         eprintln!("skipped: this CPU has no AVX2, so only the scalar path runs");
         return;
@@ -59,7 +95,12 @@ fn f32_grids_render_the_scalar_paths_bits() {
     let sparse = "color = [[0.55, 1.0, 0.5, 0.1], [0.8, 0.2, 0.4, 1.0]]\n\
                   opacity = [[0.55, 0.0], [0.6, 0.4], [0.7, 0.4], [0.7, 0.9], [0.8, 0.0]]\n\
                   unit_distance = 0.05";
+    // Transparent up to 0.45, with colour nodes there (exact bins the kernel takes as empty).
+    let zeros = "color = [[0.0, 0.1, 0.2, 0.8], [0.2, 0.9, 0.6, 0.2], [0.3, 0.2, 0.9, 0.2], \
+                 [1.0, 1.0, 1.0, 0.9]]\n\
+                 opacity = [[0.0, 0.0], [0.45, 0.0], [0.7, 0.6], [1.0, 0.1]]\nunit_distance = 0.05";
     let cases = [
+        ("transparent nodes", scene(zeros, "[render]\nstep = 0.5")),
         ("dense", scene(dense, "[render]\nstep = 0.5")),
         (
             "dense, no early termination",
@@ -82,17 +123,25 @@ fn f32_grids_render_the_scalar_paths_bits() {
     ];
     for (name, text) in cases {
         let p = plan(&text);
-        let (vector, scalar) = (render(&p, 0), render(&as_f64(&p), 0));
-        let bits = |f: &volbatch::film::Film| -> Vec<u32> {
-            f.pixels
-                .iter()
-                .flat_map(|x| x.rgba.into_iter().chain([x.depth]))
-                .map(f32::to_bits)
-                .collect()
-        };
-        assert_eq!(bits(&vector), bits(&scalar), "{name}: the frames differ");
-        // Not a blank frame: the case composites matter.
-        let lit = vector.pixels.iter().filter(|x| x.rgba[3] > 0.01).count();
-        assert!(lit > 100, "{name}: only {lit} pixels show matter");
+        same_as_scalar(name, &p);
+        if name == "sparse, skipping" {
+            let ints: [(&str, f64, fn(Vec<f64>) -> VoxelData); 4] = [
+                ("u8", 0.0, |q| {
+                    VoxelData::U8(q.into_iter().map(|x| x as u8).collect())
+                }),
+                ("i8", -50.0, |q| {
+                    VoxelData::I8(q.into_iter().map(|x| x as i8).collect())
+                }),
+                ("u16", 1000.0, |q| {
+                    VoxelData::U16(q.into_iter().map(|x| x as u16).collect())
+                }),
+                ("i16", -20000.0, |q| {
+                    VoxelData::I16(q.into_iter().map(|x| x as i16).collect())
+                }),
+            ];
+            for (ty, shift, wrap) in ints {
+                same_as_scalar(&format!("{name}, {ty}"), &quantised(&p, shift, wrap));
+            }
+        }
     }
 }

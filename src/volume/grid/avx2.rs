@@ -1,10 +1,11 @@
-//! Trilinear sampling of an f32 grid at [`LANES`] positions along a ray with AVX2 (gathers
-//! for the corners), bit-identical to [`GridView::trilinear`]: per lane the same IEEE
-//! operations in the same order (no fused multiply-add), so frames do not depend on the
-//! CPU. [`crate::lanes`] builds on it.
+//! Trilinear sampling of f32 and 8- and 16-bit integer grids at [`LANES`] positions along a
+//! ray with AVX2 (one gather per x pair of corners), bit-identical to
+//! [`GridView::trilinear`]: per lane the same IEEE operations in the same order (no fused
+//! multiply-add), so frames do not depend on the CPU. [`crate::lanes`] builds on it.
 
 use super::GridView;
 use crate::integrate::LANES;
+use crate::volume::{ScalarType, Voxel};
 
 /// Whether this CPU runs the AVX2 kernels (detected once; cached by the standard library).
 #[inline(always)]
@@ -19,32 +20,74 @@ pub fn available() -> bool {
     }
 }
 
-impl GridView<'_, f32> {
-    /// Whether [`values`] may read this grid: x neighbours are adjacent (so a cell's x pair
-    /// is one 8-byte read), and every corner index (at most the last cell's far corner,
-    /// which is in the slice) and every product on the way to it fit an i32.
-    pub(crate) fn fits_lanes(&self) -> bool {
+/// A trilinear grid of a voxel type whose x pair of corner values is one gather: f32 (8
+/// bytes), and 8- and 16-bit integers (4 bytes, converted exactly).
+#[derive(Clone, Copy)]
+pub enum LaneGrid<'a> {
+    F32(GridView<'a, f32>),
+    U8(GridView<'a, u8>),
+    I8(GridView<'a, i8>),
+    U16(GridView<'a, u16>),
+    I16(GridView<'a, i16>),
+}
+
+impl<'a, T: Voxel> GridView<'a, T> {
+    /// This view as a [`LaneGrid`], when the voxel type has one and the grid fits the lanes:
+    /// x neighbours are adjacent (so a cell's x pair is one read), and every corner index
+    /// (at most the last cell's far corner, which is in the slice) and every product on the
+    /// way to it fit an i32.
+    pub(crate) fn lane_grid(&self) -> Option<LaneGrid<'a>> {
         let [sx, sy, sz] = self.step;
         let c = self.last_cell;
         let far = c.x as usize + self.dims[0] * (c.y as usize + self.dims[1] * c.z as usize);
-        sx == 1 && far + sx + sy + sz < self.data.len() && self.data.len() <= i32::MAX as usize
+        if !(sx == 1
+            && far + sx + sy + sz < self.data.len()
+            && self.data.len() <= i32::MAX as usize)
+        {
+            return None;
+        }
+        self.cast::<f32>()
+            .map(LaneGrid::F32)
+            .or_else(|| self.cast::<u8>().map(LaneGrid::U8))
+            .or_else(|| self.cast::<i8>().map(LaneGrid::I8))
+            .or_else(|| self.cast::<u16>().map(LaneGrid::U16))
+            .or_else(|| self.cast::<i16>().map(LaneGrid::I16))
+    }
+
+    /// This view as one of `U` voxels, when `T` is `U`.
+    fn cast<U: Voxel>(&self) -> Option<GridView<'a, U>> {
+        (std::any::TypeId::of::<T>() == std::any::TypeId::of::<U>()).then(|| {
+            // SAFETY: T is U, so the slice is one of U.
+            let data = unsafe {
+                std::slice::from_raw_parts(self.data.as_ptr().cast::<U>(), self.data.len())
+            };
+            GridView {
+                data,
+                dims: self.dims,
+                max: self.max,
+                step: self.step,
+                last_cell: self.last_cell,
+            }
+        })
     }
 }
 
 /// The trilinear samples of `g` at the index positions `(o + d t).as_vec3()` of the ray
-/// distances in `ts` (in f64, then rounded to f32), as [`GridView::trilinear`] gives them.
+/// distances in `ts` (in f64, then rounded to f32), as [`GridView::trilinear`] gives them;
+/// None where a 4-byte read of an 8-bit grid's x pair would pass the slice's end (at the
+/// grid's last points: the scalar path takes those).
 ///
 /// # Safety
-/// The CPU has AVX2 ([`available`]) and [`GridView::fits_lanes`] holds.
+/// The CPU has AVX2 ([`available`]) and `g` is a [`LaneGrid`]'s.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[inline]
-pub unsafe fn values(
-    g: &GridView<f32>,
+pub unsafe fn values<T: Voxel>(
+    g: &GridView<T>,
     o: glam::DVec3,
     d: glam::DVec3,
     ts: &[f64; LANES],
-) -> std::arch::x86_64::__m256 {
+) -> Option<std::arch::x86_64::__m256> {
     use std::arch::x86_64::*;
     // SAFETY: `ts` holds 8 f64.
     let (t_lo, t_hi) = unsafe {
@@ -88,25 +131,66 @@ pub unsafe fn values(
         cx,
         _mm256_mullo_epi32(nx, _mm256_add_epi32(cy, _mm256_mullo_epi32(ny, cz))),
     );
-    let ptr = g.data.as_ptr().cast::<i64>();
     let [_, sy, sz] = g.step.map(|s| s as i32);
-    // The x pair (v(o), v(o + 1)) of each lane's corner o: one 8-byte gather per four
-    // lanes, then split into the pairs' first and second values in lane order.
-    // SAFETY: base + o + 1 <= the last cell's far corner, in the slice (`fits_lanes`).
+    if matches!(T::TYPE, ScalarType::U8 | ScalarType::I8) {
+        // The largest pair start is base + sy + sz; its 4-byte read ends 3 bytes later.
+        let last = _mm256_add_epi32(base, _mm256_set1_epi32(sy + sz + 3));
+        let end = _mm256_set1_epi32(g.data.len() as i32);
+        if _mm256_movemask_epi8(_mm256_cmpgt_epi32(end, last)) != -1 {
+            return None;
+        }
+    }
+    let ptr = g.data.as_ptr();
+    // The x pair (v(o), v(o + 1)) of each lane's corner o, as f32 (exactly: the integers
+    // have at most 16 bits), in lane order.
+    // SAFETY: base + o + 1 <= the last cell's far corner, in the slice (`lane_grid`), and
+    // 8-bit reads end in it (checked above).
     let pair = |o: i32| unsafe {
         let at = _mm256_add_epi32(base, _mm256_set1_epi32(o));
-        let lo = _mm256_castsi256_ps(_mm256_i32gather_epi64::<4>(ptr, _mm256_castsi256_si128(at)));
-        let hi = _mm256_castsi256_ps(_mm256_i32gather_epi64::<4>(
-            ptr,
-            _mm256_extracti128_si256::<1>(at),
-        ));
-        let order = |x: __m256| {
-            _mm256_castpd_ps(_mm256_permute4x64_pd::<0b11_01_10_00>(_mm256_castps_pd(x)))
-        };
-        (
-            order(_mm256_shuffle_ps::<0b10_00_10_00>(lo, hi)),
-            order(_mm256_shuffle_ps::<0b11_01_11_01>(lo, hi)),
-        )
+        let f = _mm256_cvtepi32_ps;
+        match T::TYPE {
+            ScalarType::U8 => {
+                let w = _mm256_i32gather_epi32::<1>(ptr.cast(), at);
+                let byte = _mm256_set1_epi32(0xff);
+                let second = _mm256_srli_epi32::<8>(w);
+                (
+                    f(_mm256_and_si256(w, byte)),
+                    f(_mm256_and_si256(second, byte)),
+                )
+            }
+            ScalarType::I8 => {
+                let w = _mm256_i32gather_epi32::<1>(ptr.cast(), at);
+                let first = _mm256_srai_epi32::<24>(_mm256_slli_epi32::<24>(w));
+                (
+                    f(first),
+                    f(_mm256_srai_epi32::<24>(_mm256_slli_epi32::<16>(w))),
+                )
+            }
+            ScalarType::U16 => {
+                let w = _mm256_i32gather_epi32::<2>(ptr.cast(), at);
+                let first = _mm256_and_si256(w, _mm256_set1_epi32(0xffff));
+                (f(first), f(_mm256_srli_epi32::<16>(w)))
+            }
+            ScalarType::I16 => {
+                let w = _mm256_i32gather_epi32::<2>(ptr.cast(), at);
+                let first = _mm256_srai_epi32::<16>(_mm256_slli_epi32::<16>(w));
+                (f(first), f(_mm256_srai_epi32::<16>(w)))
+            }
+            _ => {
+                // f32: one 8-byte gather per four lanes, split into first and second values.
+                let ptr = ptr.cast::<i64>();
+                let lo = _mm256_i32gather_epi64::<4>(ptr, _mm256_castsi256_si128(at));
+                let hi = _mm256_i32gather_epi64::<4>(ptr, _mm256_extracti128_si256::<1>(at));
+                let (lo, hi) = (_mm256_castsi256_ps(lo), _mm256_castsi256_ps(hi));
+                let order = |x: __m256| {
+                    _mm256_castpd_ps(_mm256_permute4x64_pd::<0b11_01_10_00>(_mm256_castps_pd(x)))
+                };
+                (
+                    order(_mm256_shuffle_ps::<0b10_00_10_00>(lo, hi)),
+                    order(_mm256_shuffle_ps::<0b11_01_11_01>(lo, hi)),
+                )
+            }
+        }
     };
     let lerp =
         |a: __m256, b: __m256, t: __m256| _mm256_add_ps(a, _mm256_mul_ps(_mm256_sub_ps(b, a), t));
@@ -115,5 +199,5 @@ pub unsafe fn values(
         lerp(a, b, fx)
     };
     let (x00, x10, x01, x11) = (x(0), x(sy), x(sz), x(sz + sy));
-    lerp(lerp(x00, x10, fy), lerp(x01, x11, fy), fz)
+    Some(lerp(lerp(x00, x10, fy), lerp(x01, x11, fy), fz))
 }
