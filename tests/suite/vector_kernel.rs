@@ -50,9 +50,12 @@ fn as_f64(p: &Plan) -> Plan {
     }
 }
 
+/// Stores quantised values in an integer voxel type.
+type Wrap = fn(Vec<f64>) -> VoxelData;
+
 /// `p` (values in [0, 1]) with its values quantised to `round(100 v) + shift` in the integer
 /// type `wrap` stores, and its transfer function moved along.
-fn quantised(p: &Plan, shift: f64, wrap: fn(Vec<f64>) -> VoxelData) -> Plan {
+fn quantised(p: &Plan, shift: f64, wrap: Wrap) -> Plan {
     let v = grid(p);
     let q = (0..v.data.len())
         .map(|i| (100.0 * v.data.get_f64(i)).round() + shift)
@@ -125,7 +128,7 @@ fn lane_grids_render_the_scalar_paths_bits() {
         let p = plan(&text);
         same_as_scalar(name, &p);
         if name == "sparse, skipping" {
-            let ints: [(&str, f64, fn(Vec<f64>) -> VoxelData); 4] = [
+            let ints: [(&str, f64, Wrap); 4] = [
                 ("u8", 0.0, |q| {
                     VoxelData::U8(q.into_iter().map(|x| x as u8).collect())
                 }),
