@@ -11,6 +11,7 @@
 
 use crate::anim::frame_params;
 use crate::error::{Error, Result};
+use crate::integrate::LANES;
 use crate::plan::{Plan, VolumeSource};
 use crate::render::{clip_to_box, render_frame};
 use crate::scene::Scene;
@@ -483,8 +484,16 @@ impl Rng {
 /// rays (bundles of 16x16 parallel rays one voxel apart, traced one after the other as the
 /// renderer's 16x16 tiles are, in random directions, at 0.5-voxel steps), or at uniformly
 /// random positions.
-fn ceiling<T: Voxel>(data: &[T], n: usize, coherent: bool) -> f64 {
+/// With `lanes`, the coherent rays take their samples eight at a time from the renderer's
+/// AVX2 sampler ([`crate::lanes::values`]; NaN without AVX2).
+fn ceiling<T: Voxel>(data: &[T], n: usize, coherent: bool, lanes: bool) -> f64 {
     let field = Trilinear(GridView::new(data, [n, n, n]));
+    let lane_grid = field
+        .lane_grid()
+        .filter(|_| lanes && crate::lanes::available());
+    if lanes && lane_grid.is_none() {
+        return f64::NAN;
+    }
     let hi = field.index_max();
     let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
     let mut sum = 0.0f32;
@@ -513,6 +522,16 @@ fn ceiling<T: Voxel>(data: &[T], n: usize, coherent: bool) -> f64 {
                     continue;
                 };
                 let mut t = t0 + 0.25;
+                if let Some(g) = &lane_grid {
+                    while t < t1 {
+                        let ts = std::array::from_fn(|j| t + 0.5 * j as f64);
+                        let v = crate::lanes::values(g, o, d, &ts).unwrap_or_default();
+                        sum += v.iter().sum::<f32>();
+                        t += 0.5 * LANES as f64;
+                        count += LANES as u64;
+                    }
+                    continue;
+                }
                 while t < t1 {
                     sum += field.sample((o + d * t).as_vec3());
                     t += 0.5;
@@ -537,6 +556,9 @@ fn ceiling<T: Voxel>(data: &[T], n: usize, coherent: bool) -> f64 {
     count as f64 / s
 }
 
+/// The ceiling row of the renderer's sampler on the bench's grids.
+const LANE_CEILING: &str = "f32 coherent rays, AVX2 lanes";
+
 /// (grid edge, label, samples per second on one core) of the sampling ceiling.
 fn ceilings() -> Vec<(usize, String, f64)> {
     let mut out = Vec::new();
@@ -544,11 +566,25 @@ fn ceilings() -> Vec<(usize, String, f64)> {
         let mut rng = Rng(7);
         let f: Vec<f32> = (0..n * n * n).map(|_| rng.next_f32()).collect();
         let u: Vec<u8> = f.iter().map(|&x| (x * 255.0) as u8).collect();
-        out.push((n, "f32 coherent rays".into(), ceiling(&f, n, true)));
-        out.push((n, "f32 random positions".into(), ceiling(&f, n, false)));
-        out.push((n, "u8 coherent rays".into(), ceiling(&u, n, true)));
-        out.push((n, "u8 random positions".into(), ceiling(&u, n, false)));
-        for (_, label, s) in &out[out.len() - 4..] {
+        out.push((n, "f32 coherent rays".into(), ceiling(&f, n, true, false)));
+        out.push((n, LANE_CEILING.into(), ceiling(&f, n, true, true)));
+        out.push((
+            n,
+            "f32 random positions".into(),
+            ceiling(&f, n, false, false),
+        ));
+        out.push((n, "u8 coherent rays".into(), ceiling(&u, n, true, false)));
+        out.push((
+            n,
+            "u8 coherent rays, AVX2 lanes".into(),
+            ceiling(&u, n, true, true),
+        ));
+        out.push((
+            n,
+            "u8 random positions".into(),
+            ceiling(&u, n, false, false),
+        ));
+        for (_, label, s) in &out[out.len() - 6..] {
             eprintln!("bench: ceiling {n}^3 {label}: {:.1} Msamples/s", s / 1e6);
         }
     }
@@ -612,17 +648,23 @@ pub fn run(opts: &BenchOptions) -> Result<String> {
         t += &format!("\nVTK {v} vtkFixedPointVolumeRayCastMapper via scripts/bench_vtk.py, same scene files.\n");
     }
     t += "\nSamples are nominal: every step of each ray through the volume box and clipping (no early termination, no skipping), the same count for both renderers.\n";
-    t += "\nTrilinear sampling ceiling, 1 core (Trilinear::sample in a bare loop):\n\n| grid | access | Msamples/s |\n|---|---|---:|\n";
+    t += "\nTrilinear sampling ceiling, 1 core (Trilinear::sample in a bare loop; AVX2 lanes: eight samples of a ray per call, as the renderer takes them):\n\n| grid | access | Msamples/s |\n|---|---|---:|\n";
     for (n, label, s) in &ceil {
         t += &format!("| {n}^3 | {label} | {:.1} |\n", s / 1e6);
     }
     if let Some(every) = rows.iter().find(|r| r.spec.variant == Variant::EverySample) {
+        // The sampler the renderer uses: the lanes where this CPU has them.
+        let label = if crate::lanes::available() {
+            LANE_CEILING
+        } else {
+            "f32 coherent rays"
+        };
         let c = ceil
             .iter()
-            .find(|(n, l, _)| *n == every.spec.n && l == "f32 coherent rays")
+            .find(|(n, l, _)| *n == every.spec.n && l == label)
             .map_or(f64::NAN, |c| c.2);
         t += &format!(
-            "\nRenderer share of the f32 coherent ceiling ({}, every sample taken): {:.1} / {:.1} Msamples/s/core = {:.0}%\n",
+            "\nRenderer share of the {label} ceiling ({}, every sample taken): {:.1} / {:.1} Msamples/s/core = {:.0}%\n",
             every.spec.name(),
             every.samples_per_core() / 1e6,
             c / 1e6,

@@ -39,6 +39,51 @@ pub struct Block {
     pub done: u32,
 }
 
+/// The trilinear values of `grid` at the index positions `o + d t` of the distances `ts`
+/// (None on a CPU without AVX2, or where [`avx2::values`] leaves the block to the scalar
+/// path), for the bench's sampling ceiling.
+pub fn values(grid: &LaneGrid, o: DVec3, d: DVec3, ts: &[f64; LANES]) -> Option<[f32; LANES]> {
+    if !avx2::available() {
+        return None;
+    }
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: AVX2 is available.
+    unsafe {
+        lane_values(grid, o, d, ts).map(|v| {
+            let mut out = [0.0f32; LANES];
+            std::arch::x86_64::_mm256_storeu_ps(out.as_mut_ptr(), v);
+            out
+        })
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    unreachable!("no AVX2 here")
+}
+
+/// [`avx2::values`] of whichever voxel type `grid` holds.
+///
+/// # Safety
+/// The CPU has AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn lane_values(
+    grid: &LaneGrid,
+    o: DVec3,
+    d: DVec3,
+    ts: &[f64; LANES],
+) -> Option<std::arch::x86_64::__m256> {
+    // SAFETY: the caller's contract is `values`'s; the grid is a LaneGrid's.
+    unsafe {
+        match grid {
+            LaneGrid::F32(g) => avx2::values(g, o, d, ts),
+            LaneGrid::U8(g) => avx2::values(g, o, d, ts),
+            LaneGrid::I8(g) => avx2::values(g, o, d, ts),
+            LaneGrid::U16(g) => avx2::values(g, o, d, ts),
+            LaneGrid::I16(g) => avx2::values(g, o, d, ts),
+        }
+    }
+}
+
 impl<'a> TableLanes<'a> {
     /// None where this CPU has no AVX2.
     pub fn new(grid: LaneGrid<'a>, table: &ClassTable, step: f64) -> Option<Self> {
@@ -87,16 +132,8 @@ impl<'a> TableLanes<'a> {
     #[target_feature(enable = "avx2")]
     unsafe fn kernel(&self, o: DVec3, d: DVec3, ts: &[f64; LANES], dts: &[f64; LANES]) -> Block {
         use std::arch::x86_64::*;
-        // SAFETY: the caller's contract is `values`'s.
-        let v = unsafe {
-            match &self.grid {
-                LaneGrid::F32(g) => avx2::values(g, o, d, ts),
-                LaneGrid::U8(g) => avx2::values(g, o, d, ts),
-                LaneGrid::I8(g) => avx2::values(g, o, d, ts),
-                LaneGrid::U16(g) => avx2::values(g, o, d, ts),
-                LaneGrid::I16(g) => avx2::values(g, o, d, ts),
-            }
-        };
+        // SAFETY: the caller's contract.
+        let v = unsafe { lane_values(&self.grid, o, d, ts) };
         let Some(v) = v else {
             return Block {
                 segments: [Segment::EMPTY; LANES],
