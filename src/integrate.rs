@@ -226,12 +226,28 @@ pub trait Source {
         model: OpticalModel,
         tabulated: Option<f64>,
     ) -> [Segment; LANES] {
-        let mut out = [Segment::EMPTY; LANES];
-        for j in 0..LANES {
-            out[j] = segment_for(model, self.at(ts[j]), dts[j], tabulated);
-        }
-        out
+        let none = (0, [Segment::EMPTY; LANES]);
+        segments_left(self, none, ts, dts, model, tabulated)
     }
+}
+
+/// A block's `segments` with the lanes not `done` (bit j for lane j) filled in from
+/// [`segment_for`] of [`Source::at`]: what a [`Source::segments`] leaves to the scalar path.
+#[inline(always)]
+pub fn segments_left<S: Source + ?Sized>(
+    source: &S,
+    (done, mut segments): (u32, [Segment; LANES]),
+    ts: &[f64; LANES],
+    dts: &[f64; LANES],
+    model: OpticalModel,
+    tabulated: Option<f64>,
+) -> [Segment; LANES] {
+    for j in 0..LANES {
+        if done & (1 << j) == 0 {
+            segments[j] = segment_for(model, source.at(ts[j]), dts[j], tabulated);
+        }
+    }
+    segments
 }
 
 /// A closure as a [`Source`] (not batched).

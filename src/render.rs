@@ -16,7 +16,7 @@ use crate::clip::Clipping;
 use crate::film::{Film, Pixel};
 use crate::integrate::Segment;
 use crate::integrate::{
-    march_source, segment_count, segment_for, segments, tabulated_length, Accumulator,
+    march_source, segment_count, segments, segments_left, tabulated_length, Accumulator,
     MarchSettings, PreintegrationTable, Sample, Source, LANES, TABLE_RESOLUTION,
 };
 use crate::lanes::{Block, TableLanes};
@@ -728,13 +728,8 @@ impl<F: Field> Source for RaySource<'_, F> {
         tabulated: Option<f64>,
     ) -> [Segment; LANES] {
         let lanes = self.setup.lanes.as_ref().expect("batched only with lanes");
-        let Block { mut segments, done } = lanes.block(self.m.origin, self.m.dir, ts, dts);
-        for j in 0..LANES {
-            if done & (1 << j) == 0 {
-                segments[j] = segment_for(model, self.at(ts[j]), dts[j], tabulated);
-            }
-        }
-        segments
+        let Block { segments, done } = lanes.block(self.m.origin, self.m.dir, ts, dts);
+        segments_left(self, (done, segments), ts, dts, model, tabulated)
     }
 }
 
