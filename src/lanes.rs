@@ -1,18 +1,18 @@
 //! Eight emission-absorption segments at once along a ray through a grid of f32 or 8- or
-//! 16-bit integers classified by a [`ClassTable`], with AVX2: trilinear values ([`crate::volume::grid::avx2`]), the
-//! table's colour and step opacity, and [`Segment::absorbing`], per lane the same IEEE
-//! operations as the scalar path (so frames do not depend on the CPU). Lanes the table does
-//! not cover (exact bins, values outside it, no step opacity, a segment shorter than the
-//! step) are left to the scalar path.
+//! 16-bit integers classified by a [`ClassTable`], with AVX2: trilinear values
+//! ([`crate::volume::grid::avx2`]), the table's colour and step opacity, and
+//! [`Segment::absorbing`], per lane the same IEEE operations as the scalar path (so frames
+//! do not depend on the CPU). Lanes the table does not cover (exact bins, values outside
+//! it, no step opacity, a segment shorter than the step) are left to the scalar path.
 
 use crate::accel::VisibleRanges;
 use crate::integrate::{Segment, LANES};
 use crate::transfer::{ClassTable, CLASS_TABLE_BINS};
 use crate::volume::grid::avx2::{self, LaneGrid};
+use glam::DVec3;
 
 /// Whether this CPU runs the kernel (else every frame takes the scalar path).
 pub use crate::volume::grid::avx2::available;
-use glam::DVec3;
 
 /// A frame's grid and class table, for blocks of a ray's segments of the nominal `step`.
 pub struct TableLanes<'a> {
@@ -115,8 +115,14 @@ impl<'a> TableLanes<'a> {
         })
     }
 
+    /// The segment length whose opacity the rows hold (the frame's step).
+    pub fn step(&self) -> f64 {
+        self.step
+    }
+
     /// The segments of the samples at the ray distances `ts` (index position `o + d t`),
-    /// `dts` long.
+    /// `dts` long, of the emission-absorption model with the opacity of [`Self::step`]
+    /// tabulated.
     #[inline(always)]
     pub fn block(&self, o: DVec3, d: DVec3, ts: &[f64; LANES], dts: &[f64; LANES]) -> Block {
         #[cfg(target_arch = "x86_64")]

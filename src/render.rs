@@ -727,9 +727,17 @@ impl<F: Field> Source for RaySource<'_, F> {
         model: OpticalModel,
         tabulated: Option<f64>,
     ) -> [Segment; LANES] {
-        let lanes = self.setup.lanes.as_ref().expect("batched only with lanes");
-        let Block { segments, done } = lanes.block(self.m.origin, self.m.dir, ts, dts);
-        segments_left(self, (done, segments), ts, dts, model, tabulated)
+        // The lanes hold the emission-absorption model at the frame's step (which the
+        // fixed-step integrators they are chosen for always ask for).
+        let lanes =
+            self.setup.lanes.as_ref().filter(|l| {
+                model == OpticalModel::EmissionAbsorption && tabulated == Some(l.step())
+            });
+        let block = lanes.map_or((0, [Segment::EMPTY; LANES]), |l| {
+            let Block { segments, done } = l.block(self.m.origin, self.m.dir, ts, dts);
+            (done, segments)
+        });
+        segments_left(self, block, ts, dts, model, tabulated)
     }
 }
 
