@@ -96,16 +96,6 @@ pub struct Sample {
     pub step_opacity: f32,
 }
 
-impl Sample {
-    /// Nothing: no colour, no extinction, value and opacity unknown.
-    pub const EMPTY: Sample = Sample {
-        color: Vec3::ZERO,
-        sigma_t: 0.0,
-        value: f32::NAN,
-        step_opacity: f32::NAN,
-    };
-}
-
 impl From<(Vec3, f32)> for Sample {
     #[inline]
     fn from((color, sigma_t): (Vec3, f32)) -> Self {
@@ -200,7 +190,7 @@ pub fn march_in<S: Into<Sample>>(
     march_source(s, t0, t1, runs, acc, &FnSource(source))
 }
 
-/// How many samples a [`Source::samples`] block holds.
+/// How many samples a [`Source::segments`] block holds.
 pub const LANES: usize = 8;
 
 /// A ray's integrand: the [`Sample`] at a ray distance, and optionally the segments of a
