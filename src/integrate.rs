@@ -443,7 +443,7 @@ fn tabulates(model: OpticalModel, dt: f64, tabulated: Option<f64>) -> bool {
 }
 
 /// The segment of `model` of sample `x` over `dt`, from its tabulated opacity where `dt` is
-/// the `tabulated` length ([`tabulates`], [`segment_of`]).
+/// the `tabulated` length (`tabulates`, `segment_of`).
 #[inline(always)]
 pub fn segment_for(model: OpticalModel, x: Sample, dt: f64, tabulated: Option<f64>) -> Segment {
     segment_of(model, x, dt, tabulates(model, dt, tabulated))

@@ -1,6 +1,6 @@
 //! Eight emission-absorption segments at once along a ray through a grid of f32 or 8- or
 //! 16-bit integers classified by a [`ClassTable`], with AVX2: trilinear values
-//! ([`crate::volume::grid::avx2`]), the table's colour and step opacity, and
+//! (`volume/grid/avx2.rs`), the table's colour and step opacity, and
 //! [`Segment::absorbing`], per lane the same IEEE operations as the scalar path (so frames
 //! do not depend on the CPU). Lanes the table does not cover (exact bins, values outside
 //! it, no step opacity, a segment shorter than the step) are left to the scalar path.
@@ -40,7 +40,7 @@ pub struct Block {
 }
 
 /// The trilinear values of `grid` at the index positions `o + d t` of the distances `ts`
-/// (None on a CPU without AVX2, or where [`avx2::values`] leaves the block to the scalar
+/// (None on a CPU without AVX2, or where `avx2::values` leaves the block to the scalar
 /// path), for the bench's sampling ceiling.
 pub fn values(grid: &LaneGrid, o: DVec3, d: DVec3, ts: &[f64; LANES]) -> Option<[f32; LANES]> {
     if !avx2::available() {
