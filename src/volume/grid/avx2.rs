@@ -34,15 +34,15 @@ pub enum LaneGrid<'a> {
 impl<'a, T: Voxel> GridView<'a, T> {
     /// This view as a [`LaneGrid`], when the voxel type has one and the grid fits the lanes:
     /// x neighbours are adjacent (so a cell's x pair is one read), and every corner index
-    /// (at most the last cell's far corner, which is in the slice) and every product on the
-    /// way to it fit an i32.
+    /// (at most the last cell's far corner, which is in the slice), every product on the
+    /// way to it and the 8-bit reads' end check (a few past it) fit an i32.
     pub(crate) fn lane_grid(&self) -> Option<LaneGrid<'a>> {
         let [sx, sy, sz] = self.step;
         let c = self.last_cell;
         let far = c.x as usize + self.dims[0] * (c.y as usize + self.dims[1] * c.z as usize);
         if !(sx == 1
             && far + sx + sy + sz < self.data.len()
-            && self.data.len() <= i32::MAX as usize)
+            && self.data.len() <= i32::MAX as usize - 8)
         {
             return None;
         }
