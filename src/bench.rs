@@ -556,7 +556,8 @@ fn ceiling<T: Voxel>(data: &[T], n: usize, coherent: bool, lanes: bool) -> f64 {
     count as f64 / s
 }
 
-/// The ceiling row of the renderer's sampler on the bench's grids.
+/// The ceiling rows of the renderer's samplers on the bench's grids: scalar, and AVX2 lanes.
+const SCALAR_CEILING: &str = "f32 coherent rays";
 const LANE_CEILING: &str = "f32 coherent rays, AVX2 lanes";
 
 /// (grid edge, label, samples per second on one core) of the sampling ceiling.
@@ -566,7 +567,7 @@ fn ceilings() -> Vec<(usize, String, f64)> {
         let mut rng = Rng(7);
         let f: Vec<f32> = (0..n * n * n).map(|_| rng.next_f32()).collect();
         let u: Vec<u8> = f.iter().map(|&x| (x * 255.0) as u8).collect();
-        out.push((n, "f32 coherent rays".into(), ceiling(&f, n, true, false)));
+        out.push((n, SCALAR_CEILING.into(), ceiling(&f, n, true, false)));
         out.push((n, LANE_CEILING.into(), ceiling(&f, n, true, true)));
         out.push((
             n,
@@ -657,7 +658,7 @@ pub fn run(opts: &BenchOptions) -> Result<String> {
         let label = if crate::lanes::available() {
             LANE_CEILING
         } else {
-            "f32 coherent rays"
+            SCALAR_CEILING
         };
         let c = ceil
             .iter()

@@ -336,7 +336,7 @@ fn march_fixed(
     let tabulated = tabulated_step(s, step);
     let segment = |k: u64| {
         let (tm, dt) = segment(t0, t1, step, k)?;
-        let ts = tm + (at - 0.5) * dt;
+        let ts = sample_distance(tm, dt, at);
         Some((segment_for(s.model, source.at(ts), dt, tabulated), ts))
     };
     match s.order {
@@ -377,6 +377,14 @@ fn march_fixed(
     }
 }
 
+/// Where the sample of the segment of midpoint `tm` and length `dt` sits, at `at` of it (0 =
+/// front, 0.5 = midpoint); one formula for both of [`march_fixed`]'s walks, so the blocks take
+/// the same samples.
+#[inline(always)]
+fn sample_distance(tm: f64, dt: f64, at: f64) -> f64 {
+    tm + (at - 0.5) * dt
+}
+
 /// The length whose segments take the source's tabulated opacity, marching at `step`: the
 /// nominal step's full-length segments.
 #[inline]
@@ -403,7 +411,7 @@ fn march_blocks(
         let (mut ts, mut dts) = ([0.0; LANES], [0.0; LANES]);
         for j in 0..LANES {
             let (tm, dt) = segment_or_empty(t0, t1, step, k + j.min(n - 1) as u64);
-            (ts[j], dts[j]) = (tm + (at - 0.5) * dt, dt);
+            (ts[j], dts[j]) = (sample_distance(tm, dt, at), dt);
         }
         let segments = source.segments(&ts, &dts, s.model, tabulated);
         for j in 0..n {
