@@ -7,9 +7,12 @@
 
 use crate::accel::VisibleRanges;
 use crate::integrate::{Segment, LANES};
+#[cfg(target_arch = "x86_64")]
+use crate::shade::avx2::LaneSamples;
+use crate::shade::RayShading;
 use crate::transfer::{ClassTable, CLASS_TABLE_BINS};
 use crate::volume::grid::avx2::{self, LaneGrid};
-use glam::DVec3;
+use glam::{DVec3, Vec3};
 
 /// Whether this CPU runs the kernel (else every frame takes the scalar path).
 pub use crate::volume::grid::avx2::available;
@@ -24,6 +27,9 @@ pub struct TableLanes<'a> {
     lo: f64,
     per_bin: f64,
     rows: Vec<Row>,
+    /// Per bin: extinction at its start and its change (0 where the row is empty), which
+    /// decide which samples shading sees.
+    sigma: Vec<[f32; 2]>,
     step: f64,
 }
 
@@ -97,20 +103,24 @@ impl<'a> TableLanes<'a> {
             let bin = (at(i as f64 - 0.01), at(i as f64 + 1.01));
             visible.as_ref().is_some_and(|v| !v.intersects(bin))
         };
-        let rows = bins
+        let (rows, sigma) = bins
             .iter()
             .enumerate()
             .map(|(i, b)| match b[7].is_nan() {
-                false => Row([b[0], b[1], b[2], b[8], b[4], b[5], b[6], b[9]]),
-                true if transparent(i) => Row([0.0; 8]),
-                true => Row([f32::NAN; 8]),
+                false => (
+                    Row([b[0], b[1], b[2], b[8], b[4], b[5], b[6], b[9]]),
+                    [b[3], b[7]],
+                ),
+                true if transparent(i) => (Row([0.0; 8]), [0.0; 2]),
+                true => (Row([f32::NAN; 8]), [f32::NAN; 2]),
             })
-            .collect();
+            .unzip();
         avx2::available().then_some(TableLanes {
             grid,
             lo,
             per_bin,
             rows,
+            sigma,
             step,
         })
     }
@@ -128,7 +138,35 @@ impl<'a> TableLanes<'a> {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `new` checked AVX2.
         unsafe {
-            self.kernel(o, d, ts, dts)
+            self.kernel(
+                o,
+                d,
+                ts,
+                dts,
+                None::<(&RayShading, fn(f64) -> (Vec3, Vec3))>,
+            )
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        unreachable!("no TableLanes without AVX2")
+    }
+
+    /// [`Self::block`] with each sample of positive extinction shaded by `shading`, as the
+    /// scalar path shades it, where `at(t)` is the world gradient and world position of the
+    /// sample at ray distance `t`.
+    #[inline(always)]
+    pub fn shaded_block(
+        &self,
+        o: DVec3,
+        d: DVec3,
+        ts: &[f64; LANES],
+        dts: &[f64; LANES],
+        shading: &RayShading,
+        at: impl Fn(f64) -> (Vec3, Vec3),
+    ) -> Block {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `new` checked AVX2.
+        unsafe {
+            self.kernel(o, d, ts, dts, Some((shading, at)))
         }
         #[cfg(not(target_arch = "x86_64"))]
         unreachable!("no TableLanes without AVX2")
@@ -136,7 +174,14 @@ impl<'a> TableLanes<'a> {
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn kernel(&self, o: DVec3, d: DVec3, ts: &[f64; LANES], dts: &[f64; LANES]) -> Block {
+    unsafe fn kernel(
+        &self,
+        o: DVec3,
+        d: DVec3,
+        ts: &[f64; LANES],
+        dts: &[f64; LANES],
+        shader: Option<(&RayShading, impl Fn(f64) -> (Vec3, Vec3))>,
+    ) -> Block {
         use std::arch::x86_64::*;
         // SAFETY: the caller's contract.
         let v = unsafe { lane_values(&self.grid, o, d, ts) };
@@ -199,9 +244,10 @@ impl<'a> TableLanes<'a> {
         let mut done = m_hi << 4 | m_lo;
         let mut segments = [Segment::EMPTY; LANES];
         let (zero, inf) = (_mm_setzero_ps(), _mm_set1_ps(f32::INFINITY));
+        // Per lane, the four channels (colour, step opacity) of its bin at once: start +
+        // change f; a NaN opacity (exact bin, none tabulated) or one below 0 is left.
+        let mut xs = [zero; LANES];
         for j in 0..LANES {
-            // Per lane, the four channels (colour, step opacity) of its bin at once: start +
-            // change f; a NaN opacity (exact bin, none tabulated) or one below 0 is left.
             let row = &self.rows[bins[j] as usize].0;
             // SAFETY: a row is 8 f32.
             let (start, change) = unsafe {
@@ -210,12 +256,43 @@ impl<'a> TableLanes<'a> {
                     _mm_loadu_ps(row.as_ptr().add(4)),
                 )
             };
-            let x = _mm_add_ps(start, _mm_mul_ps(change, _mm_set1_ps(fs[j])));
-            let alpha = _mm_cvtss_f32(_mm_shuffle_ps::<0b11_11_11_11>(x, x));
+            xs[j] = _mm_add_ps(start, _mm_mul_ps(change, _mm_set1_ps(fs[j])));
+            let alpha = _mm_cvtss_f32(_mm_shuffle_ps::<0b11_11_11_11>(xs[j], xs[j]));
             if !(alpha >= 0.0) {
                 done &= !(1 << j);
-                continue;
             }
+        }
+        if let Some((shading, at)) = shader {
+            // The scalar path shades where the extinction is positive, with the gradient
+            // taken there only.
+            let mut s = LaneSamples::default();
+            let mut lit = 0u32;
+            for j in (0..LANES).filter(|j| done & (1 << j) != 0) {
+                let [s0, ds] = self.sigma[bins[j] as usize];
+                let mut c = [0.0f32; 4];
+                // SAFETY: 4 f32.
+                unsafe { _mm_storeu_ps(c.as_mut_ptr(), xs[j]) };
+                if s0 + ds * fs[j] > 0.0 {
+                    lit |= 1 << j;
+                    let (g, x) = at(ts[j]);
+                    for ch in 0..3 {
+                        (s.color[ch][j], s.gradient[ch][j], s.x[ch][j]) = (c[ch], g[ch], x[ch]);
+                    }
+                }
+            }
+            if lit != 0 {
+                // SAFETY: this function has AVX2.
+                unsafe { shading.shade_lanes(&mut s) };
+                for j in (0..LANES).filter(|j| lit & (1 << j) != 0) {
+                    let c = &s.color;
+                    xs[j] =
+                        _mm_blend_ps::<0b0111>(xs[j], _mm_setr_ps(c[0][j], c[1][j], c[2][j], 0.0));
+                }
+            }
+        }
+        for j in (0..LANES).filter(|j| done & (1 << j) != 0) {
+            let x = xs[j];
+            let alpha = _mm_cvtss_f32(_mm_shuffle_ps::<0b11_11_11_11>(x, x));
             // `visible`: a colour with a non-finite channel is black, else max(c, 0); then
             // radiance c alpha and transmittance 1 - alpha, in f64.
             let finite = _mm_movemask_ps(_mm_cmplt_ps(_mm_andnot_ps(_mm_set1_ps(-0.0), x), inf))

@@ -199,6 +199,18 @@ struct Classified {
 }
 
 impl<F: Field> Classifier<'_, F> {
+    /// The world gradient at index position `p` that [`Self::classify`] gives a visible
+    /// sample there.
+    #[inline(always)]
+    fn gradient(&self, p: Vec3) -> Vec3 {
+        self.grad_world
+            * if F::GRADIENT_WITH_SAMPLE {
+                self.field.sample_with_gradient(p).1
+            } else {
+                self.field.gradient(p)
+            }
+    }
+
     /// The classified sample at index position `p`.
     #[inline(always)]
     fn classify(&self, p: Vec3) -> Classified {
@@ -209,17 +221,10 @@ impl<F: Field> Classifier<'_, F> {
         } else {
             (self.field.sample(p), Vec3::ZERO)
         };
-        let gradient = |visible: bool| {
-            if self.needs_gradient && visible {
-                self.grad_world
-                    * if F::GRADIENT_WITH_SAMPLE {
-                        stored
-                    } else {
-                        self.field.gradient(p)
-                    }
-            } else {
-                Vec3::ZERO
-            }
+        let gradient = |visible: bool| match self.needs_gradient && visible {
+            true if F::GRADIENT_WITH_SAMPLE => self.grad_world * stored,
+            true => self.gradient(p),
+            false => Vec3::ZERO,
         };
         let weight = self.scalar_clip.map_or(1.0, |c| c.weight(v));
         if weight == 0.0 {
@@ -314,9 +319,9 @@ struct FrameSetup<'a, F> {
     /// Empty-space skipping: the macrocells that may hold visible values.
     skip: Option<VisibleCells<'a>>,
     /// Blocks of segments in vector code ([`crate::lanes`]), where the frame is an
-    /// unshaded, unclipped emission-absorption composite of a trilinear grid (f32, 8- or
-    /// 16-bit integers) by a fixed-step integrator front to back, with a class table, and
-    /// the CPU has AVX2.
+    /// unclipped emission-absorption composite (unshaded or shaded, unlit by scattering) of
+    /// a trilinear grid (f32, 8- or 16-bit integers) by a fixed-step integrator front to
+    /// back, with a class table (so no gradient opacity), and the CPU has AVX2.
     lanes: Option<TableLanes<'a>>,
 }
 
@@ -417,12 +422,10 @@ fn render_with<F: Field>(
         && settings.blend == Blend::Composite
         && settings.order == Order::FrontToBack
         && matches!(settings.integrator, Integrator::Exact | Integrator::Riemann)
-        && shading.is_none()
         && scattering.is_none()
-        && classifier.scalar_clip.is_none()
-        && !classifier.needs_gradient)
-        .then(|| TableLanes::new(field.lane_grid()?, classifier.table.as_ref()?, frame.step))
-        .flatten();
+        && classifier.scalar_clip.is_none())
+    .then(|| TableLanes::new(field.lane_grid()?, classifier.table.as_ref()?, frame.step))
+    .flatten();
     let setup = FrameSetup {
         lanes,
         splits,
@@ -734,7 +737,14 @@ impl<F: Field> Source for RaySource<'_, F> {
                 model == OpticalModel::EmissionAbsorption && tabulated == Some(l.step())
             });
         let block = lanes.map_or((0, [Segment::EMPTY; LANES]), |l| {
-            let Block { segments, done } = l.block(self.m.origin, self.m.dir, ts, dts);
+            let (o, d) = (self.m.origin, self.m.dir);
+            let Block { segments, done } = match &self.shading {
+                None => l.block(o, d, ts, dts),
+                Some(shading) => l.shaded_block(o, d, ts, dts, shading, |t| {
+                    let x = self.ray.origin + self.ray.direction * t;
+                    (self.setup.classifier.gradient(self.m.at(t)), x.as_vec3())
+                }),
+            };
             (done, segments)
         });
         segments_left(self, block, ts, dts, model, tabulated)

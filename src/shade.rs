@@ -5,6 +5,9 @@
 use crate::scene::ShadingModel;
 use glam::{Mat3, Vec3};
 
+#[cfg(target_arch = "x86_64")]
+pub mod avx2;
+
 /// A light resolved for one frame, in world space.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Light {

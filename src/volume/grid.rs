@@ -290,6 +290,10 @@ impl<T: Voxel> Field for TrilinearWithGradients<'_, T> {
         let q = self.0.trilinear(p, self.1, |&g| g);
         (q.w, q.truncate())
     }
+
+    fn lane_grid(&self) -> Option<avx2::LaneGrid<'_>> {
+        self.0.lane_grid()
+    }
 }
 
 impl<T: Voxel> Field for Tricubic<'_, T> {

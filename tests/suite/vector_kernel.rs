@@ -1,8 +1,9 @@
 //! The AVX2 kernel (src/lanes.rs) against the scalar path: a grid of f32 or 8- or 16-bit
 //! integers and the same values stored as f64 (which only the scalar path samples; each
-//! voxel converts to the same f32) render bit-identical frames, with skipping, early
-//! termination, clip planes, isosurfaces, out-of-range values and vertical steps of the
-//! transfer function.
+//! voxel converts to the same f32) render bit-identical frames, unshaded and shaded (both
+//! models, one and two sides, headlights, point and directional lights), with skipping,
+//! early termination, clip planes, isosurfaces, out-of-range values and vertical steps of
+//! the transfer function.
 
 use crate::common::{plan, render};
 use volbatch::plan::{Plan, VolumeSource};
@@ -85,6 +86,12 @@ fn same_as_scalar(name: &str, p: &Plan) {
     assert!(lit > 100, "{name}: only {lit} pixels show matter");
 }
 
+/// Phong shading on one side with a fractional power (`powf`), a point light (its direction
+/// and half vector change along the ray) and a directional light.
+const PHONG: &str = "[shading]\nmodel = \"phong\"\ntwo_sided = false\nspecular_power = 12.5\n\
+                     [[light]]\nkind = \"point\"\nposition = [1.5, 2.0, 2.5]\n\
+                     [[light]]\nkind = \"directional\"\ndirection = [-1.0, 1.0, -1.0]";
+
 #[test]
 fn lane_grids_render_the_scalar_paths_bits() {
     if !volbatch::lanes::available() {
@@ -104,6 +111,21 @@ fn lane_grids_render_the_scalar_paths_bits() {
                  opacity = [[0.0, 0.0], [0.45, 0.0], [0.7, 0.6], [1.0, 0.1]]\nunit_distance = 0.05";
     let cases = [
         ("transparent nodes", scene(zeros, "[render]\nstep = 0.5")),
+        (
+            "shaded, headlight",
+            scene(dense, "[shading]\n[render]\nstep = 0.5"),
+        ),
+        (
+            "shaded, transparent nodes, no early termination",
+            scene(
+                zeros,
+                "[shading]\nspecular = 0.5\n[render]\nstep = 0.6\nearly_termination = 0.0",
+            ),
+        ),
+        (
+            "sparse, shaded by phong, one side, point and directional lights",
+            scene(sparse, &format!("{PHONG}\n[render]\nstep = 0.5")),
+        ),
         ("dense", scene(dense, "[render]\nstep = 0.5")),
         (
             "dense, no early termination",
@@ -123,11 +145,22 @@ fn lane_grids_render_the_scalar_paths_bits() {
                  [render]\nstep = 0.5",
             ),
         ),
+        (
+            "shaded, clip plane and isosurface",
+            scene(
+                dense,
+                &format!(
+                    "{PHONG}\n[[clip_plane]]\norigin = [0.0, 0.0, 0.1]\nnormal = [0.3, 0.0, 1.0]\n\
+                     [[isosurface]]\nvalue = 0.6\ncolor = [0.9, 0.7, 0.4]\nopacity = 0.5\n\
+                     [render]\nstep = 0.5"
+                ),
+            ),
+        ),
     ];
     for (name, text) in cases {
         let p = plan(&text);
         same_as_scalar(name, &p);
-        if name == "sparse, skipping" {
+        if name.starts_with("sparse, s") {
             let ints: [(&str, f64, Wrap); 4] = [
                 ("u8", 0.0, |q| {
                     VoxelData::U8(q.into_iter().map(|x| x as u8).collect())
