@@ -7,12 +7,10 @@
 
 use crate::accel::VisibleRanges;
 use crate::integrate::{Segment, LANES};
-#[cfg(target_arch = "x86_64")]
-use crate::shade::avx2::LaneSamples;
 use crate::shade::RayShading;
 use crate::transfer::{ClassTable, CLASS_TABLE_BINS};
 use crate::volume::grid::avx2::{self, LaneGrid};
-use glam::{DVec3, Vec3};
+use glam::{DVec3, Mat3, Vec4};
 
 /// Whether this CPU runs the kernel (else every frame takes the scalar path).
 pub use crate::volume::grid::avx2::available;
@@ -31,6 +29,9 @@ pub struct TableLanes<'a> {
     /// decide which samples shading sees.
     sigma: Vec<[f32; 2]>,
     step: f64,
+    /// For shaded frames: the gradient (and value) at each grid point, and the map of
+    /// index-space gradients to world space.
+    gradients: Option<(&'a [Vec4], Mat3)>,
 }
 
 /// One bin's channels, for one aligned load of each half.
@@ -55,7 +56,7 @@ pub fn values(grid: &LaneGrid, o: DVec3, d: DVec3, ts: &[f64; LANES]) -> Option<
     #[cfg(target_arch = "x86_64")]
     // SAFETY: AVX2 is available.
     unsafe {
-        lane_values(grid, o, d, ts).map(|v| {
+        lane_values(grid, o, d, ts).1.map(|v| {
             let mut out = [0.0f32; LANES];
             std::arch::x86_64::_mm256_storeu_ps(out.as_mut_ptr(), v);
             out
@@ -65,7 +66,7 @@ pub fn values(grid: &LaneGrid, o: DVec3, d: DVec3, ts: &[f64; LANES]) -> Option<
     unreachable!("no AVX2 here")
 }
 
-/// [`avx2::values`] of whichever voxel type `grid` holds.
+/// [`avx2::cells`] and [`avx2::values`] of whichever voxel type `grid` holds.
 ///
 /// # Safety
 /// The CPU has AVX2.
@@ -77,22 +78,36 @@ unsafe fn lane_values(
     o: DVec3,
     d: DVec3,
     ts: &[f64; LANES],
-) -> Option<std::arch::x86_64::__m256> {
-    // SAFETY: the caller's contract is `values`'s; the grid is a LaneGrid's.
-    unsafe {
-        match grid {
-            LaneGrid::F32(g) => avx2::values(g, o, d, ts),
-            LaneGrid::U8(g) => avx2::values(g, o, d, ts),
-            LaneGrid::I8(g) => avx2::values(g, o, d, ts),
-            LaneGrid::U16(g) => avx2::values(g, o, d, ts),
-            LaneGrid::I16(g) => avx2::values(g, o, d, ts),
-        }
+) -> (avx2::Cells, Option<std::arch::x86_64::__m256>) {
+    macro_rules! of {
+        ($g:expr) => {{
+            // SAFETY: the caller's contract is `cells`'s; the grid is a LaneGrid's.
+            let cells = unsafe { avx2::cells($g, o, d, ts) };
+            (cells, unsafe { avx2::values($g, &cells) })
+        }};
+    }
+    match grid {
+        LaneGrid::F32(g) => of!(g),
+        LaneGrid::U8(g) => of!(g),
+        LaneGrid::I8(g) => of!(g),
+        LaneGrid::U16(g) => of!(g),
+        LaneGrid::I16(g) => of!(g),
     }
 }
 
 impl<'a> TableLanes<'a> {
-    /// None where this CPU has no AVX2.
-    pub fn new(grid: LaneGrid<'a>, table: &ClassTable, step: f64) -> Option<Self> {
+    /// None where this CPU has no AVX2 (or `gradients` are not one per grid point). Shaded
+    /// blocks need the `gradients` of [`crate::volume::grid::GridView::point_gradients`]
+    /// and their map to world space.
+    pub fn new(
+        grid: LaneGrid<'a>,
+        table: &ClassTable,
+        step: f64,
+        gradients: Option<(&'a [Vec4], Mat3)>,
+    ) -> Option<Self> {
+        if gradients.is_some_and(|(g, _)| g.len() != grid.points()) {
+            return None;
+        }
         let (transfer, lo, per_bin, bins) = table.parts();
         // An exact bin where the transfer function is transparent (with a hundredth of a
         // bin to spare on each side) gives empty segments, which compositing skips: no need
@@ -122,6 +137,7 @@ impl<'a> TableLanes<'a> {
             rows,
             sigma,
             step,
+            gradients,
         })
     }
 
@@ -138,21 +154,15 @@ impl<'a> TableLanes<'a> {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `new` checked AVX2.
         unsafe {
-            self.kernel(
-                o,
-                d,
-                ts,
-                dts,
-                None::<(&RayShading, fn(f64) -> (Vec3, Vec3))>,
-            )
+            self.kernel(o, d, ts, dts, None)
         }
         #[cfg(not(target_arch = "x86_64"))]
         unreachable!("no TableLanes without AVX2")
     }
 
-    /// [`Self::block`] with each sample of positive extinction shaded by `shading`, as the
-    /// scalar path shades it, where `at(t)` is the world gradient and world position of the
-    /// sample at ray distance `t`.
+    /// [`Self::block`] with each sample of positive extinction shaded by `shading` as the
+    /// scalar path shades it; the ray is `world` (origin, direction) in world space. Without
+    /// gradients ([`Self::new`]) every lane is left to the scalar path.
     #[inline(always)]
     pub fn shaded_block(
         &self,
@@ -161,12 +171,12 @@ impl<'a> TableLanes<'a> {
         ts: &[f64; LANES],
         dts: &[f64; LANES],
         shading: &RayShading,
-        at: impl Fn(f64) -> (Vec3, Vec3),
+        world: (DVec3, DVec3),
     ) -> Block {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `new` checked AVX2.
         unsafe {
-            self.kernel(o, d, ts, dts, Some((shading, at)))
+            self.kernel(o, d, ts, dts, Some((shading, world)))
         }
         #[cfg(not(target_arch = "x86_64"))]
         unreachable!("no TableLanes without AVX2")
@@ -180,11 +190,12 @@ impl<'a> TableLanes<'a> {
         d: DVec3,
         ts: &[f64; LANES],
         dts: &[f64; LANES],
-        shader: Option<(&RayShading, impl Fn(f64) -> (Vec3, Vec3))>,
+        shader: Option<(&RayShading, (DVec3, DVec3))>,
     ) -> Block {
         use std::arch::x86_64::*;
         // SAFETY: the caller's contract.
-        let v = unsafe { lane_values(&self.grid, o, d, ts) };
+        let (cells, v) = unsafe { lane_values(&self.grid, o, d, ts) };
+        let v = v.filter(|_| shader.is_none() || self.gradients.is_some());
         let Some(v) = v else {
             return Block {
                 segments: [Segment::EMPTY; LANES],
@@ -262,29 +273,45 @@ impl<'a> TableLanes<'a> {
                 done &= !(1 << j);
             }
         }
-        if let Some((shading, at)) = shader {
+        if let (Some((shading, (wo, wd))), Some((points, m))) = (shader, self.gradients) {
             // The scalar path shades where the extinction is positive, with the gradient
-            // taken there only.
-            let mut s = LaneSamples::default();
+            // taken there only: the points' trilinear gradient mapped to world space
+            // (`Mat3 * Vec3`: (x_axis g.x + y_axis g.y) + z_axis g.z), at the world position.
             let mut lit = 0u32;
+            let mut color = [[0.0f32; LANES]; 3];
             for j in (0..LANES).filter(|j| done & (1 << j) != 0) {
                 let [s0, ds] = self.sigma[bins[j] as usize];
-                let mut c = [0.0f32; 4];
-                // SAFETY: 4 f32.
-                unsafe { _mm_storeu_ps(c.as_mut_ptr(), xs[j]) };
                 if s0 + ds * fs[j] > 0.0 {
                     lit |= 1 << j;
-                    let (g, x) = at(ts[j]);
-                    for ch in 0..3 {
-                        (s.color[ch][j], s.gradient[ch][j], s.x[ch][j]) = (c[ch], g[ch], x[ch]);
-                    }
+                    let mut c = [0.0f32; 4];
+                    // SAFETY: 4 f32.
+                    unsafe { _mm_storeu_ps(c.as_mut_ptr(), xs[j]) };
+                    (color[0][j], color[1][j], color[2][j]) = (c[0], c[1], c[2]);
                 }
             }
             if lit != 0 {
-                // SAFETY: this function has AVX2.
-                unsafe { shading.shade_lanes(&mut s) };
+                // SAFETY: AVX2; the cells are the grid's and the points one per grid point.
+                let [gx, gy, gz, _] = unsafe { avx2::point_values(points, &cells, lit) };
+                let axes =
+                    [m.x_axis, m.y_axis, m.z_axis].map(|a| a.to_array().map(|c| _mm256_set1_ps(c)));
+                let gradient = std::array::from_fn(|c| {
+                    let xy =
+                        _mm256_add_ps(_mm256_mul_ps(axes[0][c], gx), _mm256_mul_ps(axes[1][c], gy));
+                    _mm256_add_ps(xy, _mm256_mul_ps(axes[2][c], gz))
+                });
+                // SAFETY: AVX2.
+                let x = unsafe { avx2::positions(wo, wd, ts) };
+                // SAFETY: 8 f32 per channel; AVX2.
+                let shaded = unsafe {
+                    let color = color.map(|c| _mm256_loadu_ps(c.as_ptr()));
+                    shading.shade_lanes(color, gradient, x)
+                };
+                for (c, v) in color.iter_mut().zip(shaded) {
+                    // SAFETY: 8 f32.
+                    unsafe { _mm256_storeu_ps(c.as_mut_ptr(), v) };
+                }
                 for j in (0..LANES).filter(|j| lit & (1 << j) != 0) {
-                    let c = &s.color;
+                    let c = &color;
                     xs[j] =
                         _mm_blend_ps::<0b0111>(xs[j], _mm_setr_ps(c[0][j], c[1][j], c[2][j], 0.0));
                 }
@@ -364,7 +391,7 @@ mod tests {
         );
         let step = 0.37;
         let table = ClassTable::build(&tf, Some(step)).unwrap();
-        let lanes = TableLanes::new(grid.lane_grid().unwrap(), &table, step).unwrap();
+        let lanes = TableLanes::new(grid.lane_grid().unwrap(), &table, step, None).unwrap();
         let field = Trilinear(grid);
         let (mut checked, mut left) = (0, 0);
         for r in 0..40 {

@@ -199,18 +199,6 @@ struct Classified {
 }
 
 impl<F: Field> Classifier<'_, F> {
-    /// The world gradient at index position `p` that [`Self::classify`] gives a visible
-    /// sample there.
-    #[inline(always)]
-    fn gradient(&self, p: Vec3) -> Vec3 {
-        self.grad_world
-            * if F::GRADIENT_WITH_SAMPLE {
-                self.field.sample_with_gradient(p).1
-            } else {
-                self.field.gradient(p)
-            }
-    }
-
     /// The classified sample at index position `p`.
     #[inline(always)]
     fn classify(&self, p: Vec3) -> Classified {
@@ -223,7 +211,7 @@ impl<F: Field> Classifier<'_, F> {
         };
         let gradient = |visible: bool| match self.needs_gradient && visible {
             true if F::GRADIENT_WITH_SAMPLE => self.grad_world * stored,
-            true => self.gradient(p),
+            true => self.grad_world * self.field.gradient(p),
             false => Vec3::ZERO,
         };
         let weight = self.scalar_clip.map_or(1.0, |c| c.weight(v));
@@ -424,7 +412,19 @@ fn render_with<F: Field>(
         && matches!(settings.integrator, Integrator::Exact | Integrator::Riemann)
         && scattering.is_none()
         && classifier.scalar_clip.is_none())
-    .then(|| TableLanes::new(field.lane_grid()?, classifier.table.as_ref()?, frame.step))
+    .then(|| {
+        // Shaded blocks take the gradients stored with the values.
+        let gradients = match shading {
+            None => None,
+            Some(_) => Some((field.lane_gradients()?, classifier.grad_world)),
+        };
+        TableLanes::new(
+            field.lane_grid()?,
+            classifier.table.as_ref()?,
+            frame.step,
+            gradients,
+        )
+    })
     .flatten();
     let setup = FrameSetup {
         lanes,
@@ -740,10 +740,10 @@ impl<F: Field> Source for RaySource<'_, F> {
             let (o, d) = (self.m.origin, self.m.dir);
             let Block { segments, done } = match &self.shading {
                 None => l.block(o, d, ts, dts),
-                Some(shading) => l.shaded_block(o, d, ts, dts, shading, |t| {
-                    let x = self.ray.origin + self.ray.direction * t;
-                    (self.setup.classifier.gradient(self.m.at(t)), x.as_vec3())
-                }),
+                Some(shading) => {
+                    let world = (self.ray.origin, self.ray.direction);
+                    l.shaded_block(o, d, ts, dts, shading, world)
+                }
             };
             (done, segments)
         });

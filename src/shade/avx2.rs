@@ -7,31 +7,18 @@ use crate::integrate::LANES;
 use crate::scene::ShadingModel;
 use std::arch::x86_64::*;
 
-/// Eight samples, one array per channel: base colour (replaced by the shaded colour),
-/// world gradient and world position.
-#[derive(Clone, Copy, Default)]
-pub struct LaneSamples {
-    pub color: [[f32; LANES]; 3],
-    pub gradient: [[f32; LANES]; 3],
-    pub x: [[f32; LANES]; 3],
-}
-
 /// Three channels of eight lanes.
-type V3 = [__m256; 3];
+pub type V3 = [__m256; 3];
 
 impl RayShading<'_> {
-    /// [`Self::shade`] of each lane of `s`, in place.
+    /// [`Self::shade`] of eight samples: base colour, world gradient and world position, one
+    /// vector per channel.
     ///
     /// # Safety
     /// The CPU has AVX2.
     #[target_feature(enable = "avx2")]
-    pub unsafe fn shade_lanes(&self, s: &mut LaneSamples) {
-        // SAFETY: each array holds LANES = 8 f32.
-        let load = |a: &[[f32; LANES]; 3]| -> V3 {
-            std::array::from_fn(|c| unsafe { _mm256_loadu_ps(a[c].as_ptr()) })
-        };
+    pub unsafe fn shade_lanes(&self, color: V3, g: V3, x: V3) -> V3 {
         let splat = |v: glam::Vec3| -> V3 { v.to_array().map(|c| _mm256_set1_ps(c)) };
-        let (color, g, x) = (load(&s.color), load(&s.gradient), load(&s.x));
         let m = self.shading;
         let len = _mm256_sqrt_ps(dot(g, g));
         // `len > 1e-20 && len.is_finite()` (len is >= 0 or NaN).
@@ -98,12 +85,10 @@ impl RayShading<'_> {
             _mm256_set1_ps(m.diffuse),
             _mm256_set1_ps(m.specular),
         );
-        for c in 0..3 {
+        std::array::from_fn(|c| {
             let lit = _mm256_add_ps(ka, _mm256_mul_ps(kd, diffuse[c]));
-            let out = _mm256_add_ps(_mm256_mul_ps(color[c], lit), _mm256_mul_ps(ks, specular[c]));
-            // SAFETY: 8 f32.
-            unsafe { _mm256_storeu_ps(s.color[c].as_mut_ptr(), out) };
-        }
+            _mm256_add_ps(_mm256_mul_ps(color[c], lit), _mm256_mul_ps(ks, specular[c]))
+        })
     }
 }
 
@@ -229,20 +214,25 @@ mod tests {
                             let color = Vec3::new(0.9, (k * 0.1).fract(), 0.2);
                             (color, gradient, Vec3::new(k * 0.1, 1.0 - k * 0.05, 0.5))
                         };
-                        let mut s = LaneSamples::default();
+                        let mut s = [[[0.0f32; LANES]; 3]; 3];
                         for j in 0..LANES {
                             let (c, g, x) = sample(j);
                             for ch in 0..3 {
-                                (s.color[ch][j], s.gradient[ch][j], s.x[ch][j]) =
-                                    (c[ch], g[ch], x[ch]);
+                                (s[0][ch][j], s[1][ch][j], s[2][ch][j]) = (c[ch], g[ch], x[ch]);
                             }
                         }
-                        // SAFETY: AVX2 is available.
-                        unsafe { ray.shade_lanes(&mut s) };
+                        let mut out = [[0.0f32; LANES]; 3];
+                        // SAFETY: AVX2 is available; 8 f32 per channel.
+                        unsafe {
+                            let [c, g, x] = s.map(|v| v.map(|ch| _mm256_loadu_ps(ch.as_ptr())));
+                            for (o, v) in out.iter_mut().zip(ray.shade_lanes(c, g, x)) {
+                                _mm256_storeu_ps(o.as_mut_ptr(), v);
+                            }
+                        }
                         for j in 0..LANES {
                             let (c, g, x) = sample(j);
                             let want = ray.shade(c, g, x).to_array().map(f32::to_bits);
-                            let got = [0, 1, 2].map(|ch| s.color[ch][j].to_bits());
+                            let got = [0, 1, 2].map(|ch| out[ch][j].to_bits());
                             assert_eq!(
                                 got, want,
                                 "{model:?} two-sided {two_sided} p {specular_power} g {g}"

@@ -45,6 +45,12 @@ pub trait Field: Sync {
         None
     }
 
+    /// The gradients (with the values) stored per point of [`Self::lane_grid`], for shaded
+    /// vector kernels.
+    fn lane_gradients(&self) -> Option<&[Vec4]> {
+        None
+    }
+
     /// Gradient in index space (per voxel step) by central differences one voxel apart,
     /// one-sided where the border cuts the stencil; zero along an axis of one point.
     #[inline]
@@ -293,6 +299,10 @@ impl<T: Voxel> Field for TrilinearWithGradients<'_, T> {
 
     fn lane_grid(&self) -> Option<avx2::LaneGrid<'_>> {
         self.0.lane_grid()
+    }
+
+    fn lane_gradients(&self) -> Option<&[Vec4]> {
+        Some(self.1)
     }
 }
 

@@ -1,11 +1,12 @@
 //! The AVX2 kernel (src/lanes.rs) against the scalar path: a grid of f32 or 8- or 16-bit
 //! integers and the same values stored as f64 (which only the scalar path samples; each
 //! voxel converts to the same f32) render bit-identical frames, unshaded and shaded (both
-//! models, one and two sides, headlights, point and directional lights), with skipping,
+//! models, one and two sides, headlights, point and directional lights, turned grids), with skipping,
 //! early termination, clip planes, isosurfaces, out-of-range values and vertical steps of
 //! the transfer function.
 
 use crate::common::{plan, render};
+use glam::{DMat3, DVec3};
 use volbatch::plan::{Plan, VolumeSource};
 use volbatch::volume::{Volume, VoxelData};
 
@@ -47,6 +48,21 @@ fn as_f64(p: &Plan) -> Plan {
     let wide = (0..v.data.len()).map(|i| v.data.get_f64(i)).collect();
     Plan {
         volume: VolumeSource::Grid(Volume::new(v.geometry.clone(), VoxelData::F64(wide)).unwrap()),
+        ..p.clone()
+    }
+}
+
+/// `p` with its grid turned and stretched (a direction matrix and unequal spacings, so the
+/// gradient's map to world space mixes the axes), still centred on the origin.
+fn turned(p: &Plan) -> Plan {
+    let v = grid(p);
+    let mut geometry = v.geometry.clone();
+    geometry.direction = DMat3::from_euler(glam::EulerRot::XYZ, 0.4, -0.7, 0.25);
+    geometry.spacing = DVec3::new(0.05, 0.042, 0.057);
+    let half = geometry.spacing * (DVec3::from(geometry.dims.map(|n| n as f64)) - 1.0) / 2.0;
+    geometry.origin = -(geometry.direction * half);
+    Plan {
+        volume: VolumeSource::Grid(Volume::new(geometry, v.data.clone()).unwrap()),
         ..p.clone()
     }
 }
@@ -146,6 +162,10 @@ fn lane_grids_render_the_scalar_paths_bits() {
             ),
         ),
         (
+            "shaded, turned and stretched grid",
+            scene(dense, &format!("{PHONG}\n[render]\nstep = 0.5")),
+        ),
+        (
             "shaded, clip plane and isosurface",
             scene(
                 dense,
@@ -158,7 +178,10 @@ fn lane_grids_render_the_scalar_paths_bits() {
         ),
     ];
     for (name, text) in cases {
-        let p = plan(&text);
+        let p = match name.contains("turned") {
+            true => turned(&plan(&text)),
+            false => plan(&text),
+        };
         same_as_scalar(name, &p);
         if name.starts_with("sparse, s") {
             let ints: [(&str, f64, Wrap); 4] = [

@@ -6,6 +6,8 @@
 use super::GridView;
 use crate::integrate::LANES;
 use crate::volume::{ScalarType, Voxel};
+#[cfg(target_arch = "x86_64")]
+use std::arch::x86_64::*;
 
 /// Whether this CPU runs the AVX2 kernels (detected once; cached by the standard library).
 #[inline(always)]
@@ -29,6 +31,19 @@ pub enum LaneGrid<'a> {
     I8(GridView<'a, i8>),
     U16(GridView<'a, u16>),
     I16(GridView<'a, i16>),
+}
+
+impl LaneGrid<'_> {
+    /// The number of grid points.
+    pub fn points(&self) -> usize {
+        match self {
+            LaneGrid::F32(g) => g.data.len(),
+            LaneGrid::U8(g) => g.data.len(),
+            LaneGrid::I8(g) => g.data.len(),
+            LaneGrid::U16(g) => g.data.len(),
+            LaneGrid::I16(g) => g.data.len(),
+        }
+    }
 }
 
 impl<'a, T: Voxel> GridView<'a, T> {
@@ -72,23 +87,15 @@ impl<'a, T: Voxel> GridView<'a, T> {
     }
 }
 
-/// The trilinear samples of `g` at the index positions `(o + d t).as_vec3()` of the ray
-/// distances in `ts` (in f64, then rounded to f32), as [`GridView::trilinear`] gives them;
-/// None where a 4-byte read of an 8-bit grid's x pair would pass the slice's end (at the
-/// grid's last points: the scalar path takes those).
+/// The positions `(o + d t).as_vec3()` of the ray distances in `ts` (in f64, product then
+/// sum, rounded to f32), one vector per axis, as the scalar path computes them.
 ///
 /// # Safety
-/// The CPU has AVX2 ([`available`]) and `g` is a [`LaneGrid`]'s.
+/// The CPU has AVX2 ([`available`]).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[inline]
-pub unsafe fn values<T: Voxel>(
-    g: &GridView<T>,
-    o: glam::DVec3,
-    d: glam::DVec3,
-    ts: &[f64; LANES],
-) -> Option<std::arch::x86_64::__m256> {
-    use std::arch::x86_64::*;
+pub unsafe fn positions(o: glam::DVec3, d: glam::DVec3, ts: &[f64; LANES]) -> [__m256; 3] {
     // SAFETY: `ts` holds 8 f64.
     let (t_lo, t_hi) = unsafe {
         (
@@ -96,21 +103,48 @@ pub unsafe fn values<T: Voxel>(
             _mm256_loadu_pd(ts.as_ptr().add(4)),
         )
     };
-    // One axis of the positions: o + d t in f64 (product, then sum), rounded to f32, then
-    // clamped like `Vec3::clamp(ZERO, max)`: max(p, 0) gives 0 for NaN (the second
-    // operand), then min(p, max).
-    let axis = |o: f64, d: f64, max: f32| {
+    let axis = |o: f64, d: f64| {
         let (o, d) = (_mm256_set1_pd(o), _mm256_set1_pd(d));
         let lo = _mm256_cvtpd_ps(_mm256_add_pd(o, _mm256_mul_pd(d, t_lo)));
         let hi = _mm256_cvtpd_ps(_mm256_add_pd(o, _mm256_mul_pd(d, t_hi)));
-        let p = _mm256_set_m128(hi, lo);
+        _mm256_set_m128(hi, lo)
+    };
+    [axis(o.x, d.x), axis(o.y, d.y), axis(o.z, d.z)]
+}
+
+/// The cells of [`LANES`] index positions in a grid: per lane the index of the cell's lower
+/// corner and the position's fraction in it along each axis, as [`GridView::trilinear`]
+/// finds them.
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
+pub struct Cells {
+    base: __m256i,
+    f: [__m256; 3],
+    /// The grid's y and z steps between points.
+    steps: [usize; 2],
+}
+
+/// The [`Cells`] of `g` at the index positions of the ray distances `ts` ([`positions`]).
+///
+/// # Safety
+/// The CPU has AVX2 ([`available`]) and `g` is a [`LaneGrid`]'s.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub unsafe fn cells<T: Voxel>(
+    g: &GridView<T>,
+    o: glam::DVec3,
+    d: glam::DVec3,
+    ts: &[f64; LANES],
+) -> Cells {
+    // SAFETY: the caller's contract.
+    let [px, py, pz] = unsafe { positions(o, d, ts) };
+    // Clamped like `Vec3::clamp(ZERO, max)`: max(p, 0) gives 0 for NaN (the second
+    // operand), then min(p, max).
+    let clamp = |p: __m256, max: f32| {
         _mm256_min_ps(_mm256_max_ps(p, _mm256_setzero_ps()), _mm256_set1_ps(max))
     };
-    let (px, py, pz) = (
-        axis(o.x, d.x, g.max.x),
-        axis(o.y, d.y, g.max.y),
-        axis(o.z, d.z, g.max.z),
-    );
+    let (px, py, pz) = (clamp(px, g.max.x), clamp(py, g.max.y), clamp(pz, g.max.z));
     // The cell's lower corner (truncation; p >= 0) capped at the last cell, and the fraction.
     let corner = |p: __m256, last: u32| {
         _mm256_min_epi32(_mm256_cvttps_epi32(p), _mm256_set1_epi32(last as i32))
@@ -131,6 +165,28 @@ pub unsafe fn values<T: Voxel>(
         cx,
         _mm256_mullo_epi32(nx, _mm256_add_epi32(cy, _mm256_mullo_epi32(ny, cz))),
     );
+    Cells {
+        base,
+        f: [fx, fy, fz],
+        steps: [g.step[1], g.step[2]],
+    }
+}
+
+/// The trilinear samples of `g` in `cells`, as [`GridView::trilinear`] gives them; None
+/// where a 4-byte read of an 8-bit grid's x pair would pass the slice's end (at the grid's
+/// last points: the scalar path takes those).
+///
+/// # Safety
+/// The CPU has AVX2 ([`available`]), `g` is a [`LaneGrid`]'s and `cells` are `g`'s.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub unsafe fn values<T: Voxel>(g: &GridView<T>, cells: &Cells) -> Option<__m256> {
+    let Cells {
+        base,
+        f: [fx, fy, fz],
+        ..
+    } = *cells;
     let [_, sy, sz] = g.step.map(|s| s as i32);
     if matches!(T::TYPE, ScalarType::U8 | ScalarType::I8) {
         // The largest pair start is base + sy + sz; its 4-byte read ends 3 bytes later.
@@ -192,12 +248,81 @@ pub unsafe fn values<T: Voxel>(
             }
         }
     };
-    let lerp =
-        |a: __m256, b: __m256, t: __m256| _mm256_add_ps(a, _mm256_mul_ps(_mm256_sub_ps(b, a), t));
     let x = |o: i32| {
         let (a, b) = pair(o);
         lerp(a, b, fx)
     };
     let (x00, x10, x01, x11) = (x(0), x(sy), x(sz), x(sz + sy));
     Some(lerp(lerp(x00, x10, fy), lerp(x01, x11, fy), fz))
+}
+
+/// `a + (b - a) t`, as [`super::Lerp`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn lerp(a: __m256, b: __m256, t: __m256) -> __m256 {
+    _mm256_add_ps(a, _mm256_mul_ps(_mm256_sub_ps(b, a), t))
+}
+
+/// The trilinear interpolation of the grid points' `points` (one `Vec4` per point, such as
+/// [`GridView::point_gradients`]) in the lanes of `lanes` (bit j for lane j; the others are
+/// 0), one vector per channel, with per lane the operations of [`GridView::trilinear`] on
+/// `Vec4`; two lanes at a time (one per half of a register).
+///
+/// # Safety
+/// The CPU has AVX2 ([`available`]), `cells` are a [`LaneGrid`]'s and `points` has one
+/// entry per point of that grid.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub unsafe fn point_values(points: &[glam::Vec4], cells: &Cells, lanes: u32) -> [__m256; 4] {
+    let [sy, sz] = cells.steps;
+    let mut base = [0i32; LANES];
+    // SAFETY: 8 i32.
+    unsafe { _mm256_storeu_si256(base.as_mut_ptr().cast(), cells.base) };
+    let ptr = points.as_ptr().cast::<f32>();
+    let zero = _mm256_setzero_ps();
+    // Per pair of lanes (j, j + 1): [lane j's Vec4 | lane j + 1's].
+    let pair = |j: usize| {
+        if lanes >> j & 0b11 == 0 {
+            return zero;
+        }
+        // Each lane's fraction along an axis, in its half.
+        let idx = _mm256_setr_epi32(
+            j as i32,
+            j as i32,
+            j as i32,
+            j as i32,
+            1 + j as i32,
+            1 + j as i32,
+            1 + j as i32,
+            1 + j as i32,
+        );
+        let [fx, fy, fz] = cells.f.map(|f| _mm256_permutevar8x32_ps(f, idx));
+        // The x pair of corner o: both lanes' (v(o), v(o + 1)), one 32-byte read each.
+        // SAFETY: base + o + 1 <= the last cell's far corner, a point of the grid.
+        let x = |o: usize| unsafe {
+            let a = _mm256_loadu_ps(ptr.add(4 * (base[j] as usize + o)));
+            let b = _mm256_loadu_ps(ptr.add(4 * (base[j + 1] as usize + o)));
+            lerp(
+                _mm256_permute2f128_ps::<0x20>(a, b),
+                _mm256_permute2f128_ps::<0x31>(a, b),
+                fx,
+            )
+        };
+        let (x00, x10, x01, x11) = (x(0), x(sy), x(sz), x(sz + sy));
+        lerp(lerp(x00, x10, fy), lerp(x01, x11, fy), fz)
+    };
+    let (p01, p23, p45, p67) = (pair(0), pair(2), pair(4), pair(6));
+    // To one vector per channel: [x0 x2 y0 y2 | x1 x3 y1 y3] and so on, then lane order.
+    let (a, b) = (_mm256_unpacklo_ps(p01, p23), _mm256_unpackhi_ps(p01, p23));
+    let (c, d) = (_mm256_unpacklo_ps(p45, p67), _mm256_unpackhi_ps(p45, p67));
+    let order = _mm256_setr_epi32(0, 4, 1, 5, 2, 6, 3, 7);
+    [
+        _mm256_shuffle_ps::<0b01_00_01_00>(a, c),
+        _mm256_shuffle_ps::<0b11_10_11_10>(a, c),
+        _mm256_shuffle_ps::<0b01_00_01_00>(b, d),
+        _mm256_shuffle_ps::<0b11_10_11_10>(b, d),
+    ]
+    .map(|v| _mm256_permutevar8x32_ps(v, order))
 }
