@@ -214,13 +214,11 @@ mod tests {
                             let color = Vec3::new(0.9, (k * 0.1).fract(), 0.2);
                             (color, gradient, Vec3::new(k * 0.1, 1.0 - k * 0.05, 0.5))
                         };
-                        let mut s = [[[0.0f32; LANES]; 3]; 3];
-                        for j in 0..LANES {
-                            let (c, g, x) = sample(j);
-                            for ch in 0..3 {
-                                (s[0][ch][j], s[1][ch][j], s[2][ch][j]) = (c[ch], g[ch], x[ch]);
-                            }
-                        }
+                        let samples: [_; LANES] = std::array::from_fn(sample);
+                        // Per input (colour, gradient, position), per channel, the lanes.
+                        let s: [[[f32; LANES]; 3]; 3] = std::array::from_fn(|k| {
+                            std::array::from_fn(|ch| samples.map(|(c, g, x)| [c, g, x][k][ch]))
+                        });
                         let mut out = [[0.0f32; LANES]; 3];
                         // SAFETY: AVX2 is available; 8 f32 per channel.
                         unsafe {
@@ -229,8 +227,7 @@ mod tests {
                                 _mm256_storeu_ps(o.as_mut_ptr(), v);
                             }
                         }
-                        for j in 0..LANES {
-                            let (c, g, x) = sample(j);
+                        for (j, &(c, g, x)) in samples.iter().enumerate() {
                             let want = ray.shade(c, g, x).to_array().map(f32::to_bits);
                             let got = [0, 1, 2].map(|ch| out[ch][j].to_bits());
                             assert_eq!(
