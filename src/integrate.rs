@@ -215,29 +215,29 @@ pub trait Source {
         dts: &[f64; LANES],
         model: OpticalModel,
         tabulated: Option<f64>,
-    ) -> [Segment; LANES] {
-        let none = (0, [Segment::EMPTY; LANES]);
-        segments_left(self, none, ts, dts, model, tabulated)
+        out: &mut [Segment; LANES],
+    ) {
+        segments_left(self, 0, out, ts, dts, model, tabulated)
     }
 }
 
-/// A block's `segments` with the lanes not `done` (bit j for lane j) filled in from
+/// A block's segments `out` with the lanes not `done` (bit j for lane j) filled in from
 /// [`segment_for`] of [`Source::at`]: what a [`Source::segments`] leaves to the scalar path.
 #[inline(always)]
 pub fn segments_left<S: Source + ?Sized>(
     source: &S,
-    (done, mut segments): (u32, [Segment; LANES]),
+    done: u32,
+    out: &mut [Segment; LANES],
     ts: &[f64; LANES],
     dts: &[f64; LANES],
     model: OpticalModel,
     tabulated: Option<f64>,
-) -> [Segment; LANES] {
-    for j in 0..LANES {
+) {
+    for (j, segment) in out.iter_mut().enumerate() {
         if done & (1 << j) == 0 {
-            segments[j] = segment_for(model, source.at(ts[j]), dts[j], tabulated);
+            *segment = segment_for(model, source.at(ts[j]), dts[j], tabulated);
         }
     }
-    segments
 }
 
 /// A closure as a [`Source`] (not batched).
@@ -406,6 +406,7 @@ fn march_blocks(
 ) -> bool {
     let tabulated = tabulated_step(s, step);
     let mut k = range.start;
+    let mut segments = [Segment::EMPTY; LANES];
     while k < range.end {
         let n = (range.end - k).min(LANES as u64) as usize;
         let (mut ts, mut dts) = ([0.0; LANES], [0.0; LANES]);
@@ -413,7 +414,7 @@ fn march_blocks(
             let (tm, dt) = segment_or_empty(t0, t1, step, k + j.min(n - 1) as u64);
             (ts[j], dts[j]) = (sample_distance(tm, dt, at), dt);
         }
-        let segments = source.segments(&ts, &dts, s.model, tabulated);
+        source.segments(&ts, &dts, s.model, tabulated, &mut segments);
         for j in 0..n {
             // What `segment` keeps: a length > 0.
             if dts[j] > 0.0 {

@@ -39,13 +39,6 @@ pub struct TableLanes<'a> {
 #[repr(C, align(32))]
 struct Row([f32; 8]);
 
-/// The segments of a block, and which lanes hold one (bit j for lane j); the others are
-/// for the scalar path.
-pub struct Block {
-    pub segments: [Segment; LANES],
-    pub done: u32,
-}
-
 /// The trilinear values of `grid` at the index positions `o + d t` of the distances `ts`
 /// (None on a CPU without AVX2, or where `avx2::values` leaves the block to the scalar
 /// path), for the bench's sampling ceiling.
@@ -148,21 +141,29 @@ impl<'a> TableLanes<'a> {
 
     /// The segments of the samples at the ray distances `ts` (index position `o + d t`),
     /// `dts` long, of the emission-absorption model with the opacity of [`Self::step`]
-    /// tabulated.
+    /// tabulated, into `out`: the lanes it returns (bit j for lane j); the others are for
+    /// the scalar path.
     #[inline(always)]
-    pub fn block(&self, o: DVec3, d: DVec3, ts: &[f64; LANES], dts: &[f64; LANES]) -> Block {
+    pub fn block(
+        &self,
+        o: DVec3,
+        d: DVec3,
+        ts: &[f64; LANES],
+        dts: &[f64; LANES],
+        out: &mut [Segment; LANES],
+    ) -> u32 {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `new` checked AVX2.
         unsafe {
-            self.kernel(o, d, ts, dts, None)
+            self.kernel(o, d, ts, dts, None, out)
         }
         #[cfg(not(target_arch = "x86_64"))]
         unreachable!("no TableLanes without AVX2")
     }
 
-    /// [`Self::block`] with each sample of positive extinction shaded by `shading` as the
-    /// scalar path shades it; the ray is `world` (origin, direction) in world space. Without
-    /// gradients ([`Self::new`]) every lane is left to the scalar path.
+    /// [`Self::block`] with each sample of positive extinction shaded as the scalar path
+    /// shades it: by the `shade` of a ray whose origin and direction in world space follow.
+    /// Without gradients ([`Self::new`]) every lane is left to the scalar path.
     #[inline(always)]
     pub fn shaded_block(
         &self,
@@ -170,13 +171,13 @@ impl<'a> TableLanes<'a> {
         d: DVec3,
         ts: &[f64; LANES],
         dts: &[f64; LANES],
-        shading: &RayShading,
-        world: (DVec3, DVec3),
-    ) -> Block {
+        shade: (&RayShading, DVec3, DVec3),
+        out: &mut [Segment; LANES],
+    ) -> u32 {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `new` checked AVX2.
         unsafe {
-            self.kernel(o, d, ts, dts, Some((shading, world)))
+            self.kernel(o, d, ts, dts, Some(shade), out)
         }
         #[cfg(not(target_arch = "x86_64"))]
         unreachable!("no TableLanes without AVX2")
@@ -190,17 +191,15 @@ impl<'a> TableLanes<'a> {
         d: DVec3,
         ts: &[f64; LANES],
         dts: &[f64; LANES],
-        shader: Option<(&RayShading, (DVec3, DVec3))>,
-    ) -> Block {
+        shader: Option<(&RayShading, DVec3, DVec3)>,
+        out: &mut [Segment; LANES],
+    ) -> u32 {
         use std::arch::x86_64::*;
         // SAFETY: the caller's contract.
         let (cells, v) = unsafe { lane_values(&self.grid, o, d, ts) };
         let v = v.filter(|_| shader.is_none() || self.gradients.is_some());
         let Some(v) = v else {
-            return Block {
-                segments: [Segment::EMPTY; LANES],
-                done: 0,
-            };
+            return 0;
         };
         let (lo, per_bin) = (self.lo, self.per_bin);
         // Per half of the lanes (f64): the bin position u = (v - lo) per_bin, whether it is
@@ -253,7 +252,6 @@ impl<'a> TableLanes<'a> {
             _mm_storeu_ps(fs.as_mut_ptr().add(4), f_hi);
         }
         let mut done = m_hi << 4 | m_lo;
-        let mut segments = [Segment::EMPTY; LANES];
         let (zero, inf) = (_mm_setzero_ps(), _mm_set1_ps(f32::INFINITY));
         // Per lane, the four channels (colour, step opacity) of its bin at once: start +
         // change f; a NaN opacity (exact bin, none tabulated) or one below 0 is left.
@@ -273,7 +271,7 @@ impl<'a> TableLanes<'a> {
                 done &= !(1 << j);
             }
         }
-        if let (Some((shading, (wo, wd))), Some((points, m))) = (shader, self.gradients) {
+        if let (Some((shading, wo, wd)), Some((points, m))) = (shader, self.gradients) {
             // The scalar path shades where the extinction is positive, with the gradient
             // taken there only: the points' trilinear gradient mapped to world space
             // (`Mat3 * Vec3`: (x_axis g.x + y_axis g.y) + z_axis g.z), at the world position.
@@ -335,12 +333,12 @@ impl<'a> TableLanes<'a> {
                     _mm256_mul_pd(_mm256_cvtps_pd(color), _mm256_set1_pd(alpha)),
                 )
             };
-            segments[j] = Segment {
+            out[j] = Segment {
                 radiance: DVec3::new(r[0], r[1], r[2]),
                 transmittance: 1.0 - alpha,
             };
         }
-        Block { segments, done }
+        done
     }
 }
 
@@ -399,12 +397,13 @@ mod tests {
             let d = DVec3::new(0.6, 0.33 - 0.01 * r as f64, 0.7).normalize();
             let ts: [f64; LANES] = std::array::from_fn(|j| 0.5 + step * j as f64 + 0.01 * r as f64);
             let dts: [f64; LANES] = std::array::from_fn(|j| if j == 3 { 0.5 * step } else { step });
-            let block = lanes.block(o, d, &ts, &dts);
+            let mut segments = [Segment::EMPTY; LANES];
+            let done = lanes.block(o, d, &ts, &dts, &mut segments);
             for (j, t) in ts.iter().enumerate() {
                 let v = field.sample((o + d * *t).as_vec3());
-                if block.done & (1 << j) != 0 {
+                if done & (1 << j) != 0 {
                     assert_eq!(
-                        Some(block.segments[j]),
+                        Some(segments[j]),
                         scalar_segment(&table, v),
                         "ray {r} lane {j} v {v}"
                     );

@@ -19,7 +19,7 @@ use crate::integrate::{
     march_source, segment_count, segments, segments_left, tabulated_length, Accumulator,
     MarchSettings, PreintegrationTable, Sample, Source, LANES, TABLE_RESOLUTION,
 };
-use crate::lanes::{Block, TableLanes};
+use crate::lanes::TableLanes;
 use crate::overlay::{cell_cubic, cell_gradient, cubic_roots, walk_cells, Overlays, ScalarClip};
 use crate::plan::{Plan, Scattering, VolumeSource};
 use crate::scatter::{choose_shadow_method, Extinction, ShadowRays, TransmittanceGrid};
@@ -729,25 +729,25 @@ impl<F: Field> Source for RaySource<'_, F> {
         dts: &[f64; LANES],
         model: OpticalModel,
         tabulated: Option<f64>,
-    ) -> [Segment; LANES] {
+        out: &mut [Segment; LANES],
+    ) {
         // The lanes hold the emission-absorption model at the frame's step (which the
         // fixed-step integrators they are chosen for always ask for).
         let lanes =
             self.setup.lanes.as_ref().filter(|l| {
                 model == OpticalModel::EmissionAbsorption && tabulated == Some(l.step())
             });
-        let block = lanes.map_or((0, [Segment::EMPTY; LANES]), |l| {
+        let done = lanes.map_or(0, |l| {
             let (o, d) = (self.m.origin, self.m.dir);
-            let Block { segments, done } = match &self.shading {
-                None => l.block(o, d, ts, dts),
-                Some(shading) => {
-                    let world = (self.ray.origin, self.ray.direction);
-                    l.shaded_block(o, d, ts, dts, shading, world)
+            match &self.shading {
+                None => l.block(o, d, ts, dts, out),
+                Some(s) => {
+                    let shade = (s, self.ray.origin, self.ray.direction);
+                    l.shaded_block(o, d, ts, dts, shade, out)
                 }
-            };
-            (done, segments)
+            }
         });
-        segments_left(self, block, ts, dts, model, tabulated)
+        segments_left(self, done, out, ts, dts, model, tabulated)
     }
 }
 
