@@ -142,7 +142,9 @@ impl<'a> TableLanes<'a> {
     /// The segments of the samples at the ray distances `ts` (index position `o + d t`),
     /// `dts` long, of the emission-absorption model with the opacity of [`Self::step`]
     /// tabulated, into `out`: the lanes it returns (bit j for lane j); the others are for
-    /// the scalar path.
+    /// the scalar path. With `shade`, each sample of positive extinction is shaded as the
+    /// scalar path shades it, by that ray shading of a ray whose origin and direction in
+    /// world space follow (without gradients, [`Self::new`], every lane is left).
     #[inline(always)]
     pub fn block(
         &self,
@@ -150,34 +152,13 @@ impl<'a> TableLanes<'a> {
         d: DVec3,
         ts: &[f64; LANES],
         dts: &[f64; LANES],
+        shade: Option<(&RayShading, DVec3, DVec3)>,
         out: &mut [Segment; LANES],
     ) -> u32 {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `new` checked AVX2.
         unsafe {
-            self.kernel(o, d, ts, dts, None, out)
-        }
-        #[cfg(not(target_arch = "x86_64"))]
-        unreachable!("no TableLanes without AVX2")
-    }
-
-    /// [`Self::block`] with each sample of positive extinction shaded as the scalar path
-    /// shades it: by the `shade` of a ray whose origin and direction in world space follow.
-    /// Without gradients ([`Self::new`]) every lane is left to the scalar path.
-    #[inline(always)]
-    pub fn shaded_block(
-        &self,
-        o: DVec3,
-        d: DVec3,
-        ts: &[f64; LANES],
-        dts: &[f64; LANES],
-        shade: (&RayShading, DVec3, DVec3),
-        out: &mut [Segment; LANES],
-    ) -> u32 {
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: `new` checked AVX2.
-        unsafe {
-            self.kernel(o, d, ts, dts, Some(shade), out)
+            self.kernel(o, d, ts, dts, shade, out)
         }
         #[cfg(not(target_arch = "x86_64"))]
         unreachable!("no TableLanes without AVX2")
@@ -398,7 +379,7 @@ mod tests {
             let ts: [f64; LANES] = std::array::from_fn(|j| 0.5 + step * j as f64 + 0.01 * r as f64);
             let dts: [f64; LANES] = std::array::from_fn(|j| if j == 3 { 0.5 * step } else { step });
             let mut segments = [Segment::EMPTY; LANES];
-            let done = lanes.block(o, d, &ts, &dts, &mut segments);
+            let done = lanes.block(o, d, &ts, &dts, None, &mut segments);
             for (j, t) in ts.iter().enumerate() {
                 let v = field.sample((o + d * *t).as_vec3());
                 if done & (1 << j) != 0 {

@@ -738,14 +738,8 @@ impl<F: Field> Source for RaySource<'_, F> {
                 model == OpticalModel::EmissionAbsorption && tabulated == Some(l.step())
             });
         let done = lanes.map_or(0, |l| {
-            let (o, d) = (self.m.origin, self.m.dir);
-            match &self.shading {
-                None => l.block(o, d, ts, dts, out),
-                Some(s) => {
-                    let shade = (s, self.ray.origin, self.ray.direction);
-                    l.shaded_block(o, d, ts, dts, shade, out)
-                }
-            }
+            let shade = (self.shading.as_ref()).map(|s| (s, self.ray.origin, self.ray.direction));
+            l.block(self.m.origin, self.m.dir, ts, dts, shade, out)
         });
         segments_left(self, done, out, ts, dts, model, tabulated)
     }
