@@ -1,9 +1,10 @@
 //! Eight emission-absorption segments at once along a ray through a grid of f32 or 8- or
 //! 16-bit integers classified by a [`ClassTable`], with AVX2: trilinear values
-//! (`volume/grid/avx2.rs`), the table's colour and step opacity, and
-//! [`Segment::absorbing`], per lane the same IEEE operations as the scalar path (so frames
-//! do not depend on the CPU). Lanes the table does not cover (exact bins, values outside
-//! it, no step opacity, a segment shorter than the step) are left to the scalar path.
+//! (`volume/grid/avx2.rs`), the table's colour and step opacity, optionally the stored
+//! gradients and Phong shading (`shade/avx2.rs`), and [`Segment::absorbing`], per lane the
+//! same IEEE operations as the scalar path (so frames do not depend on the CPU). Lanes the
+//! table does not cover (exact bins, values outside it, no step opacity, a segment shorter
+//! than the step) are left to the scalar path.
 
 use crate::accel::VisibleRanges;
 use crate::integrate::{Segment, LANES};
