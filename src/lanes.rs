@@ -177,9 +177,12 @@ impl<'a> TableLanes<'a> {
         out: &mut [Segment; LANES],
     ) -> u32 {
         use std::arch::x86_64::*;
+        // Shading needs the stored gradients: without them every lane is left.
+        if shader.is_some() && self.gradients.is_none() {
+            return 0;
+        }
         // SAFETY: the caller's contract.
         let (cells, v) = unsafe { lane_values(&self.grid, o, d, ts) };
-        let v = v.filter(|_| shader.is_none() || self.gradients.is_some());
         let Some(v) = v else {
             return 0;
         };
