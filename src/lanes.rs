@@ -3,13 +3,13 @@
 //! (`volume/grid/avx2.rs`), the table's colour and step opacity, optionally the stored
 //! gradients and Phong shading (`shade/avx2.rs`), and [`Segment::absorbing`], per lane the
 //! same IEEE operations as the scalar path (so frames do not depend on the CPU). Lanes the
-//! table does not cover (exact bins, values outside it, no step opacity, a segment shorter
-//! than the step) are left to the scalar path.
+//! table does not cover (exact bins and sub-bins, values outside it, no step opacity, a
+//! segment shorter than the step) are left to the scalar path.
 
 use crate::accel::VisibleRanges;
 use crate::integrate::{Segment, LANES};
 use crate::shade::RayShading;
-use crate::transfer::{ClassTable, CLASS_TABLE_BINS};
+use crate::transfer::{refine, ClassTable, CLASS_TABLE_BINS, FINE_BINS};
 use crate::volume::grid::avx2::{self, LaneGrid};
 use glam::{DVec3, Mat3, Vec4};
 
@@ -25,7 +25,10 @@ pub struct TableLanes<'a> {
     /// opacity for it.
     lo: f64,
     per_bin: f64,
+    /// Per bin, then per sub-bin of the refined bins (the table's layout).
     rows: Vec<Row>,
+    /// Per bin: where its sub-bins start in `rows` (0: not refined).
+    refined: Vec<u32>,
     /// Per bin: extinction at its start and its change (0 where the row is empty), which
     /// decide which samples shading sees.
     sigma: Vec<[f32; 2]>,
@@ -102,14 +105,28 @@ impl<'a> TableLanes<'a> {
         if gradients.is_some_and(|(g, _)| g.len() != grid.points()) {
             return None;
         }
-        let (transfer, lo, per_bin, bins) = table.parts();
+        let (transfer, lo, per_bin, bins, refined) = table.parts();
+        // Each row's bin positions: a bin's, or a sub-bin's of it.
+        let mut spans: Vec<(f64, f64)> = (0..CLASS_TABLE_BINS)
+            .map(|i| (i as f64, i as f64 + 1.0))
+            .collect();
+        spans.resize(bins.len(), (0.0, 0.0));
+        let fine = 1.0 / FINE_BINS as f64;
+        for (i, &at) in refined.iter().enumerate().filter(|(_, &at)| at != 0) {
+            for k in 0..FINE_BINS {
+                let u = i as f64 + k as f64 * fine;
+                spans[at as usize + k] = (u, u + fine);
+            }
+        }
         // An exact bin where the transfer function is transparent (with a hundredth of a
         // bin to spare on each side) gives empty segments, which compositing skips: no need
         // to evaluate it (values at a node, such as the zeros around a CT scan, are common).
         let visible = VisibleRanges::of(transfer, None);
-        let at = |i: f64| (lo + i / per_bin) as f32;
-        let transparent = |i: usize| {
-            let bin = (at(i as f64 - 0.01), at(i as f64 + 1.01));
+        let at = |u: f64| (lo + u / per_bin) as f32;
+        let transparent = |r: usize| {
+            let (a, b) = spans[r];
+            let margin = 0.01 * (b - a);
+            let bin = (at(a - margin), at(b + margin));
             visible.as_ref().is_some_and(|v| !v.intersects(bin))
         };
         let (rows, sigma) = bins
@@ -129,6 +146,7 @@ impl<'a> TableLanes<'a> {
             lo,
             per_bin,
             rows,
+            refined: refined.to_vec(),
             sigma,
             step,
             gradients,
@@ -216,6 +234,7 @@ impl<'a> TableLanes<'a> {
                 _mm256_movemask_pd(_mm256_and_pd(inside, full)) as u32,
                 bin,
                 f,
+                u,
             )
         };
         // SAFETY: `dts` holds 8 f64.
@@ -225,24 +244,29 @@ impl<'a> TableLanes<'a> {
                 _mm256_loadu_pd(dts.as_ptr().add(4)),
             )
         };
-        let (m_lo, bin_lo, f_lo) = half(_mm256_castps256_ps128(v), dt_lo);
-        let (m_hi, bin_hi, f_hi) = half(_mm256_extractf128_ps::<1>(v), dt_hi);
+        let (m_lo, bin_lo, f_lo, u_lo) = half(_mm256_castps256_ps128(v), dt_lo);
+        let (m_hi, bin_hi, f_hi, u_hi) = half(_mm256_extractf128_ps::<1>(v), dt_hi);
         let mut bins = [0i32; LANES];
         let mut fs = [0.0f32; LANES];
-        // SAFETY: 4 i32 and 4 f32 per half.
+        let mut us = [0.0f64; LANES];
+        // SAFETY: 4 i32, 4 f32 and 4 f64 per half.
         unsafe {
             _mm_storeu_si128(bins.as_mut_ptr().cast(), bin_lo);
             _mm_storeu_si128(bins.as_mut_ptr().add(4).cast(), bin_hi);
             _mm_storeu_ps(fs.as_mut_ptr(), f_lo);
             _mm_storeu_ps(fs.as_mut_ptr().add(4), f_hi);
+            _mm256_storeu_pd(us.as_mut_ptr(), u_lo);
+            _mm256_storeu_pd(us.as_mut_ptr().add(4), u_hi);
         }
         let mut done = m_hi << 4 | m_lo;
         let (zero, inf) = (_mm_setzero_ps(), _mm_set1_ps(f32::INFINITY));
         // Per lane, the four channels (colour, step opacity) of its bin at once: start +
-        // change f; a NaN opacity (exact bin, none tabulated) or one below 0 is left.
+        // change f; where the bin is exact and refined, of its sub-bin (`refine`, as the
+        // scalar path finds it); a NaN opacity (exact, none tabulated) or one below 0 is
+        // left. `rows` holds the row of each lane's bin or sub-bin.
         let mut xs = [zero; LANES];
-        for j in 0..LANES {
-            let row = &self.rows[bins[j] as usize].0;
+        let lerp = |row: usize, f: f32| {
+            let row = &self.rows[row].0;
             // SAFETY: a row is 8 f32.
             let (start, change) = unsafe {
                 (
@@ -250,10 +274,20 @@ impl<'a> TableLanes<'a> {
                     _mm_loadu_ps(row.as_ptr().add(4)),
                 )
             };
-            xs[j] = _mm_add_ps(start, _mm_mul_ps(change, _mm_set1_ps(fs[j])));
-            let alpha = _mm_cvtss_f32(_mm_shuffle_ps::<0b11_11_11_11>(xs[j], xs[j]));
+            let x = _mm_add_ps(start, _mm_mul_ps(change, _mm_set1_ps(f)));
+            (x, _mm_cvtss_f32(_mm_shuffle_ps::<0b11_11_11_11>(x, x)))
+        };
+        let mut rows = bins.map(|b| b as usize);
+        for j in 0..LANES {
+            let (x, alpha) = lerp(rows[j], fs[j]);
+            xs[j] = x;
             if !(alpha >= 0.0) {
-                done &= !(1 << j);
+                let (row, f) = refine(&self.refined, rows[j], us[j]);
+                let (x, alpha) = lerp(row, f);
+                (rows[j], fs[j], xs[j]) = (row, f, x);
+                if !(alpha >= 0.0) {
+                    done &= !(1 << j);
+                }
             }
         }
         if let (Some((shading, wo, wd)), Some((points, m))) = (shader, self.gradients) {
@@ -263,7 +297,7 @@ impl<'a> TableLanes<'a> {
             let mut lit = 0u32;
             let mut color = [[0.0f32; LANES]; 3];
             for j in (0..LANES).filter(|j| done & (1 << j) != 0) {
-                let [s0, ds] = self.sigma[bins[j] as usize];
+                let [s0, ds] = self.sigma[rows[j]];
                 if s0 + ds * fs[j] > 0.0 {
                     lit |= 1 << j;
                     let mut c = [0.0f32; 4];
@@ -398,11 +432,69 @@ mod tests {
                 }
             }
         }
-        // Most lanes are in interpolated bins; the short segments, NaN values and the steep
-        // ramp (no step opacity tabulated) are left.
+        // Most lanes are in interpolated bins or sub-bins; the short segments, NaN values,
+        // values outside the table and the exact sub-bins at the ramp's nodes are left.
         assert!(
             checked > 150 && left >= 40,
             "{checked} checked, {left} left"
+        );
+    }
+
+    /// Lanes in the sub-bins of a steep opacity ramp are the kernel's (not the scalar
+    /// path's), and the scalar path's segments bit for bit.
+    #[test]
+    fn refined_bins_are_the_kernels() {
+        if !avx2::available() {
+            eprintln!("skipped: this CPU has no AVX2 (the scalar path is the only one)");
+            return;
+        }
+        // Values across the ramp 0.84..0.86 along x, a little different per row.
+        let dims = [64usize, 3, 3];
+        let data: Vec<f32> = (0..dims.iter().product::<usize>())
+            .map(|i| 0.835 + 0.03 * (i % 64) as f32 / 63.0 + 1e-4 * (i / 64) as f32)
+            .collect();
+        let grid = GridView::new(&data, dims);
+        let tf = TransferFunction::new(
+            Piecewise::new(&[(0.0, [0.1, 0.2, 0.8]), (1.0, [1.0, 1.0, 0.9])]).unwrap(),
+            Opacity::PerUnitDistance {
+                opacity: Piecewise::new(&[
+                    (0.0, [0.0]),
+                    (0.84, [0.0]),
+                    (0.86, [0.5]),
+                    (1.0, [0.5]),
+                ])
+                .unwrap(),
+                unit_distance: 0.5,
+            },
+        );
+        let step = 0.37;
+        let table = ClassTable::build(&tf, Some(step)).unwrap();
+        let lanes = TableLanes::new(grid.lane_grid().unwrap(), &table, step, None).unwrap();
+        let field = Trilinear(grid);
+        let (mut ramp, mut ramp_done) = (0, 0);
+        for r in 0..40 {
+            let o = DVec3::new(0.1, 0.2 + 0.04 * r as f64, 1.0 + 0.02 * r as f64);
+            let d = DVec3::X;
+            for b in 0..20 {
+                let ts: [f64; LANES] =
+                    std::array::from_fn(|j| step * (8 * b + j) as f64 + 0.013 * r as f64);
+                let dts = [step; LANES];
+                let mut segments = [Segment::EMPTY; LANES];
+                let done = lanes.block(o, d, &ts, &dts, None, &mut segments);
+                for (j, t) in ts.iter().enumerate() {
+                    let v = field.sample((o + d * *t).as_vec3());
+                    let inside = v > 0.8405 && v < 0.8595;
+                    ramp += inside as usize;
+                    if done & (1 << j) != 0 {
+                        ramp_done += inside as usize;
+                        assert_eq!(Some(segments[j]), scalar_segment(&table, v), "v {v}");
+                    }
+                }
+            }
+        }
+        assert!(
+            ramp > 1000 && ramp_done * 10 > ramp * 9,
+            "{ramp_done} of {ramp} in the ramp"
         );
     }
 }

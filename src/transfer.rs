@@ -238,6 +238,14 @@ impl TransferFunction {
 /// Bins of a [`ClassTable`] over the transfer function's node range.
 pub const CLASS_TABLE_BINS: usize = 4096;
 
+/// Sub-bins of a refined [`ClassTable`] bin (a power of two, so that the sub-bin position
+/// `(u - bin) FINE_BINS` is exact).
+pub const FINE_BINS: usize = 16;
+
+/// At most this many bins of a [`ClassTable`] are refined (in value order), which bounds
+/// its size at `(CLASS_TABLE_BINS + MAX_REFINED FINE_BINS)` rows.
+const MAX_REFINED: usize = 1024;
+
 /// Largest relative error a [`ClassTable`] bin may make (checked at the bin's midpoint,
 /// where linear interpolation of a smooth function errs most); other bins are exact.
 pub const CLASS_TABLE_TOLERANCE: f32 = 1e-6;
@@ -250,6 +258,11 @@ pub const CLASS_TABLE_TOLERANCE: f32 = 1e-6;
 /// errs by more than [`CLASS_TABLE_TOLERANCE`] (relative) at its midpoint. Colour is linear
 /// between nodes, so only `-ln(1 - a)` of per-unit-distance opacity is ever approximated.
 ///
+/// An exact bin is refined into [`FINE_BINS`] sub-bins under the same rules (up to
+/// [`MAX_REFINED`] bins), when some of them interpolate: a steep opacity ramp, whose
+/// extinction curves too much for a whole bin, then interpolates in all but the sub-bins at
+/// its nodes, instead of being evaluated exactly at every sample.
+///
 /// Built for a nominal step `dt`, the table also interpolates the opacity `1 - exp(-sigma_t
 /// dt)` of a segment `dt` long (what [`crate::integrate::Segment::new`] computes with an
 /// `exp`), in the interpolated bins whose midpoint it meets within
@@ -259,10 +272,84 @@ pub struct ClassTable<'a> {
     transfer: &'a TransferFunction,
     lo: f64,
     per_bin: f64,
-    /// Per bin: colour and extinction at its start, then their change over the bin, then
-    /// the nominal step's opacity at its start and its change; a NaN change of extinction
-    /// marks an exact bin, a NaN opacity one without it.
+    /// Per bin, then per sub-bin of the refined bins ([`FINE_BINS`] each, in bin order):
+    /// colour and extinction at its start, then their change over the bin, then the
+    /// nominal step's opacity at its start and its change; a NaN change of extinction marks
+    /// an exact bin, a NaN opacity one without it.
     bins: Vec<[f32; 10]>,
+    /// Per bin: where its sub-bins start in `bins` (0: not refined).
+    refined: Vec<u32>,
+}
+
+/// The bin of bin position `u` (from bin `i`, `i <= u < i + 1`): `i`, or its sub-bin where
+/// it is refined (`refined` as in [`ClassTable`]), and the fraction of it where `u` lies;
+/// the scalar path and [`crate::lanes`] both take it, for the same bits.
+#[inline(always)]
+pub(crate) fn refine(refined: &[u32], i: usize, u: f64) -> (usize, f32) {
+    match refined[i] as usize {
+        0 => (i, (u - i as f64) as f32),
+        at => {
+            // Exact: u - i is (Sterbenz), and so is the product by a power of two.
+            let w = (u - i as f64) * FINE_BINS as f64;
+            let k = (w as usize).min(FINE_BINS - 1);
+            (at + k, (w - k as f64) as f32)
+        }
+    }
+}
+
+/// A bin of a [`ClassTable`], for [`tabulate`].
+type Bin = [f32; 10];
+
+/// The bins of `[start, start + n h]`, `h` wide, as [`ClassTable`] lays them out: `xs` are
+/// the kinks, `eval` the colour and extinction of a value, `alpha` the step opacity of an
+/// extinction. Exact bins have a NaN extinction change.
+fn tabulate(
+    xs: &[f32],
+    eval: &impl Fn(f32) -> [f32; 4],
+    alpha: &impl Fn(f32) -> f32,
+    (start, h, n): (f64, f64, usize),
+) -> Vec<Bin> {
+    let at = |i: f64| (start + i * h) as f32;
+    let ends: Vec<[f32; 4]> = (0..=n).map(|i| eval(at(i as f64))).collect();
+    let mids: Vec<[f32; 4]> = (0..n).map(|i| eval(at(i as f64 + 0.5))).collect();
+    let mut exact = vec![false; n];
+    for &x in xs {
+        let u = (x as f64 - start) / h;
+        let (a, b) = ((u - 1e-3).floor(), (u + 1e-3).floor());
+        for i in [a, b] {
+            if i >= 0.0 && (i as usize) < n {
+                exact[i as usize] = true;
+            }
+        }
+    }
+    (0..n)
+        .map(|i| {
+            let (a, b, mid) = (ends[i], ends[i + 1], mids[i]);
+            let e = exact[i]
+                || (0..4).any(|k| {
+                    let lin = 0.5 * (a[k] + b[k]);
+                    !(a[k].is_finite() && b[k].is_finite())
+                        || (lin - mid[k]).abs() > CLASS_TABLE_TOLERANCE * mid[k].abs()
+                });
+            let mut bin = [0.0; 10];
+            for k in 0..4 {
+                bin[k] = a[k];
+                bin[4 + k] = b[k] - a[k];
+            }
+            let (a0, a1) = (alpha(a[3]), alpha(b[3]));
+            let mid = alpha(mid[3]);
+            let lin = 0.5 * (a0 + a1);
+            (bin[8], bin[9]) = if (lin - mid).abs() <= CLASS_TABLE_TOLERANCE * mid {
+                (a0, a1 - a0)
+            } else {
+                (f32::NAN, f32::NAN)
+            };
+            if e {
+                bin[7] = f32::NAN;
+            }
+            bin
+        })
+        .collect()
 }
 
 impl<'a> ClassTable<'a> {
@@ -279,63 +366,50 @@ impl<'a> ClassTable<'a> {
         if !(h > 0.0) || !((lo + h) as f32 > lo as f32) {
             return None;
         }
-        let at = |i: f64| (lo + i * h) as f32;
         let eval = |v: f32| {
             let (c, s) = transfer.classify(v);
             [c.x, c.y, c.z, s]
         };
-        let ends: Vec<[f32; 4]> = (0..=n).map(|i| eval(at(i as f64))).collect();
-        let mids: Vec<[f32; 4]> = (0..n).map(|i| eval(at(i as f64 + 0.5))).collect();
-        let mut exact = vec![false; n];
-        for x in xs {
-            let u = (x as f64 - lo) / h;
-            let (a, b) = ((u - 1e-3).floor(), (u + 1e-3).floor());
-            for i in [a, b] {
-                if i >= 0.0 && (i as usize) < n {
-                    exact[i as usize] = true;
+        let alpha = |sigma: f32| step.map_or(f32::NAN, |dt| opacity(sigma as f64 * dt) as f32);
+        let mut bins = tabulate(&xs, &eval, &alpha, (lo, h, n));
+        let mut refined = vec![0u32; n];
+        let fine_h = h / FINE_BINS as f64;
+        for i in 0..n {
+            if bins.len() >= n + MAX_REFINED * FINE_BINS {
+                break;
+            }
+            // Sub-bins of a bin too narrow for f32 values would repeat its ends.
+            let start = lo + i as f64 * h;
+            if bins[i][7].is_nan() && (start + fine_h) as f32 > start as f32 {
+                let fine = tabulate(&xs, &eval, &alpha, (start, fine_h, FINE_BINS));
+                if fine.iter().any(|b| !b[7].is_nan()) {
+                    refined[i] = bins.len() as u32;
+                    bins.extend(fine);
                 }
             }
         }
-        for (i, e) in exact.iter_mut().enumerate() {
-            let (a, b, mid) = (ends[i], ends[i + 1], mids[i]);
-            *e = *e
-                || (0..4).any(|k| {
-                    let lin = 0.5 * (a[k] + b[k]);
-                    !(a[k].is_finite() && b[k].is_finite())
-                        || (lin - mid[k]).abs() > CLASS_TABLE_TOLERANCE * mid[k].abs()
-                });
-        }
-        let alpha = |sigma: f32| step.map_or(f32::NAN, |dt| opacity(sigma as f64 * dt) as f32);
-        let bins = exact
-            .iter()
-            .enumerate()
-            .map(|(i, &e)| {
-                let (a, b) = (ends[i], ends[i + 1]);
-                let mut bin = [0.0; 10];
-                for k in 0..4 {
-                    bin[k] = a[k];
-                    bin[4 + k] = b[k] - a[k];
-                }
-                let (a0, a1) = (alpha(a[3]), alpha(b[3]));
-                let mid = alpha(mids[i][3]);
-                let lin = 0.5 * (a0 + a1);
-                (bin[8], bin[9]) = if (lin - mid).abs() <= CLASS_TABLE_TOLERANCE * mid {
-                    (a0, a1 - a0)
-                } else {
-                    (f32::NAN, f32::NAN)
-                };
-                if e {
-                    bin[7] = f32::NAN;
-                }
-                bin
-            })
-            .collect();
         Some(ClassTable {
             transfer,
             lo,
             per_bin: 1.0 / h,
             bins,
+            refined,
         })
+    }
+
+    /// The bin of `v` and the fraction of it where `v` lies: a sub-bin where the bin is
+    /// refined; None outside the table (and for NaN).
+    #[inline(always)]
+    pub(crate) fn locate(&self, v: f32) -> Option<(usize, f32)> {
+        // In f64: an f32 bin position would be off by up to 1/2048 of a bin.
+        let u = (v as f64 - self.lo) * self.per_bin;
+        // Also false for NaN; values outside the nodes go to the exact path.
+        if !(u >= 0.0 && u < CLASS_TABLE_BINS as f64) {
+            return None;
+        }
+        // SAFETY: 0 <= u < CLASS_TABLE_BINS (not NaN), so truncation is exact.
+        let i = unsafe { u.to_int_unchecked::<u32>() } as usize;
+        Some(refine(&self.refined, i, u))
     }
 
     /// [`TransferFunction::classify`] of `v`, within [`CLASS_TABLE_TOLERANCE`], and the
@@ -343,34 +417,40 @@ impl<'a> ClassTable<'a> {
     /// tabulated for `v`), within [`CLASS_TABLE_TOLERANCE`] (relative).
     #[inline(always)]
     pub fn classify(&self, v: f32) -> (Vec3, f32, f32) {
-        // In f64: an f32 bin position would be off by up to 1/2048 of a bin.
-        let u = (v as f64 - self.lo) * self.per_bin;
-        // Also false for NaN; values outside the nodes go to the exact path.
-        if u >= 0.0 && u < CLASS_TABLE_BINS as f64 {
-            // SAFETY: 0 <= u < CLASS_TABLE_BINS (not NaN), so truncation is exact.
-            let i = unsafe { u.to_int_unchecked::<u32>() } as usize;
-            if let Some(b) = self.bins.get(i) {
-                if !b[7].is_nan() {
-                    let f = (u - i as f64) as f32;
-                    let lerp = |start: usize, change: usize| b[start] + b[change] * f;
-                    let color = Vec3::new(lerp(0, 4), lerp(1, 5), lerp(2, 6));
-                    return (color, lerp(3, 7), lerp(8, 9));
-                }
+        if let Some((i, f)) = self.locate(v) {
+            let b = &self.bins[i];
+            if !b[7].is_nan() {
+                let lerp = |start: usize, change: usize| b[start] + b[change] * f;
+                let color = Vec3::new(lerp(0, 4), lerp(1, 5), lerp(2, 6));
+                return (color, lerp(3, 7), lerp(8, 9));
             }
         }
         let (c, s) = self.transfer.classify(v);
         (c, s, f32::NAN)
     }
 
-    /// The transfer function, the bins' first value, bins per value unit and the bins
-    /// (their layout is in [`ClassTable`]), for [`crate::lanes`].
-    pub(crate) fn parts(&self) -> (&TransferFunction, f64, f64, &[[f32; 10]]) {
-        (self.transfer, self.lo, self.per_bin, &self.bins)
+    /// The transfer function, the bins' first value, bins per value unit, the bins and
+    /// sub-bins, and where each bin's sub-bins start (their layout is in [`ClassTable`]),
+    /// for [`crate::lanes`].
+    pub(crate) fn parts(&self) -> (&TransferFunction, f64, f64, &[Bin], &[u32]) {
+        (
+            self.transfer,
+            self.lo,
+            self.per_bin,
+            &self.bins,
+            &self.refined,
+        )
     }
 
-    /// The share of bins interpolated (not exact), for tests and docs.
+    /// The share of the value range interpolated (not exact), for tests and docs.
     pub fn interpolated_share(&self) -> f64 {
-        self.bins.iter().filter(|b| !b[7].is_nan()).count() as f64 / self.bins.len() as f64
+        let n = CLASS_TABLE_BINS;
+        let interpolated = |b: &[Bin]| b.iter().filter(|b| !b[7].is_nan()).count() as f64;
+        let fine = |i: usize| match self.refined[i] as usize {
+            0 => 0.0,
+            at => interpolated(&self.bins[at..at + FINE_BINS]) / FINE_BINS as f64,
+        };
+        (interpolated(&self.bins[..n]) + (0..n).map(fine).sum::<f64>()) / n as f64
     }
 }
 
@@ -539,6 +619,53 @@ mod tests {
         let mut g = tf.clone();
         g.gradient_opacity = Some(Piecewise::new(&[(0.0, [1.0])]).unwrap());
         assert!(ClassTable::build(&g, None).is_none());
+    }
+
+    #[test]
+    fn steep_ramps_are_refined_not_left_exact() {
+        use crate::integrate::Segment;
+        use crate::scene::OpticalModel::EmissionAbsorption as EA;
+        // The bench's sparse transfer function: opacity 0 to 0.5 over 2% of the range. Its
+        // extinction -ln(1 - a) / u curves too much for whole bins within the tolerance.
+        let tf = TransferFunction::new(
+            Piecewise::new(&[(0.0, [0.1, 0.2, 0.8]), (1.0, [1.0, 1.0, 0.9])]).unwrap(),
+            Opacity::PerUnitDistance {
+                opacity: Piecewise::new(&[
+                    (0.0, [0.0]),
+                    (0.84, [0.0]),
+                    (0.86, [0.5]),
+                    (1.0, [0.5]),
+                ])
+                .unwrap(),
+                unit_distance: 0.02,
+            },
+        );
+        let dt = 2.0 / 255.0 * 0.5;
+        let table = ClassTable::build(&tf, Some(dt)).unwrap();
+        let ramp = |k: usize| 0.84 + 0.02 * k as f32 / 100_000.0;
+        let (mut known, mut worst) = (0, 0.0f64);
+        for v in (0..=100_000).map(ramp) {
+            let (c, s, a) = table.classify(v);
+            let (c0, s0) = tf.classify(v);
+            let rel = |x: f64, y: f64| (x - y).abs() / y.abs().max(1e-300);
+            worst = worst.max(rel(s as f64, s0 as f64));
+            assert!((c - c0).abs().max_element() < 1e-6, "colour at {v}");
+            if a.is_nan() {
+                continue;
+            }
+            known += 1;
+            let want = 1.0 - Segment::new(EA, c0, s0, dt).transmittance;
+            worst = worst.max(rel(a as f64, want));
+        }
+        // Only the sub-bins at the ramp's ends (and where a -ln(1 - a) still curves too
+        // much for a sixteenth of a bin) are evaluated exactly.
+        assert!(known > 95_000, "{known} of 100001 tabulated");
+        assert!(worst <= 2.5 * CLASS_TABLE_TOLERANCE as f64, "{worst:e}");
+        assert!(
+            table.interpolated_share() > 0.999,
+            "{}",
+            table.interpolated_share()
+        );
     }
 
     #[test]
