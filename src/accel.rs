@@ -54,7 +54,7 @@ pub struct Macrocells {
 }
 
 /// What a visibility mask was computed from (visible ranges, tricubic), and the mask.
-type MaskKey = (VisibleRanges, bool, Arc<Vec<bool>>);
+type MaskKey = (VisibleRanges, bool, Arc<Vec<u8>>);
 
 impl Clone for Macrocells {
     fn clone(&self) -> Self {
@@ -139,31 +139,75 @@ impl Macrocells {
     }
 
     /// The cells whose range may hold a visible value (widened by the Catmull-Rom overshoot
-    /// when `tricubic`); the last mask is reused while its inputs stay the same.
+    /// when `tricubic`), as each cell's distance to the nearest of them; the last one is
+    /// reused while its inputs stay the same.
     pub fn visible(&self, visible: &VisibleRanges, tricubic: bool) -> VisibleCells<'_> {
         let mut last = self.last_mask.lock().unwrap_or_else(|e| e.into_inner());
-        let mask = match &*last {
-            Some((v, t, mask)) if v == visible && *t == tricubic => mask.clone(),
+        let distance = match &*last {
+            Some((v, t, distance)) if v == visible && *t == tricubic => distance.clone(),
             _ => {
-                let mask: Arc<Vec<bool>> = Arc::new(
-                    self.ranges
-                        .iter()
-                        .map(|&(lo, hi)| {
-                            let w = if tricubic && lo <= hi {
-                                TRICUBIC_OVERSHOOT * (hi - lo)
-                            } else {
-                                0.0
-                            };
-                            lo <= hi && visible.intersects((lo - w, hi + w))
-                        })
-                        .collect(),
-                );
-                *last = Some((visible.clone(), tricubic, mask.clone()));
-                mask
+                let mask: Vec<bool> = self
+                    .ranges
+                    .iter()
+                    .map(|&(lo, hi)| {
+                        let w = if tricubic && lo <= hi {
+                            TRICUBIC_OVERSHOOT * (hi - lo)
+                        } else {
+                            0.0
+                        };
+                        lo <= hi && visible.intersects((lo - w, hi + w))
+                    })
+                    .collect();
+                let distance = Arc::new(chessboard_distance(&mask, self.cells));
+                *last = Some((visible.clone(), tricubic, distance.clone()));
+                distance
             }
         };
-        VisibleCells { cells: self, mask }
+        VisibleCells {
+            cells: self,
+            distance,
+        }
     }
+}
+
+/// Per cell of a `cells` grid (x fastest), the chessboard (L-infinity) distance in cells to
+/// the nearest cell set in `mask` (0 for those), at most 255 (also with none set): two
+/// raster passes, each taking the 13 neighbours already visited (exact for this metric).
+fn chessboard_distance(mask: &[bool], cells: [usize; 3]) -> Vec<u8> {
+    let [nx, ny, nz] = cells.map(|c| c as isize);
+    let mut d: Vec<u8> = mask.iter().map(|&m| if m { 0 } else { 255 }).collect();
+    let at = |x: isize, y: isize, z: isize| (x + nx * (y + ny * z)) as usize;
+    // The 13 neighbours before a cell in raster order (z, then y, then x); the pass
+    // backwards takes their mirror images.
+    let before: Vec<[isize; 3]> = (-1..=1)
+        .flat_map(|z| (-1..=1).flat_map(move |y| (-1..=1).map(move |x| [x, y, z])))
+        .filter(|&[x, y, z]| (z, y, x) < (0, 0, 0))
+        .collect();
+    let mut pass = |sign: isize, order: &mut dyn Iterator<Item = [isize; 3]>| {
+        for [x, y, z] in order {
+            let mut best = d[at(x, y, z)];
+            for &[i, j, k] in &before {
+                let (a, b, c) = (x + sign * i, y + sign * j, z + sign * k);
+                if (0..nx).contains(&a) && (0..ny).contains(&b) && (0..nz).contains(&c) {
+                    best = best.min(d[at(a, b, c)].saturating_add(1));
+                }
+            }
+            d[at(x, y, z)] = best;
+        }
+    };
+    pass(
+        1,
+        &mut (0..nz).flat_map(|z| (0..ny).flat_map(move |y| (0..nx).map(move |x| [x, y, z]))),
+    );
+    pass(
+        -1,
+        &mut (0..nz).rev().flat_map(|z| {
+            (0..ny)
+                .rev()
+                .flat_map(move |y| (0..nx).rev().map(move |x| [x, y, z]))
+        }),
+    );
+    d
 }
 
 /// Distance (index units) by which runs are widened on each side, against the rounding of
@@ -173,7 +217,8 @@ const RUN_MARGIN: f64 = 1e-3;
 /// One frame's visible macrocells.
 pub struct VisibleCells<'a> {
     cells: &'a Macrocells,
-    mask: Arc<Vec<bool>>,
+    /// Per cell: the chessboard distance in cells to the nearest visible one (0: visible).
+    distance: Arc<Vec<u8>>,
 }
 
 /// Ray intervals `(ta, tb)`, sorted and disjoint.
@@ -182,7 +227,7 @@ pub type Runs = SmallVec<[(f64, f64); 8]>;
 impl VisibleCells<'_> {
     /// Whether every macrocell may be visible (then skipping would only cost time).
     pub fn all_visible(&self) -> bool {
-        self.mask.iter().all(|&v| v)
+        self.distance.iter().all(|&d| d == 0)
     }
 
     /// The value range of the macrocell holding index position `p`.
@@ -192,30 +237,30 @@ impl VisibleCells<'_> {
     }
 
     /// The parts of `[t0, t1]` of the index-space ray `o + t d` that cross visible
-    /// macrocells, widened by [`RUN_MARGIN`] and merged (Amanatides-Woo walk).
+    /// macrocells, widened by [`RUN_MARGIN`] and merged: an Amanatides-Woo walk that, from a
+    /// cell `k + 1 > 1` cells from any visible one, jumps to where the ray leaves the
+    /// `2k + 1` cells wide cube around it (all invisible), a few steps across open space.
     pub fn runs(&self, o: DVec3, d: DVec3, t0: f64, t1: f64) -> Runs {
         let m = self.cells;
         let mut runs = Runs::new();
         let margin = RUN_MARGIN / d.length().max(f64::MIN_POSITIVE);
-        let p = o + d * t0;
-        let mut c = m.cell_of(p.to_array());
-        let size = (1usize << m.shift) as f64;
-        // Per axis: the t of the next cell boundary, the t between boundaries, the step.
-        let mut next = [f64::INFINITY; 3];
-        let mut delta = [f64::INFINITY; 3];
-        let mut dir = [0isize; 3];
-        for a in 0..3 {
-            let lower = (c[a] << m.shift) as f64 - m.offset[a] as f64;
+        // Where the ray leaves the cells lo..=hi of axis a.
+        let leave = |a: usize, lo: usize, hi: usize| {
+            let at = |c: usize| (c << m.shift) as f64 - m.offset[a] as f64;
             if d[a] > 0.0 {
-                dir[a] = 1;
-                delta[a] = size / d[a];
-                next[a] = (lower + size - o[a]) / d[a];
+                (at(hi + 1) - o[a]) / d[a]
             } else if d[a] < 0.0 {
-                dir[a] = -1;
-                delta[a] = -size / d[a];
-                next[a] = (lower - o[a]) / d[a];
+                (at(lo) - o[a]) / d[a]
+            } else {
+                f64::INFINITY
             }
-        }
+        };
+        let mut c = m.cell_of((o + d * t0).to_array());
+        // Per axis: the t of the next cell boundary, the t between boundaries, the step.
+        let mut next: [f64; 3] = std::array::from_fn(|a| leave(a, c[a], c[a]));
+        let size = (1usize << m.shift) as f64;
+        let delta: [f64; 3] = std::array::from_fn(|a| (size / d[a]).abs());
+        let dir: [isize; 3] = std::array::from_fn(|a| d[a].signum() as isize);
         let mut t = t0;
         loop {
             let a = if next[0] <= next[1] && next[0] <= next[2] {
@@ -226,11 +271,32 @@ impl VisibleCells<'_> {
                 2
             };
             let exit = next[a].min(t1);
-            if self.mask[m.linear(c)] {
-                let (ta, tb) = ((t - margin).max(t0), (exit + margin).min(t1));
-                match runs.last_mut() {
-                    Some(last) if last.1 >= ta => last.1 = tb,
-                    _ => runs.push((ta, tb)),
+            match self.distance[m.linear(c)] {
+                0 => {
+                    let (ta, tb) = ((t - margin).max(t0), (exit + margin).min(t1));
+                    match runs.last_mut() {
+                        Some(last) if last.1 >= ta => last.1 = tb,
+                        _ => runs.push((ta, tb)),
+                    }
+                }
+                1 => {}
+                far => {
+                    let k = far as usize - 1;
+                    let out = (0..3)
+                        .map(|a| leave(a, c[a].saturating_sub(k), c[a] + k))
+                        .fold(f64::INFINITY, f64::min);
+                    if out >= t1 {
+                        return runs;
+                    }
+                    // Just inside the cube, if that is past this cell and the position
+                    // rounds to a cell of the cube.
+                    let tj = out - margin;
+                    let to = m.cell_of((o + d * tj).to_array());
+                    if tj > exit && (0..3).all(|a| to[a].abs_diff(c[a]) <= k) {
+                        (t, c) = (tj, to);
+                        next = std::array::from_fn(|a| leave(a, c[a], c[a]));
+                        continue;
+                    }
                 }
             }
             if exit >= t1 {
@@ -312,18 +378,14 @@ mod tests {
         assert_eq!(m.range_at(Vec3::new(19.0, 8.0, 2.0)), (15.0, 19.0));
     }
 
-    #[test]
-    fn runs_cover_every_visible_macrocell_on_the_ray() {
-        // A 37 x 29 x 21 grid whose values make a few scattered cells visible.
-        let dims = [37, 29, 21];
-        let v: Vec<f32> = (0..dims.iter().product::<usize>())
-            .map(|n| ((n * 7919) % 1009) as f32 / 1009.0)
-            .collect();
-        let g = GridView::new(&v, dims);
+    /// Asserts that the runs of 300 random rays through a grid of `dims` with values `v`
+    /// cover every sample in a macrocell visible for `visible`, sorted and disjoint; returns
+    /// how many samples were in visible cells and how many outside every run.
+    fn check_runs_cover(dims: [usize; 3], v: &[f32], visible: VisibleRanges) -> (usize, usize) {
+        let g = GridView::new(v, dims);
         let m = Macrocells::build(&g);
-        let visible = VisibleRanges(vec![(0.9985, 2.0)]);
         let cells = m.visible(&visible, false);
-        let hi = DVec3::new(36.0, 28.0, 20.0);
+        let hi = DVec3::from_array(dims.map(|n| (n - 1) as f64));
         let mut seed = 12345u64;
         let mut rnd = || {
             seed = seed
@@ -332,14 +394,19 @@ mod tests {
             (seed >> 11) as f64 / (1u64 << 53) as f64
         };
         let (mut inside, mut outside) = (0, 0);
-        for _ in 0..300 {
-            let o = DVec3::new(
-                rnd() * 80.0 - 20.0,
-                rnd() * 60.0 - 15.0,
-                rnd() * 50.0 - 15.0,
-            );
+        for r in 0..300 {
+            let o = (DVec3::new(rnd(), rnd(), rnd()) * 2.2 - 0.6) * hi;
             let target = DVec3::new(rnd(), rnd(), rnd()) * hi;
-            let d = (target - o) * (0.5 + rnd());
+            // Every tenth ray along an axis (no crossings of the other two).
+            let d = match r % 10 {
+                0 => DVec3::new(hi.x * (0.5 + rnd()), 0.0, 0.0),
+                _ => (target - o) * (0.5 + rnd()),
+            };
+            let o = if r % 10 == 0 {
+                DVec3::new(-5.0, target.y, target.z)
+            } else {
+                o
+            };
             let Some((t0, t1)) = crate::render::clip_to_box(o, d, hi) else {
                 continue;
             };
@@ -360,8 +427,63 @@ mod tests {
                 }
             }
         }
+        (inside, outside)
+    }
+
+    #[test]
+    fn runs_cover_every_visible_macrocell_on_the_ray() {
+        // A 37 x 29 x 21 grid whose values make a few scattered cells visible.
+        let dims = [37, 29, 21];
+        let v: Vec<f32> = (0..dims.iter().product::<usize>())
+            .map(|n| ((n * 7919) % 1009) as f32 / 1009.0)
+            .collect();
+        let (inside, outside) = check_runs_cover(dims, &v, VisibleRanges(vec![(0.9985, 2.0)]));
         // Both kinds occur: the test sees visible cells and skips invisible ones.
         assert!(inside > 1000 && outside > 10000, "{inside} {outside}");
+    }
+
+    #[test]
+    fn runs_jump_open_space_without_missing_a_cell() {
+        // 97^3 (13^3 cells) with three small visible blobs and open space around them,
+        // so that walks jump (cells up to 12 cells from a visible one).
+        let dims = [97, 97, 97];
+        let blobs = [[20.0, 30.0, 70.0], [80.0, 75.0, 20.0], [50.0, 50.0, 50.0]];
+        let v: Vec<f32> = (0..97 * 97 * 97)
+            .map(|n| {
+                let p = [n % 97, n / 97 % 97, n / 9409].map(|c| c as f32);
+                let near = blobs
+                    .iter()
+                    .any(|b| (0..3).all(|a| (p[a] - b[a]).abs() < 2.5));
+                if near {
+                    1.0
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let (inside, outside) = check_runs_cover(dims, &v, VisibleRanges(vec![(0.5, 2.0)]));
+        assert!(inside > 1000 && outside > 100_000, "{inside} {outside}");
+    }
+
+    #[test]
+    fn chessboard_distance_is_the_brute_force_one() {
+        let cells = [7, 5, 6];
+        let n: usize = cells.iter().product();
+        let mask: Vec<bool> = (0..n).map(|i| (i * 37) % 23 == 0).collect();
+        let d = chessboard_distance(&mask, cells);
+        let xyz = |i: usize| [i % 7, i / 7 % 5, i / 35].map(|c| c as isize);
+        for i in 0..n {
+            let want = (0..n)
+                .filter(|&j| mask[j])
+                .map(|j| (0..3).map(|a| (xyz(i)[a] - xyz(j)[a]).abs()).max().unwrap())
+                .min()
+                .unwrap();
+            assert_eq!(d[i] as isize, want, "cell {:?}", xyz(i));
+        }
+        assert!(d.iter().any(|&x| x >= 2), "the mask leaves open space");
+        assert!(chessboard_distance(&[false; 8], [2, 2, 2])
+            .iter()
+            .all(|&x| x == 255));
     }
 
     #[test]
