@@ -472,13 +472,13 @@ mod tests {
         let mask: Vec<bool> = (0..n).map(|i| (i * 37) % 23 == 0).collect();
         let d = chessboard_distance(&mask, cells);
         let xyz = |i: usize| [i % 7, i / 7 % 5, i / 35].map(|c| c as isize);
-        for i in 0..n {
+        for (i, &got) in d.iter().enumerate() {
             let want = (0..n)
                 .filter(|&j| mask[j])
                 .map(|j| (0..3).map(|a| (xyz(i)[a] - xyz(j)[a]).abs()).max().unwrap())
                 .min()
                 .unwrap();
-            assert_eq!(d[i] as isize, want, "cell {:?}", xyz(i));
+            assert_eq!(got as isize, want, "cell {:?}", xyz(i));
         }
         assert!(d.iter().any(|&x| x >= 2), "the mask leaves open space");
         assert!(chessboard_distance(&[false; 8], [2, 2, 2])
