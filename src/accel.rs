@@ -172,42 +172,58 @@ impl Macrocells {
 
 /// Per cell of a `cells` grid (x fastest), the chessboard (L-infinity) distance in cells to
 /// the nearest cell set in `mask` (0 for those), at most 255 (also with none set): two
-/// raster passes, each taking the 13 neighbours already visited (exact for this metric).
+/// raster passes over the grid padded by a cell, each taking the 13 neighbours already
+/// visited (exact for this metric).
 fn chessboard_distance(mask: &[bool], cells: [usize; 3]) -> Vec<u8> {
-    let [nx, ny, nz] = cells.map(|c| c as isize);
-    let mut d: Vec<u8> = mask.iter().map(|&m| if m { 0 } else { 255 }).collect();
-    let at = |x: isize, y: isize, z: isize| (x + nx * (y + ny * z)) as usize;
-    // The 13 neighbours before a cell in raster order (z, then y, then x); the pass
-    // backwards takes their mirror images.
-    let before: Vec<[isize; 3]> = (-1..=1)
-        .flat_map(|z| (-1..=1).flat_map(move |y| (-1..=1).map(move |x| [x, y, z])))
-        .filter(|&[x, y, z]| (z, y, x) < (0, 0, 0))
-        .collect();
-    let mut pass = |sign: isize, order: &mut dyn Iterator<Item = [isize; 3]>| {
-        for [x, y, z] in order {
-            let mut best = d[at(x, y, z)];
-            for &[i, j, k] in &before {
-                let (a, b, c) = (x + sign * i, y + sign * j, z + sign * k);
-                if (0..nx).contains(&a) && (0..ny).contains(&b) && (0..nz).contains(&c) {
-                    best = best.min(d[at(a, b, c)].saturating_add(1));
+    let [nx, ny, nz] = cells;
+    let (px, py) = (nx + 2, ny + 2);
+    let padded = |x: usize, y: usize, z: usize| x + 1 + px * (y + 1 + py * (z + 1));
+    let mut d = vec![255u8; px * py * (nz + 2)];
+    for z in 0..nz {
+        for y in 0..ny {
+            let (row, at) = (padded(0, y, z), nx * (y + ny * z));
+            for x in 0..nx {
+                d[row + x] = if mask[at + x] { 0 } else { 255 };
+            }
+        }
+    }
+    // How far back in the padded grid the 13 neighbours before a cell (in raster order: z,
+    // then y, then x) lie; the backward pass takes their mirror images.
+    let mut back = [0usize; 13];
+    let mut n = 0;
+    for z in -1isize..=1 {
+        for y in -1isize..=1 {
+            for x in -1isize..=1 {
+                if (z, y, x) < (0, 0, 0) {
+                    back[n] = -(x + px as isize * (y + py as isize * z)) as usize;
+                    n += 1;
                 }
             }
-            d[at(x, y, z)] = best;
         }
-    };
-    pass(
-        1,
-        &mut (0..nz).flat_map(|z| (0..ny).flat_map(move |y| (0..nx).map(move |x| [x, y, z]))),
-    );
-    pass(
-        -1,
-        &mut (0..nz).rev().flat_map(|z| {
-            (0..ny)
-                .rev()
-                .flat_map(move |y| (0..nx).rev().map(move |x| [x, y, z]))
-        }),
-    );
-    d
+    }
+    for z in 0..nz {
+        for y in 0..ny {
+            for i in padded(0, y, z)..padded(0, y, z) + nx {
+                let near = back.iter().map(|&o| d[i - o]).min().unwrap_or(255);
+                d[i] = d[i].min(near.saturating_add(1));
+            }
+        }
+    }
+    for z in (0..nz).rev() {
+        for y in (0..ny).rev() {
+            for i in (padded(0, y, z)..padded(0, y, z) + nx).rev() {
+                let near = back.iter().map(|&o| d[i + o]).min().unwrap_or(255);
+                d[i] = d[i].min(near.saturating_add(1));
+            }
+        }
+    }
+    let mut out = Vec::with_capacity(mask.len());
+    for z in 0..nz {
+        for y in 0..ny {
+            out.extend_from_slice(&d[padded(0, y, z)..padded(0, y, z) + nx]);
+        }
+    }
+    out
 }
 
 /// Distance (index units) by which runs are widened on each side, against the rounding of
