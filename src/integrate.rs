@@ -221,8 +221,9 @@ pub trait Source {
     }
 }
 
-/// A block's segments `out` with the lanes not `done` (bit j for lane j) filled in from
-/// [`segment_for`] of [`Source::at`]: what a [`Source::segments`] leaves to the scalar path.
+/// A block's segments `out` with the lanes not `done` (bit j for lane j) and of a length > 0
+/// filled in from [`segment_for`] of [`Source::at`]: what a [`Source::segments`] leaves to
+/// the scalar path.
 #[inline(always)]
 pub fn segments_left<S: Source + ?Sized>(
     source: &S,
@@ -234,7 +235,7 @@ pub fn segments_left<S: Source + ?Sized>(
     tabulated: Option<f64>,
 ) {
     for (j, segment) in out.iter_mut().enumerate() {
-        if done & (1 << j) == 0 {
+        if done & (1 << j) == 0 && dts[j] > 0.0 {
             *segment = segment_for(model, source.at(ts[j]), dts[j], tabulated);
         }
     }
@@ -393,8 +394,8 @@ fn tabulated_step(s: &MarchSettings, step: f64) -> Option<f64> {
 }
 
 /// [`march_fixed`]'s segments `range` of `[t0, t1]` front to back, in blocks of [`LANES`]
-/// from [`Source::segments`]; past the range's end (and for empty segments) a block repeats
-/// a sample it composites no more than once.
+/// from [`Source::segments`]; past the range's end a block repeats the last sample with no
+/// length, which the source need not take and which is not composited.
 fn march_blocks(
     s: &MarchSettings,
     step: f64,
@@ -412,7 +413,8 @@ fn march_blocks(
         let (mut ts, mut dts) = ([0.0; LANES], [0.0; LANES]);
         for j in 0..LANES {
             let (tm, dt) = segment_or_empty(t0, t1, step, k + j.min(n - 1) as u64);
-            (ts[j], dts[j]) = (sample_distance(tm, dt, at), dt);
+            // Past the range: the last sample again, of no length (so not used).
+            (ts[j], dts[j]) = (sample_distance(tm, dt, at), if j < n { dt } else { 0.0 });
         }
         source.segments(&ts, &dts, s.model, tabulated, &mut segments);
         for j in 0..n {
@@ -1829,5 +1831,32 @@ mod tests {
         assert!(blind > 1e-2, "without kinks: error {blind}");
         assert!(err < 1e-4, "with kinks: error {err}");
         assert!(est < 3.0 * err.max(1e-6), "estimate {est}, error {err}");
+    }
+
+    /// A batched source is asked only for the samples the ray composites: a block past the
+    /// end of the ray takes no sample of its padding lanes, and the image is the scalar
+    /// walk's.
+    #[test]
+    fn blocks_take_no_sample_past_the_ray() {
+        use std::cell::Cell;
+        struct Counting<'a>(&'a Cell<usize>);
+        impl Source for Counting<'_> {
+            fn at(&self, t: f64) -> Sample {
+                self.0.set(self.0.get() + 1);
+                (Vec3::new(0.5, 0.2, t as f32), 0.3 + 0.1 * t as f32).into()
+            }
+            fn batched(&self) -> bool {
+                true
+            }
+        }
+        let taken = Cell::new(0);
+        let s = MarchSettings::exact(EA, Order::FrontToBack, 0.5, 0.0);
+        // 9.8 / 0.5: 19 full segments and a short one, in three blocks (4 lanes of padding).
+        let mut blocks = Accumulator::default();
+        march_source(&s, 0.1, 9.9, None, &mut blocks, &Counting(&taken));
+        assert_eq!(taken.get(), 20);
+        let mut scalar = Accumulator::default();
+        march(&s, 0.1, 9.9, &mut scalar, |t| Counting(&taken).at(t));
+        assert_eq!(blocks.finish(Vec3::ZERO), scalar.finish(Vec3::ZERO));
     }
 }
