@@ -374,6 +374,43 @@ mod tests {
     use crate::transfer::{Opacity, Piecewise, TransferFunction};
     use crate::volume::grid::{Field, GridView, Trilinear};
 
+    /// A ray's block: origin and direction in index space, distances and lengths.
+    type RayBlock = (DVec3, DVec3, [f64; LANES], [f64; LANES]);
+
+    /// Each lane of `blocks` through the grid `data` of `dims`, classified by `tf` with the
+    /// opacity of a 0.37 step: its value and whether the kernel took it. Every lane the
+    /// kernel takes must be the scalar path's segment, bit for bit.
+    fn kernel_lanes(
+        data: &[f32],
+        dims: [usize; 3],
+        tf: &TransferFunction,
+        blocks: impl Iterator<Item = RayBlock>,
+    ) -> Vec<(f32, bool)> {
+        let grid = GridView::new(data, dims);
+        let step = 0.37;
+        let table = ClassTable::build(tf, Some(step)).unwrap();
+        let lanes = TableLanes::new(grid.lane_grid().unwrap(), &table, step, None).unwrap();
+        let field = Trilinear(grid);
+        let mut out = Vec::new();
+        for (o, d, ts, dts) in blocks {
+            let mut segments = [Segment::EMPTY; LANES];
+            let done = lanes.block(o, d, &ts, &dts, None, &mut segments);
+            for (j, t) in ts.iter().enumerate() {
+                let v = field.sample((o + d * *t).as_vec3());
+                let taken = done & (1 << j) != 0;
+                if taken {
+                    assert_eq!(
+                        Some(segments[j]),
+                        scalar_segment(&table, v),
+                        "lane {j} v {v}"
+                    );
+                }
+                out.push((v, taken));
+            }
+        }
+        out
+    }
+
     /// Every lane the kernel composites is the scalar path's segment, bit for bit, on rays
     /// through a grid with values outside the table, NaN voxels and short segments.
     #[test]
@@ -392,7 +429,6 @@ mod tests {
                 _ => (i as f32 * 0.37).sin() * 0.45 + 0.5,
             })
             .collect();
-        let grid = GridView::new(&data, dims);
         let tf = TransferFunction::new(
             Piecewise::new(&[
                 (0.0, [0.1, 0.2, 0.9]),
@@ -407,31 +443,16 @@ mod tests {
             },
         );
         let step = 0.37;
-        let table = ClassTable::build(&tf, Some(step)).unwrap();
-        let lanes = TableLanes::new(grid.lane_grid().unwrap(), &table, step, None).unwrap();
-        let field = Trilinear(grid);
-        let (mut checked, mut left) = (0, 0);
-        for r in 0..40 {
+        let blocks = (0..40).map(|r| {
             let o = DVec3::new(-1.0 + 0.3 * r as f64, 0.2 * r as f64 % 7.0, -0.5);
             let d = DVec3::new(0.6, 0.33 - 0.01 * r as f64, 0.7).normalize();
-            let ts: [f64; LANES] = std::array::from_fn(|j| 0.5 + step * j as f64 + 0.01 * r as f64);
-            let dts: [f64; LANES] = std::array::from_fn(|j| if j == 3 { 0.5 * step } else { step });
-            let mut segments = [Segment::EMPTY; LANES];
-            let done = lanes.block(o, d, &ts, &dts, None, &mut segments);
-            for (j, t) in ts.iter().enumerate() {
-                let v = field.sample((o + d * *t).as_vec3());
-                if done & (1 << j) != 0 {
-                    assert_eq!(
-                        Some(segments[j]),
-                        scalar_segment(&table, v),
-                        "ray {r} lane {j} v {v}"
-                    );
-                    checked += 1;
-                } else {
-                    left += 1;
-                }
-            }
-        }
+            let ts = std::array::from_fn(|j| 0.5 + step * j as f64 + 0.01 * r as f64);
+            let dts = std::array::from_fn(|j| if j == 3 { 0.5 * step } else { step });
+            (o, d, ts, dts)
+        });
+        let lanes = kernel_lanes(&data, dims, &tf, blocks);
+        let checked = lanes.iter().filter(|(_, taken)| *taken).count();
+        let left = lanes.len() - checked;
         // Most lanes are in interpolated bins or sub-bins; the short segments, NaN values,
         // values outside the table and the exact sub-bins at the ramp's nodes are left.
         assert!(
@@ -453,48 +474,26 @@ mod tests {
         let data: Vec<f32> = (0..dims.iter().product::<usize>())
             .map(|i| 0.835 + 0.03 * (i % 64) as f32 / 63.0 + 1e-4 * (i / 64) as f32)
             .collect();
-        let grid = GridView::new(&data, dims);
-        let tf = TransferFunction::new(
-            Piecewise::new(&[(0.0, [0.1, 0.2, 0.8]), (1.0, [1.0, 1.0, 0.9])]).unwrap(),
-            Opacity::PerUnitDistance {
-                opacity: Piecewise::new(&[
-                    (0.0, [0.0]),
-                    (0.84, [0.0]),
-                    (0.86, [0.5]),
-                    (1.0, [0.5]),
-                ])
-                .unwrap(),
-                unit_distance: 0.5,
-            },
-        );
+        let tf = crate::transfer::steep_ramp(0.5);
         let step = 0.37;
-        let table = ClassTable::build(&tf, Some(step)).unwrap();
-        let lanes = TableLanes::new(grid.lane_grid().unwrap(), &table, step, None).unwrap();
-        let field = Trilinear(grid);
-        let (mut ramp, mut ramp_done) = (0, 0);
-        for r in 0..40 {
+        let blocks = (0..40).flat_map(|r| {
             let o = DVec3::new(0.1, 0.2 + 0.04 * r as f64, 1.0 + 0.02 * r as f64);
-            let d = DVec3::X;
-            for b in 0..20 {
-                let ts: [f64; LANES] =
-                    std::array::from_fn(|j| step * (8 * b + j) as f64 + 0.013 * r as f64);
-                let dts = [step; LANES];
-                let mut segments = [Segment::EMPTY; LANES];
-                let done = lanes.block(o, d, &ts, &dts, None, &mut segments);
-                for (j, t) in ts.iter().enumerate() {
-                    let v = field.sample((o + d * *t).as_vec3());
-                    let inside = v > 0.8405 && v < 0.8595;
-                    ramp += inside as usize;
-                    if done & (1 << j) != 0 {
-                        ramp_done += inside as usize;
-                        assert_eq!(Some(segments[j]), scalar_segment(&table, v), "v {v}");
-                    }
-                }
-            }
-        }
+            (0..20).map(move |b| {
+                let ts = std::array::from_fn(|j| step * (8 * b + j) as f64 + 0.013 * r as f64);
+                (o, DVec3::X, ts, [step; LANES])
+            })
+        });
+        let lanes = kernel_lanes(&data, dims, &tf, blocks);
+        let ramp: Vec<bool> = lanes
+            .iter()
+            .filter(|(v, _)| *v > 0.8405 && *v < 0.8595)
+            .map(|(_, taken)| *taken)
+            .collect();
+        let taken = ramp.iter().filter(|t| **t).count();
         assert!(
-            ramp > 1000 && ramp_done * 10 > ramp * 9,
-            "{ramp_done} of {ramp} in the ramp"
+            ramp.len() > 1000 && taken * 10 > ramp.len() * 9,
+            "{taken} of {} in the ramp",
+            ramp.len()
         );
     }
 }

@@ -489,6 +489,20 @@ impl TransferFunction {
     }
 }
 
+/// The bench's sparse transfer function, for tests: opacity 0 to 0.5 per `unit_distance`
+/// between values 0.84 and 0.86 (2% of the range), then 0.5.
+#[cfg(test)]
+pub(crate) fn steep_ramp(unit_distance: f32) -> TransferFunction {
+    TransferFunction::new(
+        Piecewise::new(&[(0.0, [0.1, 0.2, 0.8]), (1.0, [1.0, 1.0, 0.9])]).unwrap(),
+        Opacity::PerUnitDistance {
+            opacity: Piecewise::new(&[(0.0, [0.0]), (0.84, [0.0]), (0.86, [0.5]), (1.0, [0.5])])
+                .unwrap(),
+            unit_distance,
+        },
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -625,21 +639,8 @@ mod tests {
     fn steep_ramps_are_refined_not_left_exact() {
         use crate::integrate::Segment;
         use crate::scene::OpticalModel::EmissionAbsorption as EA;
-        // The bench's sparse transfer function: opacity 0 to 0.5 over 2% of the range. Its
-        // extinction -ln(1 - a) / u curves too much for whole bins within the tolerance.
-        let tf = TransferFunction::new(
-            Piecewise::new(&[(0.0, [0.1, 0.2, 0.8]), (1.0, [1.0, 1.0, 0.9])]).unwrap(),
-            Opacity::PerUnitDistance {
-                opacity: Piecewise::new(&[
-                    (0.0, [0.0]),
-                    (0.84, [0.0]),
-                    (0.86, [0.5]),
-                    (1.0, [0.5]),
-                ])
-                .unwrap(),
-                unit_distance: 0.02,
-            },
-        );
+        // Its extinction -ln(1 - a) / u curves too much for whole bins within the tolerance.
+        let tf = steep_ramp(0.02);
         let dt = 2.0 / 255.0 * 0.5;
         let table = ClassTable::build(&tf, Some(dt)).unwrap();
         let ramp = |k: usize| 0.84 + 0.02 * k as f32 / 100_000.0;
