@@ -413,9 +413,10 @@ fn march_blocks(
         let (mut ts, mut dts) = ([0.0; LANES], [0.0; LANES]);
         for j in 0..LANES {
             let (tm, dt) = segment_or_empty(t0, t1, step, k + j.min(n - 1) as u64);
-            // Past the range: the last sample again, of no length (so not used).
-            (ts[j], dts[j]) = (sample_distance(tm, dt, at), if j < n { dt } else { 0.0 });
+            (ts[j], dts[j]) = (sample_distance(tm, dt, at), dt);
         }
+        // Past the range: the last sample again, of no length (so not used).
+        dts[n..].fill(0.0);
         source.segments(&ts, &dts, s.model, tabulated, &mut segments);
         for j in 0..n {
             // What `segment` keeps: a length > 0.
