@@ -48,13 +48,14 @@ pub struct Macrocells {
     /// the file's index grid, not to the volume's corner).
     offset: [usize; 3],
     ranges: Vec<(f32, f32)>,
-    /// The last frame's visibility mask and what it was computed from: consecutive frames
-    /// with the same transfer function and clip ranges share it.
-    last_mask: Mutex<Option<MaskKey>>,
+    /// The last frame's distances to visible cells and what they were computed from:
+    /// consecutive frames with the same transfer function and clip ranges share them.
+    last_distance: Mutex<Option<DistanceKey>>,
 }
 
-/// What a visibility mask was computed from (visible ranges, tricubic), and the mask.
-type MaskKey = (VisibleRanges, bool, Arc<Vec<u8>>);
+/// What the distances to visible cells were computed from (visible ranges, tricubic), and
+/// the distances.
+type DistanceKey = (VisibleRanges, bool, Arc<Vec<u8>>);
 
 impl Clone for Macrocells {
     fn clone(&self) -> Self {
@@ -115,7 +116,7 @@ impl Macrocells {
             shift,
             offset,
             ranges,
-            last_mask: Mutex::new(None),
+            last_distance: Mutex::new(None),
         }
     }
 
@@ -142,7 +143,7 @@ impl Macrocells {
     /// when `tricubic`), as each cell's distance to the nearest of them; the last one is
     /// reused while its inputs stay the same.
     pub fn visible(&self, visible: &VisibleRanges, tricubic: bool) -> VisibleCells<'_> {
-        let mut last = self.last_mask.lock().unwrap_or_else(|e| e.into_inner());
+        let mut last = self.last_distance.lock().unwrap_or_else(|e| e.into_inner());
         let distance = match &*last {
             Some((v, t, distance)) if v == visible && *t == tricubic => distance.clone(),
             _ => {

@@ -400,7 +400,7 @@ impl<'a> ClassTable<'a> {
     /// The bin of `v` and the fraction of it where `v` lies: a sub-bin where the bin is
     /// refined; None outside the table (and for NaN).
     #[inline(always)]
-    pub(crate) fn locate(&self, v: f32) -> Option<(usize, f32)> {
+    fn locate(&self, v: f32) -> Option<(usize, f32)> {
         // In f64: an f32 bin position would be off by up to 1/2048 of a bin.
         let u = (v as f64 - self.lo) * self.per_bin;
         // Also false for NaN; values outside the nodes go to the exact path.
