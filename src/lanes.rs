@@ -378,16 +378,16 @@ mod tests {
     type RayBlock = (DVec3, DVec3, [f64; LANES], [f64; LANES]);
 
     /// Each lane of `blocks` through the grid `data` of `dims`, classified by `tf` with the
-    /// opacity of a 0.37 step: its value and whether the kernel took it. Every lane the
-    /// kernel takes must be the scalar path's segment, bit for bit.
+    /// opacity of a `step` long segment: its value and whether the kernel took it. Every lane
+    /// the kernel takes must be the scalar path's segment, bit for bit.
     fn kernel_lanes(
         data: &[f32],
         dims: [usize; 3],
         tf: &TransferFunction,
+        step: f64,
         blocks: impl Iterator<Item = RayBlock>,
     ) -> Vec<(f32, bool)> {
         let grid = GridView::new(data, dims);
-        let step = 0.37;
         let table = ClassTable::build(tf, Some(step)).unwrap();
         let lanes = TableLanes::new(grid.lane_grid().unwrap(), &table, step, None).unwrap();
         let field = Trilinear(grid);
@@ -450,7 +450,7 @@ mod tests {
             let dts = std::array::from_fn(|j| if j == 3 { 0.5 * step } else { step });
             (o, d, ts, dts)
         });
-        let lanes = kernel_lanes(&data, dims, &tf, blocks);
+        let lanes = kernel_lanes(&data, dims, &tf, step, blocks);
         let checked = lanes.iter().filter(|(_, taken)| *taken).count();
         let left = lanes.len() - checked;
         // Most lanes are in interpolated bins or sub-bins; the short segments, NaN values,
@@ -483,7 +483,7 @@ mod tests {
                 (o, DVec3::X, ts, [step; LANES])
             })
         });
-        let lanes = kernel_lanes(&data, dims, &tf, blocks);
+        let lanes = kernel_lanes(&data, dims, &tf, step, blocks);
         let ramp: Vec<bool> = lanes
             .iter()
             .filter(|(v, _)| *v > 0.8405 && *v < 0.8595)
