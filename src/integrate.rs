@@ -123,14 +123,15 @@ pub fn segment_count(t0: f64, t1: f64, step: f64) -> u64 {
 /// Segment `k` of [`segments`] (None if it is empty).
 #[inline]
 fn segment(t0: f64, t1: f64, step: f64, k: u64) -> Option<(f64, f64)> {
-    let (tm, dt) = segment_or_empty(t0, t1, step, k);
+    let (tm, dt) = segment_or_empty(t0, t1, step, k as f64);
     (dt > 0.0).then_some((tm, dt))
 }
 
-/// Segment `k` as [`segment`] cuts it, also when it is empty (a length that is not > 0).
+/// Segment `k` (a whole number) as [`segment`] cuts it, also when it is empty (a length
+/// that is not > 0).
 #[inline(always)]
-fn segment_or_empty(t0: f64, t1: f64, step: f64, k: u64) -> (f64, f64) {
-    let ta = t0 + k as f64 * step;
+fn segment_or_empty(t0: f64, t1: f64, step: f64, k: f64) -> (f64, f64) {
+    let ta = t0 + k * step;
     let tb = (ta + step).min(t1);
     (0.5 * (ta + tb), tb - ta)
 }
@@ -218,6 +219,25 @@ pub trait Source {
         out: &mut [Segment; LANES],
     ) {
         segments_left(self, 0, out, ts, dts, model, tabulated)
+    }
+
+    /// [`march_blocks`] with this source (called where [`Source::batched`]): a source whose
+    /// [`Source::segments`] is a vector kernel runs [`march_blocks_avx2`] instead, so that
+    /// the loop around the kernel is compiled for the kernel's CPU too.
+    #[inline(always)]
+    fn march_blocks(
+        &self,
+        s: &MarchSettings,
+        step: f64,
+        at: f64,
+        interval: (f64, f64),
+        range: std::ops::Range<u64>,
+        acc: &mut Accumulator,
+    ) -> bool
+    where
+        Self: Sized,
+    {
+        march_blocks(s, step, at, interval, range, acc, self)
     }
 }
 
@@ -345,7 +365,7 @@ fn march_fixed(
             let batched = source.batched();
             let mut front = |range: std::ops::Range<u64>| {
                 if batched {
-                    return march_blocks(s, step, at, (t0, t1), range, acc, source);
+                    return source.march_blocks(s, step, at, (t0, t1), range, acc);
                 }
                 for k in range {
                     if let Some((seg, ts)) = segment(k) {
@@ -393,10 +413,30 @@ fn tabulated_step(s: &MarchSettings, step: f64) -> Option<f64> {
     (step == s.step).then_some(step)
 }
 
+/// [`march_blocks`] compiled for AVX2 (no FMA, so the same IEEE operations as without:
+/// Rust never fuses a multiply and an add on its own).
+///
+/// # Safety
+/// The CPU has AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+pub unsafe fn march_blocks_avx2(
+    s: &MarchSettings,
+    step: f64,
+    at: f64,
+    interval: (f64, f64),
+    range: std::ops::Range<u64>,
+    acc: &mut Accumulator,
+    source: &impl Source,
+) -> bool {
+    march_blocks(s, step, at, interval, range, acc, source)
+}
+
 /// [`march_fixed`]'s segments `range` of `[t0, t1]` front to back, in blocks of [`LANES`]
 /// from [`Source::segments`]; past the range's end a block repeats the last sample with no
 /// length, which the source need not take and which is not composited.
-fn march_blocks(
+#[inline(always)]
+pub fn march_blocks(
     s: &MarchSettings,
     step: f64,
     at: f64,
@@ -408,11 +448,24 @@ fn march_blocks(
     let tabulated = tabulated_step(s, step);
     let mut k = range.start;
     let mut segments = [Segment::EMPTY; LANES];
+    // Lane j's offset from the block's first segment, as f64: the sums with the first's
+    // number are the whole numbers `(k + j) as f64` is (below 2^53), without converting
+    // a u64 per lane.
+    const OFFSETS: [f64; LANES] = {
+        let mut o = [0.0; LANES];
+        let mut j = 0;
+        while j < LANES {
+            o[j] = j as f64;
+            j += 1;
+        }
+        o
+    };
     while k < range.end {
         let n = (range.end - k).min(LANES as u64) as usize;
+        let (first, last) = (k as f64, (n - 1) as f64);
         let (mut ts, mut dts) = ([0.0; LANES], [0.0; LANES]);
         for j in 0..LANES {
-            let (tm, dt) = segment_or_empty(t0, t1, step, k + j.min(n - 1) as u64);
+            let (tm, dt) = segment_or_empty(t0, t1, step, first + OFFSETS[j].min(last));
             (ts[j], dts[j]) = (sample_distance(tm, dt, at), dt);
         }
         // Past the range: the last sample again, of no length (so not used).
