@@ -57,7 +57,16 @@ enum Variant {
         bricked: bool,
         view: View,
     },
+    /// The step at which volbatch has VTK's error ([`EQUAL_ERROR_STEP`]), timed against
+    /// VTK at step 0.5 in the same run.
+    EqualError,
 }
+
+/// The step (voxels) at which `exact` on the 128^3 dense unshaded scene has less error
+/// against the converged reference than VTK at 0.5 voxels: RMSE 3.21e-3 against VTK's
+/// 3.92e-3 (`volbatch converge out/bench_full/scenes/ml128_dense_unshaded_s0.5.toml --vtk
+/// --steps 16,8,7,6,4,2 --integrators exact`, docs/performance.md "Equal error").
+const EQUAL_ERROR_STEP: f64 = 7.0;
 
 /// Where the camera looks from, for the layout rows: rays along the grid's rows (x, the
 /// linear layout's best case), across slices (z, its worst) or diagonally (the base camera).
@@ -101,6 +110,7 @@ impl Variant {
                 if bricked { "bricked" } else { "linear" },
                 view.name()
             ),
+            Variant::EqualError => " equal error (VTK at s0.5)".into(),
         }
     }
 }
@@ -144,6 +154,7 @@ impl Spec {
                 Variant::SkipOff => "_noskip",
                 Variant::EverySample => "_every",
                 Variant::Macrocell(_) => "_mc",
+                Variant::EqualError => "_equal_error",
                 Variant::Layout { bricked, view } => {
                     layout = format!(
                         "_{}_{}",
@@ -156,10 +167,19 @@ impl Spec {
         )
     }
 
-    /// Whether VTK's mapper can render the scene file (it has no scalar clip or
-    /// skip_empty key; the light row is the same as the base for VTK).
-    fn vtk_comparable(&self) -> bool {
-        matches!(self.variant, Variant::Base | Variant::UnusedClipPlane)
+    /// The scene VTK's mapper renders for this row's comparison: the row's own, where VTK
+    /// can render it (no scalar clip or skip_empty key; the light row is the same as the
+    /// base for VTK); for the equal-error row, the base scene at step 0.5.
+    fn vtk_spec(&self) -> Option<Spec> {
+        match self.variant {
+            Variant::Base | Variant::UnusedClipPlane => Some(self.clone()),
+            Variant::EqualError => Some(Spec {
+                step: 0.5,
+                variant: Variant::Base,
+                ..self.clone()
+            }),
+            _ => None,
+        }
     }
 
     fn toml(&self) -> String {
@@ -294,6 +314,12 @@ fn specs(quick: bool) -> Vec<Spec> {
             Variant::Layout { bricked, view },
         ));
     }
+    for threads in [1, 2] {
+        v.push(with(
+            base(128, true, false, EQUAL_ERROR_STEP, threads),
+            Variant::EqualError,
+        ));
+    }
     for edge in [4, 8, 16] {
         v.push(with(
             base(256, false, false, 0.5, 2),
@@ -311,7 +337,8 @@ fn specs(quick: bool) -> Vec<Spec> {
 #[derive(Clone, Debug)]
 struct Row {
     spec: Spec,
-    scene_path: PathBuf,
+    /// The scene file VTK renders for the comparison ([`Spec::vtk_spec`]).
+    vtk_scene: Option<PathBuf>,
     median: f64,
     min: f64,
     /// Samples a ray would take through the volume (box and clipping, no early
@@ -364,7 +391,19 @@ fn measure(spec: &Spec, dir: &Path, runs: usize) -> Result<Row> {
         _ => crate::accel::SIZE,
     });
     let text = spec.toml();
-    std::fs::write(&path, &text).map_err(|e| Error::usage(format!("{}: {e}", path.display())))?;
+    let write = |path: &Path, text: &str| {
+        std::fs::write(path, text).map_err(|e| Error::usage(format!("{}: {e}", path.display())))
+    };
+    write(&path, &text)?;
+    let vtk_scene = match spec.vtk_spec() {
+        Some(v) if v.slug() != spec.slug() => {
+            let p = dir.join(format!("{}.toml", v.slug()));
+            write(&p, &v.toml())?;
+            Some(p)
+        }
+        Some(_) => Some(path.clone()),
+        None => None,
+    };
     reset_peak_rss();
     let scene = Scene::parse(&path, text)?;
     let mut plan = Plan::new(&scene)?;
@@ -403,7 +442,7 @@ fn measure(spec: &Spec, dir: &Path, runs: usize) -> Result<Row> {
     let min = times.iter().cloned().fold(f64::INFINITY, f64::min);
     Ok(Row {
         spec: spec.clone(),
-        scene_path: path,
+        vtk_scene,
         median: median(&mut times),
         min,
         nominal_samples: crate::render::nominal_samples(
@@ -422,11 +461,16 @@ fn measure(spec: &Spec, dir: &Path, runs: usize) -> Result<Row> {
 fn run_vtk(rows: &mut [Row], runs: usize) -> std::result::Result<String, String> {
     let python = crate::converge::vtk_python()
         .ok_or("no Python venv (run scripts/setup from the repository root)")?;
-    let args: Vec<String> = rows
-        .iter()
-        .filter(|r| r.spec.vtk_comparable())
-        .map(|r| format!("{}:{}", r.scene_path.display(), r.spec.threads))
-        .collect();
+    // Each scene and thread count once (the equal-error rows share the base rows' scenes).
+    let mut args: Vec<String> = Vec::new();
+    for r in rows.iter() {
+        if let Some(p) = &r.vtk_scene {
+            let arg = format!("{}:{}", p.display(), r.spec.threads);
+            if !args.contains(&arg) {
+                args.push(arg);
+            }
+        }
+    }
     let out = std::process::Command::new(&python)
         .arg("scripts/bench_vtk.py")
         .arg("--runs")
@@ -460,7 +504,11 @@ fn run_vtk(rows: &mut [Row], runs: usize) -> std::result::Result<String, String>
             continue;
         };
         for r in rows.iter_mut() {
-            if r.scene_path.display().to_string() == scene && r.spec.threads as u64 == threads {
+            let same = r
+                .vtk_scene
+                .as_ref()
+                .is_some_and(|p| p.display().to_string() == scene);
+            if same && r.spec.threads as u64 == threads {
                 r.vtk = Some(med);
             }
         }
