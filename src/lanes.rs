@@ -1,13 +1,15 @@
 //! Eight emission-absorption segments at once along a ray through a grid of f32 or 8- or
 //! 16-bit integers classified by a [`ClassTable`], with AVX2: trilinear values
 //! (`volume/grid/avx2.rs`), the table's colour and step opacity, optionally the stored
-//! gradients and Phong shading (`shade/avx2.rs`), and [`Segment::absorbing`], per lane the
-//! same IEEE operations as the scalar path (so frames do not depend on the CPU). Lanes the
-//! table does not cover (exact bins and sub-bins, values outside it, no step opacity, a
-//! segment shorter than the step) are left to the scalar path.
+//! gradients and Phong shading (`shade/avx2.rs`), and [`Segment::absorbing`] (or, for a
+//! segment shorter than the step or a bin without step opacity, [`Segment::new`] of the
+//! table's extinction), per lane the same IEEE operations as the scalar path (so frames do
+//! not depend on the CPU). Lanes the table does not cover (exact bins and sub-bins, values
+//! outside it) are left to the scalar path.
 
 use crate::accel::VisibleRanges;
 use crate::integrate::{Segment, LANES};
+use crate::scene::OpticalModel;
 use crate::shade::RayShading;
 use crate::transfer::{refine, ClassTable, CLASS_TABLE_BINS, FINE_BINS};
 use crate::volume::grid::avx2::{self, LaneGrid};
@@ -231,6 +233,7 @@ impl<'a> TableLanes<'a> {
             );
             let full = _mm256_cmp_pd::<_CMP_LE_OQ>(off, _mm256_set1_pd(1e-9 * self.step));
             (
+                _mm256_movemask_pd(inside) as u32,
                 _mm256_movemask_pd(_mm256_and_pd(inside, full)) as u32,
                 bin,
                 f,
@@ -244,8 +247,8 @@ impl<'a> TableLanes<'a> {
                 _mm256_loadu_pd(dts.as_ptr().add(4)),
             )
         };
-        let (m_lo, bin_lo, f_lo, u_lo) = half(_mm256_castps256_ps128(v), dt_lo);
-        let (m_hi, bin_hi, f_hi, u_hi) = half(_mm256_extractf128_ps::<1>(v), dt_hi);
+        let (in_lo, m_lo, bin_lo, f_lo, u_lo) = half(_mm256_castps256_ps128(v), dt_lo);
+        let (in_hi, m_hi, bin_hi, f_hi, u_hi) = half(_mm256_extractf128_ps::<1>(v), dt_hi);
         let mut bins = [0i32; LANES];
         let mut fs = [0.0f32; LANES];
         let mut us = [0.0f64; LANES];
@@ -262,8 +265,11 @@ impl<'a> TableLanes<'a> {
         let (zero, inf) = (_mm_setzero_ps(), _mm_set1_ps(f32::INFINITY));
         // Per lane, the four channels (colour, step opacity) of its bin at once: start +
         // change f; where the bin is exact and refined, of its sub-bin (`refine`, as the
-        // scalar path finds it); a NaN opacity (exact, none tabulated) or one below 0 is
-        // left. `rows` holds the row of each lane's bin or sub-bin.
+        // scalar path finds it); a lane of the step's length with an opacity >= 0 takes it
+        // (`tabulated`). Of the others, those whose row has an extinction (a segment
+        // shorter than the step, as each ray's last; no opacity tabulated) take
+        // [`Segment::new`] of it, as the scalar path does; exact rows (NaN) are left.
+        // `rows` holds the row of each lane's bin or sub-bin.
         let mut xs = [zero; LANES];
         let lerp = |row: usize, f: f32| {
             let row = &self.rows[row].0;
@@ -289,6 +295,11 @@ impl<'a> TableLanes<'a> {
                     done &= !(1 << j);
                 }
             }
+        }
+        let tabulated = done;
+        let rest = (in_hi << 4 | in_lo) & !tabulated;
+        if rest != 0 {
+            done |= self.with_extinction(rest, &rows, dts);
         }
         if let (Some((shading, wo, wd)), Some((points, m))) = (shader, self.gradients) {
             // The scalar path shades where the extinction is positive, with the gradient
@@ -334,7 +345,10 @@ impl<'a> TableLanes<'a> {
                 }
             }
         }
-        for j in (0..LANES).filter(|j| done & (1 << j) != 0) {
+        if done != tabulated {
+            self.extinction_segments(done & !tabulated, &xs, &rows, &fs, dts, out);
+        }
+        for j in (0..LANES).filter(|j| tabulated & (1 << j) != 0) {
             let x = xs[j];
             let alpha = _mm_cvtss_f32(_mm_shuffle_ps::<0b11_11_11_11>(x, x));
             // `visible`: a colour with a non-finite channel is black, else max(c, 0); then
@@ -359,13 +373,59 @@ impl<'a> TableLanes<'a> {
         }
         done
     }
+
+    /// Of the lanes `rest`, those of a length > 0 whose row has an extinction (not NaN).
+    #[cold]
+    #[inline(never)]
+    fn with_extinction(&self, rest: u32, rows: &[usize; LANES], dts: &[f64; LANES]) -> u32 {
+        (0..LANES)
+            .filter(|&j| rest & (1 << j) != 0 && !self.sigma[rows[j]][1].is_nan() && dts[j] > 0.0)
+            .fold(0, |m, j| m | 1 << j)
+    }
+
+    /// [`Segment::new`] of the lanes `lanes`: colour from `xs` (shaded), extinction from
+    /// their rows at the fractions `fs`, lengths `dts`; as the scalar path classifies them
+    /// (`ClassTable::classify`: start + change f).
+    #[cfg(target_arch = "x86_64")]
+    #[cold]
+    #[inline(never)]
+    fn extinction_segments(
+        &self,
+        lanes: u32,
+        xs: &[std::arch::x86_64::__m128; LANES],
+        rows: &[usize; LANES],
+        fs: &[f32; LANES],
+        dts: &[f64; LANES],
+        out: &mut [Segment; LANES],
+    ) {
+        for j in (0..LANES).filter(|j| lanes & (1 << j) != 0) {
+            let mut c = [0.0f32; 4];
+            // SAFETY: 4 f32; SSE is in every x86_64 CPU.
+            unsafe { std::arch::x86_64::_mm_storeu_ps(c.as_mut_ptr(), xs[j]) };
+            let [s0, ds] = self.sigma[rows[j]];
+            let color = glam::Vec3::new(c[0], c[1], c[2]);
+            out[j] = Segment::new(
+                OpticalModel::EmissionAbsorption,
+                color,
+                s0 + ds * fs[j],
+                dts[j],
+            );
+        }
+    }
 }
 
-/// The scalar path's segment of a full step at value `v` where the table has its opacity.
+/// The scalar path's segment `dt` long at value `v` (the table's opacity of `step` long
+/// segments), as `RaySource::at` and `segment_for` make it.
 #[cfg(test)]
-fn scalar_segment(table: &ClassTable, v: f32) -> Option<Segment> {
-    let (color, _, alpha) = table.classify(v);
-    (alpha >= 0.0).then(|| Segment::absorbing(color, alpha as f64))
+fn scalar_segment(table: &ClassTable, v: f32, dt: f64, step: f64) -> Segment {
+    let (color, sigma_t, step_opacity) = table.classify(v);
+    let sample = crate::integrate::Sample {
+        color,
+        sigma_t,
+        value: v,
+        step_opacity,
+    };
+    crate::integrate::segment_for(OpticalModel::EmissionAbsorption, sample, dt, Some(step))
 }
 
 #[cfg(test)]
@@ -400,9 +460,10 @@ mod tests {
                 let taken = done & (1 << j) != 0;
                 if taken {
                     assert_eq!(
-                        Some(segments[j]),
-                        scalar_segment(&table, v),
-                        "lane {j} v {v}"
+                        segments[j],
+                        scalar_segment(&table, v, dts[j], step),
+                        "lane {j} v {v} dt {}",
+                        dts[j]
                     );
                 }
                 out.push((v, taken));
@@ -412,7 +473,8 @@ mod tests {
     }
 
     /// Every lane the kernel composites is the scalar path's segment, bit for bit, on rays
-    /// through a grid with values outside the table, NaN voxels and short segments.
+    /// through a grid with values outside the table, NaN voxels and short segments (which
+    /// the kernel takes too, with an `exp` of the table's extinction).
     #[test]
     fn lanes_match_the_scalar_segments() {
         if !avx2::available() {
@@ -453,11 +515,14 @@ mod tests {
         let lanes = kernel_lanes(&data, dims, &tf, step, blocks);
         let checked = lanes.iter().filter(|(_, taken)| *taken).count();
         let left = lanes.len() - checked;
-        // Most lanes are in interpolated bins or sub-bins; the short segments, NaN values,
-        // values outside the table and the exact sub-bins at the ramp's nodes are left.
+        // Lane 3 of each block is the short one.
+        let short = lanes.iter().skip(3).step_by(LANES);
+        let short_taken = short.filter(|(_, taken)| *taken).count();
+        // Most lanes are in interpolated bins or sub-bins, short or not; NaN values, values
+        // outside the table and the exact sub-bins at the ramp's nodes are left.
         assert!(
-            checked > 150 && left >= 40,
-            "{checked} checked, {left} left"
+            checked > 200 && left >= 40 && short_taken >= 20,
+            "{checked} checked, {left} left, {short_taken} of 40 short lanes taken"
         );
     }
 
