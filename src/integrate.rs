@@ -814,8 +814,10 @@ impl<'a> KinkWatch<'a> {
     }
 }
 
-/// What one segment does to the light passing through it.
+/// What one segment does to the light passing through it (laid out as four f64: radiance,
+/// then transmittance).
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C)]
 pub struct Segment {
     /// Premultiplied radiance emitted toward the eye by the segment itself.
     pub radiance: DVec3,
@@ -881,6 +883,15 @@ impl Segment {
 
     pub fn is_empty(&self) -> bool {
         self.transmittance == 1.0 && self.radiance == DVec3::ZERO
+    }
+
+    /// The segment as its four f64 (radiance r, g, b, transmittance), for vector stores.
+    #[inline(always)]
+    pub fn as_mut_f64s(&mut self) -> &mut [f64; 4] {
+        const _: () = assert!(std::mem::size_of::<Segment>() == 32);
+        // SAFETY: repr(C) of a DVec3 (repr(C), three f64) and an f64: four f64, no padding
+        // (the size is checked above), aligned as f64.
+        unsafe { &mut *(self as *mut Segment).cast::<[f64; 4]>() }
     }
 }
 

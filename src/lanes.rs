@@ -306,15 +306,10 @@ impl<'a> TableLanes<'a> {
             // taken there only: the points' trilinear gradient mapped to world space
             // (`Mat3 * Vec3`: (x_axis g.x + y_axis g.y) + z_axis g.z), at the world position.
             let mut lit = 0u32;
-            let mut color = [[0.0f32; LANES]; 3];
             for j in (0..LANES).filter(|j| done & (1 << j) != 0) {
                 let [s0, ds] = self.sigma[rows[j]];
                 if s0 + ds * fs[j] > 0.0 {
                     lit |= 1 << j;
-                    let mut c = [0.0f32; 4];
-                    // SAFETY: 4 f32.
-                    unsafe { _mm_storeu_ps(c.as_mut_ptr(), xs[j]) };
-                    (color[0][j], color[1][j], color[2][j]) = (c[0], c[1], c[2]);
                 }
             }
             if lit != 0 {
@@ -329,11 +324,11 @@ impl<'a> TableLanes<'a> {
                 });
                 // SAFETY: AVX2.
                 let x = unsafe { avx2::positions(wo, wd, ts) };
-                // SAFETY: 8 f32 per channel; AVX2.
-                let shaded = unsafe {
-                    let color = color.map(|c| _mm256_loadu_ps(c.as_ptr()));
-                    shading.shade_lanes(color, gradient, x)
-                };
+                // Every lane is shaded (in registers: no stores to load the channels from);
+                // only the lit ones are kept.
+                // SAFETY: AVX2.
+                let shaded = unsafe { shading.shade_lanes(channels(&xs), gradient, x) };
+                let mut color = [[0.0f32; LANES]; 3];
                 for (c, v) in color.iter_mut().zip(shaded) {
                     // SAFETY: 8 f32.
                     unsafe { _mm256_storeu_ps(c.as_mut_ptr(), v) };
@@ -358,18 +353,12 @@ impl<'a> TableLanes<'a> {
                 == 0b111;
             let color = if finite { _mm_max_ps(x, zero) } else { zero };
             let alpha = alpha as f64;
-            let mut r = [0.0f64; 4];
-            // SAFETY: 4 f64.
-            unsafe {
-                _mm256_storeu_pd(
-                    r.as_mut_ptr(),
-                    _mm256_mul_pd(_mm256_cvtps_pd(color), _mm256_set1_pd(alpha)),
-                )
-            };
-            out[j] = Segment {
-                radiance: DVec3::new(r[0], r[1], r[2]),
-                transmittance: 1.0 - alpha,
-            };
+            let radiance = _mm256_mul_pd(_mm256_cvtps_pd(color), _mm256_set1_pd(alpha));
+            let segment = _mm256_blend_pd::<0b1000>(radiance, _mm256_set1_pd(1.0 - alpha));
+            // One store of the whole segment, which the compositing loop loads whole (a
+            // load over several smaller stores would wait for them to reach the cache).
+            // SAFETY: a Segment is four f64 (`Segment::as_mut_f64s`).
+            unsafe { _mm256_storeu_pd(out[j].as_mut_f64s().as_mut_ptr(), segment) };
         }
         done
     }
@@ -412,6 +401,26 @@ impl<'a> TableLanes<'a> {
             );
         }
     }
+}
+
+/// The colour channels r, g, b of the lanes' `xs` (r, g, b, opacity each), one vector per
+/// channel (two 4x4 transposes).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn channels(xs: &[std::arch::x86_64::__m128; LANES]) -> [std::arch::x86_64::__m256; 3] {
+    use std::arch::x86_64::*;
+    let quad = |x: &[__m128]| {
+        let (rg01, rg23) = (_mm_unpacklo_ps(x[0], x[1]), _mm_unpacklo_ps(x[2], x[3]));
+        let (ba01, ba23) = (_mm_unpackhi_ps(x[0], x[1]), _mm_unpackhi_ps(x[2], x[3]));
+        [
+            _mm_movelh_ps(rg01, rg23),
+            _mm_movehl_ps(rg23, rg01),
+            _mm_movelh_ps(ba01, ba23),
+        ]
+    };
+    let (lo, hi) = (quad(&xs[..4]), quad(&xs[4..]));
+    std::array::from_fn(|c| _mm256_set_m128(hi[c], lo[c]))
 }
 
 /// The scalar path's segment `dt` long at value `v` (the table's opacity of `step` long
