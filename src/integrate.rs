@@ -220,25 +220,6 @@ pub trait Source {
     ) {
         segments_left(self, 0, out, ts, dts, model, tabulated)
     }
-
-    /// [`march_blocks`] with this source (called where [`Source::batched`]): a source whose
-    /// [`Source::segments`] is a vector kernel runs [`march_blocks_avx2`] instead, so that
-    /// the loop around the kernel is compiled for the kernel's CPU too.
-    #[inline(always)]
-    fn march_blocks(
-        &self,
-        s: &MarchSettings,
-        step: f64,
-        at: f64,
-        interval: (f64, f64),
-        range: std::ops::Range<u64>,
-        acc: &mut Accumulator,
-    ) -> bool
-    where
-        Self: Sized,
-    {
-        march_blocks(s, step, at, interval, range, acc, self)
-    }
 }
 
 /// A block's segments `out` with the lanes not `done` (bit j for lane j) and of a length > 0
@@ -365,7 +346,16 @@ fn march_fixed(
             let batched = source.batched();
             let mut front = |range: std::ops::Range<u64>| {
                 if batched {
-                    return source.march_blocks(s, step, at, (t0, t1), range, acc);
+                    // The loop around the source's vector kernel, compiled for the CPU's
+                    // vector instructions too.
+                    #[cfg(target_arch = "x86_64")]
+                    if crate::volume::grid::avx2::available() {
+                        // SAFETY: the CPU has AVX2.
+                        return unsafe {
+                            march_blocks_avx2(s, step, at, (t0, t1), range, acc, source)
+                        };
+                    }
+                    return march_blocks(s, step, at, (t0, t1), range, acc, source);
                 }
                 for k in range {
                     if let Some((seg, ts)) = segment(k) {
@@ -420,7 +410,7 @@ fn tabulated_step(s: &MarchSettings, step: f64) -> Option<f64> {
 /// The CPU has AVX2.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-pub unsafe fn march_blocks_avx2(
+unsafe fn march_blocks_avx2(
     s: &MarchSettings,
     step: f64,
     at: f64,
@@ -436,7 +426,7 @@ pub unsafe fn march_blocks_avx2(
 /// from [`Source::segments`]; past the range's end a block repeats the last sample with no
 /// length, which the source need not take and which is not composited.
 #[inline(always)]
-pub fn march_blocks(
+fn march_blocks(
     s: &MarchSettings,
     step: f64,
     at: f64,

@@ -721,25 +721,6 @@ impl<F: Field> Source for RaySource<'_, F> {
         self.setup.lanes.is_some()
     }
 
-    #[inline(always)]
-    fn march_blocks(
-        &self,
-        s: &MarchSettings,
-        step: f64,
-        at: f64,
-        interval: (f64, f64),
-        range: std::ops::Range<u64>,
-        acc: &mut Accumulator,
-    ) -> bool {
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: the source is batched, so it has lanes, which need AVX2.
-        unsafe {
-            crate::integrate::march_blocks_avx2(s, step, at, interval, range, acc, self)
-        }
-        #[cfg(not(target_arch = "x86_64"))]
-        crate::integrate::march_blocks(s, step, at, interval, range, acc, self)
-    }
-
     /// The lanes' segments, and the scalar path's for the lanes they leave.
     #[inline(always)]
     fn segments(
