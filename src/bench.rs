@@ -374,7 +374,7 @@ fn status_mib(key: &str) -> f64 {
         .map_or(f64::NAN, |kb| kb / 1024.0)
 }
 
-fn median(v: &mut [f64]) -> f64 {
+pub(crate) fn median(v: &mut [f64]) -> f64 {
     v.sort_by(f64::total_cmp);
     let n = v.len();
     if n % 2 == 1 {
@@ -640,6 +640,32 @@ fn ceilings() -> Vec<(usize, String, f64)> {
     out
 }
 
+/// The frame-writing table (src/write_bench.rs) for the 1-thread equal-error frame: a
+/// coarse frame, whose encoding is the largest share of its cost.
+fn writing(dir: &Path, runs: usize) -> Result<String> {
+    let spec = specs(false)
+        .into_iter()
+        .find(|s| s.variant == Variant::EqualError && s.threads == 1)
+        .ok_or_else(|| Error::usage("bench: no equal-error scene"))?;
+    let path = dir.join(format!("{}.toml", spec.slug()));
+    let scene = Scene::parse(&path, spec.toml())?;
+    let plan = Plan::new(&scene)?;
+    let frame = frame_params(&plan, plan.frames[0]);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .map_err(|e| Error::usage(format!("thread pool: {e}")))?;
+    let (film, seconds) = pool.install(|| {
+        let _ = render_frame(&plan, &frame); // excluded: first render
+        let t = Instant::now();
+        let film = render_frame(&plan, &frame);
+        (film, t.elapsed().as_secs_f64())
+    });
+    let meta = crate::output::FrameMeta::of(&plan, plan.frames[0], frame.step, seconds);
+    crate::write_bench::table(&film, &meta, seconds, runs)
+        .map_err(|e| Error::usage(format!("bench: writing: {e}")))
+}
+
 /// Runs the bench and prints (and writes `out_dir/bench.md`) the table.
 pub fn run(opts: &BenchOptions) -> Result<String> {
     let dir = opts.out_dir.join("scenes");
@@ -721,6 +747,14 @@ pub fn run(opts: &BenchOptions) -> Result<String> {
         );
     }
     t += &format!("\nMacrocell size: accel::SIZE = {}\n", crate::accel::SIZE);
+    if opts
+        .only
+        .as_ref()
+        .is_none_or(|o| "writing".contains(o.as_str()))
+    {
+        eprintln!("bench: writing a frame...");
+        t += &writing(&dir, opts.runs.max(1))?;
+    }
     let md = opts.out_dir.join("bench.md");
     std::fs::write(&md, &t).map_err(|e| Error::usage(format!("{}: {e}", md.display())))?;
     Ok(t)

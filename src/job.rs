@@ -21,7 +21,7 @@ use crate::anim::{check_frame, frame_params};
 use crate::error::{Error, Result};
 use crate::farm::{frame_is_complete, Split};
 use crate::manifest::{exr_pixels_hash, file_hash, film_pixels_hash, FrameEntry, Manifest};
-use crate::output::{write_frame, FrameMeta};
+use crate::output::{encode_frame, FrameMeta};
 use crate::plan::{load_file, Plan, VolumeSource};
 use crate::progress::{Progress, ProgressMode};
 use crate::render::render_volume;
@@ -317,7 +317,7 @@ pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
                 Some(m) => Err(m.clone()),
                 None => {
                     let volume = volume.as_deref().unwrap_or(&plan.volume);
-                    render_one(plan, frame, volume, &progress)
+                    render_one(plan, frame, volume, &progress, opts.write_manifest)
                 }
             };
             (*i, outcome)
@@ -334,7 +334,7 @@ pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
                     e.status = "rendered";
                     e.seconds = Some(r.seconds);
                     e.file_sha256 = r.file_sha256;
-                    e.pixels_sha256 = Some(r.pixels_sha256);
+                    e.pixels_sha256 = r.pixels_sha256;
                     progress.finished(
                         e.frame,
                         &e.file,
@@ -416,8 +416,9 @@ struct Rendered {
     samples: u64,
     /// The integrator's largest per-pixel error estimate, when it makes one.
     error_estimate: Option<f64>,
+    /// The manifest's hashes (None without a manifest: nothing else reads them).
     file_sha256: Option<String>,
-    pixels_sha256: String,
+    pixels_sha256: Option<String>,
 }
 
 fn render_one(
@@ -425,6 +426,7 @@ fn render_one(
     frame: i64,
     volume: &VolumeSource,
     progress: &Progress,
+    hashes: bool,
 ) -> std::result::Result<Rendered, String> {
     progress.started(frame);
     let start = Instant::now();
@@ -451,16 +453,19 @@ fn render_one(
     });
     let path = plan.output.path(frame);
     let meta = FrameMeta::of(plan, frame, params.step, seconds);
-    let pixels_sha256 = film_pixels_hash(&film);
+    let pixels_sha256 = hashes.then(|| film_pixels_hash(&film));
+    let encoded = encode_frame(&film, &meta)
+        .map_err(|m| format!("{}: cannot encode: {m}", path.display()))?;
+    drop(film);
     {
         let _writing = WRITE_LOCK.lock().unwrap_or_else(|e| e.into_inner());
-        write_frame(&path, &film, &meta).map_err(|e| e.message)?;
+        encoded.write(&path).map_err(|e| e.message)?;
     }
     Ok(Rendered {
         seconds,
         samples,
         error_estimate,
-        file_sha256: file_hash(&path).ok(),
+        file_sha256: hashes.then(|| file_hash(&path).ok()).flatten(),
         pixels_sha256,
     })
 }

@@ -42,3 +42,4 @@ pub mod scatter;
 pub mod track;
 pub mod transfer;
 pub mod vtkcompat;
+pub mod write_bench;
