@@ -24,7 +24,7 @@ use crate::manifest::{exr_pixels_hash, file_hash, film_pixels_hash, FrameEntry, 
 use crate::output::{encode_frame, FrameMeta};
 use crate::plan::{load_file, Plan, VolumeSource};
 use crate::progress::{Progress, ProgressMode};
-use crate::render::render_volume;
+use crate::render::render_counted;
 use crate::volume::procedural::Procedural;
 use rayon::prelude::*;
 use serde_json::json;
@@ -412,7 +412,7 @@ pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
 
 struct Rendered {
     seconds: f64,
-    /// Segments the rays asked for (`render::nominal_samples`).
+    /// Segments the rays asked for (`render::nominal_samples`, counted while tracing).
     samples: u64,
     /// The integrator's largest per-pixel error estimate, when it makes one.
     error_estimate: Option<f64>,
@@ -431,8 +431,8 @@ fn render_one(
     progress.started(frame);
     let start = Instant::now();
     let params = frame_params(plan, frame);
-    let film = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        render_volume(plan, volume, &params)
+    let (film, samples) = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        render_counted(plan, volume, &params)
     }))
     .map_err(|p| {
         let what = p
@@ -443,8 +443,6 @@ fn render_one(
         format!("the renderer panicked: {what}")
     })?;
     let seconds = start.elapsed().as_secs_f64();
-    let samples =
-        crate::render::nominal_samples(volume.geometry(), &params, plan.width, plan.height);
     let error_estimate = film.error_aov.then(|| {
         film.pixels
             .iter()

@@ -43,6 +43,12 @@ pub fn render_frame(plan: &Plan, frame: &FrameParams) -> Film {
 
 /// Renders one frame of `volume` (for sequences whose volume changes per frame).
 pub fn render_volume(plan: &Plan, volume: &VolumeSource, frame: &FrameParams) -> Film {
+    render_counted(plan, volume, frame).0
+}
+
+/// [`render_volume`]'s film and the frame's [`nominal_samples`], counted from the rays as
+/// they are traced (no second pass over them).
+pub fn render_counted(plan: &Plan, volume: &VolumeSource, frame: &FrameParams) -> (Film, u64) {
     render_some(plan, volume, frame, None)
 }
 
@@ -55,19 +61,22 @@ pub fn render_pixels(
     frame: &FrameParams,
     pixels: &[(u32, u32)],
 ) -> Vec<Pixel> {
-    render_some(plan, volume, frame, Some(pixels)).pixels
+    render_some(plan, volume, frame, Some(pixels)).0.pixels
 }
 
-/// The whole frame (`only` None), or only the listed pixels (a 1-row film of them).
+/// The whole frame (`only` None), or only the listed pixels (a 1-row film of them), and
+/// the nominal samples of the rays traced.
 fn render_some(
     plan: &Plan,
     volume: &VolumeSource,
     frame: &FrameParams,
     only: Option<&[(u32, u32)]>,
-) -> Film {
+) -> (Film, u64) {
     if plan.settings.compat == crate::scene::Compat::Vtk {
+        // VTK's mapper traces every ray of the frame.
         let film = crate::vtkcompat::render(plan, volume, frame);
-        return match only {
+        let samples = nominal_samples(volume.geometry(), frame, film.width, film.height);
+        let film = match only {
             None => film,
             Some(px) => Film {
                 width: px.len() as u32,
@@ -76,6 +85,7 @@ fn render_some(
                 ..film
             },
         };
+        return (film, samples);
     }
     match (volume, plan.settings.interpolation) {
         (VolumeSource::Grid(v), Interpolation::Trilinear) => match needs_gradient(plan, frame)
@@ -319,7 +329,7 @@ fn render_with<F: Field>(
     plan: &Plan,
     frame: &FrameParams,
     only: Option<&[(u32, u32)]>,
-) -> Film {
+) -> (Film, u64) {
     let geometry = volume.geometry();
     let index_from_world = geometry.index_from_world();
     let shading = plan.shading;
@@ -459,37 +469,42 @@ fn render_with<F: Field>(
     let rays = frame.camera.rays(w, h);
     if let Some(list) = only {
         // Jobs of at most a tile's worth of pixels (see the tiles below).
-        let pixels: Vec<Pixel> = list
+        let (pixels, samples): (Vec<Pixel>, Vec<u64>) = list
             .par_iter()
             .with_max_len((TILE * TILE) as usize)
             .map(|&(x, y)| setup.trace(rays.ray(x, y)))
-            .collect();
-        return Film {
+            .unzip();
+        let film = Film {
             width: list.len() as u32,
             height: 1,
             pixels,
             error_aov: plan.settings.integrator.estimates_error(),
         };
+        return (film, samples.iter().sum());
     }
     let tiles_x = w.div_ceil(TILE);
     let tiles = tiles_x * h.div_ceil(TILE);
     // One tile per job: rayon's adaptive splitting otherwise stops at a few long runs of
     // tiles, and where the visible matter is in one part of the image one thread keeps the
     // expensive run while the other idles (sparse frames scaled 1.63x on 2 threads).
-    let rendered: Vec<(u32, Vec<Pixel>)> = (0..tiles)
+    let rendered: Vec<(u32, Vec<Pixel>, u64)> = (0..tiles)
         .into_par_iter()
         .with_max_len(1)
         .map(|t| {
             let (x0, y0) = ((t % tiles_x) * TILE, (t / tiles_x) * TILE);
             let mut px = Vec::with_capacity((TILE * TILE) as usize);
+            let mut samples = 0;
             for y in y0..(y0 + TILE).min(h) {
                 for x in x0..(x0 + TILE).min(w) {
-                    px.push(setup.trace(rays.ray(x, y)));
+                    let (p, n) = setup.trace(rays.ray(x, y));
+                    px.push(p);
+                    samples += n;
                 }
             }
-            (t, px)
+            (t, px, samples)
         })
         .collect();
+    let samples = rendered.iter().map(|r| r.2).sum();
     let mut pixels = vec![
         Pixel {
             rgba: [0.0; 4],
@@ -498,7 +513,7 @@ fn render_with<F: Field>(
         };
         (w * h) as usize
     ];
-    for (t, px) in rendered {
+    for (t, px, _) in rendered {
         let (x0, y0) = ((t % tiles_x) * TILE, (t / tiles_x) * TILE);
         let tw = (x0 + TILE).min(w) - x0;
         for (i, p) in px.into_iter().enumerate() {
@@ -506,24 +521,26 @@ fn render_with<F: Field>(
             pixels[(y * w + x) as usize] = p;
         }
     }
-    Film {
+    let film = Film {
         width: w,
         height: h,
         pixels,
         error_aov: plan.settings.integrator.estimates_error(),
-    }
+    };
+    (film, samples)
 }
 
 impl<F: Field> FrameSetup<'_, F> {
-    /// Integrates one primary ray.
-    fn trace(&self, ray: Ray) -> Pixel {
+    /// Integrates one primary ray; also its nominal samples ([`nominal_samples`]).
+    fn trace(&self, ray: Ray) -> (Pixel, u64) {
         let interval = ray_interval(&self.index_from_world, self.index_max, self.clipping, &ray);
         let Some((origin, dir, t0, t1)) = interval else {
-            return Pixel {
+            let background = Pixel {
                 rgba: [self.background.x, self.background.y, self.background.z, 0.0],
                 depth: f32::INFINITY,
                 error: 0.0,
             };
+            return (background, 0);
         };
         let march = March {
             origin,
@@ -536,7 +553,10 @@ impl<F: Field> FrameSetup<'_, F> {
             Blend::Composite | Blend::Additive => self.composite(&ray, &march, &mut error),
             Blend::Maximum | Blend::Minimum | Blend::Average => self.projection(&march),
         };
-        Pixel { rgba, depth, error }
+        (
+            Pixel { rgba, depth, error },
+            segment_count(t0, t1, self.step),
+        )
     }
 
     /// The optical model's integral (or plain emission for the additive blend).

@@ -188,3 +188,43 @@ fn frames_are_bit_identical_for_any_thread_count() {
         assert!(same, "frames differ between thread counts");
     }
 }
+
+/// The samples a frame counts while it traces are the retrace's ([`nominal_samples`]): with
+/// the camera outside and inside the volume, with a clip plane and in VTK compat mode.
+#[test]
+fn frames_count_the_nominal_samples_as_they_trace() {
+    use volbatch::anim::frame_params;
+    use volbatch::render::{nominal_samples, render_counted, render_volume};
+    let read = |p: &str| std::fs::read_to_string(crate::common::repo().join(p)).unwrap();
+    let quickstart = read("scenes/quickstart.toml")
+        .replace("width = 256", "width = 67")
+        .replace("height = 256", "height = 45");
+    let inside = quickstart.replace(
+        "position = [0.0, -5.5, 2.5]",
+        "position = [0.1, -0.2, 0.05]",
+    );
+    let clipped = format!(
+        "{quickstart}\n[[clip_plane]]\norigin = [0.0, 0.0, 0.1]\nnormal = [0.3, 0.0, 1.0]\n"
+    );
+    let vtk = read("scenes/ref_ml_persp.toml");
+    for (name, text) in [
+        ("outside", &quickstart),
+        ("inside", &inside),
+        ("clipped", &clipped),
+        ("vtk", &vtk),
+    ] {
+        let p = plan(text);
+        let frame = frame_params(&p, p.frames[0]);
+        let (film, counted) = render_counted(&p, &p.volume, &frame);
+        let retraced = nominal_samples(p.volume.geometry(), &frame, p.width, p.height);
+        assert_eq!(counted, retraced, "{name}");
+        assert!(counted > 1000, "{name}: {counted} samples");
+        let plain = render_volume(&p, &p.volume, &frame);
+        let same = film
+            .pixels
+            .iter()
+            .zip(&plain.pixels)
+            .all(|(a, b)| a.rgba.map(f32::to_bits) == b.rgba.map(f32::to_bits));
+        assert!(same, "{name}: counting changed the pixels");
+    }
+}
