@@ -230,8 +230,8 @@ pub fn encode_with_exr_crate(
 }
 
 /// The deflate level of `zip` and `zips` blocks: libdeflate's fastest that compresses (0
-/// stores), whose files are within 0.6% of the size of exr's own level 4 in 0.38x its time
-/// (docs/performance.md, "Writing frames").
+/// stores), in 0.37-0.40x the time of the exr crate's (miniz level 4) for files 0.6-0.8%
+/// larger (docs/performance.md, "Writing frames").
 fn zip_level() -> libdeflater::CompressionLvl {
     libdeflater::CompressionLvl::new(1).unwrap_or_default()
 }
