@@ -6,8 +6,9 @@
 //! vtkFixedPointVolumeRayCastMapper timed on the same scene files by
 //! `scripts/bench_vtk.py` in the same run. Also rows for features declared but unused,
 //! empty-space skipping off, linear vs 8^3-bricked layout from three views, macrocell
-//! edges, equal-error rows (timed against VTK's step-0.5 frame), and a trilinear-sampling
-//! ceiling microbenchmark (docs/performance.md).
+//! edges, equal-error rows (timed against VTK's step-0.5 frame), a trilinear-sampling
+//! ceiling microbenchmark and the frame-writing table of src/write_bench.rs
+//! (docs/performance.md).
 
 use crate::anim::frame_params;
 use crate::error::{Error, Result};
