@@ -64,8 +64,8 @@ pub fn render_pixels(
     render_some(plan, volume, frame, Some(pixels)).0.pixels
 }
 
-/// The whole frame (`only` None), or only the listed pixels (a 1-row film of them), and
-/// the nominal samples of the rays traced.
+/// The whole frame (`only` None) and its nominal samples, or only the listed pixels (a
+/// 1-row film of them) and 0: no caller reads a count of listed pixels.
 fn render_some(
     plan: &Plan,
     volume: &VolumeSource,
@@ -75,17 +75,22 @@ fn render_some(
     if plan.settings.compat == crate::scene::Compat::Vtk {
         // VTK's mapper traces every ray of the frame.
         let film = crate::vtkcompat::render(plan, volume, frame);
-        let samples = nominal_samples(volume.geometry(), frame, film.width, film.height);
-        let film = match only {
-            None => film,
-            Some(px) => Film {
-                width: px.len() as u32,
-                height: 1,
-                pixels: px.iter().map(|&(x, y)| *film.pixel(x, y)).collect(),
-                ..film
-            },
+        return match only {
+            None => {
+                let samples = nominal_samples(volume.geometry(), frame, film.width, film.height);
+                (film, samples)
+            }
+            Some(px) => {
+                let pixels = px.iter().map(|&(x, y)| *film.pixel(x, y)).collect();
+                let film = Film {
+                    width: px.len() as u32,
+                    height: 1,
+                    pixels,
+                    ..film
+                };
+                (film, 0)
+            }
         };
-        return (film, samples);
     }
     match (volume, plan.settings.interpolation) {
         (VolumeSource::Grid(v), Interpolation::Trilinear) => match needs_gradient(plan, frame)
@@ -469,18 +474,18 @@ fn render_with<F: Field>(
     let rays = frame.camera.rays(w, h);
     if let Some(list) = only {
         // Jobs of at most a tile's worth of pixels (see the tiles below).
-        let (pixels, samples): (Vec<Pixel>, Vec<u64>) = list
+        let pixels: Vec<Pixel> = list
             .par_iter()
             .with_max_len((TILE * TILE) as usize)
-            .map(|&(x, y)| setup.trace(rays.ray(x, y)))
-            .unzip();
+            .map(|&(x, y)| setup.trace(rays.ray(x, y)).0)
+            .collect();
         let film = Film {
             width: list.len() as u32,
             height: 1,
             pixels,
             error_aov: plan.settings.integrator.estimates_error(),
         };
-        return (film, samples.iter().sum());
+        return (film, 0);
     }
     let tiles_x = w.div_ceil(TILE);
     let tiles = tiles_x * h.div_ceil(TILE);
