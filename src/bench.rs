@@ -63,11 +63,12 @@ enum Variant {
     EqualError,
 }
 
-/// The step (voxels) at which `exact` on the 128^3 dense unshaded scene has less error
-/// against the converged reference than VTK at 0.5 voxels: RMSE 3.21e-3 against VTK's
-/// 3.92e-3 (`volbatch converge out/bench_full/scenes/ml128_dense_unshaded_s0.5.toml --vtk
-/// --steps 16,8,7,6,4,2 --integrators exact`, docs/performance.md "Equal error").
-const EQUAL_ERROR_STEP: f64 = 7.0;
+/// The coarsest step (voxels) on a quarter-voxel ladder at which `exact` on the 128^3 dense
+/// unshaded scene has no more error against the converged reference than VTK at 0.5 voxels:
+/// RMSE 3.87e-3 against VTK's 3.92e-3 (7.5 voxels: 4.75e-3; `volbatch converge
+/// out/bench_full/scenes/ml128_dense_unshaded_s0.5.toml --vtk --steps 8,7.5,7.25,7,6,0.5
+/// --integrators exact`, docs/performance.md "Equal error").
+const EQUAL_ERROR_STEP: f64 = 7.25;
 
 /// Where the camera looks from, for the layout rows: rays along the grid's rows (x, the
 /// linear layout's best case), across slices (z, its worst) or diagonally (the base camera).

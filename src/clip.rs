@@ -28,6 +28,7 @@ impl Clipping {
     }
 
     /// The part of `[t0, t1]` of `ray` that every clip keeps.
+    #[inline(always)]
     pub fn clip(&self, ray: &Ray, mut t0: f64, mut t1: f64) -> Option<(f64, f64)> {
         let (o, d) = (ray.origin, ray.direction);
         for p in &self.planes {

@@ -11,7 +11,7 @@
 
 use crate::accel::{VisibleCells, VisibleRanges};
 use crate::anim::FrameParams;
-use crate::camera::Ray;
+use crate::camera::{Ray, RayGenerator};
 use crate::clip::Clipping;
 use crate::film::{Film, Pixel};
 use crate::integrate::Segment;
@@ -492,40 +492,41 @@ fn render_with<F: Field>(
     // One tile per job: rayon's adaptive splitting otherwise stops at a few long runs of
     // tiles, and where the visible matter is in one part of the image one thread keeps the
     // expensive run while the other idles (sparse frames scaled 1.63x on 2 threads).
-    let rendered: Vec<(u32, Vec<Pixel>, u64)> = (0..tiles)
+    let rendered: Vec<(Vec<Pixel>, u64)> = (0..tiles)
         .into_par_iter()
         .with_max_len(1)
         .map(|t| {
             let (x0, y0) = ((t % tiles_x) * TILE, (t / tiles_x) * TILE);
-            let mut px = Vec::with_capacity((TILE * TILE) as usize);
-            let mut samples = 0;
-            for y in y0..(y0 + TILE).min(h) {
-                for x in x0..(x0 + TILE).min(w) {
-                    let (p, n) = setup.trace(rays.ray(x, y));
-                    px.push(p);
-                    samples += n;
-                }
+            let tile = (x0..(x0 + TILE).min(w), y0..(y0 + TILE).min(h));
+            #[cfg(target_arch = "x86_64")]
+            if crate::volume::grid::avx2::available() {
+                // SAFETY: the CPU has AVX2.
+                return unsafe { trace_tile_avx2(&setup, &rays, tile) };
             }
-            (t, px, samples)
+            setup.trace_tile(&rays, tile)
         })
         .collect();
-    let samples = rendered.iter().map(|r| r.2).sum();
-    let mut pixels = vec![
-        Pixel {
-            rgba: [0.0; 4],
-            depth: f32::INFINITY,
-            error: 0.0
-        };
-        (w * h) as usize
-    ];
-    for (t, px, _) in rendered {
-        let (x0, y0) = ((t % tiles_x) * TILE, (t / tiles_x) * TILE);
-        let tw = (x0 + TILE).min(w) - x0;
-        for (i, p) in px.into_iter().enumerate() {
-            let (x, y) = (x0 + i as u32 % tw, y0 + i as u32 / tw);
-            pixels[(y * w + x) as usize] = p;
-        }
-    }
+    let samples = rendered.iter().map(|r| r.1).sum();
+    // The tiles' rows into the image's, row by row in parallel: the copy and the first touch
+    // of the frame's pages are no serial work between frames.
+    let mut pixels: Vec<Pixel> = Vec::with_capacity((w * h) as usize);
+    pixels.spare_capacity_mut()[..(w * h) as usize]
+        .par_chunks_mut(w as usize)
+        .enumerate()
+        .for_each(|(y, row)| {
+            let (band, within) = (y as u32 / TILE, y as u32 % TILE);
+            for tx in 0..tiles_x {
+                let (t, x0) = ((band * tiles_x + tx) as usize, (tx * TILE) as usize);
+                let tile = &rendered[t].0;
+                let tw = (x0 + TILE as usize).min(w as usize) - x0;
+                let from = &tile[within as usize * tw..][..tw];
+                for (out, p) in row[x0..x0 + tw].iter_mut().zip(from) {
+                    out.write(*p);
+                }
+            }
+        });
+    // SAFETY: the rows above wrote every one of the w * h pixels (the tiles cover the image).
+    unsafe { pixels.set_len((w * h) as usize) };
     let film = Film {
         width: w,
         height: h,
@@ -535,8 +536,44 @@ fn render_with<F: Field>(
     (film, samples)
 }
 
+/// [`FrameSetup::trace_tile`] compiled for AVX2 (no FMA: the same IEEE operations as
+/// without, and the rounding instructions in place of the library's `ceil` and `floor`), so
+/// the per-ray work around the vector kernel takes the CPU's vector instructions too.
+///
+/// # Safety
+/// The CPU has AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn trace_tile_avx2<F: Field>(
+    setup: &FrameSetup<'_, F>,
+    rays: &RayGenerator,
+    tile: (std::ops::Range<u32>, std::ops::Range<u32>),
+) -> (Vec<Pixel>, u64) {
+    setup.trace_tile(rays, tile)
+}
+
 impl<F: Field> FrameSetup<'_, F> {
+    /// The pixels of the tile `(xs, ys)` row by row, and their nominal samples.
+    #[inline(always)]
+    fn trace_tile(
+        &self,
+        rays: &RayGenerator,
+        (xs, ys): (std::ops::Range<u32>, std::ops::Range<u32>),
+    ) -> (Vec<Pixel>, u64) {
+        let mut px = Vec::with_capacity(xs.len() * ys.len());
+        let mut samples = 0;
+        for y in ys {
+            for x in xs.clone() {
+                let (p, n) = self.trace(rays.ray(x, y));
+                px.push(p);
+                samples += n;
+            }
+        }
+        (px, samples)
+    }
+
     /// Integrates one primary ray; also its nominal samples ([`nominal_samples`]).
+    #[inline(always)]
     fn trace(&self, ray: Ray) -> (Pixel, u64) {
         let interval = ray_interval(&self.index_from_world, self.index_max, self.clipping, &ray);
         let Some((origin, dir, t0, t1)) = interval else {
@@ -566,6 +603,7 @@ impl<F: Field> FrameSetup<'_, F> {
 
     /// The optical model's integral (or plain emission for the additive blend).
     /// `error` receives the integrator's estimate of the pixel's error (0 if it has none).
+    #[inline(always)]
     fn composite(&self, ray: &Ray, m: &March, error: &mut f32) -> ([f32; 4], f32) {
         let model = if self.blend == Blend::Additive {
             OpticalModel::Emission
@@ -796,6 +834,7 @@ pub fn nominal_samples(
 
 /// The ray in index space (origin, direction per world unit of `t`) and the interval
 /// `[t0, t1]` of it inside the volume box `[0, index_max]` that `clipping` keeps.
+#[inline(always)]
 pub fn ray_interval(
     index_from_world: &DAffine3,
     index_max: DVec3,
@@ -811,6 +850,7 @@ pub fn ray_interval(
 
 /// The part `[t0, t1]` (t0 >= 0) of the ray `o + t d` inside the box `[0, hi]`, by slabs.
 /// Rays parallel to a face count as inside when they lie within the slab, faces included.
+#[inline(always)]
 pub fn clip_to_box(o: DVec3, d: DVec3, hi: DVec3) -> Option<(f64, f64)> {
     let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
     for a in 0..3 {
