@@ -194,6 +194,20 @@ pub fn march_in<S: Into<Sample>>(
 /// How many samples a [`Source::segments`] block holds.
 pub const LANES: usize = 8;
 
+/// The lanes whose bit is set in `mask` (bit j for lane j), in increasing order: one step
+/// per set bit, not one test per lane.
+#[inline(always)]
+pub fn lanes_in(mask: u32) -> impl Iterator<Item = usize> {
+    let mut m = mask;
+    std::iter::from_fn(move || {
+        (m != 0).then(|| {
+            let j = m.trailing_zeros() as usize;
+            m &= m - 1;
+            j
+        })
+    })
+}
+
 /// A ray's integrand: the [`Sample`] at a ray distance, and optionally the segments of a
 /// block of them.
 pub trait Source {
@@ -235,9 +249,9 @@ pub fn segments_left<S: Source + ?Sized>(
     model: OpticalModel,
     tabulated: Option<f64>,
 ) {
-    for (j, segment) in out.iter_mut().enumerate() {
-        if done & (1 << j) == 0 && dts[j] > 0.0 {
-            *segment = segment_for(model, source.at(ts[j]), dts[j], tabulated);
+    for j in lanes_in(!done & ((1 << LANES) - 1)) {
+        if dts[j] > 0.0 {
+            out[j] = segment_for(model, source.at(ts[j]), dts[j], tabulated);
         }
     }
 }
@@ -1471,6 +1485,16 @@ mod tests {
     use super::*;
 
     const EA: OpticalModel = OpticalModel::EmissionAbsorption;
+
+    #[test]
+    fn lanes_in_lists_the_set_bits_in_order() {
+        assert_eq!(lanes_in(0b1010_0101).collect::<Vec<_>>(), [0, 2, 5, 7]);
+        assert_eq!(lanes_in(0).count(), 0);
+        assert_eq!(
+            lanes_in(0xff).collect::<Vec<_>>(),
+            (0..LANES).collect::<Vec<_>>()
+        );
+    }
 
     #[test]
     fn opacity_matches_expm1() {

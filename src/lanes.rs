@@ -8,7 +8,7 @@
 //! outside it) are left to the scalar path.
 
 use crate::accel::VisibleRanges;
-use crate::integrate::{Segment, LANES};
+use crate::integrate::{lanes_in, Segment, LANES};
 use crate::scene::OpticalModel;
 use crate::shade::RayShading;
 use crate::transfer::{refine, ClassTable, CLASS_TABLE_BINS, FINE_BINS};
@@ -306,7 +306,7 @@ impl<'a> TableLanes<'a> {
             // taken there only: the points' trilinear gradient mapped to world space
             // (`Mat3 * Vec3`: (x_axis g.x + y_axis g.y) + z_axis g.z), at the world position.
             let mut lit = 0u32;
-            for j in (0..LANES).filter(|j| done & (1 << j) != 0) {
+            for j in lanes_in(done) {
                 let [s0, ds] = self.sigma[rows[j]];
                 if s0 + ds * fs[j] > 0.0 {
                     lit |= 1 << j;
@@ -333,7 +333,7 @@ impl<'a> TableLanes<'a> {
                     // SAFETY: 8 f32.
                     unsafe { _mm256_storeu_ps(c.as_mut_ptr(), v) };
                 }
-                for j in (0..LANES).filter(|j| lit & (1 << j) != 0) {
+                for j in lanes_in(lit) {
                     let c = &color;
                     xs[j] =
                         _mm_blend_ps::<0b0111>(xs[j], _mm_setr_ps(c[0][j], c[1][j], c[2][j], 0.0));
@@ -343,7 +343,7 @@ impl<'a> TableLanes<'a> {
         if done != tabulated {
             self.extinction_segments(done & !tabulated, &xs, &rows, &fs, dts, out);
         }
-        for j in (0..LANES).filter(|j| tabulated & (1 << j) != 0) {
+        for j in lanes_in(tabulated) {
             let x = xs[j];
             let alpha = _mm_cvtss_f32(_mm_shuffle_ps::<0b11_11_11_11>(x, x));
             // `visible`: a colour with a non-finite channel is black, else max(c, 0); then
@@ -367,8 +367,8 @@ impl<'a> TableLanes<'a> {
     #[cold]
     #[inline(never)]
     fn with_extinction(&self, rest: u32, rows: &[usize; LANES], dts: &[f64; LANES]) -> u32 {
-        (0..LANES)
-            .filter(|&j| rest & (1 << j) != 0 && !self.sigma[rows[j]][1].is_nan() && dts[j] > 0.0)
+        lanes_in(rest)
+            .filter(|&j| !self.sigma[rows[j]][1].is_nan() && dts[j] > 0.0)
             .fold(0, |m, j| m | 1 << j)
     }
 
@@ -387,7 +387,7 @@ impl<'a> TableLanes<'a> {
         dts: &[f64; LANES],
         out: &mut [Segment; LANES],
     ) {
-        for j in (0..LANES).filter(|j| lanes & (1 << j) != 0) {
+        for j in lanes_in(lanes) {
             let mut c = [0.0f32; 4];
             // SAFETY: 4 f32; SSE is in every x86_64 CPU.
             unsafe { std::arch::x86_64::_mm_storeu_ps(c.as_mut_ptr(), xs[j]) };
