@@ -367,8 +367,11 @@ impl<'a> TableLanes<'a> {
     #[cold]
     #[inline(never)]
     fn with_extinction(&self, rest: u32, rows: &[usize; LANES], dts: &[f64; LANES]) -> u32 {
-        lanes_in(rest)
-            .filter(|&j| !self.sigma[rows[j]][1].is_nan() && dts[j] > 0.0)
+        // The lengths > 0 first, without a branch per lane: past a ray's end the padding
+        // lanes (length 0) are most of `rest`.
+        let long = (0..LANES).fold(0, |m, j| m | u32::from(dts[j] > 0.0) << j);
+        lanes_in(rest & long)
+            .filter(|&j| !self.sigma[rows[j]][1].is_nan())
             .fold(0, |m, j| m | 1 << j)
     }
 
