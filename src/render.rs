@@ -489,6 +489,11 @@ fn render_with<F: Field>(
     }
     let tiles_x = w.div_ceil(TILE);
     let tiles = tiles_x * h.div_ceil(TILE);
+    // Tile t's columns and rows (the image's last tiles are cut at its edges).
+    let tile_of = |t: u32| {
+        let (x0, y0) = ((t % tiles_x) * TILE, (t / tiles_x) * TILE);
+        (x0..(x0 + TILE).min(w), y0..(y0 + TILE).min(h))
+    };
     // One tile per job: rayon's adaptive splitting otherwise stops at a few long runs of
     // tiles, and where the visible matter is in one part of the image one thread keeps the
     // expensive run while the other idles (sparse frames scaled 1.63x on 2 threads).
@@ -496,8 +501,7 @@ fn render_with<F: Field>(
         .into_par_iter()
         .with_max_len(1)
         .map(|t| {
-            let (x0, y0) = ((t % tiles_x) * TILE, (t / tiles_x) * TILE);
-            let tile = (x0..(x0 + TILE).min(w), y0..(y0 + TILE).min(h));
+            let tile = tile_of(t);
             #[cfg(target_arch = "x86_64")]
             if crate::volume::grid::avx2::available() {
                 // SAFETY: the CPU has AVX2.
@@ -508,19 +512,18 @@ fn render_with<F: Field>(
         .collect();
     let samples = rendered.iter().map(|r| r.1).sum();
     // The tiles' rows into the image's, row by row in parallel: the copy and the first touch
-    // of the frame's pages are no serial work between frames.
+    // of the frame's pages are not serial work between frames.
     let mut pixels: Vec<Pixel> = Vec::with_capacity((w * h) as usize);
     pixels.spare_capacity_mut()[..(w * h) as usize]
         .par_chunks_mut(w as usize)
         .enumerate()
         .for_each(|(y, row)| {
-            let (band, within) = (y as u32 / TILE, y as u32 % TILE);
-            for tx in 0..tiles_x {
-                let (t, x0) = ((band * tiles_x + tx) as usize, (tx * TILE) as usize);
-                let tile = &rendered[t].0;
-                let tw = (x0 + TILE as usize).min(w as usize) - x0;
-                let from = &tile[within as usize * tw..][..tw];
-                for (out, p) in row[x0..x0 + tw].iter_mut().zip(from) {
+            let (band, within) = (y as u32 / TILE, (y as u32 % TILE) as usize);
+            for t in band * tiles_x..(band + 1) * tiles_x {
+                let (xs, _) = tile_of(t);
+                let tw = xs.len();
+                let from = &rendered[t as usize].0[within * tw..][..tw];
+                for (out, p) in row[xs.start as usize..][..tw].iter_mut().zip(from) {
                     out.write(*p);
                 }
             }
