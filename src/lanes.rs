@@ -12,7 +12,7 @@ use crate::integrate::{lanes_in, Segment, LANES};
 use crate::scene::OpticalModel;
 use crate::shade::RayShading;
 use crate::transfer::{refine, ClassTable, CLASS_TABLE_BINS, FINE_BINS};
-use crate::volume::grid::avx2::{self, LaneGrid};
+use crate::volume::grid::avx2::{self, each3, LaneGrid};
 use glam::{DVec3, Mat3, Vec4};
 
 /// Whether this CPU runs the kernel (else every frame takes the scalar path).
@@ -315,12 +315,13 @@ impl<'a> TableLanes<'a> {
             if lit != 0 {
                 // SAFETY: AVX2; the cells are the grid's and the points one per grid point.
                 let [gx, gy, gz, _] = unsafe { avx2::point_values(points, &cells, lit) };
-                let axes =
-                    [m.x_axis, m.y_axis, m.z_axis].map(|a| a.to_array().map(|c| _mm256_set1_ps(c)));
-                let gradient = std::array::from_fn(|c| {
-                    let xy =
-                        _mm256_add_ps(_mm256_mul_ps(axes[0][c], gx), _mm256_mul_ps(axes[1][c], gy));
-                    _mm256_add_ps(xy, _mm256_mul_ps(axes[2][c], gz))
+                // Channel c from row c of the map: x_axis[c] g.x + y_axis[c] g.y, + z_axis[c] g.z.
+                let gradient = each3([m.row(0), m.row(1), m.row(2)], |r| {
+                    let xy = _mm256_add_ps(
+                        _mm256_mul_ps(_mm256_set1_ps(r.x), gx),
+                        _mm256_mul_ps(_mm256_set1_ps(r.y), gy),
+                    );
+                    _mm256_add_ps(xy, _mm256_mul_ps(_mm256_set1_ps(r.z), gz))
                 });
                 // SAFETY: AVX2.
                 let x = unsafe { avx2::positions(wo, wd, ts) };

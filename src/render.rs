@@ -473,11 +473,11 @@ fn render_with<F: Field>(
     };
     let rays = frame.camera.rays(w, h);
     if let Some(list) = only {
-        // Jobs of at most a tile's worth of pixels (see the tiles below).
+        // Jobs of a tile's worth of pixels (see the tiles below).
         let pixels: Vec<Pixel> = list
-            .par_iter()
-            .with_max_len((TILE * TILE) as usize)
-            .map(|&(x, y)| setup.trace(rays.ray(x, y)).0)
+            .par_chunks((TILE * TILE) as usize)
+            .map(|chunk| trace_pixels(&setup, &rays, Pixels::List(chunk)).0)
+            .flatten_iter()
             .collect();
         let film = Film {
             width: list.len() as u32,
@@ -501,13 +501,8 @@ fn render_with<F: Field>(
         .into_par_iter()
         .with_max_len(1)
         .map(|t| {
-            let tile = tile_of(t);
-            #[cfg(target_arch = "x86_64")]
-            if crate::volume::grid::avx2::available() {
-                // SAFETY: the CPU has AVX2.
-                return unsafe { trace_tile_avx2(&setup, &rays, tile) };
-            }
-            setup.trace_tile(&rays, tile)
+            let (xs, ys) = tile_of(t);
+            trace_pixels(&setup, &rays, Pixels::Tile(xs, ys))
         })
         .collect();
     let samples = rendered.iter().map(|r| r.1).sum();
@@ -539,7 +534,30 @@ fn render_with<F: Field>(
     (film, samples)
 }
 
-/// [`FrameSetup::trace_tile`] compiled for AVX2 (no FMA: the same IEEE operations as
+/// The pixels one job traces.
+enum Pixels<'a> {
+    /// A tile's columns and rows, row by row.
+    Tile(std::ops::Range<u32>, std::ops::Range<u32>),
+    /// A list (a preview's).
+    List(&'a [(u32, u32)]),
+}
+
+/// The `pixels` traced in order, and their nominal samples; compiled for AVX2 where the CPU
+/// has it ([`trace_pixels_avx2`]).
+fn trace_pixels<F: Field>(
+    setup: &FrameSetup<'_, F>,
+    rays: &RayGenerator,
+    pixels: Pixels,
+) -> (Vec<Pixel>, u64) {
+    #[cfg(target_arch = "x86_64")]
+    if crate::volume::grid::avx2::available() {
+        // SAFETY: the CPU has AVX2.
+        return unsafe { trace_pixels_avx2(setup, rays, pixels) };
+    }
+    setup.trace_pixels(rays, pixels)
+}
+
+/// [`FrameSetup::trace_pixels`] compiled for AVX2 (no FMA: the same IEEE operations as
 /// without, and the rounding instructions in place of the library's `ceil` and `floor`), so
 /// the per-ray work around the vector kernel takes the CPU's vector instructions too.
 ///
@@ -547,32 +565,45 @@ fn render_with<F: Field>(
 /// The CPU has AVX2.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn trace_tile_avx2<F: Field>(
+unsafe fn trace_pixels_avx2<F: Field>(
     setup: &FrameSetup<'_, F>,
     rays: &RayGenerator,
-    tile: (std::ops::Range<u32>, std::ops::Range<u32>),
+    pixels: Pixels,
 ) -> (Vec<Pixel>, u64) {
-    setup.trace_tile(rays, tile)
+    setup.trace_pixels(rays, pixels)
 }
 
 impl<F: Field> FrameSetup<'_, F> {
-    /// The pixels of the tile `(xs, ys)` row by row, and their nominal samples.
+    /// The `pixels` traced in order, and their nominal samples. A tile's are two nested
+    /// loops, so that the ray generator's per-row work stays out of the inner one.
     #[inline(always)]
-    fn trace_tile(
-        &self,
-        rays: &RayGenerator,
-        (xs, ys): (std::ops::Range<u32>, std::ops::Range<u32>),
-    ) -> (Vec<Pixel>, u64) {
-        let mut px = Vec::with_capacity(xs.len() * ys.len());
-        let mut samples = 0;
-        for y in ys {
-            for x in xs.clone() {
-                let (p, n) = self.trace(rays.ray(x, y));
-                px.push(p);
-                samples += n;
+    fn trace_pixels(&self, rays: &RayGenerator, pixels: Pixels) -> (Vec<Pixel>, u64) {
+        let mut out = (Vec::new(), 0);
+        match pixels {
+            Pixels::Tile(xs, ys) => {
+                out.0.reserve_exact(xs.len() * ys.len());
+                for y in ys {
+                    for x in xs.clone() {
+                        self.trace_into(rays.ray(x, y), &mut out);
+                    }
+                }
+            }
+            Pixels::List(list) => {
+                out.0.reserve_exact(list.len());
+                for &(x, y) in list {
+                    self.trace_into(rays.ray(x, y), &mut out);
+                }
             }
         }
-        (px, samples)
+        out
+    }
+
+    /// [`Self::trace`] of `ray`, its pixel appended to `out` and its samples added.
+    #[inline(always)]
+    fn trace_into(&self, ray: Ray, out: &mut (Vec<Pixel>, u64)) {
+        let (p, n) = self.trace(ray);
+        out.0.push(p);
+        out.1 += n;
     }
 
     /// Integrates one primary ray; also its nominal samples ([`nominal_samples`]).

@@ -5,6 +5,7 @@
 use super::{Light, RayShading};
 use crate::integrate::LANES;
 use crate::scene::ShadingModel;
+use crate::volume::grid::avx2::each3;
 use std::arch::x86_64::*;
 
 /// Three channels of eight lanes.
@@ -18,7 +19,7 @@ impl RayShading<'_> {
     /// The CPU has AVX2.
     #[target_feature(enable = "avx2")]
     pub unsafe fn shade_lanes(&self, color: V3, g: V3, x: V3) -> V3 {
-        let splat = |v: glam::Vec3| -> V3 { v.to_array().map(|c| _mm256_set1_ps(c)) };
+        let splat = |v: glam::Vec3| -> V3 { each3(v.to_array(), |c| _mm256_set1_ps(c)) };
         let m = self.shading;
         let len = _mm256_sqrt_ps(dot(g, g));
         // `len > 1e-20 && len.is_finite()` (len is >= 0 or NaN).
@@ -26,7 +27,7 @@ impl RayShading<'_> {
             _mm256_cmp_ps::<_CMP_GT_OQ>(len, _mm256_set1_ps(1e-20)),
             _mm256_cmp_ps::<_CMP_LT_OQ>(len, _mm256_set1_ps(f32::INFINITY)),
         );
-        let n = g.map(|c| _mm256_div_ps(neg(c), len));
+        let n = each3(g, |c| _mm256_div_ps(neg(c), len));
         let zero = _mm256_setzero_ps();
         let (mut diffuse, mut specular) = ([zero; 3], [zero; 3]);
         let to_eye = splat(self.to_eye);
@@ -39,9 +40,9 @@ impl RayShading<'_> {
                 } => (splat(-direction), splat(radiance)),
                 Light::Point { position, radiance } => {
                     let p = splat(position);
-                    let d: V3 = std::array::from_fn(|c| _mm256_sub_ps(p[c], x[c]));
+                    let d: V3 = each3([0, 1, 2], |c| _mm256_sub_ps(p[c], x[c]));
                     let r = _mm256_sqrt_ps(_mm256_max_ps(dot(d, d), _mm256_set1_ps(1e-30)));
-                    (d.map(|c| _mm256_div_ps(c, r)), splat(radiance))
+                    (each3(d, |c| _mm256_div_ps(c, r)), splat(radiance))
                 }
             };
             let mut ndl = dot(n, l);
@@ -50,7 +51,7 @@ impl RayShading<'_> {
                 (ShadingModel::BlinnPhong, None) => dot(n, half_vector(l, to_eye)),
                 (ShadingModel::Phong, _) => {
                     let k = _mm256_mul_ps(_mm256_set1_ps(2.0), ndl);
-                    let r = std::array::from_fn(|c| _mm256_sub_ps(_mm256_mul_ps(k, n[c]), l[c]));
+                    let r = each3([0, 1, 2], |c| _mm256_sub_ps(_mm256_mul_ps(k, n[c]), l[c]));
                     dot(r, to_eye)
                 }
             };
@@ -85,7 +86,7 @@ impl RayShading<'_> {
             _mm256_set1_ps(m.diffuse),
             _mm256_set1_ps(m.specular),
         );
-        std::array::from_fn(|c| {
+        each3([0, 1, 2], |c| {
             let lit = _mm256_add_ps(ka, _mm256_mul_ps(kd, diffuse[c]));
             _mm256_add_ps(_mm256_mul_ps(color[c], lit), _mm256_mul_ps(ks, specular[c]))
         })
@@ -119,13 +120,13 @@ fn abs(a: __m256) -> __m256 {
 #[target_feature(enable = "avx2")]
 #[inline]
 fn half_vector(l: V3, to_eye: V3) -> V3 {
-    let h: V3 = std::array::from_fn(|c| _mm256_add_ps(l[c], to_eye[c]));
+    let h: V3 = each3([0, 1, 2], |c| _mm256_add_ps(l[c], to_eye[c]));
     let rcp = _mm256_div_ps(_mm256_set1_ps(1.0), _mm256_sqrt_ps(dot(h, h)));
     let ok = _mm256_and_ps(
         _mm256_cmp_ps::<_CMP_LT_OQ>(abs(rcp), _mm256_set1_ps(f32::INFINITY)),
         _mm256_cmp_ps::<_CMP_GT_OQ>(rcp, _mm256_setzero_ps()),
     );
-    h.map(|c| _mm256_and_ps(_mm256_mul_ps(c, rcp), ok))
+    each3(h, |c| _mm256_and_ps(_mm256_mul_ps(c, rcp), ok))
 }
 
 /// `super::power(x, p)` in the lanes of `mask`: whole powers up to 256 by the squaring of

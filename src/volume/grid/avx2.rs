@@ -22,6 +22,16 @@ pub fn available() -> bool {
     }
 }
 
+/// `[f(a[0]), f(a[1]), f(a[2])]`, always inlined: the vector kernels' per-channel work.
+/// `array::map` and `array::from_fn` are library functions the compiler may leave out of
+/// line, and then compiled without AVX2, calling the vector closure once per channel (a
+/// change elsewhere in the crate did that to the shaded kernel: +10% instructions).
+#[inline(always)]
+pub fn each3<T, U>(a: [T; 3], mut f: impl FnMut(T) -> U) -> [U; 3] {
+    let [x, y, z] = a;
+    [f(x), f(y), f(z)]
+}
+
 /// A trilinear grid of a voxel type whose x pair of corner values is one gather: f32 (8
 /// bytes), and 8- and 16-bit integers (4 bytes, converted exactly).
 #[derive(Clone, Copy)]
