@@ -262,39 +262,51 @@ impl<'a> TableLanes<'a> {
             _mm256_storeu_pd(us.as_mut_ptr().add(4), u_hi);
         }
         let mut done = m_hi << 4 | m_lo;
-        let (zero, inf) = (_mm_setzero_ps(), _mm_set1_ps(f32::INFINITY));
-        // Per lane, the four channels (colour, step opacity) of its bin at once: start +
-        // change f; where the bin is exact and refined, of its sub-bin (`refine`, as the
-        // scalar path finds it); a lane of the step's length with an opacity >= 0 takes it
-        // (`tabulated`). Of the others, those whose row has an extinction (a segment
-        // shorter than the step, as each ray's last; no opacity tabulated) take
-        // [`Segment::new`] of it, as the scalar path does; exact rows (NaN) are left.
-        // `rows` holds the row of each lane's bin or sub-bin.
-        let mut xs = [zero; LANES];
-        let lerp = |row: usize, f: f32| {
-            let row = &self.rows[row].0;
-            // SAFETY: a row is 8 f32.
-            let (start, change) = unsafe {
-                (
-                    _mm_loadu_ps(row.as_ptr()),
-                    _mm_loadu_ps(row.as_ptr().add(4)),
-                )
-            };
-            let x = _mm_add_ps(start, _mm_mul_ps(change, _mm_set1_ps(f)));
-            (x, _mm_cvtss_f32(_mm_shuffle_ps::<0b11_11_11_11>(x, x)))
-        };
-        let mut rows = bins.map(|b| b as usize);
-        for j in 0..LANES {
-            let (x, alpha) = lerp(rows[j], fs[j]);
-            xs[j] = x;
-            if !(alpha >= 0.0) {
-                let (row, f) = refine(&self.refined, rows[j], us[j]);
-                let (x, alpha) = lerp(row, f);
-                (rows[j], fs[j], xs[j]) = (row, f, x);
-                if !(alpha >= 0.0) {
-                    done &= !(1 << j);
-                }
+        // Per lane, the four channels (colour, step opacity) of its bin: start + change f,
+        // one vector per channel across the lanes (each lane's row is one aligned load,
+        // then an 8x8 transpose); where the bin is exact and refined, of its sub-bin
+        // (`refine`, as the scalar path finds it). A lane of the step's length with an
+        // opacity >= 0 takes it (`tabulated`). Of the others, those whose row has an
+        // extinction (a segment shorter than the step, as each ray's last; no opacity
+        // tabulated) take [`Segment::new`] of it, as the scalar path does; exact rows
+        // (NaN) are left. `rows` holds the row of each lane's bin or sub-bin.
+        let mut rows = [0usize; LANES];
+        for (row, &b) in rows.iter_mut().zip(&bins) {
+            *row = b as usize;
+        }
+        // SAFETY: a Row is 8 f32, aligned to 32 bytes.
+        let load = |j: usize| unsafe { _mm256_load_ps(self.rows[rows[j]].0.as_ptr()) };
+        let ch = transpose8([
+            load(0),
+            load(1),
+            load(2),
+            load(3),
+            load(4),
+            load(5),
+            load(6),
+            load(7),
+        ]);
+        let f = _mm256_set_m128(f_hi, f_lo);
+        let lerp = |c: usize| _mm256_add_ps(ch[c], _mm256_mul_ps(ch[c + 4], f));
+        let [mut r, mut g, mut b, mut alpha] = [lerp(0), lerp(1), lerp(2), lerp(3)];
+        let zero = _mm256_setzero_ps();
+        let exact = !(_mm256_movemask_ps(_mm256_cmp_ps::<_CMP_GE_OQ>(alpha, zero)) as u32) & 0xff;
+        if exact != 0 {
+            let mut x = [[0.0f32; LANES]; 4];
+            for (a, v) in x.iter_mut().zip([r, g, b, alpha]) {
+                // SAFETY: 8 f32.
+                unsafe { _mm256_storeu_ps(a.as_mut_ptr(), v) };
             }
+            done &= !self.refine_lanes(exact, &mut x, &mut rows, &mut fs, &us);
+            // SAFETY: 8 f32 each.
+            [r, g, b, alpha] = unsafe {
+                [
+                    _mm256_loadu_ps(x[0].as_ptr()),
+                    _mm256_loadu_ps(x[1].as_ptr()),
+                    _mm256_loadu_ps(x[2].as_ptr()),
+                    _mm256_loadu_ps(x[3].as_ptr()),
+                ]
+            };
         }
         let tabulated = done;
         let rest = (in_hi << 4 | in_lo) & !tabulated;
@@ -325,41 +337,65 @@ impl<'a> TableLanes<'a> {
                 });
                 // SAFETY: AVX2.
                 let x = unsafe { avx2::positions(wo, wd, ts) };
-                // Every lane is shaded (in registers: no stores to load the channels from);
-                // only the lit ones are kept.
+                // Every lane is shaded (in registers); only the lit ones are kept.
                 // SAFETY: AVX2.
-                let shaded = unsafe { shading.shade_lanes(channels(&xs), gradient, x) };
-                let mut color = [[0.0f32; LANES]; 3];
-                for (c, v) in color.iter_mut().zip(shaded) {
-                    // SAFETY: 8 f32.
-                    unsafe { _mm256_storeu_ps(c.as_mut_ptr(), v) };
-                }
-                for j in lanes_in(lit) {
-                    let c = &color;
-                    xs[j] =
-                        _mm_blend_ps::<0b0111>(xs[j], _mm_setr_ps(c[0][j], c[1][j], c[2][j], 0.0));
-                }
+                let [sr, sg, sb] = unsafe { shading.shade_lanes([r, g, b], gradient, x) };
+                let bit = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
+                let keep = _mm256_castsi256_ps(_mm256_cmpeq_epi32(
+                    _mm256_and_si256(_mm256_set1_epi32(lit as i32), bit),
+                    bit,
+                ));
+                r = _mm256_blendv_ps(r, sr, keep);
+                g = _mm256_blendv_ps(g, sg, keep);
+                b = _mm256_blendv_ps(b, sb, keep);
             }
         }
-        if done != tabulated {
-            self.extinction_segments(done & !tabulated, &xs, &rows, &fs, dts, out);
-        }
-        for j in lanes_in(tabulated) {
-            let x = xs[j];
-            let alpha = _mm_cvtss_f32(_mm_shuffle_ps::<0b11_11_11_11>(x, x));
-            // `visible`: a colour with a non-finite channel is black, else max(c, 0); then
-            // radiance c alpha and transmittance 1 - alpha, in f64.
-            let finite = _mm_movemask_ps(_mm_cmplt_ps(_mm_andnot_ps(_mm_set1_ps(-0.0), x), inf))
-                & 0b111
-                == 0b111;
-            let color = if finite { _mm_max_ps(x, zero) } else { zero };
-            let alpha = alpha as f64;
-            let radiance = _mm256_mul_pd(_mm256_cvtps_pd(color), _mm256_set1_pd(alpha));
-            let segment = _mm256_blend_pd::<0b1000>(radiance, _mm256_set1_pd(1.0 - alpha));
+        // The segments of every lane (the tabulated ones are kept; the others are written
+        // again below or by the scalar path, or are not used): `visible` (a colour with a
+        // non-finite channel is black, else max(c, 0)), then radiance c alpha and
+        // transmittance 1 - alpha, in f64.
+        let inf = _mm256_set1_ps(f32::INFINITY);
+        let finite =
+            |v: __m256| _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_andnot_ps(_mm256_set1_ps(-0.0), v), inf);
+        let visible = _mm256_and_ps(finite(r), _mm256_and_ps(finite(g), finite(b)));
+        let [vr, vg, vb] = each3([r, g, b], |c| {
+            _mm256_and_ps(_mm256_max_ps(c, zero), visible)
+        });
+        let half = |lo: bool| {
+            let pick = |v: __m256| {
+                _mm256_cvtps_pd(if lo {
+                    _mm256_castps256_ps128(v)
+                } else {
+                    _mm256_extractf128_ps::<1>(v)
+                })
+            };
+            let a = pick(alpha);
+            let [rr, rg, rb] = each3([vr, vg, vb], |c| _mm256_mul_pd(pick(c), a));
+            let t = _mm256_sub_pd(_mm256_set1_pd(1.0), a);
+            // A 4x4 transpose: lane j's (r, g, b, transmittance).
+            let (rg02, rg13) = (_mm256_unpacklo_pd(rr, rg), _mm256_unpackhi_pd(rr, rg));
+            let (bt02, bt13) = (_mm256_unpacklo_pd(rb, t), _mm256_unpackhi_pd(rb, t));
+            [
+                _mm256_permute2f128_pd::<0x20>(rg02, bt02),
+                _mm256_permute2f128_pd::<0x20>(rg13, bt13),
+                _mm256_permute2f128_pd::<0x31>(rg02, bt02),
+                _mm256_permute2f128_pd::<0x31>(rg13, bt13),
+            ]
+        };
+        let (lo, hi) = (half(true), half(false));
+        for (j, segment) in lo.into_iter().chain(hi).enumerate() {
             // One store of the whole segment, which the compositing loop loads whole (a
             // load over several smaller stores would wait for them to reach the cache).
             // SAFETY: a Segment is four f64 (`Segment::as_mut_f64s`).
             unsafe { _mm256_storeu_pd(out[j].as_mut_f64s().as_mut_ptr(), segment) };
+        }
+        if done != tabulated {
+            let mut color = [[0.0f32; LANES]; 3];
+            for (c, v) in color.iter_mut().zip([r, g, b]) {
+                // SAFETY: 8 f32.
+                unsafe { _mm256_storeu_ps(c.as_mut_ptr(), v) };
+            }
+            self.extinction_segments(done & !tabulated, &color, &rows, &fs, dts, out);
         }
         done
     }
@@ -376,30 +412,54 @@ impl<'a> TableLanes<'a> {
             .fold(0, |m, j| m | 1 << j)
     }
 
-    /// [`Segment::new`] of the lanes `lanes`: colour from `xs` (shaded), extinction from
-    /// their rows at the fractions `fs`, lengths `dts`; as the scalar path classifies them
-    /// (`ClassTable::classify`: start + change f).
-    #[cfg(target_arch = "x86_64")]
+    /// The lanes `lanes` (bit j for lane j) of an exact bin refined to their sub-bin's row
+    /// (`refine`, as the scalar path finds it): their channels `x` (r, g, b, step opacity
+    /// per lane) from that row at the new fraction, and `rows` and `fs` updated; returns
+    /// those whose sub-bin has no step opacity either.
+    #[cold]
+    #[inline(never)]
+    fn refine_lanes(
+        &self,
+        lanes: u32,
+        x: &mut [[f32; LANES]; 4],
+        rows: &mut [usize; LANES],
+        fs: &mut [f32; LANES],
+        us: &[f64; LANES],
+    ) -> u32 {
+        let mut none = 0;
+        for j in lanes_in(lanes) {
+            let (row, f) = refine(&self.refined, rows[j], us[j]);
+            let at = &self.rows[row].0;
+            for (c, x) in x.iter_mut().enumerate() {
+                x[j] = at[c] + at[c + 4] * f;
+            }
+            (rows[j], fs[j]) = (row, f);
+            if !(x[3][j] >= 0.0) {
+                none |= 1 << j;
+            }
+        }
+        none
+    }
+
+    /// [`Segment::new`] of the lanes `lanes`: colour from `color` (shaded; one array per
+    /// channel), extinction from their rows at the fractions `fs`, lengths `dts`; as the
+    /// scalar path classifies them (`ClassTable::classify`: start + change f).
     #[cold]
     #[inline(never)]
     fn extinction_segments(
         &self,
         lanes: u32,
-        xs: &[std::arch::x86_64::__m128; LANES],
+        color: &[[f32; LANES]; 3],
         rows: &[usize; LANES],
         fs: &[f32; LANES],
         dts: &[f64; LANES],
         out: &mut [Segment; LANES],
     ) {
         for j in lanes_in(lanes) {
-            let mut c = [0.0f32; 4];
-            // SAFETY: 4 f32; SSE is in every x86_64 CPU.
-            unsafe { std::arch::x86_64::_mm_storeu_ps(c.as_mut_ptr(), xs[j]) };
             let [s0, ds] = self.sigma[rows[j]];
-            let color = glam::Vec3::new(c[0], c[1], c[2]);
             out[j] = Segment::new(
                 OpticalModel::EmissionAbsorption,
-                color,
+                glam::Vec3::new(color[0][j], color[1][j], color[2][j]),
                 s0 + ds * fs[j],
                 dts[j],
             );
@@ -407,24 +467,43 @@ impl<'a> TableLanes<'a> {
     }
 }
 
-/// The colour channels r, g, b of the lanes' `xs` (r, g, b, opacity each), one vector per
-/// channel (two 4x4 transposes).
+/// The 8x8 transpose of `m`: vector c holds channel c of each of the eight rows, in order.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[inline]
-fn channels(xs: &[std::arch::x86_64::__m128; LANES]) -> [std::arch::x86_64::__m256; 3] {
+fn transpose8(m: [std::arch::x86_64::__m256; 8]) -> [std::arch::x86_64::__m256; 8] {
     use std::arch::x86_64::*;
-    let quad = |x: &[__m128]| {
-        let (rg01, rg23) = (_mm_unpacklo_ps(x[0], x[1]), _mm_unpacklo_ps(x[2], x[3]));
-        let (ba01, ba23) = (_mm_unpackhi_ps(x[0], x[1]), _mm_unpackhi_ps(x[2], x[3]));
-        [
-            _mm_movelh_ps(rg01, rg23),
-            _mm_movehl_ps(rg23, rg01),
-            _mm_movelh_ps(ba01, ba23),
-        ]
+    // Within each 128-bit half: pairs of rows interleaved, then quads.
+    let pairs = |a: __m256, b: __m256| (_mm256_unpacklo_ps(a, b), _mm256_unpackhi_ps(a, b));
+    let (t0, t1) = pairs(m[0], m[1]);
+    let (t2, t3) = pairs(m[2], m[3]);
+    let (t4, t5) = pairs(m[4], m[5]);
+    let (t6, t7) = pairs(m[6], m[7]);
+    let quads = |a: __m256, b: __m256| {
+        (
+            _mm256_shuffle_ps::<0b01_00_01_00>(a, b),
+            _mm256_shuffle_ps::<0b11_10_11_10>(a, b),
+        )
     };
-    let (lo, hi) = (quad(&xs[..4]), quad(&xs[4..]));
-    std::array::from_fn(|c| _mm256_set_m128(hi[c], lo[c]))
+    // u0: channels 0 and 4 of rows 0-3; u1: 1 and 5; u2: 2 and 6; u3: 3 and 7 (u4-u7: rows 4-7).
+    let (u0, u1) = quads(t0, t2);
+    let (u2, u3) = quads(t1, t3);
+    let (u4, u5) = quads(t4, t6);
+    let (u6, u7) = quads(t5, t7);
+    let (lo, hi) = (
+        |a: __m256, b: __m256| _mm256_permute2f128_ps::<0x20>(a, b),
+        |a: __m256, b: __m256| _mm256_permute2f128_ps::<0x31>(a, b),
+    );
+    [
+        lo(u0, u4),
+        lo(u1, u5),
+        lo(u2, u6),
+        lo(u3, u7),
+        hi(u0, u4),
+        hi(u1, u5),
+        hi(u2, u6),
+        hi(u3, u7),
+    ]
 }
 
 /// The scalar path's segment `dt` long at value `v` (the table's opacity of `step` long
