@@ -12,7 +12,6 @@
 
 use crate::anim::frame_params;
 use crate::error::{Error, Result};
-use crate::integrate::LANES;
 use crate::plan::{Plan, VolumeSource};
 use crate::render::{clip_to_box, render_frame};
 use crate::scene::Scene;
@@ -535,7 +534,7 @@ impl Rng {
 /// renderer's 16x16 tiles are, in random directions, at 0.5-voxel steps), or at uniformly
 /// random positions.
 /// With `lanes`, the coherent rays take their samples eight at a time from the renderer's
-/// AVX2 sampler ([`crate::lanes::values`]; NaN without AVX2).
+/// AVX2 sampler in a loop compiled for AVX2 ([`crate::lanes::ray_sum`]; NaN without AVX2).
 fn ceiling<T: Voxel>(data: &[T], n: usize, coherent: bool, lanes: bool) -> f64 {
     let field = Trilinear(GridView::new(data, [n, n, n]));
     let lane_grid = field
@@ -573,13 +572,9 @@ fn ceiling<T: Voxel>(data: &[T], n: usize, coherent: bool, lanes: bool) -> f64 {
                 };
                 let mut t = t0 + 0.25;
                 if let Some(g) = &lane_grid {
-                    while t < t1 {
-                        let ts = std::array::from_fn(|j| t + 0.5 * j as f64);
-                        let v = crate::lanes::values(g, o, d, &ts).unwrap_or_default();
-                        sum += v.iter().sum::<f32>();
-                        t += 0.5 * LANES as f64;
-                        count += LANES as u64;
-                    }
+                    let (s, n) = crate::lanes::ray_sum(g, o, d, (t, t1), 0.5).unwrap_or_default();
+                    sum += s;
+                    count += n;
                     continue;
                 }
                 while t < t1 {

@@ -45,24 +45,62 @@ pub struct TableLanes<'a> {
 #[repr(C, align(32))]
 struct Row([f32; 8]);
 
-/// The trilinear values of `grid` at the index positions `o + d t` of the distances `ts`
-/// (None on a CPU without AVX2, or where `avx2::values` leaves the block to the scalar
-/// path), for the bench's sampling ceiling.
-pub fn values(grid: &LaneGrid, o: DVec3, d: DVec3, ts: &[f64; LANES]) -> Option<[f32; LANES]> {
+/// The sum of the trilinear values of `grid` at the index positions `o + d t` for
+/// `t = t0, t0 + step, ...` below `t1`, eight at a time as the kernel takes them, and how
+/// many were taken (blocks [`avx2::values`] leaves to the scalar path count as zeros): the
+/// bench's sampling ceiling, the whole loop compiled for AVX2 with the sum in a register.
+/// None on a CPU without AVX2.
+pub fn ray_sum(
+    grid: &LaneGrid,
+    o: DVec3,
+    d: DVec3,
+    (t0, t1): (f64, f64),
+    step: f64,
+) -> Option<(f32, u64)> {
     if !avx2::available() {
         return None;
     }
     #[cfg(target_arch = "x86_64")]
     // SAFETY: AVX2 is available.
     unsafe {
-        lane_values(grid, o, d, ts).1.map(|v| {
-            let mut out = [0.0f32; LANES];
-            std::arch::x86_64::_mm256_storeu_ps(out.as_mut_ptr(), v);
-            out
-        })
+        Some(ray_sum_avx2(grid, o, d, (t0, t1), step))
     }
     #[cfg(not(target_arch = "x86_64"))]
     unreachable!("no AVX2 here")
+}
+
+/// [`ray_sum`] on an AVX2 CPU.
+///
+/// # Safety
+/// The CPU has AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn ray_sum_avx2(
+    grid: &LaneGrid,
+    o: DVec3,
+    d: DVec3,
+    (t0, t1): (f64, f64),
+    step: f64,
+) -> (f32, u64) {
+    use std::arch::x86_64::*;
+    let mut sum = _mm256_setzero_ps();
+    let (mut t, mut count) = (t0, 0u64);
+    while t < t1 {
+        let mut ts = [0.0; LANES];
+        for (j, x) in ts.iter_mut().enumerate() {
+            *x = t + step * j as f64;
+        }
+        // SAFETY: AVX2; the grid is a LaneGrid.
+        if let Some(v) = unsafe { lane_values(grid, o, d, &ts) }.1 {
+            sum = _mm256_add_ps(sum, v);
+        }
+        t += step * LANES as f64;
+        count += LANES as u64;
+    }
+    let mut lanes = [0.0f32; LANES];
+    // SAFETY: 8 f32.
+    unsafe { _mm256_storeu_ps(lanes.as_mut_ptr(), sum) };
+    (lanes.iter().sum(), count)
 }
 
 /// [`avx2::cells`] and [`avx2::values`] of whichever voxel type `grid` holds.
