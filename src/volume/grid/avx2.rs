@@ -308,7 +308,7 @@ pub unsafe fn point_values(points: &[glam::Vec4], cells: &Cells, lanes: u32) -> 
             1 + j as i32,
             1 + j as i32,
         );
-        let [fx, fy, fz] = cells.f.map(|f| _mm256_permutevar8x32_ps(f, idx));
+        let [fx, fy, fz] = each3(cells.f, |f| _mm256_permutevar8x32_ps(f, idx));
         // The x pair of corner o: both lanes' (v(o), v(o + 1)), one 32-byte read each.
         // SAFETY: base + o + 1 <= the last cell's far corner, a point of the grid.
         let x = |o: usize| unsafe {
@@ -328,11 +328,11 @@ pub unsafe fn point_values(points: &[glam::Vec4], cells: &Cells, lanes: u32) -> 
     let (a, b) = (_mm256_unpacklo_ps(p01, p23), _mm256_unpackhi_ps(p01, p23));
     let (c, d) = (_mm256_unpacklo_ps(p45, p67), _mm256_unpackhi_ps(p45, p67));
     let order = _mm256_setr_epi32(0, 4, 1, 5, 2, 6, 3, 7);
+    let lanes = |v: __m256| _mm256_permutevar8x32_ps(v, order);
     [
-        _mm256_shuffle_ps::<0b01_00_01_00>(a, c),
-        _mm256_shuffle_ps::<0b11_10_11_10>(a, c),
-        _mm256_shuffle_ps::<0b01_00_01_00>(b, d),
-        _mm256_shuffle_ps::<0b11_10_11_10>(b, d),
+        lanes(_mm256_shuffle_ps::<0b01_00_01_00>(a, c)),
+        lanes(_mm256_shuffle_ps::<0b11_10_11_10>(a, c)),
+        lanes(_mm256_shuffle_ps::<0b01_00_01_00>(b, d)),
+        lanes(_mm256_shuffle_ps::<0b11_10_11_10>(b, d)),
     ]
-    .map(|v| _mm256_permutevar8x32_ps(v, order))
 }
