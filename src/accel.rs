@@ -38,6 +38,38 @@ pub fn set_edge_for_bench(edge: usize) {
 /// weights' negative parts sum to at most (1.25^3 - 1) / 2 < 0.48.
 const TRICUBIC_OVERSHOOT: f32 = 0.48;
 
+/// The range of no value (lo > hi): the start of a union.
+const EMPTY_RANGE: (f32, f32) = (f32::INFINITY, f32::NEG_INFINITY);
+
+/// The union of two ranges (of non-NaN bounds; either may be empty).
+#[inline(always)]
+fn union(a: (f32, f32), b: (f32, f32)) -> (f32, f32) {
+    // The comparisons are the min and max instructions: no NaN to handle.
+    (
+        if b.0 < a.0 { b.0 } else { a.0 },
+        if b.1 > a.1 { b.1 } else { a.1 },
+    )
+}
+
+/// The range of `v` alone, empty if `v` is not finite.
+#[inline(always)]
+fn finite(v: f32) -> (f32, f32) {
+    if v.is_finite() {
+        (v, v)
+    } else {
+        EMPTY_RANGE
+    }
+}
+
+/// Widens each column's range (`lo[n]`, `hi[n]`) by point n of `plane` where it is finite.
+#[inline]
+fn column_ranges<T: Voxel>(lo: &mut [f32], hi: &mut [f32], plane: &[T]) {
+    for ((lo, hi), v) in lo.iter_mut().zip(hi.iter_mut()).zip(plane) {
+        let (a, b) = union((*lo, *hi), finite(v.to_f32()));
+        (*lo, *hi) = (a, b);
+    }
+}
+
 /// Per-macrocell (min, max) of the finite values a sample there can take.
 #[derive(Debug)]
 pub struct Macrocells {
@@ -70,34 +102,49 @@ impl Macrocells {
         let shift = EDGE_LOG2.load(Ordering::Relaxed);
         let size = 1usize << shift;
         let cells = dims.map(|d| d.div_ceil(size).max(1));
+        // The points a sample in cell b can read along axis a: the tricubic stencil
+        // [floor - 1, floor + 2], so [b size - 1, (b + 1) size + 1] within the grid.
+        let spans: [Vec<(usize, usize)>; 3] = std::array::from_fn(|a| {
+            (0..cells[a])
+                .map(|b| {
+                    (
+                        (b * size).saturating_sub(1),
+                        ((b + 1) * size + 1).min(dims[a] - 1),
+                    )
+                })
+                .collect()
+        });
+        // A box's range is the union of its columns' ranges, so it is found one axis at a
+        // time, a slab of cells (one z span) at a time: each (x, y) column's range over the
+        // z span, point by point over whole planes (vector instructions), then those over
+        // each row's x spans, then over the y spans. Every point is read about
+        // (size + 3) / size times, not (size + 3)^3 / size^3.
+        let [nx, ny, _] = dims;
+        let cx = cells[0];
+        let (mut lo, mut hi) = (vec![0f32; nx * ny], vec![0f32; nx * ny]);
+        let mut along_x = Vec::with_capacity(cx * ny);
         let mut ranges = Vec::with_capacity(cells.iter().product());
-        // The points a sample in cell b can read: the tricubic stencil [floor - 1, floor + 2].
-        let span = |b: usize, a: usize| {
-            (
-                (b * size).saturating_sub(1),
-                ((b + 1) * size + 1).min(dims[a] - 1),
-            )
-        };
-        for bz in 0..cells[2] {
-            let (z0, z1) = span(bz, 2);
-            for by in 0..cells[1] {
-                let (y0, y1) = span(by, 1);
-                for bx in 0..cells[0] {
-                    let (x0, x1) = span(bx, 0);
-                    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
-                    for k in z0..=z1 {
-                        for j in y0..=y1 {
-                            for i in x0..=x1 {
-                                let v = g.at(i, j, k);
-                                if v.is_finite() {
-                                    lo = lo.min(v);
-                                    hi = hi.max(v);
-                                }
-                            }
-                        }
-                    }
-                    ranges.push((lo, hi));
-                }
+        for &(z0, z1) in &spans[2] {
+            lo.fill(f32::INFINITY);
+            hi.fill(f32::NEG_INFINITY);
+            for k in z0..=z1 {
+                column_ranges(&mut lo, &mut hi, g.plane(k));
+            }
+            along_x.clear();
+            for j in 0..ny {
+                let (lo, hi) = (&lo[nx * j..][..nx], &hi[nx * j..][..nx]);
+                along_x.extend(
+                    spans[0].iter().map(|&(x0, x1)| {
+                        (x0..=x1).fold(EMPTY_RANGE, |r, i| union(r, (lo[i], hi[i])))
+                    }),
+                );
+            }
+            for &(y0, y1) in &spans[1] {
+                ranges.extend(
+                    (0..cx).map(|bx| {
+                        (y0..=y1).fold(EMPTY_RANGE, |r, j| union(r, along_x[bx + cx * j]))
+                    }),
+                );
             }
         }
         Macrocells::from_ranges(cells, shift, [0; 3], ranges)
@@ -393,6 +440,46 @@ mod tests {
         assert_eq!(m.range_at(Vec3::new(3.0, 1.0, 1.0)), (0.0, 9.0));
         assert_eq!(m.range_at(Vec3::new(8.0, 1.0, 1.0)), (7.0, 17.0));
         assert_eq!(m.range_at(Vec3::new(19.0, 8.0, 2.0)), (15.0, 19.0));
+    }
+
+    #[test]
+    fn macrocells_are_the_brute_force_ranges() {
+        // Odd sizes, axes of one and two points, NaN and infinities among the values.
+        for dims in [[37, 29, 21], [1, 17, 9], [8, 8, 8], [9, 2, 1], [2, 1, 33]] {
+            let v: Vec<f32> = (0..dims.iter().product::<usize>())
+                .map(|n| match (n * 7919) % 1013 {
+                    0 => f32::NAN,
+                    1 => f32::INFINITY,
+                    2 => f32::NEG_INFINITY,
+                    r => r as f32 - 500.0,
+                })
+                .collect();
+            let g = GridView::new(&v, dims);
+            let m = Macrocells::build(&g);
+            let mut want = Vec::new();
+            for bz in 0..m.cells[2] {
+                for by in 0..m.cells[1] {
+                    for bx in 0..m.cells[0] {
+                        let span = |b: usize, a: usize| {
+                            (b * SIZE).saturating_sub(1)..=((b + 1) * SIZE + 1).min(dims[a] - 1)
+                        };
+                        let mut r = EMPTY_RANGE;
+                        for k in span(bz, 2) {
+                            for j in span(by, 1) {
+                                for i in span(bx, 0) {
+                                    let x = g.at(i, j, k);
+                                    if x.is_finite() {
+                                        r = (r.0.min(x), r.1.max(x));
+                                    }
+                                }
+                            }
+                        }
+                        want.push(r);
+                    }
+                }
+            }
+            assert_eq!(m.ranges, want, "{dims:?}");
+        }
     }
 
     /// Asserts that the runs of 300 random rays through a grid of `dims` with values `v`

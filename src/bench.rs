@@ -7,8 +7,8 @@
 //! `scripts/bench_vtk.py` in the same run. Also rows for features declared but unused,
 //! empty-space skipping off, linear vs 8^3-bricked layout from three views, macrocell
 //! edges, equal-error rows (timed against VTK's step-0.5 frame), a trilinear-sampling
-//! ceiling microbenchmark and the frame-writing table of src/write_bench.rs
-//! (docs/performance.md).
+//! ceiling microbenchmark, the frame-writing table of src/write_bench.rs and the table of
+//! the work done once per volume of src/prep_bench.rs (docs/performance.md).
 
 use crate::anim::frame_params;
 use crate::error::{Error, Result};
@@ -751,6 +751,15 @@ pub fn run(opts: &BenchOptions) -> Result<String> {
     {
         eprintln!("bench: writing a frame...");
         t += &writing(&dir, opts.runs.max(1))?;
+    }
+    if opts
+        .only
+        .as_ref()
+        .is_none_or(|o| "once per volume".contains(o.as_str()))
+    {
+        eprintln!("bench: work once per volume...");
+        t += &crate::prep_bench::table(opts.runs.max(1))
+            .map_err(|e| Error::usage(format!("bench: once per volume: {e}")))?;
     }
     let md = opts.out_dir.join("bench.md");
     std::fs::write(&md, &t).map_err(|e| Error::usage(format!("{}: {e}", md.display())))?;

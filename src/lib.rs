@@ -34,6 +34,7 @@ pub mod manifest;
 pub mod output;
 pub mod overlay;
 pub mod plan;
+pub mod prep_bench;
 pub mod preview;
 pub mod preview_render;
 pub mod progress;

@@ -121,6 +121,20 @@ impl<'a, T: Voxel> GridView<'a, T> {
         self.data[i + self.dims[0] * (j + self.dims[1] * k)].to_f32()
     }
 
+    /// The points of plane k, x fastest.
+    #[inline]
+    pub fn plane(&self, k: usize) -> &'a [T] {
+        let n = self.dims[0] * self.dims[1];
+        &self.data[n * k..][..n]
+    }
+
+    /// The points of row (j, k), x = 0 .. nx.
+    #[inline]
+    pub fn row(&self, j: usize, k: usize) -> &'a [T] {
+        let nx = self.dims[0];
+        &self.data[nx * (j + self.dims[1] * k)..][..nx]
+    }
+
     pub fn dims(&self) -> [usize; 3] {
         self.dims
     }
@@ -210,30 +224,78 @@ impl<T: Voxel> GridView<'_, T> {
     pub fn point_gradients(&self) -> Vec<Vec4> {
         use rayon::prelude::*;
         let [nx, ny, nz] = self.dims;
-        let mut out = vec![Vec4::ZERO; nx * ny * nz];
-        out.par_chunks_mut(nx * ny)
+        let mut out = Vec::with_capacity(nx * ny * nz);
+        // Row by row: the row itself (x differences) and its y and z neighbour rows.
+        out.spare_capacity_mut()
+            .par_chunks_mut(nx * ny)
             .enumerate()
             .for_each(|(k, slab)| {
-                let d = |i: usize, n: usize| (i.saturating_sub(1), (i + 1).min(n - 1));
-                for j in 0..ny {
-                    for i in 0..nx {
-                        let mut g = Vec3::ZERO;
-                        let axes = [(d(i, nx), 0), (d(j, ny), 1), (d(k, nz), 2)];
-                        for ((lo, hi), a) in axes {
-                            if hi > lo {
-                                let at = |x: usize| match a {
-                                    0 => self.at(x, j, k),
-                                    1 => self.at(i, x, k),
-                                    _ => self.at(i, j, x),
-                                };
-                                g[a] = (at(hi) - at(lo)) / (hi - lo) as f32;
-                            }
-                        }
-                        slab[i + nx * j] = g.extend(self.at(i, j, k));
+                let (k0, k1, sz) = neighbours(k, nz);
+                for (j, points) in slab.chunks_exact_mut(nx).enumerate() {
+                    let (j0, j1, sy) = neighbours(j, ny);
+                    GradientRows {
+                        row: self.row(j, k),
+                        y: (self.row(j0, k), self.row(j1, k), sy),
+                        z: (self.row(j, k0), self.row(j, k1), sz),
                     }
+                    .write(points);
                 }
             });
+        // SAFETY: the slabs cover the capacity and each wrote every one of its points.
+        unsafe { out.set_len(nx * ny * nz) };
         out
+    }
+}
+
+/// The neighbours of i along an axis of n points, and their distance (0: none).
+#[inline(always)]
+fn neighbours(i: usize, n: usize) -> (usize, usize, f32) {
+    let (lo, hi) = (i.saturating_sub(1), (i + 1).min(n - 1));
+    (lo, hi, (hi - lo) as f32)
+}
+
+/// The difference quotient of two neighbours `span` apart (0 without neighbours).
+#[inline(always)]
+fn difference<T: Voxel>(hi: T, lo: T, span: f32) -> f32 {
+    if span > 0.0 {
+        (hi.to_f32() - lo.to_f32()) / span
+    } else {
+        0.0
+    }
+}
+
+/// A grid row and its neighbour rows along y and z (lower, upper, distance), for
+/// [`GridView::point_gradients`].
+struct GradientRows<'a, T> {
+    row: &'a [T],
+    y: (&'a [T], &'a [T], f32),
+    z: (&'a [T], &'a [T], f32),
+}
+
+impl<T: Voxel> GradientRows<'_, T> {
+    /// Writes the row's gradients and values to `points` (one per point of the row).
+    #[inline(always)]
+    fn write(&self, points: &mut [std::mem::MaybeUninit<Vec4>]) {
+        let (row, (ym, yp, sy), (zm, zp, sz)) = (self.row, self.y, self.z);
+        let nx = row.len();
+        let at = |i: usize, gx: f32| {
+            Vec4::new(
+                gx,
+                difference(yp[i], ym[i], sy),
+                difference(zp[i], zm[i], sz),
+                row[i].to_f32(),
+            )
+        };
+        // The ends' one-sided x differences, and the interior's central ones.
+        let (first, last) = (neighbours(0, nx), neighbours(nx - 1, nx));
+        points[0].write(at(0, difference(row[first.1], row[first.0], first.2)));
+        if nx > 1 {
+            let gx = difference(row[last.1], row[last.0], last.2);
+            points[nx - 1].write(at(nx - 1, gx));
+        }
+        for i in 1..nx.saturating_sub(1) {
+            points[i].write(at(i, (row[i + 1].to_f32() - row[i - 1].to_f32()) / 2.0));
+        }
     }
 }
 
@@ -455,6 +517,49 @@ mod tests {
                 (g - Vec3::new(2.0, -3.0, 0.5)).abs().max_element() < 1e-6,
                 "at {p}: {g}"
             );
+        }
+    }
+
+    #[test]
+    fn precomputed_gradients_are_the_per_point_differences() {
+        // Axes of one, two and several points; a NaN and an infinity among the values.
+        for dims in [[6, 1, 3], [1, 5, 2], [2, 2, 2], [7, 4, 5], [1, 1, 1]] {
+            let n = dims.iter().product::<usize>();
+            let v: Vec<f32> = (0..n)
+                .map(|i| match i % 17 {
+                    5 => f32::NAN,
+                    11 => f32::INFINITY,
+                    r => (r as f32 * 0.37).sin() * 3.0,
+                })
+                .collect();
+            let g = GridView::new(&v, dims);
+            let grads = g.point_gradients();
+            let mut want = Vec::new();
+            for k in 0..dims[2] {
+                for j in 0..dims[1] {
+                    for i in 0..dims[0] {
+                        let p = [i, j, k];
+                        let mut d = [0f32; 3];
+                        for a in 0..3 {
+                            let (lo, hi) = (p[a].saturating_sub(1), (p[a] + 1).min(dims[a] - 1));
+                            if hi > lo {
+                                let at = |x: usize| {
+                                    let mut q = p;
+                                    q[a] = x;
+                                    g.at(q[0], q[1], q[2])
+                                };
+                                d[a] = (at(hi) - at(lo)) / (hi - lo) as f32;
+                            }
+                        }
+                        want.push([d[0], d[1], d[2], g.at(i, j, k)]);
+                    }
+                }
+            }
+            let bits = |x: &[[f32; 4]]| -> Vec<[u32; 4]> {
+                x.iter().map(|q| q.map(f32::to_bits)).collect()
+            };
+            let got: Vec<[f32; 4]> = grads.iter().map(|q| q.to_array()).collect();
+            assert_eq!(bits(&got), bits(&want), "{dims:?}");
         }
     }
 

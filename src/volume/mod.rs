@@ -282,7 +282,117 @@ impl ValueStats {
                 inf_count,
             }
         }
-        with_voxels!(data, v => scan(v))
+        match data {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: the CPU has AVX2.
+            VoxelData::F32(v) if grid::avx2::available() => unsafe { scan_f32_avx2(v) },
+            VoxelData::F32(v) => scan_f32(v),
+            _ => with_voxels!(data, v => scan(v)),
+        }
+    }
+}
+
+/// [`scan_f32`] eight voxels at a time in AVX2 registers (the same result: the lanes'
+/// ranges and counts are combined at the end, and the tail is [`scan_f32`]'s).
+///
+/// # Safety
+/// The CPU has AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn scan_f32_avx2(v: &[f32]) -> ValueStats {
+    use std::arch::x86_64::*;
+    let chunks = v.chunks_exact(8);
+    let tail = scan_f32(chunks.remainder());
+    let magnitude_mask = _mm256_set1_epi32(i32::MAX);
+    let exponent = _mm256_set1_epi32(0x7f80_0000);
+    let (mut lo, mut hi) = (
+        _mm256_set1_ps(f32::INFINITY),
+        _mm256_set1_ps(f32::NEG_INFINITY),
+    );
+    // Per-lane counts, as negated sums of all-ones masks (each lane counts at most
+    // 2^31 - 1 voxels per block, so blocks of 2^28 chunks are summed into usize).
+    let (mut nan, mut inf) = (0usize, 0usize);
+    for block in v[..v.len() - chunks.remainder().len()].chunks(8 << 28) {
+        let (mut nan_lanes, mut inf_lanes) = (_mm256_setzero_si256(), _mm256_setzero_si256());
+        for c in block.chunks_exact(8) {
+            // SAFETY: c holds eight f32.
+            let x = unsafe { _mm256_loadu_ps(c.as_ptr()) };
+            let m = _mm256_and_si256(_mm256_castps_si256(x), magnitude_mask);
+            // Signed compares are right: magnitudes are below 2^31.
+            let is_nan = _mm256_cmpgt_epi32(m, exponent);
+            let is_inf = _mm256_cmpeq_epi32(m, exponent);
+            let finite = _mm256_castsi256_ps(_mm256_cmpgt_epi32(exponent, m));
+            nan_lanes = _mm256_sub_epi32(nan_lanes, is_nan);
+            inf_lanes = _mm256_sub_epi32(inf_lanes, is_inf);
+            // Non-finite lanes leave the bounds as they are.
+            lo = _mm256_blendv_ps(lo, _mm256_min_ps(x, lo), finite);
+            hi = _mm256_blendv_ps(hi, _mm256_max_ps(x, hi), finite);
+        }
+        let lanes = |c: __m256i| {
+            let mut out = [0u32; 8];
+            // SAFETY: out has room for eight u32.
+            unsafe { _mm256_storeu_si256(out.as_mut_ptr().cast(), c) };
+            out.iter().map(|&n| n as usize).sum::<usize>()
+        };
+        nan += lanes(nan_lanes);
+        inf += lanes(inf_lanes);
+    }
+    let (mut los, mut his) = ([0f32; 8], [0f32; 8]);
+    // SAFETY: each array has room for eight f32.
+    unsafe {
+        _mm256_storeu_ps(los.as_mut_ptr(), lo);
+        _mm256_storeu_ps(his.as_mut_ptr(), hi);
+    }
+    let (t_lo, t_hi) = tail
+        .range
+        .map_or((f32::INFINITY, f32::NEG_INFINITY), |(a, b)| {
+            (a as f32, b as f32)
+        });
+    let lo = los.into_iter().fold(t_lo, f32::min);
+    let hi = his.into_iter().fold(t_hi, f32::max);
+    ValueStats {
+        range: (lo <= hi).then_some((lo as f64, hi as f64)),
+        nan_count: nan + tail.nan_count,
+        inf_count: inf + tail.inf_count,
+    }
+}
+
+/// [`ValueStats::of`] for f32 voxels: eight independent accumulators, NaN and infinity
+/// told from the exponent bits, and the range kept in f32 (which f64 holds exactly). The
+/// same range as the generic scan's, but for the sign of a zero bound (which `f64::min`
+/// leaves unspecified too).
+fn scan_f32(v: &[f32]) -> ValueStats {
+    const LANES: usize = 8;
+    const EXPONENT: u32 = 0x7f80_0000;
+    let (mut lo, mut hi) = ([f32::INFINITY; LANES], [f32::NEG_INFINITY; LANES]);
+    let (mut nan, mut inf) = ([0usize; LANES], [0usize; LANES]);
+    let mut add = |l: usize, x: f32| {
+        let magnitude = x.to_bits() & !(1 << 31);
+        nan[l] += (magnitude > EXPONENT) as usize;
+        inf[l] += (magnitude == EXPONENT) as usize;
+        let (a, b) = if magnitude < EXPONENT {
+            (x, x)
+        } else {
+            (f32::INFINITY, f32::NEG_INFINITY)
+        };
+        lo[l] = if a < lo[l] { a } else { lo[l] };
+        hi[l] = if b > hi[l] { b } else { hi[l] };
+    };
+    let mut chunks = v.chunks_exact(LANES);
+    for c in &mut chunks {
+        for (l, &x) in c.iter().enumerate() {
+            add(l, x);
+        }
+    }
+    for (l, &x) in chunks.remainder().iter().enumerate() {
+        add(l, x);
+    }
+    let lo = lo.into_iter().fold(f32::INFINITY, f32::min);
+    let hi = hi.into_iter().fold(f32::NEG_INFINITY, f32::max);
+    ValueStats {
+        range: (lo <= hi).then_some((lo as f64, hi as f64)),
+        nan_count: nan.iter().sum(),
+        inf_count: inf.iter().sum(),
     }
 }
 
@@ -426,6 +536,30 @@ mod tests {
         assert_eq!(s.range, Some((-3.0, 2.0)));
         assert_eq!((s.nan_count, s.inf_count), (1, 1));
         assert_eq!(ValueStats::of(&VoxelData::F64(vec![f64::NAN])).range, None);
+    }
+
+    #[test]
+    fn f32_stats_are_the_generic_scans() {
+        // The f32 scan (vector lanes plus a tail) against the f64 one, on lengths around
+        // the lane count, with NaN, both infinities, negative zero and all-non-finite data.
+        let value = |n: usize| match (n * 7919) % 97 {
+            0 => f32::NAN,
+            1 => f32::INFINITY,
+            2 => f32::NEG_INFINITY,
+            3 => -0.0,
+            r => (r as f32 - 48.0) * 1.5e-3,
+        };
+        for len in [0, 1, 7, 8, 9, 16, 23, 100, 1000, 4099] {
+            for offset in [0, 5] {
+                let v: Vec<f32> = (offset..offset + len).map(value).collect();
+                let wide = VoxelData::F64(v.iter().map(|&x| x as f64).collect());
+                let got = ValueStats::of(&VoxelData::F32(v));
+                assert_eq!(got, ValueStats::of(&wide), "length {len}");
+            }
+        }
+        let none: Vec<f32> = [f32::NAN, f32::INFINITY].repeat(9);
+        let none = ValueStats::of(&VoxelData::F32(none));
+        assert_eq!((none.range, none.nan_count, none.inf_count), (None, 9, 9));
     }
 
     #[test]
