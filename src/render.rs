@@ -93,9 +93,7 @@ fn render_some(
         };
     }
     match (volume, plan.settings.interpolation) {
-        (VolumeSource::Grid(v), Interpolation::Trilinear) => match needs_gradient(plan, frame)
-            .then(|| v.point_gradients())
-            .flatten()
+        (VolumeSource::Grid(v), Interpolation::Trilinear) => match stored_gradients(plan, frame, v)
         {
             Some(gradients) => with_grid!(v, g => render_with(
                 &TrilinearWithGradients(g, gradients),
@@ -168,6 +166,29 @@ fn classification_kinks(transfer: &TransferFunction, clip: Option<&ScalarClip>) 
 /// Whether anything in the frame (gradient opacity, Levoy contours, shading) needs gradients.
 fn needs_gradient(plan: &Plan, frame: &FrameParams) -> bool {
     frame.transfer.needs_gradient() || plan.shading.is_some()
+}
+
+/// The stored gradients a frame of grid `v` interpolates, built on its first use: those of
+/// trilinear frames that shade or use gradient opacity (None past the size limit).
+fn stored_gradients<'a>(
+    plan: &Plan,
+    frame: &FrameParams,
+    v: &'a crate::volume::Volume,
+) -> Option<&'a [glam::Vec4]> {
+    (plan.settings.interpolation == Interpolation::Trilinear && needs_gradient(plan, frame))
+        .then(|| v.point_gradients())
+        .flatten()
+}
+
+/// Builds, before frames of `volume` render in parallel, what a frame would build on first
+/// use with a parallel loop of its own (the stored gradients), and nothing a frame would
+/// not. Built inside one of several frames in flight, that loop's thread could, while it
+/// waits for its other half, take another frame from the pool, whose wait for the
+/// gradients would then never end.
+pub fn prepare(plan: &Plan, frame: &FrameParams, volume: &VolumeSource) {
+    if let VolumeSource::Grid(v) = volume {
+        stored_gradients(plan, frame, v);
+    }
 }
 
 /// A procedural field evaluated in closed form at index-space positions.

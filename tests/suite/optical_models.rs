@@ -299,8 +299,9 @@ fn tricubic_and_nearest_render_a_constant_field_exactly() {
     }
 }
 
-/// The gradient volume (12 bytes per voxel) is built for a frame with shading and not for
-/// an unshaded one; shading's frame differs from the unshaded one, so it used them.
+/// The gradient volume (16 bytes per voxel) is built for a frame with shading and not for
+/// an unshaded one, by the frame or by `render::prepare`; shading's frame differs from the
+/// unshaded one, so it used them.
 #[test]
 fn the_gradient_volume_is_built_only_when_shading_uses_it() {
     let text = crate::common::box_scene(
@@ -326,4 +327,18 @@ fn the_gradient_volume_is_built_only_when_shading_uses_it() {
         "a shaded frame did not build the gradient volume"
     );
     assert_ne!(plain.pixels[27].rgba, lit.pixels[27].rgba);
+    // What a job builds before frames render in parallel: the same, before any frame.
+    let prepare = |p: &volbatch::plan::Plan| {
+        volbatch::render::prepare(p, &volbatch::anim::frame_params(p, 0), &p.volume);
+        grid(p)
+    };
+    assert!(
+        !prepare(&plan(&text)),
+        "preparing an unshaded frame built them"
+    );
+    let shaded = plan(&text.replace("[render]", "[shading]\n[render]"));
+    assert!(
+        prepare(&shaded),
+        "preparing a shaded frame did not build them"
+    );
 }
