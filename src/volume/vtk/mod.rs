@@ -222,10 +222,20 @@ impl RawImage {
 /// Reads the image data in `path` (legacy `.vtk` or XML `.vti`) and returns the selected
 /// array and component as a volume, in the array's own scalar type.
 pub fn load(path: &Path, select: &ArraySelect) -> Result<Volume> {
-    let raw = read(path)?;
-    let array = raw.find(select, path)?;
-    let geometry = raw.geometry(array.assoc, path)?;
-    let data = pick_component(array, select.component, path)?;
+    let mut raw = read(path)?;
+    let found = raw.find(select, path)?;
+    let geometry = raw.geometry(found.assoc, path)?;
+    let i = raw
+        .arrays
+        .iter()
+        .position(|a| std::ptr::eq(a, found))
+        .expect("find returns one of the arrays");
+    let array = raw.arrays.swap_remove(i);
+    // A single component is the array's data itself: moved, not copied.
+    let data = match (array.components.max(1), select.component) {
+        (1, Component::Index(0)) => array.data,
+        _ => pick_component(&array, select.component, path)?,
+    };
     Volume::new(geometry, data).map_err(|e| Error::input(path, e))
 }
 

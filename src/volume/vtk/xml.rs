@@ -639,7 +639,13 @@ fn b64(text: &[u8]) -> std::result::Result<Vec<u8>, String> {
 }
 
 /// Reads the block header and returns the `expected` uncompressed bytes.
-fn unpack(b: &[u8], enc: Encoding, expected: usize) -> std::result::Result<Vec<u8>, String> {
+/// The `expected` bytes of values of a data block: borrowed from `b` when uncompressed
+/// (no copy of a large volume), decompressed otherwise.
+fn unpack(
+    b: &[u8],
+    enc: Encoding,
+    expected: usize,
+) -> std::result::Result<std::borrow::Cow<'_, [u8]>, String> {
     let hs = if enc.header64 { 8 } else { 4 };
     let num = |i: usize| -> std::result::Result<u64, String> {
         let s = b.get(i * hs..(i + 1) * hs).ok_or_else(|| {
@@ -670,7 +676,7 @@ fn unpack(b: &[u8], enc: Encoding, expected: usize) -> std::result::Result<Vec<u
                 data.len()
             ));
         }
-        return Ok(data[..expected].to_vec());
+        return Ok(std::borrow::Cow::Borrowed(&data[..expected]));
     }
     let nblocks = num(0)?;
     if nblocks.saturating_mul(hs as u64) > b.len() as u64 {
@@ -739,7 +745,7 @@ fn unpack(b: &[u8], enc: Encoding, expected: usize) -> std::result::Result<Vec<u
             Compressor::None => unreachable!(),
         }
     }
-    Ok(out)
+    Ok(std::borrow::Cow::Owned(out))
 }
 
 #[cfg(test)]
