@@ -486,7 +486,12 @@ fn render(args: RenderArgs) -> Result<()> {
         (None, None) => None,
     };
     let frames = split.map_or(all_frames.clone(), |s| s.select(&all_frames));
-    let mut plan = Plan::for_frame(&scene, frames.first().copied())?;
+    // The job's threads also load the volume (a compressed file's blocks in parallel).
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads.unwrap_or(0))
+        .build()
+        .map_err(|e| Error::usage(format!("--threads: {e}")))?;
+    let mut plan = pool.install(|| Plan::for_frame(&scene, frames.first().copied()))?;
     if let Some(pattern) = &args.output {
         // Relative to the current directory, as a path given on the command line is.
         let cwd_scene = Scene {
@@ -506,7 +511,7 @@ fn render(args: RenderArgs) -> Result<()> {
         })?;
     }
     if args.preview && !args.dry_run {
-        return preview(&plan, &frames, &args);
+        return preview(&plan, &frames, &args, &pool);
     }
     if args.dry_run {
         use std::io::Write;
@@ -525,10 +530,6 @@ fn render(args: RenderArgs) -> Result<()> {
         }
         return Ok(());
     }
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.threads.unwrap_or(0))
-        .build()
-        .map_err(|e| Error::usage(format!("--threads: {e}")))?;
     crate::job::install_signal_handlers()?;
     let options = crate::job::JobOptions {
         frames,
@@ -550,21 +551,18 @@ fn render(args: RenderArgs) -> Result<()> {
 
 /// `volbatch render --preview`: each frame progressively (the coarse image is written
 /// first, then replaced by the refined one); prints the timings to stderr.
-fn preview(plan: &Plan, frames: &[i64], args: &RenderArgs) -> Result<()> {
+fn preview(plan: &Plan, frames: &[i64], args: &RenderArgs, pool: &rayon::ThreadPool) -> Result<()> {
     use crate::output::{write_frame, FrameMeta};
     let opts = crate::preview_render::PreviewOptions {
         level: args.preview_level,
         threshold: args.preview_threshold,
     };
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.threads.unwrap_or(0))
-        .build()
-        .map_err(|e| Error::usage(format!("--threads: {e}")))?;
     for &f in frames {
         let params = crate::anim::frame_params(plan, f);
         crate::anim::check_frame(&params).map_err(|m| Error::usage(format!("frame {f}: {m}")))?;
         let volume = match (&params.volume_file, &plan.volume_file) {
-            (Some(p), Some(q)) if p != q => crate::plan::load_file(p, &plan.array_select)
+            (Some(p), Some(q)) if p != q => pool
+                .install(|| crate::plan::load_file(p, &plan.array_select))
                 .map(crate::plan::VolumeSource::Grid)?,
             _ => plan.volume.clone(),
         };

@@ -713,38 +713,54 @@ fn unpack(
     }
     let mut out = vec![0u8; expected];
     let block = block as usize;
+    // Each block's input and its part of the output (the last one to the end), cut up
+    // front so that the blocks decompress in parallel into disjoint slices.
+    let mut jobs = Vec::with_capacity(nblocks);
+    let mut rest = &mut out[..];
     for (k, &cs) in sizes.iter().enumerate() {
         let input = b.get(pos..pos.saturating_add(cs)).ok_or_else(|| {
             format!("the file is truncated: compressed block {k} of {nblocks} needs {cs} bytes, {} are left", b.len().saturating_sub(pos))
         })?;
         pos += cs;
-        let lo = k * block;
-        let hi = if k + 1 == nblocks {
-            expected
+        let len = if k + 1 == nblocks {
+            rest.len()
         } else {
-            lo + block
+            block.min(rest.len())
         };
-        let dst = &mut out[lo..hi];
-        match enc.compressor {
-            Compressor::Zlib => flate2::read::ZlibDecoder::new(input)
-                .read_exact(dst)
-                .map_err(|e| format!("zlib block {k} is damaged or truncated ({e})"))?,
-            Compressor::Lzma => xz2::read::XzDecoder::new(input)
-                .read_exact(dst)
-                .map_err(|e| format!("lzma block {k} is damaged or truncated ({e})"))?,
-            Compressor::Lz4 => {
-                let got = lz4_flex::block::decompress_into(input, dst)
-                    .map_err(|e| format!("lz4 block {k} is damaged or truncated ({e})"))?;
-                if got != dst.len() {
-                    return Err(format!(
-                        "lz4 block {k} gave {got} bytes, {} expected",
-                        dst.len()
-                    ));
-                }
-            }
-            Compressor::None => unreachable!(),
-        }
+        let (dst, tail) = std::mem::take(&mut rest).split_at_mut(len);
+        rest = tail;
+        jobs.push((k, input, dst));
     }
+    use rayon::prelude::*;
+    // Every block's outcome, so that the error reported is the first damaged block's.
+    let outcomes: Vec<std::result::Result<(), String>> = jobs
+        .into_par_iter()
+        .map(|(k, input, dst)| {
+            match enc.compressor {
+                Compressor::Zlib => flate2::read::ZlibDecoder::new(input)
+                    .read_exact(dst)
+                    .map_err(|e| format!("zlib block {k} is damaged or truncated ({e})"))?,
+                Compressor::Lzma => xz2::read::XzDecoder::new(input)
+                    .read_exact(dst)
+                    .map_err(|e| format!("lzma block {k} is damaged or truncated ({e})"))?,
+                Compressor::Lz4 => {
+                    let got = lz4_flex::block::decompress_into(input, dst)
+                        .map_err(|e| format!("lz4 block {k} is damaged or truncated ({e})"))?;
+                    if got != dst.len() {
+                        return Err(format!(
+                            "lz4 block {k} gave {got} bytes, {} expected",
+                            dst.len()
+                        ));
+                    }
+                }
+                Compressor::None => unreachable!(),
+            }
+            Ok(())
+        })
+        .collect();
+    outcomes
+        .into_iter()
+        .collect::<std::result::Result<(), String>>()?;
     Ok(std::borrow::Cow::Owned(out))
 }
 
@@ -798,5 +814,47 @@ mod tests {
         }
         assert!(unpack(&h, enc, 8).unwrap_err().contains("inconsistent"));
         assert!(unpack(&h[..6], enc, 8).unwrap_err().contains("truncated"));
+    }
+
+    /// Many zlib blocks (decompressed in parallel) give the data back in order, and the
+    /// error for damaged blocks names the first of them.
+    #[test]
+    fn blocks_decompress_in_order_and_report_the_first_damage() {
+        use std::io::Write;
+        let enc = Encoding {
+            big_endian: false,
+            header64: false,
+            compressor: Compressor::Zlib,
+        };
+        let data: Vec<u8> = (0..1000u32).map(|i| (i * 37 % 251) as u8).collect();
+        let block = 64;
+        let blocks: Vec<Vec<u8>> = data
+            .chunks(block)
+            .map(|c| {
+                let mut z = flate2::write::ZlibEncoder::new(Vec::new(), Default::default());
+                z.write_all(c).unwrap();
+                z.finish().unwrap()
+            })
+            .collect();
+        let pack = |blocks: &[Vec<u8>]| {
+            let last = (data.len() % block) as u32;
+            let mut b = Vec::new();
+            for v in [blocks.len() as u32, block as u32, last] {
+                b.extend_from_slice(&v.to_le_bytes());
+            }
+            for z in blocks {
+                b.extend_from_slice(&(z.len() as u32).to_le_bytes());
+            }
+            blocks.iter().for_each(|z| b.extend_from_slice(z));
+            b
+        };
+        assert_eq!(blocks.len(), 16);
+        assert_eq!(&*unpack(&pack(&blocks), enc, data.len()).unwrap(), &data[..]);
+        let mut damaged = blocks.clone();
+        for k in [5, 11] {
+            damaged[k] = vec![0xff; damaged[k].len()];
+        }
+        let e = unpack(&pack(&damaged), enc, data.len()).unwrap_err();
+        assert!(e.contains("zlib block 5 "), "{e}");
     }
 }
