@@ -490,36 +490,56 @@ macro_rules! map_voxels {
 }
 
 /// Decodes `bytes` (a whole number of values) of type `ty` in the given byte order.
-pub(crate) fn decode_bytes(ty: ScalarType, bytes: &[u8], big_endian: bool) -> VoxelData {
+/// `n` values of type `ty` whose bytes `fill` writes (as stored: big- or little-endian),
+/// written straight into the values' own memory (no separate byte buffer).
+pub(crate) fn decode_into<E>(
+    ty: ScalarType,
+    n: usize,
+    big_endian: bool,
+    fill: impl FnOnce(&mut [u8]) -> std::result::Result<(), E>,
+) -> std::result::Result<VoxelData, E> {
     macro_rules! dec {
-        ($t:ty, $var:ident) => {{
-            const N: usize = std::mem::size_of::<$t>();
-            VoxelData::$var(
-                bytes
-                    .chunks_exact(N)
-                    .map(|c| {
-                        let a: [u8; N] = c.try_into().unwrap();
-                        if big_endian {
-                            <$t>::from_be_bytes(a)
-                        } else {
-                            <$t>::from_le_bytes(a)
-                        }
-                    })
-                    .collect(),
-            )
+        ($t:ty, $var:ident, $swap:expr) => {{
+            let mut v: Vec<$t> = vec![0 as $t; n];
+            // SAFETY: the bytes of n plain numbers, every bit pattern of which is a number.
+            let bytes = unsafe {
+                std::slice::from_raw_parts_mut(
+                    v.as_mut_ptr().cast::<u8>(),
+                    n * std::mem::size_of::<$t>(),
+                )
+            };
+            fill(bytes)?;
+            if big_endian != cfg!(target_endian = "big") {
+                v.iter_mut().for_each($swap);
+            }
+            VoxelData::$var(v)
         }};
     }
-    match ty {
-        ScalarType::U8 => VoxelData::U8(bytes.to_vec()),
-        ScalarType::I8 => VoxelData::I8(bytes.iter().map(|&b| b as i8).collect()),
-        ScalarType::U16 => dec!(u16, U16),
-        ScalarType::I16 => dec!(i16, I16),
-        ScalarType::U32 => dec!(u32, U32),
-        ScalarType::I32 => dec!(i32, I32),
-        ScalarType::U64 => dec!(u64, U64),
-        ScalarType::I64 => dec!(i64, I64),
-        ScalarType::F32 => dec!(f32, F32),
-        ScalarType::F64 => dec!(f64, F64),
+    Ok(match ty {
+        ScalarType::U8 => dec!(u8, U8, |_| ()),
+        ScalarType::I8 => dec!(i8, I8, |_| ()),
+        ScalarType::U16 => dec!(u16, U16, |x| *x = x.swap_bytes()),
+        ScalarType::I16 => dec!(i16, I16, |x| *x = x.swap_bytes()),
+        ScalarType::U32 => dec!(u32, U32, |x| *x = x.swap_bytes()),
+        ScalarType::I32 => dec!(i32, I32, |x| *x = x.swap_bytes()),
+        ScalarType::U64 => dec!(u64, U64, |x| *x = x.swap_bytes()),
+        ScalarType::I64 => dec!(i64, I64, |x| *x = x.swap_bytes()),
+        ScalarType::F32 => dec!(f32, F32, |x| *x = f32::from_bits(x.to_bits().swap_bytes())),
+        ScalarType::F64 => dec!(f64, F64, |x| *x = f64::from_bits(x.to_bits().swap_bytes())),
+    })
+}
+
+/// The values of type `ty` stored (big- or little-endian) in `bytes` (a partial last value
+/// is ignored).
+pub(crate) fn decode_bytes(ty: ScalarType, bytes: &[u8], big_endian: bool) -> VoxelData {
+    let n = bytes.len() / ty.size_bytes();
+    let copy = |dst: &mut [u8]| {
+        dst.copy_from_slice(&bytes[..dst.len()]);
+        Ok::<(), std::convert::Infallible>(())
+    };
+    match decode_into(ty, n, big_endian, copy) {
+        Ok(v) => v,
+        Err(never) => match never {},
     }
 }
 

@@ -8,8 +8,8 @@
 //! itself does. Every array's size is checked against the file size before it is allocated,
 //! and every block header against the bytes that are really there.
 
-use super::{decode_bytes, parse_ascii, tokens, Assoc, RawArray, RawImage};
-use crate::volume::ScalarType;
+use super::{decode_bytes, decode_into, parse_ascii, tokens, Assoc, RawArray, RawImage};
+use crate::volume::{ScalarType, VoxelData};
 use crate::{Error, Result};
 use base64::engine::{DecodePaddingMode, GeneralPurpose, GeneralPurposeConfig};
 use base64::Engine as _;
@@ -509,7 +509,6 @@ pub(crate) fn read(bytes: &[u8], path: &Path) -> Result<RawImage> {
             ));
         }
         let n = n128 as usize;
-        let expected = bytes128 as usize;
         let enc_name;
         let data = match p.format.as_str() {
             "ascii" => {
@@ -522,9 +521,8 @@ pub(crate) fn read(bytes: &[u8], path: &Path) -> Result<RawImage> {
                 enc_name = format!("binary (base64){}", comp_suffix(enc.compressor));
                 let decoded = b64(&head[p.text.0..p.text.1])
                     .map_err(|e| Error::input(path, format!("{what}: {e}")))?;
-                let bytes = unpack(&decoded, enc, expected)
-                    .map_err(|e| Error::input(path, format!("{what}: {e}")))?;
-                decode_bytes(p.ty, &bytes, enc.big_endian)
+                values(&decoded, enc, p.ty, n)
+                    .map_err(|e| Error::input(path, format!("{what}: {e}")))?
             }
             "appended" => {
                 let Some((is_raw, app)) = appended else {
@@ -557,9 +555,8 @@ pub(crate) fn read(bytes: &[u8], path: &Path) -> Result<RawImage> {
                         b64(region).map_err(|e| Error::input(path, format!("{what}: {e}")))?;
                     &decoded[..]
                 };
-                let bytes = unpack(region, enc, expected)
-                    .map_err(|e| Error::input(path, format!("{what}: {e}")))?;
-                decode_bytes(p.ty, &bytes, enc.big_endian)
+                values(region, enc, p.ty, n)
+                    .map_err(|e| Error::input(path, format!("{what}: {e}")))?
             }
             other => {
                 return Err(Error::input(
@@ -639,13 +636,33 @@ fn b64(text: &[u8]) -> std::result::Result<Vec<u8>, String> {
 }
 
 /// Reads the block header and returns the `expected` uncompressed bytes.
-/// The `expected` bytes of values of a data block: borrowed from `b` when uncompressed
-/// (no copy of a large volume), decompressed otherwise.
-fn unpack(
+/// The `n` values of type `ty` of data block `b`: decoded from `b`'s bytes when
+/// uncompressed, decompressed straight into the values' memory otherwise.
+fn values(
     b: &[u8],
     enc: Encoding,
+    ty: ScalarType,
+    n: usize,
+) -> std::result::Result<VoxelData, String> {
+    let expected = n * ty.size_bytes();
+    if enc.compressor == Compressor::None {
+        let bytes = unpack(b, enc, expected, None)?;
+        return Ok(decode_bytes(ty, bytes, enc.big_endian));
+    }
+    decode_into(ty, n, enc.big_endian, |dst| {
+        unpack(b, enc, expected, Some(dst)).map(|_| ())
+    })
+}
+
+/// Checks data block `b`'s header against the `expected` bytes of values, and gives those
+/// bytes: borrowed from `b` when uncompressed, or decompressed into `out` (which holds
+/// `expected` bytes; the empty slice is returned).
+fn unpack<'a>(
+    b: &'a [u8],
+    enc: Encoding,
     expected: usize,
-) -> std::result::Result<std::borrow::Cow<'_, [u8]>, String> {
+    out: Option<&mut [u8]>,
+) -> std::result::Result<&'a [u8], String> {
     let hs = if enc.header64 { 8 } else { 4 };
     let num = |i: usize| -> std::result::Result<u64, String> {
         let s = b.get(i * hs..(i + 1) * hs).ok_or_else(|| {
@@ -676,7 +693,7 @@ fn unpack(
                 data.len()
             ));
         }
-        return Ok(std::borrow::Cow::Borrowed(&data[..expected]));
+        return Ok(&data[..expected]);
     }
     let nblocks = num(0)?;
     if nblocks.saturating_mul(hs as u64) > b.len() as u64 {
@@ -711,12 +728,13 @@ fn unpack(
             b.len().saturating_sub(pos)
         ));
     }
-    let mut out = vec![0u8; expected];
+    let out = out.ok_or("compressed data needs an output buffer")?;
+    debug_assert_eq!(out.len(), expected);
     let block = block as usize;
     // Each block's input and its part of the output (the last one to the end), cut up
     // front so that the blocks decompress in parallel into disjoint slices.
     let mut jobs = Vec::with_capacity(nblocks);
-    let mut rest = &mut out[..];
+    let mut rest = out;
     for (k, &cs) in sizes.iter().enumerate() {
         let input = b.get(pos..pos.saturating_add(cs)).ok_or_else(|| {
             format!("the file is truncated: compressed block {k} of {nblocks} needs {cs} bytes, {} are left", b.len().saturating_sub(pos))
@@ -761,7 +779,7 @@ fn unpack(
     outcomes
         .into_iter()
         .collect::<std::result::Result<(), String>>()?;
-    Ok(std::borrow::Cow::Owned(out))
+    Ok(&[])
 }
 
 #[cfg(test)]
@@ -812,8 +830,13 @@ mod tests {
         for v in [1u32, 1 << 30, 1 << 30, 10] {
             h.extend_from_slice(&v.to_le_bytes());
         }
-        assert!(unpack(&h, enc, 8).unwrap_err().contains("inconsistent"));
-        assert!(unpack(&h[..6], enc, 8).unwrap_err().contains("truncated"));
+        let mut out = [0u8; 8];
+        assert!(unpack(&h, enc, 8, Some(&mut out))
+            .unwrap_err()
+            .contains("inconsistent"));
+        assert!(unpack(&h[..6], enc, 8, Some(&mut out))
+            .unwrap_err()
+            .contains("truncated"));
     }
 
     /// Many zlib blocks (decompressed in parallel) give the data back in order, and the
@@ -849,12 +872,14 @@ mod tests {
             b
         };
         assert_eq!(blocks.len(), 16);
-        assert_eq!(&*unpack(&pack(&blocks), enc, data.len()).unwrap(), &data[..]);
+        let mut out = vec![0u8; data.len()];
+        unpack(&pack(&blocks), enc, data.len(), Some(&mut out)).unwrap();
+        assert_eq!(out, data);
         let mut damaged = blocks.clone();
         for k in [5, 11] {
             damaged[k] = vec![0xff; damaged[k].len()];
         }
-        let e = unpack(&pack(&damaged), enc, data.len()).unwrap_err();
+        let e = unpack(&pack(&damaged), enc, data.len(), Some(&mut out)).unwrap_err();
         assert!(e.contains("zlib block 5 "), "{e}");
     }
 }
