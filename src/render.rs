@@ -169,15 +169,18 @@ fn needs_gradient(plan: &Plan, frame: &FrameParams) -> bool {
 }
 
 /// The stored gradients a frame of grid `v` interpolates, built on its first use: those of
-/// trilinear frames that shade or use gradient opacity (None past the size limit).
+/// trilinear frames that shade or use gradient opacity, outside VTK compat mode (whose
+/// mapper has its own normals; None past the size limit).
 fn stored_gradients<'a>(
     plan: &Plan,
     frame: &FrameParams,
     v: &'a crate::volume::Volume,
 ) -> Option<&'a [glam::Vec4]> {
-    (plan.settings.interpolation == Interpolation::Trilinear && needs_gradient(plan, frame))
-        .then(|| v.point_gradients())
-        .flatten()
+    (plan.settings.compat != crate::scene::Compat::Vtk
+        && plan.settings.interpolation == Interpolation::Trilinear
+        && needs_gradient(plan, frame))
+    .then(|| v.point_gradients())
+    .flatten()
 }
 
 /// Builds, before frames of `volume` render in parallel, what a frame would build on first

@@ -226,7 +226,7 @@ impl<T: Voxel> GridView<'_, T> {
         let [nx, ny, nz] = self.dims;
         let mut out = Vec::with_capacity(nx * ny * nz);
         // Row by row: the row itself (x differences) and its y and z neighbour rows.
-        out.spare_capacity_mut()
+        out.spare_capacity_mut()[..nx * ny * nz]
             .par_chunks_mut(nx * ny)
             .enumerate()
             .for_each(|(k, slab)| {
@@ -241,7 +241,7 @@ impl<T: Voxel> GridView<'_, T> {
                     .write(points);
                 }
             });
-        // SAFETY: the slabs cover the capacity and each wrote every one of its points.
+        // SAFETY: the slabs cover the first nx ny nz points and each wrote all of its own.
         unsafe { out.set_len(nx * ny * nz) };
         out
     }

@@ -341,4 +341,17 @@ fn the_gradient_volume_is_built_only_when_shading_uses_it() {
         prepare(&shaded),
         "preparing a shaded frame did not build them"
     );
+    // VTK compat mode shades with the mapper's own normals.
+    let compat = plan(
+        &text
+            .replace(
+                "[render]",
+                "[shading]\n[render]\ncompat = \"vtk\"\nstep_unit = \"world\"",
+            )
+            .replace(
+                "parallel_scale = 0.5",
+                "parallel_scale = 0.5\nclipping_range = [1.0, 9.0]",
+            ),
+    );
+    assert!(!prepare(&compat), "preparing a VTK compat frame built them");
 }

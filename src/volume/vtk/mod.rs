@@ -489,7 +489,6 @@ macro_rules! map_voxels {
     };
 }
 
-/// Decodes `bytes` (a whole number of values) of type `ty` in the given byte order.
 /// `n` values of type `ty` whose bytes `fill` writes (as stored: big- or little-endian),
 /// written straight into the values' own memory (no separate byte buffer).
 pub(crate) fn decode_into<E>(

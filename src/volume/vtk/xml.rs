@@ -635,7 +635,6 @@ fn b64(text: &[u8]) -> std::result::Result<Vec<u8>, String> {
     Ok(out)
 }
 
-/// Reads the block header and returns the `expected` uncompressed bytes.
 /// The `n` values of type `ty` of data block `b`: decoded from `b`'s bytes when
 /// uncompressed, decompressed straight into the values' memory otherwise.
 fn values(
