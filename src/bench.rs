@@ -375,6 +375,21 @@ fn status_mib(key: &str) -> f64 {
         .map_or(f64::NAN, |kb| kb / 1024.0)
 }
 
+/// Wall seconds of each of `runs` calls of `work`, after one excluded call (dropping a
+/// call's result is not timed).
+pub(crate) fn timed_runs<R>(runs: usize, work: impl Fn() -> R) -> Vec<f64> {
+    std::hint::black_box(work());
+    (0..runs)
+        .map(|_| {
+            let t = Instant::now();
+            let result = work();
+            let s = t.elapsed().as_secs_f64();
+            std::hint::black_box(result);
+            s
+        })
+        .collect()
+}
+
 pub(crate) fn median(v: &mut [f64]) -> f64 {
     v.sort_by(f64::total_cmp);
     let n = v.len();
@@ -422,18 +437,7 @@ fn measure(spec: &Spec, dir: &Path, runs: usize) -> Result<Row> {
         .num_threads(spec.threads)
         .build()
         .map_err(|e| Error::usage(format!("thread pool: {e}")))?;
-    let mut times = pool.install(|| {
-        let _ = render_frame(&plan, &frame); // excluded: first render
-        (0..runs)
-            .map(|_| {
-                let t = Instant::now();
-                let film = render_frame(&plan, &frame);
-                let s = t.elapsed().as_secs_f64();
-                std::hint::black_box(film);
-                s
-            })
-            .collect::<Vec<f64>>()
-    });
+    let mut times = pool.install(|| timed_runs(runs, || render_frame(&plan, &frame)));
     let peak_mib = status_mib("VmHWM:");
     let volume_mib = match &plan.volume {
         VolumeSource::Grid(v) => v.data.size_bytes() as f64 / (1024.0 * 1024.0),

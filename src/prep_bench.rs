@@ -4,27 +4,18 @@
 //! Marschner-Lobb grid as float32 and quantised to uint16 (a CT scan's usual type).
 
 use crate::accel::Macrocells;
-use crate::bench::median;
+use crate::bench::{median, timed_runs};
 use crate::volume::grid::GridView;
 use crate::volume::procedural::Procedural;
 use crate::volume::{Geometry, ValueStats, Voxel, VoxelData};
 use glam::DVec3;
-use std::time::Instant;
 
 /// The grid's edge in points.
 const EDGE: usize = 256;
 
 /// Median seconds of `work` over `runs` calls, after one excluded.
 fn seconds<R>(runs: usize, work: impl Fn() -> R) -> f64 {
-    std::hint::black_box(work());
-    let mut times: Vec<f64> = (0..runs)
-        .map(|_| {
-            let t = Instant::now();
-            std::hint::black_box(work());
-            t.elapsed().as_secs_f64()
-        })
-        .collect();
-    median(&mut times)
+    median(&mut timed_runs(runs, work))
 }
 
 /// (stats, macrocells, gradients) seconds for one grid.
@@ -32,8 +23,9 @@ fn times<T: Voxel>(data: VoxelData, values: &[T], runs: usize) -> [f64; 3] {
     let g = GridView::new(values, [EDGE; 3]);
     [
         seconds(runs, || ValueStats::of(&data)),
-        seconds(runs, || Macrocells::build(&g)),
-        seconds(runs, || g.point_gradients()),
+        // Freed inside the timed call: the work includes giving back their memory.
+        seconds(runs, || drop(Macrocells::build(&g))),
+        seconds(runs, || drop(g.point_gradients())),
     ]
 }
 

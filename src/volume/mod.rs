@@ -261,39 +261,43 @@ pub struct ValueStats {
 
 impl ValueStats {
     pub fn of(data: &VoxelData) -> ValueStats {
-        fn scan<T: Voxel>(v: &[T]) -> ValueStats {
-            let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-            let (mut nan_count, mut inf_count) = (0, 0);
-            for x in v {
-                let x = x.to_f64();
-                if x.is_nan() {
-                    nan_count += 1;
-                } else if x.is_infinite() {
-                    inf_count += 1;
-                } else {
-                    lo = lo.min(x);
-                    hi = hi.max(x);
-                }
-            }
-            let range = (lo <= hi).then_some((lo, hi));
-            ValueStats {
-                range,
-                nan_count,
-                inf_count,
-            }
-        }
         match data {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: the CPU has AVX2.
             VoxelData::F32(v) if grid::avx2::available() => unsafe { scan_f32_avx2(v) },
-            VoxelData::F32(v) => scan_f32(v),
             _ => with_voxels!(data, v => scan(v)),
         }
     }
 }
 
-/// [`scan_f32`] eight voxels at a time in AVX2 registers (the same result: the lanes'
-/// ranges and counts are combined at the end, and the tail is [`scan_f32`]'s).
+/// [`ValueStats::of`]'s scan of any voxel type: the finite range and the NaN and infinity
+/// counts, value by value.
+fn scan<T: Voxel>(v: &[T]) -> ValueStats {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    let (mut nan_count, mut inf_count) = (0, 0);
+    for x in v {
+        let x = x.to_f64();
+        if x.is_nan() {
+            nan_count += 1;
+        } else if x.is_infinite() {
+            inf_count += 1;
+        } else {
+            lo = lo.min(x);
+            hi = hi.max(x);
+        }
+    }
+    let range = (lo <= hi).then_some((lo, hi));
+    ValueStats {
+        range,
+        nan_count,
+        inf_count,
+    }
+}
+
+/// [`scan`] of f32 voxels, eight at a time in AVX2 registers: NaN and infinity told from
+/// the exponent bits, the range kept in f32 (which f64 holds exactly), the lanes' ranges
+/// and counts combined at the end and the tail left to [`scan`]. The same range as
+/// [`scan`]'s, but for the sign of a zero bound (which `f64::min` leaves unspecified too).
 ///
 /// # Safety
 /// The CPU has AVX2.
@@ -302,7 +306,7 @@ impl ValueStats {
 unsafe fn scan_f32_avx2(v: &[f32]) -> ValueStats {
     use std::arch::x86_64::*;
     let chunks = v.chunks_exact(8);
-    let tail = scan_f32(chunks.remainder());
+    let tail = scan(chunks.remainder());
     let magnitude_mask = _mm256_set1_epi32(i32::MAX);
     let exponent = _mm256_set1_epi32(0x7f80_0000);
     let (mut lo, mut hi) = (
@@ -354,45 +358,6 @@ unsafe fn scan_f32_avx2(v: &[f32]) -> ValueStats {
         range: (lo <= hi).then_some((lo as f64, hi as f64)),
         nan_count: nan + tail.nan_count,
         inf_count: inf + tail.inf_count,
-    }
-}
-
-/// [`ValueStats::of`] for f32 voxels: eight independent accumulators, NaN and infinity
-/// told from the exponent bits, and the range kept in f32 (which f64 holds exactly). The
-/// same range as the generic scan's, but for the sign of a zero bound (which `f64::min`
-/// leaves unspecified too).
-fn scan_f32(v: &[f32]) -> ValueStats {
-    const LANES: usize = 8;
-    const EXPONENT: u32 = 0x7f80_0000;
-    let (mut lo, mut hi) = ([f32::INFINITY; LANES], [f32::NEG_INFINITY; LANES]);
-    let (mut nan, mut inf) = ([0usize; LANES], [0usize; LANES]);
-    let mut add = |l: usize, x: f32| {
-        let magnitude = x.to_bits() & !(1 << 31);
-        nan[l] += (magnitude > EXPONENT) as usize;
-        inf[l] += (magnitude == EXPONENT) as usize;
-        let (a, b) = if magnitude < EXPONENT {
-            (x, x)
-        } else {
-            (f32::INFINITY, f32::NEG_INFINITY)
-        };
-        lo[l] = if a < lo[l] { a } else { lo[l] };
-        hi[l] = if b > hi[l] { b } else { hi[l] };
-    };
-    let mut chunks = v.chunks_exact(LANES);
-    for c in &mut chunks {
-        for (l, &x) in c.iter().enumerate() {
-            add(l, x);
-        }
-    }
-    for (l, &x) in chunks.remainder().iter().enumerate() {
-        add(l, x);
-    }
-    let lo = lo.into_iter().fold(f32::INFINITY, f32::min);
-    let hi = hi.into_iter().fold(f32::NEG_INFINITY, f32::max);
-    ValueStats {
-        range: (lo <= hi).then_some((lo as f64, hi as f64)),
-        nan_count: nan.iter().sum(),
-        inf_count: inf.iter().sum(),
     }
 }
 

@@ -162,19 +162,20 @@ impl RawImage {
         Ok(g)
     }
 
-    fn find(&self, select: &ArraySelect, path: &Path) -> Result<&RawArray> {
+    /// The index in `arrays` of the array `select` picks.
+    fn find(&self, select: &ArraySelect, path: &Path) -> Result<usize> {
         let by = |assoc: Option<Assoc>, name: &str| {
             self.arrays
                 .iter()
-                .find(|a| a.name == name && assoc.is_none_or(|s| s == a.assoc))
+                .position(|a| a.name == name && assoc.is_none_or(|s| s == a.assoc))
         };
         let found = match &select.array {
             None => self
                 .active_scalars
                 .as_deref()
                 .and_then(|n| by(Some(Assoc::Point), n))
-                .or_else(|| self.arrays.iter().find(|a| a.assoc == Assoc::Point))
-                .or_else(|| self.arrays.first()),
+                .or_else(|| self.arrays.iter().position(|a| a.assoc == Assoc::Point))
+                .or_else(|| (!self.arrays.is_empty()).then_some(0)),
             Some(name) => {
                 if let Some(n) = name.strip_prefix("point:") {
                     by(Some(Assoc::Point), n)
@@ -223,13 +224,8 @@ impl RawImage {
 /// array and component as a volume, in the array's own scalar type.
 pub fn load(path: &Path, select: &ArraySelect) -> Result<Volume> {
     let mut raw = read(path)?;
-    let found = raw.find(select, path)?;
-    let geometry = raw.geometry(found.assoc, path)?;
-    let i = raw
-        .arrays
-        .iter()
-        .position(|a| std::ptr::eq(a, found))
-        .expect("find returns one of the arrays");
+    let i = raw.find(select, path)?;
+    let geometry = raw.geometry(raw.arrays[i].assoc, path)?;
     let array = raw.arrays.swap_remove(i);
     // A single component is the array's data itself: moved, not copied.
     let data = match (array.components.max(1), select.component) {
