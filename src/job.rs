@@ -10,10 +10,6 @@
 //!   frame); small frames get several in flight, large ones one. A batch needs at most one
 //!   volume per frame in it; files no frame of the batch needs are dropped before the next
 //!   file is read, so at most `frames_in_flight` volumes are held (one for a static source).
-//! - Before a batch of several frames renders, what a frame would build on first use with
-//!   a parallel loop (the stored gradients) is built (`render::prepare`): started inside
-//!   one frame in flight, that loop could take another frame from the pool and wait on
-//!   itself.
 //! - Signals: the first SIGINT/SIGTERM lets the frames in flight finish and stops the job
 //!   (exit 128 + signal); a second abandons them at once -- after any frame being written has
 //!   been renamed into place, so no partial or temporary file is left (frames are written to a
@@ -329,12 +325,6 @@ pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
         let results: Vec<(usize, std::result::Result<Rendered, String>)> = if work.len() == 1 {
             work.iter().map(one).collect()
         } else {
-            for (i, volume, load_error) in &work {
-                if load_error.is_none() {
-                    let volume = volume.as_deref().unwrap_or(&plan.volume);
-                    crate::render::prepare(plan, &frame_params(plan, entries[*i].frame), volume);
-                }
-            }
             work.par_iter().map(one).collect()
         };
         for (i, outcome) in results {

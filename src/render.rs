@@ -168,30 +168,16 @@ fn needs_gradient(plan: &Plan, frame: &FrameParams) -> bool {
     frame.transfer.needs_gradient() || plan.shading.is_some()
 }
 
-/// The stored gradients a frame of grid `v` interpolates, built on its first use: those of
-/// trilinear frames that shade or use gradient opacity, outside VTK compat mode (whose
-/// mapper has its own normals; None past the size limit).
+/// The stored gradients a trilinear frame of grid `v` interpolates, built on its first use:
+/// those of frames that shade or use gradient opacity (None past the size limit).
 fn stored_gradients<'a>(
     plan: &Plan,
     frame: &FrameParams,
     v: &'a crate::volume::Volume,
 ) -> Option<&'a [glam::Vec4]> {
-    (plan.settings.compat != crate::scene::Compat::Vtk
-        && plan.settings.interpolation == Interpolation::Trilinear
-        && needs_gradient(plan, frame))
-    .then(|| v.point_gradients())
-    .flatten()
-}
-
-/// Builds, before frames of `volume` render in parallel, what a frame would build on first
-/// use with a parallel loop of its own (the stored gradients), and nothing a frame would
-/// not. Built inside one of several frames in flight, that loop's thread could, while it
-/// waits for its other half, take another frame from the pool, whose wait for the
-/// gradients would then never end.
-pub fn prepare(plan: &Plan, frame: &FrameParams, volume: &VolumeSource) {
-    if let VolumeSource::Grid(v) = volume {
-        stored_gradients(plan, frame, v);
-    }
+    needs_gradient(plan, frame)
+        .then(|| v.point_gradients())
+        .flatten()
 }
 
 /// A procedural field evaluated in closed form at index-space positions.

@@ -221,29 +221,50 @@ impl<T: Voxel> GridView<'_, T> {
     /// The index-space gradient at every grid point, by central differences (one-sided on
     /// the border, zero along an axis of one point): what [`Field::gradient`] gives there;
     /// with the point's value as `w`, so that one interpolation gives both.
+    ///
+    /// Built on scoped threads, as many as the current rayon pool has, not by a rayon
+    /// loop: a volume builds its gradients inside a `OnceLock`, and a rayon thread waiting
+    /// there for the rest of its own loop could take another frame from the pool, whose
+    /// wait for the same `OnceLock` would never end.
     pub fn point_gradients(&self) -> Vec<Vec4> {
-        use rayon::prelude::*;
         let [nx, ny, nz] = self.dims;
         let mut out = Vec::with_capacity(nx * ny * nz);
-        // Row by row: the row itself (x differences) and its y and z neighbour rows.
-        out.spare_capacity_mut()[..nx * ny * nz]
-            .par_chunks_mut(nx * ny)
-            .enumerate()
-            .for_each(|(k, slab)| {
-                let (k0, k1, sz) = neighbours(k, nz);
-                for (j, points) in slab.chunks_exact_mut(nx).enumerate() {
-                    let (j0, j1, sy) = neighbours(j, ny);
-                    GradientRows {
-                        row: self.row(j, k),
-                        y: (self.row(j0, k), self.row(j1, k), sy),
-                        z: (self.row(j, k0), self.row(j, k1), sz),
-                    }
-                    .write(points);
-                }
-            });
+        // Each thread takes the next z slab until none is left.
+        let slabs = std::sync::Mutex::new(
+            out.spare_capacity_mut()[..nx * ny * nz]
+                .chunks_exact_mut(nx * ny)
+                .enumerate(),
+        );
+        let work = || loop {
+            let next = slabs.lock().unwrap_or_else(|e| e.into_inner()).next();
+            let Some((k, slab)) = next else { break };
+            self.gradient_slab(k, slab);
+        };
+        std::thread::scope(|scope| {
+            for _ in 1..rayon::current_num_threads().min(nz) {
+                // A thread that cannot be started leaves its slabs to the others.
+                let _ = std::thread::Builder::new().spawn_scoped(scope, work);
+            }
+            work();
+        });
         // SAFETY: the slabs cover the first nx ny nz points and each wrote all of its own.
         unsafe { out.set_len(nx * ny * nz) };
         out
+    }
+
+    /// Writes the gradients of z slab k to `slab` (nx ny points).
+    fn gradient_slab(&self, k: usize, slab: &mut [std::mem::MaybeUninit<Vec4>]) {
+        let [nx, ny, nz] = self.dims;
+        let (km, kp, sz) = neighbours(k, nz);
+        for (j, points) in slab.chunks_exact_mut(nx).enumerate() {
+            let (jm, jp, sy) = neighbours(j, ny);
+            GradientRows {
+                row: self.row(j, k),
+                y: (self.row(jm, k), self.row(jp, k), sy),
+                z: (self.row(j, km), self.row(j, kp), sz),
+            }
+            .write(points);
+        }
     }
 }
 

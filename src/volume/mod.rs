@@ -538,4 +538,42 @@ mod tests {
         assert_eq!(v.data.size_bytes(), 2);
         assert_eq!(v.value_range(), (3.0, 250.0));
     }
+
+    /// Frames in flight that all ask for the gradients on a pool of more threads than
+    /// cores: a rayon loop inside the `OnceLock` deadlocked here within a few rounds (a
+    /// waiting thread took another frame, which waited on its own build).
+    #[test]
+    fn gradients_asked_for_by_many_parallel_frames_are_built_once_without_deadlock() {
+        use rayon::prelude::*;
+        let (done, finished) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(6)
+                .build()
+                .unwrap();
+            let [nx, ny, nz] = [64, 64, 48];
+            for _ in 0..300 {
+                let g = Geometry::new([nx, ny, nz], DVec3::ZERO, DVec3::ONE);
+                let values = (0..nx * ny * nz).map(|i| i as f32).collect();
+                let v = Volume::new(g, VoxelData::F32(values)).unwrap();
+                let built = pool.install(|| {
+                    (0..64)
+                        .into_par_iter()
+                        .map(|_| v.point_gradients().map(|p| (p.as_ptr() as usize, p.len())))
+                        .collect::<Vec<_>>()
+                });
+                let one = built[0].filter(|&(_, n)| n == nx * ny * nz);
+                let same = one.is_some() && built.iter().all(|b| *b == one);
+                done.send(same).unwrap();
+            }
+        });
+        for _ in 0..300 {
+            let same = finished.recv_timeout(std::time::Duration::from_secs(60));
+            assert_eq!(
+                same,
+                Ok(true),
+                "the frames deadlocked or saw different gradients"
+            );
+        }
+    }
 }

@@ -300,8 +300,8 @@ fn tricubic_and_nearest_render_a_constant_field_exactly() {
 }
 
 /// The gradient volume (16 bytes per voxel) is built for a frame with shading and not for
-/// an unshaded one, by the frame or by `render::prepare`; shading's frame differs from the
-/// unshaded one, so it used them.
+/// an unshaded one, nor for VTK compat mode's (whose mapper has its own normals); the shaded
+/// frames differ from the unshaded one, so they shaded.
 #[test]
 fn the_gradient_volume_is_built_only_when_shading_uses_it() {
     let text = crate::common::box_scene(
@@ -327,31 +327,23 @@ fn the_gradient_volume_is_built_only_when_shading_uses_it() {
         "a shaded frame did not build the gradient volume"
     );
     assert_ne!(plain.pixels[27].rgba, lit.pixels[27].rgba);
-    // What a job builds before frames render in parallel: the same, before any frame.
-    let prepare = |p: &volbatch::plan::Plan| {
-        volbatch::render::prepare(p, &volbatch::anim::frame_params(p, 0), &p.volume);
-        grid(p)
-    };
-    assert!(
-        !prepare(&plan(&text)),
-        "preparing an unshaded frame built them"
-    );
-    let shaded = plan(&text.replace("[render]", "[shading]\n[render]"));
-    assert!(
-        prepare(&shaded),
-        "preparing a shaded frame did not build them"
-    );
     // VTK compat mode shades with the mapper's own normals.
-    let compat = plan(
-        &text
-            .replace(
-                "[render]",
-                "[shading]\n[render]\ncompat = \"vtk\"\nstep_unit = \"world\"",
-            )
-            .replace(
-                "parallel_scale = 0.5",
-                "parallel_scale = 0.5\nclipping_range = [1.0, 9.0]",
-            ),
-    );
-    assert!(!prepare(&compat), "preparing a VTK compat frame built them");
+    let compat = |text: &str| {
+        plan(
+            &text
+                .replace(
+                    "[render]",
+                    "[render]\ncompat = \"vtk\"\nstep_unit = \"world\"",
+                )
+                .replace(
+                    "parallel_scale = 0.5",
+                    "parallel_scale = 0.5\nclipping_range = [1.0, 9.0]",
+                ),
+        )
+    };
+    let compat_plain = render(&compat(&text), 0);
+    let compat_shaded = compat(&text.replace("[render]", "[shading]\n[render]"));
+    let compat_lit = render(&compat_shaded, 0);
+    assert!(!grid(&compat_shaded), "a VTK compat frame built them");
+    assert_ne!(compat_plain.pixels[27].rgba, compat_lit.pixels[27].rgba);
 }
