@@ -627,3 +627,44 @@ fn describe_reports_nan_inf_and_memory() {
         "{legacy}"
     );
 }
+
+/// Loading a `.vti` reads the chosen array's bytes only: a file whose other array is
+/// damaged still loads, while `describe` (which reads every array) and loading the damaged
+/// one report it.
+#[test]
+fn loading_a_vti_reads_only_the_chosen_array() {
+    let tmp = std::env::temp_dir().join(format!("volbatch-vtk-pick-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp).unwrap();
+    let mut f = br#"<?xml version="1.0"?>
+<VTKFile type="ImageData" version="1.0" byte_order="LittleEndian" header_type="UInt32">
+ <ImageData WholeExtent="0 1 0 1 0 0" Origin="0 0 0" Spacing="1 1 1">
+  <Piece Extent="0 1 0 1 0 0"><PointData Scalars="good">
+   <DataArray type="Float32" Name="good" format="appended" offset="0"/>
+   <DataArray type="Float32" Name="bad" format="appended" offset="20"/>
+  </PointData></Piece>
+ </ImageData>
+ <AppendedData encoding="raw">
+  _"#
+    .to_vec();
+    f.extend_from_slice(&16u32.to_le_bytes());
+    for v in [1.5f32, -2.0, 3.25, 4.0] {
+        f.extend_from_slice(&v.to_le_bytes());
+    }
+    // The second block's header claims 99 bytes, not the 16 the extent needs.
+    f.extend_from_slice(&99u32.to_le_bytes());
+    f.extend_from_slice(&[0u8; 16]);
+    f.extend_from_slice(b"\n </AppendedData>\n</VTKFile>\n");
+    let p = tmp.join("two_arrays.vti");
+    std::fs::write(&p, &f).unwrap();
+    let v = load(&p, &ArraySelect::default()).unwrap();
+    assert_eq!(v.data, VoxelData::F32(vec![1.5, -2.0, 3.25, 4.0]));
+    let e = load(&p, &select("bad", false, 0)).unwrap_err();
+    assert!(
+        e.message.contains("\"bad\"") && e.message.contains("declares 99 bytes"),
+        "{}",
+        e.message
+    );
+    let e = describe(&p).unwrap_err();
+    assert!(e.message.contains("declares 99 bytes"), "{}", e.message);
+    std::fs::remove_dir_all(&tmp).unwrap();
+}

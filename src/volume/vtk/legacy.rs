@@ -401,8 +401,9 @@ fn read_field_array(c: &mut Cursor, path: &Path) -> Result<RawArray> {
     Ok(RawArray {
         name,
         assoc: Assoc::Point,
+        ty: data.scalar_type(),
         components: ncomp.max(1),
-        data,
+        data: Some(data),
         encoding: String::new(),
     })
 }
@@ -436,8 +437,9 @@ fn read_attribute(
         arrays.push(RawArray {
             name,
             assoc,
+            ty: data.scalar_type(),
             components: comps,
-            data,
+            data: Some(data),
             encoding: enc.clone(),
         });
     };
@@ -536,13 +538,14 @@ fn read_attribute(
                 let mut a = read_field_array(c, path)?;
                 a.assoc = assoc;
                 a.encoding = enc.clone();
-                if a.data.len() != n * a.components {
+                let len = a.data.as_ref().map_or(0, VoxelData::len);
+                if len != n * a.components {
                     return Err(Error::input(
                         path,
                         format!(
                             "FIELD array \"{}\" has {} tuples but the {} data has {n}",
                             a.name,
-                            a.data.len() / a.components,
+                            len / a.components,
                             assoc.name()
                         ),
                     ));
@@ -582,10 +585,10 @@ mod tests {
         assert_eq!(r.spacing, DVec3::new(0.5, 1.0, 1.0));
         assert_eq!(r.origin, DVec3::new(1.0, 2.0, 3.0));
         assert_eq!(r.arrays[0].name, "a b");
-        assert_eq!(r.arrays[0].data, VoxelData::I16(vec![1, -2, 3, -4]));
+        assert_eq!(r.arrays[0].data, Some(VoxelData::I16(vec![1, -2, 3, -4])));
         assert_eq!(
             r.arrays[1].data,
-            VoxelData::F64(vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
+            Some(VoxelData::F64(vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0]))
         );
         assert_eq!(r.active_scalars.as_deref(), Some("a b"));
     }
@@ -598,7 +601,7 @@ mod tests {
         f.extend_from_slice(&[0x01, 0x02, 0xff, 0xfe, b'\n']);
         assert_eq!(
             read_str(&f).unwrap().arrays[0].data,
-            VoxelData::U16(vec![0x0102, 0xfffe])
+            Some(VoxelData::U16(vec![0x0102, 0xfffe]))
         );
         let e = read_str(&f[..f.len() - 3]).unwrap_err();
         assert!(e.message.contains("truncated"), "{}", e.message);

@@ -20,6 +20,7 @@
 //!
 //! NaN and Inf voxels are kept as they are; [`describe`] counts them.
 
+mod bytes;
 mod legacy;
 mod write;
 mod xml;
@@ -78,8 +79,10 @@ impl Assoc {
 pub(crate) struct RawArray {
     pub name: String,
     pub assoc: Assoc,
+    pub ty: ScalarType,
     pub components: usize,
-    pub data: VoxelData,
+    /// None: not read (the caller wanted another array).
+    pub data: Option<VoxelData>,
     /// How the values were stored, for `describe` (e.g. "appended raw, zlib").
     pub encoding: String,
 }
@@ -207,7 +210,7 @@ impl RawImage {
                     "\"{}\" ({} {}, {} component{})",
                     a.name,
                     a.assoc.name(),
-                    a.data.scalar_type().vtk_name(),
+                    a.ty.vtk_name(),
                     a.components,
                     if a.components == 1 { "" } else { "s" }
                 )
@@ -220,24 +223,44 @@ impl RawImage {
     }
 }
 
+/// Which arrays a reader decodes; it lists the others without their values.
+#[derive(Clone, Copy)]
+pub(crate) enum Arrays<'a> {
+    All,
+    /// The one [`RawImage::find`] picks (a legacy file's reader decodes all of them).
+    Picked(&'a ArraySelect),
+}
+
+impl Arrays<'_> {
+    /// The indices in `raw.arrays` of the arrays to decode.
+    fn indices(self, raw: &RawImage, path: &Path) -> Result<Vec<usize>> {
+        match self {
+            Arrays::All => Ok((0..raw.arrays.len()).collect()),
+            Arrays::Picked(select) => Ok(vec![raw.find(select, path)?]),
+        }
+    }
+}
+
 /// Reads the image data in `path` (legacy `.vtk` or XML `.vti`) and returns the selected
-/// array and component as a volume, in the array's own scalar type.
+/// array and component as a volume, in the array's own scalar type. Of a `.vti`, only the
+/// XML and that array's bytes are read.
 pub fn load(path: &Path, select: &ArraySelect) -> Result<Volume> {
-    let mut raw = read(path)?;
+    let mut raw = read(path, Arrays::Picked(select))?;
     let i = raw.find(select, path)?;
     let geometry = raw.geometry(raw.arrays[i].assoc, path)?;
     let array = raw.arrays.swap_remove(i);
     // A single component is the array's data itself: moved, not copied.
-    let data = match (array.components.max(1), select.component) {
-        (1, Component::Index(0)) => array.data,
-        _ => pick_component(&array, select.component, path)?,
+    let data = match (array.data, array.components.max(1), select.component) {
+        (None, ..) => return Err(Error::input(path, "the reader skipped the chosen array")),
+        (Some(values), 1, Component::Index(0)) => values,
+        (Some(values), n, c) => pick_component(&array.name, n, &values, c, path)?,
     };
     Volume::new(geometry, data).map_err(|e| Error::input(path, e))
 }
 
 /// The text `volbatch info FILE` prints.
 pub fn describe(path: &Path) -> Result<String> {
-    let raw = read(path)?;
+    let raw = read(path, Arrays::All)?;
     let mut s = String::new();
     let pd = raw.point_dims();
     let cd = raw.cell_dims();
@@ -292,7 +315,9 @@ pub fn describe(path: &Path) -> Result<String> {
     let _ = writeln!(s, "arrays:     {}", raw.arrays.len());
     let mut total = 0usize;
     for a in &raw.arrays {
-        total += a.data.size_bytes();
+        // All of them are read for this.
+        let Some(values) = &a.data else { continue };
+        total += values.size_bytes();
         let active = if a.assoc == Assoc::Point && raw.active_scalars.as_deref() == Some(&a.name) {
             " [active scalars]"
         } else {
@@ -303,11 +328,11 @@ pub fn describe(path: &Path) -> Result<String> {
             "  {} \"{}\": {} x {}, {} component{}, {}, {}{}",
             a.assoc.name(),
             a.name,
-            a.data.scalar_type().vtk_name(),
-            a.data.len() / a.components.max(1),
+            a.ty.vtk_name(),
+            values.len() / a.components.max(1),
             a.components,
             if a.components == 1 { "" } else { "s" },
-            fmt_bytes(a.data.size_bytes()),
+            fmt_bytes(values.size_bytes()),
             a.encoding,
             active
         );
@@ -316,7 +341,7 @@ pub fn describe(path: &Path) -> Result<String> {
             comps.push(Component::Magnitude);
         }
         for c in comps {
-            let Ok(v) = pick_component(a, c, path) else {
+            let Ok(v) = pick_component(&a.name, a.components.max(1), values, c, path) else {
                 continue;
             };
             let st = ValueStats::of(&v);
@@ -356,41 +381,44 @@ fn fmt_bytes(n: usize) -> String {
     }
 }
 
-/// Reads any supported file into a [`RawImage`], checking that every array fills its grid.
-pub(crate) fn read(path: &Path) -> Result<RawImage> {
-    let bytes = std::fs::read(path)
-        .map_err(|e| Error::input(path, format!("cannot read the file: {e}")))?;
-    let start = bytes
-        .iter()
-        .position(|b| !b.is_ascii_whitespace())
-        .unwrap_or(bytes.len());
-    let head = &bytes[start..];
-    let raw = if head.is_empty() {
-        return Err(Error::input(
-            path,
-            "the file is empty; expected a VTK .vtk or .vti file",
-        ));
-    } else if head.starts_with(b"<") {
-        xml::read(&bytes, path)?
-    } else if starts_with_ci(head, b"# vtk datafile") {
-        legacy::read(&bytes, path)?
-    } else {
-        return Err(Error::input(
-            path,
-            "not a VTK file: expected a legacy header (\"# vtk DataFile Version ...\") or an XML <VTKFile> \
-             (only image data, .vtk STRUCTURED_POINTS or .vti ImageData, is supported)",
-        ));
+/// Reads any supported file into a [`RawImage`] with the `wanted` arrays' values, checking
+/// that each fills its grid. A `.vti` is read where needed (its XML, then the bytes of the
+/// arrays wanted); a legacy file is read whole.
+pub(crate) fn read(path: &Path, wanted: Arrays) -> Result<RawImage> {
+    let io = |e: std::io::Error| Error::input(path, format!("cannot read the file: {e}"));
+    let file = bytes::FileBytes::open(path).map_err(io)?;
+    let first = first_byte(&file).map_err(io)?;
+    let raw = match first {
+        None => {
+            return Err(Error::input(
+                path,
+                "the file is empty; expected a VTK .vtk or .vti file",
+            ))
+        }
+        Some((b'<', _)) => xml::read(&file, path, wanted)?,
+        Some((_, at)) => {
+            let bytes = std::fs::read(path).map_err(io)?;
+            if !starts_with_ci(&bytes[at.min(bytes.len())..], b"# vtk datafile") {
+                return Err(Error::input(
+                    path,
+                    "not a VTK file: expected a legacy header (\"# vtk DataFile Version ...\") or an XML <VTKFile> \
+                     (only image data, .vtk STRUCTURED_POINTS or .vti ImageData, is supported)",
+                ));
+            }
+            legacy::read(&bytes, path)?
+        }
     };
     for a in &raw.arrays {
         let want = raw.tuples(a.assoc) * a.components;
-        if a.data.len() != want {
+        let Some(data) = &a.data else { continue };
+        if data.len() != want {
             return Err(Error::input(
                 path,
                 format!(
                     "{} array \"{}\" has {} values but the dimensions {:?} need {} ({} per tuple); the file is inconsistent",
                     a.assoc.name(),
                     a.name,
-                    a.data.len(),
+                    data.len(),
                     raw.point_dims(),
                     want,
                     a.components
@@ -399,6 +427,22 @@ pub(crate) fn read(path: &Path) -> Result<RawImage> {
         }
     }
     Ok(raw)
+}
+
+/// The file's first byte that is not ASCII white space, and where it is (None: there is
+/// none).
+fn first_byte(src: &dyn bytes::Bytes) -> std::io::Result<Option<(u8, usize)>> {
+    let mut chunk = [0u8; 4096];
+    let mut at = 0u64;
+    while at < src.len() {
+        let n = (src.len() - at).min(chunk.len() as u64) as usize;
+        src.read_at(at, &mut chunk[..n])?;
+        if let Some(i) = chunk[..n].iter().position(|b| !b.is_ascii_whitespace()) {
+            return Ok(Some((chunk[i], at as usize + i)));
+        }
+        at += n as u64;
+    }
+    Ok(None)
 }
 
 fn starts_with_ci(s: &[u8], prefix: &[u8]) -> bool {
@@ -426,15 +470,20 @@ fn starts_with_ci(s: &[u8], prefix: &[u8]) -> bool {
     s.starts_with(prefix)
 }
 
-/// Extracts one component (or the magnitude) of an interleaved array, keeping the type.
-fn pick_component(a: &RawArray, c: Component, path: &Path) -> Result<VoxelData> {
-    let n = a.components.max(1);
+/// Extracts one component (or the magnitude) of array `name`'s `values` (`n` components
+/// interleaved), keeping the type.
+fn pick_component(
+    name: &str,
+    n: usize,
+    values: &VoxelData,
+    c: Component,
+    path: &Path,
+) -> Result<VoxelData> {
     match c {
         Component::Index(i) if i >= n => Err(Error::input(
             path,
             format!(
-                "component {i} is out of range: array \"{}\" has {n} component{} (use component = 0{}{})",
-                a.name,
+                "component {i} is out of range: array \"{name}\" has {n} component{} (use component = 0{}{})",
                 if n == 1 { "" } else { "s" },
                 if n > 1 { format!("..{}", n - 1) } else { String::new() },
                 if n > 1 { " or \"magnitude\"" } else { "" }
@@ -447,10 +496,10 @@ fn pick_component(a: &RawArray, c: Component, path: &Path) -> Result<VoxelData> 
                 }
                 v.iter().skip(i).step_by(n).copied().collect()
             }
-            Ok(crate::map_voxels!(&a.data, v => strided(v, n, i)))
+            Ok(crate::map_voxels!(values, v => strided(v, n, i)))
         }
         Component::Magnitude => {
-            if let VoxelData::F64(v) = &a.data {
+            if let VoxelData::F64(v) = values {
                 return Ok(VoxelData::F64(
                     v.chunks_exact(n).map(|t| t.iter().map(|x| x * x).sum::<f64>().sqrt()).collect(),
                 ));
@@ -460,7 +509,7 @@ fn pick_component(a: &RawArray, c: Component, path: &Path) -> Result<VoxelData> 
                     .map(|t| t.iter().map(|x| x.to_f64() * x.to_f64()).sum::<f64>().sqrt() as f32)
                     .collect()
             }
-            Ok(VoxelData::F32(crate::with_voxels!(&a.data, v => mag(v, n))))
+            Ok(VoxelData::F32(crate::with_voxels!(values, v => mag(v, n))))
         }
     }
 }
@@ -650,34 +699,25 @@ mod tests {
 
     #[test]
     fn components_and_magnitude_keep_types() {
-        let a = RawArray {
-            name: "v".into(),
-            assoc: Assoc::Point,
-            components: 2,
-            data: VoxelData::I16(vec![3, 4, -6, 8]),
-            encoding: String::new(),
-        };
+        let a = VoxelData::I16(vec![3, 4, -6, 8]);
         let p = Path::new("x.vtk");
         assert_eq!(
-            pick_component(&a, Component::Index(1), p).unwrap(),
+            pick_component("v", 2, &a, Component::Index(1), p).unwrap(),
             VoxelData::I16(vec![4, 8])
         );
         assert_eq!(
-            pick_component(&a, Component::Magnitude, p).unwrap(),
+            pick_component("v", 2, &a, Component::Magnitude, p).unwrap(),
             VoxelData::F32(vec![5.0, 10.0])
         );
-        let e = pick_component(&a, Component::Index(2), p).unwrap_err();
+        let e = pick_component("v", 2, &a, Component::Index(2), p).unwrap_err();
         assert!(
             e.message.contains("out of range") && e.message.contains("2 components"),
             "{}",
             e.message
         );
-        let f = RawArray {
-            data: VoxelData::F64(vec![3.0, 4.0, 0.0, 0.5]),
-            ..a
-        };
+        let f = VoxelData::F64(vec![3.0, 4.0, 0.0, 0.5]);
         assert_eq!(
-            pick_component(&f, Component::Magnitude, p).unwrap(),
+            pick_component("v", 2, &f, Component::Magnitude, p).unwrap(),
             VoxelData::F64(vec![5.0, 0.5])
         );
     }
@@ -687,8 +727,9 @@ mod tests {
         let raw = raw_with(vec![RawArray {
             name: "density".into(),
             assoc: Assoc::Point,
+            ty: ScalarType::U8,
             components: 1,
-            data: VoxelData::U8(vec![1, 2]),
+            data: Some(VoxelData::U8(vec![1, 2])),
             encoding: String::new(),
         }]);
         let sel = ArraySelect {

@@ -8,7 +8,8 @@
 //! itself does. Every array's size is checked against the file size before it is allocated,
 //! and every block header against the bytes that are really there.
 
-use super::{decode_bytes, decode_into, parse_ascii, tokens, Assoc, RawArray, RawImage};
+use super::bytes::{Bytes, Region};
+use super::{decode_into, parse_ascii, tokens, Arrays, Assoc, RawArray, RawImage};
 use crate::volume::{ScalarType, VoxelData};
 use crate::{Error, Result};
 use base64::engine::{DecodePaddingMode, GeneralPurpose, GeneralPurposeConfig};
@@ -228,36 +229,91 @@ fn extent(v: &str, what: &str, path: &Path) -> Result<[i64; 6]> {
     Ok(e)
 }
 
-pub(crate) fn read(bytes: &[u8], path: &Path) -> Result<RawImage> {
-    let file_len = bytes.len();
-    // Split off the appended data: everything after the `_` that follows <AppendedData ...>.
-    let (head, appended) = match find(bytes, b"<AppendedData") {
-        Some(p) => {
-            let (tag, len) = parse_tag(&bytes[p..]).ok_or_else(|| {
-                Error::input(path, "the file is truncated inside the <AppendedData> tag")
-            })?;
-            let raw = tag
-                .as_ref()
-                .and_then(|t| t.get("encoding"))
-                .unwrap_or("raw")
-                == "raw";
-            let after = p + len;
-            let us = bytes[after..]
-                .iter()
-                .position(|&c| c == b'_')
-                .ok_or_else(|| {
-                    Error::input(
-                        path,
-                        "the file is truncated: <AppendedData> has no '_' marker",
-                    )
-                })?;
-            let start = after + us + 1;
-            let end = rfind(&bytes[start..], b"</AppendedData>").map_or(file_len, |e| start + e);
-            (&bytes[..p], Some((raw, &bytes[start..end])))
-        }
-        None => (bytes, None),
-    };
+/// How many bytes the reader takes from the file at a time while looking for the end of
+/// the XML head.
+const HEAD_CHUNK: usize = 1 << 20;
 
+/// How far from the file's end the closing `</AppendedData>` tag is looked for.
+const TAIL: u64 = 1 << 16;
+
+/// Where the appended data lies in the file: raw (not base64), and its bytes' range.
+struct Appended {
+    raw: bool,
+    start: u64,
+    end: u64,
+}
+
+/// Reads the XML head from `src`: the bytes before `<AppendedData` (all of them when there
+/// is none), and where the appended data lies (after the `_` that follows the tag, to the
+/// last `</AppendedData>`, or the file's end without one). The appended data itself is
+/// not read.
+fn split(src: &dyn Bytes, path: &Path) -> Result<(Vec<u8>, Option<Appended>)> {
+    let file_len = src.len();
+    let io = |e: std::io::Error| Error::input(path, format!("cannot read the file: {e}"));
+    let mut buf: Vec<u8> = Vec::new();
+    // Appends the next chunk; false at the end of the file.
+    let more = |buf: &mut Vec<u8>| -> Result<bool> {
+        let n = (file_len - buf.len() as u64).min(HEAD_CHUNK as u64) as usize;
+        let at = buf.len();
+        buf.resize(at + n, 0);
+        src.read_at(at as u64, &mut buf[at..]).map_err(io)?;
+        Ok(n > 0)
+    };
+    let needle = b"<AppendedData";
+    let mut searched = 0;
+    let p = loop {
+        if let Some(p) = find(&buf[searched..], needle) {
+            break searched + p;
+        }
+        searched = buf.len().saturating_sub(needle.len() - 1);
+        if !more(&mut buf)? {
+            return Ok((buf, None));
+        }
+    };
+    // The whole tag, then the `_` after it.
+    let (raw, after) = loop {
+        if let Some((tag, len)) = parse_tag(&buf[p..]) {
+            let encoding = tag.as_ref().and_then(|t| t.get("encoding"));
+            break (encoding.unwrap_or("raw") == "raw", p + len);
+        }
+        if !more(&mut buf)? {
+            return Err(Error::input(
+                path,
+                "the file is truncated inside the <AppendedData> tag",
+            ));
+        }
+    };
+    let start = loop {
+        if let Some(us) = buf[after..].iter().position(|&c| c == b'_') {
+            break after + us + 1;
+        }
+        if !more(&mut buf)? {
+            return Err(Error::input(
+                path,
+                "the file is truncated: <AppendedData> has no '_' marker",
+            ));
+        }
+    };
+    buf.truncate(p);
+    let start = start as u64;
+    let tail_start = file_len.saturating_sub(TAIL).max(start);
+    let tail = Region {
+        src,
+        start: tail_start,
+        len: file_len - tail_start,
+    }
+    .read_vec(0, (file_len - tail_start) as usize)
+    .map_err(io)?;
+    let end = rfind(&tail, b"</AppendedData>").map_or(file_len, |e| tail_start + e as u64);
+    Ok((buf, Some(Appended { raw, start, end })))
+}
+
+/// Reads the image in `src`, decoding the arrays `wanted` names (the others are listed,
+/// with no values).
+pub(crate) fn read(src: &dyn Bytes, path: &Path, wanted: Arrays) -> Result<RawImage> {
+    let file_len = src.len();
+    let (head, appended) = split(src, path)?;
+    let head = &head[..];
     let mut enc = Encoding {
         big_endian: false,
         header64: false,
@@ -483,16 +539,11 @@ pub(crate) fn read(bytes: &[u8], path: &Path) -> Result<RawImage> {
         .collect();
     offsets.sort_unstable();
     offsets.dedup();
-    for p in &pending {
-        let tuples = {
-            let d = match p.assoc {
-                Assoc::Point => raw.point_dims(),
-                Assoc::Cell => raw.cell_dims(),
-            };
-            (d[0] as u128) * (d[1] as u128) * (d[2] as u128)
-        };
+    let io = |e: std::io::Error| format!("cannot read the file: {e}");
+    let decode = |p: &PendingArray, tuples: usize| -> Result<VoxelData> {
         let what = format!("{} array \"{}\"", p.assoc.name(), p.name);
-        let n128 = tuples * p.components as u128;
+        let fail = |e: String| Error::input(path, format!("{what}: {e}"));
+        let n128 = tuples as u128 * p.components as u128;
         let bytes128 = n128 * p.ty.size_bytes() as u128;
         let limit = match (p.format.as_str(), enc.compressor) {
             ("ascii", _) | (_, Compressor::None) => file_len as u128,
@@ -500,78 +551,78 @@ pub(crate) fn read(bytes: &[u8], path: &Path) -> Result<RawImage> {
         };
         let cmp = if p.format == "ascii" { n128 } else { bytes128 };
         if cmp > limit {
-            return Err(Error::input(
-                path,
-                format!(
-                    "{what}: the extent {whole:?} claims {n128} values ({bytes128} bytes), impossible for the file size \
-                     ({file_len} bytes); refusing to allocate: the header is wrong or the file is truncated"
-                ),
-            ));
+            return Err(fail(format!(
+                "the extent {whole:?} claims {n128} values ({bytes128} bytes), impossible for the file size \
+                 ({file_len} bytes); refusing to allocate: the header is wrong or the file is truncated"
+            )));
         }
         let n = n128 as usize;
-        let enc_name;
-        let data = match p.format.as_str() {
-            "ascii" => {
-                enc_name = "ascii".to_string();
-                let text = &head[p.text.0..p.text.1];
-                parse_ascii(p.ty, &mut tokens(text), n)
-                    .map_err(|e| Error::input(path, format!("{what}: {e}")))?
-            }
+        match p.format.as_str() {
+            "ascii" => parse_ascii(p.ty, &mut tokens(&head[p.text.0..p.text.1]), n).map_err(fail),
             "binary" => {
-                enc_name = format!("binary (base64){}", comp_suffix(enc.compressor));
-                let decoded = b64(&head[p.text.0..p.text.1])
-                    .map_err(|e| Error::input(path, format!("{what}: {e}")))?;
-                values(&decoded, enc, p.ty, n)
-                    .map_err(|e| Error::input(path, format!("{what}: {e}")))?
+                let decoded = b64(&head[p.text.0..p.text.1]).map_err(fail)?;
+                values(Region::all(&decoded), enc, p.ty, n).map_err(fail)
             }
             "appended" => {
-                let Some((is_raw, app)) = appended else {
+                let Some(app) = &appended else {
                     return Err(Error::input(
                         path,
                         format!("{what} is appended but the file has no <AppendedData>"),
                     ));
                 };
-                let off = p.offset.unwrap_or(0);
-                if off > app.len() {
-                    return Err(Error::input(
-                        path,
-                        format!("{what}: offset {off} is past the end of the appended data ({} bytes); the file is truncated", app.len()),
-                    ));
+                let len = app.end - app.start;
+                let off = p.offset.unwrap_or(0) as u64;
+                if off > len {
+                    return Err(fail(format!(
+                        "offset {off} is past the end of the appended data ({len} bytes); the file is truncated"
+                    )));
                 }
                 let end = offsets
                     .iter()
-                    .copied()
+                    .map(|&o| o as u64)
                     .find(|&o| o > off)
-                    .unwrap_or(app.len())
-                    .min(app.len());
-                let region = &app[off..end];
-                let decoded;
-                let region = if is_raw {
-                    enc_name = format!("appended raw{}", comp_suffix(enc.compressor));
-                    region
-                } else {
-                    enc_name = format!("appended base64{}", comp_suffix(enc.compressor));
-                    decoded =
-                        b64(region).map_err(|e| Error::input(path, format!("{what}: {e}")))?;
-                    &decoded[..]
+                    .unwrap_or(len)
+                    .min(len);
+                let region = Region {
+                    src,
+                    start: app.start + off,
+                    len: end - off,
                 };
-                values(region, enc, p.ty, n)
-                    .map_err(|e| Error::input(path, format!("{what}: {e}")))?
+                if app.raw {
+                    return values(region, enc, p.ty, n).map_err(fail);
+                }
+                let text = region
+                    .read_vec(0, region.len as usize)
+                    .map_err(io)
+                    .map_err(fail)?;
+                let decoded = b64(&text).map_err(fail)?;
+                values(Region::all(&decoded), enc, p.ty, n).map_err(fail)
             }
-            other => {
-                return Err(Error::input(
-                    path,
-                    format!("{what}: unknown format=\"{other}\""),
-                ))
-            }
-        };
-        raw.arrays.push(RawArray {
+            other => Err(fail(format!("unknown format=\"{other}\""))),
+        }
+    };
+    let raw_appended = appended.as_ref().is_none_or(|a| a.raw);
+    raw.arrays = pending
+        .iter()
+        .map(|p| RawArray {
             name: p.name.clone(),
             assoc: p.assoc,
+            ty: p.ty,
             components: p.components,
-            data,
-            encoding: enc_name,
-        });
+            data: None,
+            encoding: match p.format.as_str() {
+                "appended" if raw_appended => {
+                    format!("appended raw{}", comp_suffix(enc.compressor))
+                }
+                "appended" => format!("appended base64{}", comp_suffix(enc.compressor)),
+                "binary" => format!("binary (base64){}", comp_suffix(enc.compressor)),
+                other => other.to_string(),
+            },
+        })
+        .collect();
+    for i in wanted.indices(&raw, path)? {
+        let tuples = raw.tuples(pending[i].assoc);
+        raw.arrays[i].data = Some(decode(&pending[i], tuples)?);
     }
     Ok(raw)
 }
@@ -635,74 +686,67 @@ fn b64(text: &[u8]) -> std::result::Result<Vec<u8>, String> {
     Ok(out)
 }
 
-/// The `n` values of type `ty` of data block `b`: decoded from `b`'s bytes when
-/// uncompressed, decompressed straight into the values' memory otherwise.
+/// The `n` values of type `ty` of data block `b` (its header, then its bytes), read or
+/// decompressed straight into the values' memory.
 fn values(
-    b: &[u8],
+    b: Region,
     enc: Encoding,
     ty: ScalarType,
     n: usize,
 ) -> std::result::Result<VoxelData, String> {
-    let expected = n * ty.size_bytes();
-    if enc.compressor == Compressor::None {
-        let bytes = unpack(b, enc, expected, None)?;
-        return Ok(decode_bytes(ty, bytes, enc.big_endian));
-    }
-    decode_into(ty, n, enc.big_endian, |dst| {
-        unpack(b, enc, expected, Some(dst)).map(|_| ())
-    })
+    decode_into(ty, n, enc.big_endian, |dst| unpack(b, enc, dst))
 }
 
-/// Checks data block `b`'s header against the `expected` bytes of values, and gives those
-/// bytes: borrowed from `b` when uncompressed, or decompressed into `out` (which holds
-/// `expected` bytes; the empty slice is returned).
-fn unpack<'a>(
-    b: &'a [u8],
-    enc: Encoding,
-    expected: usize,
-    out: Option<&mut [u8]>,
-) -> std::result::Result<&'a [u8], String> {
+/// Checks data block `b`'s header against the bytes of values `out` holds, and fills it:
+/// with the block's bytes when uncompressed, decompressed otherwise.
+fn unpack(b: Region, enc: Encoding, out: &mut [u8]) -> std::result::Result<(), String> {
+    let expected = out.len();
     let hs = if enc.header64 { 8 } else { 4 };
-    let num = |i: usize| -> std::result::Result<u64, String> {
-        let s = b.get(i * hs..(i + 1) * hs).ok_or_else(|| {
-            format!(
-                "the file is truncated: the data header needs {} bytes, only {} are there",
-                (i + 1) * hs,
-                b.len()
-            )
-        })?;
-        Ok(match (enc.header64, enc.big_endian) {
-            (true, true) => u64::from_be_bytes(s.try_into().unwrap()),
-            (true, false) => u64::from_le_bytes(s.try_into().unwrap()),
-            (false, true) => u32::from_be_bytes(s.try_into().unwrap()) as u64,
-            (false, false) => u32::from_le_bytes(s.try_into().unwrap()) as u64,
-        })
+    let io = |e: std::io::Error| format!("cannot read the file: {e}");
+    // The header's first `count` numbers.
+    let header = |count: usize| -> std::result::Result<Vec<u64>, String> {
+        let need = count * hs;
+        if (need as u64) > b.len {
+            return Err(format!(
+                "the file is truncated: the data header needs {need} bytes, only {} are there",
+                b.len
+            ));
+        }
+        let bytes = b.read_vec(0, need).map_err(io)?;
+        Ok(bytes
+            .chunks_exact(hs)
+            .map(|s| match (enc.header64, enc.big_endian) {
+                (true, true) => u64::from_be_bytes(s.try_into().unwrap()),
+                (true, false) => u64::from_le_bytes(s.try_into().unwrap()),
+                (false, true) => u32::from_be_bytes(s.try_into().unwrap()) as u64,
+                (false, false) => u32::from_le_bytes(s.try_into().unwrap()) as u64,
+            })
+            .collect())
     };
     if enc.compressor == Compressor::None {
-        let declared = num(0)?;
+        let declared = header(1)?[0];
         if declared != expected as u64 {
             return Err(format!(
                 "the data header declares {declared} bytes but the extent needs {expected} bytes of values; the file is inconsistent"
             ));
         }
-        let data = &b[hs..];
-        if data.len() < expected {
+        let there = b.len - hs as u64;
+        if there < expected as u64 {
             return Err(format!(
-                "the file is truncated: {expected} bytes of values needed, {} found",
-                data.len()
+                "the file is truncated: {expected} bytes of values needed, {there} found"
             ));
         }
-        return Ok(&data[..expected]);
+        return b.read_at(hs as u64, out).map_err(io);
     }
-    let nblocks = num(0)?;
-    if nblocks.saturating_mul(hs as u64) > b.len() as u64 {
+    let nblocks = header(1)?[0];
+    if nblocks.saturating_mul(hs as u64) > b.len {
         return Err(format!(
             "the file is truncated or damaged: the header claims {nblocks} compressed blocks"
         ));
     }
     let nblocks = nblocks as usize;
-    let block = num(1)?;
-    let last = num(2)?;
+    let numbers = header(3 + nblocks)?;
+    let (block, last) = (numbers[1], numbers[2]);
     let total: u64 = if nblocks == 0 {
         0
     } else {
@@ -715,30 +759,22 @@ fn unpack<'a>(
             "the compressed data holds {total} bytes but the extent needs {expected} bytes of values; the file is inconsistent"
         ));
     }
-    let mut sizes = Vec::with_capacity(nblocks);
-    for k in 0..nblocks {
-        sizes.push(num(3 + k)? as usize);
-    }
-    let mut pos = (3 + nblocks) * hs;
-    let compressed: usize = sizes.iter().fold(0usize, |t, &s| t.saturating_add(s));
-    if pos.saturating_add(compressed) > b.len() {
+    let sizes = &numbers[3..];
+    let pos = ((3 + nblocks) * hs) as u64;
+    let compressed = sizes.iter().fold(0u64, |t, &s| t.saturating_add(s));
+    if pos.saturating_add(compressed) > b.len {
         return Err(format!(
             "the file is truncated: the {nblocks} compressed blocks need {compressed} bytes, {} are there",
-            b.len().saturating_sub(pos)
+            b.len.saturating_sub(pos)
         ));
     }
-    let out = out.ok_or("compressed data needs an output buffer")?;
-    debug_assert_eq!(out.len(), expected);
     let block = block as usize;
-    // Each block's input and its part of the output (the last one to the end), cut up
-    // front so that the blocks decompress in parallel into disjoint slices.
+    // Each block's place in the file and its part of the output (the last one to the end),
+    // cut up front so that the blocks are read and decompressed in parallel into disjoint
+    // slices, with only the blocks in flight in memory.
     let mut jobs = Vec::with_capacity(nblocks);
-    let mut rest = out;
+    let (mut at, mut rest) = (pos, out);
     for (k, &cs) in sizes.iter().enumerate() {
-        let input = b.get(pos..pos.saturating_add(cs)).ok_or_else(|| {
-            format!("the file is truncated: compressed block {k} of {nblocks} needs {cs} bytes, {} are left", b.len().saturating_sub(pos))
-        })?;
-        pos += cs;
         let len = if k + 1 == nblocks {
             rest.len()
         } else {
@@ -746,13 +782,15 @@ fn unpack<'a>(
         };
         let (dst, tail) = std::mem::take(&mut rest).split_at_mut(len);
         rest = tail;
-        jobs.push((k, input, dst));
+        jobs.push((k, at, cs as usize, dst));
+        at += cs;
     }
     use rayon::prelude::*;
     // Every block's outcome, so that the error reported is the first damaged block's.
     let outcomes: Vec<std::result::Result<(), String>> = jobs
         .into_par_iter()
-        .map(|(k, input, dst)| {
+        .map(|(k, at, cs, dst)| {
+            let input = &b.read_vec(at, cs).map_err(io)?[..];
             match enc.compressor {
                 Compressor::Zlib => flate2::read::ZlibDecoder::new(input)
                     .read_exact(dst)
@@ -775,10 +813,7 @@ fn unpack<'a>(
             Ok(())
         })
         .collect();
-    outcomes
-        .into_iter()
-        .collect::<std::result::Result<(), String>>()?;
-    Ok(&[])
+    outcomes.into_iter().collect()
 }
 
 #[cfg(test)]
@@ -796,12 +831,12 @@ mod tests {
   </PointData><CellData></CellData></Piece>
  </ImageData>
 </VTKFile>"#;
-        let r = read(f, Path::new("t.vti")).unwrap();
+        let r = read(&f.to_vec(), Path::new("t.vti"), Arrays::All).unwrap();
         assert_eq!(r.extent, [1, 2, 0, 0, 0, 0]);
         assert_eq!(r.origin.x, 0.1);
         // Row-major (0 -1 0 / 1 0 0 / 0 0 1): the i axis points along +y.
         assert_eq!(r.direction.x_axis, DVec3::new(0.0, 1.0, 0.0));
-        let VoxelData::F64(v) = &r.arrays[0].data else {
+        let Some(VoxelData::F64(v)) = &r.arrays[0].data else {
             panic!()
         };
         assert_eq!(v[0], 0.1);
@@ -830,10 +865,11 @@ mod tests {
             h.extend_from_slice(&v.to_le_bytes());
         }
         let mut out = [0u8; 8];
-        assert!(unpack(&h, enc, 8, Some(&mut out))
+        assert!(unpack(Region::all(&h), enc, &mut out)
             .unwrap_err()
             .contains("inconsistent"));
-        assert!(unpack(&h[..6], enc, 8, Some(&mut out))
+        let short = h[..6].to_vec();
+        assert!(unpack(Region::all(&short), enc, &mut out)
             .unwrap_err()
             .contains("truncated"));
     }
@@ -872,13 +908,13 @@ mod tests {
         };
         assert_eq!(blocks.len(), 16);
         let mut out = vec![0u8; data.len()];
-        unpack(&pack(&blocks), enc, data.len(), Some(&mut out)).unwrap();
+        unpack(Region::all(&pack(&blocks)), enc, &mut out).unwrap();
         assert_eq!(out, data);
         let mut damaged = blocks.clone();
         for k in [5, 11] {
             damaged[k] = vec![0xff; damaged[k].len()];
         }
-        let e = unpack(&pack(&damaged), enc, data.len(), Some(&mut out)).unwrap_err();
+        let e = unpack(Region::all(&pack(&damaged)), enc, &mut out).unwrap_err();
         assert!(e.contains("zlib block 5 "), "{e}");
     }
 }
