@@ -5,8 +5,10 @@
 //!
 //! The XML head is scanned by hand (attributes and the text of `DataArray`s), because raw
 //! appended data is not XML and must be addressed by byte offset after the `_` marker, as VTK
-//! itself does. Every array's size is checked against the file size before it is allocated,
-//! and every block header against the bytes that are really there.
+//! itself does. Only the XML head and the bytes of the arrays asked for are read (the
+//! appended data by offset, straight into the values when uncompressed). Every array's size
+//! is checked against the file size before it is allocated, and every block header against
+//! the bytes that are really there.
 
 use super::bytes::{Bytes, Region};
 use super::{decode_into, parse_ascii, tokens, Arrays, Assoc, RawArray, RawImage};
