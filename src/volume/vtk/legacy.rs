@@ -9,67 +9,121 @@
 //! `METADATA` blocks are skipped. Every array's byte count is checked against what is left in
 //! the file before anything is allocated.
 
-use super::{decode_bytes, parse_ascii, Assoc, RawArray, RawImage};
+use super::bytes::Bytes;
+use super::{decode_into, parse_ascii, Assoc, RawArray, RawImage};
 use crate::volume::{ScalarType, VoxelData};
 use crate::{Error, Result};
 use glam::{DMat3, DVec3};
 use std::path::Path;
 
+/// How many bytes the reader takes from the file at a time for its text lines.
+const LINE_CHUNK: usize = 1 << 16;
+
+/// A position in the file, with the text around it in memory: header lines are read in
+/// chunks, binary values straight from the file into their own memory.
 struct Cursor<'a> {
-    b: &'a [u8],
-    pos: usize,
+    src: &'a dyn Bytes,
+    /// The file's bytes from `base` on, as far as they have been needed.
+    window: Vec<u8>,
+    base: u64,
+    pos: u64,
     binary: bool,
 }
 
 impl<'a> Cursor<'a> {
-    /// The next non-blank line, split into words; `None` at the end of the file.
-    fn words(&mut self) -> Option<Vec<String>> {
-        loop {
-            if self.pos >= self.b.len() {
-                return None;
-            }
-            let rest = &self.b[self.pos..];
-            let end = rest
-                .iter()
-                .position(|&c| c == b'\n')
-                .map_or(rest.len(), |e| e + 1);
-            let line = &rest[..end];
-            self.pos += end;
-            let words: Vec<String> = super::tokens(line)
-                .map(|t| String::from_utf8_lossy(t).into_owned())
-                .collect();
-            if !words.is_empty() {
-                return Some(words);
-            }
+    fn new(src: &'a dyn Bytes) -> Cursor<'a> {
+        Cursor {
+            src,
+            window: Vec::new(),
+            base: 0,
+            pos: 0,
+            binary: false,
         }
     }
 
+    /// The window from `pos` on, with at least `more` bytes after it than it held before
+    /// (or the rest of the file).
+    fn grow(&mut self, more: usize) -> Result<(), std::io::Error> {
+        let end = self.base + self.window.len() as u64;
+        if self.pos < self.base || self.pos > end {
+            (self.window, self.base) = (Vec::new(), self.pos);
+        }
+        let at = self.base + self.window.len() as u64;
+        let n = (self.src.len() - at).min(more as u64) as usize;
+        let old = self.window.len();
+        self.window.resize(old + n, 0);
+        self.src.read_at(at, &mut self.window[old..])
+    }
+
+    /// The bytes from `pos` to the end of its line (its `\n` included) or of the file.
+    fn line(&mut self, path: &Path) -> Result<&[u8]> {
+        let mut searched = 0;
+        loop {
+            if !(self.base..=self.base + self.window.len() as u64).contains(&self.pos) {
+                self.grow(LINE_CHUNK).map_err(|e| io(path, e))?;
+            }
+            let rest = &self.window[(self.pos - self.base) as usize..];
+            let at_end = self.base + self.window.len() as u64 == self.src.len();
+            if let Some(e) = rest[searched..].iter().position(|&c| c == b'\n') {
+                let end = searched + e + 1;
+                self.pos += end as u64;
+                let start = self.window.len() - rest.len();
+                return Ok(&self.window[start..start + end]);
+            }
+            if at_end {
+                let start = self.window.len() - rest.len();
+                self.pos += rest.len() as u64;
+                return Ok(&self.window[start..]);
+            }
+            searched = rest.len();
+            self.grow(LINE_CHUNK).map_err(|e| io(path, e))?;
+        }
+    }
+
+    /// Whether the whole file has been read past.
+    fn at_end(&self) -> bool {
+        self.pos >= self.src.len()
+    }
+
+    /// The next non-blank line, split into words; `None` at the end of the file.
+    fn words(&mut self, path: &Path) -> Result<Option<Vec<String>>> {
+        while !self.at_end() {
+            let words: Vec<String> = super::tokens(self.line(path)?)
+                .map(|t| String::from_utf8_lossy(t).into_owned())
+                .collect();
+            if !words.is_empty() {
+                return Ok(Some(words));
+            }
+        }
+        Ok(None)
+    }
+
     /// Peeks at the first word of the next non-blank line without consuming it.
-    fn peek_keyword(&mut self) -> Option<String> {
+    fn peek_keyword(&mut self, path: &Path) -> Result<Option<String>> {
         let save = self.pos;
-        let w = self.words().map(|w| w[0].to_ascii_uppercase());
+        let w = self.words(path)?.map(|w| w[0].to_ascii_uppercase());
         self.pos = save;
-        w
+        Ok(w)
     }
 
     /// Reads `n` values of `ty` starting at the current position.
     fn values(&mut self, ty: ScalarType, n: usize, what: &str, path: &Path) -> Result<VoxelData> {
-        let left = self.b.len() - self.pos;
+        let file_len = self.src.len();
+        let left = file_len - self.pos.min(file_len);
         let need = n.checked_mul(if self.binary { ty.size_bytes() } else { 1 });
         let need = need.unwrap_or(usize::MAX);
-        if need > self.b.len() {
+        if need as u64 > file_len {
             return Err(Error::input(
                 path,
                 format!(
                     "{what}: the header claims {n} values ({} bytes), more than the whole file size \
-                     ({} bytes); refusing to allocate: the file is truncated or its header is wrong",
+                     ({file_len} bytes); refusing to allocate: the file is truncated or its header is wrong",
                     need_desc(n, ty, self.binary),
-                    self.b.len()
                 ),
             ));
         }
         if self.binary {
-            if need > left {
+            if need as u64 > left {
                 return Err(Error::input(
                     path,
                     format!(
@@ -78,17 +132,19 @@ impl<'a> Cursor<'a> {
                     ),
                 ));
             }
-            let data = decode_bytes(ty, &self.b[self.pos..self.pos + need], true);
-            self.pos += need;
+            let src = self.src;
+            let data = decode_into(ty, n, true, |dst| src.read_at(self.pos, dst))
+                .map_err(|e| io(path, e))?;
+            self.pos += need as u64;
             Ok(data)
         } else {
-            // Tokens from the current position; stop exactly after the n-th one.
-            let rest = &self.b[self.pos..];
-            let mut consumed = 0usize;
+            // The rest of the file in memory; tokens from the current position, stopping
+            // exactly after the n-th one.
+            self.grow(usize::MAX).map_err(|e| io(path, e))?;
+            let rest = &self.window[(self.pos - self.base) as usize..];
             let mut iter = TokenIter { b: rest, pos: 0 };
             let r = parse_ascii(ty, &mut iter, n);
-            consumed += iter.pos;
-            self.pos += consumed;
+            self.pos += iter.pos as u64;
             r.map_err(|e| {
                 Error::input(
                     path,
@@ -106,29 +162,28 @@ impl<'a> Cursor<'a> {
     }
 
     /// Skips a `METADATA` block (up to an empty line) if one follows.
-    fn skip_metadata(&mut self) {
-        if self.peek_keyword().as_deref() != Some("METADATA") {
-            return;
+    fn skip_metadata(&mut self, path: &Path) -> Result<()> {
+        if self.peek_keyword(path)?.as_deref() == Some("METADATA") {
+            self.words(path)?;
+            self.skip_to_blank_line(path)?;
         }
-        self.words();
-        self.skip_to_blank_line();
+        Ok(())
     }
 
     /// Moves past the next blank line (the end of a `METADATA` block).
-    fn skip_to_blank_line(&mut self) {
-        while self.pos < self.b.len() {
-            let rest = &self.b[self.pos..];
-            let end = rest
-                .iter()
-                .position(|&c| c == b'\n')
-                .map_or(rest.len(), |e| e + 1);
-            let blank = rest[..end].iter().all(|c| c.is_ascii_whitespace());
-            self.pos += end;
-            if blank {
+    fn skip_to_blank_line(&mut self, path: &Path) -> Result<()> {
+        while !self.at_end() {
+            if self.line(path)?.iter().all(|c| c.is_ascii_whitespace()) {
                 break;
             }
         }
+        Ok(())
     }
+}
+
+/// The error for a failed read of the file.
+fn io(path: &Path, e: std::io::Error) -> Error {
+    Error::input(path, format!("cannot read the file: {e}"))
 }
 
 fn need_desc(n: usize, ty: ScalarType, binary: bool) -> String {
@@ -217,23 +272,14 @@ fn parse_count(w: &[String], i: usize, what: &str, path: &Path) -> Result<usize>
         .ok_or_else(|| Error::input(path, format!("bad {what} line: \"{}\"", w.join(" "))))
 }
 
-pub(crate) fn read(bytes: &[u8], path: &Path) -> Result<RawImage> {
-    let mut c = Cursor {
-        b: bytes,
-        pos: 0,
-        binary: false,
-    };
-    let version_line = c.words().unwrap_or_default().join(" ");
+pub(crate) fn read(src: &dyn Bytes, path: &Path) -> Result<RawImage> {
+    let mut c = Cursor::new(src);
+    let version_line = c.words(path)?.unwrap_or_default().join(" ");
     let version = version_line.rsplit(' ').next().unwrap_or("?").to_string();
     // The title line may be empty: take the raw line, not the next non-blank one.
-    let rest = &bytes[c.pos..];
-    let end = rest
-        .iter()
-        .position(|&b| b == b'\n')
-        .map_or(rest.len(), |e| e + 1);
-    c.pos += end;
+    c.line(path)?;
     let kind = c
-        .words()
+        .words(path)?
         .map(|w| w[0].to_ascii_uppercase())
         .unwrap_or_default();
     c.binary = match kind.as_str() {
@@ -246,7 +292,7 @@ pub(crate) fn read(bytes: &[u8], path: &Path) -> Result<RawImage> {
             ))
         }
     };
-    let ds = c.words().unwrap_or_default();
+    let ds = c.words(path)?.unwrap_or_default();
     let up = |i: usize| {
         ds.get(i)
             .map(|s| s.to_ascii_uppercase())
@@ -281,7 +327,7 @@ pub(crate) fn read(bytes: &[u8], path: &Path) -> Result<RawImage> {
     let point_count =
         |d: Option<[usize; 3]>| d.map(|d| d[0].saturating_mul(d[1]).saturating_mul(d[2]));
 
-    while let Some(w) = c.words() {
+    while let Some(w) = c.words(path)? {
         let key = w[0].to_ascii_uppercase();
         match key.as_str() {
             "DIMENSIONS" => {
@@ -343,7 +389,7 @@ pub(crate) fn read(bytes: &[u8], path: &Path) -> Result<RawImage> {
                     read_field_array(&mut c, path)?;
                 }
             }
-            "METADATA" => c.skip_to_blank_line(),
+            "METADATA" => c.skip_to_blank_line(path)?,
             _ => {
                 let Some((a, n)) = assoc else {
                     return Err(Error::input(
@@ -381,7 +427,7 @@ pub(crate) fn read(bytes: &[u8], path: &Path) -> Result<RawImage> {
 
 fn read_field_array(c: &mut Cursor, path: &Path) -> Result<RawArray> {
     let w = c
-        .words()
+        .words(path)?
         .ok_or_else(|| Error::input(path, "FIELD: the file is truncated (array header missing)"))?;
     if w.len() < 4 {
         return Err(Error::input(
@@ -397,7 +443,7 @@ fn read_field_array(c: &mut Cursor, path: &Path) -> Result<RawArray> {
         .checked_mul(ntup)
         .ok_or_else(|| Error::input(path, "FIELD array size overflows"))?;
     let data = c.values(ty, n, &format!("FIELD array \"{name}\""), path)?;
-    c.skip_metadata();
+    c.skip_metadata(path)?;
     Ok(RawArray {
         name,
         assoc: Assoc::Point,
@@ -460,12 +506,12 @@ fn read_attribute(
                     format!("SCALARS with {comps} components (1 to 4 allowed)"),
                 ));
             }
-            if c.peek_keyword().as_deref() == Some("LOOKUP_TABLE") {
-                c.words();
+            if c.peek_keyword(path)?.as_deref() == Some("LOOKUP_TABLE") {
+                c.words(path)?;
             }
             let nm = name();
             let data = c.values(ty, n * comps, &format!("SCALARS \"{nm}\""), path)?;
-            c.skip_metadata();
+            c.skip_metadata(path)?;
             push(nm, comps, data, true, active);
         }
         "COLOR_SCALARS" => {
@@ -490,7 +536,7 @@ fn read_attribute(
                         .collect(),
                 );
             }
-            c.skip_metadata();
+            c.skip_metadata(path)?;
             push(nm, comps.max(1), data, false, active);
         }
         "LOOKUP_TABLE" => {
@@ -516,7 +562,7 @@ fn read_attribute(
                 &format!("{key} \"{nm}\""),
                 path,
             )?;
-            c.skip_metadata();
+            c.skip_metadata(path)?;
             push(nm, comps, data, false, active);
         }
         "TEXTURE_COORDINATES" => {
@@ -529,7 +575,7 @@ fn read_attribute(
                 &format!("{key} \"{nm}\""),
                 path,
             )?;
-            c.skip_metadata();
+            c.skip_metadata(path)?;
             push(nm, comps.max(1), data, false, active);
         }
         "FIELD" => {
@@ -571,7 +617,7 @@ mod tests {
     use super::*;
 
     fn read_str(s: &[u8]) -> Result<RawImage> {
-        read(s, Path::new("t.vtk"))
+        read(&s.to_vec(), Path::new("t.vtk"))
     }
 
     #[test]
@@ -591,6 +637,52 @@ mod tests {
             Some(VoxelData::F64(vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0]))
         );
         assert_eq!(r.active_scalars.as_deref(), Some("a b"));
+    }
+
+    /// Lines longer than the reader's chunk, and binary values whose header line and
+    /// following keyword sit across chunk boundaries, read as when they are short.
+    #[test]
+    fn lines_across_the_read_chunks() {
+        let body = |title: &str, pad: usize| {
+            let mut f = format!(
+                "# vtk DataFile Version 3.0\n{title}\nBINARY\nDATASET STRUCTURED_POINTS\n\
+                 DIMENSIONS 2 1 1\nSPACING 1 1 1\nORIGIN 0 0 0\n{}POINT_DATA 2\n\
+                 SCALARS s short\nLOOKUP_TABLE default\n",
+                "\n".repeat(pad)
+            )
+            .into_bytes();
+            f.extend_from_slice(&[0x01, 0x02, 0xff, 0xfe]);
+            f.extend_from_slice(b"\nFIELD f 1\nt 1 2 unsigned_char\n");
+            f.extend_from_slice(&[7, 9, b'\n']);
+            f
+        };
+        let short = read_str(&body("t", 0)).unwrap();
+        let want = [
+            Some(VoxelData::I16(vec![0x0102, -2])),
+            Some(VoxelData::U8(vec![7, 9])),
+        ];
+        assert_eq!(
+            short
+                .arrays
+                .iter()
+                .map(|a| a.data.clone())
+                .collect::<Vec<_>>(),
+            want
+        );
+        for (title, pad) in [
+            ("x".repeat(LINE_CHUNK + 10), 0),
+            ("t".into(), LINE_CHUNK - 40),
+        ] {
+            let long = read_str(&body(&title, pad)).unwrap();
+            assert_eq!(
+                long.arrays
+                    .iter()
+                    .map(|a| a.data.clone())
+                    .collect::<Vec<_>>(),
+                want
+            );
+            assert_eq!(long.point_dims(), [2, 1, 1]);
+        }
     }
 
     #[test]

@@ -29,6 +29,7 @@ pub use write::write_vti;
 
 use super::{Geometry, ScalarType, ValueStats, Volume, VoxelData};
 use crate::{Error, Result};
+use bytes::Bytes as _;
 use glam::{DMat3, DVec3};
 use std::fmt::Write as _;
 use std::path::Path;
@@ -397,15 +398,17 @@ pub(crate) fn read(path: &Path, wanted: Arrays) -> Result<RawImage> {
         }
         Some((b'<', _)) => xml::read(&file, path, wanted)?,
         Some((_, at)) => {
-            let bytes = std::fs::read(path).map_err(io)?;
-            if !starts_with_ci(&bytes[at.min(bytes.len())..], b"# vtk datafile") {
+            let mut start = [0u8; 64];
+            let n = (file.len() - at as u64).min(64) as usize;
+            file.read_at(at as u64, &mut start[..n]).map_err(io)?;
+            if !starts_with_ci(&start[..n], b"# vtk datafile") {
                 return Err(Error::input(
                     path,
                     "not a VTK file: expected a legacy header (\"# vtk DataFile Version ...\") or an XML <VTKFile> \
                      (only image data, .vtk STRUCTURED_POINTS or .vti ImageData, is supported)",
                 ));
             }
-            legacy::read(&bytes, path)?
+            legacy::read(&file, path)?
         }
     };
     for a in &raw.arrays {
@@ -571,20 +574,6 @@ pub(crate) fn decode_into<E>(
         ScalarType::F32 => dec!(f32, F32, |x| *x = f32::from_bits(x.to_bits().swap_bytes())),
         ScalarType::F64 => dec!(f64, F64, |x| *x = f64::from_bits(x.to_bits().swap_bytes())),
     })
-}
-
-/// The values of type `ty` stored (big- or little-endian) in `bytes` (a partial last value
-/// is ignored).
-pub(crate) fn decode_bytes(ty: ScalarType, bytes: &[u8], big_endian: bool) -> VoxelData {
-    let n = bytes.len() / ty.size_bytes();
-    let copy = |dst: &mut [u8]| {
-        dst.copy_from_slice(&bytes[..dst.len()]);
-        Ok::<(), std::convert::Infallible>(())
-    };
-    match decode_into(ty, n, big_endian, copy) {
-        Ok(v) => v,
-        Err(never) => match never {},
-    }
 }
 
 /// Parses `n` whitespace-separated numbers of type `ty` from `tokens`. Floats accept
@@ -776,17 +765,29 @@ mod tests {
 
     #[test]
     fn big_and_little_endian_bytes() {
+        let decode = |ty, bytes: &[u8], big| {
+            let n = bytes.len() / ScalarType::size_bytes(ty);
+            decode_into(ty, n, big, |dst| {
+                dst.copy_from_slice(bytes);
+                Ok::<(), ()>(())
+            })
+            .unwrap()
+        };
         assert_eq!(
-            decode_bytes(ScalarType::U16, &[1, 2], true),
+            decode(ScalarType::U16, &[1, 2], true),
             VoxelData::U16(vec![0x0102])
         );
         assert_eq!(
-            decode_bytes(ScalarType::U16, &[1, 2], false),
+            decode(ScalarType::U16, &[1, 2], false),
             VoxelData::U16(vec![0x0201])
         );
         assert_eq!(
-            decode_bytes(ScalarType::I8, &[255], false),
+            decode(ScalarType::I8, &[255], false),
             VoxelData::I8(vec![-1])
+        );
+        assert_eq!(
+            decode(ScalarType::F32, &1.5f32.to_be_bytes(), true),
+            VoxelData::F32(vec![1.5])
         );
     }
 }
