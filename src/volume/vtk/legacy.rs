@@ -10,7 +10,7 @@
 //! the file before anything is allocated.
 
 use super::bytes::Bytes;
-use super::{decode_into, parse_ascii, Assoc, RawArray, RawImage};
+use super::{decode_into, parse_ascii, Arrays, Assoc, RawArray, RawImage};
 use crate::volume::{ScalarType, VoxelData};
 use crate::{Error, Result};
 use glam::{DMat3, DVec3};
@@ -28,17 +28,55 @@ struct Cursor<'a> {
     base: u64,
     pos: u64,
     binary: bool,
+    /// Which arrays' binary values are read (the others are passed over).
+    decode: Decode,
 }
 
+/// Which arrays of a binary file a pass reads, by their index in the file's arrays (an
+/// ASCII file's are all parsed: passing over them means reading them).
+#[derive(Clone, Copy, PartialEq)]
+enum Decode {
+    All,
+    Only(usize),
+    Nothing,
+}
+
+/// The array index of values that are never kept (lookup tables, dataset field data).
+const DROPPED: usize = usize::MAX;
+
 impl<'a> Cursor<'a> {
-    fn new(src: &'a dyn Bytes) -> Cursor<'a> {
+    fn new(src: &'a dyn Bytes, decode: Decode) -> Cursor<'a> {
         Cursor {
             src,
             window: Vec::new(),
             base: 0,
             pos: 0,
             binary: false,
+            decode,
         }
+    }
+
+    /// [`Self::values`] of array `index` of the file, or None when this pass passes over
+    /// its binary values (checked against what is left of the file all the same).
+    fn values_of(
+        &mut self,
+        index: usize,
+        ty: ScalarType,
+        n: usize,
+        what: &str,
+        path: &Path,
+    ) -> Result<Option<VoxelData>> {
+        let wanted = match self.decode {
+            Decode::All => index != DROPPED,
+            Decode::Only(i) => i == index,
+            Decode::Nothing => false,
+        };
+        if wanted || !self.binary {
+            return self.values(ty, n, what, path).map(Some);
+        }
+        let need = self.check(ty, n, what, path)?;
+        self.pos += need as u64;
+        Ok(None)
     }
 
     /// The window from `pos` on, with at least `more` bytes after it than it held before
@@ -108,30 +146,8 @@ impl<'a> Cursor<'a> {
 
     /// Reads `n` values of `ty` starting at the current position.
     fn values(&mut self, ty: ScalarType, n: usize, what: &str, path: &Path) -> Result<VoxelData> {
-        let file_len = self.src.len();
-        let left = file_len - self.pos.min(file_len);
-        let need = n.checked_mul(if self.binary { ty.size_bytes() } else { 1 });
-        let need = need.unwrap_or(usize::MAX);
-        if need as u64 > file_len {
-            return Err(Error::input(
-                path,
-                format!(
-                    "{what}: the header claims {n} values ({} bytes), more than the whole file size \
-                     ({file_len} bytes); refusing to allocate: the file is truncated or its header is wrong",
-                    need_desc(n, ty, self.binary),
-                ),
-            ));
-        }
+        let need = self.check(ty, n, what, path)?;
         if self.binary {
-            if need as u64 > left {
-                return Err(Error::input(
-                    path,
-                    format!(
-                        "{what}: the file is truncated: {n} {} values need {need} bytes but only {left} are left",
-                        ty.vtk_name()
-                    ),
-                ));
-            }
             let src = self.src;
             let data = decode_into(ty, n, true, |dst| src.read_at(self.pos, dst))
                 .map_err(|e| io(path, e))?;
@@ -159,6 +175,35 @@ impl<'a> Cursor<'a> {
                 )
             })
         }
+    }
+
+    /// The bytes `n` values of `ty` take from the current position (binary; at least one per
+    /// value, ASCII), checked against the file's size (and, binary, against what is left).
+    fn check(&self, ty: ScalarType, n: usize, what: &str, path: &Path) -> Result<usize> {
+        let file_len = self.src.len();
+        let left = file_len - self.pos.min(file_len);
+        let need = n.checked_mul(if self.binary { ty.size_bytes() } else { 1 });
+        let need = need.unwrap_or(usize::MAX);
+        if need as u64 > file_len {
+            return Err(Error::input(
+                path,
+                format!(
+                    "{what}: the header claims {n} values ({} bytes), more than the whole file size \
+                     ({file_len} bytes); refusing to allocate: the file is truncated or its header is wrong",
+                    need_desc(n, ty, self.binary),
+                ),
+            ));
+        }
+        if self.binary && need as u64 > left {
+            return Err(Error::input(
+                path,
+                format!(
+                    "{what}: the file is truncated: {n} {} values need {need} bytes but only {left} are left",
+                    ty.vtk_name()
+                ),
+            ));
+        }
+        Ok(need)
     }
 
     /// Skips a `METADATA` block (up to an empty line) if one follows.
@@ -272,8 +317,25 @@ fn parse_count(w: &[String], i: usize, what: &str, path: &Path) -> Result<usize>
         .ok_or_else(|| Error::input(path, format!("bad {what} line: \"{}\"", w.join(" "))))
 }
 
-pub(crate) fn read(src: &dyn Bytes, path: &Path) -> Result<RawImage> {
-    let mut c = Cursor::new(src);
+/// Reads the image in `src` with the `wanted` arrays' values (the others listed without
+/// them). Picking one array of a binary file takes two passes: one over the text lines only,
+/// to list the arrays, then one reading the picked array's values.
+pub(crate) fn read(src: &dyn Bytes, path: &Path, wanted: Arrays) -> Result<RawImage> {
+    match wanted {
+        Arrays::All => parse(src, path, Decode::All),
+        Arrays::Picked(select) => {
+            let listed = parse(src, path, Decode::Nothing)?;
+            if listed.arrays.iter().all(|a| a.data.is_some()) {
+                return Ok(listed);
+            }
+            parse(src, path, Decode::Only(listed.find(select, path)?))
+        }
+    }
+}
+
+/// One pass over the file, reading the binary values `decode` names.
+fn parse(src: &dyn Bytes, path: &Path, decode: Decode) -> Result<RawImage> {
+    let mut c = Cursor::new(src, decode);
     let version_line = c.words(path)?.unwrap_or_default().join(" ");
     let version = version_line.rsplit(' ').next().unwrap_or("?").to_string();
     // The title line may be empty: take the raw line, not the next non-blank one.
@@ -386,7 +448,7 @@ pub(crate) fn read(src: &dyn Bytes, path: &Path) -> Result<RawImage> {
                 // Dataset-level field data (e.g. TIME): read and drop.
                 let narr = parse_count(&w, 2, "FIELD", path)?;
                 for _ in 0..narr {
-                    read_field_array(&mut c, path)?;
+                    read_field_array(&mut c, DROPPED, path)?;
                 }
             }
             "METADATA" => c.skip_to_blank_line(path)?,
@@ -425,7 +487,9 @@ pub(crate) fn read(src: &dyn Bytes, path: &Path) -> Result<RawImage> {
     })
 }
 
-fn read_field_array(c: &mut Cursor, path: &Path) -> Result<RawArray> {
+/// Field array `index` of the file (its values None when the pass passes over them), and
+/// how many values its header declares.
+fn read_field_array(c: &mut Cursor, index: usize, path: &Path) -> Result<(RawArray, usize)> {
     let w = c
         .words(path)?
         .ok_or_else(|| Error::input(path, "FIELD: the file is truncated (array header missing)"))?;
@@ -442,16 +506,17 @@ fn read_field_array(c: &mut Cursor, path: &Path) -> Result<RawArray> {
     let n = ncomp
         .checked_mul(ntup)
         .ok_or_else(|| Error::input(path, "FIELD array size overflows"))?;
-    let data = c.values(ty, n, &format!("FIELD array \"{name}\""), path)?;
+    let data = c.values_of(index, ty, n, &format!("FIELD array \"{name}\""), path)?;
     c.skip_metadata(path)?;
-    Ok(RawArray {
+    let array = RawArray {
         name,
         assoc: Assoc::Point,
-        ty: data.scalar_type(),
+        ty,
         components: ncomp.max(1),
-        data: Some(data),
+        data,
         encoding: String::new(),
-    })
+    };
+    Ok((array, n))
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -472,9 +537,11 @@ fn read_attribute(
     }
     .to_string();
     let name = || w.get(1).map(|s| decode_name(s)).unwrap_or_default();
+    let index = arrays.len();
     let mut push = |name: String,
                     comps: usize,
-                    data: VoxelData,
+                    ty: ScalarType,
+                    data: Option<VoxelData>,
                     is_scalars: bool,
                     active: &mut Option<String>| {
         if is_scalars && assoc == Assoc::Point && active.is_none() {
@@ -483,9 +550,9 @@ fn read_attribute(
         arrays.push(RawArray {
             name,
             assoc,
-            ty: data.scalar_type(),
+            ty,
             components: comps,
-            data: Some(data),
+            data,
             encoding: enc.clone(),
         });
     };
@@ -510,9 +577,10 @@ fn read_attribute(
                 c.words(path)?;
             }
             let nm = name();
-            let data = c.values(ty, n * comps, &format!("SCALARS \"{nm}\""), path)?;
+            let what = format!("SCALARS \"{nm}\"");
+            let data = c.values_of(index, ty, n * comps, &what, path)?;
             c.skip_metadata(path)?;
-            push(nm, comps, data, true, active);
+            push(nm, comps, ty, data, true, active);
         }
         "COLOR_SCALARS" => {
             let comps = parse_count(w, 2, key, path)?;
@@ -522,22 +590,23 @@ fn read_attribute(
                 ScalarType::F32
             };
             let nm = name();
-            let mut data = c.values(
+            let mut data = c.values_of(
+                index,
                 ty,
                 n.saturating_mul(comps),
                 &format!("COLOR_SCALARS \"{nm}\""),
                 path,
             )?;
-            if let VoxelData::F32(v) = &data {
+            if let Some(VoxelData::F32(v)) = &data {
                 // As VTK reads them: ASCII colours are floats in [0, 1] for unsigned chars.
-                data = VoxelData::U8(
+                data = Some(VoxelData::U8(
                     v.iter()
                         .map(|&f| (255.0 * f + 0.5).clamp(0.0, 255.0) as u8)
                         .collect(),
-                );
+                ));
             }
             c.skip_metadata(path)?;
-            push(nm, comps.max(1), data, false, active);
+            push(nm, comps.max(1), ScalarType::U8, data, false, active);
         }
         "LOOKUP_TABLE" => {
             let size = parse_count(w, 2, key, path)?;
@@ -546,7 +615,7 @@ fn read_attribute(
             } else {
                 ScalarType::F32
             };
-            c.values(ty, size.saturating_mul(4), "LOOKUP_TABLE", path)?;
+            c.values_of(DROPPED, ty, size.saturating_mul(4), "LOOKUP_TABLE", path)?;
         }
         "VECTORS" | "NORMALS" | "TENSORS" | "TENSORS6" => {
             let ty = scalar_type(w.get(2).ok_or_else(bad)?, path)?;
@@ -556,35 +625,26 @@ fn read_attribute(
                 _ => 3,
             };
             let nm = name();
-            let data = c.values(
-                ty,
-                n.saturating_mul(comps),
-                &format!("{key} \"{nm}\""),
-                path,
-            )?;
+            let what = format!("{key} \"{nm}\"");
+            let data = c.values_of(index, ty, n.saturating_mul(comps), &what, path)?;
             c.skip_metadata(path)?;
-            push(nm, comps, data, false, active);
+            push(nm, comps, ty, data, false, active);
         }
         "TEXTURE_COORDINATES" => {
             let comps = parse_count(w, 2, key, path)?;
             let ty = scalar_type(w.get(3).ok_or_else(bad)?, path)?;
             let nm = name();
-            let data = c.values(
-                ty,
-                n.saturating_mul(comps),
-                &format!("{key} \"{nm}\""),
-                path,
-            )?;
+            let what = format!("{key} \"{nm}\"");
+            let data = c.values_of(index, ty, n.saturating_mul(comps), &what, path)?;
             c.skip_metadata(path)?;
-            push(nm, comps.max(1), data, false, active);
+            push(nm, comps.max(1), ty, data, false, active);
         }
         "FIELD" => {
             let narr = parse_count(w, 2, key, path)?;
             for _ in 0..narr {
-                let mut a = read_field_array(c, path)?;
+                let (mut a, len) = read_field_array(c, arrays.len(), path)?;
                 a.assoc = assoc;
                 a.encoding = enc.clone();
-                let len = a.data.as_ref().map_or(0, VoxelData::len);
                 if len != n * a.components {
                     return Err(Error::input(
                         path,
@@ -617,7 +677,7 @@ mod tests {
     use super::*;
 
     fn read_str(s: &[u8]) -> Result<RawImage> {
-        read(&s.to_vec(), Path::new("t.vtk"))
+        read(&s.to_vec(), Path::new("t.vtk"), Arrays::All)
     }
 
     #[test]
@@ -637,6 +697,42 @@ mod tests {
             Some(VoxelData::F64(vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0]))
         );
         assert_eq!(r.active_scalars.as_deref(), Some("a b"));
+    }
+
+    /// Picking one array of a binary file reads its values only; of an ASCII file, all.
+    #[test]
+    fn a_picked_array_is_the_only_one_read_from_a_binary_file() {
+        let head = "# vtk DataFile Version 3.0\nt\nBINARY\nDATASET STRUCTURED_POINTS\n\
+                    DIMENSIONS 2 1 1\nSPACING 1 1 1\nORIGIN 0 0 0\nPOINT_DATA 2\n";
+        let mut f = format!("{head}SCALARS a unsigned_char\nLOOKUP_TABLE default\n").into_bytes();
+        f.extend_from_slice(&[1, 2]);
+        f.extend_from_slice(b"\nVECTORS v short\n");
+        f.extend_from_slice(&[0, 1, 0, 2, 0, 3, 0, 4, 0, 5, 0, 6]);
+        f.extend_from_slice(b"\nFIELD fd 1\nw 1 2 unsigned_char\n");
+        f.extend_from_slice(&[8, 9, b'\n']);
+        let pick = |name: &str| {
+            let select = super::super::ArraySelect {
+                array: Some(name.into()),
+                ..Default::default()
+            };
+            let raw = read(&f, Path::new("t.vtk"), Arrays::Picked(&select)).unwrap();
+            raw.arrays.into_iter().map(|a| a.data).collect::<Vec<_>>()
+        };
+        let v = Some(VoxelData::I16(vec![1, 2, 3, 4, 5, 6]));
+        assert_eq!(pick("v"), [None, v.clone(), None]);
+        assert_eq!(pick("w"), [None, None, Some(VoxelData::U8(vec![8, 9]))]);
+        let all = read(&f, Path::new("t.vtk"), Arrays::All).unwrap();
+        assert_eq!(all.arrays[0].data, Some(VoxelData::U8(vec![1, 2])));
+        assert_eq!(all.arrays[1].data, v);
+        let ascii = format!("{head}SCALARS a float\n1 2\nVECTORS v float\n1 2 3 4 5 6\n")
+            .replace("BINARY", "ASCII")
+            .into_bytes();
+        let select = super::super::ArraySelect {
+            array: Some("v".into()),
+            ..Default::default()
+        };
+        let raw = read(&ascii, Path::new("t.vtk"), Arrays::Picked(&select)).unwrap();
+        assert!(raw.arrays.iter().all(|a| a.data.is_some()));
     }
 
     /// Lines longer than the reader's chunk, and binary values whose header line and

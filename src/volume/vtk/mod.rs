@@ -228,7 +228,8 @@ impl RawImage {
 #[derive(Clone, Copy)]
 pub(crate) enum Arrays<'a> {
     All,
-    /// The one [`RawImage::find`] picks (a legacy file's reader decodes all of them).
+    /// The one [`RawImage::find`] picks (all of an ASCII legacy file: passing over its
+    /// values means parsing them).
     Picked(&'a ArraySelect),
 }
 
@@ -408,7 +409,7 @@ pub(crate) fn read(path: &Path, wanted: Arrays) -> Result<RawImage> {
                      (only image data, .vtk STRUCTURED_POINTS or .vti ImageData, is supported)",
                 ));
             }
-            legacy::read(&file, path)?
+            legacy::read(&file, path, wanted)?
         }
     };
     for a in &raw.arrays {
