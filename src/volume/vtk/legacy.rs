@@ -7,7 +7,9 @@
 //! `TEXTURE_COORDINATES`, `TENSORS`, `TENSORS6` and `FIELD` arrays (`COLOR_SCALARS` become
 //! UInt8 as in VTK: ASCII values in [0, 1] are scaled by 255 and rounded); `LOOKUP_TABLE` blocks and
 //! `METADATA` blocks are skipped. Every array's byte count is checked against what is left in
-//! the file before anything is allocated.
+//! the file before anything is allocated. The file is read where needed: text lines in
+//! chunks, binary values straight into their memory, and of a binary file only the values
+//! of the arrays asked for.
 
 use super::bytes::Bytes;
 use super::{decode_into, parse_ascii, Arrays, Assoc, RawArray, RawImage};
