@@ -5,6 +5,7 @@
 //! nothing of scenes or frames. Index space has voxel centres on integer coordinates, so the
 //! sampled domain of a grid with `dims` points is `[0, dims-1]` along each axis.
 
+mod bytes;
 pub mod grid;
 pub mod procedural;
 pub mod sparse;

@@ -17,6 +17,7 @@
 //!   with shear, or a non-linear (frustum) map, is an error: `Geometry.direction` is
 //!   orthonormal, and silently dropping the shear would put the data in the wrong place.
 
+use super::bytes::{Bytes, FileBytes};
 #[cfg(feature = "openvdb")]
 use super::sparse::SparseBuilder;
 use super::sparse::SparseVolume;
@@ -328,31 +329,45 @@ pub fn write(path: &Path, volume: &Volume, name: &str, tolerance: f32) -> Result
 /// truncated header as a file of zero grids. Only files written with grid offsets (every
 /// file written by `io::File`, format 222 and later) are checked; others pass.
 pub fn check_layout(bytes: &[u8]) -> std::result::Result<(), String> {
+    layout(&bytes)
+}
+
+/// [`check_layout`] of `src`, reading only the numbers it checks (the names, metadata and
+/// grid data between them are passed over, not read).
+fn layout(src: &dyn Bytes) -> std::result::Result<(), String> {
     struct R<'a> {
-        b: &'a [u8],
-        at: usize,
+        src: &'a dyn Bytes,
+        at: u64,
     }
     impl R<'_> {
-        fn take(&mut self, n: usize) -> std::result::Result<&[u8], String> {
-            let end = self.at.checked_add(n).filter(|&e| e <= self.b.len()).ok_or_else(|| {
-                format!("the file is truncated (it ends at byte {} inside its header or a grid descriptor)", self.b.len())
+        /// Moves past `n` bytes, which must be in the file; where they start.
+        fn skip(&mut self, n: u64) -> std::result::Result<u64, String> {
+            let (start, len) = (self.at, self.src.size());
+            self.at = start.checked_add(n).filter(|&e| e <= len).ok_or_else(|| {
+                format!("the file is truncated (it ends at byte {len} inside its header or a grid descriptor)")
             })?;
-            let s = &self.b[self.at..end];
-            self.at = end;
-            Ok(s)
+            Ok(start)
+        }
+        fn take<const N: usize>(&mut self) -> std::result::Result<[u8; N], String> {
+            let start = self.skip(N as u64)?;
+            let mut b = [0u8; N];
+            self.src
+                .read_at(start, &mut b)
+                .map_err(|e| format!("cannot read the file: {e}"))?;
+            Ok(b)
         }
         fn u32(&mut self) -> std::result::Result<u32, String> {
-            Ok(u32::from_le_bytes(self.take(4)?.try_into().unwrap()))
+            Ok(u32::from_le_bytes(self.take()?))
         }
         fn i64(&mut self) -> std::result::Result<i64, String> {
-            Ok(i64::from_le_bytes(self.take(8)?.try_into().unwrap()))
+            Ok(i64::from_le_bytes(self.take()?))
         }
         fn string(&mut self) -> std::result::Result<(), String> {
-            let n = self.u32()? as usize;
-            self.take(n).map(|_| ())
+            let n = self.u32()?;
+            self.skip(n.into()).map(|_| ())
         }
     }
-    let mut r = R { b: bytes, at: 0 };
+    let mut r = R { src, at: 0 };
     if r.i64()
         .map_err(|_| "the file is too short to be a VDB file".to_string())?
         != 0x5644_4220
@@ -363,9 +378,9 @@ pub fn check_layout(bytes: &[u8]) -> std::result::Result<(), String> {
     if version < 222 {
         return Ok(());
     }
-    r.take(8)?; // library version
-    let has_offsets = r.take(1)?[0] != 0;
-    r.take(36)?; // uuid
+    r.skip(8)?; // library version
+    let has_offsets = r.take::<1>()?[0] != 0;
+    r.skip(36)?; // uuid
     if !has_offsets {
         return Ok(());
     }
@@ -373,8 +388,8 @@ pub fn check_layout(bytes: &[u8]) -> std::result::Result<(), String> {
     for _ in 0..meta {
         r.string()?; // name
         r.string()?; // type
-        let n = r.u32()? as usize;
-        r.take(n)?;
+        let n = r.u32()?;
+        r.skip(n.into())?;
     }
     let grids = r.u32()?;
     for g in 0..grids {
@@ -382,7 +397,7 @@ pub fn check_layout(bytes: &[u8]) -> std::result::Result<(), String> {
         r.string()?; // type
         r.string()?; // instance parent
         let (grid_pos, block_pos, end_pos) = (r.i64()?, r.i64()?, r.i64()?);
-        let len = bytes.len() as i64;
+        let len = src.size() as i64;
         if !(grid_pos >= 0 && grid_pos <= block_pos && block_pos <= end_pos) {
             return Err(format!(
                 "grid {g}'s descriptor is corrupt (offsets {grid_pos}, {block_pos}, {end_pos})"
@@ -391,16 +406,16 @@ pub fn check_layout(bytes: &[u8]) -> std::result::Result<(), String> {
         if end_pos > len {
             return Err(format!("the file is truncated: grid {g}'s data ends at byte {end_pos} but the file has {len} bytes"));
         }
-        r.at = end_pos as usize;
+        r.at = end_pos as u64;
     }
     Ok(())
 }
 
-/// Reads the file and runs [`check_layout`].
+/// Runs [`check_layout`] on the file, reading only its framing.
 #[cfg_attr(not(feature = "openvdb"), allow(dead_code))]
 fn check_file(path: &Path) -> Result<()> {
-    let bytes = std::fs::read(path).map_err(|e| Error::input(path, e))?;
-    check_layout(&bytes).map_err(|m| Error::input(path, m))
+    let file = FileBytes::open(path).map_err(|e| Error::input(path, e))?;
+    layout(&file).map_err(|m| Error::input(path, m))
 }
 
 /// Whether `path` names an OpenVDB file (by extension).

@@ -11,8 +11,8 @@
 //! chunks, binary values straight into their memory, and of a binary file only the values
 //! of the arrays asked for.
 
-use super::bytes::Bytes;
 use super::{decode_into, parse_ascii, Arrays, Assoc, RawArray, RawImage};
+use crate::volume::bytes::Bytes;
 use crate::volume::{ScalarType, VoxelData};
 use crate::{Error, Result};
 use glam::{DMat3, DVec3};
@@ -89,7 +89,7 @@ impl<'a> Cursor<'a> {
             (self.window, self.base) = (Vec::new(), self.pos);
         }
         let at = self.base + self.window.len() as u64;
-        let n = (self.src.len() - at).min(more as u64) as usize;
+        let n = (self.src.size() - at).min(more as u64) as usize;
         let old = self.window.len();
         self.window.resize(old + n, 0);
         self.src.read_at(at, &mut self.window[old..])
@@ -103,7 +103,7 @@ impl<'a> Cursor<'a> {
                 self.grow(LINE_CHUNK).map_err(|e| io(path, e))?;
             }
             let rest = &self.window[(self.pos - self.base) as usize..];
-            let at_end = self.base + self.window.len() as u64 == self.src.len();
+            let at_end = self.base + self.window.len() as u64 == self.src.size();
             if let Some(e) = rest[searched..].iter().position(|&c| c == b'\n') {
                 let end = searched + e + 1;
                 self.pos += end as u64;
@@ -122,7 +122,7 @@ impl<'a> Cursor<'a> {
 
     /// Whether the whole file has been read past.
     fn at_end(&self) -> bool {
-        self.pos >= self.src.len()
+        self.pos >= self.src.size()
     }
 
     /// The next non-blank line, split into words; `None` at the end of the file.
@@ -182,7 +182,7 @@ impl<'a> Cursor<'a> {
     /// The bytes `n` values of `ty` take from the current position (binary; at least one per
     /// value, ASCII), checked against the file's size (and, binary, against what is left).
     fn check(&self, ty: ScalarType, n: usize, what: &str, path: &Path) -> Result<usize> {
-        let file_len = self.src.len();
+        let file_len = self.src.size();
         let left = file_len - self.pos.min(file_len);
         let need = n.checked_mul(if self.binary { ty.size_bytes() } else { 1 });
         let need = need.unwrap_or(usize::MAX);

@@ -20,7 +20,6 @@
 //!
 //! NaN and Inf voxels are kept as they are; [`describe`] counts them.
 
-mod bytes;
 mod legacy;
 mod write;
 mod xml;
@@ -28,8 +27,8 @@ mod xml;
 pub use write::write_vti;
 
 use super::{Geometry, ScalarType, ValueStats, Volume, VoxelData};
+use crate::volume::bytes::{self, Bytes as _};
 use crate::{Error, Result};
-use bytes::Bytes as _;
 use glam::{DMat3, DVec3};
 use std::fmt::Write as _;
 use std::path::Path;
@@ -400,7 +399,7 @@ pub(crate) fn read(path: &Path, wanted: Arrays) -> Result<RawImage> {
         Some((b'<', _)) => xml::read(&file, path, wanted)?,
         Some((_, at)) => {
             let mut start = [0u8; 64];
-            let n = (file.len() - at as u64).min(64) as usize;
+            let n = (file.size() - at as u64).min(64) as usize;
             file.read_at(at as u64, &mut start[..n]).map_err(io)?;
             if !starts_with_ci(&start[..n], b"# vtk datafile") {
                 return Err(Error::input(
@@ -438,8 +437,8 @@ pub(crate) fn read(path: &Path, wanted: Arrays) -> Result<RawImage> {
 fn first_byte(src: &dyn bytes::Bytes) -> std::io::Result<Option<(u8, usize)>> {
     let mut chunk = [0u8; 4096];
     let mut at = 0u64;
-    while at < src.len() {
-        let n = (src.len() - at).min(chunk.len() as u64) as usize;
+    while at < src.size() {
+        let n = (src.size() - at).min(chunk.len() as u64) as usize;
         src.read_at(at, &mut chunk[..n])?;
         if let Some(i) = chunk[..n].iter().position(|b| !b.is_ascii_whitespace()) {
             return Ok(Some((chunk[i], at as usize + i)));

@@ -10,8 +10,8 @@
 //! is checked against the file size before it is allocated, and every block header against
 //! the bytes that are really there.
 
-use super::bytes::{Bytes, Region};
 use super::{decode_into, parse_ascii, tokens, Arrays, Assoc, RawArray, RawImage};
+use crate::volume::bytes::{Bytes, Region};
 use crate::volume::{ScalarType, VoxelData};
 use crate::{Error, Result};
 use base64::engine::{DecodePaddingMode, GeneralPurpose, GeneralPurposeConfig};
@@ -250,7 +250,7 @@ struct Appended {
 /// last `</AppendedData>`, or the file's end without one). The appended data itself is
 /// not read.
 fn split(src: &dyn Bytes, path: &Path) -> Result<(Vec<u8>, Option<Appended>)> {
-    let file_len = src.len();
+    let file_len = src.size();
     let io = |e: std::io::Error| Error::input(path, format!("cannot read the file: {e}"));
     let mut buf: Vec<u8> = Vec::new();
     // Appends the next chunk; false at the end of the file.
@@ -313,7 +313,7 @@ fn split(src: &dyn Bytes, path: &Path) -> Result<(Vec<u8>, Option<Appended>)> {
 /// Reads the image in `src`, decoding the arrays `wanted` names (the others are listed,
 /// with no values).
 pub(crate) fn read(src: &dyn Bytes, path: &Path, wanted: Arrays) -> Result<RawImage> {
-    let file_len = src.len();
+    let file_len = src.size();
     let (head, appended) = split(src, path)?;
     let head = &head[..];
     let mut enc = Encoding {

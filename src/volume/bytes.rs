@@ -1,26 +1,28 @@
-//! A file's bytes as the readers take them: a slice already in memory, or an open file
-//! read where needed, so that the `.vti` reader reads the XML and the bytes of the arrays
-//! it decodes, and the values go straight from the file into their own memory.
+//! A file's bytes as the readers take them: bytes already in memory, or an open file read
+//! where needed, so that the VTK readers read the text and the arrays they decode (the
+//! values straight from the file into their own memory) and the VDB check reads only the
+//! file's framing.
 
 use std::io::{Read, Seek, SeekFrom};
 
 /// Bytes that can be read at any offset.
 pub(crate) trait Bytes: Sync {
-    /// How many bytes there are.
-    fn len(&self) -> u64;
+    /// How many bytes there are (not `len`, which the blanket implementation would
+    /// shadow on vectors and slices where the trait is in scope).
+    fn size(&self) -> u64;
     /// Fills `dst` with the bytes from `pos` on (an error if there are fewer).
     fn read_at(&self, pos: u64, dst: &mut [u8]) -> std::io::Result<()>;
 }
 
-impl Bytes for Vec<u8> {
-    fn len(&self) -> u64 {
-        <[u8]>::len(self) as u64
+impl<T: AsRef<[u8]> + Sync> Bytes for T {
+    fn size(&self) -> u64 {
+        self.as_ref().len() as u64
     }
 
     fn read_at(&self, pos: u64, dst: &mut [u8]) -> std::io::Result<()> {
         let src = usize::try_from(pos)
             .ok()
-            .and_then(|p| self.get(p..p.checked_add(dst.len())?))
+            .and_then(|p| self.as_ref().get(p..p.checked_add(dst.len())?))
             .ok_or(std::io::ErrorKind::UnexpectedEof)?;
         dst.copy_from_slice(src);
         Ok(())
@@ -45,7 +47,7 @@ impl FileBytes {
 }
 
 impl Bytes for FileBytes {
-    fn len(&self) -> u64 {
+    fn size(&self) -> u64 {
         self.len
     }
 
@@ -70,7 +72,7 @@ impl<'a> Region<'a> {
         Region {
             src,
             start: 0,
-            len: src.len(),
+            len: src.size(),
         }
     }
 
