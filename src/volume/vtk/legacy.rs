@@ -679,7 +679,7 @@ mod tests {
     use super::*;
 
     fn read_str(s: &[u8]) -> Result<RawImage> {
-        read(&s.to_vec(), Path::new("t.vtk"), Arrays::All)
+        read(&s, Path::new("t.vtk"), Arrays::All)
     }
 
     #[test]

@@ -542,10 +542,10 @@ pub(crate) fn read(src: &dyn Bytes, path: &Path, wanted: Arrays) -> Result<RawIm
     offsets.sort_unstable();
     offsets.dedup();
     let io = |e: std::io::Error| format!("cannot read the file: {e}");
-    let decode = |p: &PendingArray, tuples: usize| -> Result<VoxelData> {
+    let decode = |p: &PendingArray, tuples: u128| -> Result<VoxelData> {
         let what = format!("{} array \"{}\"", p.assoc.name(), p.name);
         let fail = |e: String| Error::input(path, format!("{what}: {e}"));
-        let n128 = tuples as u128 * p.components as u128;
+        let n128 = tuples * p.components as u128;
         let bytes128 = n128 * p.ty.size_bytes() as u128;
         let limit = match (p.format.as_str(), enc.compressor) {
             ("ascii", _) | (_, Compressor::None) => file_len as u128,
@@ -623,7 +623,12 @@ pub(crate) fn read(src: &dyn Bytes, path: &Path, wanted: Arrays) -> Result<RawIm
         })
         .collect();
     for i in wanted.indices(&raw, path)? {
-        let tuples = raw.tuples(pending[i].assoc);
+        let d = match pending[i].assoc {
+            Assoc::Point => raw.point_dims(),
+            Assoc::Cell => raw.cell_dims(),
+        };
+        // In u128: a damaged extent's product may not fit a usize.
+        let tuples = d.iter().map(|&n| n as u128).product();
         raw.arrays[i].data = Some(decode(&pending[i], tuples)?);
     }
     Ok(raw)
@@ -833,7 +838,7 @@ mod tests {
   </PointData><CellData></CellData></Piece>
  </ImageData>
 </VTKFile>"#;
-        let r = read(&f.to_vec(), Path::new("t.vti"), Arrays::All).unwrap();
+        let r = read(&f, Path::new("t.vti"), Arrays::All).unwrap();
         assert_eq!(r.extent, [1, 2, 0, 0, 0, 0]);
         assert_eq!(r.origin.x, 0.1);
         // Row-major (0 -1 0 / 1 0 0 / 0 0 1): the i axis points along +y.
@@ -843,6 +848,20 @@ mod tests {
         };
         assert_eq!(v[0], 0.1);
         assert!(v[1].is_nan());
+    }
+
+    /// An extent of 2^64 points (0 in 64-bit arithmetic) is refused as impossible for the
+    /// file's size, not wrapped into a small one.
+    #[test]
+    fn an_extent_past_64_bits_is_refused() {
+        let f = br#"<VTKFile type="ImageData" version="1.0" byte_order="LittleEndian">
+ <ImageData WholeExtent="0 4294967295 0 4294967295 0 0" Origin="0 0 0" Spacing="1 1 1">
+  <Piece><PointData><DataArray type="UInt8" Name="s" format="ascii">1</DataArray>
+  </PointData></Piece>
+ </ImageData>
+</VTKFile>"#;
+        let e = read(&f, Path::new("t.vti"), Arrays::All).unwrap_err();
+        assert!(e.message.contains("refusing to allocate"), "{}", e.message);
     }
 
     #[test]
