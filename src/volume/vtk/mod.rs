@@ -243,8 +243,8 @@ impl Arrays<'_> {
 }
 
 /// Reads the image data in `path` (legacy `.vtk` or XML `.vti`) and returns the selected
-/// array and component as a volume, in the array's own scalar type. Of a `.vti`, only the
-/// XML and that array's bytes are read.
+/// array and component as a volume, in the array's own scalar type. Only the file's text
+/// and that array's bytes are read (all of an ASCII legacy file).
 pub fn load(path: &Path, select: &ArraySelect) -> Result<Volume> {
     let mut raw = read(path, Arrays::Picked(select))?;
     let i = raw.find(select, path)?;
@@ -383,8 +383,8 @@ fn fmt_bytes(n: usize) -> String {
 }
 
 /// Reads any supported file into a [`RawImage`] with the `wanted` arrays' values, checking
-/// that each fills its grid. A `.vti` is read where needed (its XML, then the bytes of the
-/// arrays wanted); a legacy file is read whole.
+/// that each fills its grid. The file is read where needed: its text, then the bytes of the
+/// arrays wanted (of an ASCII legacy file, all of it).
 pub(crate) fn read(path: &Path, wanted: Arrays) -> Result<RawImage> {
     let io = |e: std::io::Error| Error::input(path, format!("cannot read the file: {e}"));
     let file = bytes::FileBytes::open(path).map_err(io)?;
@@ -412,8 +412,9 @@ pub(crate) fn read(path: &Path, wanted: Arrays) -> Result<RawImage> {
         }
     };
     for a in &raw.arrays {
-        let want = raw.tuples(a.assoc) * a.components;
+        // Only arrays read: their size was checked against the file, so this fits.
         let Some(data) = &a.data else { continue };
+        let want = raw.tuples(a.assoc) * a.components;
         if data.len() != want {
             return Err(Error::input(
                 path,
