@@ -5,6 +5,11 @@
 
 use std::io::{Read, Seek, SeekFrom};
 
+/// The message for a failed read of the file, the same from every reader.
+pub(crate) fn cannot_read(e: std::io::Error) -> String {
+    format!("cannot read the file: {e}")
+}
+
 /// Bytes that can be read at any offset.
 pub(crate) trait Bytes: Sync {
     /// How many bytes there are (not `len`, which the blanket implementation would

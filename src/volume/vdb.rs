@@ -17,7 +17,7 @@
 //!   with shear, or a non-linear (frustum) map, is an error: `Geometry.direction` is
 //!   orthonormal, and silently dropping the shear would put the data in the wrong place.
 
-use super::bytes::{Bytes, FileBytes};
+use super::bytes::{cannot_read, Bytes, FileBytes};
 #[cfg(feature = "openvdb")]
 use super::sparse::SparseBuilder;
 use super::sparse::SparseVolume;
@@ -351,9 +351,7 @@ fn layout(src: &dyn Bytes) -> std::result::Result<(), String> {
         fn take<const N: usize>(&mut self) -> std::result::Result<[u8; N], String> {
             let start = self.skip(N as u64)?;
             let mut b = [0u8; N];
-            self.src
-                .read_at(start, &mut b)
-                .map_err(|e| format!("cannot read the file: {e}"))?;
+            self.src.read_at(start, &mut b).map_err(cannot_read)?;
             Ok(b)
         }
         fn u32(&mut self) -> std::result::Result<u32, String> {

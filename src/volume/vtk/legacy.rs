@@ -12,7 +12,7 @@
 //! of the arrays asked for.
 
 use super::{decode_into, parse_ascii, Arrays, Assoc, RawArray, RawImage};
-use crate::volume::bytes::Bytes;
+use crate::volume::bytes::{cannot_read, Bytes};
 use crate::volume::{ScalarType, VoxelData};
 use crate::{Error, Result};
 use glam::{DMat3, DVec3};
@@ -230,7 +230,7 @@ impl<'a> Cursor<'a> {
 
 /// The error for a failed read of the file.
 fn io(path: &Path, e: std::io::Error) -> Error {
-    Error::input(path, format!("cannot read the file: {e}"))
+    Error::input(path, cannot_read(e))
 }
 
 fn need_desc(n: usize, ty: ScalarType, binary: bool) -> String {

@@ -386,7 +386,7 @@ fn fmt_bytes(n: usize) -> String {
 /// that each fills its grid. The file is read where needed: its text, then the bytes of the
 /// arrays wanted (of an ASCII legacy file, all of it).
 pub(crate) fn read(path: &Path, wanted: Arrays) -> Result<RawImage> {
-    let io = |e: std::io::Error| Error::input(path, format!("cannot read the file: {e}"));
+    let io = |e| Error::input(path, bytes::cannot_read(e));
     let file = bytes::FileBytes::open(path).map_err(io)?;
     let first = first_byte(&file).map_err(io)?;
     let raw = match first {

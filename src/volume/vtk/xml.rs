@@ -11,7 +11,7 @@
 //! the bytes that are really there.
 
 use super::{decode_into, parse_ascii, tokens, Arrays, Assoc, RawArray, RawImage};
-use crate::volume::bytes::{Bytes, Region};
+use crate::volume::bytes::{cannot_read, Bytes, Region};
 use crate::volume::{ScalarType, VoxelData};
 use crate::{Error, Result};
 use base64::engine::{DecodePaddingMode, GeneralPurpose, GeneralPurposeConfig};
@@ -251,7 +251,7 @@ struct Appended {
 /// not read.
 fn split(src: &dyn Bytes, path: &Path) -> Result<(Vec<u8>, Option<Appended>)> {
     let file_len = src.size();
-    let io = |e: std::io::Error| Error::input(path, format!("cannot read the file: {e}"));
+    let io = |e| Error::input(path, cannot_read(e));
     let mut buf: Vec<u8> = Vec::new();
     // Appends the next chunk; false at the end of the file.
     let more = |buf: &mut Vec<u8>| -> Result<bool> {
@@ -541,7 +541,6 @@ pub(crate) fn read(src: &dyn Bytes, path: &Path, wanted: Arrays) -> Result<RawIm
         .collect();
     offsets.sort_unstable();
     offsets.dedup();
-    let io = |e: std::io::Error| format!("cannot read the file: {e}");
     let decode = |p: &PendingArray, tuples: u128| -> Result<VoxelData> {
         let what = format!("{} array \"{}\"", p.assoc.name(), p.name);
         let fail = |e: String| Error::input(path, format!("{what}: {e}"));
@@ -595,7 +594,7 @@ pub(crate) fn read(src: &dyn Bytes, path: &Path, wanted: Arrays) -> Result<RawIm
                 }
                 let text = region
                     .read_vec(0, region.len as usize)
-                    .map_err(io)
+                    .map_err(cannot_read)
                     .map_err(fail)?;
                 let decoded = b64(&text).map_err(fail)?;
                 values(Region::all(&decoded), enc, p.ty, n).map_err(fail)
@@ -709,7 +708,6 @@ fn values(
 fn unpack(b: Region, enc: Encoding, out: &mut [u8]) -> std::result::Result<(), String> {
     let expected = out.len();
     let hs = if enc.header64 { 8 } else { 4 };
-    let io = |e: std::io::Error| format!("cannot read the file: {e}");
     // The header's first `count` numbers.
     let header = |count: usize| -> std::result::Result<Vec<u64>, String> {
         let need = count * hs;
@@ -719,7 +717,7 @@ fn unpack(b: Region, enc: Encoding, out: &mut [u8]) -> std::result::Result<(), S
                 b.len
             ));
         }
-        let bytes = b.read_vec(0, need).map_err(io)?;
+        let bytes = b.read_vec(0, need).map_err(cannot_read)?;
         Ok(bytes
             .chunks_exact(hs)
             .map(|s| match (enc.header64, enc.big_endian) {
@@ -743,7 +741,7 @@ fn unpack(b: Region, enc: Encoding, out: &mut [u8]) -> std::result::Result<(), S
                 "the file is truncated: {expected} bytes of values needed, {there} found"
             ));
         }
-        return b.read_at(hs as u64, out).map_err(io);
+        return b.read_at(hs as u64, out).map_err(cannot_read);
     }
     let nblocks = header(1)?[0];
     if nblocks.saturating_mul(hs as u64) > b.len {
@@ -797,7 +795,7 @@ fn unpack(b: Region, enc: Encoding, out: &mut [u8]) -> std::result::Result<(), S
     let outcomes: Vec<std::result::Result<(), String>> = jobs
         .into_par_iter()
         .map(|(k, at, cs, dst)| {
-            let input = &b.read_vec(at, cs).map_err(io)?[..];
+            let input = &b.read_vec(at, cs).map_err(cannot_read)?[..];
             match enc.compressor {
                 Compressor::Zlib => flate2::read::ZlibDecoder::new(input)
                     .read_exact(dst)
