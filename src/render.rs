@@ -93,7 +93,9 @@ fn render_some(
         };
     }
     match (volume, plan.settings.interpolation) {
-        (VolumeSource::Grid(v), Interpolation::Trilinear) => match stored_gradients(plan, frame, v)
+        (VolumeSource::Grid(v), Interpolation::Trilinear) => match needs_gradient(plan, frame)
+            .then(|| v.point_gradients())
+            .flatten()
         {
             Some(gradients) => with_grid!(v, g => render_with(
                 &TrilinearWithGradients(g, gradients),
@@ -166,18 +168,6 @@ fn classification_kinks(transfer: &TransferFunction, clip: Option<&ScalarClip>) 
 /// Whether anything in the frame (gradient opacity, Levoy contours, shading) needs gradients.
 fn needs_gradient(plan: &Plan, frame: &FrameParams) -> bool {
     frame.transfer.needs_gradient() || plan.shading.is_some()
-}
-
-/// The stored gradients a trilinear frame of grid `v` interpolates, built on its first use:
-/// those of frames that shade or use gradient opacity (None past the size limit).
-fn stored_gradients<'a>(
-    plan: &Plan,
-    frame: &FrameParams,
-    v: &'a crate::volume::Volume,
-) -> Option<&'a [glam::Vec4]> {
-    needs_gradient(plan, frame)
-        .then(|| v.point_gradients())
-        .flatten()
 }
 
 /// A procedural field evaluated in closed form at index-space positions.
