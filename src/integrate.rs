@@ -369,7 +369,16 @@ fn march_fixed(
                             march_blocks_avx2(s, step, at, (t0, t1), range, acc, source)
                         };
                     }
-                    return march_blocks(s, step, at, (t0, t1), range, acc, source);
+                    return march_blocks(
+                        s,
+                        step,
+                        at,
+                        (t0, t1),
+                        range,
+                        acc,
+                        source,
+                        composite_block,
+                    );
                 }
                 for k in range {
                     if let Some((seg, ts)) = segment(k) {
@@ -433,13 +442,19 @@ unsafe fn march_blocks_avx2(
     acc: &mut Accumulator,
     source: &impl Source,
 ) -> bool {
-    march_blocks(s, step, at, interval, range, acc, source)
+    let composite = |acc: &mut Accumulator, block: &Block, et| {
+        // SAFETY: the CPU has AVX2.
+        unsafe { composite_block_avx2(acc, block, et) }
+    };
+    march_blocks(s, step, at, interval, range, acc, source, composite)
 }
 
 /// [`march_fixed`]'s segments `range` of `[t0, t1]` front to back, in blocks of [`LANES`]
 /// from [`Source::segments`]; past the range's end a block repeats the last sample with no
-/// length, which the source need not take and which is not composited.
+/// length, which the source need not take and which is not composited. `composite` is
+/// [`composite_block`] or a vector version of it.
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 fn march_blocks(
     s: &MarchSettings,
     step: f64,
@@ -448,10 +463,16 @@ fn march_blocks(
     range: std::ops::Range<u64>,
     acc: &mut Accumulator,
     source: &impl Source,
+    composite: impl Fn(&mut Accumulator, &Block, f64) -> bool,
 ) -> bool {
     let tabulated = tabulated_step(s, step);
     let mut k = range.start;
-    let mut segments = [Segment::EMPTY; LANES];
+    let mut block = Block {
+        segments: [Segment::EMPTY; LANES],
+        ts: [0.0; LANES],
+        dts: [0.0; LANES],
+        n: 0,
+    };
     // Lane j's offset from the block's first segment, as f64: the sums with the first's
     // number are the whole numbers `(k + j) as f64` is (below 2^53), without converting
     // a u64 per lane.
@@ -467,26 +488,128 @@ fn march_blocks(
     while k < range.end {
         let n = (range.end - k).min(LANES as u64) as usize;
         let (first, last) = (k as f64, (n - 1) as f64);
-        let (mut ts, mut dts) = ([0.0; LANES], [0.0; LANES]);
+        let Block {
+            segments,
+            ts,
+            dts,
+            n: count,
+        } = &mut block;
         for j in 0..LANES {
             let (tm, dt) = segment_or_empty(t0, t1, step, first + OFFSETS[j].min(last));
             (ts[j], dts[j]) = (sample_distance(tm, dt, at), dt);
         }
         // Past the range: the last sample again, of no length (so not used).
         dts[n..].fill(0.0);
-        source.segments(&ts, &dts, s.model, tabulated, &mut segments);
-        for j in 0..n {
-            // What `segment` keeps: a length > 0.
-            if dts[j] > 0.0 {
-                acc.push_back(segments[j], ts[j]);
-                if acc.transmittance < s.early_termination {
-                    return false;
-                }
-            }
+        *count = n;
+        source.segments(ts, dts, s.model, tabulated, segments);
+        if !composite(acc, &block, s.early_termination) {
+            return false;
         }
         k += n as u64;
     }
     true
+}
+
+/// One of [`march_blocks`]' blocks: the segments of the samples at the ray distances `ts`,
+/// `dts` long, of which the first `n` are the range's.
+struct Block {
+    segments: [Segment; LANES],
+    ts: [f64; LANES],
+    dts: [f64; LANES],
+    n: usize,
+}
+
+/// Composites `block` behind `acc`, one segment at a time, those of a length > 0 (what
+/// `segment` keeps); false where the transmittance falls below `early_termination` (the
+/// segments after it are left).
+#[inline(always)]
+fn composite_block(acc: &mut Accumulator, block: &Block, early_termination: f64) -> bool {
+    let Block {
+        segments,
+        ts,
+        dts,
+        n,
+    } = block;
+    for (j, &segment) in segments[..*n].iter().enumerate() {
+        if dts[j] > 0.0 {
+            acc.push_back(segment, ts[j]);
+            if acc.transmittance < early_termination {
+                return false;
+            }
+        }
+    }
+    true
+}
+
+/// [`composite_block`] with the radiance in one AVX2 register and the transmittance in
+/// another (broadcast) where every segment is long, once the ray's depth is known: per segment
+/// one multiply of the whole segment by the transmittance, one add, one multiply of the
+/// transmittance and its test. Per channel the same IEEE operations as
+/// [`Accumulator::push_back`]; an empty segment (radiance 0, transmittance 1), which
+/// `push_back` passes over, adds 0 to a radiance that is never -0 and multiplies the
+/// transmittance by 1, so the bits are the same.
+///
+/// # Safety
+/// The CPU has AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn composite_block_avx2(
+    acc: &mut Accumulator,
+    block: &Block,
+    early_termination: f64,
+) -> bool {
+    use std::arch::x86_64::*;
+    let Block {
+        segments,
+        ts,
+        dts,
+        n,
+    } = block;
+    let segments = &segments[..*n];
+    // SAFETY: `dts` holds 8 f64.
+    let long = unsafe {
+        let zero = _mm256_setzero_pd();
+        let lo = _mm256_cmp_pd::<_CMP_GT_OQ>(_mm256_loadu_pd(dts.as_ptr()), zero);
+        let hi = _mm256_cmp_pd::<_CMP_GT_OQ>(_mm256_loadu_pd(dts.as_ptr().add(4)), zero);
+        (_mm256_movemask_pd(hi) << 4 | _mm256_movemask_pd(lo)) as u32
+    };
+    let all = (1u32 << segments.len()) - 1;
+    if long & all != all {
+        return composite_block(acc, block, early_termination);
+    }
+    // One at a time until the first non-empty segment gives the depth.
+    let mut first = 0;
+    while acc.depth == f64::INFINITY {
+        let Some(&segment) = segments.get(first) else {
+            return true;
+        };
+        acc.push_back(segment, ts[first]);
+        if acc.transmittance < early_termination {
+            return false;
+        }
+        first += 1;
+    }
+    let r = acc.radiance;
+    let mut radiance = _mm256_setr_pd(r.x, r.y, r.z, 0.0);
+    let mut transmittance = _mm256_set1_pd(acc.transmittance);
+    let mut alive = true;
+    for segment in &segments[first..] {
+        // SAFETY: a Segment is four f64 (`Segment::as_f64s`).
+        let s = unsafe { _mm256_loadu_pd(segment.as_f64s().as_ptr()) };
+        radiance = _mm256_add_pd(radiance, _mm256_mul_pd(s, transmittance));
+        transmittance = _mm256_mul_pd(transmittance, _mm256_permute4x64_pd::<0xff>(s));
+        if _mm256_cvtsd_f64(transmittance) < early_termination {
+            alive = false;
+            break;
+        }
+    }
+    let mut out = [0.0; 4];
+    // SAFETY: 4 f64.
+    unsafe { _mm256_storeu_pd(out.as_mut_ptr(), radiance) };
+    acc.radiance = DVec3::new(out[0], out[1], out[2]);
+    acc.transmittance = _mm256_cvtsd_f64(transmittance);
+    alive
 }
 
 /// The length the sources' tabulated opacity ([`Sample::step_opacity`]) is for, with
@@ -887,6 +1010,13 @@ impl Segment {
 
     pub fn is_empty(&self) -> bool {
         self.transmittance == 1.0 && self.radiance == DVec3::ZERO
+    }
+
+    /// The segment as its four f64 (radiance r, g, b, transmittance), for vector loads.
+    #[inline(always)]
+    pub fn as_f64s(&self) -> &[f64; 4] {
+        // SAFETY: as in `as_mut_f64s`.
+        unsafe { &*(self as *const Segment).cast::<[f64; 4]>() }
     }
 
     /// The segment as its four f64 (radiance r, g, b, transmittance), for vector stores.
