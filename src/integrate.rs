@@ -550,10 +550,11 @@ fn composite_block(acc: &mut Accumulator, block: &Block, early_termination: f64)
 /// transmittance by 1, so the bits are the same.
 ///
 /// # Safety
-/// The CPU has AVX2.
+/// The CPU has AVX2. Always inlined, without a target feature of its own (which would let
+/// the compiler leave it out of line): its caller is compiled for AVX2
+/// ([`march_blocks_avx2`]).
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-#[inline]
+#[inline(always)]
 unsafe fn composite_block_avx2(
     acc: &mut Accumulator,
     block: &Block,

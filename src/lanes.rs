@@ -169,7 +169,7 @@ impl<'a> TableLanes<'a> {
             let bin = (at(a - margin), at(b + margin));
             visible.as_ref().is_some_and(|v| !v.intersects(bin))
         };
-        let (rows, sigma) = bins
+        let (rows, sigma): (Vec<Row>, Vec<[f32; 2]>) = bins
             .iter()
             .enumerate()
             .map(|(i, b)| match b[7].is_nan() {
@@ -181,6 +181,8 @@ impl<'a> TableLanes<'a> {
                 true => (Row([f32::NAN; 8]), [f32::NAN; 2]),
             })
             .unzip();
+        // Every bin has its row (the kernel reads a clamped bin's row unchecked).
+        assert!(rows.len() >= CLASS_TABLE_BINS);
         avx2::available().then_some(TableLanes {
             grid,
             lo,
@@ -312,8 +314,10 @@ impl<'a> TableLanes<'a> {
         for (row, &b) in rows.iter_mut().zip(&bins) {
             *row = b as usize;
         }
-        // SAFETY: a Row is 8 f32, aligned to 32 bytes.
-        let load = |j: usize| unsafe { _mm256_load_ps(self.rows[rows[j]].0.as_ptr()) };
+        // SAFETY: a Row is 8 f32, aligned to 32 bytes; a bin is clamped to the table's
+        // bins, each of which has a row (`new`).
+        let load =
+            |j: usize| unsafe { _mm256_load_ps(self.rows.get_unchecked(rows[j]).0.as_ptr()) };
         let ch = transpose8([
             load(0),
             load(1),
