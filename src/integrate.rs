@@ -2069,4 +2069,70 @@ mod tests {
         march(&s, 0.1, 9.9, &mut scalar, |t| Counting(&taken).at(t));
         assert_eq!(blocks.finish(Vec3::ZERO), scalar.finish(Vec3::ZERO));
     }
+
+    /// The vector compositing of a block gives the bits of `push_back` one segment at a
+    /// time: blocks with empty segments (which `push_back` passes over), segments of no
+    /// length, a depth not yet known and the transmittance falling below the threshold
+    /// inside the block.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn vector_compositing_is_push_back_bit_for_bit() {
+        if !crate::volume::grid::avx2::available() {
+            println!("skipped: this CPU has no AVX2");
+            return;
+        }
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut vector_runs, mut terminated) = (0, 0);
+        for round in 0..4000 {
+            let mut block = Block {
+                segments: [Segment::EMPTY; LANES],
+                ts: [0.0; LANES],
+                dts: [0.5; LANES],
+                n: 1 + round % LANES,
+            };
+            for j in 0..LANES {
+                block.ts[j] = 1.0 + j as f64;
+                let u = next();
+                if u < 0.2 {
+                    continue; // empty
+                }
+                let c = Vec3::new(next() as f32, next() as f32 * 3.0, next() as f32);
+                block.segments[j] = Segment::absorbing(c, next() * next());
+                if round % 7 == 0 && u > 0.9 {
+                    block.dts[j] = 0.0;
+                }
+            }
+            let mut start = Accumulator::default();
+            if round % 3 != 0 {
+                start.radiance = DVec3::new(next(), next(), next());
+                start.transmittance = 0.05 + next();
+                start.depth = 0.5;
+            }
+            let early_termination = [0.0, 0.01, 0.3][round % 3];
+            let (mut one, mut vector) = (start, start);
+            let alive = composite_block(&mut one, &block, early_termination);
+            // SAFETY: AVX2 is available (checked above).
+            let vector_alive =
+                unsafe { composite_block_avx2(&mut vector, &block, early_termination) };
+            assert_eq!(alive, vector_alive, "round {round}");
+            let bits = |a: &Accumulator| {
+                let r = a.radiance;
+                [r.x, r.y, r.z, a.transmittance, a.depth].map(f64::to_bits)
+            };
+            assert_eq!(bits(&one), bits(&vector), "round {round}");
+            vector_runs += usize::from(block.dts[..block.n].iter().all(|&d| d > 0.0));
+            terminated += usize::from(!alive);
+        }
+        // Both kinds of block, and terminations, were seen.
+        assert!(
+            vector_runs > 2000 && terminated > 200,
+            "{vector_runs} {terminated}"
+        );
+    }
 }
