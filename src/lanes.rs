@@ -79,6 +79,23 @@ unsafe fn ray_sum_avx2(
     grid: &LaneGrid,
     o: DVec3,
     d: DVec3,
+    interval: (f64, f64),
+    step: f64,
+) -> (f32, u64) {
+    // SAFETY: AVX2; the grid is a LaneGrid's.
+    avx2::with_grid!(grid, g => unsafe { ray_sum_of(g, o, d, interval, step) })
+}
+
+/// [`ray_sum`] on `g`, one copy per voxel type as [`TableLanes::block`]'s kernel.
+///
+/// # Safety
+/// The CPU has AVX2 and `g` is a [`LaneGrid`]'s.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn ray_sum_of<T: crate::volume::Voxel>(
+    g: &crate::volume::grid::GridView<T>,
+    o: DVec3,
+    d: DVec3,
     (t0, t1): (f64, f64),
     step: f64,
 ) -> (f32, u64) {
@@ -90,8 +107,9 @@ unsafe fn ray_sum_avx2(
         for (j, x) in ts.iter_mut().enumerate() {
             *x = t + step * j as f64;
         }
-        // SAFETY: AVX2; the grid is a LaneGrid.
-        if let Some(v) = unsafe { lane_values(grid, o, d, &ts) }.1 {
+        // SAFETY: the caller's contract.
+        let cells = unsafe { avx2::cells(g, o, d, &ts) };
+        if let Some(v) = unsafe { avx2::values(g, &cells) } {
             sum = _mm256_add_ps(sum, v);
         }
         t += step * LANES as f64;
@@ -101,35 +119,6 @@ unsafe fn ray_sum_avx2(
     // SAFETY: 8 f32.
     unsafe { _mm256_storeu_ps(lanes.as_mut_ptr(), sum) };
     (lanes.iter().sum(), count)
-}
-
-/// [`avx2::cells`] and [`avx2::values`] of whichever voxel type `grid` holds.
-///
-/// # Safety
-/// The CPU has AVX2.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-#[inline]
-unsafe fn lane_values(
-    grid: &LaneGrid,
-    o: DVec3,
-    d: DVec3,
-    ts: &[f64; LANES],
-) -> (avx2::Cells, Option<std::arch::x86_64::__m256>) {
-    macro_rules! of {
-        ($g:expr) => {{
-            // SAFETY: the caller's contract is `cells`'s; the grid is a LaneGrid's.
-            let cells = unsafe { avx2::cells($g, o, d, ts) };
-            (cells, unsafe { avx2::values($g, &cells) })
-        }};
-    }
-    match grid {
-        LaneGrid::F32(g) => of!(g),
-        LaneGrid::U8(g) => of!(g),
-        LaneGrid::I8(g) => of!(g),
-        LaneGrid::U16(g) => of!(g),
-        LaneGrid::I16(g) => of!(g),
-    }
 }
 
 impl<'a> TableLanes<'a> {
@@ -216,19 +205,27 @@ impl<'a> TableLanes<'a> {
         shade: Option<(&RayShading, DVec3, DVec3)>,
         out: &mut [Segment; LANES],
     ) -> u32 {
+        // Shading needs the stored gradients: without them every lane is left.
+        if shade.is_some() && self.gradients.is_none() {
+            return 0;
+        }
         #[cfg(target_arch = "x86_64")]
-        // SAFETY: `new` checked AVX2.
-        unsafe {
-            self.kernel(o, d, ts, dts, shade, out)
+        {
+            // SAFETY: `new` checked AVX2; the grid is a LaneGrid's.
+            avx2::with_grid!(&self.grid, g => unsafe { self.kernel(g, o, d, ts, dts, shade, out) })
         }
         #[cfg(not(target_arch = "x86_64"))]
         unreachable!("no TableLanes without AVX2")
     }
 
+    /// [`Self::block`] on `g`, the frame's grid: one copy per voxel type, with the
+    /// trilinear read compiled into it.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn kernel(
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn kernel<T: crate::volume::Voxel>(
         &self,
+        g: &crate::volume::grid::GridView<T>,
         o: DVec3,
         d: DVec3,
         ts: &[f64; LANES],
@@ -237,13 +234,9 @@ impl<'a> TableLanes<'a> {
         out: &mut [Segment; LANES],
     ) -> u32 {
         use std::arch::x86_64::*;
-        // Shading needs the stored gradients: without them every lane is left.
-        if shader.is_some() && self.gradients.is_none() {
-            return 0;
-        }
-        // SAFETY: the caller's contract.
-        let (cells, v) = unsafe { lane_values(&self.grid, o, d, ts) };
-        let Some(v) = v else {
+        // SAFETY: the caller's contract: AVX2, and `g` is a LaneGrid's.
+        let cells = unsafe { avx2::cells(g, o, d, ts) };
+        let Some(v) = (unsafe { avx2::values(g, &cells) }) else {
             return 0;
         };
         let (lo, per_bin) = (self.lo, self.per_bin);

@@ -43,16 +43,25 @@ pub enum LaneGrid<'a> {
     I16(GridView<'a, i16>),
 }
 
+/// `$body` with `$g` bound to the [`GridView`] that `$grid` (a `&LaneGrid`) holds, one
+/// copy of it per voxel type.
+macro_rules! with_grid {
+    ($grid:expr, $g:ident => $body:expr) => {
+        match $grid {
+            $crate::volume::grid::avx2::LaneGrid::F32($g) => $body,
+            $crate::volume::grid::avx2::LaneGrid::U8($g) => $body,
+            $crate::volume::grid::avx2::LaneGrid::I8($g) => $body,
+            $crate::volume::grid::avx2::LaneGrid::U16($g) => $body,
+            $crate::volume::grid::avx2::LaneGrid::I16($g) => $body,
+        }
+    };
+}
+pub(crate) use with_grid;
+
 impl LaneGrid<'_> {
     /// The number of grid points.
     pub fn points(&self) -> usize {
-        match self {
-            LaneGrid::F32(g) => g.data.len(),
-            LaneGrid::U8(g) => g.data.len(),
-            LaneGrid::I8(g) => g.data.len(),
-            LaneGrid::U16(g) => g.data.len(),
-            LaneGrid::I16(g) => g.data.len(),
-        }
+        with_grid!(self, g => g.data.len())
     }
 }
 
