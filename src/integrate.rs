@@ -568,6 +568,8 @@ unsafe fn composite_block_avx2(
         n,
     } = block;
     let segments = &segments[..*n];
+    // The lanes of a length > 0, by two vector compares (the per-lane fold of
+    // `TableLanes::with_extinction`, which is cold, costs the dense frame 4% more here).
     // SAFETY: `dts` holds 8 f64.
     let long = unsafe {
         let zero = _mm256_setzero_pd();
