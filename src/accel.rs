@@ -304,13 +304,19 @@ impl VisibleCells<'_> {
     /// macrocells, widened by [`RUN_MARGIN`] and merged: an Amanatides-Woo walk that, from a
     /// cell `k + 1 > 1` cells from any visible one, jumps to where the ray leaves the
     /// `2k + 1` cells wide cube around it (all invisible), a few steps across open space.
+    /// Inlined into the per-ray loop (compiled for the CPU's vector instructions there);
+    /// the walk keeps the cell's linear index and the open run in registers.
+    #[inline(always)]
     pub fn runs(&self, o: DVec3, d: DVec3, t0: f64, t1: f64) -> Runs {
         let m = self.cells;
         let mut runs = Runs::new();
         let margin = RUN_MARGIN / d.length().max(f64::MIN_POSITIVE);
-        // Where the ray leaves the cells lo..=hi of axis a.
+        // Where the ray leaves the cells lo..=hi of axis a. (Cell coordinates and offsets
+        // are far below 2^53: through i64, each conversion is one instruction, not the
+        // sequence an unsigned one takes before AVX-512.)
+        let offset = m.offset.map(|x| x as i64 as f64);
         let leave = |a: usize, lo: usize, hi: usize| {
-            let at = |c: usize| (c << m.shift) as f64 - m.offset[a] as f64;
+            let at = |c: usize| (c << m.shift) as i64 as f64 - offset[a];
             if d[a] > 0.0 {
                 (at(hi + 1) - o[a]) / d[a]
             } else if d[a] < 0.0 {
@@ -320,12 +326,17 @@ impl VisibleCells<'_> {
             }
         };
         let mut c = m.cell_of((o + d * t0).to_array());
-        // Per axis: the t of the next cell boundary, the t between boundaries, the step.
+        // Per axis: the t of the next cell boundary, the t between boundaries, the step in
+        // cells and in the linear index.
         let mut next: [f64; 3] = std::array::from_fn(|a| leave(a, c[a], c[a]));
         let size = (1usize << m.shift) as f64;
         let delta: [f64; 3] = std::array::from_fn(|a| (size / d[a]).abs());
         let dir: [isize; 3] = std::array::from_fn(|a| d[a].signum() as isize);
+        let stride = [1, m.cells[0], m.cells[0] * m.cells[1]];
+        let mut at = m.linear(c);
         let mut t = t0;
+        // The last run, which the next visible cell may extend.
+        let mut open: Option<(f64, f64)> = None;
         loop {
             let a = if next[0] <= next[1] && next[0] <= next[2] {
                 0
@@ -335,12 +346,16 @@ impl VisibleCells<'_> {
                 2
             };
             let exit = next[a].min(t1);
-            match self.distance[m.linear(c)] {
+            match self.distance[at] {
                 0 => {
                     let (ta, tb) = ((t - margin).max(t0), (exit + margin).min(t1));
-                    match runs.last_mut() {
+                    match &mut open {
                         Some(last) if last.1 >= ta => last.1 = tb,
-                        _ => runs.push((ta, tb)),
+                        _ => {
+                            if let Some(last) = open.replace((ta, tb)) {
+                                runs.push(last);
+                            }
+                        }
                     }
                 }
                 1 => {}
@@ -350,30 +365,35 @@ impl VisibleCells<'_> {
                         .map(|a| leave(a, c[a].saturating_sub(k), c[a] + k))
                         .fold(f64::INFINITY, f64::min);
                     if out >= t1 {
-                        return runs;
+                        break;
                     }
                     // Just inside the cube, if that is past this cell and the position
                     // rounds to a cell of the cube.
                     let tj = out - margin;
                     let to = m.cell_of((o + d * tj).to_array());
                     if tj > exit && (0..3).all(|a| to[a].abs_diff(c[a]) <= k) {
-                        (t, c) = (tj, to);
+                        (t, c, at) = (tj, to, m.linear(to));
                         next = std::array::from_fn(|a| leave(a, c[a], c[a]));
                         continue;
                     }
                 }
             }
             if exit >= t1 {
-                return runs;
+                break;
             }
             t = exit;
             let ci = c[a] as isize + dir[a];
             if ci < 0 || ci as usize >= m.cells[a] {
-                return runs;
+                break;
             }
             c[a] = ci as usize;
+            at = at.wrapping_add_signed(dir[a] * stride[a] as isize);
             next[a] += delta[a];
         }
+        if let Some(last) = open {
+            runs.push(last);
+        }
+        runs
     }
 }
 

@@ -138,6 +138,7 @@ fn segment_or_empty(t0: f64, t1: f64, step: f64, k: f64) -> (f64, f64) {
 
 /// The numbers of the segments of `[t0, t1]` whose sample may lie in one of `runs` (sorted,
 /// disjoint), as merged ranges; one segment of slack on each side of a run.
+#[inline(always)]
 fn lattice_ranges(
     t0: f64,
     t1: f64,
@@ -266,7 +267,10 @@ impl<S: Into<Sample>, F: Fn(f64) -> S> Source for FnSource<F> {
     }
 }
 
-/// [`march_in`] of a [`Source`].
+/// [`march_in`] of a [`Source`]. The fixed-step integrators' march is always inlined, so
+/// that a renderer's per-ray loop compiled for AVX2 takes it with it; the others are
+/// [`march_variable`].
+#[inline(always)]
 pub fn march_source(
     s: &MarchSettings,
     t0: f64,
@@ -278,14 +282,30 @@ pub fn march_source(
     if !(t1 > t0) {
         return true;
     }
-    let fixed = |step: f64, at: f64, acc: &mut Accumulator| {
-        march_fixed(s, step, at, t0, t1, runs, acc, source)
-    };
+    match s.integrator {
+        Integrator::Exact => march_fixed(s, s.step, 0.5, t0, t1, runs, acc, source),
+        Integrator::Reference => {
+            let step = s.step / REFERENCE_SUBSTEPS as f64;
+            march_fixed(s, step, 0.5, t0, t1, runs, acc, source)
+        }
+        Integrator::Riemann => march_fixed(s, s.step, 0.0, t0, t1, runs, acc, source),
+        Integrator::Preintegrated if s.table.is_none() => {
+            march_fixed(s, s.step, 0.5, t0, t1, runs, acc, source)
+        }
+        _ => march_variable(s, (t0, t1), runs, acc, source),
+    }
+}
+
+/// [`march_source`] of the adaptive and preintegrated integrators (`t1 > t0`); with `runs`,
+/// each run on its own.
+fn march_variable(
+    s: &MarchSettings,
+    (t0, t1): (f64, f64),
+    runs: Option<&[(f64, f64)]>,
+    acc: &mut Accumulator,
+    source: &impl Source,
+) -> bool {
     match (s.integrator, s.order) {
-        (Integrator::Exact, _) => fixed(s.step, 0.5, acc),
-        (Integrator::Reference, _) => fixed(s.step / REFERENCE_SUBSTEPS as f64, 0.5, acc),
-        (Integrator::Riemann, _) => fixed(s.step, 0.0, acc),
-        (Integrator::Preintegrated, _) if s.table.is_none() => fixed(s.step, 0.5, acc),
         _ if runs.is_some() => {
             let clipped = runs
                 .into_iter()
@@ -338,6 +358,7 @@ pub fn march_source(
 
 /// Fixed steps of `step` with the sample at `at` (0 = front, 0.5 = midpoint) of each; with
 /// `runs`, only the segments [`lattice_ranges`] picks.
+#[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn march_fixed(
     s: &MarchSettings,

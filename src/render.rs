@@ -665,10 +665,12 @@ impl<F: Field> FrameSetup<'_, F> {
             table: self.table.as_ref(),
             kinks: &self.kinks,
         };
-        let runs = self
-            .skip
-            .as_ref()
-            .map(|cells| cells.runs(m.origin, m.dir, m.t0, m.t1));
+        // A match, not a closure: the walk is inlined here, compiled for AVX2 with the rest.
+        #[allow(clippy::manual_map)]
+        let runs = match &self.skip {
+            Some(cells) => Some(cells.runs(m.origin, m.dir, m.t0, m.t1)),
+            None => None,
+        };
         let runs = runs.as_deref();
         let mut acc = Accumulator::default();
         if self.overlays.has_surfaces() || !self.splits.is_empty() {
@@ -834,10 +836,16 @@ impl<F: Field> Source for RaySource<'_, F> {
             self.setup.lanes.as_ref().filter(|l| {
                 model == OpticalModel::EmissionAbsorption && tabulated == Some(l.step())
             });
-        let done = lanes.map_or(0, |l| {
-            let shade = (self.shading.as_ref()).map(|s| (s, self.ray.origin, self.ray.direction));
-            l.block(self.m.origin, self.m.dir, ts, dts, shade, out)
-        });
+        // A match, not `map_or`: the library function, left out of line, would be compiled
+        // without AVX2 around the kernel's call.
+        let done = match lanes {
+            Some(l) => {
+                let shade =
+                    (self.shading.as_ref()).map(|s| (s, self.ray.origin, self.ray.direction));
+                l.block(self.m.origin, self.m.dir, ts, dts, shade, out)
+            }
+            None => 0,
+        };
         segments_left(self, done, out, ts, dts, model, tabulated)
     }
 }

@@ -65,16 +65,17 @@ impl Shading {
 
     /// This shading along one ray (`to_eye` fixed), for many samples.
     pub fn for_ray<'a>(&'a self, lights: &'a [Light], to_eye: Vec3) -> RayShading<'a> {
-        let halves = lights
-            .iter()
-            .map(|light| match (self.model, light) {
+        // Pushed one at a time: `collect` into a SmallVec is a library call per ray.
+        let mut halves = smallvec::SmallVec::new();
+        for light in lights {
+            halves.push(match (self.model, light) {
                 (ShadingModel::BlinnPhong, Light::Directional { .. }) => {
                     let (l, _) = light.toward(Vec3::ZERO, false);
                     Some(half_vector(l, to_eye))
                 }
                 _ => None,
-            })
-            .collect();
+            });
+        }
         RayShading {
             shading: self,
             lights,
