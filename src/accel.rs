@@ -167,11 +167,14 @@ impl Macrocells {
         }
     }
 
-    /// The cell holding index position `p` (clamped to the grid of cells).
+    /// The cell holding index position `p` (clamped to the grid of cells). The position is
+    /// truncated through i64, one instruction before AVX-512 (it saturates at 2^63 - 1, which
+    /// clamps to the last cell as well).
     #[inline]
     fn cell_of(&self, p: [f64; 3]) -> [usize; 3] {
         std::array::from_fn(|a| {
-            (((p[a].max(0.0) as usize) + self.offset[a]) >> self.shift).min(self.cells[a] - 1)
+            let i = p[a].max(0.0) as i64 as usize;
+            ((i + self.offset[a]) >> self.shift).min(self.cells[a] - 1)
         })
     }
 

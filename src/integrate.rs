@@ -602,17 +602,25 @@ unsafe fn composite_block_avx2(
     if long & all != all {
         return composite_block(acc, block, early_termination);
     }
-    // One at a time until the first non-empty segment gives the depth.
+    // Before the ray's depth is known (the transmittance is still 1), the empty segments,
+    // which `push_back` passes over, are found by one compare each; the first other one
+    // gives the depth.
     let mut first = 0;
-    while acc.depth == f64::INFINITY {
-        let Some(&segment) = segments.get(first) else {
+    if acc.depth == f64::INFINITY {
+        let empty = _mm256_setr_pd(0.0, 0.0, 0.0, 1.0);
+        let is_empty = |s: &Segment| {
+            // SAFETY: a Segment is four f64 (`Segment::as_f64s`).
+            let s = unsafe { _mm256_loadu_pd(s.as_f64s().as_ptr()) };
+            _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_EQ_OQ>(s, empty)) == 0b1111
+        };
+        let Some(j) = segments.iter().position(|s| !is_empty(s)) else {
             return true;
         };
-        acc.push_back(segment, ts[first]);
+        acc.push_back(segments[j], ts[j]);
         if acc.transmittance < early_termination {
             return false;
         }
-        first += 1;
+        first = j + 1;
     }
     let r = acc.radiance;
     let mut radiance = _mm256_setr_pd(r.x, r.y, r.z, 0.0);
@@ -2125,8 +2133,19 @@ mod tests {
                 if u < 0.2 {
                     continue; // empty
                 }
-                let c = Vec3::new(next() as f32, next() as f32 * 3.0, next() as f32);
-                block.segments[j] = Segment::absorbing(c, next() * next());
+                // Segments that are not empty with one part of the empty one: black and
+                // absorbing (no radiance), emitting and clear (transmittance 1).
+                block.segments[j] = if u < 0.3 {
+                    Segment::absorbing(Vec3::ZERO, next())
+                } else if u < 0.4 {
+                    Segment {
+                        radiance: DVec3::new(0.0, next(), 0.0),
+                        transmittance: 1.0,
+                    }
+                } else {
+                    let c = Vec3::new(next() as f32, next() as f32 * 3.0, next() as f32);
+                    Segment::absorbing(c, next() * next())
+                };
                 if round % 7 == 0 && u > 0.9 {
                     block.dts[j] = 0.0;
                 }
