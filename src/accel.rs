@@ -340,15 +340,28 @@ impl VisibleCells<'_> {
         let mut t = t0;
         // The last run, which the next visible cell may extend.
         let mut open: Option<(f64, f64)> = None;
+        // Axis `$a` one cell on (the walk ends where it leaves the grid); every index of
+        // the walk's arrays a constant, so that they stay in registers.
+        macro_rules! advance {
+            ($a:literal) => {{
+                let ci = c[$a] as isize + dir[$a];
+                if ci < 0 || ci as usize >= m.cells[$a] {
+                    break;
+                }
+                c[$a] = ci as usize;
+                at = at.wrapping_add_signed(dir[$a] * stride[$a] as isize);
+                next[$a] += delta[$a];
+            }};
+        }
         loop {
-            let a = if next[0] <= next[1] && next[0] <= next[2] {
-                0
+            let (a, boundary) = if next[0] <= next[1] && next[0] <= next[2] {
+                (0, next[0])
             } else if next[1] <= next[2] {
-                1
+                (1, next[1])
             } else {
-                2
+                (2, next[2])
             };
-            let exit = next[a].min(t1);
+            let exit = boundary.min(t1);
             match self.distance[at] {
                 0 => {
                     let (ta, tb) = ((t - margin).max(t0), (exit + margin).min(t1));
@@ -385,13 +398,11 @@ impl VisibleCells<'_> {
                 break;
             }
             t = exit;
-            let ci = c[a] as isize + dir[a];
-            if ci < 0 || ci as usize >= m.cells[a] {
-                break;
+            match a {
+                0 => advance!(0),
+                1 => advance!(1),
+                _ => advance!(2),
             }
-            c[a] = ci as usize;
-            at = at.wrapping_add_signed(dir[a] * stride[a] as isize);
-            next[a] += delta[a];
         }
         if let Some(last) = open {
             runs.push(last);
