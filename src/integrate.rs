@@ -604,18 +604,23 @@ unsafe fn composite_block_avx2(
     }
     // Before the ray's depth is known (the transmittance is still 1), the empty segments,
     // which `push_back` passes over, are found by one compare each; the first other one
-    // gives the depth.
+    // gives the depth. (A loop, not `position` with a closure: a library function the
+    // compiler may leave out of line, compiled without AVX2.)
     let mut first = 0;
     if acc.depth == f64::INFINITY {
         let empty = _mm256_setr_pd(0.0, 0.0, 0.0, 1.0);
-        let is_empty = |s: &Segment| {
+        let mut j = 0;
+        loop {
+            let Some(segment) = segments.get(j) else {
+                return true;
+            };
             // SAFETY: a Segment is four f64 (`Segment::as_f64s`).
-            let s = unsafe { _mm256_loadu_pd(s.as_f64s().as_ptr()) };
-            _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_EQ_OQ>(s, empty)) == 0b1111
-        };
-        let Some(j) = segments.iter().position(|s| !is_empty(s)) else {
-            return true;
-        };
+            let s = unsafe { _mm256_loadu_pd(segment.as_f64s().as_ptr()) };
+            if _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_EQ_OQ>(s, empty)) != 0b1111 {
+                break;
+            }
+            j += 1;
+        }
         acc.push_back(segments[j], ts[j]);
         if acc.transmittance < early_termination {
             return false;
