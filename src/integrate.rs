@@ -282,18 +282,15 @@ pub fn march_source(
     if !(t1 > t0) {
         return true;
     }
-    match s.integrator {
-        Integrator::Exact => march_fixed(s, s.step, 0.5, t0, t1, runs, acc, source),
-        Integrator::Reference => {
-            let step = s.step / REFERENCE_SUBSTEPS as f64;
-            march_fixed(s, step, 0.5, t0, t1, runs, acc, source)
-        }
-        Integrator::Riemann => march_fixed(s, s.step, 0.0, t0, t1, runs, acc, source),
-        Integrator::Preintegrated if s.table.is_none() => {
-            march_fixed(s, s.step, 0.5, t0, t1, runs, acc, source)
-        }
-        _ => march_variable(s, (t0, t1), runs, acc, source),
-    }
+    // The step and the sample's place in each segment: one inlined `march_fixed` for all.
+    let (step, at) = match s.integrator {
+        Integrator::Exact => (s.step, 0.5),
+        Integrator::Reference => (s.step / REFERENCE_SUBSTEPS as f64, 0.5),
+        Integrator::Riemann => (s.step, 0.0),
+        Integrator::Preintegrated if s.table.is_none() => (s.step, 0.5),
+        _ => return march_variable(s, (t0, t1), runs, acc, source),
+    };
+    march_fixed(s, step, at, t0, t1, runs, acc, source)
 }
 
 /// [`march_source`] of the adaptive and preintegrated integrators (`t1 > t0`); with `runs`,
@@ -603,7 +600,8 @@ unsafe fn composite_block_avx2(
         return composite_block(acc, block, early_termination);
     }
     // Before the ray's depth is known (the transmittance is still 1), the empty segments,
-    // which `push_back` passes over, are found by one compare each; the first other one
+    // which `push_back` passes over ([`Segment::is_empty`]: radiance 0, transmittance 1),
+    // are found by one vector compare each; the first other one
     // gives the depth. (A loop, not `position` with a closure: a library function the
     // compiler may leave out of line, compiled without AVX2.)
     let mut first = 0;
