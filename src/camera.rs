@@ -91,6 +91,12 @@ impl Camera {
 }
 
 impl RayGenerator {
+    /// The eye, when every ray starts there (perspective), as [`RayGenerator::ray`] gives
+    /// it.
+    pub fn eye(&self) -> Option<DVec3> {
+        (self.projection == Projection::Perspective).then_some(self.position)
+    }
+
     /// The ray through the centre of pixel (`x`, `y`).
     #[inline]
     pub fn ray(&self, x: u32, y: u32) -> Ray {

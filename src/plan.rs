@@ -144,6 +144,9 @@ pub struct Plan {
     pub clip: ClipSpec,
     /// Scalar clipping, slices and isosurfaces (per-frame copies live in FrameParams).
     pub overlays: Overlays,
+    /// The frames' classification table, built again only when the transfer function or
+    /// the step changes.
+    pub class_tables: crate::transfer::ClassTableCache,
 }
 
 impl Plan {
@@ -226,6 +229,7 @@ impl Plan {
             scattering,
             clip,
             overlays,
+            class_tables: Default::default(),
         };
         if plan.settings.compat == Compat::Vtk {
             crate::vtkcompat::check(scene, &plan)?;

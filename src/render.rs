@@ -295,6 +295,8 @@ enum Shadows<'a, F> {
 struct FrameSetup<'a, F> {
     classifier: &'a Classifier<'a, F>,
     index_from_world: DAffine3,
+    /// A perspective frame's eye in index space (transformed once): every ray's origin.
+    eye: Option<DVec3>,
     index_max: DVec3,
     clipping: &'a Clipping,
     step: f64,
@@ -353,7 +355,7 @@ fn render_with<F: Field>(
         field,
         transfer: &frame.transfer,
         // Full segments (adaptive: pieces) take their opacity from the table.
-        table: ClassTable::build(
+        table: plan.class_tables.table(
             &frame.transfer,
             tabulated_length(plan.settings.integrator, frame.step).filter(|_| {
                 plan.settings.blend != Blend::Additive
@@ -441,6 +443,7 @@ fn render_with<F: Field>(
         )
     })
     .flatten();
+    let rays = frame.camera.rays(w, h);
     let setup = FrameSetup {
         lanes,
         splits,
@@ -449,6 +452,7 @@ fn render_with<F: Field>(
         overlays: &overlays,
         classifier: &classifier,
         index_from_world,
+        eye: rays.eye().map(|e| index_from_world.transform_point3(e)),
         index_max: geometry.index_max(),
         clipping: &frame.clipping,
         step: frame.step,
@@ -471,7 +475,6 @@ fn render_with<F: Field>(
             PreintegrationTable::build(&frame.transfer, model, frame.step, TABLE_RESOLUTION)
         }),
     };
-    let rays = frame.camera.rays(w, h);
     if let Some(list) = only {
         // Jobs of a tile's worth of pixels (see the tiles below).
         let pixels: Vec<Pixel> = list
@@ -609,7 +612,14 @@ impl<F: Field> FrameSetup<'_, F> {
     /// Integrates one primary ray; also its nominal samples ([`nominal_samples`]).
     #[inline(always)]
     fn trace(&self, ray: Ray) -> (Pixel, u64) {
-        let interval = ray_interval(&self.index_from_world, self.index_max, self.clipping, &ray);
+        let ifw = &self.index_from_world;
+        let interval = match self.eye {
+            Some(eye) => {
+                let dir = ifw.transform_vector3(ray.direction);
+                ray_interval_in(eye, dir, self.index_max, self.clipping, &ray)
+            }
+            None => ray_interval(ifw, self.index_max, self.clipping, &ray),
+        };
         let Some((origin, dir, t0, t1)) = interval else {
             let background = Pixel {
                 rgba: [self.background.x, self.background.y, self.background.z, 0.0],
@@ -885,6 +895,18 @@ pub fn ray_interval(
 ) -> Option<(DVec3, DVec3, f64, f64)> {
     let origin = index_from_world.transform_point3(ray.origin);
     let dir = index_from_world.transform_vector3(ray.direction);
+    ray_interval_in(origin, dir, index_max, clipping, ray)
+}
+
+/// [`ray_interval`] of `ray`, given in index space as `origin` and `dir`.
+#[inline(always)]
+fn ray_interval_in(
+    origin: DVec3,
+    dir: DVec3,
+    index_max: DVec3,
+    clipping: &Clipping,
+    ray: &Ray,
+) -> Option<(DVec3, DVec3, f64, f64)> {
     let (t0, t1) = clip_to_box(origin, dir, index_max)?;
     let (t0, t1) = clipping.clip(ray, t0, t1)?;
     Some((origin, dir, t0, t1))

@@ -8,6 +8,7 @@
 
 use crate::integrate::opacity;
 use glam::Vec3;
+use std::sync::{Arc, Mutex};
 
 /// A piecewise-linear function of the scalar value with `N` outputs.
 #[derive(Clone, Debug, PartialEq)]
@@ -270,6 +271,13 @@ pub const CLASS_TABLE_TOLERANCE: f32 = 1e-6;
 #[derive(Clone, Debug)]
 pub struct ClassTable<'a> {
     transfer: &'a TransferFunction,
+    bins: Arc<Bins>,
+}
+
+/// A [`ClassTable`]'s bins, shared by the frames that use the same table
+/// ([`ClassTableCache`]).
+#[derive(Debug)]
+struct Bins {
     lo: f64,
     per_bin: f64,
     /// Per bin, then per sub-bin of the refined bins ([`FINE_BINS`] each, in bin order):
@@ -279,6 +287,43 @@ pub struct ClassTable<'a> {
     bins: Vec<[f32; 10]>,
     /// Per bin: where its sub-bins start in `bins` (0: not refined).
     refined: Vec<u32>,
+}
+
+/// The last [`ClassTable`] built, reused while the transfer function and the step stay the
+/// same (the frames of an animation whose transfer function is not keyframed, and a bench's
+/// repeated renders); clones share it.
+#[derive(Clone, Debug, Default)]
+pub struct ClassTableCache(Arc<Mutex<Option<CachedTable>>>);
+
+/// A [`ClassTableCache`] entry: what the table was built for (the step by its bits), and the
+/// bins (None: no table).
+type CachedTable = (TransferFunction, Option<u64>, Option<Arc<Bins>>);
+
+impl ClassTableCache {
+    /// [`ClassTable::build`] of `transfer` and `step`, from the cache when it was the last
+    /// one built.
+    pub fn table<'a>(
+        &self,
+        transfer: &'a TransferFunction,
+        step: Option<f64>,
+    ) -> Option<ClassTable<'a>> {
+        let key = step.map(f64::to_bits);
+        let lock = || self.0.lock().unwrap_or_else(|e| e.into_inner());
+        let hit = match &*lock() {
+            Some((t, s, bins)) if t == transfer && *s == key => Some(bins.clone()),
+            _ => None,
+        };
+        // Built outside the lock: frames rendered at once do not wait for each other.
+        let bins = hit.unwrap_or_else(|| {
+            let bins = Bins::tabulate(transfer, step).map(Arc::new);
+            *lock() = Some((transfer.clone(), key, bins.clone()));
+            bins
+        });
+        Some(ClassTable {
+            transfer,
+            bins: bins?,
+        })
+    }
 }
 
 /// The bin of bin position `u` (from bin `i`, `i <= u < i + 1`): `i`, or its sub-bin where
@@ -356,6 +401,32 @@ impl<'a> ClassTable<'a> {
     /// None when the transfer function needs the gradient or has no value range to tabulate.
     /// With `step`, the bins also hold the opacity of a segment `step` long.
     pub fn build(transfer: &'a TransferFunction, step: Option<f64>) -> Option<ClassTable<'a>> {
+        Some(ClassTable {
+            transfer,
+            bins: Arc::new(Bins::tabulate(transfer, step)?),
+        })
+    }
+
+    /// The bin of `v` and the fraction of it where `v` lies: a sub-bin where the bin is
+    /// refined; None outside the table (and for NaN).
+    #[inline(always)]
+    fn locate(&self, v: f32) -> Option<(usize, f32)> {
+        let t = &*self.bins;
+        // In f64: an f32 bin position would be off by up to 1/2048 of a bin.
+        let u = (v as f64 - t.lo) * t.per_bin;
+        // Also false for NaN; values outside the nodes go to the exact path.
+        if !(u >= 0.0 && u < CLASS_TABLE_BINS as f64) {
+            return None;
+        }
+        // SAFETY: 0 <= u < CLASS_TABLE_BINS (not NaN), so truncation is exact.
+        let i = unsafe { u.to_int_unchecked::<u32>() } as usize;
+        Some(refine(&t.refined, i, u))
+    }
+}
+
+impl Bins {
+    /// [`ClassTable::build`]'s bins.
+    fn tabulate(transfer: &TransferFunction, step: Option<f64>) -> Option<Bins> {
         if transfer.needs_gradient() {
             return None;
         }
@@ -388,37 +459,23 @@ impl<'a> ClassTable<'a> {
                 }
             }
         }
-        Some(ClassTable {
-            transfer,
+        Some(Bins {
             lo,
             per_bin: 1.0 / h,
             bins,
             refined,
         })
     }
+}
 
-    /// The bin of `v` and the fraction of it where `v` lies: a sub-bin where the bin is
-    /// refined; None outside the table (and for NaN).
-    #[inline(always)]
-    fn locate(&self, v: f32) -> Option<(usize, f32)> {
-        // In f64: an f32 bin position would be off by up to 1/2048 of a bin.
-        let u = (v as f64 - self.lo) * self.per_bin;
-        // Also false for NaN; values outside the nodes go to the exact path.
-        if !(u >= 0.0 && u < CLASS_TABLE_BINS as f64) {
-            return None;
-        }
-        // SAFETY: 0 <= u < CLASS_TABLE_BINS (not NaN), so truncation is exact.
-        let i = unsafe { u.to_int_unchecked::<u32>() } as usize;
-        Some(refine(&self.refined, i, u))
-    }
-
+impl ClassTable<'_> {
     /// [`TransferFunction::classify`] of `v`, within [`CLASS_TABLE_TOLERANCE`], and the
     /// opacity of a segment of the table's step (NaN when unknown: no step, or not
     /// tabulated for `v`), within [`CLASS_TABLE_TOLERANCE`] (relative).
     #[inline(always)]
     pub fn classify(&self, v: f32) -> (Vec3, f32, f32) {
         if let Some((i, f)) = self.locate(v) {
-            let b = &self.bins[i];
+            let b = &self.bins.bins[i];
             if !b[7].is_nan() {
                 let lerp = |start: usize, change: usize| b[start] + b[change] * f;
                 let color = Vec3::new(lerp(0, 4), lerp(1, 5), lerp(2, 6));
@@ -433,24 +490,20 @@ impl<'a> ClassTable<'a> {
     /// sub-bins, and where each bin's sub-bins start (their layout is in [`ClassTable`]),
     /// for [`crate::lanes`].
     pub(crate) fn parts(&self) -> (&TransferFunction, f64, f64, &[Bin], &[u32]) {
-        (
-            self.transfer,
-            self.lo,
-            self.per_bin,
-            &self.bins,
-            &self.refined,
-        )
+        let t = &*self.bins;
+        (self.transfer, t.lo, t.per_bin, &t.bins, &t.refined)
     }
 
     /// The share of the value range interpolated (not exact), for tests and docs.
     pub fn interpolated_share(&self) -> f64 {
         let n = CLASS_TABLE_BINS;
         let interpolated = |b: &[Bin]| b.iter().filter(|b| !b[7].is_nan()).count() as f64;
-        let fine = |i: usize| match self.refined[i] as usize {
+        let t = &*self.bins;
+        let fine = |i: usize| match t.refined[i] as usize {
             0 => 0.0,
-            at => interpolated(&self.bins[at..at + FINE_BINS]) / FINE_BINS as f64,
+            at => interpolated(&t.bins[at..at + FINE_BINS]) / FINE_BINS as f64,
         };
-        (interpolated(&self.bins[..n]) + (0..n).map(fine).sum::<f64>()) / n as f64
+        (interpolated(&t.bins[..n]) + (0..n).map(fine).sum::<f64>()) / n as f64
     }
 }
 
@@ -633,6 +686,40 @@ mod tests {
         let mut g = tf.clone();
         g.gradient_opacity = Some(Piecewise::new(&[(0.0, [1.0])]).unwrap());
         assert!(ClassTable::build(&g, None).is_none());
+    }
+
+    #[test]
+    fn class_table_cache_rebuilds_only_for_a_new_function_or_step() {
+        let tf = steep_ramp(0.02);
+        let cache = ClassTableCache::default();
+        let bins = |t: Option<ClassTable>| t.map(|t| t.bins);
+        let first = bins(cache.table(&tf, Some(0.5))).unwrap();
+        // The same function (an equal copy) and step: the same bins, not built again.
+        let again = bins(cache.table(&tf.clone(), Some(0.5))).unwrap();
+        assert!(Arc::ptr_eq(&first, &again));
+        // Another step, another function, no step: built again, as a fresh build.
+        let moved = tf.remapped(1.0, 0.25);
+        for (f, step) in [(&tf, Some(0.25)), (&moved, Some(0.5)), (&tf, None)] {
+            let got = bins(cache.table(f, step)).unwrap();
+            assert!(!Arc::ptr_eq(&first, &got), "{step:?}");
+            let want = bins(ClassTable::build(f, step)).unwrap();
+            assert_eq!(got.bins.len(), want.bins.len());
+            let same = |a: &[f32; 10], b: &[f32; 10]| {
+                a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+            };
+            assert!(got.bins.iter().zip(&want.bins).all(|(a, b)| same(a, b)));
+            assert_eq!(got.refined, want.refined);
+        }
+        // A function with no table (gradient opacity): none, and then none from the cache.
+        let mut g = tf.clone();
+        g.gradient_opacity = Some(Piecewise::new(&[(0.0, [1.0])]).unwrap());
+        assert!(cache.table(&g, Some(0.5)).is_none());
+        assert!(cache.table(&g, Some(0.5)).is_none());
+        // Shared by clones: a clone's lookup of the last table hits.
+        let shared = cache.clone();
+        let first = bins(shared.table(&tf, Some(0.5))).unwrap();
+        let again = bins(cache.table(&tf, Some(0.5))).unwrap();
+        assert!(Arc::ptr_eq(&first, &again));
     }
 
     #[test]
