@@ -243,7 +243,9 @@ impl<'a> TableLanes<'a> {
         // Per half of the lanes (f64): the bin position u = (v - lo) per_bin, whether it is
         // in the table (false for NaN), its bin (clamped so that every lane reads a bin) and
         // the fraction (u - bin) as f32; and whether the length is the step's
-        // (`tabulates`: |dt - step| <= 1e-9 step).
+        // (`tabulates`: |dt - step| <= 1e-9 step). `inside` also needs a length > 0: past a
+        // ray's end the padding lanes (length 0) are not segments, and without this they
+        // would be most of the lanes left to `with_extinction` (one call per ray's end).
         let half = |v: __m128, dt: __m256d| {
             let u = _mm256_mul_pd(
                 _mm256_sub_pd(_mm256_cvtps_pd(v), _mm256_set1_pd(lo)),
@@ -265,8 +267,9 @@ impl<'a> TableLanes<'a> {
                 _mm256_sub_pd(dt, _mm256_set1_pd(self.step)),
             );
             let full = _mm256_cmp_pd::<_CMP_LE_OQ>(off, _mm256_set1_pd(1e-9 * self.step));
+            let long = _mm256_cmp_pd::<_CMP_GT_OQ>(dt, _mm256_setzero_pd());
             (
-                _mm256_movemask_pd(inside) as u32,
+                _mm256_movemask_pd(_mm256_and_pd(inside, long)) as u32,
                 _mm256_movemask_pd(_mm256_and_pd(inside, full)) as u32,
                 bin,
                 f,
@@ -346,7 +349,7 @@ impl<'a> TableLanes<'a> {
         let tabulated = done;
         let rest = (in_hi << 4 | in_lo) & !tabulated;
         if rest != 0 {
-            done |= self.with_extinction(rest, &rows, dts);
+            done |= self.with_extinction(rest, &rows);
         }
         if let (Some((shading, wo, wd)), Some((points, m))) = (shader, self.gradients) {
             // The scalar path shades where the extinction is positive, with the gradient
@@ -435,14 +438,11 @@ impl<'a> TableLanes<'a> {
         done
     }
 
-    /// Of the lanes `rest`, those of a length > 0 whose row has an extinction (not NaN).
+    /// Of the lanes `rest`, those whose row has an extinction (not NaN).
     #[cold]
     #[inline(never)]
-    fn with_extinction(&self, rest: u32, rows: &[usize; LANES], dts: &[f64; LANES]) -> u32 {
-        // The lengths > 0 first, without a branch per lane: past a ray's end the padding
-        // lanes (length 0) are most of `rest`.
-        let long = (0..LANES).fold(0, |m, j| m | u32::from(dts[j] > 0.0) << j);
-        lanes_in(rest & long)
+    fn with_extinction(&self, rest: u32, rows: &[usize; LANES]) -> u32 {
+        lanes_in(rest)
             .filter(|&j| !self.sigma[rows[j]][1].is_nan())
             .fold(0, |m, j| m | 1 << j)
     }
