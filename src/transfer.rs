@@ -315,7 +315,7 @@ impl ClassTableCache {
         };
         // Built outside the lock: frames rendered at once do not wait for each other.
         let bins = hit.unwrap_or_else(|| {
-            let bins = Bins::tabulate(transfer, step).map(Arc::new);
+            let bins = ClassTable::build(transfer, step).map(|t| t.bins);
             *lock() = Some((transfer.clone(), key, bins.clone()));
             bins
         });
