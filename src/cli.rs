@@ -2,7 +2,7 @@
 //! library. `volbatch scene.toml` is short for `volbatch render scene.toml`.
 
 use crate::error::{Error, Result};
-use crate::farm::parse_frames;
+use crate::job::farm::parse_frames;
 use crate::plan::{output_pattern, Plan};
 use crate::scene::Scene;
 use clap::{Parser, Subcommand};
@@ -66,7 +66,7 @@ pub enum Command {
     Bench(BenchArgs),
 }
 
-/// `volbatch bench [--quick] [--vtk]` (see [`crate::bench`], docs/performance.md).
+/// `volbatch bench [--quick] [--vtk]` (see [`crate::tools::bench`], docs/performance.md).
 #[derive(Debug, clap::Args)]
 pub struct BenchArgs {
     /// Only the 256^3, step 0.5, 2-thread scenes (plus the feature rows and the ceiling).
@@ -137,8 +137,8 @@ pub struct RenderArgs {
     #[arg(long)]
     pub output: Option<String>,
     /// Progress output: a bar on a terminal, JSON lines on stdout otherwise (auto).
-    #[arg(long, value_enum, default_value_t = crate::progress::ProgressMode::Auto)]
-    pub progress: crate::progress::ProgressMode,
+    #[arg(long, value_enum, default_value_t = crate::job::progress::ProgressMode::Auto)]
+    pub progress: crate::job::progress::ProgressMode,
     /// Do not write the manifest JSON next to the frames.
     #[arg(long)]
     pub no_manifest: bool,
@@ -157,7 +157,7 @@ pub struct RenderArgs {
     pub quiet: bool,
 }
 
-/// `volbatch converge scene.toml [--frame N]` (see [`crate::converge`], docs/accuracy.md).
+/// `volbatch converge scene.toml [--frame N]` (see [`crate::tools::converge`], docs/accuracy.md).
 #[derive(Debug, clap::Args)]
 pub struct ConvergeArgs {
     pub scene: PathBuf,
@@ -195,14 +195,14 @@ pub struct ConvergeArgs {
     pub vtk: bool,
 }
 
-/// `volbatch diff A.exr B.exr ...` (see [`crate::diff`] for the metrics and the decision).
+/// `volbatch diff A.exr B.exr ...` (see [`crate::tools::diff`] for the metrics and the decision).
 #[derive(Debug, clap::Args)]
 pub struct DiffArgs {
     pub a: PathBuf,
     pub b: PathBuf,
     /// The figure --fail and --warn apply to.
-    #[arg(long, value_enum, default_value_t = crate::diff::Metric::Max)]
-    pub metric: crate::diff::Metric,
+    #[arg(long, value_enum, default_value_t = crate::tools::diff::Metric::Max)]
+    pub metric: crate::tools::diff::Metric,
     /// Failure threshold (max: per-pixel channel difference, default 1e-6; rmse: RMS;
     /// psnr/ssim: the minimum; without it only max fails).
     #[arg(long)]
@@ -260,7 +260,11 @@ pub fn run(cli: Cli) -> Result<u8> {
         Command::Render(args) => render(args).map(|()| 0),
         Command::PixelHash { files } => {
             for f in &files {
-                println!("{}  {}", crate::manifest::exr_pixels_hash(f)?, f.display());
+                println!(
+                    "{}  {}",
+                    crate::output::manifest::exr_pixels_hash(f)?,
+                    f.display()
+                );
             }
             Ok(0)
         }
@@ -272,7 +276,7 @@ pub fn run(cli: Cli) -> Result<u8> {
             exposure,
         } => {
             let inputs: Vec<&std::path::Path> = inputs.iter().map(PathBuf::as_path).collect();
-            crate::preview::contact_sheet(&inputs, &output, exposure, 4).map(|()| 0)
+            crate::tools::png::contact_sheet(&inputs, &output, exposure, 4).map(|()| 0)
         }
         Command::Info { file, isolate } => {
             if isolate {
@@ -287,14 +291,14 @@ pub fn run(cli: Cli) -> Result<u8> {
             Ok(0)
         }
         Command::Bench(args) => {
-            let opts = crate::bench::BenchOptions {
+            let opts = crate::tools::bench::BenchOptions {
                 quick: args.quick,
                 vtk: args.vtk,
                 runs: args.runs,
                 out_dir: args.out,
                 only: args.only,
             };
-            print!("{}", crate::bench::run(&opts)?);
+            print!("{}", crate::tools::bench::run(&opts)?);
             Ok(0)
         }
         Command::Convert(args) => {
@@ -358,7 +362,7 @@ fn convert(args: &ConvertArgs) -> Result<()> {
 
 fn converge(args: ConvergeArgs) -> Result<()> {
     use crate::scene::Integrator;
-    let mut opts = crate::converge::ConvergeOptions::new(args.scene);
+    let mut opts = crate::tools::converge::ConvergeOptions::new(args.scene);
     opts.frame = args.frame;
     opts.out_dir = args.out;
     opts.steps = args.steps;
@@ -384,14 +388,14 @@ fn converge(args: ConvergeArgs) -> Result<()> {
     {
         return Err(Error::usage("--steps and --tolerances must be positive"));
     }
-    let report = crate::converge::run(&opts)?;
-    print!("{}", crate::converge::to_table(&report));
+    let report = crate::tools::converge::run(&opts)?;
+    print!("{}", crate::tools::converge::to_table(&report));
     Ok(())
 }
 
 /// `volbatch diff`: prints the report and returns the exit code (0..4, as OIIO idiff).
 fn diff(args: DiffArgs) -> u8 {
-    use crate::diff::{compare, exceeds, Metric, Planes, Verdict};
+    use crate::tools::diff::{compare, exceeds, Metric, Planes, Verdict};
     let read = |p: &std::path::Path| crate::output::read_exr(p).map(|i| Planes::from_exr(&i));
     let (a, b) = match (read(&args.a), read(&args.b)) {
         (Ok(a), Ok(b)) => (a, b),
@@ -414,7 +418,7 @@ fn diff(args: DiffArgs) -> u8 {
         Ok(s) => s,
         Err(e) => {
             eprintln!("volbatch: error: {}: {e}", args.a.display());
-            return if matches!(e, crate::diff::DiffError::SizeMismatch { .. }) {
+            return if matches!(e, crate::tools::diff::DiffError::SizeMismatch { .. }) {
                 3
             } else {
                 4
@@ -422,9 +426,9 @@ fn diff(args: DiffArgs) -> u8 {
         }
     };
     if let Some(out) = &args.out {
-        let written = crate::diff::abs_difference(&a, &b)
+        let written = crate::tools::diff::abs_difference(&a, &b)
             .map_err(|e| crate::Error::usage(e.to_string()))
-            .and_then(|d| crate::diff::write_planes(out, &d));
+            .and_then(|d| crate::tools::diff::write_planes(out, &d));
         if let Err(e) = written {
             eprintln!("volbatch: error: {}", e.message);
             return 4;
@@ -448,7 +452,7 @@ fn diff(args: DiffArgs) -> u8 {
         Verdict::Ok
     };
     println!("{} vs {}", args.a.display(), args.b.display());
-    println!("{}", crate::diff::report(&stats));
+    println!("{}", crate::tools::diff::report(&stats));
     println!(
         "{}",
         match verdict {
@@ -461,7 +465,7 @@ fn diff(args: DiffArgs) -> u8 {
 }
 
 fn render(args: RenderArgs) -> Result<()> {
-    use crate::farm::{parse_split_index, Split};
+    use crate::job::farm::{parse_split_index, Split};
     let scene = Scene::load(&args.scene)?;
     // The job's frames first: a time-varying source loads the file of the first one.
     let all_frames = match &args.frames {
@@ -535,7 +539,7 @@ fn render(args: RenderArgs) -> Result<()> {
         frames,
         resume: args.resume,
         progress: if args.quiet {
-            crate::progress::ProgressMode::None
+            crate::job::progress::ProgressMode::None
         } else {
             args.progress
         },
@@ -553,7 +557,7 @@ fn render(args: RenderArgs) -> Result<()> {
 /// first, then replaced by the refined one); prints the timings to stderr.
 fn preview(plan: &Plan, frames: &[i64], args: &RenderArgs, pool: &rayon::ThreadPool) -> Result<()> {
     use crate::output::{write_frame, FrameMeta};
-    let opts = crate::preview_render::PreviewOptions {
+    let opts = crate::render::preview::PreviewOptions {
         level: args.preview_level,
         threshold: args.preview_threshold,
     };
@@ -570,7 +574,7 @@ fn preview(plan: &Plan, frames: &[i64], args: &RenderArgs, pool: &rayon::ThreadP
         let meta = |seconds: f64| FrameMeta::of(plan, f, params.step, seconds);
         let mut written = Ok(());
         let (film, stats) = pool.install(|| {
-            crate::preview_render::render_preview(plan, &volume, &params, opts, |first| {
+            crate::render::preview::render_preview(plan, &volume, &params, opts, |first| {
                 written = write_frame(&path, first, &meta(0.0));
             })
         });

@@ -6,7 +6,7 @@
 //! `1 - (1 - a)^(dt / unit_distance) = 1 - exp(-sigma_t dt)`. Values outside the nodes
 //! clamp to the end nodes; two nodes at the same value make a vertical step.
 
-use crate::integrate::opacity;
+use crate::render::integrate::opacity;
 use glam::Vec3;
 use std::sync::{Arc, Mutex};
 
@@ -265,7 +265,7 @@ pub const CLASS_TABLE_TOLERANCE: f32 = 1e-6;
 /// its nodes, instead of being evaluated exactly at every sample.
 ///
 /// Built for a nominal step `dt`, the table also interpolates the opacity `1 - exp(-sigma_t
-/// dt)` of a segment `dt` long (what [`crate::integrate::Segment::new`] computes with an
+/// dt)` of a segment `dt` long (what [`crate::render::integrate::Segment::new`] computes with an
 /// `exp`), in the interpolated bins whose midpoint it meets within
 /// [`CLASS_TABLE_TOLERANCE`] (relative); elsewhere that opacity is unknown (NaN).
 #[derive(Clone, Debug)]
@@ -328,7 +328,7 @@ impl ClassTableCache {
 
 /// The bin of bin position `u` (from bin `i`, `i <= u < i + 1`): `i`, or its sub-bin where
 /// it is refined (`refined` as in [`ClassTable`]), and the fraction of it where `u` lies;
-/// the scalar path and [`crate::lanes`] both take it, for the same bits.
+/// the scalar path and [`crate::render::kernel`] both take it, for the same bits.
 #[inline(always)]
 pub(crate) fn refine(refined: &[u32], i: usize, u: f64) -> (usize, f32) {
     match refined[i] as usize {
@@ -488,7 +488,7 @@ impl ClassTable<'_> {
 
     /// The transfer function, the bins' first value, bins per value unit, the bins and
     /// sub-bins, and where each bin's sub-bins start (their layout is in [`ClassTable`]),
-    /// for [`crate::lanes`].
+    /// for [`crate::render::kernel`].
     pub(crate) fn parts(&self) -> (&TransferFunction, f64, f64, &[Bin], &[u32]) {
         let t = &*self.bins;
         (self.transfer, t.lo, t.per_bin, &t.bins, &t.refined)
@@ -724,7 +724,7 @@ mod tests {
 
     #[test]
     fn steep_ramps_are_refined_not_left_exact() {
-        use crate::integrate::Segment;
+        use crate::render::integrate::Segment;
         use crate::scene::OpticalModel::EmissionAbsorption as EA;
         // Its extinction -ln(1 - a) / u curves too much for whole bins within the tolerance.
         let tf = steep_ramp(0.02);
@@ -758,7 +758,7 @@ mod tests {
 
     #[test]
     fn class_table_step_opacity_agrees_with_segment_new() {
-        use crate::integrate::Segment;
+        use crate::render::integrate::Segment;
         use crate::scene::OpticalModel::EmissionAbsorption as EA;
         // Thin to nearly opaque segments: opacity 0.001..0.95 per unit distance, a
         // vertical step, steps of a tenth to twice the unit distance.

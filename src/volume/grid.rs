@@ -40,7 +40,7 @@ pub trait Field: Sync {
         (self.sample(p), self.gradient(p))
     }
 
-    /// This field as a trilinear grid the vector kernels sample ([`crate::lanes`]).
+    /// This field as a trilinear grid the vector kernels sample ([`crate::render::kernel`]).
     fn lane_grid(&self) -> Option<avx2::LaneGrid<'_>> {
         None
     }

@@ -369,7 +369,7 @@ pub struct Volume {
     pub data: VoxelData,
     pub stats: ValueStats,
     /// Min/max macrocells for empty-space skipping, built on first use.
-    macrocells: std::sync::OnceLock<crate::accel::Macrocells>,
+    macrocells: std::sync::OnceLock<crate::render::skip::Macrocells>,
     /// Index-space gradients at the grid points, built on first use by shading or
     /// gradient opacity (None: over [`GRADIENT_BYTES_LIMIT`]).
     gradients: std::sync::OnceLock<Option<Vec<glam::Vec4>>>,
@@ -421,9 +421,10 @@ impl Volume {
     }
 
     /// The volume's min/max macrocells (built once, on first use).
-    pub fn macrocells(&self) -> &crate::accel::Macrocells {
-        self.macrocells
-            .get_or_init(|| crate::with_grid!(self, g => crate::accel::Macrocells::build(&g)))
+    pub fn macrocells(&self) -> &crate::render::skip::Macrocells {
+        self.macrocells.get_or_init(
+            || crate::with_grid!(self, g => crate::render::skip::Macrocells::build(&g)),
+        )
     }
 
     /// The finite value range, or (0, 0) when no voxel is finite.

@@ -45,7 +45,7 @@ pub struct SparseVolume {
     /// Tile values; tile 0 is the background.
     tiles: Vec<f32>,
     /// One macrocell per brick: (min, max) of every value a sample in it can read.
-    macrocells: crate::accel::Macrocells,
+    macrocells: crate::render::skip::Macrocells,
     max: Vec3,
     /// Offset to the +1 neighbour along each axis (0 on an axis of one point).
     step: [usize; 3],
@@ -208,7 +208,12 @@ impl SparseBuilder {
             slots: self.slots,
             leaves: self.leaves,
             tiles: self.tiles,
-            macrocells: crate::accel::Macrocells::from_ranges([1; 3], 3, [0; 3], vec![(0.0, 0.0)]),
+            macrocells: crate::render::skip::Macrocells::from_ranges(
+                [1; 3],
+                3,
+                [0; 3],
+                vec![(0.0, 0.0)],
+            ),
             max,
             step,
         };
@@ -363,7 +368,7 @@ impl SparseVolume {
                 }
             }
         }
-        self.macrocells = crate::accel::Macrocells::from_ranges(
+        self.macrocells = crate::render::skip::Macrocells::from_ranges(
             self.bricks,
             BRICK.trailing_zeros(),
             self.shift,
@@ -401,7 +406,7 @@ impl SparseVolume {
     }
 
     /// The bricks as macrocells, for empty-space skipping.
-    pub fn macrocells(&self) -> &crate::accel::Macrocells {
+    pub fn macrocells(&self) -> &crate::render::skip::Macrocells {
         &self.macrocells
     }
 }

@@ -3,8 +3,8 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use volbatch::anim::frame_params;
-use volbatch::film::Film;
 use volbatch::plan::Plan;
+use volbatch::render::film::Film;
 use volbatch::render::render_frame;
 use volbatch::scene::Scene;
 

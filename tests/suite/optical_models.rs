@@ -1,7 +1,7 @@
 //! The optical models, blend modes, compositing orders and shading against closed forms.
 
 use crate::common::{plan, render};
-use volbatch::film::Film;
+use volbatch::render::film::Film;
 
 /// A homogeneous box spanning [-1, 1]^3 seen orthographically along -z; `extra` is
 /// appended (more [render] keys, lights, scattering ...).

@@ -119,7 +119,7 @@ colormap = "viridis"
 range = [0.0, 1.0]
 "#;
     let film = render(&plan(&scene(9, 0.5, body)), 0);
-    let cmap = volbatch::overlay::Colormap::named("viridis").unwrap();
+    let cmap = volbatch::render::overlay::Colormap::named("viridis").unwrap();
     for (i, p) in film.pixels.iter().enumerate() {
         let v = 0.5 + 0.5 * px(i, 9);
         let want = cmap.eval(v as f32);
@@ -233,7 +233,7 @@ specular = 0.0
             &format!("early_termination = 0.0\norder = \"{order}\""),
         );
         let p = render(&plan(&text), 0).pixels[0];
-        let gray = volbatch::overlay::Colormap::named("gray")
+        let gray = volbatch::render::overlay::Colormap::named("gray")
             .unwrap()
             .eval(0.5)
             .x as f64;
@@ -294,7 +294,7 @@ fn empty_space_skipping_changes_no_pixel() {
         };
         let (with_plan, without_plan) = (make("true"), make("false"));
         // Skipping has something to skip: some macrocells are invisible.
-        let visible = volbatch::accel::VisibleRanges::of(&with_plan.transfer, None).unwrap();
+        let visible = volbatch::render::skip::VisibleRanges::of(&with_plan.transfer, None).unwrap();
         let cells = with_plan
             .volume
             .macrocells()

@@ -8,8 +8,8 @@ use crate::common::{box_scene, plan, render, scratch};
 use glam::{DVec3, Vec3};
 use libm::erf;
 use proptest::prelude::*;
-use volbatch::film::Film;
-use volbatch::integrate::{
+use volbatch::render::film::Film;
+use volbatch::render::integrate::{
     march, Accumulator, MarchSettings, PreintegrationTable, Sample, TABLE_RESOLUTION,
 };
 use volbatch::scene::{Integrator, OpticalModel, Order};
@@ -374,7 +374,7 @@ background = [0.1, 0.1, 0.1]
 }
 
 fn rmse(a: &Film, b: &Film) -> f64 {
-    volbatch::converge::film_error(a, b).0
+    volbatch::tools::converge::film_error(a, b).0
 }
 
 #[test]
@@ -401,7 +401,7 @@ fn each_integrator_converges_at_its_expected_order_on_a_smooth_field() {
                 )
             })
             .collect();
-        let slope = volbatch::converge::loglog_slope(&xy);
+        let slope = volbatch::tools::converge::loglog_slope(&xy);
         eprintln!("{}: {xy:?} slope {slope:.2}", integrator.name());
         if !(slope > lo && slope < hi) {
             failures.push(format!(

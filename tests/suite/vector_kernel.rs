@@ -85,7 +85,7 @@ fn quantised(p: &Plan, shift: f64, wrap: Wrap) -> Plan {
 }
 
 /// The frame's channels as bits.
-fn bits(f: &volbatch::film::Film) -> Vec<u32> {
+fn bits(f: &volbatch::render::film::Film) -> Vec<u32> {
     f.pixels
         .iter()
         .flat_map(|x| x.rgba.into_iter().chain([x.depth]))
@@ -110,7 +110,7 @@ const PHONG: &str = "[shading]\nmodel = \"phong\"\ntwo_sided = false\nspecular_p
 
 #[test]
 fn lane_grids_render_the_scalar_paths_bits() {
-    if !volbatch::lanes::available() {
+    if !volbatch::render::kernel::available() {
         eprintln!("skipped: this CPU has no AVX2, so only the scalar path runs");
         return;
     }

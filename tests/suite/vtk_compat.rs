@@ -4,7 +4,7 @@
 //! The comparison with VTK's own images is tests/suite/vtk_reference.rs.
 
 use crate::common::{plan, plan_error, render};
-use volbatch::film::Film;
+use volbatch::render::film::Film;
 
 /// A constant box spanning [-1, 1]^3 (9^3 points), seen orthographically along -z from
 /// z = 5; `near` is the near clipping distance.

@@ -10,10 +10,10 @@ use crate::common::repo;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 use volbatch::anim::frame_params;
-use volbatch::diff::{compare, exceeds, Metric, Planes, Stats};
 use volbatch::plan::Plan;
 use volbatch::render::render_frame;
 use volbatch::scene::Scene;
+use volbatch::tools::diff::{compare, exceeds, Metric, Planes, Stats};
 
 /// `reference/<scene>/tolerance.toml`: every threshold given must hold.
 #[derive(Debug, Deserialize)]
@@ -119,14 +119,14 @@ fn check(scene_name: &str, frame: i64, reference: &Path) -> Result<Stats, String
     let _ = std::fs::create_dir_all(&out);
     let name = |what: &str| out.join(format!("{what}_{frame:04}.exr"));
     let mut written = vec![];
-    if volbatch::diff::write_planes(&name("volbatch"), &ours).is_ok() {
+    if volbatch::tools::diff::write_planes(&name("volbatch"), &ours).is_ok() {
         written.push(name("volbatch"));
     }
     if std::fs::copy(reference, name("vtk")).is_ok() {
         written.push(name("vtk"));
     }
-    if let Ok(d) = volbatch::diff::abs_difference(&ours, &theirs) {
-        if volbatch::diff::write_planes(&name("diff"), &d).is_ok() {
+    if let Ok(d) = volbatch::tools::diff::abs_difference(&ours, &theirs) {
+        if volbatch::tools::diff::write_planes(&name("diff"), &d).is_ok() {
             written.push(name("diff"));
         }
     }
@@ -198,7 +198,7 @@ fn every_reference_folder_says_how_it_was_made() {
 
 #[test]
 fn diff_cli_exit_codes_follow_idiff() {
-    use volbatch::diff::write_planes;
+    use volbatch::tools::diff::write_planes;
     let dir = crate::common::scratch("diff_cli_exit_codes");
     let flat = |w: usize, h: usize, v: f32| {
         Planes::from_rgba(w, h, std::iter::repeat_n([v, v, v, 1.0], w * h))

@@ -1,10 +1,10 @@
 //! Trilinear sampling of f32 and 8- and 16-bit integer grids at [`LANES`] positions along a
 //! ray with AVX2 (one gather per x pair of corners), bit-identical to
 //! [`GridView::trilinear`]: per lane the same IEEE operations in the same order (no fused
-//! multiply-add), so frames do not depend on the CPU. [`crate::lanes`] builds on it.
+//! multiply-add), so frames do not depend on the CPU. [`crate::render::kernel`] builds on it.
 
 use super::GridView;
-use crate::integrate::LANES;
+use crate::render::integrate::LANES;
 use crate::volume::{ScalarType, Voxel};
 #[cfg(target_arch = "x86_64")]
 use std::arch::x86_64::*;

@@ -4,7 +4,7 @@
 //! and the tests.
 
 use crate::error::{Error, Result};
-use crate::film::Film;
+use crate::render::film::Film;
 use exr::prelude::*;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -419,7 +419,7 @@ pub fn read_exr(path: &Path) -> Result<ExrImage> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::film::Pixel;
+    use crate::render::film::Pixel;
 
     #[test]
     fn frames_round_trip_with_attributes_and_no_temp_left() {

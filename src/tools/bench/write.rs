@@ -2,8 +2,8 @@
 //! `[output] compression`, on 1 and 2 threads, against the exr crate's own writer, in CPU
 //! and wall seconds, with the file sizes.
 
-use crate::film::Film;
 use crate::output::{encode_frame, encode_with_exr_crate, FrameMeta};
+use crate::render::film::Film;
 use crate::scene::Compression;
 use std::time::Instant;
 
@@ -37,7 +37,7 @@ fn time(
         walls.push(t.elapsed().as_secs_f64());
     }
     let cpu = (process_cpu_seconds() - cpu0) / runs as f64;
-    Ok((crate::bench::median(&mut walls), cpu, size))
+    Ok((crate::tools::bench::median(&mut walls), cpu, size))
 }
 
 /// The table (markdown) for `film`, rendered in `render_seconds` on 1 thread; `meta` is the

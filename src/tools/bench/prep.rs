@@ -3,8 +3,8 @@
 //! first frame, point gradients for the first shaded one), timed on the bench's 256^3
 //! Marschner-Lobb grid as float32 and quantised to uint16 (a CT scan's usual type).
 
-use crate::accel::Macrocells;
-use crate::bench::{median, timed_runs};
+use crate::render::skip::Macrocells;
+use crate::tools::bench::{median, timed_runs};
 use crate::volume::grid::GridView;
 use crate::volume::procedural::Procedural;
 use crate::volume::{Geometry, ValueStats, Voxel, VoxelData};

@@ -9,22 +9,24 @@
 //! gradient opacity or scattering never computes a gradient. Each pixel depends only on
 //! its own ray, so the frame is bit-identical for any thread count.
 
-use crate::accel::{VisibleCells, VisibleRanges};
 use crate::anim::FrameParams;
-use crate::camera::{Ray, RayGenerator};
-use crate::clip::Clipping;
-use crate::film::{Film, Pixel};
-use crate::integrate::Segment;
-use crate::integrate::{
+use crate::plan::{Plan, Scattering, VolumeSource};
+use crate::render::camera::{Ray, RayGenerator};
+use crate::render::clip::Clipping;
+use crate::render::film::{Film, Pixel};
+use crate::render::integrate::Segment;
+use crate::render::integrate::{
     march_source, segment_count, segments, segments_left, tabulated_length, Accumulator,
     MarchSettings, PreintegrationTable, Sample, Source, LANES, TABLE_RESOLUTION,
 };
-use crate::lanes::TableLanes;
-use crate::overlay::{cell_cubic, cell_gradient, cubic_roots, walk_cells, Overlays, ScalarClip};
-use crate::plan::{Plan, Scattering, VolumeSource};
-use crate::scatter::{choose_shadow_method, Extinction, ShadowRays, TransmittanceGrid};
+use crate::render::kernel::TableLanes;
+use crate::render::overlay::{
+    cell_cubic, cell_gradient, cubic_roots, walk_cells, Overlays, ScalarClip,
+};
+use crate::render::scatter::{choose_shadow_method, Extinction, ShadowRays, TransmittanceGrid};
+use crate::render::shade::{world_gradient_matrix, Light, RayShading, Shading};
+use crate::render::skip::{VisibleCells, VisibleRanges};
 use crate::scene::{Blend, Integrator, Interpolation, OpticalModel, Order, ShadowMethod};
-use crate::shade::{world_gradient_matrix, Light, RayShading, Shading};
 use crate::transfer::{ClassTable, TransferFunction};
 use crate::volume::grid::{Field, Nearest, Tricubic, Trilinear, TrilinearWithGradients};
 use crate::volume::procedural::Procedural;
@@ -74,7 +76,7 @@ fn render_some(
 ) -> (Film, u64) {
     if plan.settings.compat == crate::scene::Compat::Vtk {
         // VTK's mapper traces every ray of the frame.
-        let film = crate::vtkcompat::render(plan, volume, frame);
+        let film = crate::render::vtk::render(plan, volume, frame);
         return match only {
             None => {
                 let samples = nominal_samples(volume.geometry(), frame, film.width, film.height);
@@ -323,7 +325,7 @@ struct FrameSetup<'a, F> {
     overlays: &'a Overlays,
     /// Empty-space skipping: the macrocells that may hold visible values.
     skip: Option<VisibleCells<'a>>,
-    /// Blocks of segments in vector code ([`crate::lanes`]), where the frame is an
+    /// Blocks of segments in vector code ([`crate::render::kernel`]), where the frame is an
     /// unclipped emission-absorption composite (unshaded or shaded, unlit by scattering) of
     /// a trilinear grid (f32, 8- or 16-bit integers) by a fixed-step integrator front to
     /// back, with a class table (so no gradient opacity), and the CPU has AVX2.
@@ -1056,7 +1058,7 @@ impl<F: Field> FrameSetup<'_, F> {
         }
         // Isosurfaces, and the boundaries of hard scalar clip ranges: transparent split
         // points, so that no segment straddles a boundary and clipping is exact.
-        let mut targets: Vec<(f64, Option<&crate::overlay::Isosurface>)> = self
+        let mut targets: Vec<(f64, Option<&crate::render::overlay::Isosurface>)> = self
             .overlays
             .isosurfaces
             .iter()
@@ -1074,7 +1076,7 @@ impl<F: Field> FrameSetup<'_, F> {
             let shading = self.shading.unwrap_or(SURFACE_SHADING);
             let tolerance = 1e-9 * (m.t1 - m.t0).max(1e-300);
             let mut add =
-                |t: f64, gradient_index: Vec3, iso: Option<&crate::overlay::Isosurface>| {
+                |t: f64, gradient_index: Vec3, iso: Option<&crate::render::overlay::Isosurface>| {
                     let Some(iso) = iso else {
                         hits.push(SurfaceHit {
                             t,

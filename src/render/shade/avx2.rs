@@ -1,9 +1,9 @@
 //! [`RayShading::shade`] of [`LANES`] samples of a ray at once with AVX2: per lane the same
 //! IEEE operations in the same order as the scalar code (no fused multiply-add, `powi`'s
-//! squaring order), so shaded frames do not depend on the CPU. [`crate::lanes`] calls it.
+//! squaring order), so shaded frames do not depend on the CPU. [`crate::render::kernel`] calls it.
 
 use super::{Light, RayShading};
-use crate::integrate::LANES;
+use crate::render::integrate::LANES;
 use crate::scene::ShadingModel;
 use crate::volume::grid::avx2::each3;
 use std::arch::x86_64::*;
@@ -166,7 +166,7 @@ fn power(x: __m256, p: f32, mask: __m256) -> __m256 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::shade::Shading;
+    use crate::render::shade::Shading;
     use glam::Vec3;
 
     /// Every lane is the scalar shading's colour, bit for bit, for each model, one and two
@@ -174,7 +174,7 @@ mod tests {
     /// are zero, tiny, huge, NaN or facing away.
     #[test]
     fn lanes_shade_as_the_scalar_code() {
-        if !crate::lanes::available() {
+        if !crate::render::kernel::available() {
             eprintln!("skipped: this CPU has no AVX2 (the scalar path is the only one)");
             return;
         }

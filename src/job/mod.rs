@@ -17,13 +17,16 @@
 //! - A frame that fails (panic, write error, unreadable volume file) is reported and the
 //!   others still render.
 
+pub mod farm;
+pub mod progress;
+
 use crate::anim::{check_frame, frame_params};
 use crate::error::{Error, Result};
-use crate::farm::{frame_is_complete, Split};
-use crate::manifest::{exr_pixels_hash, file_hash, film_pixels_hash, FrameEntry, Manifest};
+use crate::job::farm::{frame_is_complete, Split};
+use crate::job::progress::{Progress, ProgressMode};
+use crate::output::manifest::{exr_pixels_hash, file_hash, film_pixels_hash, FrameEntry, Manifest};
 use crate::output::{encode_frame, FrameMeta};
 use crate::plan::{load_file, Plan, VolumeSource};
-use crate::progress::{Progress, ProgressMode};
 use crate::render::render_counted;
 use crate::volume::procedural::Procedural;
 use rayon::prelude::*;
@@ -217,7 +220,7 @@ pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
             error: None,
         })
         .collect();
-    let stale = crate::farm::remove_stale_temps(&plan.output, &opts.frames);
+    let stale = crate::job::farm::remove_stale_temps(&plan.output, &opts.frames);
     let mut todo = Vec::new();
     for (i, e) in entries.iter_mut().enumerate() {
         let path = PathBuf::from(&e.file);

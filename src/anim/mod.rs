@@ -7,15 +7,18 @@
 //! moves it; then each track writes its target; then the transfer function is remapped by
 //! `transfer.scale` / `transfer.shift`.
 
-use crate::camera::Camera;
-use crate::clip::Clipping;
+pub mod sequence;
+pub mod track;
+
+use crate::anim::track::{catmull_rom, Ease};
 use crate::error::Result;
-use crate::overlay::Overlays;
 use crate::plan::LightSpec;
 use crate::plan::Plan;
+use crate::render::camera::Camera;
+use crate::render::clip::Clipping;
+use crate::render::overlay::Overlays;
+use crate::render::shade::Light;
 use crate::scene::Scene;
-use crate::shade::Light;
-use crate::track::{catmull_rom, Ease};
 use crate::transfer::TransferFunction;
 use glam::{DQuat, DVec3};
 use serde::Deserialize;

@@ -11,8 +11,8 @@
 //! bit-identical; `volbatch pixel-hash FILE` prints it for any frame).
 
 use crate::error::{Error, Result};
-use crate::film::Film;
 use crate::output::{read_exr, write_atomically};
+use crate::render::film::Film;
 use serde::Serialize;
 use sha2::{Digest, Sha256};
 use std::path::Path;

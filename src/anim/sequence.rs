@@ -13,7 +13,7 @@
 //! it and keeps it while consecutive frames share it.
 
 use crate::error::{Error, Result};
-use crate::farm::OutputPattern;
+use crate::job::farm::OutputPattern;
 use crate::scene::Scene;
 use std::path::PathBuf;
 

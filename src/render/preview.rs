@@ -7,8 +7,8 @@
 //! [`crate::render::render_pixels`], which traces exactly as the full render does).
 
 use crate::anim::FrameParams;
-use crate::film::{Film, Pixel};
 use crate::plan::{Plan, VolumeSource};
+use crate::render::film::{Film, Pixel};
 use crate::render::render_pixels;
 use std::time::Instant;
 

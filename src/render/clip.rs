@@ -2,7 +2,7 @@
 //! planes (each keeps `dot(x - origin, normal) >= 0`), an axis-aligned crop box and the
 //! camera's near/far clipping range. All of them are convex, so a ray keeps one interval.
 
-use crate::camera::Ray;
+use crate::render::camera::Ray;
 use glam::DVec3;
 
 /// A half-space kept: the points x with `dot(x - origin, normal) >= 0`.

@@ -22,7 +22,7 @@ pub struct SceneFile {
     pub render: RenderSection,
     /// `[[track]]`: keyframed parameters (src/track.rs, docs/animation.md).
     #[serde(default)]
-    pub track: Vec<crate::track::TrackSection>,
+    pub track: Vec<crate::anim::track::TrackSection>,
     /// Gradient-based Phong shading; absent = unshaded.
     pub shading: Option<Spanned<ShadingSection>>,
     /// Lights for shading and single scattering; none = one headlight.

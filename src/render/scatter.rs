@@ -3,8 +3,8 @@
 //! function. Light transmittance comes from shadow rays or from a per-frame transmittance
 //! grid, whichever costs fewer samples (see [`ShadowMethod`]).
 
+use crate::render::shade::Light;
 use crate::scene::ShadowMethod;
-use crate::shade::Light;
 use crate::volume::grid::{Field, GridView, Trilinear};
 use glam::{DAffine3, DVec3, Vec3};
 use rayon::prelude::*;
@@ -46,7 +46,7 @@ pub trait Extinction: Sync {
 pub struct ShadowRays<'a, E> {
     pub extinction: &'a E,
     pub index_from_world: DAffine3,
-    pub clipping: &'a crate::clip::Clipping,
+    pub clipping: &'a crate::render::clip::Clipping,
     /// Segment length in world units.
     pub step: f64,
 }
@@ -61,7 +61,7 @@ impl<E: Extinction> ShadowRays<'_, E> {
                 (d.normalize_or_zero(), d.length())
             }
         };
-        let ray = crate::camera::Ray {
+        let ray = crate::render::camera::Ray {
             origin: x,
             direction: dir,
         };
@@ -76,7 +76,7 @@ impl<E: Extinction> ShadowRays<'_, E> {
             return 1.0;
         }
         let mut tau = 0.0f64;
-        for (tm, dt) in crate::integrate::segments(t0, t1, self.step) {
+        for (tm, dt) in crate::render::integrate::segments(t0, t1, self.step) {
             tau += self.extinction.sigma_t((o + d * tm).as_vec3()) as f64 * dt;
             if tau > 50.0 {
                 return 0.0;

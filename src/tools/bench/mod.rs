@@ -10,6 +10,9 @@
 //! ceiling microbenchmark, the frame-writing table of src/write_bench.rs and the table of
 //! the work done once per volume of src/prep_bench.rs (docs/performance.md).
 
+pub(crate) mod prep;
+pub(crate) mod write;
+
 use crate::anim::frame_params;
 use crate::error::{Error, Result};
 use crate::plan::{Plan, VolumeSource};
@@ -402,9 +405,9 @@ pub(crate) fn median(v: &mut [f64]) -> f64 {
 
 fn measure(spec: &Spec, dir: &Path, runs: usize) -> Result<Row> {
     let path = dir.join(format!("{}.toml", spec.slug()));
-    crate::accel::set_edge_for_bench(match spec.variant {
+    crate::render::skip::set_edge_for_bench(match spec.variant {
         Variant::Macrocell(edge) => edge,
-        _ => crate::accel::SIZE,
+        _ => crate::render::skip::SIZE,
     });
     let text = spec.toml();
     let write = |path: &Path, text: &str| {
@@ -464,7 +467,7 @@ fn measure(spec: &Spec, dir: &Path, runs: usize) -> Result<Row> {
 
 /// Times the VTK-comparable rows with scripts/bench_vtk.py (run from the repository root).
 fn run_vtk(rows: &mut [Row], runs: usize) -> std::result::Result<String, String> {
-    let python = crate::converge::vtk_python()
+    let python = crate::tools::converge::vtk_python()
         .ok_or("no Python venv (run scripts/setup from the repository root)")?;
     // Each scene and thread count once (the equal-error rows share the base rows' scenes).
     let mut args: Vec<String> = Vec::new();
@@ -538,12 +541,12 @@ impl Rng {
 /// renderer's 16x16 tiles are, in random directions, at 0.5-voxel steps), or at uniformly
 /// random positions.
 /// With `lanes`, the coherent rays take their samples eight at a time from the renderer's
-/// AVX2 sampler in a loop compiled for AVX2 ([`crate::lanes::ray_sum`]; NaN without AVX2).
+/// AVX2 sampler in a loop compiled for AVX2 ([`crate::render::kernel::ray_sum`]; NaN without AVX2).
 fn ceiling<T: Voxel>(data: &[T], n: usize, coherent: bool, lanes: bool) -> f64 {
     let field = Trilinear(GridView::new(data, [n, n, n]));
     let lane_grid = field
         .lane_grid()
-        .filter(|_| lanes && crate::lanes::available());
+        .filter(|_| lanes && crate::render::kernel::available());
     if lanes && lane_grid.is_none() {
         return f64::NAN;
     }
@@ -576,7 +579,8 @@ fn ceiling<T: Voxel>(data: &[T], n: usize, coherent: bool, lanes: bool) -> f64 {
                 };
                 let mut t = t0 + 0.25;
                 if let Some(g) = &lane_grid {
-                    let (s, n) = crate::lanes::ray_sum(g, o, d, (t, t1), 0.5).unwrap_or_default();
+                    let (s, n) =
+                        crate::render::kernel::ray_sum(g, o, d, (t, t1), 0.5).unwrap_or_default();
                     sum += s;
                     count += n;
                     continue;
@@ -663,7 +667,7 @@ fn writing(dir: &Path, runs: usize) -> Result<String> {
         (film, t.elapsed().as_secs_f64())
     });
     let meta = crate::output::FrameMeta::of(&plan, plan.frames[0], frame.step, seconds);
-    crate::write_bench::table(&film, &meta, seconds, runs)
+    crate::tools::bench::write::table(&film, &meta, seconds, runs)
         .map_err(|e| Error::usage(format!("bench: writing: {e}")))
 }
 
@@ -730,7 +734,7 @@ pub fn run(opts: &BenchOptions) -> Result<String> {
     }
     if let Some(every) = rows.iter().find(|r| r.spec.variant == Variant::EverySample) {
         // The sampler the renderer uses: the lanes where this CPU has them.
-        let label = if crate::lanes::available() {
+        let label = if crate::render::kernel::available() {
             LANE_CEILING
         } else {
             SCALAR_CEILING
@@ -747,7 +751,10 @@ pub fn run(opts: &BenchOptions) -> Result<String> {
             100.0 * every.samples_per_core() / c
         );
     }
-    t += &format!("\nMacrocell size: accel::SIZE = {}\n", crate::accel::SIZE);
+    t += &format!(
+        "\nMacrocell size: accel::SIZE = {}\n",
+        crate::render::skip::SIZE
+    );
     if opts
         .only
         .as_ref()
@@ -762,7 +769,7 @@ pub fn run(opts: &BenchOptions) -> Result<String> {
         .is_none_or(|o| "once per volume".contains(o.as_str()))
     {
         eprintln!("bench: work once per volume...");
-        t += &crate::prep_bench::table(opts.runs.max(1))
+        t += &crate::tools::bench::prep::table(opts.runs.max(1))
             .map_err(|e| Error::usage(format!("bench: once per volume: {e}")))?;
     }
     let md = opts.out_dir.join("bench.md");

@@ -17,12 +17,12 @@
 
 use crate::anim::FrameParams;
 use crate::error::Result;
-use crate::film::{Film, Pixel};
 use crate::plan::{LightSpec, Plan, VolumeSource};
+use crate::render::film::{Film, Pixel};
+use crate::render::shade::Light;
 use crate::scene::{
     Blend, Evaluate, Interpolation, OpticalModel, Order, Projection, Scene, ShadingModel,
 };
-use crate::shade::Light;
 use crate::transfer::{Opacity, TransferFunction};
 use crate::volume::{ScalarType, Volume, Voxel};
 use crate::with_voxels;
@@ -419,7 +419,7 @@ impl ShadeTables {
         decoded: &[[f32; 3]],
         lights: &[(DVec3, DVec3)],
         view: DVec3,
-        shading: &crate::shade::Shading,
+        shading: &crate::render::shade::Shading,
     ) -> ShadeTables {
         let (kd, ks, power) = (
             shading.diffuse as f64,
@@ -472,7 +472,7 @@ pub struct View {
 
 impl View {
     pub fn new(
-        camera: &crate::camera::Camera,
+        camera: &crate::render::camera::Camera,
         width: u32,
         height: u32,
         near: f64,
@@ -1251,7 +1251,7 @@ mod tests {
         // Orthographic view down -z of the voxel box [0, 8]^2 (x, y) spanning pixels
         // 8.25 .. 23.75 of a 32 x 32 image: pixels 9 ..= 22 are cast, 8 and 23 (centres
         // inside the silhouette) are the rim.
-        let camera = crate::camera::Camera {
+        let camera = crate::render::camera::Camera {
             projection: Projection::Orthographic,
             position: DVec3::new(4.0, 4.0, 20.0),
             focal_point: DVec3::new(4.0, 4.0, 0.0),

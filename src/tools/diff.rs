@@ -66,7 +66,7 @@ impl Planes {
         }
     }
 
-    /// An RGBA image from interleaved pixels (e.g. a [`crate::film::Film`]).
+    /// An RGBA image from interleaved pixels (e.g. a [`crate::render::film::Film`]).
     pub fn from_rgba(width: usize, height: usize, rgba: impl Iterator<Item = [f32; 4]>) -> Planes {
         let mut channels: Vec<Vec<_>> =
             (0..4).map(|_| Vec::with_capacity(width * height)).collect();

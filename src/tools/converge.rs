@@ -10,8 +10,8 @@
 
 use crate::anim::frame_params;
 use crate::error::{Error, Result};
-use crate::film::Film;
 use crate::plan::Plan;
+use crate::render::film::Film;
 use crate::render::render_frame;
 use crate::scene::{Integrator, Scene};
 use std::fmt::Write as _;
@@ -364,7 +364,7 @@ fn film_from_exr(img: &crate::output::ExrImage) -> Film {
         width: img.width as u32,
         height: img.height as u32,
         pixels: (0..r.len())
-            .map(|i| crate::film::Pixel {
+            .map(|i| crate::render::film::Pixel {
                 rgba: [r[i], g[i], b[i], a[i]],
                 depth: 0.0,
                 error: 0.0,

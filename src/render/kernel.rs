@@ -7,10 +7,10 @@
 //! not depend on the CPU). Lanes the table does not cover (exact bins and sub-bins, values
 //! outside it) are left to the scalar path.
 
-use crate::accel::VisibleRanges;
-use crate::integrate::{lanes_in, Segment, LANES};
+use crate::render::integrate::{lanes_in, Segment, LANES};
+use crate::render::shade::RayShading;
+use crate::render::skip::VisibleRanges;
 use crate::scene::OpticalModel;
-use crate::shade::RayShading;
 use crate::transfer::{refine, ClassTable, CLASS_TABLE_BINS, FINE_BINS};
 use crate::volume::grid::avx2::{self, each3, LaneGrid};
 use glam::{DVec3, Mat3, Vec4};
@@ -546,13 +546,13 @@ fn transpose8(m: [std::arch::x86_64::__m256; 8]) -> [std::arch::x86_64::__m256; 
 #[cfg(test)]
 fn scalar_segment(table: &ClassTable, v: f32, dt: f64, step: f64) -> Segment {
     let (color, sigma_t, step_opacity) = table.classify(v);
-    let sample = crate::integrate::Sample {
+    let sample = crate::render::integrate::Sample {
         color,
         sigma_t,
         value: v,
         step_opacity,
     };
-    crate::integrate::segment_for(OpticalModel::EmissionAbsorption, sample, dt, Some(step))
+    crate::render::integrate::segment_for(OpticalModel::EmissionAbsorption, sample, dt, Some(step))
 }
 
 #[cfg(test)]

@@ -2,15 +2,17 @@
 //! The Plan holds the loaded volume, the transfer function, the camera rig, the frame list
 //! and the resolved render settings; frames are evaluated from it by `anim`.
 
-use crate::camera::Camera;
-use crate::clip::ClipPlane;
 use crate::error::{Error, Result};
-use crate::farm::{parse_frames, OutputPattern};
-use crate::overlay::{Colormap, Contours, Isosurface, Overlays, ScalarClip, Slice, COLORMAP_NAMES};
-use crate::scatter::Phase;
+use crate::job::farm::{parse_frames, OutputPattern};
+use crate::render::camera::Camera;
+use crate::render::clip::ClipPlane;
+use crate::render::overlay::{
+    Colormap, Contours, Isosurface, Overlays, ScalarClip, Slice, COLORMAP_NAMES,
+};
+use crate::render::scatter::Phase;
+use crate::render::shade::{Light, Shading};
 use crate::scene::{self, Evaluate, Integrator, Interpolation, Scene, StepUnit};
 use crate::scene::{Blend, Compat, LightKind, OpticalModel, Order, PhaseKind, ShadowMethod};
-use crate::shade::{Light, Shading};
 use crate::transfer::{LevoyContour, Opacity, Piecewise, TransferFunction};
 use crate::volume::procedural::Procedural;
 use crate::volume::{Geometry, Volume};
@@ -48,7 +50,7 @@ impl VolumeSource {
     }
 
     /// Min/max macrocells for empty-space skipping (none for analytic fields).
-    pub fn macrocells(&self) -> Option<&crate::accel::Macrocells> {
+    pub fn macrocells(&self) -> Option<&crate::render::skip::Macrocells> {
         match self {
             VolumeSource::Grid(v) => Some(v.macrocells()),
             VolumeSource::Sparse(v) => Some(v.macrocells()),
@@ -127,10 +129,10 @@ pub struct Plan {
     pub transfer: TransferFunction,
     pub settings: RenderSettings,
     /// Keyframe tracks, applied in order by `anim::frame_params`.
-    pub tracks: Vec<crate::track::Track>,
+    pub tracks: Vec<crate::anim::track::Track>,
     /// Time-varying volume files (`plan.volume` then holds the file of the frame the plan
     /// was made for; the job loads the others).
-    pub volume_sequence: Option<crate::sequence::VolumeSequence>,
+    pub volume_sequence: Option<crate::anim::sequence::VolumeSequence>,
     /// The file `volume` was loaded from, for a time-varying source.
     pub volume_file: Option<PathBuf>,
     /// How a volume file is read (array and component), for loading sequence files later.
@@ -179,7 +181,7 @@ impl Plan {
             parse_frames(f.output.frames.get_ref()).map_err(|m| at(f.output.frames.span(), m))?;
         let output = output_pattern(scene, &f.output.path, frames.len())?;
 
-        let volume_sequence = crate::sequence::plan_sequence(scene)?;
+        let volume_sequence = crate::anim::sequence::plan_sequence(scene)?;
         let array_select = array_select(scene)?;
         let (volume, volume_file) = match &volume_sequence {
             None => (load_volume(scene)?, None),
@@ -200,9 +202,11 @@ impl Plan {
         check_integrator(scene, &settings, &transfer)?;
         let clip = clip_spec(scene)?;
         let overlays = overlays(scene, &volume)?;
-        let step_scale =
-            crate::track::step_scale(scene.file.render.step_unit, volume.geometry().min_spacing());
-        let tracks = crate::track::plan_tracks(scene, step_scale, camera.motion.table())?;
+        let step_scale = crate::anim::track::step_scale(
+            scene.file.render.step_unit,
+            volume.geometry().min_spacing(),
+        );
+        let tracks = crate::anim::track::plan_tracks(scene, step_scale, camera.motion.table())?;
 
         let scene_hash = Sha256::digest(scene.text.as_bytes())
             .iter()
@@ -232,7 +236,7 @@ impl Plan {
             class_tables: Default::default(),
         };
         if plan.settings.compat == Compat::Vtk {
-            crate::vtkcompat::check(scene, &plan)?;
+            crate::render::vtk::check(scene, &plan)?;
         }
         Ok(plan)
     }

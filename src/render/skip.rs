@@ -8,7 +8,7 @@
 //! margin; Catmull-Rom overshoot is added per frame when the scene uses tricubic), so
 //! skipping changes no pixel: a skipped sample would have classified to zero.
 
-use crate::overlay::ScalarClip;
+use crate::render::overlay::ScalarClip;
 use crate::transfer::{Opacity, TransferFunction};
 use crate::volume::grid::GridView;
 use crate::volume::Voxel;

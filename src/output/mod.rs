@@ -1,0 +1,6 @@
+//! Output files: EXR frames and the job's manifest.
+
+mod exr;
+pub mod manifest;
+
+pub use exr::*;
