@@ -1,8 +1,8 @@
 //! The command line: clap definitions and the dispatch from validated arguments to the
 //! library. `volbatch scene.toml` is short for `volbatch render scene.toml`.
 
+use crate::anim::frames::parse_frames;
 use crate::error::{Error, Result};
-use crate::job::farm::parse_frames;
 use crate::plan::{output_pattern, Plan};
 use crate::scene::Scene;
 use clap::{Parser, Subcommand};
@@ -361,7 +361,7 @@ fn convert(args: &ConvertArgs) -> Result<()> {
 }
 
 fn converge(args: ConvergeArgs) -> Result<()> {
-    use crate::scene::Integrator;
+    use crate::render::settings::Integrator;
     let mut opts = crate::tools::converge::ConvergeOptions::new(args.scene);
     opts.frame = args.frame;
     opts.out_dir = args.out;
@@ -520,10 +520,15 @@ fn render(args: RenderArgs) -> Result<()> {
     if args.dry_run {
         use std::io::Write;
         let mut out = std::io::stdout().lock();
+        let renderer = plan.renderer();
         for &f in &frames {
-            let p = crate::anim::frame_params(&plan, f);
+            let p = plan.frame(f);
             let mut v = crate::anim::to_json(&p);
             v["output"] = plan.output.path(f).display().to_string().into();
+            v["kernel"] = match renderer.vector_path(&plan.volume, &p) {
+                Ok(()) => "avx2".into(),
+                Err(why) => format!("scalar: {why}").into(),
+            };
             if let Err(m) = crate::anim::check_frame(&p) {
                 v["error"] = m.into();
             }
@@ -556,25 +561,26 @@ fn render(args: RenderArgs) -> Result<()> {
 /// `volbatch render --preview`: each frame progressively (the coarse image is written
 /// first, then replaced by the refined one); prints the timings to stderr.
 fn preview(plan: &Plan, frames: &[i64], args: &RenderArgs, pool: &rayon::ThreadPool) -> Result<()> {
-    use crate::output::{write_frame, FrameMeta};
+    use crate::output::write_frame;
     let opts = crate::render::preview::PreviewOptions {
         level: args.preview_level,
         threshold: args.preview_threshold,
     };
+    let renderer = plan.renderer();
     for &f in frames {
-        let params = crate::anim::frame_params(plan, f);
+        let params = plan.frame(f);
         crate::anim::check_frame(&params).map_err(|m| Error::usage(format!("frame {f}: {m}")))?;
         let volume = match (&params.volume_file, &plan.volume_file) {
             (Some(p), Some(q)) if p != q => pool
                 .install(|| crate::plan::load_file(p, &plan.array_select))
-                .map(crate::plan::VolumeSource::Grid)?,
+                .map(crate::volume::VolumeSource::Grid)?,
             _ => plan.volume.clone(),
         };
         let path = plan.output.path(f);
-        let meta = |seconds: f64| FrameMeta::of(plan, f, params.step, seconds);
+        let meta = |seconds: f64| plan.frame_meta(f, params.step, seconds);
         let mut written = Ok(());
         let (film, stats) = pool.install(|| {
-            crate::render::preview::render_preview(plan, &volume, &params, opts, |first| {
+            crate::render::preview::render_preview(&renderer, &volume, &params, opts, |first| {
                 written = write_frame(&path, first, &meta(0.0));
             })
         });
@@ -584,7 +590,7 @@ fn preview(plan: &Plan, frames: &[i64], args: &RenderArgs, pool: &rayon::ThreadP
             "volbatch: preview frame {f}: first image {:.3} s, refined {:.3} s, traced {:.1}% of pixels -> {}",
             stats.first_image_seconds,
             stats.total_seconds,
-            100.0 * stats.traced as f64 / (plan.width as f64 * plan.height as f64),
+            100.0 * stats.traced as f64 / (plan.render.width as f64 * plan.render.height as f64),
             path.display()
         );
     }

@@ -11,6 +11,7 @@ pub mod error;
 /// The OpenVDB C shim's bindings (feature `openvdb`).
 #[cfg(feature = "openvdb")]
 mod ffi;
+pub mod simd;
 pub mod transfer;
 pub mod volume;
 

@@ -8,50 +8,21 @@
 //! ease = "in-out"                  # "none" (default) | "in" | "out" | "in-out"
 //! ```
 //!
-//! In: [`TrackSection`] (serde mirror, in `SceneFile::track`). The planner resolves each into
-//! a [`Track`]: the target becomes a [`Target`] (a closed enum; an unknown name is an error at
-//! its span that lists the valid ones), the keys a [`Curve`]. Out: [`Track::apply`] writes the
-//! value at a frame into [`FrameParams`]. Nothing here does I/O.
+//! The scene's `[[track]]` tables are resolved by the planner into [`Track`]s: the target a
+//! [`Target`] (a closed enum), the keys a [`Curve`]. [`Track::apply`] writes the value at a
+//! frame into [`FrameParams`]. Nothing here does I/O.
 //!
 //! Adding a target: one [`Target`] variant (with its name in [`Target::ALL`] and its
 //! dimension in [`Target::dim`]), one arm in [`Target::apply`], one field in
 //! [`FrameParams`] that the renderer reads. See docs/animation.md.
 
-use crate::anim::FrameParams;
-use crate::error::Result;
-use crate::scene::{Scene, StepUnit};
+use crate::render::frame::FrameParams;
 use serde::Deserialize;
-use toml::Spanned;
-
-/// `[[track]]` as written.
-#[derive(Clone, Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct TrackSection {
-    /// The animated parameter, e.g. `"camera.fov"`.
-    pub target: Spanned<String>,
-    /// `[[frame, value], ...]`, frames strictly increasing (fractional frames allowed).
-    pub keys: Spanned<Vec<Key>>,
-    #[serde(default)]
-    pub interpolation: Interpolation,
-    #[serde(default)]
-    pub ease: Ease,
-}
-
-/// One key: `[frame, value]` or `[frame, [x, y, z]]`.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
-pub struct Key(pub f64, pub KeyValue);
-
-#[derive(Clone, Debug, Deserialize, PartialEq)]
-#[serde(untagged)]
-pub enum KeyValue {
-    Scalar(f64),
-    Vector(Vec<f64>),
-}
 
 /// How values between keys are computed.
 #[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
 #[serde(rename_all = "kebab-case")]
-pub enum Interpolation {
+pub enum KeyInterpolation {
     /// Straight lines between keys.
     #[default]
     Linear,
@@ -175,7 +146,7 @@ impl Target {
 pub struct Curve {
     pub frames: Vec<f64>,
     pub values: Vec<Vec<f64>>,
-    pub interpolation: Interpolation,
+    pub interpolation: KeyInterpolation,
     pub ease: Ease,
 }
 
@@ -184,7 +155,7 @@ impl Curve {
     pub fn new(
         frames: Vec<f64>,
         values: Vec<Vec<f64>>,
-        interpolation: Interpolation,
+        interpolation: KeyInterpolation,
         ease: Ease,
     ) -> Result<Curve, String> {
         if frames.is_empty() || frames.len() != values.len() {
@@ -232,9 +203,9 @@ impl Curve {
         let u = (f - self.frames[i]) / (self.frames[i + 1] - self.frames[i]);
         let (p1, p2) = (&self.values[i], &self.values[i + 1]);
         match self.interpolation {
-            Interpolation::Hold => p1.clone(),
-            Interpolation::Linear => lerp(p1, p2, u),
-            Interpolation::CatmullRom => {
+            KeyInterpolation::Hold => p1.clone(),
+            KeyInterpolation::Linear => lerp(p1, p2, u),
+            KeyInterpolation::CatmullRom => {
                 let p0 = match i {
                     0 => reflect(p1, p2),
                     _ => self.values[i - 1].clone(),
@@ -307,99 +278,11 @@ impl Track {
     }
 }
 
-/// Resolves `[[track]]` tables. `step_scale` converts `render.step` keys to world units
-/// (the smallest voxel spacing when `step_unit = "voxel"`). `moved_by` names the camera
-/// motion (`[camera.orbit]` / `[camera.path]`) that already sets the position, if any.
-pub fn plan_tracks(scene: &Scene, step_scale: f64, moved_by: Option<&str>) -> Result<Vec<Track>> {
-    let mut tracks: Vec<Track> = Vec::new();
-    for t in &scene.file.track {
-        let span = t.target.span();
-        let name = t.target.get_ref();
-        let target = Target::from_name(name).ok_or_else(|| {
-            let names: Vec<&str> = Target::ALL.iter().map(|(n, _)| *n).collect();
-            scene.error_at(
-                span.clone(),
-                format!(
-                    "unknown track target `{name}`; the targets are: {}",
-                    names.join(", ")
-                ),
-            )
-        })?;
-        if tracks.iter().any(|o| o.target == target) {
-            return Err(scene.error_at(span, format!("`{name}` has two tracks; merge their keys")));
-        }
-        if let (Target::CameraPosition, Some(motion)) = (target, moved_by) {
-            return Err(scene.error_at(
-                span,
-                format!("`camera.position` is already animated by {motion}; use one or the other"),
-            ));
-        }
-        let keys_span = t.keys.span();
-        let dim = target.dim();
-        let mut frames = Vec::new();
-        let mut values = Vec::new();
-        for (i, Key(frame, value)) in t.keys.get_ref().iter().enumerate() {
-            let v = match value {
-                KeyValue::Scalar(x) if dim == 1 => vec![*x],
-                KeyValue::Vector(v) if v.len() == dim => v.clone(),
-                _ => {
-                    let want = match dim {
-                        1 => "a number".to_string(),
-                        n => format!("a vector of {n} numbers"),
-                    };
-                    return Err(scene.error_at(
-                        keys_span,
-                        format!("key {i} of `{name}`: the value must be {want}"),
-                    ));
-                }
-            };
-            let ok = match target {
-                Target::CameraFov => v[0] > 0.0 && v[0] < 180.0,
-                Target::CameraParallelScale | Target::RenderStep | Target::TransferScale => {
-                    v[0] > 0.0
-                }
-                Target::CameraPosition
-                | Target::CameraFocalPoint
-                | Target::CameraUp
-                | Target::TransferShift => true,
-            };
-            if !ok {
-                let range = match target {
-                    Target::CameraFov => "in (0, 180) degrees",
-                    _ => "positive",
-                };
-                return Err(scene.error_at(
-                    keys_span,
-                    format!("key {i} of `{name}`: {} must be {range}", v[0]),
-                ));
-            }
-            let v = match target {
-                Target::RenderStep => vec![v[0] * step_scale],
-                _ => v,
-            };
-            frames.push(*frame);
-            values.push(v);
-        }
-        let curve = Curve::new(frames, values, t.interpolation, t.ease)
-            .map_err(|m| scene.error_at(keys_span, format!("`{name}`: {m}")))?;
-        tracks.push(Track { target, curve });
-    }
-    Ok(tracks)
-}
-
-/// The factor from `render.step` units to world units.
-pub fn step_scale(unit: StepUnit, min_spacing: f64) -> f64 {
-    match unit {
-        StepUnit::Voxel => min_spacing,
-        StepUnit::World => 1.0,
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn curve(keys: &[(f64, f64)], interpolation: Interpolation) -> Curve {
+    fn curve(keys: &[(f64, f64)], interpolation: KeyInterpolation) -> Curve {
         Curve::new(
             keys.iter().map(|k| k.0).collect(),
             keys.iter().map(|k| vec![k.1]).collect(),
@@ -411,11 +294,14 @@ mod tests {
 
     #[test]
     fn linear_hold_and_clamping() {
-        let c = curve(&[(0.0, 30.0), (24.0, 45.0)], Interpolation::Linear);
+        let c = curve(&[(0.0, 30.0), (24.0, 45.0)], KeyInterpolation::Linear);
         assert_eq!(c.eval(12.0), vec![37.5]);
         assert_eq!(c.eval(-5.0), vec![30.0]);
         assert_eq!(c.eval(100.0), vec![45.0]);
-        let h = curve(&[(0.0, 1.0), (10.0, 2.0), (20.0, 3.0)], Interpolation::Hold);
+        let h = curve(
+            &[(0.0, 1.0), (10.0, 2.0), (20.0, 3.0)],
+            KeyInterpolation::Hold,
+        );
         assert_eq!(h.eval(9.999), vec![1.0]);
         assert_eq!(h.eval(10.0), vec![2.0]);
         assert_eq!(h.eval(25.0), vec![3.0]);
@@ -424,14 +310,14 @@ mod tests {
     #[test]
     fn catmull_rom_passes_through_keys_and_is_linear_on_lines() {
         let keys = [(0.0, 0.0), (10.0, 5.0), (20.0, -3.0), (30.0, 8.0)];
-        let c = curve(&keys, Interpolation::CatmullRom);
+        let c = curve(&keys, KeyInterpolation::CatmullRom);
         for (f, v) in keys {
             assert!((c.eval(f)[0] - v).abs() < 1e-12, "at {f}");
         }
         // Collinear, equally spaced keys: the curve is the line itself.
         let line = curve(
             &[(0.0, 0.0), (1.0, 1.0), (2.0, 2.0), (3.0, 3.0)],
-            Interpolation::CatmullRom,
+            KeyInterpolation::CatmullRom,
         );
         for k in 0..=30 {
             let f = k as f64 / 10.0;
@@ -440,7 +326,7 @@ mod tests {
         // Equal neighbouring keys stay constant between them, without NaN.
         let flat = curve(
             &[(0.0, 1.0), (1.0, 1.0), (2.0, 4.0)],
-            Interpolation::CatmullRom,
+            KeyInterpolation::CatmullRom,
         );
         assert!((flat.eval(0.5)[0] - 1.0).abs() < 1e-9);
         assert!(flat.eval(1.5)[0].is_finite());
@@ -451,7 +337,7 @@ mod tests {
         assert_eq!(Ease::InOut.apply(0.5), 0.5);
         assert_eq!(Ease::In.apply(0.5), 0.25);
         assert_eq!(Ease::Out.apply(0.5), 0.75);
-        let mut c = curve(&[(0.0, 0.0), (10.0, 10.0)], Interpolation::Linear);
+        let mut c = curve(&[(0.0, 0.0), (10.0, 10.0)], KeyInterpolation::Linear);
         c.ease = Ease::InOut;
         assert!((c.eval(2.5)[0] - 10.0 * Ease::InOut.apply(0.25)).abs() < 1e-12);
         assert_eq!(c.eval(0.0), vec![0.0]);
@@ -463,11 +349,11 @@ mod tests {
         let bad = Curve::new(
             vec![0.0, 0.0],
             vec![vec![1.0], vec![2.0]],
-            Interpolation::Linear,
+            KeyInterpolation::Linear,
             Ease::None,
         );
         assert!(bad.unwrap_err().contains("must increase"));
-        assert!(Curve::new(vec![], vec![], Interpolation::Linear, Ease::None).is_err());
+        assert!(Curve::new(vec![], vec![], KeyInterpolation::Linear, Ease::None).is_err());
     }
 
     #[test]

@@ -20,15 +20,16 @@
 pub mod farm;
 pub mod progress;
 
-use crate::anim::{check_frame, frame_params};
+use crate::anim::check_frame;
 use crate::error::{Error, Result};
 use crate::job::farm::{frame_is_complete, Split};
 use crate::job::progress::{Progress, ProgressMode};
+use crate::output::encode_frame;
 use crate::output::manifest::{exr_pixels_hash, file_hash, film_pixels_hash, FrameEntry, Manifest};
-use crate::output::{encode_frame, FrameMeta};
-use crate::plan::{load_file, Plan, VolumeSource};
-use crate::render::render_counted;
+use crate::plan::{load_file, Plan};
+use crate::render::Renderer;
 use crate::volume::procedural::Procedural;
+use crate::volume::VolumeSource;
 use rayon::prelude::*;
 use serde_json::json;
 use std::path::PathBuf;
@@ -178,12 +179,12 @@ pub fn frames_in_flight(plan: &Plan, requested: usize) -> usize {
     if requested > 0 {
         return requested;
     }
-    let pixels = plan.width as u64 * plan.height as u64;
+    let pixels = plan.render.width as u64 * plan.render.height as u64;
     if pixels > SMALL_FRAME_PIXELS {
         return 1;
     }
     let mut k = rayon::current_num_threads().clamp(1, 8);
-    if plan.volume_sequence.is_some() {
+    if plan.animation.sequence.is_some() {
         let bytes = match &plan.volume {
             VolumeSource::Grid(v) => v.data.size_bytes().max(1),
             VolumeSource::Analytic { .. } => 1,
@@ -199,8 +200,7 @@ pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
     let start = Instant::now();
     // Every frame's parameters are checked before anything renders.
     for &f in &opts.frames {
-        check_frame(&frame_params(&plan, f))
-            .map_err(|m| Error::usage(format!("frame {f}: {m}")))?;
+        check_frame(&plan.frame(f)).map_err(|m| Error::usage(format!("frame {f}: {m}")))?;
     }
     let in_flight = frames_in_flight(&plan, opts.frames_in_flight);
     let progress = Progress::new(opts.progress, opts.frames.len());
@@ -214,9 +214,7 @@ pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
             seconds: None,
             file_sha256: None,
             pixels_sha256: None,
-            volume: frame_params(&plan, f)
-                .volume_file
-                .map(|p| p.display().to_string()),
+            volume: plan.frame(f).volume_file.map(|p| p.display().to_string()),
             error: None,
         })
         .collect();
@@ -225,7 +223,12 @@ pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
     for (i, e) in entries.iter_mut().enumerate() {
         let path = PathBuf::from(&e.file);
         if opts.resume
-            && frame_is_complete(&path, &plan.scene_hash, e.frame, (plan.width, plan.height))
+            && frame_is_complete(
+                &path,
+                &plan.scene_hash,
+                e.frame,
+                (plan.render.width, plan.render.height),
+            )
         {
             e.status = "skipped";
             e.file_sha256 = file_hash(&path).ok();
@@ -235,7 +238,7 @@ pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
         }
     }
     let todo_frames: Vec<i64> = todo.iter().map(|&i| entries[i].frame).collect();
-    if let Some(seq) = &plan.volume_sequence {
+    if let Some(seq) = &plan.animation.sequence {
         seq.check_frames(&todo_frames)?;
     }
     progress.job(json!({
@@ -255,7 +258,7 @@ pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
     // The volumes held: (file, volume); a static source is used from the plan directly.
     let mut cache: Vec<(PathBuf, Arc<VolumeSource>)> = Vec::new();
     let plan_spacing = plan.volume.geometry().min_spacing();
-    if plan.volume_sequence.is_some() {
+    if plan.animation.sequence.is_some() {
         let placeholder = VolumeSource::Analytic {
             field: Procedural::Constant { value: 0.0 },
             geometry: plan.volume.geometry().clone(),
@@ -266,6 +269,7 @@ pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
         }
     }
     let plan = &plan;
+    let renderer = plan.renderer();
     let mut interrupted = None;
     for batch in todo.chunks(in_flight) {
         if let Some(sig) = stop_requested() {
@@ -320,7 +324,14 @@ pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
                 Some(m) => Err(m.clone()),
                 None => {
                     let volume = volume.as_deref().unwrap_or(&plan.volume);
-                    render_one(plan, frame, volume, &progress, opts.write_manifest)
+                    render_one(
+                        plan,
+                        &renderer,
+                        frame,
+                        volume,
+                        &progress,
+                        opts.write_manifest,
+                    )
                 }
             };
             (*i, outcome)
@@ -386,13 +397,13 @@ pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
                 .map_or(0, |d| d.as_secs()),
             command: opts.command.clone(),
             settings: json!({
-                "width": plan.width, "height": plan.height, "step": plan.settings.step,
-                "integrator": plan.settings.integrator.name(),
-                "interpolation": format!("{:?}", plan.settings.interpolation).to_lowercase(),
-                "early_termination": plan.settings.early_termination,
+                "width": plan.render.width, "height": plan.render.height, "step": plan.animation.step,
+                "integrator": plan.render.settings.integrator.name(),
+                "interpolation": format!("{:?}", plan.render.settings.interpolation).to_lowercase(),
+                "early_termination": plan.render.settings.early_termination,
                 "threads": rayon::current_num_threads(), "frames_in_flight": in_flight,
-                "tracks": plan.tracks.iter().map(|t| t.target.name()).collect::<Vec<_>>(),
-                "camera_motion": plan.camera.motion.table(),
+                "tracks": plan.animation.tracks.iter().map(|t| t.target.name()).collect::<Vec<_>>(),
+                "camera_motion": plan.animation.camera.motion.table(),
             }),
             split: opts
                 .split
@@ -426,6 +437,7 @@ struct Rendered {
 
 fn render_one(
     plan: &Plan,
+    renderer: &Renderer,
     frame: i64,
     volume: &VolumeSource,
     progress: &Progress,
@@ -433,9 +445,9 @@ fn render_one(
 ) -> std::result::Result<Rendered, String> {
     progress.started(frame);
     let start = Instant::now();
-    let params = frame_params(plan, frame);
+    let params = plan.frame(frame);
     let (film, samples) = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        render_counted(plan, volume, &params)
+        renderer.render_counted(volume, &params)
     }))
     .map_err(|p| {
         let what = p
@@ -453,7 +465,7 @@ fn render_one(
             .fold(0.0, f64::max)
     });
     let path = plan.output.path(frame);
-    let meta = FrameMeta::of(plan, frame, params.step, seconds);
+    let meta = plan.frame_meta(frame, params.step, seconds);
     let pixels_sha256 = hashes.then(|| film_pixels_hash(&film));
     let encoded = encode_frame(&film, &meta)
         .map_err(|m| format!("{}: cannot encode: {m}", path.display()))?;

@@ -5,7 +5,9 @@
 
 use crate::error::{Error, Result};
 use crate::render::film::Film;
+use exr::prelude::Compression as ExrCompression;
 use exr::prelude::*;
+use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -19,22 +21,7 @@ pub struct FrameMeta {
     pub step: f64,
     pub integrator: String,
     /// How the file is compressed (not a header attribute of its own: EXR records it).
-    pub compression: crate::scene::Compression,
-}
-
-impl FrameMeta {
-    /// The header of `plan`'s frame `frame`, rendered at segment length `step` in
-    /// `render_seconds`.
-    pub fn of(plan: &crate::plan::Plan, frame: i64, step: f64, render_seconds: f64) -> FrameMeta {
-        FrameMeta {
-            frame,
-            scene_hash: plan.scene_hash.clone(),
-            render_seconds,
-            step,
-            integrator: plan.settings.integrator.name().to_string(),
-            compression: plan.compression,
-        }
-    }
+    pub compression: Compression,
 }
 
 /// Header attribute names (prefixed so they do not collide with other tools').
@@ -132,7 +119,7 @@ pub fn encode_frame(film: &Film, meta: &FrameMeta) -> std::result::Result<Encode
         .map(|(index, block)| {
             let data = channels.extract_uncompressed_block(header, block);
             let chunk = match header.compression {
-                Compression::ZIP1 | Compression::ZIP16 => exr::block::chunk::Chunk {
+                ExrCompression::ZIP1 | ExrCompression::ZIP16 => exr::block::chunk::Chunk {
                     layer_index: 0,
                     compressed_block: exr::block::chunk::CompressedBlock::ScanLine(
                         exr::block::chunk::CompressedScanLineBlock {
@@ -323,14 +310,14 @@ fn frame_layer(film: &Film, meta: &FrameMeta) -> Layer<AnyChannels<FlatSamples>>
     );
     other.insert(Text::from(ATTR_STEP), AttributeValue::F64(meta.step));
     other.insert(Text::from(ATTR_INTEGRATOR), text(&meta.integrator));
-    use crate::scene::Compression as C;
+    use crate::output::Compression as C;
     let encoding = Encoding {
         compression: match meta.compression {
-            C::None => Compression::Uncompressed,
-            C::Rle => Compression::RLE,
-            C::Zips => Compression::ZIP1,
-            C::Zip => Compression::ZIP16,
-            C::Piz => Compression::PIZ,
+            C::None => ExrCompression::Uncompressed,
+            C::Rle => ExrCompression::RLE,
+            C::Zips => ExrCompression::ZIP1,
+            C::Zip => ExrCompression::ZIP16,
+            C::Piz => ExrCompression::PIZ,
         },
         ..Encoding::SMALL_LOSSLESS
     };
@@ -414,6 +401,23 @@ pub fn read_exr(path: &Path) -> Result<ExrImage> {
         channels,
         attributes,
     })
+}
+
+/// `[output] compression`: lossless OpenEXR compressions (every one gives the same pixels).
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum Compression {
+    /// No compression.
+    None,
+    /// Run-length encoding.
+    Rle,
+    /// Deflate, one scan line per block.
+    Zips,
+    /// Deflate, 16 scan lines per block.
+    #[default]
+    Zip,
+    /// Wavelet and Huffman coding, 32 scan lines per block.
+    Piz,
 }
 
 #[cfg(test)]
@@ -503,7 +507,7 @@ mod tests {
         }
     }
 
-    fn test_meta(compression: crate::scene::Compression) -> FrameMeta {
+    fn test_meta(compression: Compression) -> FrameMeta {
         FrameMeta {
             frame: 7,
             scene_hash: "0123abcd".into(),
@@ -543,7 +547,7 @@ mod tests {
     /// The film has a partial last block for every block height (1, 16, 32 lines).
     #[test]
     fn frames_encode_as_the_exr_crate_writes_them() {
-        use crate::scene::Compression as C;
+        use Compression as C;
         let film = test_film(300, 81, 81);
         for c in [C::None, C::Rle, C::Piz, C::Zips, C::Zip] {
             let meta = test_meta(c);
@@ -572,7 +576,7 @@ mod tests {
     /// back bit for bit.
     #[test]
     fn incompressible_blocks_are_stored_raw() {
-        use crate::scene::Compression as C;
+        use Compression as C;
         // `zips` has one line per block, as `none` has: the same offset table.
         let sizes = |film: &Film| {
             let zip = encoded_bytes(film, &test_meta(C::Zips));
@@ -596,7 +600,7 @@ mod tests {
     #[test]
     fn encoding_does_not_depend_on_the_thread_count() {
         let film = test_film(256, 100, 60);
-        let meta = test_meta(crate::scene::Compression::Zips);
+        let meta = test_meta(Compression::Zips);
         let on = |n: usize| {
             rayon::ThreadPoolBuilder::new()
                 .num_threads(n)

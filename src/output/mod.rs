@@ -2,5 +2,7 @@
 
 mod exr;
 pub mod manifest;
+mod pattern;
 
 pub use exr::*;
+pub use pattern::OutputPattern;

@@ -4,8 +4,8 @@
 //! Pixel (0, 0) is the top-left corner of the image (EXR's order); rays pass through pixel
 //! centres.
 
-use crate::scene::Projection;
 use glam::DVec3;
+use serde::Deserialize;
 
 #[derive(Clone, Debug, PartialEq)]
 pub struct Camera {
@@ -114,6 +114,14 @@ impl RayGenerator {
             },
         }
     }
+}
+
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum Projection {
+    #[default]
+    Perspective,
+    Orthographic,
 }
 
 #[cfg(test)]

@@ -26,8 +26,9 @@
 //! keep their sum (an f32 `1 - alpha` would round to 1 and stop attenuating); pixels
 //! saturate at `f32::MAX`.
 
-use crate::scene::{Integrator, OpticalModel, Order};
-use crate::transfer::TransferFunction;
+use crate::render::settings::{Integrator, OpticalModel, Order};
+use crate::simd::{lanes_in, LANES};
+use crate::transfer::{opacity, TransferFunction};
 use glam::{DVec3, Vec3};
 
 /// Sub-segments per step of the `reference` integrator.
@@ -190,23 +191,6 @@ pub fn march_in<S: Into<Sample>>(
     source: impl Fn(f64) -> S,
 ) -> bool {
     march_source(s, t0, t1, runs, acc, &FnSource(source))
-}
-
-/// How many samples a [`Source::segments`] block holds.
-pub const LANES: usize = 8;
-
-/// The lanes whose bit is set in `mask` (bit j for lane j), in increasing order: one step
-/// per set bit, not one test per lane.
-#[inline(always)]
-pub fn lanes_in(mask: u32) -> impl Iterator<Item = usize> {
-    let mut m = mask;
-    std::iter::from_fn(move || {
-        (m != 0).then(|| {
-            let j = m.trailing_zeros() as usize;
-            m &= m - 1;
-            j
-        })
-    })
 }
 
 /// A ray's integrand: the [`Sample`] at a ray distance, and optionally the segments of a
@@ -381,7 +365,7 @@ fn march_fixed(
                     // The loop around the source's vector kernel, compiled for the CPU's
                     // vector instructions too.
                     #[cfg(target_arch = "x86_64")]
-                    if crate::volume::grid::avx2::available() {
+                    if crate::simd::avx2() {
                         // SAFETY: the CPU has AVX2.
                         return unsafe {
                             march_blocks_avx2(s, step, at, (t0, t1), range, acc, source)
@@ -1075,17 +1059,6 @@ fn visible(color: Vec3) -> DVec3 {
     }
 }
 
-/// `-expm1(-tau)` for `tau > 0` (1 for infinity), faster than `expm1`: a series below 1e-3
-/// (relative error below 1e-14), else `1 - exp(-tau)` (relative error below 2e-13).
-#[inline]
-pub fn opacity(tau: f64) -> f64 {
-    if tau < 1e-3 {
-        tau * (1.0 - tau * (0.5 - tau * (1.0 / 6.0 - tau * (1.0 / 24.0))))
-    } else {
-        1.0 - (-tau).exp()
-    }
-}
-
 /// Radiance and transmittance accumulated front to back along a ray.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Accumulator {
@@ -1652,28 +1625,6 @@ mod tests {
     const EA: OpticalModel = OpticalModel::EmissionAbsorption;
 
     #[test]
-    fn lanes_in_lists_the_set_bits_in_order() {
-        assert_eq!(lanes_in(0b1010_0101).collect::<Vec<_>>(), [0, 2, 5, 7]);
-        assert_eq!(lanes_in(0).count(), 0);
-        assert_eq!(
-            lanes_in(0xff).collect::<Vec<_>>(),
-            (0..LANES).collect::<Vec<_>>()
-        );
-    }
-
-    #[test]
-    fn opacity_matches_expm1() {
-        let mut worst = 0.0f64;
-        for k in 0..=4000 {
-            let tau = 10f64.powf(-35.0 + 38.0 * k as f64 / 4000.0);
-            let want = -(-tau).exp_m1();
-            worst = worst.max((opacity(tau) - want).abs() / want);
-        }
-        assert!(worst < 2e-13, "worst relative error {worst}");
-        assert_eq!(opacity(f64::INFINITY), 1.0);
-    }
-
-    #[test]
     fn the_kink_watch_flags_only_crossings_no_sample_straddles() {
         let mut watch = KinkWatch::new(&[0.5]);
         // Between kinks with room to spare (parabola range 0.295 .. 0.325).
@@ -2111,8 +2062,7 @@ mod tests {
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn vector_compositing_is_push_back_bit_for_bit() {
-        if !crate::volume::grid::avx2::available() {
-            println!("skipped: this CPU has no AVX2");
+        if !crate::simd::vector_tests_run("vector_compositing_is_push_back_bit_for_bit") {
             return;
         }
         let mut seed = 0x9e37_79b9_7f4a_7c15u64;
@@ -2179,5 +2129,64 @@ mod tests {
             vector_runs > 2000 && terminated > 200,
             "{vector_runs} {terminated}"
         );
+    }
+
+    #[test]
+    fn class_table_step_opacity_agrees_with_segment_new() {
+        use crate::transfer::{ClassTable, Opacity, Piecewise, CLASS_TABLE_TOLERANCE};
+        // Thin to nearly opaque segments: opacity 0.001..0.95 per unit distance, a
+        // vertical step, steps of a tenth to twice the unit distance.
+        let tf = TransferFunction::new(
+            Piecewise::new(&[(-1.0, [0.0, 0.2, 1.0]), (2.0, [1.0, 0.5, 0.0])]).unwrap(),
+            Opacity::PerUnitDistance {
+                opacity: Piecewise::new(&[
+                    (-1.0, [0.001]),
+                    (0.5, [0.3]),
+                    (0.5, [0.6]),
+                    (2.0, [0.95]),
+                ])
+                .unwrap(),
+                unit_distance: 0.5,
+            },
+        );
+        for dt in [0.05, 0.5, 1.0] {
+            let table = ClassTable::build(&tf, Some(dt)).unwrap();
+            let (mut known, mut worst, mut worst_radiance) = (0, 0.0f64, 0.0f64);
+            for k in 0..100_001 {
+                let v = -1.5 + 4.0 * k as f32 / 100_000.0;
+                let (c, s, a) = table.classify(v);
+                if a.is_nan() {
+                    continue;
+                }
+                known += 1;
+                let (c0, s0) = tf.classify(v);
+                let want = Segment::new(EA, c0, s0, dt);
+                let got = Segment::absorbing(c, a as f64);
+                let alpha = 1.0 - want.transmittance;
+                let rel = |x: f64, y: f64| (x - y).abs() / y.abs().max(1e-300);
+                worst = worst.max(rel(1.0 - got.transmittance, alpha));
+                // Radiance against the segment's opacity (colours are at most 1): the
+                // colour itself is the table's, within 1e-7 absolute.
+                let e = (got.radiance - want.radiance).abs().max_element() / alpha;
+                worst_radiance = worst_radiance.max(e);
+                // What the table's own extinction gives through `Segment::new`.
+                let from_sigma = Segment::new(EA, c, s, dt);
+                worst = worst.max(rel(1.0 - got.transmittance, 1.0 - from_sigma.transmittance));
+            }
+            eprintln!(
+                "dt {dt}: {known} of 100001 tabulated, worst relative error {worst:.2e}, \
+                 radiance {worst_radiance:.2e}"
+            );
+            // Only bins at the nodes (and outside them) are left to `exp`.
+            assert!(known > 70_000, "dt {dt}: {known} known");
+            assert!(
+                worst <= 2.5 * CLASS_TABLE_TOLERANCE as f64,
+                "dt {dt}: {worst:e}"
+            );
+            assert!(
+                worst_radiance <= 2.5 * CLASS_TABLE_TOLERANCE as f64,
+                "dt {dt}"
+            );
+        }
     }
 }

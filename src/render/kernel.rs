@@ -7,16 +7,137 @@
 //! not depend on the CPU). Lanes the table does not cover (exact bins and sub-bins, values
 //! outside it) are left to the scalar path.
 
-use crate::render::integrate::{lanes_in, Segment, LANES};
-use crate::render::shade::RayShading;
-use crate::render::skip::VisibleRanges;
-use crate::scene::OpticalModel;
-use crate::transfer::{refine, ClassTable, CLASS_TABLE_BINS, FINE_BINS};
-use crate::volume::grid::avx2::{self, each3, LaneGrid};
-use glam::{DVec3, Mat3, Vec4};
+//!
+//! [`applies`] is the one rule for which frames take it.
 
-/// Whether this CPU runs the kernel (else every frame takes the scalar path).
-pub use crate::volume::grid::avx2::available;
+use crate::render::integrate::Segment;
+use crate::render::settings::{Blend, Integrator, Interpolation, OpticalModel, Order};
+use crate::render::shade::RayShading;
+use crate::render::RenderSpec;
+use crate::simd::{lanes_in, LANES};
+use crate::transfer::{
+    refine, ClassTable, TransferFunction, VisibleRanges, CLASS_TABLE_BINS, FINE_BINS,
+};
+use crate::volume::grid::avx2::{self, each3, lane_layout, lane_type, LaneGrid};
+use crate::volume::{VolumeSource, GRADIENT_BYTES_LIMIT};
+use glam::{DVec3, Mat3, Vec4};
+use std::fmt;
+
+/// Why a frame's samples take the scalar path instead of the vector kernel.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ScalarReason {
+    /// The AVX2 paths do not run in this process ([`crate::simd::scalar_reason`]).
+    Simd(&'static str),
+    /// `compat = "vtk"` renders with its own caster.
+    VtkEngine,
+    Model(OpticalModel),
+    Blend(Blend),
+    BackToFront,
+    Integrator(Integrator),
+    ScalarClip,
+    /// The transfer function has no value-only classification table (gradient opacity,
+    /// Levoy contours, or nodes that span no value range).
+    NoClassTable,
+    Interpolation(Interpolation),
+    Analytic,
+    Sparse,
+    /// The grid's voxel type or size has no lanes.
+    Grid,
+    /// Shading needs gradients stored with the values, and the volume's would exceed
+    /// [`GRADIENT_BYTES_LIMIT`].
+    GradientsNotStored,
+}
+
+impl fmt::Display for ScalarReason {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let name = |v: &dyn fmt::Debug| format!("{v:?}").to_lowercase();
+        match self {
+            ScalarReason::Simd(why) => write!(f, "{why}"),
+            ScalarReason::VtkEngine => write!(f, "compat = \"vtk\" casts with its own code"),
+            ScalarReason::Model(m) => {
+                write!(f, "the kernel holds emission-absorption, not {}", name(m))
+            }
+            ScalarReason::Blend(b) => write!(f, "the kernel composites, blend = {}", name(b)),
+            ScalarReason::BackToFront => write!(f, "the kernel composites front to back"),
+            ScalarReason::Integrator(i) => write!(
+                f,
+                "integrator = \"{}\" (the kernel takes \"exact\" and \"riemann\")",
+                i.name()
+            ),
+            ScalarReason::ScalarClip => write!(f, "scalar clipping weighs every sample"),
+            ScalarReason::NoClassTable => write!(
+                f,
+                "the transfer function has no value-only table (gradient opacity or Levoy contours)"
+            ),
+            ScalarReason::Interpolation(i) => {
+                write!(f, "interpolation = \"{}\" (the kernel is trilinear)", name(i))
+            }
+            ScalarReason::Analytic => write!(f, "an analytic field has no grid"),
+            ScalarReason::Sparse => write!(f, "sparse volumes take the scalar sampler"),
+            ScalarReason::Grid => write!(
+                f,
+                "the grid's voxel type or size has no lanes (f32, 8- and 16-bit integers, under 2^31 points)"
+            ),
+            ScalarReason::GradientsNotStored => write!(
+                f,
+                "shading needs stored gradients, which this volume would make larger than the limit"
+            ),
+        }
+    }
+}
+
+/// Whether a frame takes the vector kernel: a front-to-back emission-absorption composite
+/// (unshaded or shaded, unlit by scattering, unclipped by scalar range) by a fixed-step
+/// integrator, classified by a value-only table, of a trilinear grid of f32 or 8- or
+/// 16-bit integers (with its gradients stored when shaded), on a CPU with AVX2. `clipped`:
+/// the frame's scalar clipping removes values the data has; `has_table`: the frame's
+/// classification table exists.
+pub fn applies(
+    spec: &RenderSpec,
+    volume: &VolumeSource,
+    transfer: &TransferFunction,
+    clipped: bool,
+    has_table: bool,
+) -> Result<(), ScalarReason> {
+    let s = &spec.settings;
+    if let Some(why) = crate::simd::scalar_reason() {
+        return Err(ScalarReason::Simd(why));
+    }
+    if s.model != OpticalModel::EmissionAbsorption {
+        return Err(ScalarReason::Model(s.model));
+    }
+    if s.blend != Blend::Composite {
+        return Err(ScalarReason::Blend(s.blend));
+    }
+    if s.order != Order::FrontToBack {
+        return Err(ScalarReason::BackToFront);
+    }
+    if !matches!(s.integrator, Integrator::Exact | Integrator::Riemann) {
+        return Err(ScalarReason::Integrator(s.integrator));
+    }
+    if clipped {
+        return Err(ScalarReason::ScalarClip);
+    }
+    if transfer.needs_gradient() || !has_table {
+        return Err(ScalarReason::NoClassTable);
+    }
+    let v = match volume {
+        VolumeSource::Analytic { .. } => return Err(ScalarReason::Analytic),
+        VolumeSource::Sparse(_) => return Err(ScalarReason::Sparse),
+        VolumeSource::Grid(_) if s.interpolation != Interpolation::Trilinear => {
+            return Err(ScalarReason::Interpolation(s.interpolation))
+        }
+        VolumeSource::Grid(v) => v,
+    };
+    if !(lane_type(v.data.scalar_type()) && lane_layout(v.geometry.dims)) {
+        return Err(ScalarReason::Grid);
+    }
+    let gradient_bytes = v.geometry.voxel_count() * std::mem::size_of::<Vec4>();
+    if spec.shading.is_some() && gradient_bytes > GRADIENT_BYTES_LIMIT {
+        return Err(ScalarReason::GradientsNotStored);
+    }
+    Ok(())
+}
 
 /// A frame's grid and class table, for blocks of a ray's segments of the nominal `step`.
 pub struct TableLanes<'a> {
@@ -57,7 +178,7 @@ pub fn ray_sum(
     (t0, t1): (f64, f64),
     step: f64,
 ) -> Option<(f32, u64)> {
-    if !avx2::available() {
+    if !crate::simd::avx2() {
         return None;
     }
     #[cfg(target_arch = "x86_64")]
@@ -122,7 +243,7 @@ unsafe fn ray_sum_of<T: crate::volume::Voxel>(
 }
 
 impl<'a> TableLanes<'a> {
-    /// None where this CPU has no AVX2 (or `gradients` are not one per grid point). Shaded
+    /// None where the AVX2 paths do not run (or `gradients` are not one per grid point). Shaded
     /// blocks need the `gradients` of [`crate::volume::grid::GridView::point_gradients`]
     /// and their map to world space.
     pub fn new(
@@ -172,7 +293,7 @@ impl<'a> TableLanes<'a> {
             .unzip();
         // Every bin has its row (the kernel reads a clamped bin's row unchecked).
         assert!(rows.len() >= CLASS_TABLE_BINS);
-        avx2::available().then_some(TableLanes {
+        crate::simd::avx2().then_some(TableLanes {
             grid,
             lo,
             per_bin,
@@ -604,8 +725,7 @@ mod tests {
     /// the kernel takes too, with an `exp` of the table's extinction).
     #[test]
     fn lanes_match_the_scalar_segments() {
-        if !avx2::available() {
-            eprintln!("skipped: this CPU has no AVX2 (the scalar path is the only one)");
+        if !crate::simd::vector_tests_run("lanes_match_the_scalar_segments") {
             return;
         }
         let dims = [9usize, 7, 6];
@@ -657,8 +777,7 @@ mod tests {
     /// path's), and the scalar path's segments bit for bit.
     #[test]
     fn refined_bins_are_the_kernels() {
-        if !avx2::available() {
-            eprintln!("skipped: this CPU has no AVX2 (the scalar path is the only one)");
+        if !crate::simd::vector_tests_run("refined_bins_are_the_kernels") {
             return;
         }
         // Values across the ramp 0.84..0.86 along x, a little different per row.

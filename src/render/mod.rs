@@ -1,16 +1,141 @@
 //! The renderer: a frame's rays through a volume into a [`film::Film`].
+//!
+//! In: a [`RenderSpec`] (what stays the same for every frame of a job: image size, the
+//! `[render]` settings, shading and scattering), a [`VolumeSource`] and a frame's
+//! [`FrameParams`]. Never the scene file or the plan. A [`Renderer`] is made once per job:
+//! it picks the engine (volbatch's own ray caster, or the one that mimics VTK's mapper for
+//! `compat = "vtk"`) and owns the caches that consecutive frames share (classification
+//! tables, distances to visible macrocells). Each pixel depends only on its own ray, so a
+//! frame is bit-identical for any thread count.
 
 pub mod camera;
 pub mod clip;
 pub mod film;
+pub mod frame;
 pub mod integrate;
 pub mod kernel;
 pub mod overlay;
 pub mod preview;
 pub mod scatter;
+pub mod settings;
 pub mod shade;
 pub mod skip;
 mod trace;
 pub mod vtk;
 
-pub use trace::*;
+pub use trace::{clip_to_box, nominal_samples, ray_interval};
+
+use crate::transfer::ClassTableCache;
+use crate::volume::VolumeSource;
+use film::{Film, Pixel};
+use frame::FrameParams;
+use kernel::ScalarReason;
+use scatter::Scattering;
+use settings::{Compat, RenderSettings};
+use shade::Shading;
+use skip::VisibleCellsCache;
+
+/// What a job renders every frame with.
+#[derive(Clone, Debug)]
+pub struct RenderSpec {
+    pub width: u32,
+    pub height: u32,
+    pub settings: RenderSettings,
+    /// Phong shading, when the scene has `[shading]`.
+    pub shading: Option<Shading>,
+    /// Single scattering, when the model uses it.
+    pub scattering: Option<Scattering>,
+}
+
+/// Which ray caster renders the frames.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Engine {
+    /// volbatch's own: exact segments, f64 compositing, every interpolation and model.
+    Native,
+    /// `compat = "vtk"`: `vtkFixedPointVolumeRayCastMapper`'s conventions ([`vtk`]); the
+    /// planner has refused what it cannot mimic, and loads grids for it.
+    Vtk,
+}
+
+/// A job's renderer: the spec, the engine chosen for it, and the caches frames share.
+#[derive(Debug)]
+pub struct Renderer {
+    pub spec: RenderSpec,
+    pub engine: Engine,
+    class_tables: ClassTableCache,
+    visible_cells: VisibleCellsCache,
+}
+
+impl Renderer {
+    pub fn new(spec: RenderSpec) -> Renderer {
+        let engine = match spec.settings.compat {
+            Compat::None => Engine::Native,
+            Compat::Vtk => Engine::Vtk,
+        };
+        Renderer {
+            spec,
+            engine,
+            class_tables: ClassTableCache::default(),
+            visible_cells: VisibleCellsCache::default(),
+        }
+    }
+
+    /// Renders one frame of `volume`.
+    pub fn render(&self, volume: &VolumeSource, frame: &FrameParams) -> Film {
+        self.render_counted(volume, frame).0
+    }
+
+    /// [`Renderer::render`]'s film and the frame's [`nominal_samples`], counted from the
+    /// rays as they are traced (no second pass over them).
+    pub fn render_counted(&self, volume: &VolumeSource, frame: &FrameParams) -> (Film, u64) {
+        match self.engine {
+            Engine::Native => trace::render(self, volume, frame, None),
+            Engine::Vtk => {
+                let film = vtk::render(&self.spec, vtk_grid(volume), frame);
+                let (w, h) = (film.width, film.height);
+                (film, nominal_samples(volume.geometry(), frame, w, h))
+            }
+        }
+    }
+
+    /// The pixels `(x, y)` of the frame, in the given order, traced exactly as
+    /// [`Renderer::render`] traces them (bit-identical: each pixel depends only on its
+    /// ray), for progressive previews ([`preview`]).
+    pub fn render_pixels(
+        &self,
+        volume: &VolumeSource,
+        frame: &FrameParams,
+        pixels: &[(u32, u32)],
+    ) -> Vec<Pixel> {
+        match self.engine {
+            Engine::Native => trace::render(self, volume, frame, Some(pixels)).0.pixels,
+            Engine::Vtk => {
+                // VTK's caster traces every ray of the frame.
+                let film = vtk::render(&self.spec, vtk_grid(volume), frame);
+                pixels.iter().map(|&(x, y)| *film.pixel(x, y)).collect()
+            }
+        }
+    }
+
+    /// Whether the frame's samples take the AVX2 kernel ([`kernel`]), or why not: the one
+    /// rule the ray caster follows (`volbatch render --dry-run` prints it per frame).
+    pub fn vector_path(
+        &self,
+        volume: &VolumeSource,
+        frame: &FrameParams,
+    ) -> Result<(), ScalarReason> {
+        match self.engine {
+            Engine::Native => trace::vector_path(self, volume, frame),
+            Engine::Vtk => Err(ScalarReason::VtkEngine),
+        }
+    }
+}
+
+/// The grid the VTK engine casts through: the planner loads grids for `compat = "vtk"` and
+/// refuses analytic fields, so nothing else reaches it.
+fn vtk_grid(volume: &VolumeSource) -> &crate::volume::Volume {
+    match volume {
+        VolumeSource::Grid(v) => v,
+        _ => unreachable!("compat = \"vtk\" renders grids (the planner loads them)"),
+    }
+}

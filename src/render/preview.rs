@@ -4,12 +4,12 @@
 //! known neighbours on the coarser lattice differ by more than `threshold` (largest RGBA
 //! channel difference), else it takes their mean. Threshold 0 traces every pixel, and the
 //! result is then bit-identical to the full render (pixels come from
-//! [`crate::render::render_pixels`], which traces exactly as the full render does).
+//! [`Renderer::render_pixels`], which traces exactly as the full render does).
 
-use crate::anim::FrameParams;
-use crate::plan::{Plan, VolumeSource};
 use crate::render::film::{Film, Pixel};
-use crate::render::render_pixels;
+use crate::render::frame::FrameParams;
+use crate::render::Renderer;
+use crate::volume::VolumeSource;
 use std::time::Instant;
 
 #[derive(Clone, Copy, Debug)]
@@ -32,14 +32,14 @@ pub struct PreviewStats {
 
 /// Renders `frame` progressively; `on_first` receives the first image (e.g. to write it).
 pub fn render_preview(
-    plan: &Plan,
+    renderer: &Renderer,
     volume: &VolumeSource,
     frame: &FrameParams,
     opts: PreviewOptions,
     mut on_first: impl FnMut(&Film),
 ) -> (Film, PreviewStats) {
     let start = Instant::now();
-    let (w, h) = (plan.width, plan.height);
+    let (w, h) = (renderer.spec.width, renderer.spec.height);
     let idx = |x: u32, y: u32| (y * w + x) as usize;
     let empty = Pixel {
         rgba: [0.0; 4],
@@ -55,7 +55,8 @@ pub fn render_preview(
         .step_by(s as usize)
         .flat_map(|y| (0..w).step_by(s as usize).map(move |x| (x, y)))
         .collect();
-    for (p, &(x, y)) in render_pixels(plan, volume, frame, &coarse)
+    for (p, &(x, y)) in renderer
+        .render_pixels(volume, frame, &coarse)
         .into_iter()
         .zip(&coarse)
     {
@@ -67,7 +68,7 @@ pub fn render_preview(
         width: w,
         height: h,
         pixels: pixels.clone(),
-        error_aov: plan.settings.integrator.estimates_error(),
+        error_aov: renderer.spec.settings.integrator.estimates_error(),
     };
     for y in 0..h {
         for x in 0..w {
@@ -134,7 +135,8 @@ pub fn render_preview(
                 }
             }
         }
-        for (p, &(x, y)) in render_pixels(plan, volume, frame, &to_trace)
+        for (p, &(x, y)) in renderer
+            .render_pixels(volume, frame, &to_trace)
             .into_iter()
             .zip(&to_trace)
         {
@@ -152,7 +154,7 @@ pub fn render_preview(
         width: w,
         height: h,
         pixels,
-        error_aov: plan.settings.integrator.estimates_error(),
+        error_aov: renderer.spec.settings.integrator.estimates_error(),
     };
     let stats = PreviewStats {
         first_image_seconds,
@@ -174,86 +176,4 @@ pub fn film_difference(a: &Film, b: &Film) -> (f32, f64) {
         }
     }
     (max, sum / (4 * a.pixels.len().max(1)) as f64)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::anim::frame_params;
-    use crate::render::render_frame;
-    use crate::scene::Scene;
-
-    fn plan(width: u32, height: u32) -> Plan {
-        let text = format!(
-            r#"[output]
-path = "f.####.exr"
-width = {width}
-height = {height}
-frames = "0"
-[camera]
-position = [2.4, 1.8, 3.4]
-focal_point = [0.0, 0.0, 0.0]
-fov = 34.0
-[volume.marschner-lobb]
-[volume.grid]
-dimensions = [24, 24, 24]
-[transfer]
-color = [[0.0, 0.1, 0.2, 0.8], [1.0, 1.0, 1.0, 0.9]]
-opacity = [[0.0, 0.0], [0.5, 0.0], [0.6, 0.8], [1.0, 0.8]]
-unit_distance = 0.1
-[shading]
-[render]
-step = 0.5
-"#
-        );
-        Plan::new(&Scene::parse(&std::env::temp_dir().join("preview.toml"), text).unwrap()).unwrap()
-    }
-
-    #[test]
-    fn threshold_zero_equals_the_full_render_bit_for_bit() {
-        // Odd sizes: lattice points do not reach the last row and column.
-        let plan = plan(37, 29);
-        let frame = frame_params(&plan, 0);
-        let full = render_frame(&plan, &frame);
-        let mut first_seen = false;
-        let (film, stats) = render_preview(
-            &plan,
-            &plan.volume,
-            &frame,
-            PreviewOptions {
-                level: 3,
-                threshold: 0.0,
-            },
-            |f| {
-                first_seen = f.width == 37 && f.height == 29;
-            },
-        );
-        assert!(first_seen);
-        assert_eq!(stats.traced, 37 * 29);
-        assert_eq!(film.pixels.len(), full.pixels.len());
-        for (a, b) in film.pixels.iter().zip(&full.pixels) {
-            assert_eq!(a.rgba.map(f32::to_bits), b.rgba.map(f32::to_bits));
-            assert_eq!(a.depth.to_bits(), b.depth.to_bits());
-        }
-    }
-
-    #[test]
-    fn adaptive_preview_traces_fewer_pixels_and_stays_close() {
-        let plan = plan(64, 48);
-        let frame = frame_params(&plan, 0);
-        let full = render_frame(&plan, &frame);
-        let (film, stats) = render_preview(
-            &plan,
-            &plan.volume,
-            &frame,
-            PreviewOptions {
-                level: 3,
-                threshold: 0.05,
-            },
-            |_| {},
-        );
-        assert!(stats.traced < 64 * 48, "traced {}", stats.traced);
-        let (_, mean) = film_difference(&film, &full);
-        assert!(mean < 0.05, "mean error {mean}");
-    }
 }

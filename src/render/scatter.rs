@@ -4,10 +4,10 @@
 //! grid, whichever costs fewer samples (see [`ShadowMethod`]).
 
 use crate::render::shade::Light;
-use crate::scene::ShadowMethod;
 use crate::volume::grid::{Field, GridView, Trilinear};
 use glam::{DAffine3, DVec3, Vec3};
 use rayon::prelude::*;
+use serde::Deserialize;
 use std::f32::consts::PI;
 
 /// The angular distribution of scattered light.
@@ -185,6 +185,27 @@ pub fn choose_shadow_method(
         }
         m => m,
     }
+}
+
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum ShadowMethod {
+    /// A transmittance volume when it costs fewer samples than shadow rays, else rays.
+    #[default]
+    Auto,
+    /// March a shadow ray from every sample to every light (exact, slow).
+    Rays,
+    /// Precompute light transmittance on a grid per frame and interpolate it.
+    Volume,
+}
+
+/// Resolved `[scattering]`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Scattering {
+    pub albedo: f32,
+    pub phase: Phase,
+    pub shadows: bool,
+    pub method: ShadowMethod,
 }
 
 #[cfg(test)]

@@ -2,8 +2,8 @@
 //! (Levoy 1988). Gradients come from the field in index space and are mapped to world
 //! space here (accounting for spacing and the direction matrix); normals stay in float.
 
-use crate::scene::ShadingModel;
 use glam::{Mat3, Vec3};
+use serde::Deserialize;
 
 #[cfg(target_arch = "x86_64")]
 pub mod avx2;
@@ -151,6 +151,16 @@ fn power(x: f32, p: f32) -> f32 {
 /// `M` is the linear part of index_from_world.
 pub fn world_gradient_matrix(index_from_world_linear: glam::DMat3) -> Mat3 {
     index_from_world_linear.transpose().as_mat3()
+}
+
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum ShadingModel {
+    /// Specular from the half vector: (n.h)^p.
+    #[default]
+    BlinnPhong,
+    /// Specular from the reflected light: (r.v)^p.
+    Phong,
 }
 
 #[cfg(test)]

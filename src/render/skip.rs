@@ -1,223 +1,67 @@
-//! Empty-space skipping: min/max macrocells over a volume (built once per volume), the value
-//! ranges that the transfer function (and scalar clipping) can make visible, and the runs of
-//! a ray that cross macrocells whose range may be visible (a 3D DDA). Samples outside the
-//! runs are transparent without being taken.
-//!
-//! Each macrocell covers `edge`^3 voxels of index space and bounds every value a nearest,
-//! trilinear or tricubic sample inside it can take (its points plus the tricubic stencil's
-//! margin; Catmull-Rom overshoot is added per frame when the scene uses tricubic), so
-//! skipping changes no pixel: a skipped sample would have classified to zero.
+//! Empty-space skipping: the runs of a ray that cross macrocells whose value range the
+//! frame's transfer function (and scalar clipping) may make visible, found by a 3D DDA over
+//! the volume's min/max macrocells ([`Macrocells`]). Samples outside the runs are
+//! transparent without being taken, so skipping changes no pixel: a skipped sample would
+//! have classified to zero.
 
-use crate::render::overlay::ScalarClip;
-use crate::transfer::{Opacity, TransferFunction};
-use crate::volume::grid::GridView;
-use crate::volume::Voxel;
+use crate::transfer::VisibleRanges;
+use crate::volume::macrocells::Macrocells;
 use glam::{DVec3, Vec3};
 use smallvec::SmallVec;
-use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::{Arc, Mutex};
-
-/// Macrocell edge in voxels of dense grids (a power of two; measured by `volbatch bench`,
-/// docs/performance.md). Sparse volumes use their bricks.
-pub const SIZE: usize = 8;
-
-/// log2 of the edge the next [`Macrocells::build`] uses: SIZE, unless `volbatch bench` is
-/// measuring another edge (see [`set_edge_for_bench`]).
-static EDGE_LOG2: AtomicU32 = AtomicU32::new(SIZE.trailing_zeros());
-
-/// For `volbatch bench` only: the macrocell edge (4, 8, 16, ...) of the following builds.
-pub fn set_edge_for_bench(edge: usize) {
-    assert!(
-        edge.is_power_of_two(),
-        "macrocell edge {edge} must be a power of two"
-    );
-    EDGE_LOG2.store(edge.trailing_zeros(), Ordering::Relaxed);
-}
 
 /// Worst-case Catmull-Rom overshoot in 3D, as a fraction of the stencil's value range: the
 /// weights' negative parts sum to at most (1.25^3 - 1) / 2 < 0.48.
 const TRICUBIC_OVERSHOOT: f32 = 0.48;
 
-/// The range of no value (lo > hi): the start of a union.
-const EMPTY_RANGE: (f32, f32) = (f32::INFINITY, f32::NEG_INFINITY);
+/// How many macrocell grids' distances a [`VisibleCellsCache`] keeps (frames in flight may
+/// show different volumes of a sequence).
+const CACHED: usize = 4;
 
-/// The union of two ranges (of non-NaN bounds; either may be empty).
-#[inline(always)]
-fn union(a: (f32, f32), b: (f32, f32)) -> (f32, f32) {
-    // The comparisons are the min and max instructions: no NaN to handle.
-    (
-        if b.0 < a.0 { b.0 } else { a.0 },
-        if b.1 > a.1 { b.1 } else { a.1 },
-    )
-}
+/// The distances to visible cells of the last frames, kept while a volume's macrocells, the
+/// visible ranges and the interpolation stay the same (consecutive frames with the same
+/// transfer function and clip ranges); owned by the renderer.
+#[derive(Debug, Default)]
+pub struct VisibleCellsCache(Mutex<Vec<CachedDistances>>);
 
-/// The range of `v` alone, empty if `v` is not finite.
-#[inline(always)]
-fn finite(v: f32) -> (f32, f32) {
-    if v.is_finite() {
-        (v, v)
-    } else {
-        EMPTY_RANGE
-    }
-}
+/// What distances were computed from (macrocells id, visible ranges, tricubic), and them.
+type CachedDistances = (u64, VisibleRanges, bool, Arc<Vec<u8>>);
 
-/// Widens each column's range (`lo[n]`, `hi[n]`) by point n of `plane` where it is finite.
-#[inline]
-fn column_ranges<T: Voxel>(lo: &mut [f32], hi: &mut [f32], plane: &[T]) {
-    for ((lo, hi), v) in lo.iter_mut().zip(hi.iter_mut()).zip(plane) {
-        let (a, b) = union((*lo, *hi), finite(v.to_f32()));
-        (*lo, *hi) = (a, b);
-    }
-}
-
-/// Per-macrocell (min, max) of the finite values a sample there can take.
-#[derive(Debug)]
-pub struct Macrocells {
-    cells: [usize; 3],
-    /// log2 of the edge in voxels.
-    shift: u32,
-    /// Index position i lies in cell `(i + offset) >> shift` (sparse bricks are aligned to
-    /// the file's index grid, not to the volume's corner).
-    offset: [usize; 3],
-    ranges: Vec<(f32, f32)>,
-    /// The last frame's distances to visible cells and what they were computed from:
-    /// consecutive frames with the same transfer function and clip ranges share them.
-    last_distance: Mutex<Option<DistanceKey>>,
-}
-
-/// What the distances to visible cells were computed from (visible ranges, tricubic), and
-/// the distances.
-type DistanceKey = (VisibleRanges, bool, Arc<Vec<u8>>);
-
-impl Clone for Macrocells {
-    fn clone(&self) -> Self {
-        Macrocells::from_ranges(self.cells, self.shift, self.offset, self.ranges.clone())
-    }
-}
-
-impl Macrocells {
-    /// Macrocells of a dense grid, with the edge [`SIZE`] (or the bench's).
-    pub fn build<T: Voxel>(g: &GridView<T>) -> Macrocells {
-        let dims = g.dims();
-        let shift = EDGE_LOG2.load(Ordering::Relaxed);
-        let size = 1usize << shift;
-        let cells = dims.map(|d| d.div_ceil(size).max(1));
-        // The points a sample in cell b can read along axis a: the tricubic stencil
-        // [floor - 1, floor + 2], so [b size - 1, (b + 1) size + 1] within the grid.
-        let spans: [Vec<(usize, usize)>; 3] = std::array::from_fn(|a| {
-            (0..cells[a])
-                .map(|b| {
-                    (
-                        (b * size).saturating_sub(1),
-                        ((b + 1) * size + 1).min(dims[a] - 1),
-                    )
+impl VisibleCellsCache {
+    /// The cells of `cells` whose range may hold a visible value (widened by the Catmull-Rom
+    /// overshoot when `tricubic`), as each cell's distance to the nearest of them.
+    pub fn visible<'a>(
+        &self,
+        cells: &'a Macrocells,
+        visible: &VisibleRanges,
+        tricubic: bool,
+    ) -> VisibleCells<'a> {
+        let lock = || self.0.lock().unwrap_or_else(|e| e.into_inner());
+        let key =
+            |(id, v, t, _): &CachedDistances| *id == cells.id() && v == visible && *t == tricubic;
+        let hit = lock().iter().find(|e| key(e)).map(|e| e.3.clone());
+        // Computed outside the lock: frames rendered at once do not wait for each other.
+        let distance = hit.unwrap_or_else(|| {
+            let mask: Vec<bool> = cells
+                .ranges()
+                .iter()
+                .map(|&(lo, hi)| {
+                    let w = if tricubic && lo <= hi {
+                        TRICUBIC_OVERSHOOT * (hi - lo)
+                    } else {
+                        0.0
+                    };
+                    lo <= hi && visible.intersects((lo - w, hi + w))
                 })
-                .collect()
+                .collect();
+            let distance = Arc::new(chessboard_distance(&mask, cells.cells()));
+            let mut entries = lock();
+            entries.retain(|e| !key(e));
+            entries.insert(0, (cells.id(), visible.clone(), tricubic, distance.clone()));
+            entries.truncate(CACHED);
+            distance
         });
-        // A box's range is the union of its columns' ranges, so it is found one axis at a
-        // time, a slab of cells (one z span) at a time: each (x, y) column's range over the
-        // z span, point by point over whole planes (vector instructions), then those over
-        // each row's x spans, then over the y spans. Every point is read about
-        // (size + 3) / size times, not (size + 3)^3 / size^3.
-        let [nx, ny, _] = dims;
-        let cx = cells[0];
-        let (mut lo, mut hi) = (vec![0f32; nx * ny], vec![0f32; nx * ny]);
-        let mut along_x = Vec::with_capacity(cx * ny);
-        let mut ranges = Vec::with_capacity(cells.iter().product());
-        for &(z0, z1) in &spans[2] {
-            lo.fill(f32::INFINITY);
-            hi.fill(f32::NEG_INFINITY);
-            for k in z0..=z1 {
-                column_ranges(&mut lo, &mut hi, g.plane(k));
-            }
-            along_x.clear();
-            for j in 0..ny {
-                let (lo, hi) = (&lo[nx * j..][..nx], &hi[nx * j..][..nx]);
-                along_x.extend(
-                    spans[0].iter().map(|&(x0, x1)| {
-                        (x0..=x1).fold(EMPTY_RANGE, |r, i| union(r, (lo[i], hi[i])))
-                    }),
-                );
-            }
-            for &(y0, y1) in &spans[1] {
-                ranges.extend(
-                    (0..cx).map(|bx| {
-                        (y0..=y1).fold(EMPTY_RANGE, |r, j| union(r, along_x[bx + cx * j]))
-                    }),
-                );
-            }
-        }
-        Macrocells::from_ranges(cells, shift, [0; 3], ranges)
-    }
-
-    /// Macrocells from precomputed per-cell ranges (sparse volumes: one cell per brick).
-    pub fn from_ranges(
-        cells: [usize; 3],
-        shift: u32,
-        offset: [usize; 3],
-        ranges: Vec<(f32, f32)>,
-    ) -> Macrocells {
-        assert_eq!(ranges.len(), cells.iter().product::<usize>());
-        Macrocells {
-            cells,
-            shift,
-            offset,
-            ranges,
-            last_distance: Mutex::new(None),
-        }
-    }
-
-    /// The cell holding index position `p` (clamped to the grid of cells). The position is
-    /// truncated through i64, one instruction before AVX-512 (it saturates at 2^63 - 1, which
-    /// clamps to the last cell as well).
-    #[inline]
-    fn cell_of(&self, p: [f64; 3]) -> [usize; 3] {
-        std::array::from_fn(|a| {
-            let i = p[a].max(0.0) as i64 as usize;
-            ((i + self.offset[a]) >> self.shift).min(self.cells[a] - 1)
-        })
-    }
-
-    #[inline]
-    fn linear(&self, c: [usize; 3]) -> usize {
-        c[0] + self.cells[0] * (c[1] + self.cells[1] * c[2])
-    }
-
-    /// The value range of the macrocell holding index position `p` (empty: lo > hi).
-    #[inline]
-    pub fn range_at(&self, p: Vec3) -> (f32, f32) {
-        self.ranges[self.linear(self.cell_of([p.x as f64, p.y as f64, p.z as f64]))]
-    }
-
-    /// The cells whose range may hold a visible value (widened by the Catmull-Rom overshoot
-    /// when `tricubic`), as each cell's distance to the nearest of them; the last one is
-    /// reused while its inputs stay the same.
-    pub fn visible(&self, visible: &VisibleRanges, tricubic: bool) -> VisibleCells<'_> {
-        let mut last = self.last_distance.lock().unwrap_or_else(|e| e.into_inner());
-        let distance = match &*last {
-            Some((v, t, distance)) if v == visible && *t == tricubic => distance.clone(),
-            _ => {
-                let mask: Vec<bool> = self
-                    .ranges
-                    .iter()
-                    .map(|&(lo, hi)| {
-                        let w = if tricubic && lo <= hi {
-                            TRICUBIC_OVERSHOOT * (hi - lo)
-                        } else {
-                            0.0
-                        };
-                        lo <= hi && visible.intersects((lo - w, hi + w))
-                    })
-                    .collect();
-                let distance = Arc::new(chessboard_distance(&mask, self.cells));
-                *last = Some((visible.clone(), tricubic, distance.clone()));
-                distance
-            }
-        };
-        VisibleCells {
-            cells: self,
-            distance,
-        }
+        VisibleCells { cells, distance }
     }
 }
 
@@ -317,9 +161,9 @@ impl VisibleCells<'_> {
         // Where the ray leaves the cells lo..=hi of axis a. (Cell coordinates and offsets
         // are far below 2^53: through i64, each conversion is one instruction, not the
         // sequence an unsigned one takes before AVX-512.)
-        let offset = m.offset.map(|x| x as i64 as f64);
+        let offset = m.offset().map(|x| x as i64 as f64);
         let leave = |a: usize, lo: usize, hi: usize| {
-            let at = |c: usize| (c << m.shift) as i64 as f64 - offset[a];
+            let at = |c: usize| (c << m.shift()) as i64 as f64 - offset[a];
             if d[a] > 0.0 {
                 (at(hi + 1) - o[a]) / d[a]
             } else if d[a] < 0.0 {
@@ -332,10 +176,10 @@ impl VisibleCells<'_> {
         // Per axis: the t of the next cell boundary, the t between boundaries, the step in
         // cells and in the linear index.
         let mut next: [f64; 3] = std::array::from_fn(|a| leave(a, c[a], c[a]));
-        let size = (1usize << m.shift) as f64;
+        let size = (1usize << m.shift()) as f64;
         let delta: [f64; 3] = std::array::from_fn(|a| (size / d[a]).abs());
         let dir: [isize; 3] = std::array::from_fn(|a| d[a].signum() as isize);
-        let stride = [1, m.cells[0], m.cells[0] * m.cells[1]];
+        let stride = [1, m.cells()[0], m.cells()[0] * m.cells()[1]];
         let mut at = m.linear(c);
         let mut t = t0;
         // The last run, which the next visible cell may extend.
@@ -345,7 +189,7 @@ impl VisibleCells<'_> {
         macro_rules! advance {
             ($a:literal) => {{
                 let ci = c[$a] as isize + dir[$a];
-                if ci < 0 || ci as usize >= m.cells[$a] {
+                if ci < 0 || ci as usize >= m.cells()[$a] {
                     break;
                 }
                 c[$a] = ci as usize;
@@ -411,110 +255,10 @@ impl VisibleCells<'_> {
     }
 }
 
-/// Value intervals whose classification may be non-zero.
-#[derive(Clone, Debug, PartialEq)]
-pub struct VisibleRanges(Vec<(f32, f32)>);
-
-impl VisibleRanges {
-    /// None when every value may be visible (e.g. Levoy contours, whose opacity depends
-    /// on the gradient only).
-    pub fn of(transfer: &TransferFunction, clip: Option<&ScalarClip>) -> Option<VisibleRanges> {
-        let nodes: Vec<(f32, f32)> = match &transfer.opacity {
-            Opacity::PerUnitDistance { opacity, .. } => {
-                opacity.nodes().map(|(x, y)| (x, y[0])).collect()
-            }
-            Opacity::Extinction(e) => e.nodes().map(|(x, y)| (x, y[0])).collect(),
-            Opacity::Levoy { .. } => return None,
-        };
-        let mut ranges = Vec::new();
-        let (first, last) = (nodes[0], nodes[nodes.len() - 1]);
-        if first.1 > 0.0 {
-            ranges.push((f32::NEG_INFINITY, first.0));
-        }
-        for w in nodes.windows(2) {
-            if w[0].1 > 0.0 || w[1].1 > 0.0 {
-                ranges.push((w[0].0, w[1].0));
-            }
-        }
-        if last.1 > 0.0 {
-            ranges.push((last.0, f32::INFINITY));
-        }
-        if let Some(clip) = clip {
-            let support = clip.support();
-            ranges = ranges
-                .iter()
-                .flat_map(|&(a, b)| support.iter().map(move |&(c, d)| (a.max(c), b.min(d))))
-                .filter(|(a, b)| a <= b)
-                .collect();
-        }
-        Some(VisibleRanges(ranges))
-    }
-
-    /// Whether any value in `[lo, hi]` may be visible.
-    #[inline]
-    pub fn intersects(&self, (lo, hi): (f32, f32)) -> bool {
-        self.0.iter().any(|&(a, b)| lo <= b && hi >= a)
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::transfer::Piecewise;
-
-    #[test]
-    fn macrocells_bound_their_samples() {
-        let dims = [20, 9, 3];
-        let v: Vec<f32> = (0..dims.iter().product::<usize>())
-            .map(|n| (n % 20) as f32)
-            .collect();
-        let g = GridView::new(&v, dims);
-        let m = Macrocells::build(&g);
-        // Cell 0 along x covers points 0..=9 (with the margin), cell 1 points 7..=17.
-        assert_eq!(m.range_at(Vec3::new(3.0, 1.0, 1.0)), (0.0, 9.0));
-        assert_eq!(m.range_at(Vec3::new(8.0, 1.0, 1.0)), (7.0, 17.0));
-        assert_eq!(m.range_at(Vec3::new(19.0, 8.0, 2.0)), (15.0, 19.0));
-    }
-
-    #[test]
-    fn macrocells_are_the_brute_force_ranges() {
-        // Odd sizes, axes of one and two points, NaN and infinities among the values.
-        for dims in [[37, 29, 21], [1, 17, 9], [8, 8, 8], [9, 2, 1], [2, 1, 33]] {
-            let v: Vec<f32> = (0..dims.iter().product::<usize>())
-                .map(|n| match (n * 7919) % 1013 {
-                    0 => f32::NAN,
-                    1 => f32::INFINITY,
-                    2 => f32::NEG_INFINITY,
-                    r => r as f32 - 500.0,
-                })
-                .collect();
-            let g = GridView::new(&v, dims);
-            let m = Macrocells::build(&g);
-            let mut want = Vec::new();
-            for bz in 0..m.cells[2] {
-                for by in 0..m.cells[1] {
-                    for bx in 0..m.cells[0] {
-                        let span = |b: usize, a: usize| {
-                            (b * SIZE).saturating_sub(1)..=((b + 1) * SIZE + 1).min(dims[a] - 1)
-                        };
-                        let mut r = EMPTY_RANGE;
-                        for k in span(bz, 2) {
-                            for j in span(by, 1) {
-                                for i in span(bx, 0) {
-                                    let x = g.at(i, j, k);
-                                    if x.is_finite() {
-                                        r = (r.0.min(x), r.1.max(x));
-                                    }
-                                }
-                            }
-                        }
-                        want.push(r);
-                    }
-                }
-            }
-            assert_eq!(m.ranges, want, "{dims:?}");
-        }
-    }
+    use crate::volume::grid::GridView;
 
     /// Asserts that the runs of 300 random rays through a grid of `dims` with values `v`
     /// cover every sample in a macrocell visible for `visible`, sorted and disjoint; returns
@@ -522,7 +266,7 @@ mod tests {
     fn check_runs_cover(dims: [usize; 3], v: &[f32], visible: VisibleRanges) -> (usize, usize) {
         let g = GridView::new(v, dims);
         let m = Macrocells::build(&g);
-        let cells = m.visible(&visible, false);
+        let cells = VisibleCellsCache::default().visible(&m, &visible, false);
         let hi = DVec3::from_array(dims.map(|n| (n - 1) as f64));
         let mut seed = 12345u64;
         let mut rnd = || {
@@ -575,7 +319,7 @@ mod tests {
         let v: Vec<f32> = (0..dims.iter().product::<usize>())
             .map(|n| ((n * 7919) % 1009) as f32 / 1009.0)
             .collect();
-        let (inside, outside) = check_runs_cover(dims, &v, VisibleRanges(vec![(0.9985, 2.0)]));
+        let (inside, outside) = check_runs_cover(dims, &v, VisibleRanges::new(vec![(0.9985, 2.0)]));
         // Both kinds occur: the test sees visible cells and skips invisible ones.
         assert!(inside > 1000 && outside > 10000, "{inside} {outside}");
     }
@@ -599,7 +343,7 @@ mod tests {
                 }
             })
             .collect();
-        let (inside, outside) = check_runs_cover(dims, &v, VisibleRanges(vec![(0.5, 2.0)]));
+        let (inside, outside) = check_runs_cover(dims, &v, VisibleRanges::new(vec![(0.5, 2.0)]));
         assert!(inside > 1000 && outside > 100_000, "{inside} {outside}");
     }
 
@@ -625,30 +369,34 @@ mod tests {
     }
 
     #[test]
-    fn visible_ranges_from_opacity_nodes_and_clipping() {
-        let tf = TransferFunction::new(
-            Piecewise::new(&[(0.0, [1.0, 1.0, 1.0])]).unwrap(),
-            Opacity::PerUnitDistance {
-                opacity: Piecewise::new(&[
-                    (0.0, [0.0]),
-                    (1.0, [0.0]),
-                    (2.0, [0.5]),
-                    (3.0, [0.0]),
-                    (5.0, [0.0]),
-                ])
-                .unwrap(),
-                unit_distance: 1.0,
-            },
-        );
-        let r = VisibleRanges::of(&tf, None).unwrap();
-        assert_eq!(r, VisibleRanges(vec![(1.0, 2.0), (2.0, 3.0)]));
-        assert!(!r.intersects((3.5, 4.5)) && r.intersects((2.9, 9.0)));
-        let clip = ScalarClip {
-            ranges: vec![(2.5, 10.0)],
-            soft: 0.0,
-            slices: false,
-        };
-        let c = VisibleRanges::of(&tf, Some(&clip)).unwrap();
-        assert_eq!(c, VisibleRanges(vec![(2.5, 3.0)]));
+    fn the_cache_reuses_distances_only_for_the_same_cells_and_ranges() {
+        let v: Vec<f32> = (0..20 * 20 * 20).map(|n| (n % 20) as f32).collect();
+        let g = GridView::new(&v, [20, 20, 20]);
+        let (a, b) = (Macrocells::build(&g), Macrocells::build(&g));
+        let cache = VisibleCellsCache::default();
+        let low = VisibleRanges::new(vec![(0.0, 1.0)]);
+        let high = VisibleRanges::new(vec![(18.5, 30.0)]);
+        let first = cache.visible(&a, &low, false).distance;
+        assert!(Arc::ptr_eq(
+            &first,
+            &cache.visible(&a, &low, false).distance
+        ));
+        assert!(Arc::ptr_eq(
+            &first,
+            &cache.visible(&a.clone(), &low, false).distance
+        ));
+        for other in [
+            cache.visible(&b, &low, false).distance,
+            cache.visible(&a, &high, false).distance,
+            cache.visible(&a, &low, true).distance,
+        ] {
+            assert!(!Arc::ptr_eq(&first, &other));
+        }
+        // Other ranges give other distances, equal to a fresh computation.
+        let fresh = VisibleCellsCache::default()
+            .visible(&a, &high, false)
+            .distance;
+        assert_eq!(*cache.visible(&a, &high, false).distance, *fresh);
+        assert_ne!(*first, *fresh);
     }
 }

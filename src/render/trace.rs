@@ -1,35 +1,39 @@
-//! Film from Plan + FrameParams: primary rays over tiles (rayon), each ray clipped to the
-//! volume's box (in index space) and to the clip planes, crop box and clipping range (in
-//! world space), then integrated in segments of the frame's step: classified by the
-//! transfer function, optionally shaded or lit by single scattering, and composited by
-//! the optical model and blend mode.
+//! The native ray caster: primary rays over tiles (rayon), each ray clipped to the volume's
+//! box (in index space) and to the clip planes, crop box and clipping range (in world
+//! space), then integrated in segments of the frame's step: classified by the transfer
+//! function, optionally shaded or lit by single scattering, and composited by the optical
+//! model and blend mode.
 //!
 //! The sampler is chosen once per frame and the ray loop is monomorphised over it, so the
 //! per-sample path has no branch on voxel type or interpolation; a scene without shading,
 //! gradient opacity or scattering never computes a gradient. Each pixel depends only on
 //! its own ray, so the frame is bit-identical for any thread count.
 
-use crate::anim::FrameParams;
-use crate::plan::{Plan, Scattering, VolumeSource};
+use super::Renderer;
 use crate::render::camera::{Ray, RayGenerator};
 use crate::render::clip::Clipping;
 use crate::render::film::{Film, Pixel};
+use crate::render::frame::FrameParams;
 use crate::render::integrate::Segment;
 use crate::render::integrate::{
     march_source, segment_count, segments, segments_left, tabulated_length, Accumulator,
-    MarchSettings, PreintegrationTable, Sample, Source, LANES, TABLE_RESOLUTION,
+    MarchSettings, PreintegrationTable, Sample, Source, TABLE_RESOLUTION,
 };
-use crate::render::kernel::TableLanes;
+use crate::render::kernel::{self, ScalarReason, TableLanes};
 use crate::render::overlay::{
     cell_cubic, cell_gradient, cubic_roots, walk_cells, Overlays, ScalarClip,
 };
-use crate::render::scatter::{choose_shadow_method, Extinction, ShadowRays, TransmittanceGrid};
+use crate::render::scatter::{
+    choose_shadow_method, Extinction, Scattering, ShadowMethod, ShadowRays, TransmittanceGrid,
+};
+use crate::render::settings::{Blend, Integrator, Interpolation, OpticalModel, Order};
 use crate::render::shade::{world_gradient_matrix, Light, RayShading, Shading};
-use crate::render::skip::{VisibleCells, VisibleRanges};
-use crate::scene::{Blend, Integrator, Interpolation, OpticalModel, Order, ShadowMethod};
-use crate::transfer::{ClassTable, TransferFunction};
+use crate::render::skip::VisibleCells;
+use crate::simd::LANES;
+use crate::transfer::{ClassTable, TransferFunction, VisibleRanges};
 use crate::volume::grid::{Field, Nearest, Tricubic, Trilinear, TrilinearWithGradients};
 use crate::volume::procedural::Procedural;
+use crate::volume::VolumeSource;
 use crate::with_grid;
 use glam::{DAffine3, DVec3, Mat3, Vec3};
 use rayon::prelude::*;
@@ -38,81 +42,33 @@ use rayon::prelude::*;
 /// amortise the task overhead.
 const TILE: u32 = 16;
 
-/// Renders one frame of the plan's volume.
-pub fn render_frame(plan: &Plan, frame: &FrameParams) -> Film {
-    render_volume(plan, &plan.volume, frame)
-}
-
-/// Renders one frame of `volume` (for sequences whose volume changes per frame).
-pub fn render_volume(plan: &Plan, volume: &VolumeSource, frame: &FrameParams) -> Film {
-    render_counted(plan, volume, frame).0
-}
-
-/// [`render_volume`]'s film and the frame's [`nominal_samples`], counted from the rays as
-/// they are traced (no second pass over them).
-pub fn render_counted(plan: &Plan, volume: &VolumeSource, frame: &FrameParams) -> (Film, u64) {
-    render_some(plan, volume, frame, None)
-}
-
-/// The pixels `(x, y)` of the frame, in the given order, traced exactly as
-/// [`render_volume`] traces them (bit-identical: each pixel depends only on its ray), for
-/// progressive previews (src/preview_render.rs).
-pub fn render_pixels(
-    plan: &Plan,
-    volume: &VolumeSource,
-    frame: &FrameParams,
-    pixels: &[(u32, u32)],
-) -> Vec<Pixel> {
-    render_some(plan, volume, frame, Some(pixels)).0.pixels
-}
-
 /// The whole frame (`only` None) and its nominal samples, or only the listed pixels (a
 /// 1-row film of them) and 0: no caller reads a count of listed pixels.
-fn render_some(
-    plan: &Plan,
+pub(super) fn render(
+    r: &Renderer,
     volume: &VolumeSource,
     frame: &FrameParams,
     only: Option<&[(u32, u32)]>,
 ) -> (Film, u64) {
-    if plan.settings.compat == crate::scene::Compat::Vtk {
-        // VTK's mapper traces every ray of the frame.
-        let film = crate::render::vtk::render(plan, volume, frame);
-        return match only {
-            None => {
-                let samples = nominal_samples(volume.geometry(), frame, film.width, film.height);
-                (film, samples)
-            }
-            Some(px) => {
-                let pixels = px.iter().map(|&(x, y)| *film.pixel(x, y)).collect();
-                let film = Film {
-                    width: px.len() as u32,
-                    height: 1,
-                    pixels,
-                    ..film
-                };
-                (film, 0)
-            }
-        };
-    }
-    match (volume, plan.settings.interpolation) {
-        (VolumeSource::Grid(v), Interpolation::Trilinear) => match needs_gradient(plan, frame)
+    match (volume, r.spec.settings.interpolation) {
+        (VolumeSource::Grid(v), Interpolation::Trilinear) => match needs_gradient(r, frame)
             .then(|| v.point_gradients())
             .flatten()
         {
             Some(gradients) => with_grid!(v, g => render_with(
                 &TrilinearWithGradients(g, gradients),
                 volume,
-                plan,
+                r,
                 frame,
                 only
             )),
-            _ => with_grid!(v, g => render_with(&Trilinear(g), volume, plan, frame, only)),
+            _ => with_grid!(v, g => render_with(&Trilinear(g), volume, r, frame, only)),
         },
         (VolumeSource::Grid(v), Interpolation::Nearest) => {
-            with_grid!(v, g => render_with(&Nearest(g), volume, plan, frame, only))
+            with_grid!(v, g => render_with(&Nearest(g), volume, r, frame, only))
         }
         (VolumeSource::Grid(v), Interpolation::Tricubic) => {
-            with_grid!(v, g => render_with(&Tricubic(g), volume, plan, frame, only))
+            with_grid!(v, g => render_with(&Tricubic(g), volume, r, frame, only))
         }
         (VolumeSource::Analytic { field, geometry }, _) => {
             let analytic = Analytic {
@@ -120,26 +76,26 @@ fn render_some(
                 world_from_index: geometry.world_from_index(),
                 index_max: geometry.index_max().as_vec3(),
             };
-            render_with(&analytic, volume, plan, frame, only)
+            render_with(&analytic, volume, r, frame, only)
         }
         (VolumeSource::Sparse(v), Interpolation::Trilinear) => render_with(
             &crate::volume::sparse::SparseTrilinear(v),
             volume,
-            plan,
+            r,
             frame,
             only,
         ),
         (VolumeSource::Sparse(v), Interpolation::Nearest) => render_with(
             &crate::volume::sparse::SparseNearest(v),
             volume,
-            plan,
+            r,
             frame,
             only,
         ),
         (VolumeSource::Sparse(v), Interpolation::Tricubic) => render_with(
             &crate::volume::sparse::SparseTricubic(v),
             volume,
-            plan,
+            r,
             frame,
             only,
         ),
@@ -168,8 +124,57 @@ fn classification_kinks(transfer: &TransferFunction, clip: Option<&ScalarClip>) 
 }
 
 /// Whether anything in the frame (gradient opacity, Levoy contours, shading) needs gradients.
-fn needs_gradient(plan: &Plan, frame: &FrameParams) -> bool {
-    frame.transfer.needs_gradient() || plan.shading.is_some()
+fn needs_gradient(r: &Renderer, frame: &FrameParams) -> bool {
+    frame.transfer.needs_gradient() || r.spec.shading.is_some()
+}
+
+/// The values samples of `volume` can take: the data's range, widened by the Catmull-Rom
+/// overshoot for tricubic interpolation (None for analytic fields: unbounded).
+fn sample_range(volume: &VolumeSource, interpolation: Interpolation) -> Option<(f32, f32)> {
+    match volume {
+        VolumeSource::Analytic { .. } => None,
+        _ => {
+            let (lo, hi) = volume.value_range();
+            let w = if interpolation == Interpolation::Tricubic {
+                hi - lo
+            } else {
+                0.0
+            };
+            Some(((lo - w) as f32, (hi + w) as f32))
+        }
+    }
+}
+
+/// The length whose opacity the frame's classification table holds (None: no opacity in
+/// it): the integrator's segment, for the models that composite opacity.
+fn table_step(r: &Renderer, frame: &FrameParams) -> Option<f64> {
+    let s = &r.spec.settings;
+    tabulated_length(s.integrator, frame.step).filter(|_| {
+        s.blend != Blend::Additive
+            && matches!(
+                s.model,
+                OpticalModel::EmissionAbsorption | OpticalModel::SingleScattering
+            )
+    })
+}
+
+/// [`Renderer::vector_path`] of the native caster.
+pub(super) fn vector_path(
+    r: &Renderer,
+    volume: &VolumeSource,
+    frame: &FrameParams,
+) -> Result<(), ScalarReason> {
+    let overlays = frame
+        .overlays
+        .without_unused_clip(sample_range(volume, r.spec.settings.interpolation));
+    let table = r.class_tables.table(&frame.transfer, table_step(r, frame));
+    kernel::applies(
+        &r.spec,
+        volume,
+        &frame.transfer,
+        overlays.scalar_clip.is_some(),
+        table.is_some(),
+    )
 }
 
 /// A procedural field evaluated in closed form at index-space positions.
@@ -335,117 +340,29 @@ struct FrameSetup<'a, F> {
 fn render_with<F: Field>(
     field: &F,
     volume: &VolumeSource,
-    plan: &Plan,
+    r: &Renderer,
     frame: &FrameParams,
     only: Option<&[(u32, u32)]>,
 ) -> (Film, u64) {
+    let s = &r.spec.settings;
     let geometry = volume.geometry();
     let index_from_world = geometry.index_from_world();
-    let shading = plan.shading;
-    let tricubic = plan.settings.interpolation == Interpolation::Tricubic;
-    // The values samples can take: the data's range (widened by Catmull-Rom overshoot).
-    let values = match volume {
-        VolumeSource::Analytic { .. } => None,
-        _ => {
-            let (lo, hi) = volume.value_range();
-            let w = if tricubic { hi - lo } else { 0.0 };
-            Some(((lo - w) as f32, (hi + w) as f32))
-        }
-    };
-    let overlays = frame.overlays.without_unused_clip(values);
+    let overlays = frame
+        .overlays
+        .without_unused_clip(sample_range(volume, s.interpolation));
     let classifier = Classifier {
         field,
         transfer: &frame.transfer,
         // Full segments (adaptive: pieces) take their opacity from the table.
-        table: plan.class_tables.table(
-            &frame.transfer,
-            tabulated_length(plan.settings.integrator, frame.step).filter(|_| {
-                plan.settings.blend != Blend::Additive
-                    && matches!(
-                        plan.settings.model,
-                        OpticalModel::EmissionAbsorption | OpticalModel::SingleScattering
-                    )
-            }),
-        ),
-        needs_gradient: needs_gradient(plan, frame),
+        table: r.class_tables.table(&frame.transfer, table_step(r, frame)),
+        needs_gradient: needs_gradient(r, frame),
         grad_world: world_gradient_matrix(index_from_world.matrix3),
         scalar_clip: overlays.scalar_clip.as_ref(),
     };
-    let (w, h) = (plan.width, plan.height);
-    let shadow_rays = || ShadowRays {
-        extinction: &classifier,
-        index_from_world,
-        clipping: &frame.clipping,
-        step: frame.step,
-    };
-    let scattering = match (&plan.scattering, plan.settings.model) {
-        (Some(s), OpticalModel::SingleScattering) => {
-            let shadows = if !s.shadows {
-                Shadows::Unshadowed
-            } else {
-                let diagonal = (geometry.world_bounds().1 - geometry.world_bounds().0).length();
-                let primary = w as f64 * h as f64 * (diagonal / frame.step);
-                match choose_shadow_method(s.method, geometry.dims, primary) {
-                    ShadowMethod::Rays | ShadowMethod::Auto => Shadows::Rays(shadow_rays()),
-                    ShadowMethod::Volume => {
-                        let rays = shadow_rays();
-                        let wfi = geometry.world_from_index();
-                        Shadows::Grids(
-                            frame
-                                .lights
-                                .iter()
-                                .map(|l| TransmittanceGrid::build(&rays, l, wfi))
-                                .collect(),
-                        )
-                    }
-                }
-            };
-            Some((s, shadows))
-        }
-        _ => None,
-    };
-    let skip = (plan.settings.skip_empty && plan.settings.integrator != Integrator::Preintegrated)
-        .then(|| VisibleRanges::of(&frame.transfer, overlays.scalar_clip.as_ref()))
-        .flatten()
-        .and_then(|visible| Some(volume.macrocells()?.visible(&visible, tricubic)));
-    let mut kinks = if matches!(
-        plan.settings.integrator,
-        Integrator::Adaptive | Integrator::Reference
-    ) {
-        classification_kinks(&frame.transfer, overlays.scalar_clip.as_ref())
-    } else {
-        Vec::new()
-    };
-    // Steps split rays on grids (below): the walk then skips by macrocells too.
-    let mut splits = Vec::new();
-    if field.grid_dims().is_some() {
-        let steps = frame.transfer.steps();
-        (splits, kinks) = kinks.into_iter().partition(|k| steps.contains(k));
-    }
-    let skip =
-        skip.filter(|cells| !cells.all_visible() || overlays.has_surfaces() || !splits.is_empty());
-    let settings = &plan.settings;
-    let lanes = (settings.model == OpticalModel::EmissionAbsorption
-        && settings.blend == Blend::Composite
-        && settings.order == Order::FrontToBack
-        && matches!(settings.integrator, Integrator::Exact | Integrator::Riemann)
-        && scattering.is_none()
-        && classifier.scalar_clip.is_none())
-    .then(|| {
-        // Shaded blocks take the gradients stored with the values.
-        let gradients = match shading {
-            None => None,
-            Some(_) => Some((field.lane_gradients()?, classifier.grad_world)),
-        };
-        TableLanes::new(
-            field.lane_grid()?,
-            classifier.table.as_ref()?,
-            frame.step,
-            gradients,
-        )
-    })
-    .flatten();
-    let rays = frame.camera.rays(w, h);
+    let scattering = scattering(r, volume, frame, &classifier);
+    let (skip, splits, kinks) = skipping_and_kinks(r, volume, frame, &overlays, field.grid_dims());
+    let lanes = lanes(r, volume, frame, &classifier);
+    let rays = frame.camera.rays(r.spec.width, r.spec.height);
     let setup = FrameSetup {
         lanes,
         splits,
@@ -458,37 +375,155 @@ fn render_with<F: Field>(
         index_max: geometry.index_max(),
         clipping: &frame.clipping,
         step: frame.step,
-        early_termination: plan.settings.early_termination,
-        background: plan.settings.background,
-        model: plan.settings.model,
-        blend: plan.settings.blend,
-        order: plan.settings.order,
-        shading,
+        early_termination: s.early_termination,
+        background: s.background,
+        model: s.model,
+        blend: s.blend,
+        order: s.order,
+        shading: r.spec.shading,
         lights: &frame.lights,
         scattering,
-        integrator: plan.settings.integrator,
-        tolerance: plan.settings.tolerance,
-        table: (plan.settings.integrator == Integrator::Preintegrated).then(|| {
-            let model = if plan.settings.blend == Blend::Additive {
+        integrator: s.integrator,
+        tolerance: s.tolerance,
+        table: (s.integrator == Integrator::Preintegrated).then(|| {
+            let model = if s.blend == Blend::Additive {
                 OpticalModel::Emission
             } else {
-                plan.settings.model
+                s.model
             };
             PreintegrationTable::build(&frame.transfer, model, frame.step, TABLE_RESOLUTION)
         }),
     };
+    trace_frame(&setup, &rays, (r.spec.width, r.spec.height), only)
+}
+
+/// Single scattering's settings and light transmittance for the frame (None for the other
+/// models): shadow rays, or one transmittance grid per light where it costs fewer samples.
+fn scattering<'a, F: Field>(
+    r: &'a Renderer,
+    volume: &VolumeSource,
+    frame: &'a FrameParams,
+    classifier: &'a Classifier<'a, F>,
+) -> Option<(&'a Scattering, Shadows<'a, F>)> {
+    let s = r.spec.scattering.as_ref()?;
+    if r.spec.settings.model != OpticalModel::SingleScattering {
+        return None;
+    }
+    if !s.shadows {
+        return Some((s, Shadows::Unshadowed));
+    }
+    let geometry = volume.geometry();
+    let rays = ShadowRays {
+        extinction: classifier,
+        index_from_world: geometry.index_from_world(),
+        clipping: &frame.clipping,
+        step: frame.step,
+    };
+    let (lo, hi) = geometry.world_bounds();
+    let primary = r.spec.width as f64 * r.spec.height as f64 * ((hi - lo).length() / frame.step);
+    let shadows = match choose_shadow_method(s.method, geometry.dims, primary) {
+        ShadowMethod::Rays | ShadowMethod::Auto => Shadows::Rays(rays),
+        ShadowMethod::Volume => {
+            let wfi = geometry.world_from_index();
+            Shadows::Grids(
+                frame
+                    .lights
+                    .iter()
+                    .map(|l| TransmittanceGrid::build(&rays, l, wfi))
+                    .collect(),
+            )
+        }
+    };
+    Some((s, shadows))
+}
+
+/// The frame's visible macrocells (None: no skipping), and the classification's kinks: the
+/// vertical steps that split rays on grids (`splits`) and the others `adaptive` looks for
+/// between its samples (`kinks`).
+fn skipping_and_kinks<'a>(
+    r: &'a Renderer,
+    volume: &'a VolumeSource,
+    frame: &FrameParams,
+    overlays: &Overlays,
+    grid_dims: Option<[usize; 3]>,
+) -> (Option<VisibleCells<'a>>, Vec<f32>, Vec<f32>) {
+    let s = &r.spec.settings;
+    let tricubic = s.interpolation == Interpolation::Tricubic;
+    let clip_support = overlays.scalar_clip.as_ref().map(ScalarClip::support);
+    let skip = (s.skip_empty && s.integrator != Integrator::Preintegrated)
+        .then(|| VisibleRanges::of(&frame.transfer, clip_support.as_deref()))
+        .flatten()
+        .and_then(|visible| {
+            Some(
+                r.visible_cells
+                    .visible(volume.macrocells()?, &visible, tricubic),
+            )
+        });
+    let mut kinks = if matches!(s.integrator, Integrator::Adaptive | Integrator::Reference) {
+        classification_kinks(&frame.transfer, overlays.scalar_clip.as_ref())
+    } else {
+        Vec::new()
+    };
+    // Steps split rays on grids (below): the walk then skips by macrocells too.
+    let mut splits = Vec::new();
+    if grid_dims.is_some() {
+        let steps = frame.transfer.steps();
+        (splits, kinks) = kinks.into_iter().partition(|k| steps.contains(k));
+    }
+    let skip =
+        skip.filter(|cells| !cells.all_visible() || overlays.has_surfaces() || !splits.is_empty());
+    (skip, splits, kinks)
+}
+
+/// The frame's vector kernel, where [`kernel::applies`] says the frame takes it.
+fn lanes<'a, F: Field>(
+    r: &Renderer,
+    volume: &VolumeSource,
+    frame: &FrameParams,
+    classifier: &'a Classifier<'a, F>,
+) -> Option<TableLanes<'a>> {
+    let table = classifier.table.as_ref();
+    kernel::applies(
+        &r.spec,
+        volume,
+        &frame.transfer,
+        classifier.scalar_clip.is_some(),
+        table.is_some(),
+    )
+    .ok()?;
+    // Shaded blocks take the gradients stored with the values.
+    let gradients = match r.spec.shading {
+        None => None,
+        Some(_) => Some((classifier.field.lane_gradients()?, classifier.grad_world)),
+    };
+    let lanes = TableLanes::new(classifier.field.lane_grid()?, table?, frame.step, gradients);
+    debug_assert!(
+        lanes.is_some(),
+        "kernel::applies and TableLanes::new disagree"
+    );
+    lanes
+}
+
+/// Traces the frame's tiles (or the listed pixels) with `setup`.
+fn trace_frame<F: Field>(
+    setup: &FrameSetup<'_, F>,
+    rays: &RayGenerator,
+    (w, h): (u32, u32),
+    only: Option<&[(u32, u32)]>,
+) -> (Film, u64) {
+    let error_aov = setup.integrator.estimates_error();
     if let Some(list) = only {
         // Jobs of a tile's worth of pixels (see the tiles below).
         let pixels: Vec<Pixel> = list
             .par_chunks((TILE * TILE) as usize)
-            .map(|chunk| trace_pixels(&setup, &rays, Pixels::List(chunk)).0)
+            .map(|chunk| trace_pixels(setup, rays, Pixels::List(chunk)).0)
             .flatten_iter()
             .collect();
         let film = Film {
             width: list.len() as u32,
             height: 1,
             pixels,
-            error_aov: plan.settings.integrator.estimates_error(),
+            error_aov,
         };
         return (film, 0);
     }
@@ -507,7 +542,7 @@ fn render_with<F: Field>(
         .with_max_len(1)
         .map(|t| {
             let (xs, ys) = tile_of(t);
-            trace_pixels(&setup, &rays, Pixels::Tile(xs, ys))
+            trace_pixels(setup, rays, Pixels::Tile(xs, ys))
         })
         .collect();
     let samples = rendered.iter().map(|r| r.1).sum();
@@ -534,7 +569,7 @@ fn render_with<F: Field>(
         width: w,
         height: h,
         pixels,
-        error_aov: plan.settings.integrator.estimates_error(),
+        error_aov,
     };
     (film, samples)
 }
@@ -555,7 +590,7 @@ fn trace_pixels<F: Field>(
     pixels: Pixels,
 ) -> (Vec<Pixel>, u64) {
     #[cfg(target_arch = "x86_64")]
-    if crate::volume::grid::avx2::available() {
+    if crate::simd::avx2() {
         // SAFETY: the CPU has AVX2.
         return unsafe { trace_pixels_avx2(setup, rays, pixels) };
     }
@@ -1015,7 +1050,7 @@ const SURFACE_SHADING: Shading = Shading {
     diffuse: 0.7,
     specular: 0.2,
     specular_power: 10.0,
-    model: crate::scene::ShadingModel::BlinnPhong,
+    model: crate::render::shade::ShadingModel::BlinnPhong,
     two_sided: true,
 };
 

@@ -10,19 +10,17 @@
 //! trilinear interpolation of table indices, VTK's integer compositing and early
 //! termination, the quantised (spherically encoded) normals and the per-normal diffuse /
 //! specular tables interpolated over the 8 cell corners, and MIP / MinIP on the
-//! interpolated index. The planner check [`check`] rejects what this mode cannot mimic.
+//! interpolated index. The planner refuses what this mode cannot mimic ([`refusal`]).
 //!
 //! Rows are cast in parallel; each pixel depends only on its own ray, so frames are
 //! bit-identical for any thread count.
 
-use crate::anim::FrameParams;
-use crate::error::Result;
-use crate::plan::{LightSpec, Plan, VolumeSource};
+use crate::render::camera::Projection;
 use crate::render::film::{Film, Pixel};
-use crate::render::shade::Light;
-use crate::scene::{
-    Blend, Evaluate, Interpolation, OpticalModel, Order, Projection, Scene, ShadingModel,
-};
+use crate::render::frame::FrameParams;
+use crate::render::settings::{Blend, Interpolation, OpticalModel, Order};
+use crate::render::shade::{Light, ShadingModel};
+use crate::render::RenderSpec;
 use crate::transfer::{Opacity, TransferFunction};
 use crate::volume::{ScalarType, Volume, Voxel};
 use crate::with_voxels;
@@ -40,24 +38,32 @@ pub const ZERO_NORMAL: u16 = 255 * 256;
 
 // ------------------------------------------------------------------------ planner check
 
-/// Rejects what compat mode cannot mimic, naming the scene key (called by the planner
-/// when `render.compat = "vtk"`).
-pub fn check(scene: &Scene, plan: &Plan) -> Result<()> {
-    let f = &scene.file;
-    let no = |key: &str, why: &str| {
-        Err(scene.error_at(
-            0..0,
-            format!("compat = \"vtk\" cannot mimic `{key}`: {why}"),
-        ))
-    };
-    if f.camera.clipping_range.is_none() {
-        return Err(scene.error_at(
-            f.camera.position.span(),
-            "compat = \"vtk\" needs camera.clipping_range = [near, far]: VTK anchors the samples \
-             of every ray at the near clipping plane, so set it (to the range the VTK scene uses)",
-        ));
+/// What `compat = "vtk"` cannot mimic: the scene key and why.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Refusal {
+    pub key: &'static str,
+    pub why: &'static str,
+}
+
+/// The first thing of a job that compat mode cannot mimic, if any (the planner refuses the
+/// scene with it, naming the key). `clipping_range`: the camera has one; `point_light`:
+/// some light is a point light; `analytic`: the volume is a field evaluated in closed form.
+pub fn refusal(
+    spec: &RenderSpec,
+    transfer: &TransferFunction,
+    clipping_range: bool,
+    point_light: bool,
+    analytic: bool,
+) -> Option<Refusal> {
+    let no = |key, why| Some(Refusal { key, why });
+    let s = &spec.settings;
+    if !clipping_range {
+        return no(
+            "camera.clipping_range",
+            "VTK anchors the samples of every ray at the near clipping plane, so set \
+             camera.clipping_range = [near, far] (to the range the VTK scene uses)",
+        );
     }
-    let s = &plan.settings;
     if s.model != OpticalModel::EmissionAbsorption {
         return no(
             "render.model",
@@ -82,15 +88,13 @@ pub fn check(scene: &Scene, plan: &Plan) -> Result<()> {
             "VTK composites front to back",
         );
     }
-    if f.volume.evaluate == Evaluate::Analytic
-        || matches!(plan.volume, VolumeSource::Analytic { .. })
-    {
+    if analytic {
         return no(
             "volume.evaluate = \"analytic\"",
             "VTK samples a grid; use evaluate = \"grid\"",
         );
     }
-    match &plan.transfer.opacity {
+    match &transfer.opacity {
         Opacity::PerUnitDistance { .. } => {}
         Opacity::Extinction(_) => {
             return no(
@@ -102,13 +106,13 @@ pub fn check(scene: &Scene, plan: &Plan) -> Result<()> {
             return no("[[transfer.levoy]]", "VTK has no Levoy classification")
         }
     }
-    if plan.transfer.gradient_opacity.is_some() {
+    if transfer.gradient_opacity.is_some() {
         return no(
             "transfer.gradient_opacity",
             "not implemented in compat mode",
         );
     }
-    if let Some(sh) = &plan.shading {
+    if let Some(sh) = &spec.shading {
         if sh.model == ShadingModel::Phong {
             return no(
                 "shading.model = \"phong\"",
@@ -122,17 +126,13 @@ pub fn check(scene: &Scene, plan: &Plan) -> Result<()> {
             );
         }
     }
-    if plan
-        .lights
-        .iter()
-        .any(|l| matches!(l, LightSpec::Fixed(Light::Point { .. })))
-    {
+    if point_light {
         return no(
             "light.kind = \"point\"",
             "VTK's mapper uses every light as a directional one",
         );
     }
-    Ok(())
+    None
 }
 
 // ------------------------------------------------------------------------ transfer tables
@@ -950,28 +950,20 @@ impl Caster<'_> {
     }
 }
 
-/// Renders one frame the way `vtkFixedPointVolumeRayCastMapper` does.
-pub fn render(plan: &Plan, volume: &VolumeSource, frame: &FrameParams) -> Film {
-    match volume {
-        VolumeSource::Grid(v) => {
-            with_voxels!(&v.data, d => render_grid(plan, v, d.as_slice(), frame))
-        }
-        VolumeSource::Analytic { field, geometry } => {
-            // The planner refuses this in compat mode; sample the field as VTK would see it.
-            let v = field.to_volume(geometry.clone()).expect("a valid geometry");
-            with_voxels!(&v.data, d => render_grid(plan, &v, d.as_slice(), frame))
-        }
-        VolumeSource::Sparse(s) => {
-            // VTK renders a dense vtkImageData: densify.
-            let v = s.to_volume().expect("a sparse volume that fits in memory");
-            with_voxels!(&v.data, d => render_grid(plan, &v, d.as_slice(), frame))
-        }
-    }
+/// Renders one frame of `volume` the way `vtkFixedPointVolumeRayCastMapper` does (the
+/// planner has refused what this mode cannot mimic, see [`refusal`]).
+pub fn render(spec: &RenderSpec, volume: &Volume, frame: &FrameParams) -> Film {
+    with_voxels!(&volume.data, d => render_grid(spec, volume, d.as_slice(), frame))
 }
 
-fn render_grid<T: Voxel>(plan: &Plan, volume: &Volume, data: &[T], frame: &FrameParams) -> Film {
-    let (w, h) = (plan.width, plan.height);
-    let bg = plan.settings.background;
+fn render_grid<T: Voxel>(
+    spec: &RenderSpec,
+    volume: &Volume,
+    data: &[T],
+    frame: &FrameParams,
+) -> Film {
+    let (w, h) = (spec.width, spec.height);
+    let bg = spec.settings.background;
     let empty = Pixel {
         rgba: [bg.x, bg.y, bg.z, 0.0],
         depth: f32::INFINITY,
@@ -981,29 +973,23 @@ fn render_grid<T: Voxel>(plan: &Plan, volume: &Volume, data: &[T], frame: &Frame
     let g = &volume.geometry;
     let dims = g.dims;
     let camera = &frame.camera;
-    let (near, far) = match frame.clipping.range {
-        Some((near, far, _)) => (near, far),
-        None => {
-            // Refused by the planner; a range that spans the volume keeps this total.
-            let (lo, hi) = g.world_bounds();
-            let r = (hi - lo).length();
-            let d = ((lo + hi) * 0.5 - camera.position).length();
-            ((d - r).max(1e-3 * r), d + r)
-        }
-    };
+    let (near, far, _) = frame
+        .clipping
+        .range
+        .expect("compat = \"vtk\" has a clipping range (the planner refuses a scene without)");
     let range = volume.value_range();
     let integer = is_integer(T::TYPE);
     let tables = Tables::new(
         range,
         integer,
         &frame.transfer,
-        plan.settings.blend,
+        spec.settings.blend,
         frame.step,
     );
     let index = index_grid(data, &tables);
-    let shading = plan
+    let shading = spec
         .shading
-        .filter(|_| matches!(plan.settings.blend, Blend::Composite | Blend::Additive));
+        .filter(|_| matches!(spec.settings.blend, Blend::Composite | Blend::Additive));
     let normal_codes = shading.map(|_| normals(data, dims, g.spacing, range));
     let view_dir = (camera.focal_point - camera.position).normalize();
     let shade = shading.map(|s| {
@@ -1069,8 +1055,8 @@ fn render_grid<T: Voxel>(plan: &Plan, volume: &Volume, data: &[T], frame: &Frame
         normals: normal_codes.as_deref(),
         shade: shade.as_ref(),
         tables: &tables,
-        blend: plan.settings.blend,
-        nearest: plan.settings.interpolation == Interpolation::Nearest,
+        blend: spec.settings.blend,
+        nearest: spec.settings.interpolation == Interpolation::Nearest,
     };
     let spacing = g.spacing;
     let sd = frame.step;

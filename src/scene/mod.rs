@@ -5,7 +5,14 @@
 //! planner must check later keep their source span ([`toml::Spanned`]) so its errors can
 //! point at them too.
 
+use crate::anim::track::{Ease, KeyInterpolation};
+use crate::anim::PathCurve;
 use crate::error::{Error, Result};
+use crate::output::Compression;
+use crate::render::camera::Projection;
+use crate::render::scatter::ShadowMethod;
+use crate::render::settings::{Blend, Compat, Integrator, Interpolation, OpticalModel, Order};
+use crate::render::shade::ShadingModel;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 use toml::Spanned;
@@ -22,7 +29,7 @@ pub struct SceneFile {
     pub render: RenderSection,
     /// `[[track]]`: keyframed parameters (src/track.rs, docs/animation.md).
     #[serde(default)]
-    pub track: Vec<crate::anim::track::TrackSection>,
+    pub track: Vec<TrackSection>,
     /// Gradient-based Phong shading; absent = unshaded.
     pub shading: Option<Spanned<ShadingSection>>,
     /// Lights for shading and single scattering; none = one headlight.
@@ -134,16 +141,6 @@ pub struct ShadingSection {
     pub two_sided: bool,
 }
 
-#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "kebab-case")]
-pub enum ShadingModel {
-    /// Specular from the half vector: (n.h)^p.
-    #[default]
-    BlinnPhong,
-    /// Specular from the reflected light: (r.v)^p.
-    Phong,
-}
-
 /// `[[light]]`.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -193,18 +190,6 @@ pub enum PhaseKind {
     #[default]
     Isotropic,
     HenyeyGreenstein,
-}
-
-#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "kebab-case")]
-pub enum ShadowMethod {
-    /// A transmittance volume when it costs fewer samples than shadow rays, else rays.
-    #[default]
-    Auto,
-    /// March a shadow ray from every sample to every light (exact, slow).
-    Rays,
-    /// Precompute light transmittance on a grid per frame and interpolate it.
-    Volume,
 }
 
 /// `[[clip_plane]]`.
@@ -260,23 +245,6 @@ pub struct OutputSection {
     pub compression: Compression,
 }
 
-/// `[output] compression`: lossless OpenEXR compressions (every one gives the same pixels).
-#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "kebab-case")]
-pub enum Compression {
-    /// No compression.
-    None,
-    /// Run-length encoding.
-    Rle,
-    /// Deflate, one scan line per block.
-    Zips,
-    /// Deflate, 16 scan lines per block.
-    #[default]
-    Zip,
-    /// Wavelet and Huffman coding, 32 scan lines per block.
-    Piz,
-}
-
 fn default_width() -> Spanned<u32> {
     Spanned::new(0..0, 640)
 }
@@ -307,7 +275,7 @@ pub struct CameraSection {
     /// Rotate the camera about the focal point over the frame range.
     pub orbit: Option<OrbitSection>,
     /// Move the camera along a polyline or spline at constant speed (docs/animation.md).
-    pub path: Option<Spanned<crate::anim::PathSection>>,
+    pub path: Option<Spanned<PathSection>>,
     /// Near and far clipping distances along the view direction (default: unbounded).
     /// Nothing nearer than `near` or farther than `far` is rendered.
     pub clipping_range: Option<Spanned<[f64; 2]>>,
@@ -322,17 +290,6 @@ fn default_fov() -> Spanned<f64> {
 fn default_parallel_scale() -> Spanned<f64> {
     Spanned::new(0..0, 1.0)
 }
-
-#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "kebab-case")]
-pub enum Projection {
-    #[default]
-    Perspective,
-    Orthographic,
-}
-
-/// `[camera.orbit]` (defined with the animation code, docs/animation.md).
-pub use crate::anim::OrbitSection;
 
 /// `[volume]`: exactly one of `source` (a file) or one procedural table.
 #[derive(Clone, Debug, Default, Deserialize)]
@@ -590,60 +547,6 @@ pub struct RenderSection {
     pub skip_empty: bool,
 }
 
-/// The optical model of Max 1995 whose equation is integrated along each ray.
-#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "kebab-case")]
-pub enum OpticalModel {
-    /// dI/ds = g: glowing, transparent matter (I = I0 + integral of c sigma_t).
-    Emission,
-    /// dI/ds = -tau I: the background seen through absorbing matter.
-    Absorption,
-    /// dI/ds = g - tau I with g = c sigma_t.
-    #[default]
-    EmissionAbsorption,
-    /// Light from the scene's lights scattered once toward the eye, with shadows.
-    SingleScattering,
-}
-
-/// How samples along a ray combine into a pixel.
-#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "kebab-case")]
-pub enum Blend {
-    /// The optical model's integral.
-    #[default]
-    Composite,
-    /// Classify the largest value on the ray.
-    Maximum,
-    /// Classify the smallest value on the ray.
-    Minimum,
-    /// Classify the length-weighted mean value on the ray.
-    Average,
-    /// The integral of emission c sigma_t along the ray, without attenuation.
-    Additive,
-}
-
-/// Compositing order along a ray.
-#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "kebab-case")]
-pub enum Order {
-    /// Near to far, with early ray termination.
-    #[default]
-    FrontToBack,
-    /// Far to near: Out = In (1 - a) + C a (no early termination).
-    BackToFront,
-}
-
-/// Numerical conventions to follow.
-#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "kebab-case")]
-pub enum Compat {
-    /// volbatch's own, accurate conventions.
-    #[default]
-    None,
-    /// Mimic vtkFixedPointVolumeRayCastMapper (see docs/vtk-compat.md).
-    Vtk,
-}
-
 impl Default for RenderSection {
     fn default() -> Self {
         RenderSection {
@@ -681,63 +584,6 @@ pub enum StepUnit {
     Voxel,
     /// World units.
     World,
-}
-
-#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "kebab-case")]
-pub enum Interpolation {
-    Nearest,
-    #[default]
-    Trilinear,
-    /// Catmull-Rom (interpolating, C1) over the 4x4x4 neighbourhood.
-    Tricubic,
-}
-
-/// How each ray segment is integrated (docs/accuracy.md).
-#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "kebab-case")]
-pub enum Integrator {
-    /// Opacity-corrected sample compositing at the lattice points t0 + k step, each sample
-    /// standing for the segment after it (VTK's ray caster); first order.
-    Riemann,
-    /// Exponential integrator per segment, with extinction and colour constant over the
-    /// segment (sampled at its midpoint): alpha = -expm1(-sigma dt); second order.
-    #[default]
-    Exact,
-    /// Pre-integrated transfer function (Engel, Kraus, Ertl 2001): a table over (front
-    /// value, back value) for the frame's step, the value linear in between.
-    Preintegrated,
-    /// Per-ray step control by step tripling of `exact` to `[render] tolerance`, with a
-    /// per-pixel error estimate (EXR channel `E`); `step` is the largest step.
-    Adaptive,
-    /// Ground truth: `exact` on 16 sub-segments of every step, rays on grids split at the
-    /// classification's kinks (slow).
-    Reference,
-}
-
-impl Integrator {
-    pub const ALL: [Integrator; 5] = [
-        Integrator::Riemann,
-        Integrator::Exact,
-        Integrator::Preintegrated,
-        Integrator::Adaptive,
-        Integrator::Reference,
-    ];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Integrator::Riemann => "riemann",
-            Integrator::Exact => "exact",
-            Integrator::Preintegrated => "preintegrated",
-            Integrator::Adaptive => "adaptive",
-            Integrator::Reference => "reference",
-        }
-    }
-
-    /// Whether the integrator writes a per-pixel error estimate (the EXR channel `E`).
-    pub fn estimates_error(self) -> bool {
-        self == Integrator::Adaptive
-    }
 }
 
 /// A parsed scene and where it came from (for error locations and relative paths).
@@ -796,6 +642,66 @@ fn error_at(path: &Path, text: &str, span: std::ops::Range<usize>, message: &str
     let line = before.matches('\n').count() + 1;
     let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
     Error::usage(format!("{}:{line}:{column}: {message}", path.display()))
+}
+
+/// `[camera.orbit]`: the position turns about `axis` through `center`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OrbitSection {
+    /// Rotation axis; defaults to the camera's `up`.
+    pub axis: Option<Spanned<[f64; 3]>>,
+    /// Full turns over the scene's frame range.
+    #[serde(default = "one")]
+    pub turns: f64,
+    /// The point the camera turns about; default: the focal point.
+    pub center: Option<[f64; 3]>,
+    /// Distance from `center`; default: that of `position`.
+    pub radius: Option<Spanned<f64>>,
+    /// Degrees above the plane through `center` normal to `axis`; default: that of `position`.
+    pub elevation: Option<Spanned<f64>>,
+    #[serde(default)]
+    pub ease: Ease,
+}
+
+/// `[camera.path]`: the position moves along a polyline or spline through `points` at
+/// constant speed from frame `start` to frame `end`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PathSection {
+    pub points: Spanned<Vec<[f64; 3]>>,
+    #[serde(default)]
+    pub curve: PathCurve,
+    /// Frame at the first point; default: the scene's first frame.
+    pub start: Option<f64>,
+    /// Frame at the last point; default: the scene's last frame.
+    pub end: Option<f64>,
+    #[serde(default)]
+    pub ease: Ease,
+}
+
+/// `[[track]]` as written.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrackSection {
+    /// The animated parameter, e.g. `"camera.fov"`.
+    pub target: Spanned<String>,
+    /// `[[frame, value], ...]`, frames strictly increasing (fractional frames allowed).
+    pub keys: Spanned<Vec<Key>>,
+    #[serde(default)]
+    pub interpolation: KeyInterpolation,
+    #[serde(default)]
+    pub ease: Ease,
+}
+
+/// One key: `[frame, value]` or `[frame, [x, y, z]]`.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+pub struct Key(pub f64, pub KeyValue);
+
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(untagged)]
+pub enum KeyValue {
+    Scalar(f64),
+    Vector(Vec<f64>),
 }
 
 #[cfg(test)]

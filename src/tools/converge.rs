@@ -8,12 +8,11 @@
 //! `converge.png` (log-log error against time, one line per integrator) to the output
 //! directory and prints the table. See docs/accuracy.md.
 
-use crate::anim::frame_params;
 use crate::error::{Error, Result};
 use crate::plan::Plan;
 use crate::render::film::Film;
-use crate::render::render_frame;
-use crate::scene::{Integrator, Scene};
+use crate::render::settings::Integrator;
+use crate::scene::Scene;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -188,12 +187,13 @@ pub fn run(opts: &ConvergeOptions) -> Result<Report> {
         .map_err(|e| Error::output(&out_dir, format!("cannot create: {e}")))?;
     let render = |integrator: Integrator, step_voxels: f64, tolerance: f64| {
         let mut plan = base.clone();
-        plan.settings.integrator = integrator;
-        plan.settings.tolerance = tolerance;
-        plan.settings.step = step_voxels * voxel;
-        let mut params = frame_params(&plan, frame);
+        plan.render.settings.integrator = integrator;
+        plan.render.settings.tolerance = tolerance;
+        plan.animation.step = step_voxels * voxel;
+        let mut params = plan.frame(frame);
         params.step = step_voxels * voxel;
-        move || render_frame(&plan, &params)
+        let renderer = plan.renderer();
+        move || renderer.render(&plan.volume, &params)
     };
     let finest = opts.steps.iter().copied().fold(f64::INFINITY, f64::min);
     let (reference_seconds, reference) =

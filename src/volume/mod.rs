@@ -7,10 +7,14 @@
 
 mod bytes;
 pub mod grid;
+pub mod macrocells;
 pub mod procedural;
+mod source;
 pub mod sparse;
 pub mod vdb;
 pub mod vtk;
+
+pub use source::VolumeSource;
 
 use glam::{DAffine3, DMat3, DVec3};
 use std::fmt;
@@ -265,7 +269,7 @@ impl ValueStats {
         match data {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: the CPU has AVX2.
-            VoxelData::F32(v) if grid::avx2::available() => unsafe { scan_f32_avx2(v) },
+            VoxelData::F32(v) if crate::simd::avx2() => unsafe { scan_f32_avx2(v) },
             _ => with_voxels!(data, v => scan(v)),
         }
     }
@@ -369,7 +373,7 @@ pub struct Volume {
     pub data: VoxelData,
     pub stats: ValueStats,
     /// Min/max macrocells for empty-space skipping, built on first use.
-    macrocells: std::sync::OnceLock<crate::render::skip::Macrocells>,
+    macrocells: std::sync::OnceLock<macrocells::Macrocells>,
     /// Index-space gradients at the grid points, built on first use by shading or
     /// gradient opacity (None: over [`GRADIENT_BYTES_LIMIT`]).
     gradients: std::sync::OnceLock<Option<Vec<glam::Vec4>>>,
@@ -421,10 +425,16 @@ impl Volume {
     }
 
     /// The volume's min/max macrocells (built once, on first use).
-    pub fn macrocells(&self) -> &crate::render::skip::Macrocells {
-        self.macrocells.get_or_init(
-            || crate::with_grid!(self, g => crate::render::skip::Macrocells::build(&g)),
-        )
+    pub fn macrocells(&self) -> &macrocells::Macrocells {
+        self.macrocells
+            .get_or_init(|| crate::with_grid!(self, g => macrocells::Macrocells::build(&g)))
+    }
+
+    /// Builds the macrocells `edge` voxels wide instead of [`macrocells::SIZE`] (`volbatch
+    /// bench` measures other edges).
+    pub fn rebuild_macrocells(&mut self, edge: usize) {
+        let cells = crate::with_grid!(self, g => macrocells::Macrocells::build_with_edge(&g, edge));
+        self.macrocells = std::sync::OnceLock::from(cells);
     }
 
     /// The finite value range, or (0, 0) when no voxel is finite.

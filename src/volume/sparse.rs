@@ -45,7 +45,7 @@ pub struct SparseVolume {
     /// Tile values; tile 0 is the background.
     tiles: Vec<f32>,
     /// One macrocell per brick: (min, max) of every value a sample in it can read.
-    macrocells: crate::render::skip::Macrocells,
+    macrocells: crate::volume::macrocells::Macrocells,
     max: Vec3,
     /// Offset to the +1 neighbour along each axis (0 on an axis of one point).
     step: [usize; 3],
@@ -208,7 +208,7 @@ impl SparseBuilder {
             slots: self.slots,
             leaves: self.leaves,
             tiles: self.tiles,
-            macrocells: crate::render::skip::Macrocells::from_ranges(
+            macrocells: crate::volume::macrocells::Macrocells::from_ranges(
                 [1; 3],
                 3,
                 [0; 3],
@@ -368,7 +368,7 @@ impl SparseVolume {
                 }
             }
         }
-        self.macrocells = crate::render::skip::Macrocells::from_ranges(
+        self.macrocells = crate::volume::macrocells::Macrocells::from_ranges(
             self.bricks,
             BRICK.trailing_zeros(),
             self.shift,
@@ -406,7 +406,7 @@ impl SparseVolume {
     }
 
     /// The bricks as macrocells, for empty-space skipping.
-    pub fn macrocells(&self) -> &crate::render::skip::Macrocells {
+    pub fn macrocells(&self) -> &crate::volume::macrocells::Macrocells {
         &self.macrocells
     }
 }

@@ -2,10 +2,8 @@
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use volbatch::anim::frame_params;
 use volbatch::plan::Plan;
 use volbatch::render::film::Film;
-use volbatch::render::render_frame;
 use volbatch::scene::Scene;
 
 /// The repository root.
@@ -41,7 +39,7 @@ pub fn plan_error(text: &str) -> String {
 
 /// Renders frame `frame` of a plan.
 pub fn render(plan: &Plan, frame: i64) -> Film {
-    render_frame(plan, &frame_params(plan, frame))
+    plan.renderer().render(&plan.volume, &plan.frame(frame))
 }
 
 /// Runs the `volbatch` binary in the repository root: (exit code, stdout, stderr).

@@ -8,7 +8,6 @@ use serde_json::Value;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use volbatch::anim::frame_params;
 use volbatch::output::read_exr;
 
 /// A small scene (32 x 24, 12 frames) with `extra` appended.
@@ -111,7 +110,7 @@ keys = [[0, 1.0], [10, 2.0]]
 ease = "in-out"
 "#,
     ));
-    let at = |f| frame_params(&p, f);
+    let at = |f| p.frame(f);
     assert_eq!(at(5).camera.fov_degrees, 40.0);
     assert_eq!(at(11).camera.fov_degrees, 50.0);
     assert_eq!(at(3).camera.focal_point, DVec3::ZERO);
@@ -131,9 +130,9 @@ ease = "in-out"
     assert!((at(5).step - 1.5 * 2.0 / 15.0).abs() < 1e-12);
     // Smoothstep at u = 0.3: 3u^2 - 2u^3 = 0.216.
     assert!((at(3).transfer_scale - 1.216).abs() < 1e-12);
-    let want = p.transfer.remapped(1.216, 0.0);
+    let want = p.animation.transfer.remapped(1.216, 0.0);
     assert_eq!(at(3).transfer, want);
-    assert_eq!(at(0).transfer, p.transfer);
+    assert_eq!(at(0).transfer, p.animation.transfer);
 }
 
 #[test]
@@ -147,7 +146,7 @@ fn transfer_shift_is_the_same_as_shifted_nodes() {
             "color = [[0.25, 1.0, 0.5, 0.2], [1.25, 0.2, 0.5, 1.0]]\nopacity = [[0.25, 0.0], [0.75, 0.3], [1.25, 0.6]]",
         ),
     );
-    assert_eq!(frame_params(&shifted, 0).transfer, moved.transfer);
+    assert_eq!(shifted.frame(0).transfer, moved.animation.transfer);
     let a = crate::common::render(&shifted, 0);
     let b = crate::common::render(&moved, 0);
     assert_eq!(a.pixels, b.pixels);
@@ -167,15 +166,13 @@ fn orbit_with_radius_and_elevation_and_constant_speed_path() {
             -r * e.cos() * phase.cos(),
             r * e.sin(),
         );
-        let got = frame_params(&p, f).camera.position;
+        let got = p.frame(f).camera.position;
         assert!((got - want).length() < 1e-12, "frame {f}: {got} vs {want}");
     }
     let p = plan(&scene(
         "[camera.path]\npoints = [[0, -5, 0], [3, -5, 0], [3, -5, 4]]\nstart = 1\nend = 8\n",
     ));
-    let pos: Vec<DVec3> = (0..12)
-        .map(|f| frame_params(&p, f).camera.position)
-        .collect();
+    let pos: Vec<DVec3> = (0..12).map(|f| p.frame(f).camera.position).collect();
     assert_eq!(pos[0], DVec3::new(0.0, -5.0, 0.0));
     assert_eq!(pos[1], DVec3::new(0.0, -5.0, 0.0));
     for f in 1..8 {
@@ -194,7 +191,7 @@ fn quickstart_orbit_is_unchanged() {
         volbatch::scene::Scene::parse(&repo().join("scenes/quickstart.toml"), text).unwrap();
     let p = volbatch::plan::Plan::new(&scene).unwrap();
     // 8 frames, one turn: frame 2 is a quarter turn of (0, -5.5, 2.5) about +z.
-    let c = frame_params(&p, 2).camera;
+    let c = p.frame(2).camera;
     assert!((c.position - DVec3::new(5.5, 0.0, 2.5)).length() < 1e-12);
 }
 

@@ -3,9 +3,11 @@
 mod cli;
 mod common;
 mod farm;
+mod layers;
 mod optical_models;
 mod overlays;
 mod plan_checks;
+mod preview;
 mod render_closed_form;
 mod stability;
 #[cfg(feature = "openvdb")]

@@ -311,7 +311,7 @@ fn the_gradient_volume_is_built_only_when_shading_uses_it() {
         8,
     );
     let grid = |p: &volbatch::plan::Plan| match &p.volume {
-        volbatch::plan::VolumeSource::Grid(v) => v.gradients_built(),
+        volbatch::volume::VolumeSource::Grid(v) => v.gradients_built(),
         _ => panic!("the box scene is sampled on a grid"),
     };
     let unshaded = plan(&text);

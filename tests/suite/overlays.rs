@@ -271,10 +271,10 @@ fn empty_space_skipping_changes_no_pixel() {
     // Each variant on its dense grid, and the first also as a sparse brick volume (whose
     // macrocells are its bricks).
     let sparse = |mut p: volbatch::plan::Plan| {
-        let volbatch::plan::VolumeSource::Grid(v) = &p.volume else {
+        let volbatch::volume::VolumeSource::Grid(v) = &p.volume else {
             panic!("the quickstart field is sampled on a grid")
         };
-        p.volume = volbatch::plan::VolumeSource::Sparse(
+        p.volume = volbatch::volume::VolumeSource::Sparse(
             volbatch::volume::sparse::SparseVolume::from_volume(v, 0.0).unwrap(),
         );
         p
@@ -294,12 +294,13 @@ fn empty_space_skipping_changes_no_pixel() {
         };
         let (with_plan, without_plan) = (make("true"), make("false"));
         // Skipping has something to skip: some macrocells are invisible.
-        let visible = volbatch::render::skip::VisibleRanges::of(&with_plan.transfer, None).unwrap();
-        let cells = with_plan
-            .volume
-            .macrocells()
-            .unwrap()
-            .visible(&visible, false);
+        let visible =
+            volbatch::transfer::VisibleRanges::of(&with_plan.animation.transfer, None).unwrap();
+        let cells = volbatch::render::skip::VisibleCellsCache::default().visible(
+            with_plan.volume.macrocells().unwrap(),
+            &visible,
+            false,
+        );
         assert!(
             !cells.all_visible(),
             "variant {i}: every macrocell is visible"

@@ -193,8 +193,7 @@ fn frames_are_bit_identical_for_any_thread_count() {
 /// the camera outside and inside the volume, with a clip plane and in VTK compat mode.
 #[test]
 fn frames_count_the_nominal_samples_as_they_trace() {
-    use volbatch::anim::frame_params;
-    use volbatch::render::{nominal_samples, render_counted, render_volume};
+    use volbatch::render::nominal_samples;
     let read = |p: &str| std::fs::read_to_string(crate::common::repo().join(p)).unwrap();
     let quickstart = read("scenes/quickstart.toml")
         .replace("width = 256", "width = 67")
@@ -214,12 +213,13 @@ fn frames_count_the_nominal_samples_as_they_trace() {
         ("vtk", &vtk),
     ] {
         let p = plan(text);
-        let frame = frame_params(&p, p.frames[0]);
-        let (film, counted) = render_counted(&p, &p.volume, &frame);
-        let retraced = nominal_samples(p.volume.geometry(), &frame, p.width, p.height);
+        let frame = p.frame(p.frames[0]);
+        let (film, counted) = p.renderer().render_counted(&p.volume, &frame);
+        let retraced =
+            nominal_samples(p.volume.geometry(), &frame, p.render.width, p.render.height);
         assert_eq!(counted, retraced, "{name}");
         assert!(counted > 1000, "{name}: {counted} samples");
-        let plain = render_volume(&p, &p.volume, &frame);
+        let plain = p.renderer().render(&p.volume, &frame);
         let same = film
             .pixels
             .iter()

@@ -12,7 +12,7 @@ use volbatch::render::film::Film;
 use volbatch::render::integrate::{
     march, Accumulator, MarchSettings, PreintegrationTable, Sample, TABLE_RESOLUTION,
 };
-use volbatch::scene::{Integrator, OpticalModel, Order};
+use volbatch::render::settings::{Integrator, OpticalModel, Order};
 use volbatch::transfer::{Opacity, Piecewise, TransferFunction};
 use volbatch::volume::{Geometry, Volume, VoxelData};
 
@@ -548,7 +548,7 @@ background = [0.25, 0.5, 0.75]
         let p = plan(&text(tol, step));
         let film = render(&p, 0);
         assert!(film.error_aov);
-        let cam = volbatch::anim::frame_params(&p, 0).camera;
+        let cam = p.frame(0).camera;
         let rays = cam.rays(7, 1);
         for x in 0..7 {
             let ray = rays.ray(x, 0);
@@ -573,7 +573,7 @@ background = [0.25, 0.5, 0.75]
         }
         // The estimate reaches the EXR as channel E.
         let path = p.output.path(0);
-        let meta = volbatch::output::FrameMeta::of(&p, 0, p.settings.step, 0.0);
+        let meta = p.frame_meta(0, p.animation.step, 0.0);
         volbatch::output::write_frame(&path, &film, &meta).unwrap();
         let img = volbatch::output::read_exr(&path).unwrap();
         assert_eq!(

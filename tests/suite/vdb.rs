@@ -7,10 +7,10 @@ use crate::common::{plan, render, repo, scratch};
 use glam::{DVec3, Vec3};
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use volbatch::plan::VolumeSource;
 use volbatch::volume::grid::{Field, GridView, Trilinear};
 use volbatch::volume::sparse::SparseTrilinear;
 use volbatch::volume::vdb::{self, GridClass, ValueMapping};
+use volbatch::volume::VolumeSource;
 use volbatch::volume::VoxelData;
 
 fn fixture(name: &str) -> PathBuf {

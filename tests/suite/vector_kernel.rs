@@ -7,7 +7,8 @@
 
 use crate::common::{plan, render};
 use glam::{DMat3, DVec3};
-use volbatch::plan::{Plan, VolumeSource};
+use volbatch::plan::Plan;
+use volbatch::volume::VolumeSource;
 use volbatch::volume::{Volume, VoxelData};
 
 /// A Marschner-Lobb field on a 40^3 f32 grid, 48x40 pixels in perspective; `extra` adds
@@ -77,11 +78,12 @@ fn quantised(p: &Plan, shift: f64, wrap: Wrap) -> Plan {
     let q = (0..v.data.len())
         .map(|i| (100.0 * v.data.get_f64(i)).round() + shift)
         .collect();
-    Plan {
+    let mut q = Plan {
         volume: VolumeSource::Grid(Volume::new(v.geometry.clone(), wrap(q)).unwrap()),
-        transfer: p.transfer.remapped(100.0, shift),
         ..p.clone()
-    }
+    };
+    q.animation.transfer = p.animation.transfer.remapped(100.0, shift);
+    q
 }
 
 /// The frame's channels as bits.
@@ -110,8 +112,7 @@ const PHONG: &str = "[shading]\nmodel = \"phong\"\ntwo_sided = false\nspecular_p
 
 #[test]
 fn lane_grids_render_the_scalar_paths_bits() {
-    if !volbatch::render::kernel::available() {
-        eprintln!("skipped: this CPU has no AVX2, so only the scalar path runs");
+    if !volbatch::simd::vector_tests_run("lane_grids_render_the_scalar_paths_bits") {
         return;
     }
     let dense = "color = [[0.0, 0.1, 0.2, 0.8], [0.5, 0.9, 0.6, 0.2], [1.0, 1.0, 1.0, 0.9]]\n\

@@ -9,9 +9,7 @@
 use crate::common::repo;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
-use volbatch::anim::frame_params;
 use volbatch::plan::Plan;
-use volbatch::render::render_frame;
 use volbatch::scene::Scene;
 use volbatch::tools::diff::{compare, exceeds, Metric, Planes, Stats};
 
@@ -76,7 +74,7 @@ fn check(scene_name: &str, frame: i64, reference: &Path) -> Result<Stats, String
     let scene_path = repo().join("scenes").join(format!("{scene_name}.toml"));
     let scene = Scene::load(&scene_path).map_err(|e| format!("volbatch cannot parse: {e}"))?;
     let plan = Plan::new(&scene).map_err(|e| format!("volbatch cannot plan: {e}"))?;
-    let film = render_frame(&plan, &frame_params(&plan, frame));
+    let film = plan.renderer().render(&plan.volume, &plan.frame(frame));
     let ours = Planes::from_rgba(
         film.width as usize,
         film.height as usize,

@@ -3,8 +3,8 @@
 //! squaring order), so shaded frames do not depend on the CPU. [`crate::render::kernel`] calls it.
 
 use super::{Light, RayShading};
-use crate::render::integrate::LANES;
-use crate::scene::ShadingModel;
+use crate::render::shade::ShadingModel;
+use crate::simd::LANES;
 use crate::volume::grid::avx2::each3;
 use std::arch::x86_64::*;
 
@@ -174,8 +174,7 @@ mod tests {
     /// are zero, tiny, huge, NaN or facing away.
     #[test]
     fn lanes_shade_as_the_scalar_code() {
-        if !crate::render::kernel::available() {
-            eprintln!("skipped: this CPU has no AVX2 (the scalar path is the only one)");
+        if !crate::simd::vector_tests_run("lanes_shade_as_the_scalar_code") {
             return;
         }
         let lights = [

@@ -13,13 +13,13 @@
 pub(crate) mod prep;
 pub(crate) mod write;
 
-use crate::anim::frame_params;
 use crate::error::{Error, Result};
-use crate::plan::{Plan, VolumeSource};
-use crate::render::{clip_to_box, render_frame};
+use crate::plan::Plan;
+use crate::render::clip_to_box;
 use crate::scene::Scene;
 use crate::volume::grid::{Field, GridView, Trilinear};
 use crate::volume::sparse::SparseVolume;
+use crate::volume::VolumeSource;
 use crate::volume::Voxel;
 use glam::{DVec3, Vec3};
 use std::path::{Path, PathBuf};
@@ -405,10 +405,6 @@ pub(crate) fn median(v: &mut [f64]) -> f64 {
 
 fn measure(spec: &Spec, dir: &Path, runs: usize) -> Result<Row> {
     let path = dir.join(format!("{}.toml", spec.slug()));
-    crate::render::skip::set_edge_for_bench(match spec.variant {
-        Variant::Macrocell(edge) => edge,
-        _ => crate::render::skip::SIZE,
-    });
     let text = spec.toml();
     let write = |path: &Path, text: &str| {
         std::fs::write(path, text).map_err(|e| Error::usage(format!("{}: {e}", path.display())))
@@ -435,12 +431,16 @@ fn measure(spec: &Spec, dir: &Path, runs: usize) -> Result<Row> {
                 .map_err(|e| Error::usage(format!("{}: {}", path.display(), e.message)))?,
         );
     }
-    let frame = frame_params(&plan, plan.frames[0]);
+    if let (Variant::Macrocell(edge), VolumeSource::Grid(v)) = (spec.variant, &mut plan.volume) {
+        v.rebuild_macrocells(edge);
+    }
+    let frame = plan.frame(plan.frames[0]);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(spec.threads)
         .build()
         .map_err(|e| Error::usage(format!("thread pool: {e}")))?;
-    let mut times = pool.install(|| timed_runs(runs, || render_frame(&plan, &frame)));
+    let renderer = plan.renderer();
+    let mut times = pool.install(|| timed_runs(runs, || renderer.render(&plan.volume, &frame)));
     let peak_mib = status_mib("VmHWM:");
     let volume_mib = match &plan.volume {
         VolumeSource::Grid(v) => v.data.size_bytes() as f64 / (1024.0 * 1024.0),
@@ -456,8 +456,8 @@ fn measure(spec: &Spec, dir: &Path, runs: usize) -> Result<Row> {
         nominal_samples: crate::render::nominal_samples(
             plan.volume.geometry(),
             &frame,
-            plan.width,
-            plan.height,
+            plan.render.width,
+            plan.render.height,
         ) as f64,
         peak_mib,
         volume_mib,
@@ -544,9 +544,7 @@ impl Rng {
 /// AVX2 sampler in a loop compiled for AVX2 ([`crate::render::kernel::ray_sum`]; NaN without AVX2).
 fn ceiling<T: Voxel>(data: &[T], n: usize, coherent: bool, lanes: bool) -> f64 {
     let field = Trilinear(GridView::new(data, [n, n, n]));
-    let lane_grid = field
-        .lane_grid()
-        .filter(|_| lanes && crate::render::kernel::available());
+    let lane_grid = field.lane_grid().filter(|_| lanes && crate::simd::avx2());
     if lanes && lane_grid.is_none() {
         return f64::NAN;
     }
@@ -655,18 +653,19 @@ fn writing(dir: &Path, runs: usize) -> Result<String> {
     let path = dir.join(format!("{}.toml", spec.slug()));
     let scene = Scene::parse(&path, spec.toml())?;
     let plan = Plan::new(&scene)?;
-    let frame = frame_params(&plan, plan.frames[0]);
+    let frame = plan.frame(plan.frames[0]);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(1)
         .build()
         .map_err(|e| Error::usage(format!("thread pool: {e}")))?;
+    let renderer = plan.renderer();
     let (film, seconds) = pool.install(|| {
-        let _ = render_frame(&plan, &frame); // excluded: first render
+        let _ = renderer.render(&plan.volume, &frame); // excluded: first render
         let t = Instant::now();
-        let film = render_frame(&plan, &frame);
+        let film = renderer.render(&plan.volume, &frame);
         (film, t.elapsed().as_secs_f64())
     });
-    let meta = crate::output::FrameMeta::of(&plan, plan.frames[0], frame.step, seconds);
+    let meta = plan.frame_meta(plan.frames[0], frame.step, seconds);
     crate::tools::bench::write::table(&film, &meta, seconds, runs)
         .map_err(|e| Error::usage(format!("bench: writing: {e}")))
 }
@@ -734,7 +733,7 @@ pub fn run(opts: &BenchOptions) -> Result<String> {
     }
     if let Some(every) = rows.iter().find(|r| r.spec.variant == Variant::EverySample) {
         // The sampler the renderer uses: the lanes where this CPU has them.
-        let label = if crate::render::kernel::available() {
+        let label = if crate::simd::avx2() {
             LANE_CEILING
         } else {
             SCALAR_CEILING
@@ -753,7 +752,7 @@ pub fn run(opts: &BenchOptions) -> Result<String> {
     }
     t += &format!(
         "\nMacrocell size: accel::SIZE = {}\n",
-        crate::render::skip::SIZE
+        crate::volume::macrocells::SIZE
     );
     if opts
         .only

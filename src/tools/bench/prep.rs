@@ -3,9 +3,9 @@
 //! first frame, point gradients for the first shaded one), timed on the bench's 256^3
 //! Marschner-Lobb grid as float32 and quantised to uint16 (a CT scan's usual type).
 
-use crate::render::skip::Macrocells;
 use crate::tools::bench::{median, timed_runs};
 use crate::volume::grid::GridView;
+use crate::volume::macrocells::Macrocells;
 use crate::volume::procedural::Procedural;
 use crate::volume::{Geometry, ValueStats, Voxel, VoxelData};
 use glam::DVec3;

@@ -2,9 +2,9 @@
 //! `[output] compression`, on 1 and 2 threads, against the exr crate's own writer, in CPU
 //! and wall seconds, with the file sizes.
 
+use crate::output::Compression;
 use crate::output::{encode_frame, encode_with_exr_crate, FrameMeta};
 use crate::render::film::Film;
-use crate::scene::Compression;
 use std::time::Instant;
 
 /// Seconds of CPU the process has used, all threads (also those that have exited, such as

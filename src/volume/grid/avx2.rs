@@ -4,23 +4,10 @@
 //! multiply-add), so frames do not depend on the CPU. [`crate::render::kernel`] builds on it.
 
 use super::GridView;
-use crate::render::integrate::LANES;
+use crate::simd::LANES;
 use crate::volume::{ScalarType, Voxel};
 #[cfg(target_arch = "x86_64")]
 use std::arch::x86_64::*;
-
-/// Whether this CPU runs the AVX2 kernels (detected once; cached by the standard library).
-#[inline(always)]
-pub fn available() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::arch::is_x86_feature_detected!("avx2")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
-}
 
 /// `[f(a[0]), f(a[1]), f(a[2])]`, always inlined: the vector kernels' per-channel work.
 /// `array::map` and `array::from_fn` are library functions the compiler may leave out of
@@ -65,19 +52,32 @@ impl LaneGrid<'_> {
     }
 }
 
+/// Whether a grid of `dims` fits the lanes: x neighbours are adjacent (so a cell's x pair
+/// is one read), and every corner index (at most the last cell's far corner, which is in
+/// the grid), every product on the way to it and the 8-bit reads' end check (a few past
+/// it) fit an i32.
+pub fn lane_layout(dims: [usize; 3]) -> bool {
+    let len: usize = dims.iter().product();
+    let stride = [1, dims[0], dims[0] * dims[1]];
+    let [sx, sy, sz] = [0, 1, 2].map(|a| if dims[a] > 1 { stride[a] } else { 0 });
+    let c = dims.map(|n| n.saturating_sub(2));
+    let far = c[0] + dims[0] * (c[1] + dims[1] * c[2]);
+    sx == 1 && far + sx + sy + sz < len && len <= i32::MAX as usize - 8
+}
+
+/// Whether voxels of type `t` have a [`LaneGrid`]: their x pair of corners is one gather.
+pub fn lane_type(t: ScalarType) -> bool {
+    matches!(
+        t,
+        ScalarType::F32 | ScalarType::U8 | ScalarType::I8 | ScalarType::U16 | ScalarType::I16
+    )
+}
+
 impl<'a, T: Voxel> GridView<'a, T> {
-    /// This view as a [`LaneGrid`], when the voxel type has one and the grid fits the lanes:
-    /// x neighbours are adjacent (so a cell's x pair is one read), and every corner index
-    /// (at most the last cell's far corner, which is in the slice), every product on the
-    /// way to it and the 8-bit reads' end check (a few past it) fit an i32.
+    /// This view as a [`LaneGrid`], when the voxel type has one ([`lane_type`]) and the
+    /// grid fits the lanes ([`lane_layout`]).
     pub(crate) fn lane_grid(&self) -> Option<LaneGrid<'a>> {
-        let [sx, sy, sz] = self.step;
-        let c = self.last_cell;
-        let far = c.x as usize + self.dims[0] * (c.y as usize + self.dims[1] * c.z as usize);
-        if !(sx == 1
-            && far + sx + sy + sz < self.data.len()
-            && self.data.len() <= i32::MAX as usize - 8)
-        {
+        if !(lane_type(T::TYPE) && lane_layout(self.dims)) {
             return None;
         }
         self.cast::<f32>()

@@ -1,240 +1,10 @@
-//! Transfer functions: piecewise-linear colour and opacity over the scalar value, turned
-//! into emission colour and extinction coefficient `sigma_t` per world unit.
-//!
-//! Opacity is given as VTK gives it: the opacity `a` of a slab `unit_distance` thick, so
-//! `sigma_t = -ln(1 - a) / unit_distance` and a segment of length `dt` has opacity
-//! `1 - (1 - a)^(dt / unit_distance) = 1 - exp(-sigma_t dt)`. Values outside the nodes
-//! clamp to the end nodes; two nodes at the same value make a vertical step.
+//! The per-frame classification table: a transfer function of the value alone tabulated in
+//! bins (exact at nodes and steps, within 1e-6 elsewhere), with each bin's opacity for the
+//! frame's step, and the cache that keeps it across frames.
 
-use crate::render::integrate::opacity;
+use super::{opacity, TransferFunction};
 use glam::Vec3;
 use std::sync::{Arc, Mutex};
-
-/// A piecewise-linear function of the scalar value with `N` outputs.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Piecewise<const N: usize> {
-    xs: Vec<f32>,
-    ys: Vec<[f32; N]>,
-}
-
-impl<const N: usize> Piecewise<N> {
-    /// Nodes must be non-empty, finite, with non-decreasing values.
-    pub fn new(nodes: &[(f64, [f64; N])]) -> Result<Self, String> {
-        if nodes.is_empty() {
-            return Err("needs at least one node".to_string());
-        }
-        for (i, (x, y)) in nodes.iter().enumerate() {
-            if !x.is_finite() || y.iter().any(|v| !v.is_finite()) {
-                return Err(format!("node {i} is not finite"));
-            }
-            if i > 0 && *x < nodes[i - 1].0 {
-                return Err(format!(
-                    "node values must not decrease, but node {i} has {x} after {}",
-                    nodes[i - 1].0
-                ));
-            }
-        }
-        Ok(Piecewise {
-            xs: nodes.iter().map(|n| n.0 as f32).collect(),
-            ys: nodes.iter().map(|n| n.1.map(|v| v as f32)).collect(),
-        })
-    }
-
-    #[inline]
-    pub fn eval(&self, v: f32) -> [f32; N] {
-        // First node strictly above v; at a vertical step, v itself takes the upper value.
-        let i = self.xs.partition_point(|&x| x <= v);
-        if i == 0 {
-            return self.ys[0];
-        }
-        if i == self.xs.len() {
-            return self.ys[i - 1];
-        }
-        let (x0, x1) = (self.xs[i - 1], self.xs[i]);
-        let t = (v - x0) / (x1 - x0);
-        let (a, b) = (self.ys[i - 1], self.ys[i]);
-        std::array::from_fn(|k| a[k] + (b[k] - a[k]) * t)
-    }
-
-    pub fn nodes(&self) -> impl Iterator<Item = (f32, [f32; N])> + '_ {
-        self.xs.iter().copied().zip(self.ys.iter().copied())
-    }
-
-    /// The same function drawn over a remapped value axis: node values v become
-    /// v * scale + shift (`scale` > 0 keeps the nodes in order).
-    pub fn remapped(&self, scale: f64, shift: f64) -> Self {
-        Piecewise {
-            xs: self
-                .xs
-                .iter()
-                .map(|&x| (x as f64 * scale + shift) as f32)
-                .collect(),
-            ys: self.ys.clone(),
-        }
-    }
-}
-
-/// How the opacity nodes are to be read.
-#[derive(Clone, Debug, PartialEq)]
-pub enum Opacity {
-    /// Opacity of a slab `unit_distance` thick, in [0, 1] (VTK's convention).
-    PerUnitDistance {
-        opacity: Piecewise<1>,
-        unit_distance: f32,
-    },
-    /// Extinction coefficient per world unit, >= 0.
-    Extinction(Piecewise<1>),
-    /// Levoy's isovalue contours (opacity per `unit_distance`), from value and gradient.
-    Levoy {
-        contours: Vec<LevoyContour>,
-        unit_distance: f32,
-    },
-}
-
-/// One isovalue contour of Levoy 1988 (eq. 3): opacity `opacity` at `value`, falling
-/// linearly to 0 at a world distance `width` from the contour (estimated by |f - f_v| / |grad f|).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct LevoyContour {
-    pub value: f32,
-    pub width: f32,
-    pub opacity: f32,
-}
-
-impl LevoyContour {
-    #[inline]
-    fn opacity_at(&self, v: f32, grad: f32) -> f32 {
-        let off = (self.value - v).abs();
-        if grad > 0.0 {
-            let d = off / (self.width * grad);
-            if d <= 1.0 {
-                return self.opacity * (1.0 - d);
-            }
-            0.0
-        } else if off == 0.0 {
-            self.opacity
-        } else {
-            0.0
-        }
-    }
-}
-
-/// Colour and extinction over the scalar value (and, optionally, the gradient magnitude).
-#[derive(Clone, Debug, PartialEq)]
-pub struct TransferFunction {
-    pub color: Piecewise<3>,
-    pub opacity: Opacity,
-    /// Factor on the opacity (or extinction) over the world gradient magnitude.
-    pub gradient_opacity: Option<Piecewise<1>>,
-}
-
-impl TransferFunction {
-    /// A transfer function of the value alone.
-    pub fn new(color: Piecewise<3>, opacity: Opacity) -> Self {
-        TransferFunction {
-            color,
-            opacity,
-            gradient_opacity: None,
-        }
-    }
-
-    /// Whether classification needs the gradient magnitude.
-    pub fn needs_gradient(&self) -> bool {
-        self.gradient_opacity.is_some() || matches!(self.opacity, Opacity::Levoy { .. })
-    }
-
-    /// The values at which the classification may not be smooth (colour and opacity node
-    /// values, Levoy contour values), sorted, without repeats.
-    pub fn kinks(&self) -> Vec<f32> {
-        let opacity: Vec<f32> = match &self.opacity {
-            Opacity::PerUnitDistance { opacity: o, .. } | Opacity::Extinction(o) => {
-                o.nodes().map(|n| n.0).collect()
-            }
-            Opacity::Levoy { contours, .. } => contours.iter().map(|c| c.value).collect(),
-        };
-        let mut xs: Vec<f32> = opacity
-            .into_iter()
-            .chain(self.color.nodes().map(|n| n.0))
-            .collect();
-        xs.sort_by(f32::total_cmp);
-        xs.dedup();
-        xs
-    }
-
-    /// The values at which the classification jumps: repeated colour or opacity node values
-    /// (vertical steps), sorted, without repeats.
-    pub fn steps(&self) -> Vec<f32> {
-        let repeated = |xs: Vec<f32>| -> Vec<f32> {
-            xs.windows(2)
-                .filter(|w| w[0] == w[1])
-                .map(|w| w[0])
-                .collect()
-        };
-        let mut steps = repeated(self.color.nodes().map(|n| n.0).collect());
-        if let Opacity::PerUnitDistance { opacity: o, .. } | Opacity::Extinction(o) = &self.opacity
-        {
-            steps.extend(repeated(o.nodes().map(|n| n.0).collect()));
-        }
-        steps.sort_by(f32::total_cmp);
-        steps.dedup();
-        steps
-    }
-
-    /// The distance over which the opacity nodes are given (1 world unit for extinction).
-    pub fn unit_distance(&self) -> f32 {
-        match &self.opacity {
-            Opacity::PerUnitDistance { unit_distance, .. }
-            | Opacity::Levoy { unit_distance, .. } => *unit_distance,
-            Opacity::Extinction(_) => 1.0,
-        }
-    }
-
-    /// Emission colour and extinction `sigma_t` (per world unit) of the value `v`, for
-    /// transfer functions that do not need the gradient (see [`Self::needs_gradient`]).
-    /// Non-finite values (NaN voxels, or interpolation touching them) are transparent.
-    #[inline]
-    pub fn classify(&self, v: f32) -> (Vec3, f32) {
-        self.classify_with_gradient(v, 0.0)
-    }
-
-    /// Colour and extinction of value `v` where the world gradient magnitude is `grad`.
-    #[inline]
-    pub fn classify_with_gradient(&self, v: f32, grad: f32) -> (Vec3, f32) {
-        if !v.is_finite() {
-            return (Vec3::ZERO, 0.0);
-        }
-        let factor = self
-            .gradient_opacity
-            .as_ref()
-            .map_or(1.0, |g| g.eval(grad)[0].max(0.0));
-        let from_opacity = |a: f32, d: f32| -(-(a * factor).min(1.0)).ln_1p() / d;
-        let sigma = match &self.opacity {
-            Opacity::PerUnitDistance {
-                opacity,
-                unit_distance,
-            } => from_opacity(opacity.eval(v)[0], *unit_distance),
-            Opacity::Extinction(e) => e.eval(v)[0] * factor,
-            Opacity::Levoy {
-                contours,
-                unit_distance,
-            } => {
-                let clear: f32 = contours
-                    .iter()
-                    .map(|c| 1.0 - c.opacity_at(v, grad))
-                    .product();
-                from_opacity(1.0 - clear, *unit_distance)
-            }
-        };
-        (Vec3::from_array(self.color.eval(v)), sigma)
-    }
-
-    /// Premultiplied colour and opacity of a single value, as a projection blend (MIP,
-    /// MinIP, average) shows it: the opacity of one `unit_distance`.
-    pub fn classify_projection(&self, v: f32) -> (Vec3, f32) {
-        let (c, sigma) = self.classify(v);
-        let a = -(-sigma * self.unit_distance()).exp_m1();
-        (c * a, a)
-    }
-}
 
 /// Bins of a [`ClassTable`] over the transfer function's node range.
 pub const CLASS_TABLE_BINS: usize = 4096;
@@ -330,7 +100,7 @@ impl ClassTableCache {
 /// it is refined (`refined` as in [`ClassTable`]), and the fraction of it where `u` lies;
 /// the scalar path and [`crate::render::kernel`] both take it, for the same bits.
 #[inline(always)]
-pub(crate) fn refine(refined: &[u32], i: usize, u: f64) -> (usize, f32) {
+pub fn refine(refined: &[u32], i: usize, u: f64) -> (usize, f32) {
     match refined[i] as usize {
         0 => (i, (u - i as f64) as f32),
         at => {
@@ -507,122 +277,10 @@ impl ClassTable<'_> {
     }
 }
 
-/// Animation of the value axis (tracks `transfer.scale` / `transfer.shift`, src/track.rs).
-impl TransferFunction {
-    /// This function with every node value v (colour and opacity/extinction) moved to
-    /// v * scale + shift; `scale` must be positive. Other fields are kept as they are.
-    pub fn remapped(&self, scale: f64, shift: f64) -> TransferFunction {
-        let mut t = self.clone();
-        t.color = self.color.remapped(scale, shift);
-        t.opacity = match &self.opacity {
-            Opacity::PerUnitDistance {
-                opacity,
-                unit_distance,
-            } => Opacity::PerUnitDistance {
-                opacity: opacity.remapped(scale, shift),
-                unit_distance: *unit_distance,
-            },
-            Opacity::Extinction(e) => Opacity::Extinction(e.remapped(scale, shift)),
-            Opacity::Levoy {
-                contours,
-                unit_distance,
-            } => Opacity::Levoy {
-                contours: contours
-                    .iter()
-                    .map(|c| LevoyContour {
-                        value: (c.value as f64 * scale + shift) as f32,
-                        width: c.width,
-                        opacity: c.opacity,
-                    })
-                    .collect(),
-                unit_distance: *unit_distance,
-            },
-        };
-        t
-    }
-}
-
-/// The bench's sparse transfer function, for tests: opacity 0 to 0.5 per `unit_distance`
-/// between values 0.84 and 0.86 (2% of the range), then 0.5.
-#[cfg(test)]
-pub(crate) fn steep_ramp(unit_distance: f32) -> TransferFunction {
-    TransferFunction::new(
-        Piecewise::new(&[(0.0, [0.1, 0.2, 0.8]), (1.0, [1.0, 1.0, 0.9])]).unwrap(),
-        Opacity::PerUnitDistance {
-            opacity: Piecewise::new(&[(0.0, [0.0]), (0.84, [0.0]), (0.86, [0.5]), (1.0, [0.5])])
-                .unwrap(),
-            unit_distance,
-        },
-    )
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn piecewise_interpolates_clamps_and_steps() {
-        let f = Piecewise::new(&[(0.0, [0.0]), (1.0, [1.0]), (1.0, [3.0]), (2.0, [5.0])]).unwrap();
-        assert_eq!(f.eval(-5.0), [0.0]);
-        assert_eq!(f.eval(0.25), [0.25]);
-        assert_eq!(f.eval(1.0), [3.0]);
-        assert_eq!(f.eval(1.5), [4.0]);
-        assert_eq!(f.eval(9.0), [5.0]);
-        assert!(Piecewise::<1>::new(&[(1.0, [0.0]), (0.0, [1.0])]).is_err());
-        assert!(Piecewise::<1>::new(&[]).is_err());
-        assert!(Piecewise::<1>::new(&[(f64::NAN, [0.0])]).is_err());
-    }
-
-    #[test]
-    fn opacity_per_unit_distance_becomes_extinction() {
-        let tf = TransferFunction::new(
-            Piecewise::new(&[(0.0, [1.0, 0.5, 0.25])]).unwrap(),
-            Opacity::PerUnitDistance {
-                opacity: Piecewise::new(&[(0.0, [0.5]), (1.0, [1.0])]).unwrap(),
-                unit_distance: 2.0,
-            },
-        );
-        let (c, sigma) = tf.classify(0.0);
-        assert_eq!(c, Vec3::new(1.0, 0.5, 0.25));
-        // A slab of unit_distance has opacity 0.5: exp(-sigma * 2) = 0.5.
-        assert!(((-sigma * 2.0).exp() - 0.5).abs() < 1e-6);
-        assert_eq!(tf.classify(1.0).1, f32::INFINITY);
-        assert_eq!(tf.classify(f32::NAN), (Vec3::ZERO, 0.0));
-        let (c, a) = tf.classify_projection(0.0);
-        assert!((a - 0.5).abs() < 1e-6 && (c.x - 0.5).abs() < 1e-6);
-    }
-
-    #[test]
-    fn gradient_opacity_scales_the_opacity() {
-        let mut tf = TransferFunction::new(
-            Piecewise::new(&[(0.0, [1.0, 1.0, 1.0])]).unwrap(),
-            Opacity::PerUnitDistance {
-                opacity: Piecewise::new(&[(0.0, [0.5])]).unwrap(),
-                unit_distance: 1.0,
-            },
-        );
-        tf.gradient_opacity = Some(Piecewise::new(&[(0.0, [0.0]), (2.0, [1.0])]).unwrap());
-        assert!(tf.needs_gradient());
-        assert_eq!(tf.classify_with_gradient(0.0, 0.0).1, 0.0);
-        // Half the opacity at |grad| = 1: 1 - exp(-sigma) = 0.25.
-        let s = tf.classify_with_gradient(0.0, 1.0).1;
-        assert!(((-s).exp() - 0.75).abs() < 1e-6);
-    }
-
-    #[test]
-    fn levoy_contour_opacity_falls_off_over_its_width() {
-        let c = LevoyContour {
-            value: 10.0,
-            width: 2.0,
-            opacity: 0.8,
-        };
-        assert_eq!(c.opacity_at(10.0, 3.0), 0.8);
-        // |f - fv| / |grad| = 3 / 3 = 1 world unit from the contour: half of width 2.
-        assert!((c.opacity_at(13.0, 3.0) - 0.4).abs() < 1e-6);
-        assert_eq!(c.opacity_at(17.0, 3.0), 0.0);
-        assert_eq!(c.opacity_at(10.0, 0.0), 0.8);
-        assert_eq!(c.opacity_at(10.5, 0.0), 0.0);
-    }
+    use crate::transfer::{steep_ramp, Opacity, Piecewise};
 
     #[test]
     fn class_table_agrees_with_the_transfer_function() {
@@ -724,8 +382,6 @@ mod tests {
 
     #[test]
     fn steep_ramps_are_refined_not_left_exact() {
-        use crate::render::integrate::Segment;
-        use crate::scene::OpticalModel::EmissionAbsorption as EA;
         // Its extinction -ln(1 - a) / u curves too much for whole bins within the tolerance.
         let tf = steep_ramp(0.02);
         let dt = 2.0 / 255.0 * 0.5;
@@ -742,7 +398,7 @@ mod tests {
                 continue;
             }
             known += 1;
-            let want = 1.0 - Segment::new(EA, c0, s0, dt).transmittance;
+            let want = opacity(s0 as f64 * dt);
             worst = worst.max(rel(a as f64, want));
         }
         // Only the sub-bins at the ramp's ends (and where a -ln(1 - a) still curves too
@@ -754,65 +410,5 @@ mod tests {
             "{}",
             table.interpolated_share()
         );
-    }
-
-    #[test]
-    fn class_table_step_opacity_agrees_with_segment_new() {
-        use crate::render::integrate::Segment;
-        use crate::scene::OpticalModel::EmissionAbsorption as EA;
-        // Thin to nearly opaque segments: opacity 0.001..0.95 per unit distance, a
-        // vertical step, steps of a tenth to twice the unit distance.
-        let tf = TransferFunction::new(
-            Piecewise::new(&[(-1.0, [0.0, 0.2, 1.0]), (2.0, [1.0, 0.5, 0.0])]).unwrap(),
-            Opacity::PerUnitDistance {
-                opacity: Piecewise::new(&[
-                    (-1.0, [0.001]),
-                    (0.5, [0.3]),
-                    (0.5, [0.6]),
-                    (2.0, [0.95]),
-                ])
-                .unwrap(),
-                unit_distance: 0.5,
-            },
-        );
-        for dt in [0.05, 0.5, 1.0] {
-            let table = ClassTable::build(&tf, Some(dt)).unwrap();
-            let (mut known, mut worst, mut worst_radiance) = (0, 0.0f64, 0.0f64);
-            for k in 0..100_001 {
-                let v = -1.5 + 4.0 * k as f32 / 100_000.0;
-                let (c, s, a) = table.classify(v);
-                if a.is_nan() {
-                    continue;
-                }
-                known += 1;
-                let (c0, s0) = tf.classify(v);
-                let want = Segment::new(EA, c0, s0, dt);
-                let got = Segment::absorbing(c, a as f64);
-                let alpha = 1.0 - want.transmittance;
-                let rel = |x: f64, y: f64| (x - y).abs() / y.abs().max(1e-300);
-                worst = worst.max(rel(1.0 - got.transmittance, alpha));
-                // Radiance against the segment's opacity (colours are at most 1): the
-                // colour itself is the table's, within 1e-7 absolute.
-                let e = (got.radiance - want.radiance).abs().max_element() / alpha;
-                worst_radiance = worst_radiance.max(e);
-                // What the table's own extinction gives through `Segment::new`.
-                let from_sigma = Segment::new(EA, c, s, dt);
-                worst = worst.max(rel(1.0 - got.transmittance, 1.0 - from_sigma.transmittance));
-            }
-            eprintln!(
-                "dt {dt}: {known} of 100001 tabulated, worst relative error {worst:.2e}, \
-                 radiance {worst_radiance:.2e}"
-            );
-            // Only bins at the nodes (and outside them) are left to `exp`.
-            assert!(known > 70_000, "dt {dt}: {known} known");
-            assert!(
-                worst <= 2.5 * CLASS_TABLE_TOLERANCE as f64,
-                "dt {dt}: {worst:e}"
-            );
-            assert!(
-                worst_radiance <= 2.5 * CLASS_TABLE_TOLERANCE as f64,
-                "dt {dt}"
-            );
-        }
     }
 }

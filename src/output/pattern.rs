@@ -1,0 +1,138 @@
+//! Output file names: a path pattern whose `#` run (as in Blender) or `%04d` is the
+//! zero-padded frame number, and where a sequence's manifest goes.
+
+use std::path::{Path, PathBuf};
+
+/// An output path pattern with one frame-number placeholder (or none, for a single frame).
+#[derive(Clone, Debug, PartialEq)]
+pub struct OutputPattern {
+    prefix: String,
+    suffix: String,
+    /// Zero-padded width, or None when the pattern has no placeholder.
+    width: Option<usize>,
+}
+
+impl OutputPattern {
+    pub fn parse(pattern: &str) -> Result<OutputPattern, String> {
+        let hash = pattern.find('#');
+        let printf = find_printf(pattern);
+        match (hash, printf) {
+            (Some(_), Some(_)) => {
+                Err("use either `#` or `%0Nd` for the frame number, not both".into())
+            }
+            (Some(at), None) => {
+                let run = pattern[at..].chars().take_while(|&c| c == '#').count();
+                let rest = &pattern[at + run..];
+                if rest.contains('#') {
+                    return Err("the output path has more than one run of `#`".into());
+                }
+                Ok(OutputPattern {
+                    prefix: pattern[..at].into(),
+                    suffix: rest.into(),
+                    width: Some(run),
+                })
+            }
+            (None, Some((at, len, width))) => Ok(OutputPattern {
+                prefix: pattern[..at].into(),
+                suffix: pattern[at + len..].into(),
+                width: Some(width),
+            }),
+            (None, None) => Ok(OutputPattern {
+                prefix: pattern.into(),
+                suffix: String::new(),
+                width: None,
+            }),
+        }
+    }
+
+    pub fn has_placeholder(&self) -> bool {
+        self.width.is_some()
+    }
+
+    /// The file name of frame `frame` (negative frames keep their sign before the digits).
+    pub fn path(&self, frame: i64) -> PathBuf {
+        let number = match self.width {
+            None => String::new(),
+            Some(w) if frame < 0 => format!("-{:0w$}", frame.unsigned_abs()),
+            Some(w) => format!("{frame:0w$}"),
+        };
+        PathBuf::from(format!("{}{number}{}", self.prefix, self.suffix))
+    }
+}
+
+impl OutputPattern {
+    /// Where the manifest of a sequence goes: next to the frames, named after the part of
+    /// the pattern before the frame number (`out/f.####.exr` -> `out/f.manifest.json`);
+    /// `tag` tells shards apart (`out/f.manifest.shard-0-of-4.json`).
+    pub fn manifest_path(&self, tag: &str) -> PathBuf {
+        let base = if self.has_placeholder() {
+            self.prefix.clone()
+        } else {
+            let p = Path::new(&self.prefix);
+            p.with_extension("").to_string_lossy().into_owned()
+        };
+        let stem = base.trim_end_matches(['.', '_', '-', ' ']);
+        let name = if stem.is_empty() || stem.ends_with('/') {
+            format!("{stem}manifest{tag}.json")
+        } else {
+            format!("{stem}.manifest{tag}.json")
+        };
+        PathBuf::from(name)
+    }
+}
+
+/// `%d` or `%0Nd`: (position, length of the directive, width).
+fn find_printf(p: &str) -> Option<(usize, usize, usize)> {
+    let at = p.find('%')?;
+    let rest = &p[at + 1..];
+    let digits: String = rest.chars().take_while(|c| c.is_ascii_digit()).collect();
+    if rest[digits.len()..].starts_with('d') {
+        let width = digits.trim_start_matches('0').parse().unwrap_or(1);
+        Some((at, digits.len() + 2, width))
+    } else {
+        None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn manifest_names() {
+        let p = OutputPattern::parse("out/f.####.exr").unwrap();
+        assert_eq!(p.manifest_path(""), PathBuf::from("out/f.manifest.json"));
+        assert_eq!(
+            p.manifest_path(".shard-0-of-4"),
+            PathBuf::from("out/f.manifest.shard-0-of-4.json")
+        );
+        assert_eq!(
+            OutputPattern::parse("out/####.exr")
+                .unwrap()
+                .manifest_path(""),
+            PathBuf::from("out/manifest.json")
+        );
+        assert_eq!(
+            OutputPattern::parse("still.exr").unwrap().manifest_path(""),
+            PathBuf::from("still.manifest.json")
+        );
+    }
+
+    #[test]
+    fn output_patterns() {
+        let p = OutputPattern::parse("out/f.####.exr").unwrap();
+        assert_eq!(p.path(7), PathBuf::from("out/f.0007.exr"));
+        assert_eq!(p.path(123456), PathBuf::from("out/f.123456.exr"));
+        assert_eq!(p.path(-3), PathBuf::from("out/f.-0003.exr"));
+        let p = OutputPattern::parse("f_%03d.exr").unwrap();
+        assert_eq!(p.path(5), PathBuf::from("f_005.exr"));
+        assert_eq!(
+            OutputPattern::parse("f%d.exr").unwrap().path(12),
+            PathBuf::from("f12.exr")
+        );
+        let single = OutputPattern::parse("still.exr").unwrap();
+        assert!(!single.has_placeholder());
+        assert!(OutputPattern::parse("a#b#.exr").is_err());
+        assert!(OutputPattern::parse("a#%04d.exr").is_err());
+    }
+}

@@ -1,0 +1,397 @@
+//! `[render]`, `[output]` size, `[shading]`, `[[light]]`, `[scattering]`, clipping and
+//! `[transfer]` -> the renderer's spec and the values the animation varies.
+
+use crate::anim::Animation;
+use crate::anim::{ClipSpec, LightSpec};
+use crate::error::Result;
+use crate::render::clip::ClipPlane;
+use crate::render::scatter::{Phase, Scattering, ShadowMethod};
+use crate::render::settings::{Compat, Integrator, OpticalModel, RenderSettings};
+use crate::render::shade::{Light, Shading};
+use crate::render::RenderSpec;
+use crate::scene::{self, Evaluate, LightKind, PhaseKind, Scene};
+use crate::transfer::{LevoyContour, Opacity, Piecewise, TransferFunction};
+use crate::volume::VolumeSource;
+use glam::{DVec3, Vec3};
+use toml::Spanned;
+
+/// `[render]` (without the step), `[output]` width and height, `[shading]` and
+/// `[scattering]` -> the renderer's spec.
+pub(super) fn render_spec(scene: &Scene) -> Result<RenderSpec> {
+    let f = &scene.file;
+    let size = |s: &Spanned<u32>, what: &str| {
+        let v = *s.get_ref();
+        if v == 0 || v > 65536 {
+            return Err(scene.error_at(s.span(), format!("{what} {v} must be in 1..=65536")));
+        }
+        Ok(v)
+    };
+    let width = size(&f.output.width, "width")?;
+    let height = size(&f.output.height, "height")?;
+    let r = &f.render;
+    let early_termination = *r.early_termination.get_ref();
+    if !(0.0..1.0).contains(&early_termination) {
+        return Err(scene.error_at(
+            r.early_termination.span(),
+            "early_termination must be in [0, 1)",
+        ));
+    }
+    if r.background.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
+        return Err(scene.error_at(
+            0..0,
+            "[render] background components must be finite and >= 0",
+        ));
+    }
+    let tolerance = *r.tolerance.get_ref();
+    if !(tolerance > 0.0 && tolerance.is_finite()) {
+        return Err(scene.error_at(r.tolerance.span(), "tolerance must be positive"));
+    }
+    let settings = RenderSettings {
+        interpolation: r.interpolation,
+        early_termination,
+        background: DVec3::from_array(r.background).as_vec3(),
+        integrator: r.integrator,
+        tolerance,
+        model: r.model,
+        blend: r.blend,
+        order: r.order,
+        compat: r.compat,
+        skip_empty: r.skip_empty,
+    };
+    Ok(RenderSpec {
+        width,
+        height,
+        shading: f.shading.as_ref().map(|s| shading(scene, s)).transpose()?,
+        scattering: scattering(scene, settings.model)?,
+        settings,
+    })
+}
+
+/// `render.step` in world units (`step_scale` converts `step_unit`s).
+pub(super) fn step(scene: &Scene, step_scale: f64) -> Result<f64> {
+    let r = &scene.file.render;
+    let step = *r.step.get_ref();
+    if !(step > 0.0 && step.is_finite()) {
+        return Err(scene.error_at(r.step.span(), format!("step {step} must be positive")));
+    }
+    Ok(step * step_scale)
+}
+
+fn shading(scene: &Scene, s: &Spanned<scene::ShadingSection>) -> Result<Shading> {
+    let v = s.get_ref();
+    let coefficients = [v.ambient, v.diffuse, v.specular, v.specular_power];
+    if coefficients.iter().any(|c| !(c.is_finite() && *c >= 0.0)) {
+        return Err(scene.error_at(s.span(), "shading coefficients must be finite and >= 0"));
+    }
+    Ok(Shading {
+        ambient: v.ambient as f32,
+        diffuse: v.diffuse as f32,
+        specular: v.specular as f32,
+        specular_power: v.specular_power as f32,
+        model: v.model,
+        two_sided: v.two_sided,
+    })
+}
+
+pub(super) fn lights(scene: &Scene) -> Result<Vec<LightSpec>> {
+    let f = &scene.file;
+    if f.light.is_empty() {
+        return Ok(vec![LightSpec::Headlight {
+            radiance: Vec3::ONE,
+        }]);
+    }
+    f.light
+        .iter()
+        .map(|l| {
+            let v = l.get_ref();
+            let radiance = (DVec3::from_array(v.color) * v.intensity).as_vec3();
+            if !(radiance.is_finite() && radiance.min_element() >= 0.0) {
+                return Err(scene.error_at(
+                    l.span(),
+                    "light color and intensity must be finite and >= 0",
+                ));
+            }
+            let unit = |d: Option<[f64; 3]>, what: &str| -> Result<Vec3> {
+                let d = d.map(DVec3::from_array).ok_or_else(|| {
+                    scene.error_at(l.span(), format!("this light needs `{what}`"))
+                })?;
+                if !(d.length() > 0.0 && d.is_finite()) {
+                    return Err(scene.error_at(
+                        l.span(),
+                        format!("light `{what}` must be finite and non-zero"),
+                    ));
+                }
+                Ok(d.as_vec3())
+            };
+            let kind = match v.kind {
+                LightKind::Headlight => "headlight",
+                LightKind::Directional => "directional",
+                LightKind::Point => "point",
+            };
+            let stray = |ok: bool, key: &str| {
+                if ok {
+                    Ok(())
+                } else {
+                    Err(scene.error_at(
+                        l.span(),
+                        format!("`{key}` does not apply to a \"{kind}\" light"),
+                    ))
+                }
+            };
+            match v.kind {
+                LightKind::Headlight => {
+                    stray(v.direction.is_none(), "direction")?;
+                    stray(v.position.is_none(), "position")?;
+                    Ok(LightSpec::Headlight { radiance })
+                }
+                LightKind::Directional => {
+                    stray(v.position.is_none(), "position")?;
+                    Ok(LightSpec::Fixed(Light::Directional {
+                        direction: unit(v.direction, "direction")?.normalize(),
+                        radiance,
+                    }))
+                }
+                LightKind::Point => {
+                    stray(v.direction.is_none(), "direction")?;
+                    let position = v
+                        .position
+                        .map(DVec3::from_array)
+                        .ok_or_else(|| scene.error_at(l.span(), "this light needs `position`"))?;
+                    Ok(LightSpec::Fixed(Light::Point {
+                        position: position.as_vec3(),
+                        radiance,
+                    }))
+                }
+            }
+        })
+        .collect()
+}
+
+fn scattering(scene: &Scene, model: OpticalModel) -> Result<Option<Scattering>> {
+    let f = &scene.file;
+    match (&f.scattering, model) {
+        (Some(s), OpticalModel::SingleScattering) => {
+            let v = s.get_ref();
+            if !(0.0..=1.0).contains(&v.albedo) {
+                return Err(scene.error_at(s.span(), "albedo must be in [0, 1]"));
+            }
+            if !(v.g > -1.0 && v.g < 1.0) {
+                return Err(scene.error_at(s.span(), "the Henyey-Greenstein g must be in (-1, 1)"));
+            }
+            let phase = match v.phase {
+                PhaseKind::Isotropic => Phase::Isotropic,
+                PhaseKind::HenyeyGreenstein => Phase::HenyeyGreenstein { g: v.g as f32 },
+            };
+            Ok(Some(Scattering {
+                albedo: v.albedo as f32,
+                phase,
+                shadows: v.shadows,
+                method: v.shadow_method,
+            }))
+        }
+        (None, OpticalModel::SingleScattering) => Ok(Some(Scattering {
+            albedo: 1.0,
+            phase: Phase::Isotropic,
+            shadows: true,
+            method: ShadowMethod::Auto,
+        })),
+        (Some(s), _) => Err(scene.error_at(
+            s.span(),
+            "[scattering] applies to render.model = \"single-scattering\" only",
+        )),
+        (None, _) => Ok(None),
+    }
+}
+
+pub(super) fn clip_spec(scene: &Scene) -> Result<ClipSpec> {
+    let f = &scene.file;
+    let mut planes = Vec::new();
+    for p in &f.clip_plane {
+        let v = p.get_ref();
+        let normal = DVec3::from_array(v.normal);
+        let origin = DVec3::from_array(v.origin);
+        if !(normal.length() > 0.0 && normal.is_finite() && origin.is_finite()) {
+            return Err(scene.error_at(
+                p.span(),
+                "a clip plane needs a finite origin and a non-zero normal",
+            ));
+        }
+        planes.push(ClipPlane {
+            origin,
+            normal: normal.normalize(),
+        });
+    }
+    let crop = match &f.crop {
+        None => None,
+        Some(c) => {
+            let (lo, hi) = (
+                DVec3::from_array(c.get_ref().min),
+                DVec3::from_array(c.get_ref().max),
+            );
+            if !(lo.cmplt(hi).all() && lo.is_finite() && hi.is_finite()) {
+                return Err(scene.error_at(c.span(), "crop min must be below max on every axis"));
+            }
+            Some((lo, hi))
+        }
+    };
+    let clipping_range = match &f.camera.clipping_range {
+        None => None,
+        Some(r) => {
+            let [near, far] = *r.get_ref();
+            if !(near >= 0.0 && near < far) {
+                return Err(scene.error_at(r.span(), "clipping_range needs 0 <= near < far"));
+            }
+            Some((near, far))
+        }
+    };
+    Ok(ClipSpec {
+        planes,
+        crop,
+        clipping_range,
+    })
+}
+
+/// The pre-integration table is over the value alone: it cannot hold what depends on the
+/// gradient or on lights (docs/accuracy.md).
+pub(super) fn check_integrator(
+    scene: &Scene,
+    spec: &RenderSpec,
+    transfer: &TransferFunction,
+) -> Result<()> {
+    let settings = &spec.settings;
+    if settings.integrator != Integrator::Preintegrated {
+        return Ok(());
+    }
+    let why = if spec.shading.is_some() {
+        Some("[shading]")
+    } else if settings.model == OpticalModel::SingleScattering {
+        Some("model = \"single-scattering\"")
+    } else if transfer.needs_gradient() {
+        Some("gradient opacity or Levoy contours")
+    } else {
+        None
+    };
+    match why {
+        Some(what) => Err(scene.error_at(
+            0..0,
+            format!("integrator = \"preintegrated\" tables the transfer function of the value alone and cannot be used with {what}; use \"exact\" or \"adaptive\""),
+        )),
+        None => Ok(()),
+    }
+}
+
+pub(super) fn transfer_function(scene: &Scene) -> Result<TransferFunction> {
+    let t = &scene.file.transfer;
+    let nodes3: Vec<(f64, [f64; 3])> = t
+        .color
+        .get_ref()
+        .iter()
+        .map(|n| (n[0], [n[1], n[2], n[3]]))
+        .collect();
+    if nodes3
+        .iter()
+        .any(|(_, c)| c.iter().any(|&v| !(0.0..=1e6).contains(&v)))
+    {
+        return Err(scene.error_at(t.color.span(), "colour components must be >= 0"));
+    }
+    let color = Piecewise::new(&nodes3)
+        .map_err(|m| scene.error_at(t.color.span(), format!("color: {m}")))?;
+    let one = |nodes: &Spanned<Vec<[f64; 2]>>, name: &str| {
+        let n: Vec<(f64, [f64; 1])> = nodes.get_ref().iter().map(|n| (n[0], [n[1]])).collect();
+        Piecewise::new(&n).map_err(|m| scene.error_at(nodes.span(), format!("{name}: {m}")))
+    };
+    let unit_distance = *t.unit_distance.get_ref();
+    if !(unit_distance > 0.0 && unit_distance.is_finite()) {
+        return Err(scene.error_at(t.unit_distance.span(), "unit_distance must be positive"));
+    }
+    let opacity = match (&t.opacity, &t.extinction) {
+        (None, None) if !t.levoy.is_empty() => {
+            let mut contours = Vec::new();
+            for c in &t.levoy {
+                let l = c.get_ref();
+                if !(l.width > 0.0 && (0.0..=1.0).contains(&l.opacity) && l.value.is_finite()) {
+                    return Err(scene.error_at(c.span(), "a Levoy contour needs width > 0 and opacity in [0, 1]"));
+                }
+                contours.push(LevoyContour { value: l.value as f32, width: l.width as f32, opacity: l.opacity as f32 });
+            }
+            Opacity::Levoy { contours, unit_distance: unit_distance as f32 }
+        }
+        _ if !t.levoy.is_empty() => {
+            return Err(scene.error_at(t.levoy[0].span(), "[[transfer.levoy]] replaces `opacity` and `extinction`; remove them"));
+        }
+        (Some(o), None) => {
+            if o.get_ref().iter().any(|n| !(0.0..=1.0).contains(&n[1])) {
+                return Err(scene.error_at(o.span(), "opacity values must be in [0, 1]"));
+            }
+            let d = *t.unit_distance.get_ref();
+            if !(d > 0.0 && d.is_finite()) {
+                return Err(
+                    scene.error_at(t.unit_distance.span(), "unit_distance must be positive")
+                );
+            }
+            Opacity::PerUnitDistance {
+                opacity: one(o, "opacity")?,
+                unit_distance: d as f32,
+            }
+        }
+        (None, Some(e)) => {
+            if e.get_ref().iter().any(|n| !(n[1] >= 0.0)) {
+                return Err(scene.error_at(e.span(), "extinction values must be >= 0"));
+            }
+            Opacity::Extinction(one(e, "extinction")?)
+        }
+        _ => {
+            return Err(scene.error_at(
+                t.color.span(),
+                "[transfer] needs exactly one of `opacity` (per unit_distance), `extinction` or [[transfer.levoy]]",
+            ))
+        }
+    };
+    let gradient_opacity = t
+        .gradient_opacity
+        .as_ref()
+        .map(|g| one(g, "gradient_opacity"))
+        .transpose()?;
+    Ok(TransferFunction {
+        color,
+        opacity,
+        gradient_opacity,
+    })
+}
+
+/// `compat = "vtk"`: refuses what the VTK-compatible caster cannot mimic, naming the key.
+pub(super) fn check_vtk_compat(
+    scene: &Scene,
+    spec: &RenderSpec,
+    animation: &Animation,
+    volume: &VolumeSource,
+) -> Result<()> {
+    if spec.settings.compat != Compat::Vtk {
+        return Ok(());
+    }
+    let f = &scene.file;
+    let point_light = animation
+        .lights
+        .iter()
+        .any(|l| matches!(l, LightSpec::Fixed(Light::Point { .. })));
+    let analytic =
+        f.volume.evaluate == Evaluate::Analytic || matches!(volume, VolumeSource::Analytic { .. });
+    let refusal = crate::render::vtk::refusal(
+        spec,
+        &animation.transfer,
+        animation.clip.clipping_range.is_some(),
+        point_light,
+        analytic,
+    );
+    match refusal {
+        None => Ok(()),
+        Some(r) if r.key == "camera.clipping_range" => Err(scene.error_at(
+            f.camera.position.span(),
+            format!("compat = \"vtk\" needs {}: {}", r.key, r.why),
+        )),
+        Some(r) => Err(scene.error_at(
+            0..0,
+            format!("compat = \"vtk\" cannot mimic `{}`: {}", r.key, r.why),
+        )),
+    }
+}
