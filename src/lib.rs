@@ -1,8 +1,11 @@
 //! volbatch: a batch, offline volume renderer. Scene file -> plan -> frames -> EXR.
 //!
-//! The stages, each depending only on those before it: [`scene`] (TOML mirror),
-//! [`plan`] (all I/O and validation), [`anim`] (per-frame parameters), [`render`]
-//! (ray casting into a [`render::film::Film`]), [`output`] (EXR files).
+//! Data flows `scene` (the TOML mirror) -> [`plan`] (all I/O and checks) -> [`anim`] (each
+//! frame's parameters) -> [`render`] (rays into a [`render::film::Film`]) -> [`output`]
+//! (EXR files), driven by [`job`]. The modules are layered from the bottom: [`error`] and
+//! [`simd`]; [`transfer`]; [`volume`]; [`render`]; [`output`]; [`anim`]; [`scene`];
+//! [`plan`]; [`job`] and [`tools`]; [`cli`]. Each imports only from layers below it
+//! (`tests/suite/layers.rs` checks it; docs/design.md says why).
 
 // `!(x > 0.0)` is how this crate rejects NaN together with the out-of-range values.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]

@@ -9,7 +9,7 @@
 //! ```
 //!
 //! Frame f shows file number `frame_offset + floor(f * frame_step)`. The planner resolves the
-//! keys into a [`VolumeSequence`]; the job (src/job.rs) loads a file only when a frame needs
+//! keys into a [`VolumeSequence`]; the job loads a file only when a frame needs
 //! it and keeps it while consecutive frames share it.
 
 use crate::error::{Error, Result};

@@ -101,7 +101,7 @@ pub fn frame_is_complete(path: &Path, scene_hash: &str, frame: i64, size: (u32, 
     }
 }
 
-/// Removes temporary frame files (`<frame file>.tmp-<pid>`, src/output.rs) that a killed
+/// Removes temporary frame files (`<frame file>.tmp-<pid>`, [`crate::output::write_atomically`]) that a killed
 /// process left for frames of this job: those whose process is gone (Linux: no /proc/<pid>).
 /// Returns how many were removed. Final frame names are never partial, so only these remain.
 pub fn remove_stale_temps(pattern: &OutputPattern, frames: &[i64]) -> usize {

@@ -13,7 +13,7 @@
 //! - Signals: the first SIGINT/SIGTERM lets the frames in flight finish and stops the job
 //!   (exit 128 + signal); a second abandons them at once -- after any frame being written has
 //!   been renamed into place, so no partial or temporary file is left (frames are written to a
-//!   temporary name and renamed, src/output.rs).
+//!   temporary name and renamed, [`crate::output`]).
 //! - A frame that fails (panic, write error, unreadable volume file) is reported and the
 //!   others still render.
 
@@ -204,42 +204,12 @@ pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
     }
     let in_flight = frames_in_flight(&plan, opts.frames_in_flight);
     let progress = Progress::new(opts.progress, opts.frames.len());
-    let mut entries: Vec<FrameEntry> = opts
-        .frames
-        .iter()
-        .map(|&f| FrameEntry {
-            frame: f,
-            file: plan.output.path(f).display().to_string(),
-            status: "not-rendered",
-            seconds: None,
-            file_sha256: None,
-            pixels_sha256: None,
-            volume: plan.frame(f).volume_file.map(|p| p.display().to_string()),
-            error: None,
-        })
-        .collect();
+    let mut entries = frame_entries(&plan, &opts.frames);
     let stale = crate::job::farm::remove_stale_temps(&plan.output, &opts.frames);
-    let mut todo = Vec::new();
-    for (i, e) in entries.iter_mut().enumerate() {
-        let path = PathBuf::from(&e.file);
-        if opts.resume
-            && frame_is_complete(
-                &path,
-                &plan.scene_hash,
-                e.frame,
-                (plan.render.width, plan.render.height),
-            )
-        {
-            e.status = "skipped";
-            e.file_sha256 = file_hash(&path).ok();
-            e.pixels_sha256 = exr_pixels_hash(&path).ok();
-        } else {
-            todo.push(i);
-        }
-    }
-    let todo_frames: Vec<i64> = todo.iter().map(|&i| entries[i].frame).collect();
+    let todo = frames_to_render(&plan, &mut entries, opts.resume);
     if let Some(seq) = &plan.animation.sequence {
-        seq.check_frames(&todo_frames)?;
+        let frames: Vec<i64> = todo.iter().map(|&i| entries[i].frame).collect();
+        seq.check_frames(&frames)?;
     }
     progress.job(json!({
         "frames": opts.frames.len(), "todo": todo.len(), "scene_hash": plan.scene_hash,
@@ -254,20 +224,7 @@ pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
     for e in entries.iter().filter(|e| e.status == "skipped") {
         progress.skipped(e.frame, &e.file);
     }
-
-    // The volumes held: (file, volume); a static source is used from the plan directly.
-    let mut cache: Vec<(PathBuf, Arc<VolumeSource>)> = Vec::new();
-    let plan_spacing = plan.volume.geometry().min_spacing();
-    if plan.animation.sequence.is_some() {
-        let placeholder = VolumeSource::Analytic {
-            field: Procedural::Constant { value: 0.0 },
-            geometry: plan.volume.geometry().clone(),
-        };
-        let first = std::mem::replace(&mut plan.volume, placeholder);
-        if let Some(file) = plan.volume_file.clone() {
-            cache.push((file, Arc::new(first)));
-        }
-    }
+    let mut volumes = VolumeCache::new(&mut plan);
     let plan = &plan;
     let renderer = plan.renderer();
     let mut interrupted = None;
@@ -276,64 +233,23 @@ pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
             interrupted = Some(sig);
             break;
         }
-        // Volumes for this batch: keep what it shares with the last, then load the rest.
-        let files: Vec<Option<PathBuf>> = batch
-            .iter()
-            .map(|&i| entries[i].volume.as_ref().map(PathBuf::from))
-            .collect();
-        cache.retain(|(p, _)| files.iter().any(|f| f.as_ref() == Some(p)));
-        let mut load_errors: Vec<(PathBuf, String)> = Vec::new();
-        for file in files.iter().flatten() {
-            if cache.iter().any(|(p, _)| p == file) || load_errors.iter().any(|(p, _)| p == file) {
-                continue;
-            }
-            match load_file(file, &plan.array_select) {
-                Ok(v) if v.geometry.min_spacing() != plan_spacing => load_errors.push((
-                    file.clone(),
-                    format!(
-                        "{}: grid spacing {} differs from {} of the sequence's first file; all files of a sequence need the same spacing",
-                        file.display(),
-                        v.geometry.min_spacing(),
-                        plan_spacing
-                    ),
-                )),
-                Ok(v) => cache.push((file.clone(), Arc::new(VolumeSource::Grid(v)))),
-                Err(e) => load_errors.push((file.clone(), e.message)),
-            }
-        }
-        let work: Vec<(usize, Option<Arc<VolumeSource>>, Option<String>)> = batch
-            .iter()
-            .zip(&files)
-            .map(|(&i, file)| match file {
-                None => (i, None, None),
-                Some(f) => match cache.iter().find(|(p, _)| p == f) {
-                    Some((_, v)) => (i, Some(v.clone()), None),
-                    None => {
-                        let msg = load_errors
-                            .iter()
-                            .find(|(p, _)| p == f)
-                            .map(|e| e.1.clone());
-                        (i, None, msg.or(Some("volume not loaded".into())))
-                    }
-                },
-            })
-            .collect();
-        let one = |(i, volume, load_error): &(usize, Option<Arc<VolumeSource>>, Option<String>)| {
+        let work = volumes.load_batch(plan, batch, &entries);
+        let one = |(i, volume): &(
+            usize,
+            std::result::Result<Option<Arc<VolumeSource>>, String>,
+        )| {
             let frame = entries[*i].frame;
-            let outcome = match load_error {
-                Some(m) => Err(m.clone()),
-                None => {
-                    let volume = volume.as_deref().unwrap_or(&plan.volume);
-                    render_one(
-                        plan,
-                        &renderer,
-                        frame,
-                        volume,
-                        &progress,
-                        opts.write_manifest,
-                    )
-                }
-            };
+            let outcome = volume.clone().and_then(|v| {
+                let volume = v.as_deref().unwrap_or(&plan.volume);
+                render_one(
+                    plan,
+                    &renderer,
+                    frame,
+                    volume,
+                    &progress,
+                    opts.write_manifest,
+                )
+            });
             (*i, outcome)
         };
         let results: Vec<(usize, std::result::Result<Rendered, String>)> = if work.len() == 1 {
@@ -342,75 +258,21 @@ pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
             work.par_iter().map(one).collect()
         };
         for (i, outcome) in results {
-            let e = &mut entries[i];
-            match outcome {
-                Ok(r) => {
-                    e.status = "rendered";
-                    e.seconds = Some(r.seconds);
-                    e.file_sha256 = r.file_sha256;
-                    e.pixels_sha256 = r.pixels_sha256;
-                    progress.finished(
-                        e.frame,
-                        &e.file,
-                        r.seconds,
-                        Some(r.samples),
-                        r.error_estimate,
-                    );
-                }
-                Err(m) => {
-                    e.status = "failed";
-                    progress.failed(e.frame, &m);
-                    e.error = Some(m);
-                }
-            }
+            record(&mut entries[i], outcome, &progress);
         }
     }
     if interrupted.is_none() && entries.iter().any(|e| e.status == "not-rendered") {
         interrupted = stop_requested();
     }
-    drop(cache);
-
+    drop(volumes);
     let seconds = start.elapsed().as_secs_f64();
-    let count = |s: &str| entries.iter().filter(|e| e.status == s).count();
-    let failed: Vec<i64> = entries
-        .iter()
-        .filter(|e| e.status == "failed")
-        .map(|e| e.frame)
-        .collect();
     let manifest_path = opts.write_manifest.then(|| {
         plan.output
             .manifest_path(&opts.split.map_or(String::new(), |s| s.tag()))
     });
-    let summary = json!({
-        "rendered": count("rendered"), "skipped": count("skipped"), "failed": failed,
-        "not_rendered": count("not-rendered"), "seconds": seconds,
-        "interrupted": interrupted.map(signal_name),
-        "manifest": manifest_path.as_ref().map(|p| p.display().to_string()),
-    });
+    let summary = summary(&entries, seconds, interrupted, manifest_path.as_deref());
     if let Some(path) = &manifest_path {
-        let manifest = Manifest {
-            volbatch: env!("CARGO_PKG_VERSION"),
-            scene: plan.scene_path.display().to_string(),
-            scene_hash: plan.scene_hash.clone(),
-            finished_unix: std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .map_or(0, |d| d.as_secs()),
-            command: opts.command.clone(),
-            settings: json!({
-                "width": plan.render.width, "height": plan.render.height, "step": plan.animation.step,
-                "integrator": plan.render.settings.integrator.name(),
-                "interpolation": format!("{:?}", plan.render.settings.interpolation).to_lowercase(),
-                "early_termination": plan.render.settings.early_termination,
-                "threads": rayon::current_num_threads(), "frames_in_flight": in_flight,
-                "tracks": plan.animation.tracks.iter().map(|t| t.target.name()).collect::<Vec<_>>(),
-                "camera_motion": plan.animation.camera.motion.table(),
-            }),
-            split: opts
-                .split
-                .map(|s| s.tag().trim_start_matches('.').to_string()),
-            frames: entries.clone(),
-            summary: summary.clone(),
-        };
+        let manifest = manifest(plan, opts, in_flight, &entries, &summary);
         if let Err(e) = manifest.write(path) {
             progress.message(&format!("volbatch: {e}"));
         }
@@ -422,6 +284,207 @@ pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
         seconds,
         manifest: manifest_path,
     })
+}
+
+/// One not-yet-rendered entry per frame of the job, with its file and volume file.
+fn frame_entries(plan: &Plan, frames: &[i64]) -> Vec<FrameEntry> {
+    frames
+        .iter()
+        .map(|&f| FrameEntry {
+            frame: f,
+            file: plan.output.path(f).display().to_string(),
+            status: "not-rendered",
+            seconds: None,
+            file_sha256: None,
+            pixels_sha256: None,
+            volume: plan.frame(f).volume_file.map(|p| p.display().to_string()),
+            error: None,
+        })
+        .collect()
+}
+
+/// The entries to render, by index; with `resume`, the frames whose EXR is complete are
+/// marked skipped (with their hashes) instead.
+fn frames_to_render(plan: &Plan, entries: &mut [FrameEntry], resume: bool) -> Vec<usize> {
+    let mut todo = Vec::new();
+    for (i, e) in entries.iter_mut().enumerate() {
+        let path = PathBuf::from(&e.file);
+        let size = (plan.render.width, plan.render.height);
+        if resume && frame_is_complete(&path, &plan.scene_hash, e.frame, size) {
+            e.status = "skipped";
+            e.file_sha256 = file_hash(&path).ok();
+            e.pixels_sha256 = exr_pixels_hash(&path).ok();
+        } else {
+            todo.push(i);
+        }
+    }
+    todo
+}
+
+/// The volumes a job holds: for a time-varying source, the files of the frames in flight
+/// (a static source is used from the plan directly).
+struct VolumeCache {
+    held: Vec<(PathBuf, Arc<VolumeSource>)>,
+    /// The grid spacing every file of a sequence must have (the first file's).
+    spacing: f64,
+}
+
+impl VolumeCache {
+    /// Takes a time-varying plan's first volume out of the plan into the cache, so that each
+    /// file is in memory once.
+    fn new(plan: &mut Plan) -> VolumeCache {
+        let mut held = Vec::new();
+        let spacing = plan.volume.geometry().min_spacing();
+        if plan.animation.sequence.is_some() {
+            let placeholder = VolumeSource::Analytic {
+                field: Procedural::Constant { value: 0.0 },
+                geometry: plan.volume.geometry().clone(),
+            };
+            let first = std::mem::replace(&mut plan.volume, placeholder);
+            if let Some(file) = plan.volume_file.clone() {
+                held.push((file, Arc::new(first)));
+            }
+        }
+        VolumeCache { held, spacing }
+    }
+
+    /// The volume of each frame of `batch` (None: the plan's), loading the files the batch
+    /// needs after dropping those it does not; a file that cannot be loaded fails its frames.
+    #[allow(clippy::type_complexity)]
+    fn load_batch(
+        &mut self,
+        plan: &Plan,
+        batch: &[usize],
+        entries: &[FrameEntry],
+    ) -> Vec<(
+        usize,
+        std::result::Result<Option<Arc<VolumeSource>>, String>,
+    )> {
+        let files: Vec<Option<PathBuf>> = batch
+            .iter()
+            .map(|&i| entries[i].volume.as_ref().map(PathBuf::from))
+            .collect();
+        self.held
+            .retain(|(p, _)| files.iter().any(|f| f.as_ref() == Some(p)));
+        let mut load_errors: Vec<(PathBuf, String)> = Vec::new();
+        for file in files.iter().flatten() {
+            if self.held.iter().any(|(p, _)| p == file)
+                || load_errors.iter().any(|(p, _)| p == file)
+            {
+                continue;
+            }
+            match load_file(file, &plan.array_select) {
+                Ok(v) if v.geometry.min_spacing() != self.spacing => load_errors.push((
+                    file.clone(),
+                    format!(
+                        "{}: grid spacing {} differs from {} of the sequence's first file; all files of a sequence need the same spacing",
+                        file.display(),
+                        v.geometry.min_spacing(),
+                        self.spacing
+                    ),
+                )),
+                Ok(v) => self.held.push((file.clone(), Arc::new(VolumeSource::Grid(v)))),
+                Err(e) => load_errors.push((file.clone(), e.message)),
+            }
+        }
+        batch
+            .iter()
+            .zip(&files)
+            .map(|(&i, file)| {
+                let Some(f) = file else {
+                    return (i, Ok(None));
+                };
+                let volume = match self.held.iter().find(|(p, _)| p == f) {
+                    Some((_, v)) => Ok(Some(v.clone())),
+                    None => Err(load_errors
+                        .iter()
+                        .find(|(p, _)| p == f)
+                        .map_or_else(|| "volume not loaded".into(), |e| e.1.clone())),
+                };
+                (i, volume)
+            })
+            .collect()
+    }
+}
+
+/// Records a frame's outcome in its entry and reports it.
+fn record(e: &mut FrameEntry, outcome: std::result::Result<Rendered, String>, progress: &Progress) {
+    match outcome {
+        Ok(r) => {
+            e.status = "rendered";
+            e.seconds = Some(r.seconds);
+            e.file_sha256 = r.file_sha256;
+            e.pixels_sha256 = r.pixels_sha256;
+            progress.finished(
+                e.frame,
+                &e.file,
+                r.seconds,
+                Some(r.samples),
+                r.error_estimate,
+            );
+        }
+        Err(m) => {
+            e.status = "failed";
+            progress.failed(e.frame, &m);
+            e.error = Some(m);
+        }
+    }
+}
+
+/// The job's summary (the last progress event and the manifest's `summary`).
+fn summary(
+    entries: &[FrameEntry],
+    seconds: f64,
+    interrupted: Option<u8>,
+    manifest: Option<&std::path::Path>,
+) -> serde_json::Value {
+    let count = |s: &str| entries.iter().filter(|e| e.status == s).count();
+    let failed: Vec<i64> = entries
+        .iter()
+        .filter(|e| e.status == "failed")
+        .map(|e| e.frame)
+        .collect();
+    json!({
+        "rendered": count("rendered"), "skipped": count("skipped"), "failed": failed,
+        "not_rendered": count("not-rendered"), "seconds": seconds,
+        "interrupted": interrupted.map(signal_name),
+        "manifest": manifest.map(|p| p.display().to_string()),
+    })
+}
+
+/// The job's manifest.
+fn manifest(
+    plan: &Plan,
+    opts: &JobOptions,
+    in_flight: usize,
+    entries: &[FrameEntry],
+    summary: &serde_json::Value,
+) -> Manifest {
+    let settings = &plan.render.settings;
+    Manifest {
+        volbatch: env!("CARGO_PKG_VERSION"),
+        scene: plan.scene_path.display().to_string(),
+        scene_hash: plan.scene_hash.clone(),
+        finished_unix: std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs()),
+        command: opts.command.clone(),
+        settings: json!({
+            "width": plan.render.width, "height": plan.render.height,
+            "step": plan.animation.step,
+            "integrator": settings.integrator.name(),
+            "interpolation": format!("{:?}", settings.interpolation).to_lowercase(),
+            "early_termination": settings.early_termination,
+            "threads": rayon::current_num_threads(), "frames_in_flight": in_flight,
+            "tracks": plan.animation.tracks.iter().map(|t| t.target.name()).collect::<Vec<_>>(),
+            "camera_motion": plan.animation.camera.motion.table(),
+        }),
+        split: opts
+            .split
+            .map(|s| s.tag().trim_start_matches('.').to_string()),
+        frames: entries.to_vec(),
+        summary: summary.clone(),
+    }
 }
 
 struct Rendered {

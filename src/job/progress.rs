@@ -1,6 +1,6 @@
 //! Progress reporting for a render job: an indicatif bar on a terminal, or one JSON object
 //! per line on stdout (for farm managers' log parsers: Deadline, OpenCue, Slurm logs), or
-//! nothing. Events in, text out; the job (src/job.rs) decides when each event happens.
+//! nothing. Events in, text out; the job ([`crate::job`]) decides when each event happens.
 //!
 //! JSON lines (every object has `"event"`; see docs/farm.md):
 //! ```text

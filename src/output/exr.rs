@@ -217,8 +217,8 @@ pub fn encode_with_exr_crate(
 }
 
 /// The deflate level of `zip` and `zips` blocks: libdeflate's fastest that compresses (0
-/// stores), in 0.37-0.40x the time of the exr crate's (miniz level 4) for files 0.6-0.8%
-/// larger (docs/performance.md, "Writing frames").
+/// stores), a third of the exr crate's time for files under 1% larger
+/// (docs/performance.md).
 fn zip_level() -> libdeflater::CompressionLvl {
     libdeflater::CompressionLvl::new(1).unwrap_or_default()
 }

@@ -650,8 +650,7 @@ impl<F: Field> FrameSetup<'_, F> {
     #[inline(always)]
     fn trace(&self, ray: Ray) -> (Pixel, u64) {
         let ifw = &self.index_from_world;
-        // Two calls, not one after a match that picks the origin: that form counted 1.2%
-        // more instructions on the bench's equal-error frame.
+        // A perspective frame's rays all start at its eye, already in index space.
         let interval = match self.eye {
             Some(eye) => {
                 let dir = ifw.transform_vector3(ray.direction);

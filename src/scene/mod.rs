@@ -27,7 +27,7 @@ pub struct SceneFile {
     pub transfer: TransferSection,
     #[serde(default)]
     pub render: RenderSection,
-    /// `[[track]]`: keyframed parameters (src/track.rs, docs/animation.md).
+    /// `[[track]]`: keyframed parameters (docs/animation.md).
     #[serde(default)]
     pub track: Vec<TrackSection>,
     /// Gradient-based Phong shading; absent = unshaded.
@@ -297,7 +297,7 @@ fn default_parallel_scale() -> Spanned<f64> {
 pub struct VolumeSection {
     /// Path of a volume file, relative to the scene file.
     pub source: Option<Spanned<String>>,
-    /// Time-varying data: a list of files, file number n = entry n (src/sequence.rs).
+    /// Time-varying data: a list of files, file number n = entry n (docs/animation.md).
     pub sources: Option<Spanned<Vec<String>>>,
     /// File number of frame 0 for a numbered `source` or `sources` (default 0).
     pub frame_offset: Option<Spanned<i64>>,

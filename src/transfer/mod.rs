@@ -253,7 +253,7 @@ pub fn opacity(tau: f64) -> f64 {
     }
 }
 
-/// Animation of the value axis (tracks `transfer.scale` / `transfer.shift`, src/track.rs).
+/// Animation of the value axis (tracks `transfer.scale` / `transfer.shift`).
 impl TransferFunction {
     /// This function with every node value v (colour and opacity/extinction) moved to
     /// v * scale + shift; `scale` must be positive. Other fields are kept as they are.

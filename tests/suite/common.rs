@@ -82,3 +82,15 @@ background = [0.25, 0.5, 0.75]
 "#
     )
 }
+
+/// Whether this run is CI's (`CI=true`), where a test that cannot check what it is for fails
+/// instead of skipping.
+pub fn in_ci() -> bool {
+    std::env::var("CI").is_ok_and(|v| v == "true")
+}
+
+/// Skips a test that needs `what` (printing why), or fails it under `CI=true`.
+pub fn skip_or_fail(test: &str, what: &str) {
+    assert!(!in_ci(), "{test}: {what}, and CI=true needs this test to run");
+    eprintln!("{test}: skipped: {what}");
+}

@@ -181,11 +181,17 @@ fn modules_import_only_from_layers_below() {
 #[test]
 fn the_scanner_sees_imports_and_ignores_comments_and_strings() {
     assert_eq!(
-        named_modules(&code_of("use crate::render::Renderer; // crate::cli"), "crate::"),
+        named_modules(
+            &code_of("use crate::render::Renderer; // crate::cli"),
+            "crate::"
+        ),
         ["render"]
     );
     assert_eq!(
-        named_modules(&code_of("let s = \"crate::plan\"; f(crate::anim::x)"), "crate::"),
+        named_modules(
+            &code_of("let s = \"crate::plan\"; f(crate::anim::x)"),
+            "crate::"
+        ),
         ["anim"]
     );
     assert!(named_modules(&code_of("$crate::volume::grid"), "crate::") == ["volume"]);

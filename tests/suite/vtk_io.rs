@@ -147,14 +147,16 @@ fn finite_range(values: &[f64]) -> Option<(f64, f64)> {
     })
 }
 
+/// The real VTK files of the shared data folder, when it is there (see
+/// [`crate::common::skip_or_fail`]).
 fn real_dir() -> Option<PathBuf> {
     let d = manifest().join("../shared/data/vtk");
     if d.is_dir() {
         Some(d)
     } else {
-        eprintln!(
-            "skipping: {} is absent (the real VTK files live in the shared data folder)",
-            d.display()
+        crate::common::skip_or_fail(
+            "real VTK files",
+            &format!("{} is absent (the shared data folder)", d.display()),
         );
         None
     }
@@ -169,7 +171,7 @@ fn real_files_match_what_vtk_reports() {
     for (name, f) in files {
         let path = dir.join(name);
         if !path.exists() {
-            eprintln!("skipping {name}: not in {}", dir.display());
+            crate::common::skip_or_fail(name, &format!("not in {}", dir.display()));
             continue;
         }
         let t = std::time::Instant::now();

@@ -11,8 +11,7 @@ use std::arch::x86_64::*;
 
 /// `[f(a[0]), f(a[1]), f(a[2])]`, always inlined: the vector kernels' per-channel work.
 /// `array::map` and `array::from_fn` are library functions the compiler may leave out of
-/// line, and then compiled without AVX2, calling the vector closure once per channel (a
-/// change elsewhere in the crate did that to the shaded kernel: +10% instructions).
+/// line, and then compiled without AVX2, calling the vector closure once per channel.
 #[inline(always)]
 pub fn each3<T, U>(a: [T; 3], mut f: impl FnMut(T) -> U) -> [U; 3] {
     let [x, y, z] = a;
