@@ -256,6 +256,8 @@ pub fn with_implicit_render(mut args: Vec<OsString>) -> Vec<OsString> {
 /// Runs a parsed command; `Ok` carries the process exit code (non-zero only for `diff`'s
 /// warn / fail / size-mismatch / file-error outcomes).
 pub fn run(cli: Cli) -> Result<u8> {
+    crate::simd::check_env().map_err(Error::usage)?;
+    crate::memory::check_env().map_err(Error::usage)?;
     match cli.command {
         Command::Render(args) => render(args).map(|()| 0),
         Command::PixelHash { files } => {
@@ -464,6 +466,23 @@ fn diff(args: DiffArgs) -> u8 {
     verdict.exit_code()
 }
 
+/// A warning when `--frames` asks for frames outside the scene's `[output] frames` range
+/// (they render, with the camera motion and tracks held or extrapolated past their ends).
+fn frames_outside_scene(asked: &[i64], scene: &[i64]) -> Option<String> {
+    let (lo, hi) = (*scene.iter().min()?, *scene.iter().max()?);
+    let outside: Vec<i64> = asked
+        .iter()
+        .copied()
+        .filter(|f| !(lo..=hi).contains(f))
+        .collect();
+    let first = outside.first()?;
+    Some(format!(
+        "--frames asks for {} frame(s) outside the scene's range {lo}-{hi} (first: {first}); \
+         they render as the animation continues past its ends",
+        outside.len()
+    ))
+}
+
 fn render(args: RenderArgs) -> Result<()> {
     use crate::job::farm::{parse_split_index, Split};
     let scene = Scene::load(&args.scene)?;
@@ -496,6 +515,11 @@ fn render(args: RenderArgs) -> Result<()> {
         .build()
         .map_err(|e| Error::usage(format!("--threads: {e}")))?;
     let mut plan = pool.install(|| Plan::for_frame(&scene, frames.first().copied()))?;
+    if args.frames.is_some() {
+        if let Some(w) = frames_outside_scene(&frames, &plan.frames) {
+            eprintln!("volbatch: warning: {w}");
+        }
+    }
     if let Some(pattern) = &args.output {
         // Relative to the current directory, as a path given on the command line is.
         let cwd_scene = Scene {
@@ -529,7 +553,7 @@ fn render(args: RenderArgs) -> Result<()> {
                 Ok(()) => "avx2".into(),
                 Err(why) => format!("scalar: {why}").into(),
             };
-            if let Err(m) = crate::anim::check_frame(&p) {
+            if let Err(m) = plan.check_frame(&p) {
                 v["error"] = m.into();
             }
             // A closed pipe (`| head`) ends the listing quietly.
@@ -569,7 +593,8 @@ fn preview(plan: &Plan, frames: &[i64], args: &RenderArgs, pool: &rayon::ThreadP
     let renderer = plan.renderer();
     for &f in frames {
         let params = plan.frame(f);
-        crate::anim::check_frame(&params).map_err(|m| Error::usage(format!("frame {f}: {m}")))?;
+        plan.check_frame(&params)
+            .map_err(|m| Error::usage(format!("frame {f}: {m}")))?;
         let volume = match (&params.volume_file, &plan.volume_file) {
             (Some(p), Some(q)) if p != q => pool
                 .install(|| crate::plan::load_file(p, &plan.array_select))

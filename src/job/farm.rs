@@ -101,11 +101,10 @@ pub fn frame_is_complete(path: &Path, scene_hash: &str, frame: i64, size: (u32, 
     }
 }
 
-/// Removes temporary frame files (`<frame file>.tmp-<pid>`, [`crate::output::write_atomically`]) that a killed
-/// process left for frames of this job: those whose process is gone (Linux: no /proc/<pid>).
+/// Removes the temporary frame files that a killed run left for frames of this job (those
+/// whose writer is gone: [`crate::atomic::stale_temporaries`]), wherever that run was.
 /// Returns how many were removed. Final frame names are never partial, so only these remain.
 pub fn remove_stale_temps(pattern: &OutputPattern, frames: &[i64]) -> usize {
-    let proc_fs = Path::new("/proc/self").exists();
     let mut dirs: Vec<(PathBuf, Vec<String>)> = Vec::new();
     for &f in frames {
         let path = pattern.path(f);
@@ -126,27 +125,10 @@ pub fn remove_stale_temps(pattern: &OutputPattern, frames: &[i64]) -> usize {
             None => dirs.push((dir, vec![name])),
         }
     }
-    let mut removed = 0;
-    for (dir, names) in dirs {
-        let names: std::collections::HashSet<String> = names.into_iter().collect();
-        let Ok(entries) = std::fs::read_dir(&dir) else {
-            continue;
-        };
-        for entry in entries.flatten() {
-            let file = entry.file_name().to_string_lossy().into_owned();
-            let Some((frame_name, pid)) = file.rsplit_once(".tmp-") else {
-                continue;
-            };
-            let Ok(pid) = pid.parse::<u32>() else {
-                continue;
-            };
-            let alive = !proc_fs || Path::new(&format!("/proc/{pid}")).exists();
-            if names.contains(frame_name) && !alive && std::fs::remove_file(entry.path()).is_ok() {
-                removed += 1;
-            }
-        }
-    }
-    removed
+    dirs.iter()
+        .flat_map(|(dir, names)| crate::atomic::stale_temporaries(dir, names))
+        .filter(|p| std::fs::remove_file(p).is_ok())
+        .count()
 }
 
 #[cfg(test)]
@@ -213,12 +195,17 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("volbatch-stale-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let pattern = OutputPattern::parse(&format!("{}/f.####.exr", dir.display())).unwrap();
-        let dead = dir.join("f.0001.exr.tmp-4000000000");
-        let live = dir.join(format!("f.0002.exr.tmp-{}", std::process::id()));
-        let other = dir.join("g.0001.exr.tmp-4000000000");
-        for p in [&dead, &live, &other] {
-            std::fs::write(p, b"partial").unwrap();
-        }
+        let old = std::time::SystemTime::now() - std::time::Duration::from_secs(3600);
+        let make = |name: &str| {
+            let p = dir.join(name);
+            let f = std::fs::File::create(&p).unwrap();
+            f.set_modified(old).unwrap();
+            (p, f)
+        };
+        let (dead, _) = make(".f.0001.exr.k3j2h1.tmp");
+        let (live, live_file) = make(".f.0002.exr.q8w7e6.tmp");
+        live_file.lock().unwrap();
+        let (other, _) = make(".g.0001.exr.k3j2h1.tmp");
         assert_eq!(remove_stale_temps(&pattern, &[1, 2, 3]), 1);
         assert!(!dead.exists() && live.exists() && other.exists());
         std::fs::remove_dir_all(&dir).unwrap();

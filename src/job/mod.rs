@@ -20,7 +20,6 @@
 pub mod farm;
 pub mod progress;
 
-use crate::anim::check_frame;
 use crate::error::{Error, Result};
 use crate::job::farm::{frame_is_complete, Split};
 use crate::job::progress::{Progress, ProgressMode};
@@ -200,7 +199,8 @@ pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
     let start = Instant::now();
     // Every frame's parameters are checked before anything renders.
     for &f in &opts.frames {
-        check_frame(&plan.frame(f)).map_err(|m| Error::usage(format!("frame {f}: {m}")))?;
+        plan.check_frame(&plan.frame(f))
+            .map_err(|m| Error::usage(format!("frame {f}: {m}")))?;
     }
     let in_flight = frames_in_flight(&plan, opts.frames_in_flight);
     let progress = Progress::new(opts.progress, opts.frames.len());

@@ -9,7 +9,7 @@ use exr::prelude::Compression as ExrCompression;
 use exr::prelude::*;
 use serde::Deserialize;
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// What a frame's header records about how it was made.
 #[derive(Clone, Debug, PartialEq)]
@@ -324,28 +324,14 @@ fn frame_layer(film: &Film, meta: &FrameMeta) -> Layer<AnyChannels<FlatSamples>>
     Layer::new((w, h), attributes, encoding, channels)
 }
 
-/// Runs `write` on a temporary sibling of `path`, then renames it into place; on failure
-/// the temporary file is removed and `path` is untouched.
+/// Writes `path` whole or not at all ([`crate::atomic::write_file`]): `write` fills the file
+/// at the path it is given.
 pub fn write_atomically(
     path: &Path,
     write: impl FnOnce(&Path) -> Result<(), String>,
 ) -> Result<()> {
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| Error::output(dir, format!("cannot create the output directory: {e}")))?;
-    }
-    let tmp = temp_sibling(path);
-    let result = write(&tmp).and_then(|()| std::fs::rename(&tmp, path).map_err(|e| e.to_string()));
-    result.map_err(|m| {
-        let _ = std::fs::remove_file(&tmp);
-        Error::output(path, format!("cannot write: {m}"))
-    })
-}
-
-fn temp_sibling(path: &Path) -> PathBuf {
-    let mut name = path.file_name().unwrap_or_default().to_os_string();
-    name.push(format!(".tmp-{}", std::process::id()));
-    path.with_file_name(name)
+    crate::atomic::write_file(path, write)
+        .map_err(|m| Error::output(path, format!("cannot write: {m}")))
 }
 
 /// A flat EXR image read back: channels by name and header attributes as text.

@@ -79,7 +79,7 @@ impl Plan {
         let lights = render::lights(scene)?;
         let step_scale = tracks::step_scale(f.render.step_unit, volume.geometry().min_spacing());
         let animation = Animation {
-            step: render::step(scene, step_scale)?,
+            step: render::step(scene, step_scale, volume.geometry().min_spacing())?,
             tracks: tracks::plan_tracks(scene, step_scale, camera.motion.table())?,
             camera,
             transfer,
@@ -89,6 +89,7 @@ impl Plan {
             sequence,
         };
         render::check_vtk_compat(scene, &spec, &animation, &volume)?;
+        render::check_memory(scene, &spec, &animation, &volume)?;
         let scene_hash = Sha256::digest(scene.text.as_bytes())
             .iter()
             .map(|b| format!("{b:02x}"))
@@ -110,6 +111,28 @@ impl Plan {
     /// Frame `frame`'s parameters.
     pub fn frame(&self, frame: i64) -> FrameParams {
         self.animation.frame(frame)
+    }
+
+    /// Checks a frame's evaluated parameters (tracks may overshoot between keys) and the
+    /// work it asks for: its step against the volume's spacing and its nominal samples
+    /// against [`render::MAX_FRAME_SAMPLES`].
+    pub fn check_frame(&self, p: &FrameParams) -> std::result::Result<(), String> {
+        crate::anim::check_frame(p)?;
+        let g = self.volume.geometry();
+        render::check_step(p.step, g.min_spacing())?;
+        let rays = self.render.width as f64 * self.render.height as f64;
+        let samples = rays * g.index_max().length() / (p.step / g.min_spacing());
+        if samples > render::MAX_FRAME_SAMPLES {
+            return Err(format!(
+                "frame {} asks for about {samples:.1e} samples ({rays:.0} rays at a step of \
+                 {:.3e} voxel); the most a frame may take is {:.0e}: use a larger step or a \
+                 smaller image",
+                p.frame,
+                p.step / g.min_spacing(),
+                render::MAX_FRAME_SAMPLES
+            ));
+        }
+        Ok(())
     }
 
     /// The header of frame `frame`, rendered at segment length `step` in `render_seconds`.
@@ -137,6 +160,12 @@ pub fn output_pattern(
     path: &Spanned<String>,
     frame_count: usize,
 ) -> Result<OutputPattern> {
+    if path.get_ref().trim().is_empty() {
+        return Err(scene.error_at(
+            path.span(),
+            "the output path is empty: give a file name such as \"out/frame.####.exr\"",
+        ));
+    }
     let full = scene.base_dir().join(path.get_ref());
     let pattern = OutputPattern::parse(&full.to_string_lossy())
         .map_err(|m| scene.error_at(path.span(), m))?;

@@ -51,6 +51,12 @@ pub(super) fn overlays(scene: &Scene, volume: &VolumeSource) -> Result<Overlays>
             (Some(axis), None, None) => {
                 let a = axis as usize;
                 let at = match (v.position, v.fraction) {
+                    (Some(p), None) if !p.is_finite() => {
+                        return Err(bad(&format!("slice position {p} must be a finite number")))
+                    }
+                    (None, Some(t)) if !t.is_finite() => {
+                        return Err(bad(&format!("slice fraction {t} must be a finite number")))
+                    }
                     (Some(p), None) => p,
                     (None, Some(t)) => lo[a] + t * (hi[a] - lo[a]),
                     _ => return Err(bad("an axis slice needs exactly one of `position` (world) or `fraction` (0..1)")),
@@ -65,6 +71,9 @@ pub(super) fn overlays(scene: &Scene, volume: &VolumeSource) -> Result<Overlays>
                 let n = DVec3::from_array(n);
                 if !(n.length() > 0.0 && n.is_finite()) {
                     return Err(bad("slice normal must be non-zero"));
+                }
+                if !DVec3::from_array(o).is_finite() {
+                    return Err(bad("slice origin must be finite"));
                 }
                 (DVec3::from_array(o), n.normalize())
             }
@@ -84,10 +93,15 @@ pub(super) fn overlays(scene: &Scene, volume: &VolumeSource) -> Result<Overlays>
                 ))
             })?,
         };
-        let range = v
-            .range
-            .map(|r| (r[0] as f32, r[1] as f32))
-            .unwrap_or((data_range.0 as f32, data_range.1 as f32));
+        let range = match v.range {
+            Some([a, b]) if !(a.is_finite() && b.is_finite() && a < b) => {
+                return Err(bad(&format!(
+                    "slice range [{a}, {b}] must be two finite values, the first below the second"
+                )))
+            }
+            Some([a, b]) => (a as f32, b as f32),
+            None => (data_range.0 as f32, data_range.1 as f32),
+        };
         if !(0.0..=1.0).contains(&v.opacity) {
             return Err(bad("slice opacity must be in [0, 1]"));
         }

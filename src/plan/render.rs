@@ -36,10 +36,17 @@ pub(super) fn render_spec(scene: &Scene) -> Result<RenderSpec> {
             "early_termination must be in [0, 1)",
         ));
     }
-    if r.background.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
+    if r.background
+        .iter()
+        .any(|&v| !(0.0..=f32::MAX as f64).contains(&v))
+    {
         return Err(scene.error_at(
             0..0,
-            "[render] background components must be finite and >= 0",
+            format!(
+                "[render] background {:?}: each component must be between 0 and 3.4e38 (the \
+                 largest float32); 1 is full intensity",
+                r.background
+            ),
         ));
     }
     let tolerance = *r.tolerance.get_ref();
@@ -67,14 +74,37 @@ pub(super) fn render_spec(scene: &Scene) -> Result<RenderSpec> {
     })
 }
 
-/// `render.step` in world units (`step_scale` converts `step_unit`s).
-pub(super) fn step(scene: &Scene, step_scale: f64) -> Result<f64> {
+/// `render.step` in world units (`step_scale` converts `step_unit`s), at least
+/// [`MIN_STEP_VOXELS`] of the volume's smallest spacing.
+pub(super) fn step(scene: &Scene, step_scale: f64, min_spacing: f64) -> Result<f64> {
     let r = &scene.file.render;
     let step = *r.step.get_ref();
     if !(step > 0.0 && step.is_finite()) {
         return Err(scene.error_at(r.step.span(), format!("step {step} must be positive")));
     }
-    Ok(step * step_scale)
+    let world = step * step_scale;
+    check_step(world, min_spacing).map_err(|m| scene.error_at(r.step.span(), m))?;
+    Ok(world)
+}
+
+/// The smallest step, in voxels of the smallest spacing: below float32's relative precision
+/// (1.2e-7) consecutive sample positions stop moving, even in a volume one voxel wide.
+pub const MIN_STEP_VOXELS: f64 = 1e-7;
+
+/// The most nominal samples a frame may ask for (rays times samples along the volume's
+/// diagonal): some 10^4 core-hours at this machine's rate; a larger frame is refused.
+pub const MAX_FRAME_SAMPLES: f64 = 1e13;
+
+/// Checks a step of `world` units against the volume's smallest spacing.
+pub(super) fn check_step(world: f64, min_spacing: f64) -> Result<(), String> {
+    let voxels = world / min_spacing;
+    if !(voxels >= MIN_STEP_VOXELS) {
+        return Err(format!(
+            "step {world} (world units) is {voxels:.3e} voxel: steps below {MIN_STEP_VOXELS} \
+             voxel are refused; use a larger step"
+        ));
+    }
+    Ok(())
 }
 
 fn shading(scene: &Scene, s: &Spanned<scene::ShadingSection>) -> Result<Shading> {
@@ -288,11 +318,17 @@ pub(super) fn transfer_function(scene: &Scene) -> Result<TransferFunction> {
         .iter()
         .map(|n| (n[0], [n[1], n[2], n[3]]))
         .collect();
-    if nodes3
+    if let Some(v) = nodes3
         .iter()
-        .any(|(_, c)| c.iter().any(|&v| !(0.0..=1e6).contains(&v)))
+        .flat_map(|(_, c)| c.iter())
+        .find(|&&v| !(0.0..=1e6).contains(&v))
     {
-        return Err(scene.error_at(t.color.span(), "colour components must be >= 0"));
+        return Err(scene.error_at(
+            t.color.span(),
+            format!(
+                "colour component {v}: colours must be between 0 and 1e6 (1 is full intensity)"
+            ),
+        ));
     }
     let color = Piecewise::new(&nodes3)
         .map_err(|m| scene.error_at(t.color.span(), format!("color: {m}")))?;
@@ -357,6 +393,34 @@ pub(super) fn transfer_function(scene: &Scene) -> Result<TransferFunction> {
         opacity,
         gradient_opacity,
     })
+}
+
+/// Bytes a frame takes per pixel, rendered and encoded: the film's pixel, the five float
+/// planes of the EXR and its compressed blocks.
+const FRAME_BYTES_PER_PIXEL: u128 = 64;
+
+/// Refuses a job whose frame (or stored gradients) cannot fit in the memory left, with both
+/// figures, before anything renders.
+pub(super) fn check_memory(
+    scene: &Scene,
+    spec: &RenderSpec,
+    animation: &Animation,
+    volume: &VolumeSource,
+) -> Result<()> {
+    let f = &scene.file;
+    let pixels = spec.width as u128 * spec.height as u128;
+    let what = format!("a {}x{} frame", spec.width, spec.height);
+    crate::memory::check(pixels * FRAME_BYTES_PER_PIXEL, &what)
+        .map_err(|m| scene.error_at(f.output.width.span(), m))?;
+    let shaded = spec.shading.is_some() || animation.transfer.needs_gradient();
+    if let (true, VolumeSource::Grid(v)) = (shaded, volume) {
+        let bytes = (v.geometry.voxel_count() * std::mem::size_of::<glam::Vec4>()) as u128;
+        if bytes <= crate::volume::GRADIENT_BYTES_LIMIT as u128 {
+            crate::memory::check(bytes, "the volume's stored gradients (16 bytes a voxel)")
+                .map_err(|m| scene.error_at(0..0, m))?;
+        }
+    }
+    Ok(())
 }
 
 /// `compat = "vtk"`: refuses what the VTK-compatible caster cannot mimic, naming the key.

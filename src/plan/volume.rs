@@ -11,8 +11,16 @@ use glam::DVec3;
 /// Reads one volume file: the single place a file source is loaded (also used by the job
 /// for the files of a time-varying source).
 pub fn load_file(path: &std::path::Path, select: &ArraySelect) -> Result<Volume> {
-    if !path.is_file() {
-        return Err(Error::input(path, "the volume file does not exist"));
+    match std::fs::metadata(path) {
+        Ok(m) if m.is_file() => {}
+        Ok(m) if m.is_dir() => return Err(Error::input(path, "is a directory, not a volume file")),
+        Ok(_) => {
+            return Err(Error::input(
+                path,
+                "is not a regular file (a device, FIFO or socket)",
+            ))
+        }
+        Err(_) => return Err(Error::input(path, "the volume file does not exist")),
     }
     if crate::volume::vdb::is_vdb_path(path) {
         // A dense copy of the grid's box (sequences); single files stay sparse (load_source).
@@ -133,12 +141,17 @@ pub(super) fn load_volume(scene: &Scene) -> Result<VolumeSource> {
         .and_then(|g| g.get_ref().params().cloned())
         .unwrap_or_default();
     let grid_span = v.grid.as_ref().map_or(span.clone(), |g| g.span());
-    let geometry = procedural_geometry(&grid).map_err(|m| scene.error_at(grid_span, m))?;
+    let geometry = procedural_geometry(&grid).map_err(|m| scene.error_at(grid_span.clone(), m))?;
     match v.evaluate {
-        Evaluate::Grid => field
-            .to_volume(geometry)
-            .map(VolumeSource::Grid)
-            .map_err(|e| scene.error_at(span, e.message)),
+        Evaluate::Grid => {
+            let bytes = geometry.voxel_count() as u128 * 4;
+            let what = format!("the {:?} float32 grid", geometry.dims);
+            crate::memory::check(bytes, &what).map_err(|m| scene.error_at(grid_span.clone(), m))?;
+            field
+                .to_volume(geometry)
+                .map(VolumeSource::Grid)
+                .map_err(|e| scene.error_at(span, e.message))
+        }
         Evaluate::Analytic => Ok(VolumeSource::Analytic { field, geometry }),
     }
 }

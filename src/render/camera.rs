@@ -42,6 +42,18 @@ pub struct RayGenerator {
 impl Camera {
     /// Checks that the camera defines a view; the message says what to change.
     pub fn validate(&self) -> Result<(), String> {
+        for (name, v) in [
+            ("position", self.position),
+            ("focal_point", self.focal_point),
+            ("up", self.up),
+        ] {
+            if !(v.is_finite() && v.abs().max_element() <= MAX_COORDINATE) {
+                return Err(format!(
+                    "camera {name} {:?} must be finite and within 1e30",
+                    v.to_array()
+                ));
+            }
+        }
         let forward = self.focal_point - self.position;
         if !(forward.length() > 0.0) || !forward.is_finite() {
             return Err("camera position and focal_point must differ (and be finite)".into());
@@ -115,6 +127,9 @@ impl RayGenerator {
         }
     }
 }
+
+/// The largest camera coordinate (the ray setup squares distances in f64).
+pub const MAX_COORDINATE: f64 = 1e30;
 
 #[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
 #[serde(rename_all = "kebab-case")]

@@ -20,6 +20,7 @@ pub mod scatter;
 pub mod settings;
 pub mod shade;
 pub mod skip;
+mod surfaces;
 mod trace;
 pub mod vtk;
 

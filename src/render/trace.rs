@@ -20,15 +20,14 @@ use crate::render::integrate::{
     MarchSettings, PreintegrationTable, Sample, Source, TABLE_RESOLUTION,
 };
 use crate::render::kernel::{self, ScalarReason, TableLanes};
-use crate::render::overlay::{
-    cell_cubic, cell_gradient, cubic_roots, walk_cells, Overlays, ScalarClip,
-};
+use crate::render::overlay::{Overlays, ScalarClip};
 use crate::render::scatter::{
     choose_shadow_method, Extinction, Scattering, ShadowMethod, ShadowRays, TransmittanceGrid,
 };
 use crate::render::settings::{Blend, Integrator, Interpolation, OpticalModel, Order};
 use crate::render::shade::{world_gradient_matrix, Light, RayShading, Shading};
 use crate::render::skip::VisibleCells;
+use crate::render::surfaces::march_around_surfaces;
 use crate::simd::LANES;
 use crate::transfer::{ClassTable, TransferFunction, VisibleRanges};
 use crate::volume::grid::{Field, Nearest, Tricubic, Trilinear, TrilinearWithGradients};
@@ -196,15 +195,15 @@ impl Field for Analytic<'_> {
 }
 
 /// Transfer-function classification of a field, with the gradient when it is needed.
-struct Classifier<'a, F> {
-    field: &'a F,
+pub(super) struct Classifier<'a, F> {
+    pub(super) field: &'a F,
     transfer: &'a TransferFunction,
     /// The value-only classification, tabulated (None when it needs the gradient).
     table: Option<ClassTable<'a>>,
     /// Whether anything (gradient opacity, Levoy contours, shading) needs the gradient.
     needs_gradient: bool,
     /// Index-space gradient -> world-space gradient.
-    grad_world: Mat3,
+    pub(super) grad_world: Mat3,
     /// Values outside these ranges contribute nothing.
     scalar_clip: Option<&'a ScalarClip>,
 }
@@ -291,7 +290,7 @@ impl<F: Field> Extinction for Classifier<'_, F> {
 }
 
 /// Where single scattering gets light transmittance.
-enum Shadows<'a, F> {
+pub(super) enum Shadows<'a, F> {
     Unshadowed,
     Rays(ShadowRays<'a, Classifier<'a, F>>),
     /// One grid per light.
@@ -299,42 +298,42 @@ enum Shadows<'a, F> {
 }
 
 /// Everything the ray loop needs for one frame.
-struct FrameSetup<'a, F> {
-    classifier: &'a Classifier<'a, F>,
-    index_from_world: DAffine3,
+pub(super) struct FrameSetup<'a, F> {
+    pub(super) classifier: &'a Classifier<'a, F>,
+    pub(super) index_from_world: DAffine3,
     /// A perspective frame's eye in index space (transformed once): every ray's origin.
-    eye: Option<DVec3>,
-    index_max: DVec3,
-    clipping: &'a Clipping,
-    step: f64,
-    early_termination: f64,
-    background: Vec3,
-    model: OpticalModel,
-    blend: Blend,
-    order: Order,
-    shading: Option<Shading>,
-    lights: &'a [Light],
-    scattering: Option<(&'a Scattering, Shadows<'a, F>)>,
-    integrator: Integrator,
-    tolerance: f64,
+    pub(super) eye: Option<DVec3>,
+    pub(super) index_max: DVec3,
+    pub(super) clipping: &'a Clipping,
+    pub(super) step: f64,
+    pub(super) early_termination: f64,
+    pub(super) background: Vec3,
+    pub(super) model: OpticalModel,
+    pub(super) blend: Blend,
+    pub(super) order: Order,
+    pub(super) shading: Option<Shading>,
+    pub(super) lights: &'a [Light],
+    pub(super) scattering: Option<(&'a Scattering, Shadows<'a, F>)>,
+    pub(super) integrator: Integrator,
+    pub(super) tolerance: f64,
     /// `integrator = "preintegrated"`: the frame's table (docs/accuracy.md).
-    table: Option<PreintegrationTable>,
+    pub(super) table: Option<PreintegrationTable>,
     /// `adaptive` and `reference` on a grid: the values at which the classification jumps
     /// (vertical steps of the transfer function). Rays are split where the trilinear value
     /// crosses one ([`FrameSetup::surface_hits`]), so no step or thin crossing of one lies
     /// inside a piece.
-    splits: Vec<f32>,
+    pub(super) splits: Vec<f32>,
     /// `adaptive`: the other values at which the classification may not be smooth (and the
     /// steps too, on fields without cells), which it looks for between its samples.
-    kinks: Vec<f32>,
-    overlays: &'a Overlays,
+    pub(super) kinks: Vec<f32>,
+    pub(super) overlays: &'a Overlays,
     /// Empty-space skipping: the macrocells that may hold visible values.
-    skip: Option<VisibleCells<'a>>,
+    pub(super) skip: Option<VisibleCells<'a>>,
     /// Blocks of segments in vector code ([`crate::render::kernel`]), where the frame is an
     /// unclipped emission-absorption composite (unshaded or shaded, unlit by scattering) of
     /// a trilinear grid (f32, 8- or 16-bit integers) by a fixed-step integrator front to
     /// back, with a class table (so no gradient opacity), and the CPU has AVX2.
-    lanes: Option<TableLanes<'a>>,
+    pub(super) lanes: Option<TableLanes<'a>>,
 }
 
 fn render_with<F: Field>(
@@ -802,17 +801,17 @@ impl<F: Field> FrameSetup<'_, F> {
 }
 
 /// A ray's interval `[t0, t1]` inside the volume, in index space.
-struct March {
-    origin: DVec3,
-    dir: DVec3,
-    t0: f64,
-    t1: f64,
+pub(super) struct March {
+    pub(super) origin: DVec3,
+    pub(super) dir: DVec3,
+    pub(super) t0: f64,
+    pub(super) t1: f64,
 }
 
 impl March {
     /// The index-space point at ray distance `t`.
     #[inline]
-    fn at(&self, t: f64) -> Vec3 {
+    pub(super) fn at(&self, t: f64) -> Vec3 {
         (self.origin + self.dir * t).as_vec3()
     }
 }
@@ -992,208 +991,5 @@ mod tests {
         assert!(clip_to_box(DVec3::new(-1.0, 0.0, 2.0 + 1e-9), DVec3::X, hi).is_none());
         // Pointing away.
         assert!(clip_to_box(DVec3::new(-1.0, 1.0, 1.0), -DVec3::X, hi).is_none());
-    }
-}
-
-/// A surface met by a ray: its distance and what it does to the light.
-#[derive(Clone, Copy, Debug)]
-struct SurfaceHit {
-    t: f64,
-    segment: Segment,
-}
-
-/// The volume integral of `[t0, t1]` (visible only inside `runs`, when given) with the
-/// surface hits (sorted by distance) composited in depth order, in the settings' order;
-/// front to back stops at early termination.
-fn march_around_surfaces(
-    settings: &MarchSettings,
-    t0: f64,
-    t1: f64,
-    runs: Option<&[(f64, f64)]>,
-    hits: &[SurfaceHit],
-    acc: &mut Accumulator,
-    source: &impl Source,
-) {
-    match settings.order {
-        Order::FrontToBack => {
-            let mut cursor = t0;
-            let part = |a: f64, b: f64| settings.part(a, b, t0, t1);
-            for h in hits {
-                if !march_source(&part(cursor, h.t), cursor, h.t, runs, acc, source) {
-                    return;
-                }
-                acc.push_back(h.segment, h.t);
-                cursor = h.t;
-                if acc.transmittance < settings.early_termination {
-                    return;
-                }
-            }
-            march_source(&part(cursor, t1), cursor, t1, runs, acc, source);
-        }
-        Order::BackToFront => {
-            let mut cursor = t1;
-            let part = |a: f64, b: f64| settings.part(a, b, t0, t1);
-            for h in hits.iter().rev() {
-                march_source(&part(h.t, cursor), h.t, cursor, runs, acc, source);
-                acc.push_front(h.segment, h.t);
-                cursor = h.t;
-            }
-            march_source(&part(t0, cursor), t0, cursor, runs, acc, source);
-        }
-    }
-}
-
-/// Phong coefficients for isosurfaces when the scene has no `[shading]`.
-const SURFACE_SHADING: Shading = Shading {
-    ambient: 0.1,
-    diffuse: 0.7,
-    specular: 0.2,
-    specular_power: 10.0,
-    model: crate::render::shade::ShadingModel::BlinnPhong,
-    two_sided: true,
-};
-
-impl<F: Field> FrameSetup<'_, F> {
-    /// Slice and isosurface hits on the ray's interval, sorted by distance.
-    fn surface_hits(&self, ray: &Ray, m: &March, to_eye: Vec3) -> Vec<SurfaceHit> {
-        let field = self.classifier.field;
-        let mut hits = Vec::new();
-        let surface = |color: Vec3, alpha: f32| Segment {
-            radiance: (color * alpha).as_dvec3(),
-            transmittance: 1.0 - alpha as f64,
-        };
-        for slice in &self.overlays.slices {
-            let Some(t) = slice.hit(ray.origin, ray.direction) else {
-                continue;
-            };
-            if !(t >= m.t0 && t <= m.t1) {
-                continue;
-            }
-            let p = m.at(t);
-            let v = field.sample(p);
-            if !v.is_finite() {
-                continue;
-            }
-            let g = if slice.contours.is_some() {
-                self.classifier.grad_world * field.gradient(p)
-            } else {
-                Vec3::ZERO
-            };
-            let (color, mut alpha) = slice.shade(v, g);
-            if let Some(clip) = self.overlays.scalar_clip.as_ref().filter(|c| c.slices) {
-                alpha *= clip.weight(v);
-            }
-            if alpha > 0.0 {
-                hits.push(SurfaceHit {
-                    t,
-                    segment: surface(color, alpha),
-                });
-            }
-        }
-        // Isosurfaces, and the boundaries of hard scalar clip ranges: transparent split
-        // points, so that no segment straddles a boundary and clipping is exact.
-        let mut targets: Vec<(f64, Option<&crate::render::overlay::Isosurface>)> = self
-            .overlays
-            .isosurfaces
-            .iter()
-            .map(|i| (i.value as f64, Some(i)))
-            .collect();
-        targets.extend(self.splits.iter().map(|&k| (k as f64, None)));
-        if let Some(clip) = self.overlays.scalar_clip.as_ref().filter(|c| c.soft == 0.0) {
-            targets.extend(
-                clip.ranges
-                    .iter()
-                    .flat_map(|&(lo, hi)| [(lo as f64, None), (hi as f64, None)]),
-            );
-        }
-        if !targets.is_empty() {
-            let shading = self.shading.unwrap_or(SURFACE_SHADING);
-            let tolerance = 1e-9 * (m.t1 - m.t0).max(1e-300);
-            let mut add =
-                |t: f64, gradient_index: Vec3, iso: Option<&crate::render::overlay::Isosurface>| {
-                    let Some(iso) = iso else {
-                        hits.push(SurfaceHit {
-                            t,
-                            segment: Segment::EMPTY,
-                        });
-                        return;
-                    };
-                    let x = ray.origin + ray.direction * t;
-                    let g = self.classifier.grad_world * gradient_index;
-                    let color = shading.shade(iso.color, g, x.as_vec3(), to_eye, self.lights);
-                    hits.push(SurfaceHit {
-                        t,
-                        segment: surface(color, iso.opacity),
-                    });
-                };
-            match field.grid_dims() {
-                Some(dims) => walk_cells(dims, m.origin, m.dir, m.t0, m.t1, |cell, ta, tb| {
-                    // Macrocells first: most cells cannot hold any target value.
-                    if let Some(cells) = &self.skip {
-                        let (lo, hi) = cells.range_at(Vec3::new(
-                            cell[0] as f32,
-                            cell[1] as f32,
-                            cell[2] as f32,
-                        ));
-                        if !targets
-                            .iter()
-                            .any(|&(value, _)| value >= lo as f64 && value <= hi as f64)
-                        {
-                            return true;
-                        }
-                    }
-                    let v = field.cell(cell);
-                    let (lo, hi) = v
-                        .iter()
-                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
-                            (a.min(x), b.max(x))
-                        });
-                    let base = DVec3::new(cell[0] as f64, cell[1] as f64, cell[2] as f64);
-                    for &(value, iso) in &targets {
-                        if !(value >= lo && value <= hi) {
-                            continue;
-                        }
-                        let mut c = cell_cubic(&v, m.origin - base, m.dir);
-                        c[0] -= value;
-                        for t in cubic_roots(c, ta, tb, tolerance) {
-                            let u = m.origin + m.dir * t - base;
-                            add(t, cell_gradient(&v, u).as_vec3(), iso);
-                        }
-                    }
-                    true
-                }),
-                None => {
-                    // No cells: bracket sign changes at half-voxel spacing, then bisect.
-                    let h = (0.5 / m.dir.length()).min(self.step);
-                    for &(value, iso) in &targets {
-                        let f = |t: f64| field.sample(m.at(t)) as f64 - value;
-                        let n = ((m.t1 - m.t0) / h).ceil().max(1.0) as u64;
-                        let (mut ta, mut fa) = (m.t0, f(m.t0));
-                        for k in 1..=n {
-                            let tb = (m.t0 + k as f64 * h).min(m.t1);
-                            let fb = f(tb);
-                            if fa.signum() != fb.signum() && fa.is_finite() && fb.is_finite() {
-                                let (mut lo, mut hi) = (ta, tb);
-                                while hi - lo > tolerance {
-                                    let mid = 0.5 * (lo + hi);
-                                    if (f(mid) > 0.0) == (fb > 0.0) {
-                                        hi = mid
-                                    } else {
-                                        lo = mid
-                                    }
-                                }
-                                let t = 0.5 * (lo + hi);
-                                add(t, field.gradient(m.at(t)), iso);
-                            }
-                            (ta, fa) = (tb, fb);
-                        }
-                    }
-                }
-            }
-        }
-        hits.sort_by(|a, b| a.t.total_cmp(&b.t));
-        // A root on a face shared by two cells is found in both.
-        hits.dedup_by(|a, b| a.t == b.t && a.segment == b.segment);
-        hits
     }
 }

@@ -52,15 +52,29 @@ impl Geometry {
                 self.dims
             )));
         }
-        let s = self.spacing;
-        if !(s.x > 0.0 && s.y > 0.0 && s.z > 0.0 && s.is_finite()) {
+        let points = self
+            .dims
+            .iter()
+            .try_fold(1u64, |n, &d| n.checked_mul(d as u64));
+        if points.is_none_or(|n| n > MAX_POINTS) {
             return Err(VolumeError::new(format!(
-                "spacing [{}, {}, {}] must be finite and positive",
-                s.x, s.y, s.z
+                "dimensions {:?} give more than 2^40 points",
+                self.dims
             )));
         }
-        if !self.origin.is_finite() {
-            return Err(VolumeError::new("origin is not finite".to_string()));
+        let s = self.spacing;
+        let sane = |v: f64| (1e-30..=1e30).contains(&v);
+        if !(sane(s.x) && sane(s.y) && sane(s.z)) {
+            return Err(VolumeError::new(format!(
+                "spacing {:?} must be between 1e-30 and 1e30 on every axis",
+                s.to_array()
+            )));
+        }
+        if !(self.origin.is_finite() && self.origin.abs().max_element() <= 1e30) {
+            return Err(VolumeError::new(format!(
+                "origin {:?} must be finite and within 1e30",
+                self.origin.to_array()
+            )));
         }
         let d = self.direction;
         let orthonormal = (d.transpose() * d - DMat3::IDENTITY)
@@ -378,6 +392,9 @@ pub struct Volume {
     /// gradient opacity (None: over [`GRADIENT_BYTES_LIMIT`]).
     gradients: std::sync::OnceLock<Option<Vec<glam::Vec4>>>,
 }
+
+/// The most grid points a volume may have (2^40: 4 TiB of float32).
+pub const MAX_POINTS: u64 = 1 << 40;
 
 /// The largest precomputed gradient volume (16 bytes per voxel: the gradient and the value);
 /// larger volumes compute

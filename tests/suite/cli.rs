@@ -120,3 +120,19 @@ fn every_compression_writes_the_same_pixels() {
     );
     assert!(sizes[1..].iter().all(|&s| s < sizes[0]), "{sizes:?}");
 }
+
+#[test]
+fn frames_outside_the_scene_range_are_rendered_with_a_warning() {
+    let (code, stdout, stderr) =
+        volbatch(&["scenes/quickstart.toml", "--frames", "6-9", "--dry-run"]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(
+        stderr.contains(
+            "warning: --frames asks for 2 frame(s) outside the scene's range 0-7 (first: 8)"
+        ),
+        "{stderr}"
+    );
+    assert_eq!(stdout.lines().count(), 4);
+    let (_, _, quiet) = volbatch(&["scenes/quickstart.toml", "--frames", "2-5", "--dry-run"]);
+    assert!(!quiet.contains("warning"), "{quiet}");
+}

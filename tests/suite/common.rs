@@ -91,6 +91,9 @@ pub fn in_ci() -> bool {
 
 /// Skips a test that needs `what` (printing why), or fails it under `CI=true`.
 pub fn skip_or_fail(test: &str, what: &str) {
-    assert!(!in_ci(), "{test}: {what}, and CI=true needs this test to run");
+    assert!(
+        !in_ci(),
+        "{test}: {what}, and CI=true needs this test to run"
+    );
     eprintln!("{test}: skipped: {what}");
 }

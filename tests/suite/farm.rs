@@ -734,3 +734,104 @@ fn progress_lines_report_samples_and_the_error_estimate() {
         .expect("adaptive reports an estimate");
     assert!(e > 0.0 && e < 0.1, "{e}");
 }
+
+/// Two jobs writing the same frames from separate PID namespaces (two containers on shared
+/// storage, both processes PID 1): every frame on disk is one job's whole frame, and neither
+/// job sees a write fail. Skipped, with the reason, where `unshare --pid` is not allowed.
+#[test]
+fn writers_in_separate_pid_namespaces_never_splice_a_frame() {
+    let allowed = Command::new("unshare")
+        .args(["--pid", "--fork", "true"])
+        .status()
+        .is_ok_and(|s| s.success());
+    if !allowed {
+        eprintln!("skipped: `unshare --pid --fork` is not allowed here (needs CAP_SYS_ADMIN)");
+        return;
+    }
+    let dir = scratch("farm-pid-namespaces");
+    let big = |colour: &str| {
+        scene("")
+            .replace("width = 32\nheight = 24", "width = 512\nheight = 384")
+            .replace("frames = \"0-11\"", "frames = \"0-3\"")
+            .replace("[0.0, 1.0, 0.5, 0.2], [1.0, 0.2, 0.5, 1.0]", colour)
+            .replace(
+                "path = \"out/f.####.exr\"",
+                "path = \"../shared/f.####.exr\"",
+            )
+    };
+    let jobs = ["a", "b"].map(|name| {
+        let d = dir.join(name);
+        std::fs::create_dir_all(&d).unwrap();
+        let colour = match name {
+            "a" => "[0.0, 1.0, 0.0, 0.0], [1.0, 1.0, 0.0, 0.0]",
+            _ => "[0.0, 0.0, 0.0, 1.0], [1.0, 0.0, 0.0, 1.0]",
+        };
+        write_scene(&d, &big(colour))
+    });
+    // Each job's own frames, rendered alone: what a frame on disk may be.
+    let alone: Vec<Vec<String>> = jobs
+        .iter()
+        .map(|scene| {
+            let out = dir.join("alone.####.exr");
+            let out = out.to_str().unwrap();
+            let (code, _, err) =
+                volbatch(&["render", scene, "--output", out, "-q", "--no-manifest"]);
+            assert_eq!(code, 0, "{err}");
+            (0..4)
+                .map(|f| {
+                    volbatch::output::manifest::exr_pixels_hash(
+                        &dir.join(format!("alone.{f:04}.exr")),
+                    )
+                    .unwrap()
+                })
+                .collect()
+        })
+        .collect();
+    assert_ne!(
+        alone[0][0], alone[1][0],
+        "the two jobs must render different frames"
+    );
+    let exe = env!("CARGO_BIN_EXE_volbatch");
+    for round in 0..4 {
+        let children: Vec<_> = jobs
+            .iter()
+            .map(|scene| {
+                Command::new("unshare")
+                    .args([
+                        "--pid",
+                        "--fork",
+                        "--kill-child",
+                        exe,
+                        "render",
+                        scene,
+                        "-q",
+                    ])
+                    .args(["--no-manifest", "--threads", "1"])
+                    .stderr(Stdio::piped())
+                    .spawn()
+                    .unwrap()
+            })
+            .collect();
+        for child in children {
+            let out = child.wait_with_output().unwrap();
+            assert!(
+                out.status.success(),
+                "round {round}: a job failed: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        for (f, (a, b)) in alone[0].iter().zip(&alone[1]).enumerate() {
+            let path = dir.join(format!("shared/f.{f:04}.exr"));
+            let hash = volbatch::output::manifest::exr_pixels_hash(&path).unwrap();
+            assert!(
+                &hash == a || &hash == b,
+                "round {round}: frame {f} is neither job's whole frame"
+            );
+        }
+        let leftovers: Vec<String> = names(&dir.join("shared"))
+            .into_iter()
+            .filter(|n| n.ends_with(".tmp"))
+            .collect();
+        assert!(leftovers.is_empty(), "round {round}: {leftovers:?}");
+    }
+}

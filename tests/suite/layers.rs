@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 /// use each other freely). Items of the crate root count as their module's.
 const LAYERS: &[(&str, &[&str])] = &[
     ("foundations", &["error", "simd"]),
-    ("data leaves", &["ffi", "transfer"]),
+    ("leaves", &["atomic", "ffi", "memory", "transfer"]),
     ("volumes", &["volume"]),
     ("renderer", &["render"]),
     ("output files", &["output"]),

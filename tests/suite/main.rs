@@ -3,6 +3,7 @@
 mod cli;
 mod common;
 mod farm;
+mod fuzz;
 mod layers;
 mod optical_models;
 mod overlays;

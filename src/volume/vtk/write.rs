@@ -104,35 +104,22 @@ pub fn write_vti(path: &Path, volume: &Volume, array_name: &str) -> Result<()> {
         nz - 1,
         volume.data.scalar_type().vtk_name(),
     );
-    let file_name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = path.with_file_name(format!(".{file_name}.tmp-{}", std::process::id()));
-    let result = (|| -> std::io::Result<()> {
-        let f = std::fs::File::create(&tmp)?;
-        let mut w = std::io::BufWriter::new(f);
-        w.write_all(xml.as_bytes())?;
-        w.write_all(&header)?;
-        for b in &blocks {
-            w.write_all(b)?;
-        }
-        w.write_all(b"\n  </AppendedData>\n</VTKFile>\n")?;
-        let f = w.into_inner().map_err(|e| e.into_error())?;
-        f.sync_all()?;
-        Ok(())
-    })();
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(Error::output(path, format!("cannot write the file: {e}")));
-    }
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        Error::output(
-            path,
-            format!("cannot rename {} into place: {e}", tmp.display()),
-        )
+    crate::atomic::write_file(path, |tmp| {
+        let write = || -> std::io::Result<()> {
+            let f = std::fs::File::create(tmp)?;
+            let mut w = std::io::BufWriter::new(f);
+            w.write_all(xml.as_bytes())?;
+            w.write_all(&header)?;
+            for b in &blocks {
+                w.write_all(b)?;
+            }
+            w.write_all(b"\n  </AppendedData>\n</VTKFile>\n")?;
+            let f = w.into_inner().map_err(|e| e.into_error())?;
+            f.sync_all()
+        };
+        write().map_err(|e| e.to_string())
     })
+    .map_err(|m| Error::output(path, format!("cannot write the file: {m}")))
 }
 
 #[cfg(test)]
