@@ -143,7 +143,7 @@ pub struct RenderArgs {
     #[arg(long)]
     pub no_manifest: bool,
     /// Progressive preview: every 2^level-th pixel first (written at once), then refined
-    /// where neighbours differ by more than --preview-threshold (src/preview_render.rs).
+    /// where neighbours differ by more than --preview-threshold (docs/farm.md).
     #[arg(long)]
     pub preview: bool,
     /// --preview: the first pass traces every 2^level-th pixel.
