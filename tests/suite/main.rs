@@ -2,6 +2,7 @@
 
 mod cli;
 mod common;
+mod docs;
 mod farm;
 mod optical_models;
 mod overlays;
