@@ -800,7 +800,7 @@ fn unpack(b: Region, enc: Encoding, out: &mut [u8]) -> std::result::Result<(), S
                 Compressor::Zlib => flate2::read::ZlibDecoder::new(input)
                     .read_exact(dst)
                     .map_err(|e| format!("zlib block {k} is damaged or truncated ({e})"))?,
-                Compressor::Lzma => xz2::read::XzDecoder::new(input)
+                Compressor::Lzma => liblzma::read::XzDecoder::new(input)
                     .read_exact(dst)
                     .map_err(|e| format!("lzma block {k} is damaged or truncated ({e})"))?,
                 Compressor::Lz4 => {
