@@ -5,11 +5,24 @@
 
 use crate::volume::{Volume, VoxelData};
 use crate::{Error, Result};
-use flate2::write::ZlibEncoder;
 use std::io::Write;
 use std::path::Path;
 
 const BLOCK: usize = 32 * 1024;
+
+/// `data` as one zlib stream, at `z`'s level (into libdeflate's worst-case bound, so an
+/// error is not expected).
+pub(crate) fn zlib(
+    z: &mut libdeflater::Compressor,
+    data: &[u8],
+) -> std::result::Result<Vec<u8>, libdeflater::CompressionError> {
+    let mut out = vec![0; z.zlib_compress_bound(data.len())];
+    let n = z.zlib_compress(data, &mut out)?;
+    out.truncate(n);
+    // Not the bound's worth of memory per block kept until the file is written.
+    out.shrink_to_fit();
+    Ok(out)
+}
 
 fn le_bytes(data: &VoxelData) -> Vec<u8> {
     macro_rules! le {
@@ -45,12 +58,13 @@ fn escape(s: &str) -> String {
 pub fn write_vti(path: &Path, volume: &Volume, array_name: &str) -> Result<()> {
     let g = &volume.geometry;
     let raw = le_bytes(&volume.data);
-    let mut blocks: Vec<Vec<u8>> = Vec::new();
-    for chunk in raw.chunks(BLOCK) {
-        let mut e = ZlibEncoder::new(Vec::new(), flate2::Compression::new(6));
-        e.write_all(chunk).map_err(|e| Error::output(path, e))?;
-        blocks.push(e.finish().map_err(|e| Error::output(path, e))?);
-    }
+    // Level 6, zlib's default.
+    let mut z = libdeflater::Compressor::new(libdeflater::CompressionLvl::default());
+    let blocks = raw
+        .chunks(BLOCK)
+        .map(|c| zlib(&mut z, c))
+        .collect::<std::result::Result<Vec<_>, _>>()
+        .map_err(|e| Error::output(path, format!("cannot compress the values: {e}")))?;
     let last = if raw.is_empty() {
         0
     } else {

@@ -773,7 +773,21 @@ fn unpack(b: Region, enc: Encoding, out: &mut [u8]) -> std::result::Result<(), S
             b.len.saturating_sub(pos)
         ));
     }
-    let block = block as usize;
+    inflate_blocks(b, enc.compressor, pos, block as usize, sizes, out)
+}
+
+/// Decompresses the blocks of sizes `sizes` that follow each other from `pos` in `b`, each
+/// into its part of `out` (`block` bytes, the last one the rest), in parallel; the error
+/// is the first damaged block's.
+fn inflate_blocks(
+    b: Region,
+    compressor: Compressor,
+    pos: u64,
+    block: usize,
+    sizes: &[u64],
+    out: &mut [u8],
+) -> std::result::Result<(), String> {
+    let nblocks = sizes.len();
     // Each block's place in the file and its part of the output (the last one to the end),
     // cut up front so that the blocks are read and decompressed in parallel into disjoint
     // slices, with only the blocks in flight in memory.
@@ -794,31 +808,55 @@ fn unpack(b: Region, enc: Encoding, out: &mut [u8]) -> std::result::Result<(), S
     // Every block's outcome, so that the error reported is the first damaged block's.
     let outcomes: Vec<std::result::Result<(), String>> = jobs
         .into_par_iter()
-        .map(|(k, at, cs, dst)| {
+        .map_init(libdeflater::Decompressor::new, |zlib, (k, at, cs, dst)| {
             let input = &b.read_vec(at, cs).map_err(cannot_read)?[..];
-            match enc.compressor {
-                Compressor::Zlib => flate2::read::ZlibDecoder::new(input)
-                    .read_exact(dst)
-                    .map_err(|e| format!("zlib block {k} is damaged or truncated ({e})"))?,
-                Compressor::Lzma => liblzma::read::XzDecoder::new(input)
-                    .read_exact(dst)
-                    .map_err(|e| format!("lzma block {k} is damaged or truncated ({e})"))?,
-                Compressor::Lz4 => {
-                    let got = lz4_flex::block::decompress_into(input, dst)
-                        .map_err(|e| format!("lz4 block {k} is damaged or truncated ({e})"))?;
-                    if got != dst.len() {
-                        return Err(format!(
-                            "lz4 block {k} gave {got} bytes, {} expected",
-                            dst.len()
-                        ));
-                    }
-                }
-                Compressor::None => unreachable!(),
-            }
-            Ok(())
+            inflate(compressor, zlib, k, input, dst)
         })
         .collect();
     outcomes.into_iter().collect()
+}
+
+/// Decompresses block `k`, `input`, into exactly `dst`: an error when the block is damaged
+/// or does not hold exactly `dst.len()` bytes (read through `zlib` for zlib).
+fn inflate(
+    compressor: Compressor,
+    zlib: &mut libdeflater::Decompressor,
+    k: usize,
+    input: &[u8],
+    dst: &mut [u8],
+) -> std::result::Result<(), String> {
+    let (name, got) = match compressor {
+        Compressor::Zlib => {
+            let got = zlib.zlib_decompress(input, dst).map_err(|e| match e {
+                libdeflater::DecompressionError::InsufficientSpace => format!(
+                    "zlib block {k} holds more than the {} bytes the header declares; the file is inconsistent",
+                    dst.len()
+                ),
+                libdeflater::DecompressionError::BadData => {
+                    format!("zlib block {k} is damaged or truncated (not a valid zlib stream)")
+                }
+            })?;
+            ("zlib", got)
+        }
+        Compressor::Lz4 => {
+            let got = lz4_flex::block::decompress_into(input, dst)
+                .map_err(|e| format!("lz4 block {k} is damaged or truncated ({e})"))?;
+            ("lz4", got)
+        }
+        Compressor::Lzma => {
+            return liblzma::read::XzDecoder::new(input)
+                .read_exact(dst)
+                .map_err(|e| format!("lzma block {k} is damaged or truncated ({e})"));
+        }
+        Compressor::None => unreachable!(),
+    };
+    if got != dst.len() {
+        return Err(format!(
+            "{name} block {k} gave {got} bytes, {} expected",
+            dst.len()
+        ));
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -893,38 +931,40 @@ mod tests {
             .contains("truncated"));
     }
 
+    const ZLIB: Encoding = Encoding {
+        big_endian: false,
+        header64: false,
+        compressor: Compressor::Zlib,
+    };
+
+    fn zlib(data: &[u8]) -> Vec<u8> {
+        let mut z = libdeflater::Compressor::new(Default::default());
+        super::super::write::zlib(&mut z, data).unwrap()
+    }
+
+    /// A compressed data block (UInt32 header): `blocks` stand for `block`-byte parts of the
+    /// data, the last one `last` bytes (0: a whole block).
+    fn pack(blocks: &[Vec<u8>], block: usize, last: usize) -> Vec<u8> {
+        let mut b = Vec::new();
+        for v in [blocks.len(), block, last] {
+            b.extend_from_slice(&(v as u32).to_le_bytes());
+        }
+        for z in blocks {
+            b.extend_from_slice(&(z.len() as u32).to_le_bytes());
+        }
+        blocks.iter().for_each(|z| b.extend_from_slice(z));
+        b
+    }
+
     /// Many zlib blocks (decompressed in parallel) give the data back in order, and the
     /// error for damaged blocks names the first of them.
     #[test]
     fn blocks_decompress_in_order_and_report_the_first_damage() {
-        use std::io::Write;
-        let enc = Encoding {
-            big_endian: false,
-            header64: false,
-            compressor: Compressor::Zlib,
-        };
+        let enc = ZLIB;
         let data: Vec<u8> = (0..1000u32).map(|i| (i * 37 % 251) as u8).collect();
         let block = 64;
-        let blocks: Vec<Vec<u8>> = data
-            .chunks(block)
-            .map(|c| {
-                let mut z = flate2::write::ZlibEncoder::new(Vec::new(), Default::default());
-                z.write_all(c).unwrap();
-                z.finish().unwrap()
-            })
-            .collect();
-        let pack = |blocks: &[Vec<u8>]| {
-            let last = (data.len() % block) as u32;
-            let mut b = Vec::new();
-            for v in [blocks.len() as u32, block as u32, last] {
-                b.extend_from_slice(&v.to_le_bytes());
-            }
-            for z in blocks {
-                b.extend_from_slice(&(z.len() as u32).to_le_bytes());
-            }
-            blocks.iter().for_each(|z| b.extend_from_slice(z));
-            b
-        };
+        let blocks: Vec<Vec<u8>> = data.chunks(block).map(zlib).collect();
+        let pack = |blocks: &[Vec<u8>]| pack(blocks, block, data.len() % block);
         assert_eq!(blocks.len(), 16);
         let mut out = vec![0u8; data.len()];
         unpack(Region::all(&pack(&blocks)), enc, &mut out).unwrap();
@@ -935,5 +975,65 @@ mod tests {
         }
         let e = unpack(Region::all(&pack(&damaged)), enc, &mut out).unwrap_err();
         assert!(e.contains("zlib block 5 "), "{e}");
+    }
+
+    /// A zlib block that inflates to fewer or more bytes than the header gives it is an
+    /// error, not a short or cut-off block.
+    #[test]
+    fn a_zlib_block_of_the_wrong_size_is_an_error() {
+        let data: Vec<u8> = (0..100u8).collect();
+        let mut out = vec![0u8; 100];
+        // Two blocks of 50 bytes declared; the second holds 49, then 51.
+        for (second, says) in [
+            (&data[50..99], "zlib block 1 gave 49 bytes, 50 expected"),
+            (&data[49..], "zlib block 1 holds more than the 50 bytes"),
+        ] {
+            let blocks = [zlib(&data[..50]), zlib(second)];
+            let e = unpack(Region::all(&pack(&blocks, 50, 50)), ZLIB, &mut out).unwrap_err();
+            assert!(e.contains(says), "{e}");
+        }
+        let blocks = [zlib(&data[..50]), zlib(&data[50..])];
+        unpack(Region::all(&pack(&blocks, 50, 50)), ZLIB, &mut out).unwrap();
+        assert_eq!(out, data);
+    }
+
+    /// A damaged zlib block in a whole file: an input error naming the file, the array and
+    /// the block, for every byte of the stream that is flipped.
+    #[test]
+    fn a_corrupt_zlib_block_names_the_file_and_the_array() {
+        let values: Vec<u8> = (0..4 * 3 * 2u32)
+            .flat_map(|v| (v as f32).to_le_bytes())
+            .collect();
+        let z = zlib(&values);
+        let file = |block: &[u8]| {
+            let mut f = br#"<VTKFile type="ImageData" version="1.0" byte_order="LittleEndian" compressor="vtkZLibDataCompressor">
+ <ImageData WholeExtent="0 3 0 2 0 1" Origin="0 0 0" Spacing="1 1 1">
+  <Piece><PointData><DataArray type="Float32" Name="rho" format="appended" offset="0"/>
+  </PointData></Piece>
+ </ImageData>
+ <AppendedData encoding="raw">_"#
+                .to_vec();
+            f.extend_from_slice(&pack(&[block.to_vec()], values.len(), 0));
+            f.extend_from_slice(b"\n </AppendedData>\n</VTKFile>\n");
+            f
+        };
+        let path = Path::new("corrupt.vti");
+        let good = read(&file(&z), path, Arrays::All).unwrap();
+        let Some(VoxelData::F32(v)) = &good.arrays[0].data else {
+            panic!()
+        };
+        assert_eq!(v[23], 23.0);
+        for k in 0..z.len() {
+            let mut bad = z.clone();
+            bad[k] ^= 0x55;
+            let e = read(&file(&bad), path, Arrays::All).unwrap_err();
+            assert_eq!(e.kind, crate::error::ErrorKind::Input);
+            assert!(
+                e.message.contains("corrupt.vti")
+                    && e.message.contains("point array \"rho\": zlib block 0 "),
+                "byte {k}: {}",
+                e.message
+            );
+        }
     }
 }
