@@ -335,9 +335,10 @@ pub(crate) fn read(src: &dyn Bytes, path: &Path, wanted: Arrays) -> Result<RawIm
     }
 }
 
-/// One pass over the file, reading the binary values `decode` names.
-fn parse(src: &dyn Bytes, path: &Path, decode: Decode) -> Result<RawImage> {
-    let mut c = Cursor::new(src, decode);
+/// The four lines before the header: the version line (its version is returned), the
+/// title, ASCII or BINARY (which sets `c.binary`) and the DATASET line, which must be
+/// STRUCTURED_POINTS.
+fn read_preamble(c: &mut Cursor, path: &Path) -> Result<String> {
     let version_line = c.words(path)?.unwrap_or_default().join(" ");
     let version = version_line.rsplit(' ').next().unwrap_or("?").to_string();
     // The title line may be empty: take the raw line, not the next non-blank one.
@@ -381,7 +382,13 @@ fn parse(src: &dyn Bytes, path: &Path, decode: Decode) -> Result<RawImage> {
             ),
         ));
     }
+    Ok(version)
+}
 
+/// One pass over the file, reading the binary values `decode` names.
+fn parse(src: &dyn Bytes, path: &Path, decode: Decode) -> Result<RawImage> {
+    let mut c = Cursor::new(src, decode);
+    let version = read_preamble(&mut c, path)?;
     let mut dims: Option<[usize; 3]> = None;
     let mut origin = DVec3::ZERO;
     let mut spacing = DVec3::ONE;
@@ -521,6 +528,18 @@ fn read_field_array(c: &mut Cursor, index: usize, path: &Path) -> Result<(RawArr
     Ok((array, n))
 }
 
+/// One array of an attribute section, as read.
+struct Attribute {
+    name: String,
+    components: usize,
+    ty: ScalarType,
+    data: Option<VoxelData>,
+    /// A `SCALARS` array (the first one of the point data is the active scalars).
+    scalars: bool,
+}
+
+/// Reads the attribute whose header line `w` (keyword `key`) was just read, in a section of
+/// `n` tuples of `assoc`, into `arrays` (none for a lookup table).
 #[allow(clippy::too_many_arguments)]
 fn read_attribute(
     c: &mut Cursor,
@@ -538,78 +557,14 @@ fn read_attribute(
         "legacy ascii"
     }
     .to_string();
-    let name = || w.get(1).map(|s| decode_name(s)).unwrap_or_default();
-    let index = arrays.len();
-    let mut push = |name: String,
-                    comps: usize,
-                    ty: ScalarType,
-                    data: Option<VoxelData>,
-                    is_scalars: bool,
-                    active: &mut Option<String>| {
-        if is_scalars && assoc == Assoc::Point && active.is_none() {
-            *active = Some(name.clone());
-        }
-        arrays.push(RawArray {
-            name,
-            assoc,
-            ty,
-            components: comps,
-            data,
-            encoding: enc.clone(),
-        });
+    let line = AttributeLine {
+        w,
+        index: arrays.len(),
+        n,
     };
-    let bad = || Error::input(path, format!("bad {key} line \"{}\"", w.join(" ")));
-    match key {
-        "SCALARS" => {
-            if w.len() < 3 {
-                return Err(bad());
-            }
-            let ty = scalar_type(&w[2], path)?;
-            let comps = match w.get(3) {
-                Some(s) => s.parse::<usize>().map_err(|_| bad())?,
-                None => 1,
-            };
-            if !(1..=4).contains(&comps) {
-                return Err(Error::input(
-                    path,
-                    format!("SCALARS with {comps} components (1 to 4 allowed)"),
-                ));
-            }
-            if c.peek_keyword(path)?.as_deref() == Some("LOOKUP_TABLE") {
-                c.words(path)?;
-            }
-            let nm = name();
-            let what = format!("SCALARS \"{nm}\"");
-            let data = c.values_of(index, ty, n * comps, &what, path)?;
-            c.skip_metadata(path)?;
-            push(nm, comps, ty, data, true, active);
-        }
-        "COLOR_SCALARS" => {
-            let comps = parse_count(w, 2, key, path)?;
-            let ty = if c.binary {
-                ScalarType::U8
-            } else {
-                ScalarType::F32
-            };
-            let nm = name();
-            let mut data = c.values_of(
-                index,
-                ty,
-                n.saturating_mul(comps),
-                &format!("COLOR_SCALARS \"{nm}\""),
-                path,
-            )?;
-            if let Some(VoxelData::F32(v)) = &data {
-                // As VTK reads them: ASCII colours are floats in [0, 1] for unsigned chars.
-                data = Some(VoxelData::U8(
-                    v.iter()
-                        .map(|&f| (255.0 * f + 0.5).clamp(0.0, 255.0) as u8)
-                        .collect(),
-                ));
-            }
-            c.skip_metadata(path)?;
-            push(nm, comps.max(1), ScalarType::U8, data, false, active);
-        }
+    let a = match key {
+        "SCALARS" => read_scalars(c, &line, path)?,
+        "COLOR_SCALARS" => read_color_scalars(c, &line, path)?,
         "LOOKUP_TABLE" => {
             let size = parse_count(w, 2, key, path)?;
             let ty = if c.binary {
@@ -618,49 +573,12 @@ fn read_attribute(
                 ScalarType::F32
             };
             c.values_of(DROPPED, ty, size.saturating_mul(4), "LOOKUP_TABLE", path)?;
+            return Ok(());
         }
-        "VECTORS" | "NORMALS" | "TENSORS" | "TENSORS6" => {
-            let ty = scalar_type(w.get(2).ok_or_else(bad)?, path)?;
-            let comps = match key {
-                "TENSORS" => 9,
-                "TENSORS6" => 6,
-                _ => 3,
-            };
-            let nm = name();
-            let what = format!("{key} \"{nm}\"");
-            let data = c.values_of(index, ty, n.saturating_mul(comps), &what, path)?;
-            c.skip_metadata(path)?;
-            push(nm, comps, ty, data, false, active);
+        "VECTORS" | "NORMALS" | "TENSORS" | "TENSORS6" | "TEXTURE_COORDINATES" => {
+            read_tuples(c, &line, key, path)?
         }
-        "TEXTURE_COORDINATES" => {
-            let comps = parse_count(w, 2, key, path)?;
-            let ty = scalar_type(w.get(3).ok_or_else(bad)?, path)?;
-            let nm = name();
-            let what = format!("{key} \"{nm}\"");
-            let data = c.values_of(index, ty, n.saturating_mul(comps), &what, path)?;
-            c.skip_metadata(path)?;
-            push(nm, comps.max(1), ty, data, false, active);
-        }
-        "FIELD" => {
-            let narr = parse_count(w, 2, key, path)?;
-            for _ in 0..narr {
-                let (mut a, len) = read_field_array(c, arrays.len(), path)?;
-                a.assoc = assoc;
-                a.encoding = enc.clone();
-                if len != n * a.components {
-                    return Err(Error::input(
-                        path,
-                        format!(
-                            "FIELD array \"{}\" has {} tuples but the {} data has {n}",
-                            a.name,
-                            len / a.components,
-                            assoc.name()
-                        ),
-                    ));
-                }
-                arrays.push(a);
-            }
-        }
+        "FIELD" => return read_field(c, w, assoc, n, &enc, arrays, path),
         other => {
             return Err(Error::input(
                 path,
@@ -670,6 +588,164 @@ fn read_attribute(
                 ),
             ))
         }
+    };
+    if a.scalars && assoc == Assoc::Point && active.is_none() {
+        *active = Some(a.name.clone());
+    }
+    arrays.push(RawArray {
+        name: a.name,
+        assoc,
+        ty: a.ty,
+        components: a.components,
+        data: a.data,
+        encoding: enc,
+    });
+    Ok(())
+}
+
+/// An attribute's header line, the index its array gets among the file's arrays, and the
+/// section's tuple count.
+struct AttributeLine<'a> {
+    w: &'a [String],
+    index: usize,
+    n: usize,
+}
+
+impl AttributeLine<'_> {
+    /// The array name on the line.
+    fn name(&self) -> String {
+        self.w.get(1).map(|s| decode_name(s)).unwrap_or_default()
+    }
+}
+
+fn bad_line(key: &str, w: &[String], path: &Path) -> Error {
+    Error::input(path, format!("bad {key} line \"{}\"", w.join(" ")))
+}
+
+/// `SCALARS name type [components]`, an optional `LOOKUP_TABLE` line, the values.
+fn read_scalars(c: &mut Cursor, line: &AttributeLine, path: &Path) -> Result<Attribute> {
+    let (w, n) = (line.w, line.n);
+    let bad = || bad_line("SCALARS", w, path);
+    if w.len() < 3 {
+        return Err(bad());
+    }
+    let ty = scalar_type(&w[2], path)?;
+    let comps = match w.get(3) {
+        Some(s) => s.parse::<usize>().map_err(|_| bad())?,
+        None => 1,
+    };
+    if !(1..=4).contains(&comps) {
+        return Err(Error::input(
+            path,
+            format!("SCALARS with {comps} components (1 to 4 allowed)"),
+        ));
+    }
+    if c.peek_keyword(path)?.as_deref() == Some("LOOKUP_TABLE") {
+        c.words(path)?;
+    }
+    let name = line.name();
+    let what = format!("SCALARS \"{name}\"");
+    let data = c.values_of(line.index, ty, n * comps, &what, path)?;
+    c.skip_metadata(path)?;
+    Ok(Attribute {
+        name,
+        components: comps,
+        ty,
+        data,
+        scalars: true,
+    })
+}
+
+/// `COLOR_SCALARS name components`: unsigned chars in a binary file, floats in [0, 1] in
+/// an ASCII one (made unsigned chars as VTK does).
+fn read_color_scalars(c: &mut Cursor, line: &AttributeLine, path: &Path) -> Result<Attribute> {
+    let comps = parse_count(line.w, 2, "COLOR_SCALARS", path)?;
+    let ty = if c.binary {
+        ScalarType::U8
+    } else {
+        ScalarType::F32
+    };
+    let name = line.name();
+    let mut data = c.values_of(
+        line.index,
+        ty,
+        line.n.saturating_mul(comps),
+        &format!("COLOR_SCALARS \"{name}\""),
+        path,
+    )?;
+    if let Some(VoxelData::F32(v)) = &data {
+        // As VTK reads them: ASCII colours are floats in [0, 1] for unsigned chars.
+        data = Some(VoxelData::U8(
+            v.iter()
+                .map(|&f| (255.0 * f + 0.5).clamp(0.0, 255.0) as u8)
+                .collect(),
+        ));
+    }
+    c.skip_metadata(path)?;
+    Ok(Attribute {
+        name,
+        components: comps.max(1),
+        ty: ScalarType::U8,
+        data,
+        scalars: false,
+    })
+}
+
+/// `VECTORS`, `NORMALS`, `TENSORS`, `TENSORS6` (`KEY name type`, 3, 3, 9 or 6 components)
+/// and `TEXTURE_COORDINATES name components type`.
+fn read_tuples(c: &mut Cursor, line: &AttributeLine, key: &str, path: &Path) -> Result<Attribute> {
+    let w = line.w;
+    let bad = || bad_line(key, w, path);
+    let (comps, ty) = match key {
+        "TEXTURE_COORDINATES" => {
+            let comps = parse_count(w, 2, key, path)?;
+            (comps, scalar_type(w.get(3).ok_or_else(bad)?, path)?)
+        }
+        "TENSORS" => (9, scalar_type(w.get(2).ok_or_else(bad)?, path)?),
+        "TENSORS6" => (6, scalar_type(w.get(2).ok_or_else(bad)?, path)?),
+        _ => (3, scalar_type(w.get(2).ok_or_else(bad)?, path)?),
+    };
+    let name = line.name();
+    let what = format!("{key} \"{name}\"");
+    let data = c.values_of(line.index, ty, line.n.saturating_mul(comps), &what, path)?;
+    c.skip_metadata(path)?;
+    Ok(Attribute {
+        name,
+        components: comps.max(1),
+        ty,
+        data,
+        scalars: false,
+    })
+}
+
+/// `FIELD name count` in an attribute section: `count` arrays of `n` tuples each, pushed
+/// onto `arrays`.
+fn read_field(
+    c: &mut Cursor,
+    w: &[String],
+    assoc: Assoc,
+    n: usize,
+    enc: &str,
+    arrays: &mut Vec<RawArray>,
+    path: &Path,
+) -> Result<()> {
+    let narr = parse_count(w, 2, "FIELD", path)?;
+    for _ in 0..narr {
+        let (mut a, len) = read_field_array(c, arrays.len(), path)?;
+        a.assoc = assoc;
+        a.encoding = enc.to_string();
+        if len != n * a.components {
+            return Err(Error::input(
+                path,
+                format!(
+                    "FIELD array \"{}\" has {} tuples but the {} data has {n}",
+                    a.name,
+                    len / a.components,
+                    assoc.name()
+                ),
+            ));
+        }
+        arrays.push(a);
     }
     Ok(())
 }

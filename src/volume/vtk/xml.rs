@@ -313,34 +313,117 @@ fn split(src: &dyn Bytes, path: &Path) -> Result<(Vec<u8>, Option<Appended>)> {
 /// Reads the image in `src`, decoding the arrays `wanted` names (the others are listed,
 /// with no values).
 pub(crate) fn read(src: &dyn Bytes, path: &Path, wanted: Arrays) -> Result<RawImage> {
-    let file_len = src.size();
     let (head, appended) = split(src, path)?;
-    let head = &head[..];
-    let mut enc = Encoding {
-        big_endian: false,
-        header64: false,
-        compressor: Compressor::None,
-    };
-    let mut version = String::from("?");
-    let mut whole: Option<[i64; 6]> = None;
-    let mut origin = DVec3::ZERO;
-    let mut spacing = DVec3::ONE;
-    let mut direction = DMat3::IDENTITY;
-    let mut pieces = 0usize;
-    let mut piece_extent: Option<[i64; 6]> = None;
-    let mut section: Option<Assoc> = None;
-    let mut active = None;
-    let mut pending: Vec<PendingArray> = Vec::new();
-    let mut open_array: Option<usize> = None;
-    let mut seen_vtkfile = false;
-    let mut closed_image = false;
-    let mut closed_file = false;
+    let parsed = parse_head(&head, appended.is_some(), path)?;
+    let raw_appended = appended.as_ref().is_none_or(|a| a.raw);
+    let mut raw = listing(&parsed, raw_appended);
+    let arrays = ArrayValues::new(src, path, &head, appended, &parsed);
+    for i in wanted.indices(&raw, path)? {
+        let d = match parsed.arrays[i].assoc {
+            Assoc::Point => raw.point_dims(),
+            Assoc::Cell => raw.cell_dims(),
+        };
+        // In u128: a damaged extent's product may not fit a usize.
+        let tuples = d.iter().map(|&n| n as u128).product();
+        raw.arrays[i].data = Some(arrays.decode(&parsed.arrays[i], tuples)?);
+    }
+    Ok(raw)
+}
 
+/// What the XML head declares: how the data is stored, the image's geometry and its arrays
+/// (with where their values are, not yet decoded).
+struct Head {
+    enc: Encoding,
+    version: String,
+    whole: [i64; 6],
+    origin: DVec3,
+    spacing: DVec3,
+    direction: DMat3,
+    active: Option<String>,
+    arrays: Vec<PendingArray>,
+}
+
+/// The `<ImageData>` attributes seen so far (VTK's defaults for the ones not given).
+struct ImageAttrs {
+    whole: Option<[i64; 6]>,
+    origin: DVec3,
+    spacing: DVec3,
+    direction: DMat3,
+}
+
+impl ImageAttrs {
+    /// Takes the attributes `tag` gives.
+    fn read(&mut self, tag: &Tag, path: &Path) -> Result<()> {
+        let we = tag
+            .get("WholeExtent")
+            .ok_or_else(|| Error::input(path, "<ImageData> has no WholeExtent"))?;
+        self.whole = Some(extent(we, "WholeExtent", path)?);
+        if let Some(v) = tag.get("Origin") {
+            self.origin = DVec3::from_array(numbers::<3>(v, "Origin", path)?);
+        }
+        if let Some(v) = tag.get("Spacing") {
+            self.spacing = DVec3::from_array(numbers::<3>(v, "Spacing", path)?);
+        }
+        if let Some(v) = tag.get("Direction") {
+            // Row-major in the file; our columns are the axis directions.
+            let m = numbers::<9>(v, "Direction", path)?;
+            self.direction = DMat3::from_cols_array(&m).transpose();
+        }
+        Ok(())
+    }
+}
+
+/// The state of the scan over the head's tags.
+struct HeadScan {
+    enc: Encoding,
+    version: String,
+    image: ImageAttrs,
+    pieces: usize,
+    piece_extent: Option<[i64; 6]>,
+    /// The `<PointData>` or `<CellData>` section the scan is in.
+    section: Option<Assoc>,
+    active: Option<String>,
+    pending: Vec<PendingArray>,
+    /// The `<DataArray>` whose text runs to the next tag.
+    open_array: Option<usize>,
+    seen_vtkfile: bool,
+    closed_image: bool,
+    closed_file: bool,
+}
+
+/// Scans the tags of the XML `head`: the `<VTKFile>` encoding, the `<ImageData>` geometry,
+/// its one `<Piece>`, and the `<DataArray>`s of its `<PointData>` and `<CellData>` with the
+/// range of `head` their text is in. `appended`: the file has `<AppendedData>` (then the
+/// head may end after `</ImageData>`).
+fn parse_head(head: &[u8], appended: bool, path: &Path) -> Result<Head> {
+    let mut scan = HeadScan {
+        enc: Encoding {
+            big_endian: false,
+            header64: false,
+            compressor: Compressor::None,
+        },
+        version: String::from("?"),
+        image: ImageAttrs {
+            whole: None,
+            origin: DVec3::ZERO,
+            spacing: DVec3::ONE,
+            direction: DMat3::IDENTITY,
+        },
+        pieces: 0,
+        piece_extent: None,
+        section: None,
+        active: None,
+        pending: Vec::new(),
+        open_array: None,
+        seen_vtkfile: false,
+        closed_image: false,
+        closed_file: false,
+    };
     let mut i = 0usize;
     while let Some(lt) = head[i..].iter().position(|&c| c == b'<') {
         let at = i + lt;
-        if let Some(k) = open_array.take() {
-            pending[k].text = (i, at);
+        if let Some(k) = scan.open_array.take() {
+            scan.pending[k].text = (i, at);
         }
         let Some((tag, len)) = parse_tag(&head[at..]) else {
             return Err(Error::input(
@@ -349,83 +432,35 @@ pub(crate) fn read(src: &dyn Bytes, path: &Path, wanted: Arrays) -> Result<RawIm
             ));
         };
         i = at + len;
-        let Some(tag) = tag else { continue };
+        if let Some(tag) = tag {
+            scan.tag(&tag, i, path)?;
+        }
+    }
+    scan.finish(appended, path)
+}
+
+impl HeadScan {
+    /// Takes in `tag`, which ends at `end` in the head.
+    fn tag(&mut self, tag: &Tag, end: usize, path: &Path) -> Result<()> {
         if tag.closing {
             match tag.name {
-                "PointData" | "CellData" => section = None,
-                "ImageData" => closed_image = true,
-                "VTKFile" => closed_file = true,
+                "PointData" | "CellData" => self.section = None,
+                "ImageData" => self.closed_image = true,
+                "VTKFile" => self.closed_file = true,
                 _ => {}
             }
-            continue;
+            return Ok(());
         }
         match tag.name {
             "VTKFile" => {
-                seen_vtkfile = true;
-                let ty = tag.get("type").unwrap_or("");
-                if ty != "ImageData" {
-                    let hint = if ty == "PImageData" {
-                        "parallel .pvti files are not supported: open one of its piece files, or merge them in ParaView"
-                    } else {
-                        "resample it to an image (e.g. ParaView's Resample To Image) and save it as .vti"
-                    };
-                    return Err(Error::input(
-                        path,
-                        format!("this is a {ty} file: only image data (STRUCTURED_POINTS / ImageData) is supported; {hint}"),
-                    ));
-                }
-                version = tag.get("version").unwrap_or("?").to_string();
-                enc.big_endian = match tag.get("byte_order").unwrap_or("LittleEndian") {
-                    "LittleEndian" => false,
-                    "BigEndian" => true,
-                    o => return Err(Error::input(path, format!("unknown byte_order \"{o}\""))),
-                };
-                enc.header64 = match tag.get("header_type").unwrap_or("UInt32") {
-                    "UInt32" => false,
-                    "UInt64" => true,
-                    o => {
-                        return Err(Error::input(
-                            path,
-                            format!("unsupported header_type \"{o}\" (UInt32 or UInt64)"),
-                        ))
-                    }
-                };
-                enc.compressor = match tag.get("compressor").unwrap_or("") {
-                    "" => Compressor::None,
-                    "vtkZLibDataCompressor" => Compressor::Zlib,
-                    "vtkLZ4DataCompressor" => Compressor::Lz4,
-                    "vtkLZMADataCompressor" => Compressor::Lzma,
-                    o => {
-                        return Err(Error::input(
-                            path,
-                            format!(
-                                "unsupported compressor \"{o}\" (zlib, lz4 and lzma are supported)"
-                            ),
-                        ))
-                    }
-                };
+                self.seen_vtkfile = true;
+                (self.version, self.enc) = file_encoding(tag, path)?;
             }
-            "ImageData" => {
-                let we = tag
-                    .get("WholeExtent")
-                    .ok_or_else(|| Error::input(path, "<ImageData> has no WholeExtent"))?;
-                whole = Some(extent(we, "WholeExtent", path)?);
-                if let Some(v) = tag.get("Origin") {
-                    origin = DVec3::from_array(numbers::<3>(v, "Origin", path)?);
-                }
-                if let Some(v) = tag.get("Spacing") {
-                    spacing = DVec3::from_array(numbers::<3>(v, "Spacing", path)?);
-                }
-                if let Some(v) = tag.get("Direction") {
-                    // Row-major in the file; our columns are the axis directions.
-                    let m = numbers::<9>(v, "Direction", path)?;
-                    direction = DMat3::from_cols_array(&m).transpose();
-                }
-            }
+            "ImageData" => self.image.read(tag, path)?,
             "Piece" => {
-                pieces += 1;
+                self.pieces += 1;
                 if let Some(v) = tag.get("Extent") {
-                    piece_extent = Some(extent(v, "Piece Extent", path)?);
+                    self.piece_extent = Some(extent(v, "Piece Extent", path)?);
                 }
             }
             "PointData" | "CellData" => {
@@ -435,175 +470,182 @@ pub(crate) fn read(src: &dyn Bytes, path: &Path, wanted: Arrays) -> Result<RawIm
                     Assoc::Cell
                 };
                 if a == Assoc::Point {
-                    active = tag.get("Scalars").map(str::to_string);
+                    self.active = tag.get("Scalars").map(str::to_string);
                 }
-                section = (!tag.self_closing).then_some(a);
+                self.section = (!tag.self_closing).then_some(a);
             }
             "DataArray" => {
-                let Some(assoc) = section else { continue };
-                let ty = scalar_type(tag.get("type").unwrap_or(""), path)?;
-                let components = match tag.get("NumberOfComponents") {
-                    Some(v) => v
-                        .trim()
-                        .parse::<usize>()
-                        .ok()
-                        .filter(|&n| n >= 1)
-                        .ok_or_else(|| {
-                            Error::input(path, format!("bad NumberOfComponents=\"{v}\""))
-                        })?,
-                    None => 1,
+                let Some(assoc) = self.section else {
+                    return Ok(());
                 };
-                let offset = match tag.get("offset") {
-                    Some(v) => Some(
-                        v.trim()
-                            .parse::<usize>()
-                            .map_err(|_| Error::input(path, format!("bad offset=\"{v}\"")))?,
-                    ),
-                    None => None,
-                };
-                pending.push(PendingArray {
-                    name: tag.get("Name").unwrap_or("").to_string(),
-                    assoc,
-                    ty,
-                    components,
-                    format: tag.get("format").unwrap_or("ascii").to_string(),
-                    offset,
-                    text: (i, i),
-                });
+                self.pending.push(pending_array(tag, assoc, end, path)?);
                 if !tag.self_closing {
-                    open_array = Some(pending.len() - 1);
+                    self.open_array = Some(self.pending.len() - 1);
                 }
             }
             _ => {}
         }
+        Ok(())
     }
-    if !seen_vtkfile {
-        return Err(Error::input(
-            path,
-            "not a VTK XML file: no <VTKFile> element",
-        ));
-    }
-    let complete = if appended.is_some() {
-        closed_image || closed_file
-    } else {
-        closed_file
-    };
-    if !complete {
-        return Err(Error::input(
-            path,
-            "the XML is truncated: the closing </ImageData> or </VTKFile> tag is missing; the file is incomplete",
-        ));
-    }
-    let whole = whole.ok_or_else(|| Error::input(path, "no <ImageData> element"))?;
-    if pieces > 1 {
-        return Err(Error::input(
-            path,
-            format!("the image has {pieces} pieces; only single-piece .vti files are supported"),
-        ));
-    }
-    if let Some(pe) = piece_extent {
-        if pe != whole {
+
+    /// The head scanned, checked to be a whole file of one piece covering the image.
+    fn finish(self, appended: bool, path: &Path) -> Result<Head> {
+        if !self.seen_vtkfile {
             return Err(Error::input(
                 path,
-                format!("the piece extent {pe:?} differs from the WholeExtent {whole:?}; only a piece covering the whole image is supported"),
+                "not a VTK XML file: no <VTKFile> element",
             ));
         }
-    }
-
-    let mut raw = RawImage {
-        format: format!(
-            "VTK XML ImageData {version}, {}, header {}, {}",
-            if enc.big_endian {
-                "BigEndian"
-            } else {
-                "LittleEndian"
-            },
-            if enc.header64 { "UInt64" } else { "UInt32" },
-            match enc.compressor {
-                Compressor::None => "not compressed",
-                Compressor::Zlib => "zlib",
-                Compressor::Lz4 => "lz4",
-                Compressor::Lzma => "lzma",
-            }
-        ),
-        extent: whole,
-        origin,
-        spacing,
-        direction,
-        arrays: Vec::new(),
-        active_scalars: active,
-    };
-
-    let mut offsets: Vec<usize> = pending
-        .iter()
-        .filter(|p| p.format == "appended")
-        .filter_map(|p| p.offset)
-        .collect();
-    offsets.sort_unstable();
-    offsets.dedup();
-    let decode = |p: &PendingArray, tuples: u128| -> Result<VoxelData> {
-        let what = format!("{} array \"{}\"", p.assoc.name(), p.name);
-        let fail = |e: String| Error::input(path, format!("{what}: {e}"));
-        let n128 = tuples * p.components as u128;
-        let bytes128 = n128 * p.ty.size_bytes() as u128;
-        let limit = match (p.format.as_str(), enc.compressor) {
-            ("ascii", _) | (_, Compressor::None) => file_len as u128,
-            _ => file_len as u128 * MAX_COMPRESSION_RATIO as u128,
+        let complete = if appended {
+            self.closed_image || self.closed_file
+        } else {
+            self.closed_file
         };
-        let cmp = if p.format == "ascii" { n128 } else { bytes128 };
-        if cmp > limit {
-            return Err(fail(format!(
-                "the extent {whole:?} claims {n128} values ({bytes128} bytes), impossible for the file size \
-                 ({file_len} bytes); refusing to allocate: the header is wrong or the file is truncated"
-            )));
+        if !complete {
+            return Err(Error::input(
+                path,
+                "the XML is truncated: the closing </ImageData> or </VTKFile> tag is missing; the file is incomplete",
+            ));
         }
-        let n = n128 as usize;
-        match p.format.as_str() {
-            "ascii" => parse_ascii(p.ty, &mut tokens(&head[p.text.0..p.text.1]), n).map_err(fail),
-            "binary" => {
-                let decoded = b64(&head[p.text.0..p.text.1]).map_err(fail)?;
-                values(Region::all(&decoded), enc, p.ty, n).map_err(fail)
+        let whole = self
+            .image
+            .whole
+            .ok_or_else(|| Error::input(path, "no <ImageData> element"))?;
+        let pieces = self.pieces;
+        if pieces > 1 {
+            return Err(Error::input(
+                path,
+                format!(
+                    "the image has {pieces} pieces; only single-piece .vti files are supported"
+                ),
+            ));
+        }
+        if let Some(pe) = self.piece_extent {
+            if pe != whole {
+                return Err(Error::input(
+                    path,
+                    format!("the piece extent {pe:?} differs from the WholeExtent {whole:?}; only a piece covering the whole image is supported"),
+                ));
             }
-            "appended" => {
-                let Some(app) = &appended else {
-                    return Err(Error::input(
-                        path,
-                        format!("{what} is appended but the file has no <AppendedData>"),
-                    ));
-                };
-                let len = app.end - app.start;
-                let off = p.offset.unwrap_or(0) as u64;
-                if off > len {
-                    return Err(fail(format!(
-                        "offset {off} is past the end of the appended data ({len} bytes); the file is truncated"
-                    )));
-                }
-                let end = offsets
-                    .iter()
-                    .map(|&o| o as u64)
-                    .find(|&o| o > off)
-                    .unwrap_or(len)
-                    .min(len);
-                let region = Region {
-                    src,
-                    start: app.start + off,
-                    len: end - off,
-                };
-                if app.raw {
-                    return values(region, enc, p.ty, n).map_err(fail);
-                }
-                let text = region
-                    .read_vec(0, region.len as usize)
-                    .map_err(cannot_read)
-                    .map_err(fail)?;
-                let decoded = b64(&text).map_err(fail)?;
-                values(Region::all(&decoded), enc, p.ty, n).map_err(fail)
-            }
-            other => Err(fail(format!("unknown format=\"{other}\""))),
+        }
+        Ok(Head {
+            enc: self.enc,
+            version: self.version,
+            whole,
+            origin: self.image.origin,
+            spacing: self.image.spacing,
+            direction: self.image.direction,
+            active: self.active,
+            arrays: self.pending,
+        })
+    }
+}
+
+/// The file's version and encoding from its `<VTKFile>` tag; an error for a dataset type
+/// other than ImageData.
+fn file_encoding(tag: &Tag, path: &Path) -> Result<(String, Encoding)> {
+    let ty = tag.get("type").unwrap_or("");
+    if ty != "ImageData" {
+        let hint = if ty == "PImageData" {
+            "parallel .pvti files are not supported: open one of its piece files, or merge them in ParaView"
+        } else {
+            "resample it to an image (e.g. ParaView's Resample To Image) and save it as .vti"
+        };
+        return Err(Error::input(
+            path,
+            format!("this is a {ty} file: only image data (STRUCTURED_POINTS / ImageData) is supported; {hint}"),
+        ));
+    }
+    let version = tag.get("version").unwrap_or("?").to_string();
+    let big_endian = match tag.get("byte_order").unwrap_or("LittleEndian") {
+        "LittleEndian" => false,
+        "BigEndian" => true,
+        o => return Err(Error::input(path, format!("unknown byte_order \"{o}\""))),
+    };
+    let header64 = match tag.get("header_type").unwrap_or("UInt32") {
+        "UInt32" => false,
+        "UInt64" => true,
+        o => {
+            return Err(Error::input(
+                path,
+                format!("unsupported header_type \"{o}\" (UInt32 or UInt64)"),
+            ))
         }
     };
-    let raw_appended = appended.as_ref().is_none_or(|a| a.raw);
-    raw.arrays = pending
+    let compressor = match tag.get("compressor").unwrap_or("") {
+        "" => Compressor::None,
+        "vtkZLibDataCompressor" => Compressor::Zlib,
+        "vtkLZ4DataCompressor" => Compressor::Lz4,
+        "vtkLZMADataCompressor" => Compressor::Lzma,
+        o => {
+            return Err(Error::input(
+                path,
+                format!("unsupported compressor \"{o}\" (zlib, lz4 and lzma are supported)"),
+            ))
+        }
+    };
+    let enc = Encoding {
+        big_endian,
+        header64,
+        compressor,
+    };
+    Ok((version, enc))
+}
+
+/// The array a `<DataArray>` tag in section `assoc` declares, its text starting at `text`
+/// in the head.
+fn pending_array(tag: &Tag, assoc: Assoc, text: usize, path: &Path) -> Result<PendingArray> {
+    let ty = scalar_type(tag.get("type").unwrap_or(""), path)?;
+    let components = match tag.get("NumberOfComponents") {
+        Some(v) => v
+            .trim()
+            .parse::<usize>()
+            .ok()
+            .filter(|&n| n >= 1)
+            .ok_or_else(|| Error::input(path, format!("bad NumberOfComponents=\"{v}\"")))?,
+        None => 1,
+    };
+    let offset = match tag.get("offset") {
+        Some(v) => Some(
+            v.trim()
+                .parse::<usize>()
+                .map_err(|_| Error::input(path, format!("bad offset=\"{v}\"")))?,
+        ),
+        None => None,
+    };
+    Ok(PendingArray {
+        name: tag.get("Name").unwrap_or("").to_string(),
+        assoc,
+        ty,
+        components,
+        format: tag.get("format").unwrap_or("ascii").to_string(),
+        offset,
+        text: (text, text),
+    })
+}
+
+/// The image the head describes, its arrays listed without values. `raw_appended`: the
+/// appended data (if any) is raw, not base64.
+fn listing(h: &Head, raw_appended: bool) -> RawImage {
+    let enc = h.enc;
+    let format = format!(
+        "VTK XML ImageData {}, {}, header {}, {}",
+        h.version,
+        if enc.big_endian {
+            "BigEndian"
+        } else {
+            "LittleEndian"
+        },
+        if enc.header64 { "UInt64" } else { "UInt32" },
+        match enc.compressor {
+            Compressor::None => "not compressed",
+            Compressor::Zlib => "zlib",
+            Compressor::Lz4 => "lz4",
+            Compressor::Lzma => "lzma",
+        }
+    );
+    let arrays = h
+        .arrays
         .iter()
         .map(|p| RawArray {
             name: p.name.clone(),
@@ -621,16 +663,139 @@ pub(crate) fn read(src: &dyn Bytes, path: &Path, wanted: Arrays) -> Result<RawIm
             },
         })
         .collect();
-    for i in wanted.indices(&raw, path)? {
-        let d = match pending[i].assoc {
-            Assoc::Point => raw.point_dims(),
-            Assoc::Cell => raw.cell_dims(),
-        };
-        // In u128: a damaged extent's product may not fit a usize.
-        let tuples = d.iter().map(|&n| n as u128).product();
-        raw.arrays[i].data = Some(decode(&pending[i], tuples)?);
+    RawImage {
+        format,
+        extent: h.whole,
+        origin: h.origin,
+        spacing: h.spacing,
+        direction: h.direction,
+        arrays,
+        active_scalars: h.active.clone(),
     }
-    Ok(raw)
+}
+
+/// Where the values of the head's arrays are, and how they are stored.
+struct ArrayValues<'a> {
+    src: &'a dyn Bytes,
+    path: &'a Path,
+    head: &'a [u8],
+    appended: Option<Appended>,
+    /// The offsets of the appended arrays, sorted and without repeats: each one's data
+    /// ends where the next begins.
+    offsets: Vec<usize>,
+    enc: Encoding,
+    whole: [i64; 6],
+}
+
+impl<'a> ArrayValues<'a> {
+    fn new(
+        src: &'a dyn Bytes,
+        path: &'a Path,
+        head: &'a [u8],
+        appended: Option<Appended>,
+        parsed: &Head,
+    ) -> Self {
+        let mut offsets: Vec<usize> = parsed
+            .arrays
+            .iter()
+            .filter(|p| p.format == "appended")
+            .filter_map(|p| p.offset)
+            .collect();
+        offsets.sort_unstable();
+        offsets.dedup();
+        ArrayValues {
+            src,
+            path,
+            head,
+            appended,
+            offsets,
+            enc: parsed.enc,
+            whole: parsed.whole,
+        }
+    }
+
+    /// The values of array `p`, `tuples` tuples of them.
+    fn decode(&self, p: &PendingArray, tuples: u128) -> Result<VoxelData> {
+        let what = format!("{} array \"{}\"", p.assoc.name(), p.name);
+        let fail = |e: String| Error::input(self.path, format!("{what}: {e}"));
+        let n = self.count(p, tuples).map_err(fail)?;
+        let text = &self.head[p.text.0..p.text.1];
+        match p.format.as_str() {
+            "ascii" => parse_ascii(p.ty, &mut tokens(text), n).map_err(fail),
+            "binary" => {
+                let decoded = b64(text).map_err(fail)?;
+                values(Region::all(&decoded), self.enc, p.ty, n).map_err(fail)
+            }
+            "appended" => {
+                let Some(app) = &self.appended else {
+                    return Err(Error::input(
+                        self.path,
+                        format!("{what} is appended but the file has no <AppendedData>"),
+                    ));
+                };
+                self.appended_values(app, p, n).map_err(fail)
+            }
+            other => Err(fail(format!("unknown format=\"{other}\""))),
+        }
+    }
+
+    /// How many values array `p` of `tuples` tuples holds, refused when the file is too
+    /// small to hold them (even compressed) before anything is allocated.
+    fn count(&self, p: &PendingArray, tuples: u128) -> std::result::Result<usize, String> {
+        let file_len = self.src.size();
+        let n128 = tuples * p.components as u128;
+        let bytes128 = n128 * p.ty.size_bytes() as u128;
+        let limit = match (p.format.as_str(), self.enc.compressor) {
+            ("ascii", _) | (_, Compressor::None) => file_len as u128,
+            _ => file_len as u128 * MAX_COMPRESSION_RATIO as u128,
+        };
+        let cmp = if p.format == "ascii" { n128 } else { bytes128 };
+        if cmp > limit {
+            let whole = self.whole;
+            return Err(format!(
+                "the extent {whole:?} claims {n128} values ({bytes128} bytes), impossible for the file size \
+                 ({file_len} bytes); refusing to allocate: the header is wrong or the file is truncated"
+            ));
+        }
+        Ok(n128 as usize)
+    }
+
+    /// The `n` values of appended array `p`: its data block runs from its offset to the
+    /// next array's (or the end of the appended data).
+    fn appended_values(
+        &self,
+        app: &Appended,
+        p: &PendingArray,
+        n: usize,
+    ) -> std::result::Result<VoxelData, String> {
+        let len = app.end - app.start;
+        let off = p.offset.unwrap_or(0) as u64;
+        if off > len {
+            return Err(format!(
+                "offset {off} is past the end of the appended data ({len} bytes); the file is truncated"
+            ));
+        }
+        let end = self
+            .offsets
+            .iter()
+            .map(|&o| o as u64)
+            .find(|&o| o > off)
+            .unwrap_or(len)
+            .min(len);
+        let region = Region {
+            src: self.src,
+            start: app.start + off,
+            len: end - off,
+        };
+        if app.raw {
+            return values(region, self.enc, p.ty, n);
+        }
+        let text = region
+            .read_vec(0, region.len as usize)
+            .map_err(cannot_read)?;
+        let decoded = b64(&text)?;
+        values(Region::all(&decoded), self.enc, p.ty, n)
+    }
 }
 
 fn comp_suffix(c: Compressor) -> &'static str {
