@@ -35,7 +35,8 @@ pub enum Command {
     /// the threshold; exit 0 ok, 1 warn, 2 fail, 3 size mismatch, 4 file error (as OIIO idiff).
     Diff(DiffArgs),
     /// Error against run time per integrator: a ladder of steps, timed, against the
-    /// reference integrator; prints a table, writes converge.csv and converge.png.
+    /// reference integrator; prints a table and writes converge.csv (plotted by
+    /// scripts/plot_converge.py CSV PNG).
     Converge(ConvergeArgs),
     /// Write EXR frames side by side as one sRGB PNG (for looking at frames and figures).
     Png {
@@ -164,7 +165,7 @@ pub struct ConvergeArgs {
     /// The frame to measure (default: the scene's first).
     #[arg(long)]
     pub frame: Option<i64>,
-    /// Directory for converge.csv and converge.png (default out/converge/<scene name>).
+    /// Directory for converge.csv (default out/converge/<scene name>).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Fixed-step ladder in voxels, comma-separated.
@@ -390,6 +391,11 @@ fn converge(args: ConvergeArgs) -> Result<()> {
     }
     let report = crate::tools::converge::run(&opts)?;
     print!("{}", crate::tools::converge::to_table(&report));
+    let csv = report.csv.display();
+    eprintln!(
+        "volbatch converge: wrote {csv}; plot it with scripts/plot_converge.py {csv} {}",
+        report.csv.with_extension("png").display()
+    );
     Ok(())
 }
 

@@ -4,9 +4,9 @@
 //! `adaptive`, of tolerances), times each (median of several runs), measures the error
 //! (RMSE and max over R, G, B, A) against the `reference` integrator, and reports the
 //! observed convergence order (the least-squares slope of log RMSE against log step, as in
-//! Etiene, Kirby, Silva 2014) next to the expected one. Writes `converge.csv` and
-//! `converge.png` (log-log error against time, one line per integrator) to the output
-//! directory and prints the table. See docs/accuracy.md.
+//! Etiene, Kirby, Silva 2014) next to the expected one. Writes `converge.csv` to the output
+//! directory and prints the table; `scripts/plot_converge.py` plots the CSV (log-log error
+//! against time, one line per integrator). See docs/accuracy.md.
 
 use crate::anim::frame_params;
 use crate::error::{Error, Result};
@@ -15,7 +15,7 @@ use crate::render::film::Film;
 use crate::render::render_frame;
 use crate::scene::{Integrator, Scene};
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 /// What to measure.
@@ -23,7 +23,7 @@ use std::time::Instant;
 pub struct ConvergeOptions {
     pub scene: PathBuf,
     pub frame: Option<i64>,
-    /// Where the CSV and PNG go (default `out/converge/<scene name>`).
+    /// Where the CSV goes (default `out/converge/<scene name>`).
     pub out_dir: Option<PathBuf>,
     /// Fixed-step ladder, in voxels.
     pub steps: Vec<f64>,
@@ -96,6 +96,8 @@ pub struct Report {
     /// (interpolated log-log on the exact ladder; true when extrapolated below its smallest
     /// error), when that RMSE is not above the ladder.
     pub adaptive_vs_exact: Vec<(f64, Option<(f64, bool)>)>,
+    /// Where the CSV was written.
+    pub csv: PathBuf,
 }
 
 fn median_time(runs: usize, mut f: impl FnMut() -> Film) -> (f64, Film) {
@@ -170,7 +172,7 @@ fn exact_time_at(points: &[Point], rmse: f64) -> Option<(f64, bool)> {
     }
 }
 
-/// Runs the measurement and writes the CSV and PNG.
+/// Runs the measurement and writes the CSV.
 pub fn run(opts: &ConvergeOptions) -> Result<Report> {
     let scene = Scene::load(&opts.scene)?;
     let base = Plan::new(&scene)?;
@@ -262,12 +264,10 @@ pub fn run(opts: &ConvergeOptions) -> Result<Report> {
         points,
         orders,
         adaptive_vs_exact,
+        csv: out_dir.join("converge.csv"),
     };
-    let csv = out_dir.join("converge.csv");
-    std::fs::write(&csv, to_csv(&report))
-        .map_err(|e| Error::output(&csv, format!("cannot write: {e}")))?;
-    let png = out_dir.join("converge.png");
-    plot(&report, &png)?;
+    std::fs::write(&report.csv, to_csv(&report))
+        .map_err(|e| Error::output(&report.csv, format!("cannot write: {e}")))?;
     Ok(report)
 }
 
@@ -434,243 +434,6 @@ pub fn to_table(r: &Report) -> String {
         }
     }
     s
-}
-
-// ------------------------------------------------------------------------------- the plot
-
-/// Line colours, in the order riemann, exact, preintegrated, adaptive, reference, vtk.
-pub const COLORS: [(&str, [u8; 3]); 6] = [
-    ("riemann", [214, 39, 40]),
-    ("exact", [31, 119, 180]),
-    ("preintegrated", [44, 160, 44]),
-    ("adaptive", [255, 127, 14]),
-    ("reference", [148, 103, 189]),
-    ("vtk", [0, 0, 0]),
-];
-
-/// A 3x5 bitmap font for the tick labels and the legend (rows top down, 3 bits each).
-fn glyph(c: char) -> [u8; 5] {
-    match c.to_ascii_uppercase() {
-        '0' | 'O' => [7, 5, 5, 5, 7],
-        '1' => [2, 6, 2, 2, 7],
-        '2' => [7, 1, 7, 4, 7],
-        '3' => [7, 1, 7, 1, 7],
-        '4' => [5, 5, 7, 1, 1],
-        '5' | 'S' => [7, 4, 7, 1, 7],
-        '6' => [7, 4, 7, 5, 7],
-        '7' => [7, 1, 1, 1, 1],
-        '8' => [7, 5, 7, 5, 7],
-        '9' => [7, 5, 7, 1, 7],
-        '-' => [0, 0, 7, 0, 0],
-        '.' => [0, 0, 0, 0, 2],
-        '(' => [1, 2, 2, 2, 1],
-        ')' => [4, 2, 2, 2, 4],
-        'A' => [2, 5, 7, 5, 5],
-        'B' => [6, 5, 6, 5, 6],
-        'C' => [7, 4, 4, 4, 7],
-        'D' => [6, 5, 5, 5, 6],
-        'E' => [7, 4, 7, 4, 7],
-        'F' => [7, 4, 7, 4, 4],
-        'G' => [7, 4, 5, 5, 7],
-        'H' => [5, 5, 7, 5, 5],
-        'I' => [7, 2, 2, 2, 7],
-        'K' => [5, 5, 6, 5, 5],
-        'L' => [4, 4, 4, 4, 7],
-        'M' => [5, 7, 7, 5, 5],
-        'N' => [6, 5, 5, 5, 5],
-        'P' => [7, 5, 7, 4, 4],
-        'R' => [6, 5, 6, 5, 5],
-        'T' => [7, 2, 2, 2, 2],
-        'U' => [5, 5, 5, 5, 7],
-        'V' => [5, 5, 5, 5, 2],
-        'W' => [5, 5, 7, 7, 5],
-        'X' => [5, 5, 2, 5, 5],
-        'Y' => [5, 5, 2, 2, 2],
-        _ => [0; 5],
-    }
-}
-
-struct Canvas {
-    w: usize,
-    h: usize,
-    rgb: Vec<u8>,
-}
-
-impl Canvas {
-    fn put(&mut self, x: i64, y: i64, c: [u8; 3]) {
-        if x >= 0 && y >= 0 && (x as usize) < self.w && (y as usize) < self.h {
-            let i = 3 * (y as usize * self.w + x as usize);
-            self.rgb[i..i + 3].copy_from_slice(&c);
-        }
-    }
-
-    fn rect(&mut self, x: i64, y: i64, w: i64, h: i64, c: [u8; 3]) {
-        for yy in y..y + h {
-            for xx in x..x + w {
-                self.put(xx, yy, c);
-            }
-        }
-    }
-
-    fn line(&mut self, (x0, y0): (f64, f64), (x1, y1): (f64, f64), c: [u8; 3], width: i64) {
-        let n = ((x1 - x0).abs().max((y1 - y0).abs()).ceil() as usize).max(1);
-        for k in 0..=n {
-            let f = k as f64 / n as f64;
-            let (x, y) = (x0 + (x1 - x0) * f, y0 + (y1 - y0) * f);
-            self.rect(
-                x.round() as i64 - width / 2,
-                y.round() as i64 - width / 2,
-                width,
-                width,
-                c,
-            );
-        }
-    }
-
-    /// Text at scale 2 (each glyph 6 x 10 pixels, 8 apart).
-    fn text(&mut self, x: i64, y: i64, s: &str, c: [u8; 3]) {
-        for (i, ch) in s.chars().enumerate() {
-            let g = glyph(ch);
-            for (row, bits) in g.iter().enumerate() {
-                for col in 0..3 {
-                    if bits >> (2 - col) & 1 == 1 {
-                        self.rect(x + i as i64 * 8 + col * 2, y + row as i64 * 2, 2, 2, c);
-                    }
-                }
-            }
-        }
-    }
-}
-
-fn decade_label(e: i32) -> String {
-    format!("1e{e}")
-}
-
-/// Error (RMSE) against time, log-log, one line per integrator; decades labelled on both
-/// axes, a legend at the top right.
-pub fn plot(r: &Report, path: &Path) -> Result<()> {
-    let (w, h) = (820usize, 560usize);
-    let mut cv = Canvas {
-        w,
-        h,
-        rgb: vec![255; w * h * 3],
-    };
-    let (left, right, top, bottom) = (80.0, 200.0, 30.0, 60.0);
-    let pts: Vec<&Point> = r
-        .points
-        .iter()
-        .filter(|p| p.rmse > 0.0 && p.seconds > 0.0)
-        .collect();
-    let lx = |p: &Point| p.seconds.log10();
-    let ly = |p: &Point| p.rmse.log10();
-    let (mut x0, mut x1, mut y0, mut y1) = (
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-    );
-    for p in &pts {
-        x0 = x0.min(lx(p));
-        x1 = x1.max(lx(p));
-        y0 = y0.min(ly(p));
-        y1 = y1.max(ly(p));
-    }
-    if pts.is_empty() {
-        (x0, x1, y0, y1) = (-3.0, 0.0, -6.0, 0.0);
-    }
-    let (x0, x1, y0, y1) = (
-        x0.floor(),
-        x1.ceil().max(x0.floor() + 1.0),
-        y0.floor(),
-        y1.ceil().max(y0.floor() + 1.0),
-    );
-    let (pw, ph) = (w as f64 - left - right, h as f64 - top - bottom);
-    let to_px = |x: f64, y: f64| {
-        (
-            left + (x - x0) / (x1 - x0) * pw,
-            top + (y1 - y) / (y1 - y0) * ph,
-        )
-    };
-    let grey = [200, 200, 200];
-    let black = [0, 0, 0];
-    for e in (x0 as i32)..=(x1 as i32) {
-        let (px, _) = to_px(e as f64, y0);
-        cv.line((px, top), (px, top + ph), grey, 1);
-        let label = decade_label(e);
-        cv.text(
-            px as i64 - 4 * label.len() as i64,
-            (top + ph + 8.0) as i64,
-            &label,
-            black,
-        );
-    }
-    for e in (y0 as i32)..=(y1 as i32) {
-        let (_, py) = to_px(x0, e as f64);
-        cv.line((left, py), (left + pw, py), grey, 1);
-        let label = decade_label(e);
-        cv.text(
-            left as i64 - 8 * label.len() as i64 - 6,
-            py as i64 - 5,
-            &label,
-            black,
-        );
-    }
-    cv.line((left, top), (left, top + ph), black, 2);
-    cv.line((left, top + ph), (left + pw, top + ph), black, 2);
-    cv.text(
-        (left + pw / 2.0) as i64 - 40,
-        (top + ph + 30.0) as i64,
-        "TIME (S)",
-        black,
-    );
-    cv.text(8, 8, "RMSE", black);
-    let mut legend_y = top as i64 + 10;
-    for (name, color) in COLORS {
-        let mut line: Vec<&Point> = pts
-            .iter()
-            .copied()
-            .filter(|p| p.integrator == name)
-            .collect();
-        if line.is_empty() {
-            continue;
-        }
-        line.sort_by(|a, b| a.seconds.partial_cmp(&b.seconds).unwrap());
-        for pair in line.windows(2) {
-            if name != "vtk" {
-                cv.line(
-                    to_px(lx(pair[0]), ly(pair[0])),
-                    to_px(lx(pair[1]), ly(pair[1])),
-                    color,
-                    2,
-                );
-            }
-        }
-        for p in &line {
-            let (px, py) = to_px(lx(p), ly(p));
-            if name == "vtk" {
-                cv.line((px - 5.0, py - 5.0), (px + 5.0, py + 5.0), color, 2);
-                cv.line((px - 5.0, py + 5.0), (px + 5.0, py - 5.0), color, 2);
-            } else {
-                cv.rect(px as i64 - 3, py as i64 - 3, 7, 7, color);
-            }
-        }
-        let lx0 = (left + pw + 15.0) as i64;
-        cv.rect(lx0, legend_y + 3, 24, 4, color);
-        cv.text(lx0 + 30, legend_y, name, black);
-        legend_y += 20;
-    }
-    write_png(path, w, h, &cv.rgb)
-}
-
-fn write_png(path: &Path, w: usize, h: usize, rgb: &[u8]) -> Result<()> {
-    crate::output::write_atomically(path, |tmp| {
-        let file = std::fs::File::create(tmp).map_err(|e| e.to_string())?;
-        let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w as u32, h as u32);
-        enc.set_color(png::ColorType::Rgb);
-        enc.set_depth(png::BitDepth::Eight);
-        let mut writer = enc.write_header().map_err(|e| e.to_string())?;
-        writer.write_image_data(rgb).map_err(|e| e.to_string())
-    })
 }
 
 #[cfg(test)]
