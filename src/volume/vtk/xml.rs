@@ -313,34 +313,117 @@ fn split(src: &dyn Bytes, path: &Path) -> Result<(Vec<u8>, Option<Appended>)> {
 /// Reads the image in `src`, decoding the arrays `wanted` names (the others are listed,
 /// with no values).
 pub(crate) fn read(src: &dyn Bytes, path: &Path, wanted: Arrays) -> Result<RawImage> {
-    let file_len = src.size();
     let (head, appended) = split(src, path)?;
-    let head = &head[..];
-    let mut enc = Encoding {
-        big_endian: false,
-        header64: false,
-        compressor: Compressor::None,
-    };
-    let mut version = String::from("?");
-    let mut whole: Option<[i64; 6]> = None;
-    let mut origin = DVec3::ZERO;
-    let mut spacing = DVec3::ONE;
-    let mut direction = DMat3::IDENTITY;
-    let mut pieces = 0usize;
-    let mut piece_extent: Option<[i64; 6]> = None;
-    let mut section: Option<Assoc> = None;
-    let mut active = None;
-    let mut pending: Vec<PendingArray> = Vec::new();
-    let mut open_array: Option<usize> = None;
-    let mut seen_vtkfile = false;
-    let mut closed_image = false;
-    let mut closed_file = false;
+    let parsed = parse_head(&head, appended.is_some(), path)?;
+    let raw_appended = appended.as_ref().is_none_or(|a| a.raw);
+    let mut raw = listing(&parsed, raw_appended);
+    let arrays = ArrayValues::new(src, path, &head, appended, &parsed);
+    for i in wanted.indices(&raw, path)? {
+        let d = match parsed.arrays[i].assoc {
+            Assoc::Point => raw.point_dims(),
+            Assoc::Cell => raw.cell_dims(),
+        };
+        // In u128: a damaged extent's product may not fit a usize.
+        let tuples = d.iter().map(|&n| n as u128).product();
+        raw.arrays[i].data = Some(arrays.decode(&parsed.arrays[i], tuples)?);
+    }
+    Ok(raw)
+}
 
+/// What the XML head declares: how the data is stored, the image's geometry and its arrays
+/// (with where their values are, not yet decoded).
+struct Head {
+    enc: Encoding,
+    version: String,
+    whole: [i64; 6],
+    origin: DVec3,
+    spacing: DVec3,
+    direction: DMat3,
+    active: Option<String>,
+    arrays: Vec<PendingArray>,
+}
+
+/// The `<ImageData>` attributes seen so far (VTK's defaults for the ones not given).
+struct ImageAttrs {
+    whole: Option<[i64; 6]>,
+    origin: DVec3,
+    spacing: DVec3,
+    direction: DMat3,
+}
+
+impl ImageAttrs {
+    /// Takes the attributes `tag` gives.
+    fn read(&mut self, tag: &Tag, path: &Path) -> Result<()> {
+        let we = tag
+            .get("WholeExtent")
+            .ok_or_else(|| Error::input(path, "<ImageData> has no WholeExtent"))?;
+        self.whole = Some(extent(we, "WholeExtent", path)?);
+        if let Some(v) = tag.get("Origin") {
+            self.origin = DVec3::from_array(numbers::<3>(v, "Origin", path)?);
+        }
+        if let Some(v) = tag.get("Spacing") {
+            self.spacing = DVec3::from_array(numbers::<3>(v, "Spacing", path)?);
+        }
+        if let Some(v) = tag.get("Direction") {
+            // Row-major in the file; our columns are the axis directions.
+            let m = numbers::<9>(v, "Direction", path)?;
+            self.direction = DMat3::from_cols_array(&m).transpose();
+        }
+        Ok(())
+    }
+}
+
+/// The state of the scan over the head's tags.
+struct HeadScan {
+    enc: Encoding,
+    version: String,
+    image: ImageAttrs,
+    pieces: usize,
+    piece_extent: Option<[i64; 6]>,
+    /// The `<PointData>` or `<CellData>` section the scan is in.
+    section: Option<Assoc>,
+    active: Option<String>,
+    pending: Vec<PendingArray>,
+    /// The `<DataArray>` whose text runs to the next tag.
+    open_array: Option<usize>,
+    seen_vtkfile: bool,
+    closed_image: bool,
+    closed_file: bool,
+}
+
+/// Scans the tags of the XML `head`: the `<VTKFile>` encoding, the `<ImageData>` geometry,
+/// its one `<Piece>`, and the `<DataArray>`s of its `<PointData>` and `<CellData>` with the
+/// range of `head` their text is in. `appended`: the file has `<AppendedData>` (then the
+/// head may end after `</ImageData>`).
+fn parse_head(head: &[u8], appended: bool, path: &Path) -> Result<Head> {
+    let mut scan = HeadScan {
+        enc: Encoding {
+            big_endian: false,
+            header64: false,
+            compressor: Compressor::None,
+        },
+        version: String::from("?"),
+        image: ImageAttrs {
+            whole: None,
+            origin: DVec3::ZERO,
+            spacing: DVec3::ONE,
+            direction: DMat3::IDENTITY,
+        },
+        pieces: 0,
+        piece_extent: None,
+        section: None,
+        active: None,
+        pending: Vec::new(),
+        open_array: None,
+        seen_vtkfile: false,
+        closed_image: false,
+        closed_file: false,
+    };
     let mut i = 0usize;
     while let Some(lt) = head[i..].iter().position(|&c| c == b'<') {
         let at = i + lt;
-        if let Some(k) = open_array.take() {
-            pending[k].text = (i, at);
+        if let Some(k) = scan.open_array.take() {
+            scan.pending[k].text = (i, at);
         }
         let Some((tag, len)) = parse_tag(&head[at..]) else {
             return Err(Error::input(
@@ -349,83 +432,35 @@ pub(crate) fn read(src: &dyn Bytes, path: &Path, wanted: Arrays) -> Result<RawIm
             ));
         };
         i = at + len;
-        let Some(tag) = tag else { continue };
+        if let Some(tag) = tag {
+            scan.tag(&tag, i, path)?;
+        }
+    }
+    scan.finish(appended, path)
+}
+
+impl HeadScan {
+    /// Takes in `tag`, which ends at `end` in the head.
+    fn tag(&mut self, tag: &Tag, end: usize, path: &Path) -> Result<()> {
         if tag.closing {
             match tag.name {
-                "PointData" | "CellData" => section = None,
-                "ImageData" => closed_image = true,
-                "VTKFile" => closed_file = true,
+                "PointData" | "CellData" => self.section = None,
+                "ImageData" => self.closed_image = true,
+                "VTKFile" => self.closed_file = true,
                 _ => {}
             }
-            continue;
+            return Ok(());
         }
         match tag.name {
             "VTKFile" => {
-                seen_vtkfile = true;
-                let ty = tag.get("type").unwrap_or("");
-                if ty != "ImageData" {
-                    let hint = if ty == "PImageData" {
-                        "parallel .pvti files are not supported: open one of its piece files, or merge them in ParaView"
-                    } else {
-                        "resample it to an image (e.g. ParaView's Resample To Image) and save it as .vti"
-                    };
-                    return Err(Error::input(
-                        path,
-                        format!("this is a {ty} file: only image data (STRUCTURED_POINTS / ImageData) is supported; {hint}"),
-                    ));
-                }
-                version = tag.get("version").unwrap_or("?").to_string();
-                enc.big_endian = match tag.get("byte_order").unwrap_or("LittleEndian") {
-                    "LittleEndian" => false,
-                    "BigEndian" => true,
-                    o => return Err(Error::input(path, format!("unknown byte_order \"{o}\""))),
-                };
-                enc.header64 = match tag.get("header_type").unwrap_or("UInt32") {
-                    "UInt32" => false,
-                    "UInt64" => true,
-                    o => {
-                        return Err(Error::input(
-                            path,
-                            format!("unsupported header_type \"{o}\" (UInt32 or UInt64)"),
-                        ))
-                    }
-                };
-                enc.compressor = match tag.get("compressor").unwrap_or("") {
-                    "" => Compressor::None,
-                    "vtkZLibDataCompressor" => Compressor::Zlib,
-                    "vtkLZ4DataCompressor" => Compressor::Lz4,
-                    "vtkLZMADataCompressor" => Compressor::Lzma,
-                    o => {
-                        return Err(Error::input(
-                            path,
-                            format!(
-                                "unsupported compressor \"{o}\" (zlib, lz4 and lzma are supported)"
-                            ),
-                        ))
-                    }
-                };
+                self.seen_vtkfile = true;
+                (self.version, self.enc) = file_encoding(tag, path)?;
             }
-            "ImageData" => {
-                let we = tag
-                    .get("WholeExtent")
-                    .ok_or_else(|| Error::input(path, "<ImageData> has no WholeExtent"))?;
-                whole = Some(extent(we, "WholeExtent", path)?);
-                if let Some(v) = tag.get("Origin") {
-                    origin = DVec3::from_array(numbers::<3>(v, "Origin", path)?);
-                }
-                if let Some(v) = tag.get("Spacing") {
-                    spacing = DVec3::from_array(numbers::<3>(v, "Spacing", path)?);
-                }
-                if let Some(v) = tag.get("Direction") {
-                    // Row-major in the file; our columns are the axis directions.
-                    let m = numbers::<9>(v, "Direction", path)?;
-                    direction = DMat3::from_cols_array(&m).transpose();
-                }
-            }
+            "ImageData" => self.image.read(tag, path)?,
             "Piece" => {
-                pieces += 1;
+                self.pieces += 1;
                 if let Some(v) = tag.get("Extent") {
-                    piece_extent = Some(extent(v, "Piece Extent", path)?);
+                    self.piece_extent = Some(extent(v, "Piece Extent", path)?);
                 }
             }
             "PointData" | "CellData" => {
@@ -435,175 +470,182 @@ pub(crate) fn read(src: &dyn Bytes, path: &Path, wanted: Arrays) -> Result<RawIm
                     Assoc::Cell
                 };
                 if a == Assoc::Point {
-                    active = tag.get("Scalars").map(str::to_string);
+                    self.active = tag.get("Scalars").map(str::to_string);
                 }
-                section = (!tag.self_closing).then_some(a);
+                self.section = (!tag.self_closing).then_some(a);
             }
             "DataArray" => {
-                let Some(assoc) = section else { continue };
-                let ty = scalar_type(tag.get("type").unwrap_or(""), path)?;
-                let components = match tag.get("NumberOfComponents") {
-                    Some(v) => v
-                        .trim()
-                        .parse::<usize>()
-                        .ok()
-                        .filter(|&n| n >= 1)
-                        .ok_or_else(|| {
-                            Error::input(path, format!("bad NumberOfComponents=\"{v}\""))
-                        })?,
-                    None => 1,
+                let Some(assoc) = self.section else {
+                    return Ok(());
                 };
-                let offset = match tag.get("offset") {
-                    Some(v) => Some(
-                        v.trim()
-                            .parse::<usize>()
-                            .map_err(|_| Error::input(path, format!("bad offset=\"{v}\"")))?,
-                    ),
-                    None => None,
-                };
-                pending.push(PendingArray {
-                    name: tag.get("Name").unwrap_or("").to_string(),
-                    assoc,
-                    ty,
-                    components,
-                    format: tag.get("format").unwrap_or("ascii").to_string(),
-                    offset,
-                    text: (i, i),
-                });
+                self.pending.push(pending_array(tag, assoc, end, path)?);
                 if !tag.self_closing {
-                    open_array = Some(pending.len() - 1);
+                    self.open_array = Some(self.pending.len() - 1);
                 }
             }
             _ => {}
         }
+        Ok(())
     }
-    if !seen_vtkfile {
-        return Err(Error::input(
-            path,
-            "not a VTK XML file: no <VTKFile> element",
-        ));
-    }
-    let complete = if appended.is_some() {
-        closed_image || closed_file
-    } else {
-        closed_file
-    };
-    if !complete {
-        return Err(Error::input(
-            path,
-            "the XML is truncated: the closing </ImageData> or </VTKFile> tag is missing; the file is incomplete",
-        ));
-    }
-    let whole = whole.ok_or_else(|| Error::input(path, "no <ImageData> element"))?;
-    if pieces > 1 {
-        return Err(Error::input(
-            path,
-            format!("the image has {pieces} pieces; only single-piece .vti files are supported"),
-        ));
-    }
-    if let Some(pe) = piece_extent {
-        if pe != whole {
+
+    /// The head scanned, checked to be a whole file of one piece covering the image.
+    fn finish(self, appended: bool, path: &Path) -> Result<Head> {
+        if !self.seen_vtkfile {
             return Err(Error::input(
                 path,
-                format!("the piece extent {pe:?} differs from the WholeExtent {whole:?}; only a piece covering the whole image is supported"),
+                "not a VTK XML file: no <VTKFile> element",
             ));
         }
-    }
-
-    let mut raw = RawImage {
-        format: format!(
-            "VTK XML ImageData {version}, {}, header {}, {}",
-            if enc.big_endian {
-                "BigEndian"
-            } else {
-                "LittleEndian"
-            },
-            if enc.header64 { "UInt64" } else { "UInt32" },
-            match enc.compressor {
-                Compressor::None => "not compressed",
-                Compressor::Zlib => "zlib",
-                Compressor::Lz4 => "lz4",
-                Compressor::Lzma => "lzma",
-            }
-        ),
-        extent: whole,
-        origin,
-        spacing,
-        direction,
-        arrays: Vec::new(),
-        active_scalars: active,
-    };
-
-    let mut offsets: Vec<usize> = pending
-        .iter()
-        .filter(|p| p.format == "appended")
-        .filter_map(|p| p.offset)
-        .collect();
-    offsets.sort_unstable();
-    offsets.dedup();
-    let decode = |p: &PendingArray, tuples: u128| -> Result<VoxelData> {
-        let what = format!("{} array \"{}\"", p.assoc.name(), p.name);
-        let fail = |e: String| Error::input(path, format!("{what}: {e}"));
-        let n128 = tuples * p.components as u128;
-        let bytes128 = n128 * p.ty.size_bytes() as u128;
-        let limit = match (p.format.as_str(), enc.compressor) {
-            ("ascii", _) | (_, Compressor::None) => file_len as u128,
-            _ => file_len as u128 * MAX_COMPRESSION_RATIO as u128,
+        let complete = if appended {
+            self.closed_image || self.closed_file
+        } else {
+            self.closed_file
         };
-        let cmp = if p.format == "ascii" { n128 } else { bytes128 };
-        if cmp > limit {
-            return Err(fail(format!(
-                "the extent {whole:?} claims {n128} values ({bytes128} bytes), impossible for the file size \
-                 ({file_len} bytes); refusing to allocate: the header is wrong or the file is truncated"
-            )));
+        if !complete {
+            return Err(Error::input(
+                path,
+                "the XML is truncated: the closing </ImageData> or </VTKFile> tag is missing; the file is incomplete",
+            ));
         }
-        let n = n128 as usize;
-        match p.format.as_str() {
-            "ascii" => parse_ascii(p.ty, &mut tokens(&head[p.text.0..p.text.1]), n).map_err(fail),
-            "binary" => {
-                let decoded = b64(&head[p.text.0..p.text.1]).map_err(fail)?;
-                values(Region::all(&decoded), enc, p.ty, n).map_err(fail)
+        let whole = self
+            .image
+            .whole
+            .ok_or_else(|| Error::input(path, "no <ImageData> element"))?;
+        let pieces = self.pieces;
+        if pieces > 1 {
+            return Err(Error::input(
+                path,
+                format!(
+                    "the image has {pieces} pieces; only single-piece .vti files are supported"
+                ),
+            ));
+        }
+        if let Some(pe) = self.piece_extent {
+            if pe != whole {
+                return Err(Error::input(
+                    path,
+                    format!("the piece extent {pe:?} differs from the WholeExtent {whole:?}; only a piece covering the whole image is supported"),
+                ));
             }
-            "appended" => {
-                let Some(app) = &appended else {
-                    return Err(Error::input(
-                        path,
-                        format!("{what} is appended but the file has no <AppendedData>"),
-                    ));
-                };
-                let len = app.end - app.start;
-                let off = p.offset.unwrap_or(0) as u64;
-                if off > len {
-                    return Err(fail(format!(
-                        "offset {off} is past the end of the appended data ({len} bytes); the file is truncated"
-                    )));
-                }
-                let end = offsets
-                    .iter()
-                    .map(|&o| o as u64)
-                    .find(|&o| o > off)
-                    .unwrap_or(len)
-                    .min(len);
-                let region = Region {
-                    src,
-                    start: app.start + off,
-                    len: end - off,
-                };
-                if app.raw {
-                    return values(region, enc, p.ty, n).map_err(fail);
-                }
-                let text = region
-                    .read_vec(0, region.len as usize)
-                    .map_err(cannot_read)
-                    .map_err(fail)?;
-                let decoded = b64(&text).map_err(fail)?;
-                values(Region::all(&decoded), enc, p.ty, n).map_err(fail)
-            }
-            other => Err(fail(format!("unknown format=\"{other}\""))),
+        }
+        Ok(Head {
+            enc: self.enc,
+            version: self.version,
+            whole,
+            origin: self.image.origin,
+            spacing: self.image.spacing,
+            direction: self.image.direction,
+            active: self.active,
+            arrays: self.pending,
+        })
+    }
+}
+
+/// The file's version and encoding from its `<VTKFile>` tag; an error for a dataset type
+/// other than ImageData.
+fn file_encoding(tag: &Tag, path: &Path) -> Result<(String, Encoding)> {
+    let ty = tag.get("type").unwrap_or("");
+    if ty != "ImageData" {
+        let hint = if ty == "PImageData" {
+            "parallel .pvti files are not supported: open one of its piece files, or merge them in ParaView"
+        } else {
+            "resample it to an image (e.g. ParaView's Resample To Image) and save it as .vti"
+        };
+        return Err(Error::input(
+            path,
+            format!("this is a {ty} file: only image data (STRUCTURED_POINTS / ImageData) is supported; {hint}"),
+        ));
+    }
+    let version = tag.get("version").unwrap_or("?").to_string();
+    let big_endian = match tag.get("byte_order").unwrap_or("LittleEndian") {
+        "LittleEndian" => false,
+        "BigEndian" => true,
+        o => return Err(Error::input(path, format!("unknown byte_order \"{o}\""))),
+    };
+    let header64 = match tag.get("header_type").unwrap_or("UInt32") {
+        "UInt32" => false,
+        "UInt64" => true,
+        o => {
+            return Err(Error::input(
+                path,
+                format!("unsupported header_type \"{o}\" (UInt32 or UInt64)"),
+            ))
         }
     };
-    let raw_appended = appended.as_ref().is_none_or(|a| a.raw);
-    raw.arrays = pending
+    let compressor = match tag.get("compressor").unwrap_or("") {
+        "" => Compressor::None,
+        "vtkZLibDataCompressor" => Compressor::Zlib,
+        "vtkLZ4DataCompressor" => Compressor::Lz4,
+        "vtkLZMADataCompressor" => Compressor::Lzma,
+        o => {
+            return Err(Error::input(
+                path,
+                format!("unsupported compressor \"{o}\" (zlib, lz4 and lzma are supported)"),
+            ))
+        }
+    };
+    let enc = Encoding {
+        big_endian,
+        header64,
+        compressor,
+    };
+    Ok((version, enc))
+}
+
+/// The array a `<DataArray>` tag in section `assoc` declares, its text starting at `text`
+/// in the head.
+fn pending_array(tag: &Tag, assoc: Assoc, text: usize, path: &Path) -> Result<PendingArray> {
+    let ty = scalar_type(tag.get("type").unwrap_or(""), path)?;
+    let components = match tag.get("NumberOfComponents") {
+        Some(v) => v
+            .trim()
+            .parse::<usize>()
+            .ok()
+            .filter(|&n| n >= 1)
+            .ok_or_else(|| Error::input(path, format!("bad NumberOfComponents=\"{v}\"")))?,
+        None => 1,
+    };
+    let offset = match tag.get("offset") {
+        Some(v) => Some(
+            v.trim()
+                .parse::<usize>()
+                .map_err(|_| Error::input(path, format!("bad offset=\"{v}\"")))?,
+        ),
+        None => None,
+    };
+    Ok(PendingArray {
+        name: tag.get("Name").unwrap_or("").to_string(),
+        assoc,
+        ty,
+        components,
+        format: tag.get("format").unwrap_or("ascii").to_string(),
+        offset,
+        text: (text, text),
+    })
+}
+
+/// The image the head describes, its arrays listed without values. `raw_appended`: the
+/// appended data (if any) is raw, not base64.
+fn listing(h: &Head, raw_appended: bool) -> RawImage {
+    let enc = h.enc;
+    let format = format!(
+        "VTK XML ImageData {}, {}, header {}, {}",
+        h.version,
+        if enc.big_endian {
+            "BigEndian"
+        } else {
+            "LittleEndian"
+        },
+        if enc.header64 { "UInt64" } else { "UInt32" },
+        match enc.compressor {
+            Compressor::None => "not compressed",
+            Compressor::Zlib => "zlib",
+            Compressor::Lz4 => "lz4",
+            Compressor::Lzma => "lzma",
+        }
+    );
+    let arrays = h
+        .arrays
         .iter()
         .map(|p| RawArray {
             name: p.name.clone(),
@@ -621,16 +663,139 @@ pub(crate) fn read(src: &dyn Bytes, path: &Path, wanted: Arrays) -> Result<RawIm
             },
         })
         .collect();
-    for i in wanted.indices(&raw, path)? {
-        let d = match pending[i].assoc {
-            Assoc::Point => raw.point_dims(),
-            Assoc::Cell => raw.cell_dims(),
-        };
-        // In u128: a damaged extent's product may not fit a usize.
-        let tuples = d.iter().map(|&n| n as u128).product();
-        raw.arrays[i].data = Some(decode(&pending[i], tuples)?);
+    RawImage {
+        format,
+        extent: h.whole,
+        origin: h.origin,
+        spacing: h.spacing,
+        direction: h.direction,
+        arrays,
+        active_scalars: h.active.clone(),
     }
-    Ok(raw)
+}
+
+/// Where the values of the head's arrays are, and how they are stored.
+struct ArrayValues<'a> {
+    src: &'a dyn Bytes,
+    path: &'a Path,
+    head: &'a [u8],
+    appended: Option<Appended>,
+    /// The offsets of the appended arrays, sorted and without repeats: each one's data
+    /// ends where the next begins.
+    offsets: Vec<usize>,
+    enc: Encoding,
+    whole: [i64; 6],
+}
+
+impl<'a> ArrayValues<'a> {
+    fn new(
+        src: &'a dyn Bytes,
+        path: &'a Path,
+        head: &'a [u8],
+        appended: Option<Appended>,
+        parsed: &Head,
+    ) -> Self {
+        let mut offsets: Vec<usize> = parsed
+            .arrays
+            .iter()
+            .filter(|p| p.format == "appended")
+            .filter_map(|p| p.offset)
+            .collect();
+        offsets.sort_unstable();
+        offsets.dedup();
+        ArrayValues {
+            src,
+            path,
+            head,
+            appended,
+            offsets,
+            enc: parsed.enc,
+            whole: parsed.whole,
+        }
+    }
+
+    /// The values of array `p`, `tuples` tuples of them.
+    fn decode(&self, p: &PendingArray, tuples: u128) -> Result<VoxelData> {
+        let what = format!("{} array \"{}\"", p.assoc.name(), p.name);
+        let fail = |e: String| Error::input(self.path, format!("{what}: {e}"));
+        let n = self.count(p, tuples).map_err(fail)?;
+        let text = &self.head[p.text.0..p.text.1];
+        match p.format.as_str() {
+            "ascii" => parse_ascii(p.ty, &mut tokens(text), n).map_err(fail),
+            "binary" => {
+                let decoded = b64(text).map_err(fail)?;
+                values(Region::all(&decoded), self.enc, p.ty, n).map_err(fail)
+            }
+            "appended" => {
+                let Some(app) = &self.appended else {
+                    return Err(Error::input(
+                        self.path,
+                        format!("{what} is appended but the file has no <AppendedData>"),
+                    ));
+                };
+                self.appended_values(app, p, n).map_err(fail)
+            }
+            other => Err(fail(format!("unknown format=\"{other}\""))),
+        }
+    }
+
+    /// How many values array `p` of `tuples` tuples holds, refused when the file is too
+    /// small to hold them (even compressed) before anything is allocated.
+    fn count(&self, p: &PendingArray, tuples: u128) -> std::result::Result<usize, String> {
+        let file_len = self.src.size();
+        let n128 = tuples * p.components as u128;
+        let bytes128 = n128 * p.ty.size_bytes() as u128;
+        let limit = match (p.format.as_str(), self.enc.compressor) {
+            ("ascii", _) | (_, Compressor::None) => file_len as u128,
+            _ => file_len as u128 * MAX_COMPRESSION_RATIO as u128,
+        };
+        let cmp = if p.format == "ascii" { n128 } else { bytes128 };
+        if cmp > limit {
+            let whole = self.whole;
+            return Err(format!(
+                "the extent {whole:?} claims {n128} values ({bytes128} bytes), impossible for the file size \
+                 ({file_len} bytes); refusing to allocate: the header is wrong or the file is truncated"
+            ));
+        }
+        Ok(n128 as usize)
+    }
+
+    /// The `n` values of appended array `p`: its data block runs from its offset to the
+    /// next array's (or the end of the appended data).
+    fn appended_values(
+        &self,
+        app: &Appended,
+        p: &PendingArray,
+        n: usize,
+    ) -> std::result::Result<VoxelData, String> {
+        let len = app.end - app.start;
+        let off = p.offset.unwrap_or(0) as u64;
+        if off > len {
+            return Err(format!(
+                "offset {off} is past the end of the appended data ({len} bytes); the file is truncated"
+            ));
+        }
+        let end = self
+            .offsets
+            .iter()
+            .map(|&o| o as u64)
+            .find(|&o| o > off)
+            .unwrap_or(len)
+            .min(len);
+        let region = Region {
+            src: self.src,
+            start: app.start + off,
+            len: end - off,
+        };
+        if app.raw {
+            return values(region, self.enc, p.ty, n);
+        }
+        let text = region
+            .read_vec(0, region.len as usize)
+            .map_err(cannot_read)?;
+        let decoded = b64(&text)?;
+        values(Region::all(&decoded), self.enc, p.ty, n)
+    }
 }
 
 fn comp_suffix(c: Compressor) -> &'static str {
@@ -773,7 +938,21 @@ fn unpack(b: Region, enc: Encoding, out: &mut [u8]) -> std::result::Result<(), S
             b.len.saturating_sub(pos)
         ));
     }
-    let block = block as usize;
+    inflate_blocks(b, enc.compressor, pos, block as usize, sizes, out)
+}
+
+/// Decompresses the blocks of sizes `sizes` that follow each other from `pos` in `b`, each
+/// into its part of `out` (`block` bytes, the last one the rest), in parallel; the error
+/// is the first damaged block's.
+fn inflate_blocks(
+    b: Region,
+    compressor: Compressor,
+    pos: u64,
+    block: usize,
+    sizes: &[u64],
+    out: &mut [u8],
+) -> std::result::Result<(), String> {
+    let nblocks = sizes.len();
     // Each block's place in the file and its part of the output (the last one to the end),
     // cut up front so that the blocks are read and decompressed in parallel into disjoint
     // slices, with only the blocks in flight in memory.
@@ -794,31 +973,55 @@ fn unpack(b: Region, enc: Encoding, out: &mut [u8]) -> std::result::Result<(), S
     // Every block's outcome, so that the error reported is the first damaged block's.
     let outcomes: Vec<std::result::Result<(), String>> = jobs
         .into_par_iter()
-        .map(|(k, at, cs, dst)| {
+        .map_init(libdeflater::Decompressor::new, |zlib, (k, at, cs, dst)| {
             let input = &b.read_vec(at, cs).map_err(cannot_read)?[..];
-            match enc.compressor {
-                Compressor::Zlib => flate2::read::ZlibDecoder::new(input)
-                    .read_exact(dst)
-                    .map_err(|e| format!("zlib block {k} is damaged or truncated ({e})"))?,
-                Compressor::Lzma => xz2::read::XzDecoder::new(input)
-                    .read_exact(dst)
-                    .map_err(|e| format!("lzma block {k} is damaged or truncated ({e})"))?,
-                Compressor::Lz4 => {
-                    let got = lz4_flex::block::decompress_into(input, dst)
-                        .map_err(|e| format!("lz4 block {k} is damaged or truncated ({e})"))?;
-                    if got != dst.len() {
-                        return Err(format!(
-                            "lz4 block {k} gave {got} bytes, {} expected",
-                            dst.len()
-                        ));
-                    }
-                }
-                Compressor::None => unreachable!(),
-            }
-            Ok(())
+            inflate(compressor, zlib, k, input, dst)
         })
         .collect();
     outcomes.into_iter().collect()
+}
+
+/// Decompresses block `k`, `input`, into exactly `dst`: an error when the block is damaged
+/// or does not hold exactly `dst.len()` bytes (read through `zlib` for zlib).
+fn inflate(
+    compressor: Compressor,
+    zlib: &mut libdeflater::Decompressor,
+    k: usize,
+    input: &[u8],
+    dst: &mut [u8],
+) -> std::result::Result<(), String> {
+    let (name, got) = match compressor {
+        Compressor::Zlib => {
+            let got = zlib.zlib_decompress(input, dst).map_err(|e| match e {
+                libdeflater::DecompressionError::InsufficientSpace => format!(
+                    "zlib block {k} holds more than the {} bytes the header declares; the file is inconsistent",
+                    dst.len()
+                ),
+                libdeflater::DecompressionError::BadData => {
+                    format!("zlib block {k} is damaged or truncated (not a valid zlib stream)")
+                }
+            })?;
+            ("zlib", got)
+        }
+        Compressor::Lz4 => {
+            let got = lz4_flex::block::decompress_into(input, dst)
+                .map_err(|e| format!("lz4 block {k} is damaged or truncated ({e})"))?;
+            ("lz4", got)
+        }
+        Compressor::Lzma => {
+            return liblzma::read::XzDecoder::new(input)
+                .read_exact(dst)
+                .map_err(|e| format!("lzma block {k} is damaged or truncated ({e})"));
+        }
+        Compressor::None => unreachable!(),
+    };
+    if got != dst.len() {
+        return Err(format!(
+            "{name} block {k} gave {got} bytes, {} expected",
+            dst.len()
+        ));
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -893,38 +1096,40 @@ mod tests {
             .contains("truncated"));
     }
 
+    const ZLIB: Encoding = Encoding {
+        big_endian: false,
+        header64: false,
+        compressor: Compressor::Zlib,
+    };
+
+    fn zlib(data: &[u8]) -> Vec<u8> {
+        let mut z = libdeflater::Compressor::new(Default::default());
+        super::super::write::zlib(&mut z, data).unwrap()
+    }
+
+    /// A compressed data block (UInt32 header): `blocks` stand for `block`-byte parts of the
+    /// data, the last one `last` bytes (0: a whole block).
+    fn pack(blocks: &[Vec<u8>], block: usize, last: usize) -> Vec<u8> {
+        let mut b = Vec::new();
+        for v in [blocks.len(), block, last] {
+            b.extend_from_slice(&(v as u32).to_le_bytes());
+        }
+        for z in blocks {
+            b.extend_from_slice(&(z.len() as u32).to_le_bytes());
+        }
+        blocks.iter().for_each(|z| b.extend_from_slice(z));
+        b
+    }
+
     /// Many zlib blocks (decompressed in parallel) give the data back in order, and the
     /// error for damaged blocks names the first of them.
     #[test]
     fn blocks_decompress_in_order_and_report_the_first_damage() {
-        use std::io::Write;
-        let enc = Encoding {
-            big_endian: false,
-            header64: false,
-            compressor: Compressor::Zlib,
-        };
+        let enc = ZLIB;
         let data: Vec<u8> = (0..1000u32).map(|i| (i * 37 % 251) as u8).collect();
         let block = 64;
-        let blocks: Vec<Vec<u8>> = data
-            .chunks(block)
-            .map(|c| {
-                let mut z = flate2::write::ZlibEncoder::new(Vec::new(), Default::default());
-                z.write_all(c).unwrap();
-                z.finish().unwrap()
-            })
-            .collect();
-        let pack = |blocks: &[Vec<u8>]| {
-            let last = (data.len() % block) as u32;
-            let mut b = Vec::new();
-            for v in [blocks.len() as u32, block as u32, last] {
-                b.extend_from_slice(&v.to_le_bytes());
-            }
-            for z in blocks {
-                b.extend_from_slice(&(z.len() as u32).to_le_bytes());
-            }
-            blocks.iter().for_each(|z| b.extend_from_slice(z));
-            b
-        };
+        let blocks: Vec<Vec<u8>> = data.chunks(block).map(zlib).collect();
+        let pack = |blocks: &[Vec<u8>]| pack(blocks, block, data.len() % block);
         assert_eq!(blocks.len(), 16);
         let mut out = vec![0u8; data.len()];
         unpack(Region::all(&pack(&blocks)), enc, &mut out).unwrap();
@@ -935,5 +1140,65 @@ mod tests {
         }
         let e = unpack(Region::all(&pack(&damaged)), enc, &mut out).unwrap_err();
         assert!(e.contains("zlib block 5 "), "{e}");
+    }
+
+    /// A zlib block that inflates to fewer or more bytes than the header gives it is an
+    /// error, not a short or cut-off block.
+    #[test]
+    fn a_zlib_block_of_the_wrong_size_is_an_error() {
+        let data: Vec<u8> = (0..100u8).collect();
+        let mut out = vec![0u8; 100];
+        // Two blocks of 50 bytes declared; the second holds 49, then 51.
+        for (second, says) in [
+            (&data[50..99], "zlib block 1 gave 49 bytes, 50 expected"),
+            (&data[49..], "zlib block 1 holds more than the 50 bytes"),
+        ] {
+            let blocks = [zlib(&data[..50]), zlib(second)];
+            let e = unpack(Region::all(&pack(&blocks, 50, 50)), ZLIB, &mut out).unwrap_err();
+            assert!(e.contains(says), "{e}");
+        }
+        let blocks = [zlib(&data[..50]), zlib(&data[50..])];
+        unpack(Region::all(&pack(&blocks, 50, 50)), ZLIB, &mut out).unwrap();
+        assert_eq!(out, data);
+    }
+
+    /// A damaged zlib block in a whole file: an input error naming the file, the array and
+    /// the block, for every byte of the stream that is flipped.
+    #[test]
+    fn a_corrupt_zlib_block_names_the_file_and_the_array() {
+        let values: Vec<u8> = (0..4 * 3 * 2u32)
+            .flat_map(|v| (v as f32).to_le_bytes())
+            .collect();
+        let z = zlib(&values);
+        let file = |block: &[u8]| {
+            let mut f = br#"<VTKFile type="ImageData" version="1.0" byte_order="LittleEndian" compressor="vtkZLibDataCompressor">
+ <ImageData WholeExtent="0 3 0 2 0 1" Origin="0 0 0" Spacing="1 1 1">
+  <Piece><PointData><DataArray type="Float32" Name="rho" format="appended" offset="0"/>
+  </PointData></Piece>
+ </ImageData>
+ <AppendedData encoding="raw">_"#
+                .to_vec();
+            f.extend_from_slice(&pack(&[block.to_vec()], values.len(), 0));
+            f.extend_from_slice(b"\n </AppendedData>\n</VTKFile>\n");
+            f
+        };
+        let path = Path::new("corrupt.vti");
+        let good = read(&file(&z), path, Arrays::All).unwrap();
+        let Some(VoxelData::F32(v)) = &good.arrays[0].data else {
+            panic!()
+        };
+        assert_eq!(v[23], 23.0);
+        for k in 0..z.len() {
+            let mut bad = z.clone();
+            bad[k] ^= 0x55;
+            let e = read(&file(&bad), path, Arrays::All).unwrap_err();
+            assert_eq!(e.kind, crate::error::ErrorKind::Input);
+            assert!(
+                e.message.contains("corrupt.vti")
+                    && e.message.contains("point array \"rho\": zlib block 0 "),
+                "byte {k}: {}",
+                e.message
+            );
+        }
     }
 }
