@@ -93,8 +93,8 @@ fn scene_tables() -> Vec<(&'static str, BTreeSet<String>)> {
     vec![
         ("output", keys_of::<OutputSection>()),
         ("camera", keys_of::<CameraSection>()),
-        ("camera.orbit", keys_of::<volbatch::anim::OrbitSection>()),
-        ("camera.path", keys_of::<volbatch::anim::PathSection>()),
+        ("camera.orbit", keys_of::<volbatch::scene::OrbitSection>()),
+        ("camera.path", keys_of::<volbatch::scene::PathSection>()),
         ("volume", keys_of::<VolumeSection>()),
         ("volume.gaussian", keys_of::<GaussianParams>()),
         ("volume.sphere", keys_of::<SphereParams>()),
@@ -114,7 +114,7 @@ fn scene_tables() -> Vec<(&'static str, BTreeSet<String>)> {
         ("slice", keys_of::<SliceSection>()),
         ("slice.contours", keys_of::<ContourSection>()),
         ("isosurface", keys_of::<IsosurfaceSection>()),
-        ("track", keys_of::<volbatch::anim::track::TrackSection>()),
+        ("track", keys_of::<volbatch::scene::TrackSection>()),
     ]
 }
 
@@ -189,7 +189,11 @@ fn anchors(text: &str) -> BTreeSet<String> {
         if let Some(h) = heading(line) {
             let a = anchor(h.1);
             let n = seen.entry(a.clone()).or_insert(0);
-            out.insert(if *n == 0 { a.clone() } else { format!("{a}-{n}") });
+            out.insert(if *n == 0 {
+                a.clone()
+            } else {
+                format!("{a}-{n}")
+            });
             *n += 1;
         }
     }
@@ -334,7 +338,9 @@ fn documented_keys(text: &str) -> BTreeMap<String, BTreeSet<String>> {
             continue; // not a key table (e.g. an equivalents table)
         };
         for key in code_spans(key_cell) {
-            out.entry(table.clone()).or_default().insert(key.to_string());
+            out.entry(table.clone())
+                .or_default()
+                .insert(key.to_string());
         }
     }
     out
@@ -476,7 +482,8 @@ fn narration(line: &str) -> Option<String> {
     let lower = text.to_lowercase();
     if let Some(i) = lower.find(" was ") {
         let rest = &lower[i + 5..];
-        if rest.starts_with(|c: char| c.is_ascii_digit()) && rest[..rest.len().min(60)].contains(" now ")
+        if rest.starts_with(|c: char| c.is_ascii_digit())
+            && rest[..rest.len().min(60)].contains(" now ")
         {
             return Some("a \"was X, now Y\" figure".into());
         }
@@ -521,7 +528,11 @@ fn narration_is_recognised() {
         "0x7fff and 0xff",
         "opacity 1e-3 to 2e4",
     ] {
-        assert!(narration(good).is_none(), "false alarm: {good}: {:?}", narration(good));
+        assert!(
+            narration(good).is_none(),
+            "false alarm: {good}: {:?}",
+            narration(good)
+        );
     }
 }
 
@@ -541,11 +552,6 @@ fn pages_describe_the_product_not_its_development() {
         problems.join("\n")
     );
 }
-
-/// Pages the docs link to that are being written elsewhere: a link to one of them passes
-/// while it does not exist yet. docs/design.md comes with the restructuring of src/ into
-/// layers; remove it from here when it is in the repository.
-const PENDING: &[&str] = &["docs/design.md"];
 
 #[test]
 fn links_point_at_files_and_headings_inside_the_repository() {
@@ -577,13 +583,12 @@ fn links_point_at_files_and_headings_inside_the_repository() {
                     continue;
                 }
                 if !path.exists() {
-                    if !PENDING.iter().any(|p| root.join(p) == path) {
-                        problems.push(format!("{at}: no such file"));
-                    }
+                    problems.push(format!("{at}: no such file"));
                     continue;
                 }
                 if let Some(a) = fragment {
-                    if path.extension().is_some_and(|e| e == "md") && !anchors(&read(&path)).contains(a)
+                    if path.extension().is_some_and(|e| e == "md")
+                        && !anchors(&read(&path)).contains(a)
                     {
                         problems.push(format!("{at}: no heading #{a} in {}", rel(&path)));
                     }
@@ -598,7 +603,14 @@ fn links_point_at_files_and_headings_inside_the_repository() {
 /// `{a,b}` group expanded; paths with placeholders (`<scene>`, `*`, `#`) are left out.
 fn named_paths(line: &str) -> Vec<String> {
     const ROOTS: [&str; 8] = [
-        "src/", "scripts/", "tests/", "benches/", "docs/", "scenes/", "reference/", ".ci/",
+        "src/",
+        "scripts/",
+        "tests/",
+        "benches/",
+        "docs/",
+        "scenes/",
+        "reference/",
+        ".ci/",
     ];
     let mut out = Vec::new();
     for span in code_spans(line) {
@@ -667,7 +679,7 @@ fn render_frames(dir: &Path, scene: &str, frames: &str) -> Vec<String> {
         "--no-manifest",
     ]);
     assert_eq!(code, 0, "{scene}: {stderr}");
-    volbatch::job::farm::parse_frames(frames)
+    volbatch::anim::frames::parse_frames(frames)
         .unwrap()
         .iter()
         .map(|f| {
@@ -693,7 +705,10 @@ fn readme_figures_are_what_make_figures_renders() {
         "single-scattering",
         "single-scattering-unshadowed",
     ];
-    assert!(script.contains(&models.join(" ")), "scripts/make_figures renders other models");
+    assert!(
+        script.contains(&models.join(" ")),
+        "scripts/make_figures renders other models"
+    );
     figures.push((
         "models.png",
         models
@@ -702,7 +717,10 @@ fn readme_figures_are_what_make_figures_renders() {
             .collect(),
     ));
     assert!(script.contains("frame.000{0,2,4,6}.exr"));
-    figures.push(("quickstart.png", render_frames(&dir, "quickstart", "0,2,4,6")));
+    figures.push((
+        "quickstart.png",
+        render_frames(&dir, "quickstart", "0,2,4,6"),
+    ));
     let views = ["slice", "isosurface", "volume", "clipped"];
     assert!(script.contains("views=(slice isosurface volume clipped)"));
     let mut fields = vec!["builtin"];
