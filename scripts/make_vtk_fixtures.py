@@ -366,8 +366,8 @@ def make_bad():
         + " ".join("1" for _ in range(NP - 5)) + "\n", "truncated")
     bad("bad_huge_legacy.vtk",
         b"# vtk DataFile Version 3.0\nhuge\nBINARY\nDATASET STRUCTURED_POINTS\n"
-        b"DIMENSIONS 100000 100000 100000\nSPACING 1 1 1\nORIGIN 0 0 0\n"
-        b"POINT_DATA 1000000000000000\nSCALARS s unsigned_char\nLOOKUP_TABLE default\n"
+        b"DIMENSIONS 10000 10000 1000\nSPACING 1 1 1\nORIGIN 0 0 0\n"
+        b"POINT_DATA 100000000000\nSCALARS s unsigned_char\nLOOKUP_TABLE default\n"
         + bytes(range(64)) + b"\n", "file size")
     text = good_vti.decode("latin-1")
     huge = text.replace('WholeExtent="0 3 0 2 0 4"', 'WholeExtent="0 99999 0 99999 0 99999"')

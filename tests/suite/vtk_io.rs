@@ -511,6 +511,43 @@ fn bad_files_give_clear_input_errors() {
     assert_eq!(e.kind, ErrorKind::Input);
 }
 
+/// Headers whose sizes overflow 64-bit arithmetic, or ask for more memory than there is,
+/// are refused before anything is allocated, by `info` (which reads the arrays) as by a
+/// render.
+#[test]
+fn sizes_from_a_header_are_checked_before_allocation() {
+    let fuzz = crate::common::repo().join("tests/fixtures/fuzz");
+    let huge = fuzz.join("legacy_dimensions_overflow.vtk");
+    let huge = huge.to_str().unwrap();
+    for args in [
+        vec!["info", huge],
+        vec!["convert", huge, "/tmp/volbatch-never.vti"],
+    ] {
+        let (code, _, stderr) = crate::common::volbatch(&args);
+        assert_eq!(code, 3, "{args:?}: {stderr}");
+        assert!(
+            stderr.contains("legacy_dimensions_overflow.vtk")
+                && stderr.contains("give 55340232246898458627 points, more than the 2^40"),
+            "{stderr}"
+        );
+    }
+    // A valid file, with less memory allowed than its values take: the error has both figures.
+    let (dir, _) = fixtures();
+    let file = dir.join("xml_ascii.vti");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_volbatch"))
+        .args(["info", file.to_str().unwrap()])
+        .env("VOLBATCH_MEMORY_LIMIT", "100")
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{stderr}");
+    assert!(
+        stderr.contains("xml_ascii.vti")
+            && stderr.contains("of memory, and VOLBATCH_MEMORY_LIMIT leaves 100 bytes"),
+        "{stderr}"
+    );
+}
+
 #[test]
 fn every_truncation_of_a_file_errors_without_panicking() {
     let (dir, _) = fixtures();

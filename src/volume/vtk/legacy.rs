@@ -149,6 +149,8 @@ impl<'a> Cursor<'a> {
     /// Reads `n` values of `ty` starting at the current position.
     fn values(&mut self, ty: ScalarType, n: usize, what: &str, path: &Path) -> Result<VoxelData> {
         let need = self.check(ty, n, what, path)?;
+        crate::memory::check(n as u128 * ty.size_bytes() as u128, what)
+            .map_err(|m| Error::input(path, m))?;
         if self.binary {
             let src = self.src;
             let data = decode_into(ty, n, true, |dst| src.read_at(self.pos, dst))
@@ -410,6 +412,17 @@ fn parse(src: &dyn Bytes, path: &Path, decode: Decode) -> Result<RawImage> {
                     return Err(Error::input(
                         path,
                         format!("DIMENSIONS {d:?} contain a zero"),
+                    ));
+                }
+                let points: u128 = d.iter().map(|&n| n as u128).product();
+                if points > crate::volume::MAX_POINTS as u128 {
+                    return Err(Error::input(
+                        path,
+                        format!(
+                            "DIMENSIONS {} {} {} give {points} points, more than the 2^40 a \
+                             volume may have: the header is wrong",
+                            d[0], d[1], d[2]
+                        ),
                     ));
                 }
                 dims = Some(d);

@@ -757,6 +757,13 @@ impl<'a> ArrayValues<'a> {
                  ({file_len} bytes); refusing to allocate: the header is wrong or the file is truncated"
             ));
         }
+        if tuples > crate::volume::MAX_POINTS as u128 {
+            return Err(format!(
+                "the extent {:?} gives {tuples} points, more than the 2^40 a volume may have",
+                self.whole
+            ));
+        }
+        crate::memory::check(bytes128, "the array's values")?;
         Ok(n128 as usize)
     }
 
