@@ -136,3 +136,40 @@ fn frames_outside_the_scene_range_are_rendered_with_a_warning() {
     let (_, _, quiet) = volbatch(&["scenes/quickstart.toml", "--frames", "2-5", "--dry-run"]);
     assert!(!quiet.contains("warning"), "{quiet}");
 }
+
+/// Sizes that would not fit are refused before they are allocated, with both figures: a
+/// frame's pixels and a procedural grid, under a memory limit.
+#[test]
+fn frames_and_grids_that_cannot_fit_are_refused_before_allocation() {
+    let dir = scratch("cli-memory");
+    let scene = |size: &str, grid: &str| {
+        format!(
+            "[output]\npath = \"f.####.exr\"\n{size}\n[camera]\nposition = [0.0, -5.0, 0.0]\n\
+             up = [0.0, 0.0, 1.0]\n[volume.sphere]\n{grid}\n[transfer]\n\
+             color = [[0.0, 1.0, 1.0, 1.0]]\nopacity = [[0.0, 0.5]]\n"
+        )
+    };
+    for (name, text, want) in [
+        (
+            "image",
+            scene("width = 65536\nheight = 65536", ""),
+            "a 65536x65536 frame needs 256.0 GiB of memory, and VOLBATCH_MEMORY_LIMIT leaves 1.0 GiB",
+        ),
+        (
+            "grid",
+            scene("width = 64\nheight = 64", "[volume.grid]\ndimensions = [2000, 2000, 500]"),
+            "the [2000, 2000, 500] float32 grid needs 7.5 GiB of memory",
+        ),
+    ] {
+        let path = dir.join(format!("{name}.toml"));
+        std::fs::write(&path, text).unwrap();
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_volbatch"))
+            .args(["render", path.to_str().unwrap(), "-q"])
+            .env("VOLBATCH_MEMORY_LIMIT", "1G")
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{name}: {stderr}");
+        assert!(stderr.contains(want), "{name}: {stderr}");
+    }
+}
