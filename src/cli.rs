@@ -54,9 +54,9 @@ pub enum Command {
     /// and arrays.
     Info {
         file: PathBuf,
-        /// Read the file in a child process, so that a corrupt file that crashes the reader
-        /// (OpenVDB's decompressor can abort) ends in an error, not a crash (docs/vdb.md).
-        #[arg(long)]
+        /// No effect: .vdb files are always validated and read by OpenVDB in a child process
+        /// (docs/vdb.md); kept so that old command lines work.
+        #[arg(long, hide = true)]
         isolate: bool,
     },
     /// Convert a volume: IN (.vtk, .vti or .vdb) -> OUT (.vdb float grid, or .vti).
@@ -64,6 +64,16 @@ pub enum Command {
     /// Time a fixed set of generated scenes (and VTK's fixed-point mapper with --vtk);
     /// prints the table of docs/performance.md.
     Bench(BenchArgs),
+    /// Internal: the child process that reads a .vdb file with OpenVDB and writes the
+    /// result to stdout in volbatch's pipe format (docs/vdb.md).
+    #[command(name = "__vdb-load", hide = true)]
+    VdbLoad {
+        file: PathBuf,
+        #[arg(long)]
+        grid: Option<String>,
+        #[arg(long)]
+        list: bool,
+    },
 }
 
 /// `volbatch bench [--quick] [--vtk]` (see [`crate::tools::bench`], docs/performance.md).
@@ -102,8 +112,8 @@ pub struct ConvertArgs {
     /// regions within it become tiles (0 keeps every value but exact zeros).
     #[arg(long, default_value_t = 0.0)]
     pub tolerance: f32,
-    /// Read the input in a child process (see `info --isolate`).
-    #[arg(long)]
+    /// No effect (see `info --isolate`); kept so that old command lines work.
+    #[arg(long, hide = true)]
     pub isolate: bool,
 }
 
@@ -232,6 +242,7 @@ const SUBCOMMANDS: &[&str] = &[
     "converge",
     "bench",
     "help",
+    "__vdb-load",
 ];
 
 /// Inserts the implicit `render` when the first argument is a scene file.
@@ -256,6 +267,8 @@ pub fn with_implicit_render(mut args: Vec<OsString>) -> Vec<OsString> {
 /// Runs a parsed command; `Ok` carries the process exit code (non-zero only for `diff`'s
 /// warn / fail / size-mismatch / file-error outcomes).
 pub fn run(cli: Cli) -> Result<u8> {
+    // OpenVDB reads .vdb files in a child process (VOLBATCH_VDB_IN_PROCESS=1: in this one).
+    crate::volume::vdb::use_child_reader();
     match cli.command {
         Command::Render(args) => render(args).map(|()| 0),
         Command::PixelHash { files } => {
@@ -278,10 +291,7 @@ pub fn run(cli: Cli) -> Result<u8> {
             let inputs: Vec<&std::path::Path> = inputs.iter().map(PathBuf::as_path).collect();
             crate::tools::png::contact_sheet(&inputs, &output, exposure, 4).map(|()| 0)
         }
-        Command::Info { file, isolate } => {
-            if isolate {
-                return isolated(&file);
-            }
+        Command::Info { file, isolate: _ } => {
             let text = if crate::volume::vdb::is_vdb_path(&file) {
                 crate::volume::vdb::describe(&file)?
             } else {
@@ -301,39 +311,11 @@ pub fn run(cli: Cli) -> Result<u8> {
             print!("{}", crate::tools::bench::run(&opts)?);
             Ok(0)
         }
-        Command::Convert(args) => {
-            if args.isolate {
-                return isolated(&args.input);
-            }
-            convert(&args).map(|()| 0)
+        Command::Convert(args) => convert(&args).map(|()| 0),
+        Command::VdbLoad { file, grid, list } => {
+            crate::volume::vdb::serve_child(&file, grid.as_deref(), list).map(|()| 0)
         }
     }
-}
-
-/// Runs this command again without `--isolate` in a child process; a child killed by a
-/// signal (a crash inside a C++ reader) becomes an input error naming `input`.
-fn isolated(input: &std::path::Path) -> Result<u8> {
-    let exe = std::env::current_exe()
-        .map_err(|e| Error::usage(format!("--isolate: cannot find this executable: {e}")))?;
-    let args: Vec<OsString> = std::env::args_os()
-        .skip(1)
-        .filter(|a| a != "--isolate")
-        .collect();
-    let status = std::process::Command::new(exe)
-        .args(&args)
-        .status()
-        .map_err(|e| Error::usage(format!("--isolate: cannot start a child process: {e}")))?;
-    if let Some(code) = status.code() {
-        return Ok(code.clamp(0, 255) as u8);
-    }
-    use std::os::unix::process::ExitStatusExt;
-    Err(Error::input(
-        input,
-        format!(
-            "the reader crashed (signal {}) on this file; it is probably corrupt",
-            status.signal().unwrap_or(0)
-        ),
-    ))
 }
 
 /// `volbatch convert IN OUT`.

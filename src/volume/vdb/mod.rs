@@ -17,15 +17,20 @@
 //!   with shear, or a non-linear (frustum) map, is an error: `Geometry.direction` is
 //!   orthonormal, and silently dropping the shear would put the data in the wrong place.
 
-use super::bytes::{cannot_read, Bytes, FileBytes};
-#[cfg(feature = "openvdb")]
-use super::sparse::SparseBuilder;
-use super::sparse::SparseVolume;
+use super::bytes::{cannot_read, FileBytes};
+use super::sparse::{SparseBuilder, SparseVolume};
 use super::{Geometry, Volume};
 use crate::error::{Error, Result};
 use glam::{DMat3, DVec3};
 use std::fmt::Write as _;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::sync::RwLock;
+
+pub mod check;
+#[cfg(feature = "openvdb")]
+mod child;
+#[cfg(feature = "openvdb")]
+mod native;
 
 /// The grid read when the scene names none (if present and scalar).
 pub const DEFAULT_GRID: &str = "density";
@@ -266,11 +271,73 @@ pub fn format_grids(path: &Path, grids: &[GridInfo]) -> String {
     s
 }
 
-/// Lists the grids of a file without reading voxels.
+/// Where OpenVDB runs when a file is read (the validator, [`check::check`], always runs
+/// first, in this process).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Reader {
+    /// In this process: for the library (tests, benches) and, in the CLI, only with
+    /// `VOLBATCH_VDB_IN_PROCESS=1` (files you trust).
+    InProcess,
+    /// In a child process running this executable (`volbatch __vdb-load`), whose answer
+    /// comes back through a pipe and is checked; a crash of the child is an input error.
+    Child(PathBuf),
+}
+
+/// The environment variable that makes the CLI read .vdb files in-process (`1`).
+pub const IN_PROCESS_ENV: &str = "VOLBATCH_VDB_IN_PROCESS";
+
+static READER: RwLock<Reader> = RwLock::new(Reader::InProcess);
+
+/// Sets where OpenVDB runs for every later read in this process.
+pub fn set_reader(reader: Reader) {
+    *READER.write().unwrap_or_else(|e| e.into_inner()) = reader;
+}
+
+/// Where OpenVDB runs (see [`Reader`]).
+pub fn reader() -> Reader {
+    READER.read().unwrap_or_else(|e| e.into_inner()).clone()
+}
+
+/// The CLI's choice: a child process running this very executable (`/proc/self/exe`, so a
+/// binary replaced on disk during a job is not mixed in), unless [`IN_PROCESS_ENV`] is `1`.
+pub fn use_child_reader() {
+    if std::env::var_os(IN_PROCESS_ENV).is_some_and(|v| v == "1") {
+        set_reader(Reader::InProcess);
+        return;
+    }
+    let exe = if Path::new("/proc/self/exe").exists() {
+        PathBuf::from("/proc/self/exe")
+    } else {
+        std::env::current_exe().unwrap_or_else(|_| PathBuf::from("/proc/self/exe"))
+    };
+    set_reader(Reader::Child(exe));
+}
+
+/// Checks the file with [`check::check`] before anything else reads it; the error names the
+/// file and the byte offset.
+pub fn validate(path: &Path) -> Result<check::Facts> {
+    if !path.is_file() {
+        return Err(Error::input(path, "the volume file does not exist"));
+    }
+    let file = FileBytes::open(path).map_err(|e| Error::input(path, cannot_read(e)))?;
+    check::check(&file).map_err(|e| Error::input(path, e))
+}
+
+/// Checks a file's bytes with [`check::check`] (the message is `byte N: what is wrong`).
+pub fn check_layout(bytes: &[u8]) -> std::result::Result<check::Facts, String> {
+    check::check(&bytes).map_err(|e| e.to_string())
+}
+
+/// Lists the grids of a file without reading voxels (after [`validate`]; OpenVDB reads the
+/// metadata where [`reader`] says).
 pub fn list_grids(path: &Path) -> Result<Vec<GridInfo>> {
     #[cfg(feature = "openvdb")]
     {
-        native::File::open(path)?.grids(path)
+        let facts = validate(path)?;
+        match reader() {
+            Reader::InProcess => native::File::open(path)?.grids(path),
+            Reader::Child(exe) => child::list(&exe, path, &facts),
+        }
     }
     #[cfg(not(feature = "openvdb"))]
     {
@@ -283,16 +350,155 @@ pub fn describe(path: &Path) -> Result<String> {
     list_grids(path).map(|g| format_grids(path, &g))
 }
 
-/// Reads grid `requested` (see [`choose_grid`]) into a sparse volume.
+/// Reads grid `requested` (see [`choose_grid`]) into a sparse volume (after [`validate`];
+/// OpenVDB reads the voxels where [`reader`] says).
 pub fn load(path: &Path, requested: Option<&str>) -> Result<VdbGrid> {
     #[cfg(feature = "openvdb")]
     {
-        native::load(path, requested)
+        let facts = validate(path)?;
+        match reader() {
+            Reader::InProcess => {
+                let mut grid = Assembler::new(path);
+                native::read(path, requested, &mut grid)?;
+                grid.finish()
+            }
+            Reader::Child(exe) => child::load(&exe, path, requested, &facts),
+        }
     }
     #[cfg(not(feature = "openvdb"))]
     {
         let _ = requested;
         Err(Error::input(path, NO_FEATURE))
+    }
+}
+
+/// `volbatch __vdb-load`: the child's side of [`Reader::Child`]; validates the file again
+/// (it may have changed since the parent did), reads it with OpenVDB in this process and
+/// writes the answer (or the error) to stdout in the pipe format of `child.rs`.
+pub fn serve_child(path: &Path, requested: Option<&str>, list: bool) -> Result<()> {
+    #[cfg(feature = "openvdb")]
+    {
+        child::serve(path, requested, list)
+    }
+    #[cfg(not(feature = "openvdb"))]
+    {
+        let _ = (requested, list);
+        Err(Error::input(path, NO_FEATURE))
+    }
+}
+
+/// Receives a grid as OpenVDB gives it: first what it is, then its leaves and tiles.
+#[cfg_attr(not(feature = "openvdb"), allow(dead_code))]
+trait GridSink {
+    /// `bounds`: inclusive index bounds of every leaf and tile (`None`: the grid is empty).
+    fn begin(
+        &mut self,
+        info: &GridInfo,
+        background: f32,
+        bounds: Option<([i32; 3], [i32; 3])>,
+        leaves: u64,
+        tiles: u64,
+    ) -> Result<()>;
+    /// A leaf's origin and its 512 values, x fastest.
+    fn leaf(&mut self, origin: [i32; 3], values: &[f32; 512]) -> Result<()>;
+    /// A tile's inclusive bounds and value.
+    fn tile(&mut self, min: [i32; 3], max: [i32; 3], value: f32) -> Result<()>;
+}
+
+/// Builds the [`VdbGrid`] from what a [`GridSink`] receives (pure Rust: the same for the
+/// in-process and the child-process reads).
+#[cfg_attr(not(feature = "openvdb"), allow(dead_code))]
+struct Assembler<'a> {
+    path: &'a Path,
+    grid: Option<(GridInfo, f32, SparseBuilder)>,
+}
+
+#[cfg_attr(not(feature = "openvdb"), allow(dead_code))]
+impl<'a> Assembler<'a> {
+    fn new(path: &'a Path) -> Assembler<'a> {
+        Assembler { path, grid: None }
+    }
+
+    fn builder(&mut self) -> Result<(&GridInfo, &mut SparseBuilder)> {
+        match &mut self.grid {
+            Some((info, _, b)) => Ok((info, b)),
+            None => Err(Error::input(self.path, "a leaf came before the grid")),
+        }
+    }
+
+    fn finish(self) -> Result<VdbGrid> {
+        let Some((info, background, mut builder)) = self.grid else {
+            return Err(Error::input(self.path, "no grid was read"));
+        };
+        let mapping = if info.class == GridClass::LevelSet {
+            // The background of a level set is its narrow-band half-width (world units).
+            let half_width = if background > 0.0 && background.is_finite() {
+                background
+            } else {
+                3.0 * info.voxel_size[0] as f32
+            };
+            builder.map_values(|phi| level_set_density(phi, half_width));
+            ValueMapping::LevelSetDensity { half_width }
+        } else {
+            ValueMapping::Identity
+        };
+        Ok(VdbGrid {
+            info,
+            volume: builder.build(),
+            mapping,
+        })
+    }
+}
+
+impl GridSink for Assembler<'_> {
+    fn begin(
+        &mut self,
+        info: &GridInfo,
+        background: f32,
+        bounds: Option<([i32; 3], [i32; 3])>,
+        _leaves: u64,
+        _tiles: u64,
+    ) -> Result<()> {
+        let path = self.path;
+        let Some(m) = info.index_to_world else {
+            return Err(Error::input(path, format!("grid `{}` has a non-linear transform (e.g. a frustum); only affine transforms are supported", info.name)));
+        };
+        let Some((lo, hi)) = bounds else {
+            return Err(Error::input(
+                path,
+                format!("grid `{}` is empty (no voxels and no tiles)", info.name),
+            ));
+        };
+        if (0..3).any(|a| lo[a] > hi[a]) {
+            return Err(Error::input(
+                path,
+                format!("grid `{}`: its bounds {lo:?}..{hi:?} are empty", info.name),
+            ));
+        }
+        let lo64 = lo.map(i64::from);
+        let dims: [usize; 3] = std::array::from_fn(|a| (hi[a] as i64 - lo[a] as i64 + 1) as usize);
+        let geometry = geometry_of(&m, lo64, dims)
+            .map_err(|e| Error::input(path, format!("grid `{}`: {e}", info.name)))?;
+        let builder = SparseBuilder::new(geometry, lo64, background)
+            .map_err(|e| Error::input(path, format!("grid `{}`: {e}", info.name)))?;
+        self.grid = Some((info.clone(), background, builder));
+        Ok(())
+    }
+
+    fn leaf(&mut self, origin: [i32; 3], values: &[f32; 512]) -> Result<()> {
+        let path = self.path;
+        let (info, b) = self.builder()?;
+        let name = info.name.clone();
+        b.add_leaf(origin.map(i64::from), values)
+            .map_err(|e| Error::input(path, format!("grid `{name}`: {e}")))
+    }
+
+    fn tile(&mut self, min: [i32; 3], max: [i32; 3], value: f32) -> Result<()> {
+        let path = self.path;
+        let (info, b) = self.builder()?;
+        let name = info.name.clone();
+        b.add_tile(min.map(i64::from), max.map(i64::from), value)
+            .map_err(|e| Error::input(path, format!("grid `{name}`: {e}")))
     }
 }
 
@@ -323,377 +529,10 @@ pub fn write(path: &Path, volume: &Volume, name: &str, tolerance: f32) -> Result
     }
 }
 
-/// Checks a file's framing before OpenVDB reads it: the header, the file metadata and every
-/// grid's descriptor, and that each grid's data ends within the file. OpenVDB itself reads
-/// a file that lacks its last bytes without an error (the values are garbage), and a
-/// truncated header as a file of zero grids. Only files written with grid offsets (every
-/// file written by `io::File`, format 222 and later) are checked; others pass.
-pub fn check_layout(bytes: &[u8]) -> std::result::Result<(), String> {
-    layout(&bytes)
-}
-
-/// [`check_layout`] of `src`, reading only the numbers it checks (the names, metadata and
-/// grid data between them are passed over, not read).
-fn layout(src: &dyn Bytes) -> std::result::Result<(), String> {
-    struct R<'a> {
-        src: &'a dyn Bytes,
-        at: u64,
-    }
-    impl R<'_> {
-        /// Moves past `n` bytes, which must be in the file; where they start.
-        fn skip(&mut self, n: u64) -> std::result::Result<u64, String> {
-            let (start, len) = (self.at, self.src.size());
-            self.at = start.checked_add(n).filter(|&e| e <= len).ok_or_else(|| {
-                format!("the file is truncated (it ends at byte {len} inside its header or a grid descriptor)")
-            })?;
-            Ok(start)
-        }
-        fn take<const N: usize>(&mut self) -> std::result::Result<[u8; N], String> {
-            let start = self.skip(N as u64)?;
-            let mut b = [0u8; N];
-            self.src.read_at(start, &mut b).map_err(cannot_read)?;
-            Ok(b)
-        }
-        fn u32(&mut self) -> std::result::Result<u32, String> {
-            Ok(u32::from_le_bytes(self.take()?))
-        }
-        fn i64(&mut self) -> std::result::Result<i64, String> {
-            Ok(i64::from_le_bytes(self.take()?))
-        }
-        fn string(&mut self) -> std::result::Result<(), String> {
-            let n = self.u32()?;
-            self.skip(n.into()).map(|_| ())
-        }
-    }
-    let mut r = R { src, at: 0 };
-    if r.i64()
-        .map_err(|_| "the file is too short to be a VDB file".to_string())?
-        != 0x5644_4220
-    {
-        return Err("not a VDB file (wrong magic number)".into());
-    }
-    let version = r.u32()?;
-    if version < 222 {
-        return Ok(());
-    }
-    r.skip(8)?; // library version
-    let has_offsets = r.take::<1>()?[0] != 0;
-    r.skip(36)?; // uuid
-    if !has_offsets {
-        return Ok(());
-    }
-    let meta = r.u32()?;
-    for _ in 0..meta {
-        r.string()?; // name
-        r.string()?; // type
-        let n = r.u32()?;
-        r.skip(n.into())?;
-    }
-    let grids = r.u32()?;
-    for g in 0..grids {
-        r.string()?; // unique name
-        r.string()?; // type
-        r.string()?; // instance parent
-        let (grid_pos, block_pos, end_pos) = (r.i64()?, r.i64()?, r.i64()?);
-        let len = src.size() as i64;
-        if !(grid_pos >= 0 && grid_pos <= block_pos && block_pos <= end_pos) {
-            return Err(format!(
-                "grid {g}'s descriptor is corrupt (offsets {grid_pos}, {block_pos}, {end_pos})"
-            ));
-        }
-        if end_pos > len {
-            return Err(format!("the file is truncated: grid {g}'s data ends at byte {end_pos} but the file has {len} bytes"));
-        }
-        r.at = end_pos as u64;
-    }
-    Ok(())
-}
-
-/// Runs [`check_layout`] on the file, reading only its framing.
-#[cfg_attr(not(feature = "openvdb"), allow(dead_code))]
-fn check_file(path: &Path) -> Result<()> {
-    let file = FileBytes::open(path).map_err(|e| Error::input(path, e))?;
-    layout(&file).map_err(|m| Error::input(path, m))
-}
-
 /// Whether `path` names an OpenVDB file (by extension).
 pub fn is_vdb_path(path: &Path) -> bool {
     path.extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("vdb"))
-}
-
-#[cfg(feature = "openvdb")]
-mod native {
-    use super::*;
-    use crate::ffi;
-    use std::ffi::{CStr, CString};
-
-    const ERR_LEN: usize = 1024;
-
-    fn message(buf: &[u8]) -> String {
-        let end = buf.iter().position(|&b| b == 0).unwrap_or(buf.len());
-        // OpenVDB's messages can carry garbage from a corrupt file: keep them printable.
-        let text: String = String::from_utf8_lossy(&buf[..end])
-            .chars()
-            .map(|c| if c.is_control() { ' ' } else { c })
-            .collect();
-        text.trim().to_string()
-    }
-
-    fn c_path(path: &Path) -> Result<CString> {
-        use std::os::unix::ffi::OsStrExt;
-        CString::new(path.as_os_str().as_bytes())
-            .map_err(|_| Error::input(path, "the path contains a NUL byte"))
-    }
-
-    fn c_str(buf: &[std::os::raw::c_char]) -> String {
-        // SAFETY: the shim NUL-terminates every fixed-size name it fills.
-        unsafe { CStr::from_ptr(buf.as_ptr()) }
-            .to_string_lossy()
-            .into_owned()
-    }
-
-    /// An open file (owns the shim's handle).
-    pub struct File(*mut ffi::vdb_file);
-
-    impl Drop for File {
-        fn drop(&mut self) {
-            // SAFETY: the handle came from vdb_file_open and is freed once.
-            unsafe { ffi::vdb_file_free(self.0) }
-        }
-    }
-
-    /// A grid read into OpenVDB's memory (owns the shim's handle).
-    struct Grid(*mut ffi::vdb_grid);
-
-    impl Drop for Grid {
-        fn drop(&mut self) {
-            // SAFETY: the handle came from vdb_file_read_grid and is freed once.
-            unsafe { ffi::vdb_grid_free(self.0) }
-        }
-    }
-
-    impl File {
-        pub fn open(path: &Path) -> Result<File> {
-            if !path.is_file() {
-                return Err(Error::input(path, "the volume file does not exist"));
-            }
-            check_file(path)?;
-            let p = c_path(path)?;
-            let mut handle = std::ptr::null_mut();
-            let mut err = [0u8; ERR_LEN];
-            // SAFETY: valid C string, out pointer and buffer of ERR_LEN bytes.
-            let code = unsafe {
-                ffi::vdb_file_open(p.as_ptr(), &mut handle, err.as_mut_ptr().cast(), ERR_LEN)
-            };
-            if code != ffi::VDB_OK as i32 || handle.is_null() {
-                return Err(Error::input(
-                    path,
-                    format!("OpenVDB cannot read the file: {}", message(&err)),
-                ));
-            }
-            Ok(File(handle))
-        }
-
-        pub fn grids(&self, path: &Path) -> Result<Vec<GridInfo>> {
-            // SAFETY: a live handle.
-            let n = unsafe { ffi::vdb_file_grid_count(self.0) };
-            let mut out = Vec::with_capacity(n);
-            for i in 0..n {
-                // SAFETY: vdb_grid_info is plain data; all-zero is a valid value.
-                let mut info: ffi::vdb_grid_info = unsafe { std::mem::zeroed() };
-                let mut err = [0u8; ERR_LEN];
-                // SAFETY: live handle, index < count, valid out pointers.
-                let code = unsafe {
-                    ffi::vdb_file_grid_info(self.0, i, &mut info, err.as_mut_ptr().cast(), ERR_LEN)
-                };
-                if code != ffi::VDB_OK as i32 {
-                    return Err(Error::input(
-                        path,
-                        format!("OpenVDB cannot read grid {i}'s metadata: {}", message(&err)),
-                    ));
-                }
-                let m = info.index_to_world;
-                out.push(GridInfo {
-                    name: c_str(&info.name),
-                    value_type: c_str(&info.value_type),
-                    class: match info.grid_class as u32 {
-                        ffi::VDB_CLASS_FOG_VOLUME => GridClass::FogVolume,
-                        ffi::VDB_CLASS_LEVEL_SET => GridClass::LevelSet,
-                        ffi::VDB_CLASS_STAGGERED => GridClass::Staggered,
-                        _ => GridClass::Unknown,
-                    },
-                    voxel_size: info.voxel_size,
-                    index_to_world: (info.linear != 0)
-                        .then(|| std::array::from_fn(|r| std::array::from_fn(|c| m[r * 4 + c]))),
-                    active_voxels: u64::try_from(info.active_voxels).ok(),
-                    bbox: (info.has_bbox != 0).then_some((info.bbox_min, info.bbox_max)),
-                    mem_bytes: u64::try_from(info.mem_bytes).ok(),
-                });
-            }
-            Ok(out)
-        }
-
-        fn read_grid(&self, path: &Path, name: &str) -> Result<Grid> {
-            let n = CString::new(name)
-                .map_err(|_| Error::input(path, "a grid name contains a NUL byte"))?;
-            let mut handle = std::ptr::null_mut();
-            let mut err = [0u8; ERR_LEN];
-            // SAFETY: live handle, valid C string, out pointer and buffer.
-            let code = unsafe {
-                ffi::vdb_file_read_grid(
-                    self.0,
-                    n.as_ptr(),
-                    &mut handle,
-                    err.as_mut_ptr().cast(),
-                    ERR_LEN,
-                )
-            };
-            if code != ffi::VDB_OK as i32 || handle.is_null() {
-                return Err(Error::input(
-                    path,
-                    format!("OpenVDB cannot read grid `{name}`: {}", message(&err)),
-                ));
-            }
-            Ok(Grid(handle))
-        }
-    }
-
-    pub fn load(path: &Path, requested: Option<&str>) -> Result<VdbGrid> {
-        let file = File::open(path)?;
-        let grids = file.grids(path)?;
-        let info = choose_grid(&grids, requested)
-            .map_err(|m| Error::input(path, m))?
-            .clone();
-        let Some(m) = info.index_to_world else {
-            return Err(Error::input(path, format!("grid `{}` has a non-linear transform (e.g. a frustum); only affine transforms are supported", info.name)));
-        };
-        let grid = file.read_grid(path, &info.name)?;
-        let g = grid.0;
-        let (mut lo, mut hi) = ([0i32; 3], [0i32; 3]);
-        // SAFETY: live grid handle, 3-element out arrays.
-        if unsafe { ffi::vdb_grid_bounds(g, lo.as_mut_ptr(), hi.as_mut_ptr()) }
-            != ffi::VDB_OK as i32
-        {
-            return Err(Error::input(
-                path,
-                format!("grid `{}` is empty (no voxels and no tiles)", info.name),
-            ));
-        }
-        let lo64 = lo.map(i64::from);
-        let dims: [usize; 3] = std::array::from_fn(|a| (hi[a] as i64 - lo[a] as i64 + 1) as usize);
-        let geometry = geometry_of(&m, lo64, dims)
-            .map_err(|e| Error::input(path, format!("grid `{}`: {e}", info.name)))?;
-        // SAFETY: live grid handle.
-        let background = unsafe { ffi::vdb_grid_background(g) };
-        let mut builder = SparseBuilder::new(geometry, lo64, background)
-            .map_err(|e| Error::input(path, format!("grid `{}`: {e}", info.name)))?;
-        let bad = |e: crate::volume::VolumeError| {
-            Error::input(path, format!("grid `{}`: {e}", info.name))
-        };
-        // SAFETY: live grid handle.
-        let (leaves, tiles) = unsafe { (ffi::vdb_grid_leaf_count(g), ffi::vdb_grid_tile_count(g)) };
-        let mut values = vec![0f32; 512];
-        for i in 0..leaves {
-            let mut origin = [0i32; 3];
-            // SAFETY: index < count, 3- and 512-element buffers.
-            if unsafe { ffi::vdb_grid_leaf(g, i, origin.as_mut_ptr(), values.as_mut_ptr()) }
-                != ffi::VDB_OK as i32
-            {
-                return Err(Error::input(
-                    path,
-                    format!("grid `{}`: cannot copy leaf {i}", info.name),
-                ));
-            }
-            builder
-                .add_leaf(origin.map(i64::from), &values)
-                .map_err(bad)?;
-        }
-        for i in 0..tiles {
-            let (mut a, mut b, mut v) = ([0i32; 3], [0i32; 3], 0f32);
-            // SAFETY: index < count, valid out pointers.
-            if unsafe { ffi::vdb_grid_tile(g, i, a.as_mut_ptr(), b.as_mut_ptr(), &mut v) }
-                != ffi::VDB_OK as i32
-            {
-                return Err(Error::input(
-                    path,
-                    format!("grid `{}`: cannot copy tile {i}", info.name),
-                ));
-            }
-            builder
-                .add_tile(a.map(i64::from), b.map(i64::from), v)
-                .map_err(bad)?;
-        }
-        drop(grid);
-        let mapping = if info.class == GridClass::LevelSet {
-            // The background of a level set is its narrow-band half-width (world units).
-            let half_width = if background > 0.0 && background.is_finite() {
-                background
-            } else {
-                3.0 * info.voxel_size[0] as f32
-            };
-            builder.map_values(|phi| level_set_density(phi, half_width));
-            ValueMapping::LevelSetDensity { half_width }
-        } else {
-            ValueMapping::Identity
-        };
-        Ok(VdbGrid {
-            info,
-            volume: builder.build(),
-            mapping,
-        })
-    }
-
-    pub fn write(path: &Path, volume: &Volume, name: &str, tolerance: f32) -> Result<()> {
-        let g = &volume.geometry;
-        let values: Vec<f32> = (0..volume.data.len())
-            .map(|i| volume.data.get_f64(i) as f32)
-            .collect();
-        let m = index_to_world_of(g);
-        let flat: Vec<f64> = m.iter().flatten().copied().collect();
-        let class = match volume.stats.range {
-            Some((lo, _)) if lo >= 0.0 => ffi::VDB_CLASS_FOG_VOLUME,
-            _ => ffi::VDB_CLASS_UNKNOWN,
-        };
-        let file_name = path
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        let tmp = path.with_file_name(format!(".{file_name}.tmp-{}", std::process::id()));
-        let c_tmp = c_path(&tmp)?;
-        let c_name =
-            CString::new(name).map_err(|_| Error::usage("the grid name contains a NUL byte"))?;
-        let mut err = [0u8; ERR_LEN];
-        let offset = [0i32; 3];
-        // SAFETY: valid C strings; dims (3), offset (3), values (dims product) and matrix (16)
-        // buffers live for the call; error buffer of ERR_LEN bytes.
-        let code = unsafe {
-            ffi::vdb_write_float_grid(
-                c_tmp.as_ptr(),
-                c_name.as_ptr(),
-                g.dims.as_ptr(),
-                offset.as_ptr(),
-                values.as_ptr(),
-                0.0,
-                tolerance,
-                flat.as_ptr(),
-                class as i32,
-                err.as_mut_ptr().cast(),
-                ERR_LEN,
-            )
-        };
-        if code != ffi::VDB_OK as i32 {
-            let _ = std::fs::remove_file(&tmp);
-            return Err(Error::output(
-                path,
-                format!("OpenVDB cannot write the file: {}", message(&err)),
-            ));
-        }
-        std::fs::rename(&tmp, path).map_err(|e| {
-            let _ = std::fs::remove_file(&tmp);
-            Error::output(path, e)
-        })
-    }
 }
 
 #[cfg(test)]
