@@ -405,3 +405,430 @@ fn cli_info_and_isolated_reads() {
         String::from_utf8_lossy(&o.stderr)
     );
 }
+
+// ----------------------------------------------------------------------------------------
+// Untrusted files (issue 29): every committed crasher is a clean input error, OpenVDB runs
+// in a child process whose crash is an error, and a replayable fuzz corpus.
+
+fn bad_fixtures() -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(fixture("bad"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| vdb::is_vdb_path(p))
+        .collect();
+    v.sort();
+    v
+}
+
+/// `volbatch ARGS` under an address-space limit when `prlimit` exists (the info run).
+fn run_limited(limit: Option<u64>, args: &[&str]) -> std::process::Output {
+    let bin = env!("CARGO_BIN_EXE_volbatch");
+    let mut cmd = match limit {
+        Some(bytes) if Path::new("/usr/bin/prlimit").exists() => {
+            let mut c = Command::new("/usr/bin/prlimit");
+            c.arg(format!("--as={bytes}")).arg("--").arg(bin);
+            c
+        }
+        _ => Command::new(bin),
+    };
+    cmd.args(args)
+        .current_dir(repo())
+        .env_remove(vdb::IN_PROCESS_ENV)
+        .output()
+        .unwrap()
+}
+
+/// A clean input error: exit code 3, not a signal, stderr `volbatch: error: <file>: ...`.
+fn assert_clean_input_error(o: &std::process::Output, file: &Path, what: &str) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert_eq!(
+        o.status.signal(),
+        None,
+        "{what}: killed by a signal (core dumped: {}): {err}",
+        o.status.core_dumped()
+    );
+    assert_eq!(o.status.code(), Some(3), "{what}: {err}");
+    let name = file.file_name().unwrap().to_string_lossy();
+    assert!(
+        err.starts_with("volbatch: error: ") && err.lines().next().unwrap().contains(&*name),
+        "{what}: {err}"
+    );
+    err
+}
+
+#[test]
+fn committed_crashers_are_clean_errors_for_info_render_and_convert() {
+    let dir = scratch("vdb_bad");
+    let files = bad_fixtures();
+    assert!(
+        files.len() >= 20,
+        "tests/fixtures/vdb/bad/ holds the crashers"
+    );
+    if !Path::new("/usr/bin/prlimit").exists() {
+        eprintln!("info runs without a memory limit: /usr/bin/prlimit is missing");
+    }
+    for f in &files {
+        let s = f.display().to_string();
+        let stem = f.file_stem().unwrap().to_string_lossy().into_owned();
+        // `info` reads metadata only: 512 MiB of address space is plenty for a valid file,
+        // and far less than a lying length asks for.
+        let o = run_limited(Some(512 << 20), &["info", &s]);
+        let err = assert_clean_input_error(&o, f, &format!("info {stem}"));
+        // The validator, not OpenVDB, found it: the message names the byte.
+        assert!(err.contains(": byte "), "info {stem}: {err}");
+        let vti = dir.join(format!("{stem}.vti"));
+        let o = run_limited(None, &["convert", &s, &vti.display().to_string()]);
+        assert_clean_input_error(&o, f, &format!("convert {stem}"));
+        assert!(!vti.exists(), "convert {stem} wrote {}", vti.display());
+        let frames = dir.join(&stem);
+        let scene = dir.join(format!("{stem}.toml"));
+        let text = vdb_scene(&s, "").replace(
+            "target/test-scratch/vdb.exr",
+            &frames.join("f.#.exr").display().to_string(),
+        );
+        std::fs::write(&scene, text).unwrap();
+        let o = run_limited(
+            None,
+            &["render", &scene.display().to_string(), "--progress", "none"],
+        );
+        assert_clean_input_error(&o, f, &format!("render {stem}"));
+        let written = std::fs::read_dir(&frames).map(|d| d.count()).unwrap_or(0);
+        assert_eq!(
+            written,
+            0,
+            "render {stem} wrote files in {}",
+            frames.display()
+        );
+    }
+}
+
+/// A stand-in for the reader process (a shell script) that misbehaves.
+fn fake_reader(dir: &Path, name: &str, body: &str) -> vdb::Reader {
+    use std::os::unix::fs::PermissionsExt;
+    let p = dir.join(name);
+    std::fs::write(&p, format!("#!/bin/sh\n{body}\n")).unwrap();
+    std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o755)).unwrap();
+    vdb::Reader::Child(p)
+}
+
+#[test]
+fn the_reader_process_crashing_or_lying_is_an_input_error() {
+    use volbatch::error::ErrorKind;
+    let dir = scratch("vdb_child");
+    let f = fixture("fog_sphere.vdb");
+    let bin = env!("CARGO_BIN_EXE_volbatch");
+    let cases = [
+        ("segv.sh", "kill -SEGV $$".to_string(), "crashed (SIGSEGV"),
+        ("abort.sh", "kill -ABRT $$".to_string(), "crashed (SIGABRT"),
+        (
+            "garbage.sh",
+            "echo this is not the pipe format".to_string(),
+            "malformed answer",
+        ),
+        (
+            "nothing.sh",
+            "echo hi".to_string(),
+            "exited with code 0 without an answer",
+        ),
+        (
+            "short.sh",
+            format!("\"{bin}\" \"$@\" | head -c 100"),
+            "without an answer",
+        ),
+        (
+            "exit.sh",
+            "echo oops >&2; exit 7".to_string(),
+            "exited with code 7",
+        ),
+    ];
+    for (name, body, want) in cases {
+        let reader = fake_reader(&dir, name, &body);
+        let e = vdb::load_with(&f, None, &reader).unwrap_err();
+        assert_eq!(e.kind, ErrorKind::Input, "{name}: {}", e.message);
+        assert!(
+            e.message.starts_with(&f.display().to_string()) && e.message.contains(want),
+            "{name}: {}",
+            e.message
+        );
+        assert!(vdb::list_grids_with(&f, &reader).is_err(), "{name}");
+    }
+    // The real reader process gives what the in-process read gives.
+    let child = vdb::Reader::Child(bin.into());
+    for file in [
+        "fog_sphere.vdb",
+        "ls_sphere.vdb",
+        "multi.vdb",
+        "tiny_half.vdb",
+    ] {
+        let p = fixture(file);
+        let a = vdb::load_with(&p, None, &vdb::Reader::InProcess).unwrap();
+        let b = vdb::load_with(&p, None, &child).unwrap();
+        assert_eq!(a.info, b.info, "{file}");
+        assert_eq!(a.mapping, b.mapping, "{file}");
+        assert_eq!(
+            a.volume.to_volume().unwrap().data,
+            b.volume.to_volume().unwrap().data,
+            "{file}"
+        );
+        assert_eq!(
+            vdb::list_grids_with(&p, &vdb::Reader::InProcess).unwrap(),
+            vdb::list_grids_with(&p, &child).unwrap(),
+            "{file}"
+        );
+    }
+    // The grid-choice errors come back from the child unchanged.
+    let e = vdb::load_with(&fixture("multi.vdb"), Some("smoke"), &child).unwrap_err();
+    assert!(e.message.contains("no grid named `smoke`"), "{}", e.message);
+    // VOLBATCH_VDB_IN_PROCESS=1: the CLI reads in this process, with the same result.
+    let out = dir.join("in_process.vti");
+    let o = Command::new(bin)
+        .args([
+            "convert",
+            &f.display().to_string(),
+            &out.display().to_string(),
+        ])
+        .env(vdb::IN_PROCESS_ENV, "1")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// A reader under fuzz: its committed corpus, a quick in-process check that must never
+/// panic (`Ok` when the file is accepted), and the CLI command that reads a file end to end.
+/// Another reader (.vtk, .vti, scene TOML) adds a `FuzzTarget` of its own and calls
+/// [`fuzz_replay`].
+struct FuzzTarget {
+    name: &'static str,
+    corpus: Vec<PathBuf>,
+    extension: &'static str,
+    check: fn(&[u8]) -> Result<(), String>,
+    /// The command line (after `volbatch`) that reads `input`, writing into `out_dir`.
+    cli: fn(input: &Path, out_dir: &Path) -> Vec<String>,
+}
+
+/// What a fuzz run found.
+#[derive(Default, Debug)]
+struct FuzzReport {
+    cases: usize,
+    accepted: usize,
+    cli_runs: usize,
+    failures: Vec<String>,
+}
+
+/// One mutation of `base`: flipped bytes, an aligned word set to a boundary value, a
+/// truncation or a copied span (seeded, so a failure replays).
+fn mutate(rng: &mut u64, base: &[u8]) -> Vec<u8> {
+    let mut next = |n: usize| -> usize {
+        *rng = rng
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((*rng >> 33) as usize) % n.max(1)
+    };
+    let mut b = base.to_vec();
+    let n = b.len();
+    match next(8) {
+        0 | 1 => {
+            for _ in 0..1 + next(4) {
+                let i = next(n);
+                b[i] ^= 1 << next(8);
+            }
+        }
+        2..=4 => {
+            const WORDS: [i64; 12] = [
+                0,
+                -1,
+                1,
+                -4096,
+                0x7fff_ffff,
+                -0x8000_0000,
+                0x4000_0000,
+                0xffff_fff0,
+                1 << 40,
+                i64::MAX,
+                i64::MIN,
+                16,
+            ];
+            let w = if next(2) == 0 { 4 } else { 8 };
+            let i = next(n.saturating_sub(w)) & !3;
+            let v = WORDS[next(WORDS.len())];
+            if w == 4 {
+                b[i..i + 4].copy_from_slice(&(v as i32).to_le_bytes());
+            } else if i + 8 <= n {
+                b[i..i + 8].copy_from_slice(&v.to_le_bytes());
+            }
+        }
+        5 => b.truncate(next(n)),
+        6 => {
+            let (from, to, len) = (next(n), next(n), 1 + next(64));
+            let len = len.min(n - from).min(n - to);
+            let span = b[from..from + len].to_vec();
+            b[to..to + len].copy_from_slice(&span);
+        }
+        _ => {
+            let i = next(n);
+            b[i] = next(256) as u8;
+        }
+    }
+    b
+}
+
+/// Replays `target`'s corpus, then seeded mutations of it until `cases` or `deadline`:
+/// the check runs on every case, the CLI on the corpus, on every accepted mutation and on
+/// one rejected mutation in 16. A failure is a panic, a signal, an exit code other than 0
+/// or 3, an error not of the form `volbatch: error: <file>: ...`, or an error that says
+/// OpenVDB crashed, ran out of memory or answered wrongly (a gap in the validator). Failing
+/// cases are kept in target/fuzz-findings/<name>/.
+fn fuzz_replay(
+    target: &FuzzTarget,
+    seed: u64,
+    cases: usize,
+    deadline: std::time::Instant,
+) -> FuzzReport {
+    use std::os::unix::process::ExitStatusExt;
+    let dir = scratch(&format!("fuzz_{}", target.name));
+    let findings = repo().join("target/fuzz-findings").join(target.name);
+    let bases: Vec<(String, Vec<u8>)> = target
+        .corpus
+        .iter()
+        .map(|p| {
+            (
+                p.file_name().unwrap().to_string_lossy().into_owned(),
+                std::fs::read(p).unwrap(),
+            )
+        })
+        .collect();
+    let mut report = FuzzReport::default();
+    let mut rng = seed;
+    let total = bases.len() + cases;
+    for i in 0..total {
+        if i >= bases.len() && std::time::Instant::now() > deadline {
+            break;
+        }
+        let (label, bytes) = if i < bases.len() {
+            (bases[i].0.clone(), bases[i].1.clone())
+        } else {
+            let (name, base) = &bases[(i - bases.len()) % bases.len()];
+            (format!("{name}-m{i}"), mutate(&mut rng, base))
+        };
+        report.cases += 1;
+        let checked = std::panic::catch_unwind(|| (target.check)(&bytes));
+        let accepted = match checked {
+            Ok(r) => r.is_ok(),
+            Err(_) => {
+                report.failures.push(format!("{label}: the check panicked"));
+                continue;
+            }
+        };
+        report.accepted += usize::from(accepted);
+        if !(i < bases.len() || accepted || i % 16 == 0) {
+            continue;
+        }
+        let input = dir.join(format!("case.{}", target.extension));
+        std::fs::write(&input, &bytes).unwrap();
+        let out_dir = dir.join("out");
+        let _ = std::fs::remove_dir_all(&out_dir);
+        std::fs::create_dir_all(&out_dir).unwrap();
+        let args = (target.cli)(&input, &out_dir);
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let o = run_limited(Some(2 << 30), &args);
+        report.cli_runs += 1;
+        let err = String::from_utf8_lossy(&o.stderr);
+        let bad = if let Some(sig) = o.status.signal() {
+            Some(format!("killed by signal {sig}"))
+        } else {
+            match o.status.code() {
+                Some(0) => None,
+                Some(3) if !err.starts_with("volbatch: error: ") || !err.contains("case.") => {
+                    Some(format!("unclean error: {err}"))
+                }
+                Some(3)
+                    if [
+                        "crashed",
+                        "bad_alloc",
+                        "malformed answer",
+                        "without an answer",
+                    ]
+                    .iter()
+                    .any(|w| err.contains(w)) =>
+                {
+                    Some(format!("the validator let it through: {err}"))
+                }
+                Some(3) => None,
+                c => Some(format!("exit code {c:?}: {err}")),
+            }
+        };
+        if let Some(why) = bad {
+            std::fs::create_dir_all(&findings).unwrap();
+            let keep = findings.join(format!("{label}.{}", target.extension));
+            std::fs::write(&keep, &bytes).unwrap();
+            report
+                .failures
+                .push(format!("{label} ({}): {why}", keep.display()));
+        }
+    }
+    report
+}
+
+fn vdb_fuzz_target() -> FuzzTarget {
+    let mut corpus: Vec<PathBuf> = std::fs::read_dir(fixture(""))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| vdb::is_vdb_path(p))
+        .collect();
+    corpus.sort();
+    corpus.extend(bad_fixtures());
+    FuzzTarget {
+        name: "vdb",
+        corpus,
+        extension: "vdb",
+        check: |b| vdb::check_layout(b).map(|_| ()),
+        cli: |input, out| {
+            vec![
+                "convert".into(),
+                input.display().to_string(),
+                out.join("x.vti").display().to_string(),
+            ]
+        },
+    }
+}
+
+/// The .vdb fuzz corpus: the fixtures and every committed crasher, then seeded mutations.
+/// CI runs the default 300 mutations; a longer run by hand:
+///
+/// ```sh
+/// VOLBATCH_FUZZ_CASES=100000 VOLBATCH_FUZZ_SECONDS=1800 VOLBATCH_FUZZ_SEED=7 \
+///   cargo test --release --features openvdb --test suite vdb::fuzz -- --nocapture
+/// ```
+#[test]
+fn fuzz_corpus_replays_cleanly() {
+    let env = |k: &str, d: u64| {
+        std::env::var(k)
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(d)
+    };
+    let (cases, seconds, seed) = (
+        env("VOLBATCH_FUZZ_CASES", 300),
+        env("VOLBATCH_FUZZ_SECONDS", 600),
+        env("VOLBATCH_FUZZ_SEED", 29),
+    );
+    let start = std::time::Instant::now();
+    let target = vdb_fuzz_target();
+    let report = fuzz_replay(
+        &target,
+        seed,
+        cases as usize,
+        start + std::time::Duration::from_secs(seconds),
+    );
+    eprintln!(
+        "vdb fuzz (seed {seed}): {} cases ({} accepted by the validator), {} CLI runs, {} failures, {:.1} s",
+        report.cases,
+        report.accepted,
+        report.cli_runs,
+        report.failures.len(),
+        start.elapsed().as_secs_f64()
+    );
+    assert!(report.cases >= target.corpus.len());
+    assert!(report.failures.is_empty(), "{:#?}", report.failures);
+}

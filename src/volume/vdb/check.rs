@@ -685,7 +685,8 @@ impl<'a> Reader<'a> {
                     "block {j} starts at {bstart}, outside the chunk's data ({table_end}..{cbytes})"
                 )));
             }
-            let splits = if !dont_split && !(last && leftover > 0) {
+            let leftover_block = last && leftover > 0;
+            let splits = if !(dont_split || leftover_block) {
                 typesize
             } else {
                 1
@@ -966,12 +967,12 @@ impl<'a> Reader<'a> {
         facts: &mut TreeFacts,
         leaves: &mut Vec<Leaf>,
     ) -> R<()> {
-        let what = || format!("{label}'s internal node at {origin:?}");
+        let what = || format!("{label}'s upper internal node (32^3) at {origin:?}");
         let children = self.internal_masks(&what, 512, vsize)?;
         facts.tile_slots += 32768 - children.len() as u64;
         for i in children {
             let o = child_origin(origin, i, 5, 128);
-            let what = || format!("{label}'s internal node at {o:?}");
+            let what = || format!("{label}'s lower internal node (16^3) at {o:?}");
             let kids = self.internal_masks(&what, 64, vsize)?;
             facts.tile_slots += 4096 - kids.len() as u64;
             for j in kids {

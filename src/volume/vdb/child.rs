@@ -528,7 +528,14 @@ fn run<T>(
                         signal_name(sig),
                         if s.core_dumped() { ", core dumped" } else { "" }
                     ),
-                    (None, Some(c)) => format!("exited with code {c} without an answer"),
+                    (None, Some(c)) => {
+                        return Err(Error::input(
+                            path,
+                            format!(
+                                "volbatch's .vdb reader process exited with code {c} without an answer{said}"
+                            ),
+                        ))
+                    }
                     _ => "ended without an answer".to_string(),
                 },
                 Err(e) => format!("could not be waited for ({e})"),

@@ -331,16 +331,22 @@ pub fn check_layout(bytes: &[u8]) -> std::result::Result<check::Facts, String> {
 /// Lists the grids of a file without reading voxels (after [`validate`]; OpenVDB reads the
 /// metadata where [`reader`] says).
 pub fn list_grids(path: &Path) -> Result<Vec<GridInfo>> {
+    list_grids_with(path, &reader())
+}
+
+/// As [`list_grids`], with OpenVDB run where `reader` says.
+pub fn list_grids_with(path: &Path, reader: &Reader) -> Result<Vec<GridInfo>> {
     #[cfg(feature = "openvdb")]
     {
         let facts = validate(path)?;
-        match reader() {
+        match reader {
             Reader::InProcess => native::File::open(path)?.grids(path),
-            Reader::Child(exe) => child::list(&exe, path, &facts),
+            Reader::Child(exe) => child::list(exe, path, &facts),
         }
     }
     #[cfg(not(feature = "openvdb"))]
     {
+        let _ = reader;
         Err(Error::input(path, NO_FEATURE))
     }
 }
@@ -353,21 +359,26 @@ pub fn describe(path: &Path) -> Result<String> {
 /// Reads grid `requested` (see [`choose_grid`]) into a sparse volume (after [`validate`];
 /// OpenVDB reads the voxels where [`reader`] says).
 pub fn load(path: &Path, requested: Option<&str>) -> Result<VdbGrid> {
+    load_with(path, requested, &reader())
+}
+
+/// As [`load`], with OpenVDB run where `reader` says.
+pub fn load_with(path: &Path, requested: Option<&str>, reader: &Reader) -> Result<VdbGrid> {
     #[cfg(feature = "openvdb")]
     {
         let facts = validate(path)?;
-        match reader() {
+        match reader {
             Reader::InProcess => {
                 let mut grid = Assembler::new(path);
                 native::read(path, requested, &mut grid)?;
                 grid.finish()
             }
-            Reader::Child(exe) => child::load(&exe, path, requested, &facts),
+            Reader::Child(exe) => child::load(exe, path, requested, &facts),
         }
     }
     #[cfg(not(feature = "openvdb"))]
     {
-        let _ = requested;
+        let _ = (requested, reader);
         Err(Error::input(path, NO_FEATURE))
     }
 }
