@@ -9,6 +9,9 @@ Also prints, as JSON, the facts the tests check (tests/fixtures/vdb/facts.json).
 writes tests/fixtures/vdb/bad/*.vdb instead (standard library only, no pyopenvdb): each is a
 committed fixture with one field changed at an offset found by walking the stream (the
 crashers and lying lengths of issue 29); tests/suite/vdb.rs expects a clean error for each.
+    /usr/bin/python3 scripts/make_vdb_fixtures.py --cxx
+writes tiny_double.vdb, tiny_zip.vdb and tiny_raw.vdb with a small C++ program (g++ and
+libopenvdb-dev), for the validator's double, zip and uncompressed paths.
 
 Files:
   fog_sphere.vdb   one fog volume `density`: 1 inside a sphere of radius 6 voxels, with a
@@ -66,18 +69,21 @@ def walk(b):
             q += 4 + u32(q)
         return q
 
-    def values(q, prefix, count, active, half):
+    def values(q, prefix, count, active, half, vsize=4):
         at[prefix + ".meta"] = q
         m = b[q]
         q += 1
         if m in (2, 4, 5):
-            q += 4
+            q += vsize
         if m == 5:
-            q += 4
+            q += vsize
         if m in (3, 4, 5):
             q += count // 8
-        if half and m != 6 and active == 0:
+        n = active if m != 6 else count
+        if half and n == 0:
             return q  # no values, and for half floats not even a size prefix
+        if not compression & 5:
+            return q + n * (2 if half else vsize)  # stored raw
         at[prefix + ".size"] = q
         size = i64(q)
         q += 8
@@ -105,6 +111,7 @@ def walk(b):
         type_name = b[at[pre + ".type"] + 4:at[pre + ".parent"]].decode()
         half = type_name.endswith("_HalfFloat")
         type_name = type_name.removesuffix("_HalfFloat")
+        compression = u32(gpos)
         q = gpos + 4
         q = metamap(q, pre + ".meta")
         at[pre + ".transform"] = q
@@ -112,13 +119,14 @@ def walk(b):
         mt = b[at[pre + ".transform"] + 4:q].decode()
         q += {"AffineMap": 128, "UnitaryMap": 128, "ScaleMap": 120, "UniformScaleMap": 120,
               "ScaleTranslateMap": 144, "UniformScaleTranslateMap": 144, "TranslationMap": 24}[mt]
-        if type_name == "Tree_float_5_4_3":
+        vsize = {"Tree_float_5_4_3": 4, "Tree_double_5_4_3": 8}.get(type_name)
+        if vsize:
             at[pre + ".buffers"] = q
-            q += 4 + 4
+            q += 4 + vsize
             at[pre + ".root.tiles"] = q
             tiles, children = struct.unpack_from("<II", b, q)
             at[pre + ".root.children"] = q + 4
-            q += 8 + tiles * 17
+            q += 8 + tiles * (13 + vsize)
             leaves = []
             for c in range(children):
                 n5 = f"{pre}.node5_{c}"
@@ -128,14 +136,14 @@ def walk(b):
                 cm = q
                 q += 4096
                 at[n5 + ".valuemask"] = q
-                q = values(q + 4096, n5 + ".values", 32768, popcount(q, 4096), half)
+                q = values(q + 4096, n5 + ".values", 32768, popcount(q, 4096), half, vsize)
                 for i in range(32768):
                     if not b[cm + i // 8] >> (i % 8) & 1:
                         continue
                     n4 = f"{n5}.node4_{i}"
                     at[n4 + ".childmask"] = q
                     cm4 = q
-                    q = values(q + 1024, n4 + ".values", 4096, popcount(q + 512, 512), half)
+                    q = values(q + 1024, n4 + ".values", 4096, popcount(q + 512, 512), half, vsize)
                     for j in range(4096):
                         if b[cm4 + j // 8] >> (j % 8) & 1:
                             leaves.append(popcount(q, 64))
@@ -143,7 +151,7 @@ def walk(b):
             at[pre + ".topology_end"] = q
             for k, active in enumerate(leaves):
                 at[f"{pre}.leaf{k}.mask"] = q
-                q = values(q + 64, f"{pre}.leaf{k}", 512, active, half)
+                q = values(q + 64, f"{pre}.leaf{k}", 512, active, half, vsize)
         p = epos
     return at
 
@@ -224,11 +232,26 @@ def make_bad():
          [(t["grid0.transform"] + 4, "<B", ord("X"))])
     case(T, "compression_flags", "the grid's compression flags -> 0xff",
          [(t["grid0.offsets"] + 24, "<I", 0xFF)])
+    # Found by the fuzz loop: OpenVDB reads the tree as half floats when this entry's
+    # asBool() is true, whatever its type ("bool" -> "b/ol": unknown type, 1 byte, true).
+    flag = t["grid0.meta.is_saved_as_half_float.size"]
+    case(T, "half_meta_type", "is_saved_as_half_float's type bool -> b/ol (found by fuzzing)",
+         [(flag - 3, "<B", ord("/"))])
+    case(T, "half_meta_true", "is_saved_as_half_float -> 1 in a full-precision grid",
+         [(flag + 4, "<B", 1)])
     half = open(os.path.join(out, "tiny_half.vdb"), "rb").read()
     h = walk(half)
     case("tiny_half.vdb", "half_leaf_size_negative",
          "a half-float grid's leaf 0 size prefix -> -2048 (float size, not half)",
          [(h["grid0.leaf0.size"], "<q", -2048)])
+    for src, name, what, key, value in [
+        ("tiny_double.vdb", "double_leaf_size_negative",
+         "a double grid's leaf 1 size prefix -> -8192 (not its 4096 bytes)", "grid0.leaf1.size", -8192),
+        ("tiny_zip.vdb", "zip_leaf_size_huge", "a zip grid's leaf 0 size prefix -> 2^40",
+         "grid0.leaf0.size", 1 << 40),
+    ]:
+        w = walk(open(os.path.join(out, src), "rb").read())
+        case(src, name, what, [(w[key], "<q", value)])
     with open(os.path.join(bad, "README.md"), "w") as fh:
         fh.write("# Corrupt .vdb fixtures\n\nMade by `/usr/bin/python3 scripts/make_vdb_fixtures.py --bad` "
                  "from the fixtures one directory up; each changes one field. tests/suite/vdb.rs runs "
@@ -239,8 +262,64 @@ def make_bad():
     print(f"{len(cases)} files in {bad}", file=sys.stderr)
 
 
+CXX_WRITER = r"""
+#include <openvdb/openvdb.h>
+#include <openvdb/io/File.h>
+#include <cstdint>
+// Two leaves of the tiny ramp as a double grid and as float grids saved with zip and with
+// no data compression (what pyopenvdb cannot write).
+template <typename GridT> typename GridT::Ptr ramp() {
+    auto g = GridT::create(0);
+    g->setName("density");
+    g->setGridClass(openvdb::GRID_FOG_VOLUME);
+    g->setTransform(openvdb::math::Transform::createLinearTransform(0.5));
+    auto acc = g->getAccessor();
+    for (int i = 0; i < 16; ++i)
+        for (int j = 0; j < 8; ++j)
+            for (int k = 0; k < 8; ++k) acc.setValueOn(openvdb::Coord(i, j, k), 0.05 + 0.01 * i + 0.002 * j * k);
+    return g;
+}
+template <typename GridT> void write(const char *path, uint32_t compression) {
+    openvdb::io::File f(path);
+    f.setCompression(compression);
+    auto g = ramp<GridT>();
+    // OpenVDB never zips fog volumes or level sets: the zip file's grid is of class unknown.
+    if (compression & openvdb::io::COMPRESS_ZIP) g->setGridClass(openvdb::GRID_UNKNOWN);
+    f.write(openvdb::GridPtrVec{g});
+    f.close();
+}
+int main(int, char **argv) {
+    openvdb::initialize();
+    std::string dir = argv[1];
+    write<openvdb::DoubleGrid>((dir + "/tiny_double.vdb").c_str(), openvdb::io::COMPRESS_BLOSC | openvdb::io::COMPRESS_ACTIVE_MASK);
+    write<openvdb::FloatGrid>((dir + "/tiny_zip.vdb").c_str(), openvdb::io::COMPRESS_ZIP | openvdb::io::COMPRESS_ACTIVE_MASK);
+    write<openvdb::FloatGrid>((dir + "/tiny_raw.vdb").c_str(), openvdb::io::COMPRESS_ACTIVE_MASK);
+}
+"""
+
+
+def make_cxx():
+    """tiny_double.vdb, tiny_zip.vdb and tiny_raw.vdb through OpenVDB's C++ API (g++ and
+    libopenvdb-dev; pyopenvdb has no DoubleGrid and no compression setting)."""
+    import subprocess
+    import tempfile
+    with tempfile.TemporaryDirectory() as tmp:
+        src = os.path.join(tmp, "w.cc")
+        with open(src, "w") as f:
+            f.write(CXX_WRITER)
+        exe = os.path.join(tmp, "w")
+        subprocess.run(["g++", "-std=c++17", "-O1", src, "-o", exe, "-lopenvdb", "-ltbb",
+                        "-lImath"], check=True)
+        subprocess.run([exe, out], check=True)
+    for name in ["tiny_double.vdb", "tiny_zip.vdb", "tiny_raw.vdb"]:
+        print(f"{name}: {os.path.getsize(os.path.join(out, name))} bytes", file=sys.stderr)
+
+
 if "--bad" in sys.argv:
     make_bad()
+    sys.exit(0)
+if "--cxx" in sys.argv:
+    make_cxx()
     sys.exit(0)
 
 import numpy as np  # noqa: E402

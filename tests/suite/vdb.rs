@@ -673,7 +673,8 @@ fn mutate(rng: &mut u64, base: &[u8]) -> Vec<u8> {
     b
 }
 
-/// Replays `target`'s corpus, then seeded mutations of it until `cases` or `deadline`:
+/// Replays `target`'s corpus, then seeded mutations of its accepted files until `cases` or
+/// `deadline`:
 /// the check runs on every case, the CLI on the corpus, on every accepted mutation and on
 /// one rejected mutation in 16. A failure is a panic, a signal, an exit code other than 0
 /// or 3, an error not of the form `volbatch: error: <file>: ...`, or an error that says
@@ -698,6 +699,9 @@ fn fuzz_replay(
             )
         })
         .collect();
+    let valid: Vec<usize> = (0..bases.len())
+        .filter(|&i| (target.check)(&bases[i].1).is_ok())
+        .collect();
     let mut report = FuzzReport::default();
     let mut rng = seed;
     let total = bases.len() + cases;
@@ -708,7 +712,11 @@ fn fuzz_replay(
         let (label, bytes) = if i < bases.len() {
             (bases[i].0.clone(), bases[i].1.clone())
         } else {
-            let (name, base) = &bases[(i - bases.len()) % bases.len()];
+            // Mutations start from the files the check accepts (the others stay rejected).
+            if valid.is_empty() {
+                break;
+            }
+            let (name, base) = &bases[valid[(i - bases.len()) % valid.len()]];
             (format!("{name}-m{i}"), mutate(&mut rng, base))
         };
         report.cases += 1;
@@ -778,6 +786,15 @@ fn vdb_fuzz_target() -> FuzzTarget {
         .collect();
     corpus.sort();
     corpus.extend(bad_fixtures());
+    // Files the fuzz loop found that the validator passes (valid structure) but that must
+    // still end in a clean error (e.g. a box too large for a dense copy).
+    let mut found: Vec<PathBuf> = std::fs::read_dir(fixture("fuzz"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| vdb::is_vdb_path(p))
+        .collect();
+    found.sort();
+    corpus.extend(found);
     FuzzTarget {
         name: "vdb",
         corpus,
@@ -793,7 +810,8 @@ fn vdb_fuzz_target() -> FuzzTarget {
     }
 }
 
-/// The .vdb fuzz corpus: the fixtures and every committed crasher, then seeded mutations.
+/// The .vdb fuzz corpus: the fixtures and every committed crasher, then seeded mutations of
+/// the valid fixtures.
 /// CI runs the default 300 mutations; a longer run by hand:
 ///
 /// ```sh

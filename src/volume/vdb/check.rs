@@ -499,6 +499,29 @@ impl<'a> Reader<'a> {
                 "mat4d" => Some(128),
                 _ => None,
             };
+            if name == "is_saved_as_half_float" {
+                // OpenVDB reads a grid's tree as half floats when this entry's asBool() is
+                // true, whatever its type: only a bool of 0 or 1 is accepted.
+                let value = if ty == "bool" && size == 1 {
+                    self.bytes_at(self.at, 1)?[0]
+                } else {
+                    u8::MAX
+                };
+                if value > 1 {
+                    return self.fail(
+                        at,
+                        format!(
+                            "{} must be a bool of 0 or 1 (OpenVDB reads the tree as half floats by it), \
+                             not {} of {size} bytes: the file is corrupt",
+                            entry(),
+                            printable(&ty)
+                        ),
+                    );
+                }
+                if let Some(g) = grid.as_deref_mut() {
+                    g.half = Some((value == 1, at));
+                }
+            }
             match (fixed, ty.as_str()) {
                 (Some(n), _) => {
                     if size != n {
@@ -765,9 +788,23 @@ impl<'a> Reader<'a> {
                 ),
             );
         }
-        self.half = half;
         let mut meta = GridMeta::default();
         self.metamap(&format!("{label}'s metadata"), Some(&mut meta))?;
+        // OpenVDB takes the half-float flag from the metadata (absent: full precision); a
+        // valid file's type name says the same.
+        let (meta_half, half_at) = meta.half.unwrap_or((false, at));
+        if meta_half != half {
+            return self.fail(
+                half_at,
+                format!(
+                    "{label}'s type name {} half floats but its is_saved_as_half_float metadata {}: \
+                     the file is corrupt",
+                    if half { "says" } else { "does not say" },
+                    if meta_half { "does" } else { "does not" }
+                ),
+            );
+        }
+        self.half = half;
         self.transform(&label)?;
         let value = ValueKind::of(&grid_type);
         let tree = match value {
@@ -1107,6 +1144,8 @@ impl<'a> Reader<'a> {
 #[derive(Default)]
 struct GridMeta {
     name: Option<String>,
+    /// The last `is_saved_as_half_float` entry's value and where it is.
+    half: Option<(bool, u64)>,
     /// The delayed-load table's leaf count and where its entry's size is.
     delayed_leaves: Option<(u32, u64)>,
 }

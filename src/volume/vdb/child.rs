@@ -523,6 +523,16 @@ fn run<T>(
         Err(Stop::Eof) => {
             let how = match status {
                 Ok(s) => match (s.signal(), s.code()) {
+                    // Ctrl-C or a farm's stop reached the reader too: not the file's fault.
+                    (Some(sig @ (1 | 2 | 15)), _) => {
+                        return Err(Error {
+                            kind: ErrorKind::Interrupted { signal: sig as u8 },
+                            message: format!(
+                                "{}: interrupted (signal {sig}) while reading the file",
+                                path.display()
+                            ),
+                        })
+                    }
                     (Some(sig), _) => format!(
                         "crashed ({}, signal {sig}{})",
                         signal_name(sig),

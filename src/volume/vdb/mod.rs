@@ -516,7 +516,69 @@ impl GridSink for Assembler<'_> {
 /// As [`load`], as a dense f32 volume of the grid's box (for `convert` and sequences).
 pub fn load_dense(path: &Path, requested: Option<&str>) -> Result<Volume> {
     let grid = load(path, requested)?;
+    // The box of a sparse grid can be far larger than its voxels (two leaves far apart):
+    // refuse a dense copy that cannot fit instead of aborting on the allocation.
+    let dims = grid.volume.geometry.dims;
+    let bytes = dims
+        .iter()
+        .try_fold(4u64, |acc, &d| acc.checked_mul(d as u64));
+    let available = memory_available();
+    let too_big = match (bytes, available) {
+        (None, _) => true,
+        (Some(n), Some(a)) => n > a,
+        (Some(_), None) => false,
+    };
+    if too_big {
+        let gib = |b: u64| b as f64 / (1u64 << 30) as f64;
+        let need = bytes.map_or("more than 2^64 bytes".to_string(), |b| {
+            format!("{b} bytes ({:.1} GiB)", gib(b))
+        });
+        let have = available.map_or(String::new(), |a| {
+            format!(
+                ", more than the {a} bytes ({:.1} GiB) this process can still allocate",
+                gib(a)
+            )
+        });
+        return Err(Error::input(
+            path,
+            format!(
+                "grid `{}`: a dense copy of its {} x {} x {} voxel box needs {need}{have}; render the .vdb \
+                 directly (a single `source` stays sparse) or crop the grid",
+                grid.info.name, dims[0], dims[1], dims[2]
+            ),
+        ));
+    }
     grid.volume.to_volume().map_err(|e| Error::input(path, e))
+}
+
+/// Bytes this process can still allocate: the smaller of the machine's available memory
+/// (`MemAvailable` in /proc/meminfo) and what its address-space limit leaves (`Max address
+/// space` in /proc/self/limits less `VmSize`); `None` when neither is known.
+fn memory_available() -> Option<u64> {
+    let field = |text: &str, key: &str| -> Option<u64> {
+        let line = text.lines().find(|l| l.starts_with(key))?;
+        line[key.len()..].split_whitespace().next()?.parse().ok()
+    };
+    let meminfo = std::fs::read_to_string("/proc/meminfo").ok();
+    let free = meminfo
+        .as_deref()
+        .and_then(|t| field(t, "MemAvailable:"))
+        .map(|kb| kb * 1024);
+    let limits = std::fs::read_to_string("/proc/self/limits").ok();
+    let status = std::fs::read_to_string("/proc/self/status").ok();
+    let limit = limits
+        .as_deref()
+        .and_then(|t| field(t, "Max address space"));
+    let used = status
+        .as_deref()
+        .and_then(|t| field(t, "VmSize:"))
+        .map(|kb| kb * 1024)
+        .unwrap_or(0);
+    let room = limit.map(|l| l.saturating_sub(used));
+    match (free, room) {
+        (Some(a), Some(b)) => Some(a.min(b)),
+        (a, b) => a.or(b),
+    }
 }
 
 /// Writes `volume` as one float grid named `name`: voxels within `tolerance` of 0 are left
