@@ -63,6 +63,11 @@ pub struct SparseBuilder {
     tiles: Vec<f32>,
 }
 
+/// Bytes a sparse volume takes per brick of its box, whatever the brick holds: its slot,
+/// its and its neighbourhood's value ranges (the macrocells), and the renderer's distance
+/// to the nearest visible brick.
+const BRICK_TABLE_BYTES: u128 = 4 + 8 + 8 + 1;
+
 impl SparseBuilder {
     /// A builder for the box of `geometry.dims` voxels whose first voxel is the file's index
     /// `index_offset`; every voxel starts as `background`.
@@ -84,6 +89,8 @@ impl SparseBuilder {
                 geometry.dims
             )));
         }
+        let what = format!("the brick table of a box of {:?} voxels", geometry.dims);
+        crate::memory::check(count as u128 * BRICK_TABLE_BYTES, &what).map_err(VolumeError::new)?;
         Ok(SparseBuilder {
             geometry,
             index_offset,

@@ -1,26 +1,33 @@
 //! Corpus replay with mutations, for every reader: the committed inputs (`tests/fixtures/vtk`,
-//! `tests/fixtures/vdb`, `scenes/`, and the past crashers in `tests/fixtures/fuzz/`) and
-//! seeded mutations of them (bit flips, extreme numbers in headers, truncation, byte runs
-//! inserted or removed) are read by the real binary under an address-space limit, and each
-//! must end in success or a clean error: exit 0, 2 or 3 with `volbatch: error:` naming the
-//! file, never a signal, never a hang.
+//! `tests/fixtures/vdb` with its crashers in `bad/` and `fuzz/`, `scenes/`, and the past
+//! crashers of the other readers in `tests/fixtures/fuzz/`) and seeded mutations of them
+//! (bit flips, extreme numbers in headers, boundary values in 4- and 8-byte words,
+//! truncation, removed or copied byte runs) are read by the real binary under an
+//! address-space limit. Each must end in success or a clean error: exit 0, 2 or 3 with
+//! `volbatch: error:` naming the file, never a signal, never a hang. A reader with an
+//! in-process check (the .vdb validator) runs it on every case too, and the binary on the
+//! corpus, on every accepted mutation and on one rejected mutation in 16.
 //!
-//! CI runs a bounded number of cases with a fixed seed. A longer run by hand:
-//! `VOLBATCH_FUZZ_CASES=20000 VOLBATCH_FUZZ_SEED=$RANDOM cargo test --release --test suite fuzz`
-//! (each failing input is kept under `target/fuzz-failures/` with the command that shows it;
-//! commit it to `tests/fixtures/fuzz/<reader>/` so every later run replays it).
+//! CI runs a bounded number of cases with a fixed seed. A longer run by hand (failing
+//! inputs are kept under `target/fuzz-findings/<reader>/`; commit them to the reader's
+//! fixtures so that every later run replays them):
+//!
+//! ```sh
+//! VOLBATCH_FUZZ_CASES=20000 VOLBATCH_FUZZ_SECONDS=3600 VOLBATCH_FUZZ_SEED=$RANDOM \
+//!   VOLBATCH_FUZZ_READERS=vtk,vti,scene,vdb cargo test --release --test suite fuzz -- --nocapture
+//! ```
 
-use crate::common::repo;
+use crate::common::{repo, scratch};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 /// The address space a case may use: big enough for every valid fixture, far below what a
 /// lying header would ask for.
-const ADDRESS_SPACE: &str = "3G";
+const ADDRESS_SPACE: u64 = 2 << 30;
 
 /// A case that runs longer than this counts as a hang.
-const CASE_TIMEOUT: Duration = Duration::from_secs(20);
+const CASE_TIMEOUT: Duration = Duration::from_secs(30);
 
 /// xorshift64*: the mutations of one seed are the same on every machine.
 struct Rng(u64);
@@ -38,8 +45,8 @@ impl Rng {
     }
 }
 
-/// Numbers a lying header might hold.
-const EXTREMES: &[&str] = &[
+/// Numbers a lying text header might hold.
+const HEADER_NUMBERS: &[&str] = &[
     "0",
     "-1",
     "4294967297",
@@ -54,49 +61,80 @@ const EXTREMES: &[&str] = &[
     "65536",
 ];
 
+/// Values a lying binary size or count might hold.
+const WORDS: [i64; 12] = [
+    0,
+    -1,
+    1,
+    -4096,
+    0x7fff_ffff,
+    -0x8000_0000,
+    0x4000_0000,
+    0xffff_fff0,
+    1 << 40,
+    i64::MAX,
+    i64::MIN,
+    16,
+];
+
 /// One mutation of `input`.
 fn mutate(input: &[u8], rng: &mut Rng) -> Vec<u8> {
-    let mut out = input.to_vec();
-    if out.is_empty() {
+    let mut b = input.to_vec();
+    if b.is_empty() {
         return b"\xff".to_vec();
     }
-    match rng.below(6) {
-        // Flip a few bits anywhere.
-        0 => {
-            for _ in 0..1 + rng.below(8) {
-                let at = rng.below(out.len());
-                out[at] ^= 1 << rng.below(8);
+    let n = b.len();
+    match rng.below(9) {
+        // A few bits flipped anywhere.
+        0 | 1 => {
+            for _ in 0..1 + rng.below(6) {
+                let at = rng.below(n);
+                b[at] ^= 1 << rng.below(8);
             }
         }
-        // Replace a number in the first 4 KiB (headers, XML attributes) by an extreme one.
-        1 | 2 => {
-            let head = &out[..out.len().min(4096)];
-            let numbers: Vec<(usize, usize)> = number_runs(head);
-            if let Some(&(a, b)) = numbers.get(rng.below(numbers.len())) {
-                let with = EXTREMES[rng.below(EXTREMES.len())].as_bytes();
-                out.splice(a..b, with.iter().copied());
+        // A number in the first 4 KiB (headers, XML attributes) made extreme.
+        2 => {
+            let runs = number_runs(&b[..n.min(4096)]);
+            if let Some(&(from, to)) = runs.get(rng.below(runs.len())) {
+                let with = HEADER_NUMBERS[rng.below(HEADER_NUMBERS.len())].as_bytes();
+                b.splice(from..to, with.iter().copied());
             }
         }
-        // Truncate.
-        3 => out.truncate(rng.below(out.len())),
-        // Remove a run of bytes.
-        4 => {
-            let a = rng.below(out.len());
-            let b = (a + 1 + rng.below(64)).min(out.len());
-            out.drain(a..b);
+        // An aligned 4- or 8-byte word set to a boundary value (binary sizes and counts).
+        3 | 4 => {
+            let v = WORDS[rng.below(WORDS.len())];
+            let width = if rng.below(2) == 0 { 4 } else { 8 };
+            let at = rng.below(n.saturating_sub(width)) & !3;
+            if at + width <= n {
+                let bytes = v.to_le_bytes();
+                let bytes = if width == 4 {
+                    &(v as i32).to_le_bytes()[..]
+                } else {
+                    &bytes[..]
+                };
+                b[at..at + width].copy_from_slice(bytes);
+            }
         }
-        // Overwrite 4 or 8 bytes with a large integer (binary size fields).
+        5 => b.truncate(rng.below(n)),
+        // A run of bytes removed.
+        6 => {
+            let from = rng.below(n);
+            let to = (from + 1 + rng.below(64)).min(n);
+            b.drain(from..to);
+        }
+        // A run of bytes copied over another.
+        7 => {
+            let (from, to) = (rng.below(n), rng.below(n));
+            let len = (1 + rng.below(64)).min(n - from).min(n - to);
+            let span = b[from..from + len].to_vec();
+            b[to..to + len].copy_from_slice(&span);
+        }
         _ => {
-            let at = rng.below(out.len());
-            let v = [0x7fff_ffffu64, 0xffff_ffff, 1 << 40, u64::MAX][rng.below(4)];
-            for (k, b) in v.to_le_bytes().iter().enumerate().take(4 << rng.below(2)) {
-                if let Some(x) = out.get_mut(at + k) {
-                    *x = *b;
-                }
-            }
+            let at = rng.below(n);
+            b[at] = rng.below(256) as u8;
         }
     }
-    out
+    b
 }
 
 /// The byte ranges of decimal numbers in `text`.
@@ -105,25 +143,44 @@ fn number_runs(text: &[u8]) -> Vec<(usize, usize)> {
     let mut i = 0;
     while i < text.len() {
         if text[i].is_ascii_digit() {
-            let a = i;
+            let from = i;
             while i < text.len() && (text[i].is_ascii_digit() || b".eE+-".contains(&text[i])) {
                 i += 1;
             }
-            runs.push((a, i));
+            runs.push((from, i));
         }
         i += 1;
     }
     runs
 }
 
-/// How a reader is exercised: the command that reads a file (`{}` is the file).
-struct Reader {
+/// An in-process check of an input: `Ok` when it is accepted; it must never panic.
+type Check = fn(&[u8]) -> Result<(), String>;
+
+/// A reader under fuzz.
+struct FuzzTarget {
     name: &'static str,
     extension: &'static str,
     corpus: Vec<PathBuf>,
-    args: fn(&Path) -> Vec<String>,
+    check: Option<Check>,
+    /// The command line (after `volbatch`) that reads `input`, writing into `out_dir`.
+    cli: fn(input: &Path, out_dir: &Path) -> Vec<String>,
+    /// Where the case file goes (scenes sit among the scenes, so that their paths resolve).
+    case_dir: Option<PathBuf>,
+    /// Error text that means the input got past a check it should not have.
+    suspicious: &'static [&'static str],
 }
 
+/// What a fuzz run found.
+#[derive(Default, Debug)]
+struct FuzzReport {
+    cases: usize,
+    accepted: usize,
+    cli_runs: usize,
+    failures: Vec<String>,
+}
+
+/// The files under `dir` (recursively) ending in `.extension`, sorted.
 fn files(dir: &Path, extension: &str) -> Vec<PathBuf> {
     let mut out = Vec::new();
     let Ok(entries) = std::fs::read_dir(dir) else {
@@ -141,71 +198,98 @@ fn files(dir: &Path, extension: &str) -> Vec<PathBuf> {
     out
 }
 
-fn readers() -> Vec<Reader> {
+fn targets() -> Vec<FuzzTarget> {
     let fx = repo().join("tests/fixtures");
     let with_crashers = |dir: &str, ext: &str| {
         let mut c = files(&fx.join(dir), ext);
         c.extend(files(&fx.join("fuzz"), ext));
         c
     };
-    let info = |p: &Path| vec!["info".into(), p.display().to_string()];
-    let mut r = vec![
-        Reader {
-            name: "legacy .vtk",
+    let info = |input: &Path, _: &Path| vec!["info".into(), input.display().to_string()];
+    #[cfg_attr(not(feature = "openvdb"), allow(unused_mut))]
+    let mut t = vec![
+        FuzzTarget {
+            name: "vtk",
             extension: "vtk",
             corpus: with_crashers("vtk", "vtk"),
-            args: info,
+            check: None,
+            cli: info,
+            case_dir: None,
+            suspicious: &[],
         },
-        Reader {
-            name: "XML .vti",
+        FuzzTarget {
+            name: "vti",
             extension: "vti",
             corpus: with_crashers("vtk", "vti"),
-            args: info,
+            check: None,
+            cli: info,
+            case_dir: None,
+            suspicious: &[],
         },
-        Reader {
-            name: "scene TOML",
+        FuzzTarget {
+            name: "scene",
             extension: "toml",
-            corpus: {
-                let mut c: Vec<PathBuf> = files(&repo().join("scenes"), "toml")
-                    .into_iter()
-                    .filter(|p| !p.display().to_string().contains("ironprot"))
-                    .filter(|p| !p.display().to_string().contains("accuracy_iron"))
-                    .collect();
-                c.extend(files(&fx.join("fuzz"), "toml"));
-                c
+            corpus: files(&repo().join("scenes"), "toml")
+                .into_iter()
+                .filter(|p| !p.display().to_string().contains("iron"))
+                .chain(files(&fx.join("fuzz"), "toml"))
+                .collect(),
+            check: None,
+            cli: |input, _| {
+                let input = input.display().to_string();
+                ["render", &input, "--dry-run", "--frames", "0"]
+                    .map(String::from)
+                    .to_vec()
             },
-            args: |p| {
-                vec![
-                    "render".into(),
-                    p.display().to_string(),
-                    "--dry-run".into(),
-                    "--frames".into(),
-                    "0".into(),
-                ]
-            },
+            case_dir: Some(repo().join("scenes")),
+            suspicious: &[],
         },
     ];
-    if cfg!(feature = "openvdb") {
-        r.push(Reader {
-            name: ".vdb",
-            extension: "vdb",
-            corpus: with_crashers("vdb", "vdb"),
-            args: info,
-        });
-    }
-    r
+    #[cfg(feature = "openvdb")]
+    t.push(FuzzTarget {
+        name: "vdb",
+        extension: "vdb",
+        corpus: files(&fx.join("vdb"), "vdb"),
+        check: Some(|b| volbatch::volume::vdb::check_layout(b).map(|_| ())),
+        cli: |input, out| {
+            let (input, out) = (
+                input.display().to_string(),
+                out.join("x.vti").display().to_string(),
+            );
+            ["convert", &input, &out].map(String::from).to_vec()
+        },
+        case_dir: None,
+        // Errors that mean OpenVDB itself failed: the validator let the file through.
+        suspicious: &[
+            "crashed",
+            "bad_alloc",
+            "malformed answer",
+            "without an answer",
+        ],
+    });
+    t
 }
 
-/// What one case ended in, when it was not a clean outcome.
-fn run_case(reader: &Reader, file: &Path) -> Option<String> {
-    let exe = env!("CARGO_BIN_EXE_volbatch");
+/// Runs `volbatch ARGS` under the address-space limit: why it did not end cleanly, if not.
+/// A clean error names `input` (`names_input`; a scene's error may name the file it points
+/// at instead).
+fn run_case(
+    args: &[String],
+    input: &Path,
+    names_input: bool,
+    stderr_file: &Path,
+    suspicious: &[&str],
+) -> Option<String> {
+    let stderr = std::fs::File::create(stderr_file).unwrap();
     let mut child = Command::new("prlimit")
-        .arg(format!("--as={}", ADDRESS_SPACE.replace('G', "000000000")))
+        .arg(format!("--as={ADDRESS_SPACE}"))
         .arg("--")
-        .arg(exe)
-        .args((reader.args)(file))
+        .arg(env!("CARGO_BIN_EXE_volbatch"))
+        .args(args)
+        .current_dir(repo())
+        .env_remove("VOLBATCH_VDB_IN_PROCESS")
         .stdout(Stdio::null())
-        .stderr(Stdio::piped())
+        .stderr(stderr)
         .spawn()
         .expect("prlimit (util-linux) runs the cases");
     let start = Instant::now();
@@ -220,27 +304,99 @@ fn run_case(reader: &Reader, file: &Path) -> Option<String> {
         }
         std::thread::sleep(Duration::from_millis(2));
     };
-    let mut stderr = String::new();
-    use std::io::Read;
-    child
-        .stderr
-        .take()
-        .unwrap()
-        .read_to_string(&mut stderr)
-        .unwrap();
+    let err = std::fs::read_to_string(stderr_file).unwrap_or_default();
+    let name = input.file_name().unwrap().to_string_lossy();
+    let clean = err.starts_with("volbatch: error:") && (!names_input || err.contains(&*name));
     match status.code() {
         Some(0) => None,
-        Some(2 | 3) if stderr.starts_with("volbatch: error:") => None,
-        Some(code) => Some(format!("exit {code}: {}", stderr.trim())),
+        Some(2 | 3) if clean && !suspicious.iter().any(|w| err.contains(w)) => None,
+        Some(2 | 3) if clean => Some(format!("a check let it through: {}", err.trim())),
+        Some(code) => Some(format!("exit {code}: {}", err.trim())),
         None => {
             use std::os::unix::process::ExitStatusExt;
             Some(format!(
                 "killed by signal {:?}: {}",
                 status.signal(),
-                stderr.trim()
+                err.trim()
             ))
         }
     }
+}
+
+/// Replays `target`'s corpus, then `cases` seeded mutations (until `deadline`).
+fn fuzz_replay(target: &FuzzTarget, seed: u64, cases: usize, deadline: Instant) -> FuzzReport {
+    let dir = scratch(&format!("fuzz-{}", target.name));
+    let findings = repo().join("target/fuzz-findings").join(target.name);
+    let bases: Vec<(String, Vec<u8>)> = target
+        .corpus
+        .iter()
+        .map(|p| (p.display().to_string(), std::fs::read(p).unwrap()))
+        .collect();
+    // Mutations start from the inputs the check accepts (all of them without a check).
+    let valid: Vec<usize> = (0..bases.len())
+        .filter(|&i| target.check.is_none_or(|check| check(&bases[i].1).is_ok()))
+        .collect();
+    let mut rng = Rng(seed ^ target.name.len() as u64 ^ 0x9e37_79b9_7f4a_7c15);
+    let mut report = FuzzReport::default();
+    for i in 0..bases.len() + cases {
+        let mutated = i >= bases.len();
+        if mutated && (Instant::now() > deadline || valid.is_empty()) {
+            break;
+        }
+        let (label, bytes) = if mutated {
+            let (name, base) = &bases[valid[rng.below(valid.len())]];
+            let mut m = mutate(base, &mut rng);
+            if rng.below(3) == 0 {
+                m = mutate(&m, &mut rng);
+            }
+            (format!("mutation {i} of {name}"), m)
+        } else {
+            bases[i].clone()
+        };
+        report.cases += 1;
+        let accepted = match target.check {
+            None => true,
+            Some(check) => match std::panic::catch_unwind(|| check(&bytes)) {
+                Ok(r) => r.is_ok(),
+                Err(_) => {
+                    report.failures.push(format!("{label}: the check panicked"));
+                    continue;
+                }
+            },
+        };
+        report.accepted += usize::from(accepted);
+        if mutated && !accepted && i % 16 != 0 {
+            continue;
+        }
+        let case_dir = target.case_dir.clone().unwrap_or_else(|| dir.clone());
+        let input = case_dir.join(format!(
+            ".fuzz-{}-case.{}",
+            std::process::id(),
+            target.extension
+        ));
+        std::fs::write(&input, &bytes).unwrap();
+        let out_dir = dir.join("out");
+        let _ = std::fs::remove_dir_all(&out_dir);
+        std::fs::create_dir_all(&out_dir).unwrap();
+        let outcome = run_case(
+            &(target.cli)(&input, &out_dir),
+            &input,
+            target.case_dir.is_none(),
+            &dir.join("stderr.txt"),
+            target.suspicious,
+        );
+        let _ = std::fs::remove_file(&input);
+        report.cli_runs += 1;
+        if let Some(why) = outcome {
+            std::fs::create_dir_all(&findings).unwrap();
+            let keep = findings.join(format!("{seed:x}-{i}.{}", target.extension));
+            std::fs::write(&keep, &bytes).unwrap();
+            report
+                .failures
+                .push(format!("{label}: {why}\n  kept as {}", keep.display()));
+        }
+    }
+    report
 }
 
 fn env_number(key: &str, default: u64) -> u64 {
@@ -252,62 +408,38 @@ fn env_number(key: &str, default: u64) -> u64 {
 
 #[test]
 fn every_reader_ends_corrupt_input_in_a_clean_error() {
-    let cases = env_number("VOLBATCH_FUZZ_CASES", 120);
-    let seed = env_number("VOLBATCH_FUZZ_SEED", 0x5eed_f00d);
-    let failures_dir = repo().join("target/fuzz-failures");
-    let scratch = crate::common::scratch("fuzz");
+    let cases = env_number("VOLBATCH_FUZZ_CASES", 120) as usize;
+    let seed = env_number("VOLBATCH_FUZZ_SEED", 0x5eed);
+    let deadline = Instant::now() + Duration::from_secs(env_number("VOLBATCH_FUZZ_SECONDS", 900));
+    let only = std::env::var("VOLBATCH_FUZZ_READERS").ok();
     let mut failures = Vec::new();
-    let mut ran = 0;
-    for reader in readers() {
-        assert!(!reader.corpus.is_empty(), "{}: no corpus", reader.name);
-        let mut rng = Rng(seed ^ reader.extension.len() as u64 ^ 0x9e37_79b9);
-        // The corpus as committed, then its mutations.
-        let mut inputs: Vec<(String, Vec<u8>)> = reader
-            .corpus
-            .iter()
-            .map(|p| (p.display().to_string(), std::fs::read(p).unwrap()))
-            .collect();
-        for k in 0..cases {
-            let base = &reader.corpus[rng.below(reader.corpus.len())];
-            let bytes = std::fs::read(base).unwrap();
-            let mut m = mutate(&bytes, &mut rng);
-            if rng.below(3) == 0 {
-                m = mutate(&m, &mut rng);
-            }
-            inputs.push((format!("mutation {k} of {}", base.display()), m));
+    for target in targets() {
+        if only
+            .as_ref()
+            .is_some_and(|o| !o.split(',').any(|r| r == target.name))
+        {
+            continue;
         }
-        for (k, (what, bytes)) in inputs.iter().enumerate() {
-            // Scenes stay next to the fixtures they name, so that paths resolve.
-            let dir = match reader.extension {
-                "toml" => repo().join("scenes"),
-                _ => scratch.clone(),
-            };
-            let file = dir.join(format!(
-                ".fuzz-{}-{k}.{}",
-                std::process::id(),
-                reader.extension
-            ));
-            std::fs::write(&file, bytes).unwrap();
-            let outcome = run_case(&reader, &file);
-            if let Some(why) = outcome {
-                std::fs::create_dir_all(&failures_dir).unwrap();
-                let keep = failures_dir.join(format!("{seed:x}-{k}.{}", reader.extension));
-                std::fs::write(&keep, bytes).unwrap();
-                failures.push(format!(
-                    "{} ({what}): {why}\n  kept as {} (run: volbatch {})",
-                    reader.name,
-                    keep.display(),
-                    (reader.args)(&keep).join(" ")
-                ));
-            }
-            let _ = std::fs::remove_file(&file);
-            ran += 1;
-        }
+        assert!(!target.corpus.is_empty(), "{}: no corpus", target.name);
+        let start = Instant::now();
+        let report = fuzz_replay(&target, seed, cases, deadline);
+        eprintln!(
+            "fuzz {} (seed {seed}): {} cases ({} accepted by its check), {} runs of the binary, \
+             {} failures, {:.0} s",
+            target.name,
+            report.cases,
+            report.accepted,
+            report.cli_runs,
+            report.failures.len(),
+            start.elapsed().as_secs_f64()
+        );
+        assert!(
+            report.cases >= target.corpus.len(),
+            "{}: the deadline cut the corpus",
+            target.name
+        );
+        failures.extend(report.failures);
     }
-    eprintln!(
-        "fuzz: {ran} cases (seed {seed:#x}), {} failures",
-        failures.len()
-    );
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 

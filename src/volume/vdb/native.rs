@@ -194,42 +194,33 @@ pub fn write(path: &Path, volume: &Volume, name: &str, tolerance: f32) -> Result
         Some((lo, _)) if lo >= 0.0 => ffi::VDB_CLASS_FOG_VOLUME,
         _ => ffi::VDB_CLASS_UNKNOWN,
     };
-    let file_name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = path.with_file_name(format!(".{file_name}.tmp-{}", std::process::id()));
-    let c_tmp = c_path(&tmp)?;
     let c_name =
         CString::new(name).map_err(|_| Error::usage("the grid name contains a NUL byte"))?;
-    let mut err = [0u8; ERR_LEN];
     let offset = [0i32; 3];
-    // SAFETY: valid C strings; dims (3), offset (3), values (dims product) and matrix (16)
-    // buffers live for the call; error buffer of ERR_LEN bytes.
-    let code = unsafe {
-        ffi::vdb_write_float_grid(
-            c_tmp.as_ptr(),
-            c_name.as_ptr(),
-            g.dims.as_ptr(),
-            offset.as_ptr(),
-            values.as_ptr(),
-            0.0,
-            tolerance,
-            flat.as_ptr(),
-            class as i32,
-            err.as_mut_ptr().cast(),
-            ERR_LEN,
-        )
-    };
-    if code != ffi::VDB_OK as i32 {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(Error::output(
-            path,
-            format!("OpenVDB cannot write the file: {}", message(&err)),
-        ));
-    }
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        Error::output(path, e)
+    crate::atomic::write_file(path, |tmp| {
+        let c_tmp = c_path(tmp).map_err(|e| e.message)?;
+        let mut err = [0u8; ERR_LEN];
+        // SAFETY: valid C strings; dims (3), offset (3), values (dims product) and matrix
+        // (16) buffers live for the call; error buffer of ERR_LEN bytes.
+        let code = unsafe {
+            ffi::vdb_write_float_grid(
+                c_tmp.as_ptr(),
+                c_name.as_ptr(),
+                g.dims.as_ptr(),
+                offset.as_ptr(),
+                values.as_ptr(),
+                0.0,
+                tolerance,
+                flat.as_ptr(),
+                class as i32,
+                err.as_mut_ptr().cast(),
+                ERR_LEN,
+            )
+        };
+        if code != ffi::VDB_OK as i32 {
+            return Err(format!("OpenVDB cannot write the file: {}", message(&err)));
+        }
+        Ok(())
     })
+    .map_err(|m| Error::output(path, m))
 }
