@@ -8,7 +8,8 @@ Covers what the real files in ../shared/data/vtk do not: legacy ASCII/BINARY, ve
 1.0..5.1 (ASPECT_RATIO and SPACING), every legacy scalar type, 1-4 components, LOOKUP_TABLE
 blocks, POINT_DATA + CELL_DATA, FIELD arrays; .vti in ascii / binary / appended raw /
 appended base64, no compression / zlib / lz4 / lzma, UInt32/UInt64 headers, Little/BigEndian,
-a Direction matrix, a WholeExtent not at 0, Int8..Float64, NaN/Inf; and bad files.
+a Direction matrix, a WholeExtent not at 0, Int8..Float64, NaN/Inf; .pvti written by VTK's
+parallel writer (pieces with and without ghost levels); and bad files.
 
 expected.json, per good fixture: dims, extent, spacing, origin, direction (row-major),
 active point scalars, and per array (point/cell): VTK type, components, GetRange(c), and
@@ -98,7 +99,9 @@ def facts_of(img):
     for key, fd in (("point_arrays", img.GetPointData()), ("cell_arrays", img.GetCellData())):
         for a in range(fd.GetNumberOfArrays()):
             arr = fd.GetAbstractArray(a)
-            if not isinstance(arr, vtk.vtkDataArray):
+            # volbatch leaves out the ghost marks of .pvti pieces (the assembled image has no
+            # ghosts; VTK's reader keeps the marks of whichever piece it took a point from).
+            if not isinstance(arr, vtk.vtkDataArray) or arr.GetName() == "vtkGhostType":
                 continue
             ncomp = arr.GetNumberOfComponents()
             integer = arr.GetDataType() not in (vtk.VTK_FLOAT, vtk.VTK_DOUBLE)
@@ -115,7 +118,9 @@ def facts_of(img):
 
 
 def read_back(path):
-    if path.endswith(".vti"):
+    if path.endswith(".pvti"):
+        r = vtk.vtkXMLPImageDataReader()
+    elif path.endswith(".vti"):
         r = vtk.vtkXMLImageDataReader()
     else:
         r = vtk.vtkStructuredPointsReader()
@@ -209,6 +214,45 @@ def make_vti():
     write_vti("xml_extent_direction_ascii.vti",
               all_types_image(extent=(-3, 0, 4, 6, 1, 5), direction=list(m.reshape(-1))),
               "ascii")
+
+
+def write_pvti(name, source, pieces, ghost, mode, compressor):
+    """A .pvti and its pieces, written by VTK's parallel writer from a streaming source (each
+    piece its own extent plus `ghost` layers)."""
+    w = vtk.vtkXMLPImageDataWriter()
+    w.SetFileName(os.path.join(OUT, name))
+    w.SetInputConnection(source.GetOutputPort())
+    w.SetNumberOfPieces(pieces)
+    w.SetStartPiece(0)
+    w.SetEndPiece(pieces - 1)
+    w.SetGhostLevel(ghost)
+    {"ascii": w.SetDataModeToAscii, "binary": w.SetDataModeToBinary,
+     "appended": w.SetDataModeToAppended}[mode]()
+    {"none": w.SetCompressorTypeToNone, "zlib": w.SetCompressorTypeToZLib,
+     "lz4": w.SetCompressorTypeToLZ4}[compressor]()
+    assert w.Write() == 1, name
+    record(name)
+
+
+def make_pvti():
+    # VTK's wavelet, a double array computed from it, and both as cell data too.
+    wave = vtk.vtkRTAnalyticSource()
+    wave.SetWholeExtent(-3, 6, 2, 8, 0, 4)
+    calc = vtk.vtkArrayCalculator()
+    calc.SetInputConnection(wave.GetOutputPort())
+    calc.AddScalarArrayName("RTData")
+    calc.SetFunction("RTData*2-7")
+    calc.SetResultArrayName("twice")
+    calc.SetResultArrayType(vtk.VTK_DOUBLE)
+    cells = vtk.vtkPointDataToCellData()
+    cells.SetInputConnection(calc.GetOutputPort())
+    cells.PassPointDataOn()
+    write_pvti("pvti_ghost_appended_zlib.pvti", cells, 4, 1, "appended", "zlib")
+    placed = vtk.vtkImageChangeInformation()
+    placed.SetInputConnection(wave.GetOutputPort())
+    placed.SetOutputOrigin(0.5, -1.25, 2.0)
+    placed.SetOutputSpacing(0.5, 0.25, 2.0)
+    write_pvti("pvti_pieces_ascii.pvti", placed, 3, 0, "ascii", "none")
 
 
 # ---------------------------------------------------------------------------------------
@@ -396,15 +440,25 @@ def make_bad():
     w.Write()
     expected["bad"]["bad_polydata.vtp"] = "only image data"
     bad("bad_not_vtk.vtk", "hello, I am not a VTK file\n", "not a VTK file")
+    with open(os.path.join(OUT, "pvti_pieces_ascii.pvti")) as fh:
+        pvti = fh.read()
+    lines = pvti.splitlines(keepends=True)
+    dropped = [l for l in lines if "<Piece" not in l or "_1.vti" not in l]
+    assert len(dropped) == len(lines) - 1
+    bad("bad_pvti_missing_piece.pvti", "".join(dropped), "no piece holds")
+    bad("bad_pvti_foreign_piece.pvti",
+        pvti.replace('Source="pvti_pieces_ascii_1.vti"', 'Source="pvti_ghost_appended_zlib_1.vti"'),
+        "do not belong together")
     bad("bad_empty.vti", "", "empty")
 
 
 def main():
     os.makedirs(OUT, exist_ok=True)
     for f in os.listdir(OUT):
-        if f.endswith((".vtk", ".vti", ".vtp", ".json")):
+        if f.endswith((".vtk", ".vti", ".pvti", ".vtp", ".json")):
             os.remove(os.path.join(OUT, f))
     make_vti()
+    make_pvti()
     make_legacy_written()
     make_legacy_hand()
     make_bad()

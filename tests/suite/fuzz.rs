@@ -14,7 +14,7 @@
 //!
 //! ```sh
 //! VOLBATCH_FUZZ_CASES=20000 VOLBATCH_FUZZ_SECONDS=3600 VOLBATCH_FUZZ_SEED=$RANDOM \
-//!   VOLBATCH_FUZZ_READERS=vtk,vti,scene,vdb cargo test --release --test suite fuzz -- --nocapture
+//!   VOLBATCH_FUZZ_READERS=vtk,vti,pvti,scene,vdb cargo test --release --test suite fuzz -- --nocapture
 //! ```
 
 use crate::common::{repo, scratch};
@@ -224,6 +224,16 @@ fn targets() -> Vec<FuzzTarget> {
             check: None,
             cli: info,
             case_dir: None,
+            suspicious: &[],
+        },
+        FuzzTarget {
+            name: "pvti",
+            extension: "pvti",
+            corpus: files(&fx.join("vtk"), "pvti"),
+            check: None,
+            cli: info,
+            // Beside the piece files its `Source`s name.
+            case_dir: Some(fx.join("vtk")),
             suspicious: &[],
         },
         FuzzTarget {

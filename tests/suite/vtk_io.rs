@@ -707,3 +707,50 @@ fn loading_a_vti_reads_only_the_chosen_array() {
     assert!(e.message.contains("declares 99 bytes"), "{}", e.message);
     std::fs::remove_dir_all(&tmp).unwrap();
 }
+
+/// A `.pvti` is read as one image from its pieces (every point of it compared with VTK's
+/// reader by `every_fixture_matches_what_vtk_reads`); here: what `info` says of it, and the
+/// errors for pieces that are missing or are themselves `.pvti` files.
+#[test]
+fn parallel_image_data_is_one_image_and_names_a_missing_piece() {
+    let (dir, _) = fixtures();
+    let ghost = dir.join("pvti_ghost_appended_zlib.pvti");
+    let d = describe(&ghost).unwrap();
+    assert!(d.contains("PImageData 0.1, 4 pieces, ghost level 1"), "{d}");
+    assert!(
+        d.contains("\"twice\"") && !d.contains("vtkGhostType"),
+        "{d}"
+    );
+    let v = load(&ghost, &select("twice", true, 0)).unwrap();
+    assert_eq!(
+        v.geometry.dims,
+        [9, 6, 4],
+        "cells of WholeExtent -3 6 2 8 0 4"
+    );
+
+    let tmp = crate::common::scratch("pvti-missing");
+    let lone = tmp.join("pvti_pieces_ascii.pvti");
+    std::fs::copy(dir.join("pvti_pieces_ascii.pvti"), &lone).unwrap();
+    let e = load(&lone, &ArraySelect::default()).unwrap_err();
+    assert_eq!(e.kind, ErrorKind::Input);
+    assert!(
+        e.message
+            .contains(&tmp.join("pvti_pieces_ascii_0.vti").display().to_string()),
+        "the error names the piece file: {}",
+        e.message
+    );
+
+    let nested = tmp.join("nested.pvti");
+    let text = std::fs::read_to_string(dir.join("pvti_pieces_ascii.pvti")).unwrap();
+    std::fs::write(
+        &nested,
+        text.replace("pvti_pieces_ascii_0.vti", "nested.pvti"),
+    )
+    .unwrap();
+    let e = load(&nested, &ArraySelect::default()).unwrap_err();
+    assert!(
+        e.message.contains("a piece of a .pvti must be a .vti file"),
+        "{}",
+        e.message
+    );
+}

@@ -1,6 +1,7 @@
-//! VTK file interop: reads legacy `.vtk` STRUCTURED_POINTS and XML `.vti` ImageData into a
-//! [`Volume`] without loss of type, geometry or precision, describes a file for
-//! `volbatch info`, and writes `.vti` (binary appended, zlib) for `volbatch convert`.
+//! VTK file interop: reads legacy `.vtk` STRUCTURED_POINTS, XML `.vti` ImageData and its
+//! parallel `.pvti` form into a [`Volume`] without loss of type, geometry or precision,
+//! describes a file for `volbatch info`, and writes `.vti` (binary appended, zlib) for
+//! `volbatch convert`.
 //!
 //! The file format is recognised by content, not by extension. Both readers produce a
 //! [`RawImage`] (all arrays, interleaved components, in their own scalar type); [`load`] then
@@ -21,6 +22,7 @@
 //! NaN and Inf voxels are kept as they are; [`describe`] counts them.
 
 mod legacy;
+mod pvti;
 mod write;
 mod xml;
 
@@ -386,6 +388,11 @@ fn fmt_bytes(n: usize) -> String {
 /// that each fills its grid. The file is read where needed: its text, then the bytes of the
 /// arrays wanted (of an ASCII legacy file, all of it).
 pub(crate) fn read(path: &Path, wanted: Arrays) -> Result<RawImage> {
+    read_file(path, wanted, true)
+}
+
+/// [`read`]; `parallel`: a `.pvti` is accepted (not for its pieces).
+fn read_file(path: &Path, wanted: Arrays, parallel: bool) -> Result<RawImage> {
     let io = |e| Error::input(path, bytes::cannot_read(e));
     let file = bytes::FileBytes::open(path).map_err(io)?;
     let first = first_byte(&file).map_err(io)?;
@@ -395,6 +402,9 @@ pub(crate) fn read(path: &Path, wanted: Arrays) -> Result<RawImage> {
                 path,
                 "the file is empty; expected a VTK .vtk or .vti file",
             ))
+        }
+        Some((b'<', _)) if parallel && pvti::is_parallel(&file).map_err(io)? => {
+            pvti::read(&file, path, wanted, |piece, w| read_file(piece, w, false))?
         }
         Some((b'<', _)) => xml::read(&file, path, wanted)?,
         Some((_, at)) => {

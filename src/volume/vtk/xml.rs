@@ -39,15 +39,15 @@ struct Encoding {
     compressor: Compressor,
 }
 
-struct Tag<'a> {
-    name: &'a str,
+pub(super) struct Tag<'a> {
+    pub(super) name: &'a str,
     attrs: Vec<(&'a str, String)>,
-    closing: bool,
-    self_closing: bool,
+    pub(super) closing: bool,
+    pub(super) self_closing: bool,
 }
 
 impl Tag<'_> {
-    fn get(&self, k: &str) -> Option<&str> {
+    pub(super) fn get(&self, k: &str) -> Option<&str> {
         self.attrs
             .iter()
             .find(|(n, _)| *n == k)
@@ -68,7 +68,7 @@ fn unescape(s: &str) -> String {
 
 /// Parses the tag starting at `b[0] == b'<'`; returns it and its length, or `None` when the
 /// tag is not closed (a truncated file).
-fn parse_tag(b: &[u8]) -> Option<(Option<Tag<'_>>, usize)> {
+pub(super) fn parse_tag(b: &[u8]) -> Option<(Option<Tag<'_>>, usize)> {
     fn s(r: &[u8]) -> Option<&str> {
         std::str::from_utf8(r).ok()
     }
@@ -173,7 +173,7 @@ struct PendingArray {
     text: (usize, usize),
 }
 
-fn scalar_type(t: &str, path: &Path) -> Result<ScalarType> {
+pub(super) fn scalar_type(t: &str, path: &Path) -> Result<ScalarType> {
     Ok(match t {
         "Int8" | "Char" => ScalarType::I8,
         "UInt8" | "UnsignedChar" => ScalarType::U8,
@@ -208,7 +208,7 @@ fn numbers<const N: usize>(v: &str, what: &str, path: &Path) -> Result<[f64; N]>
     Ok(parts.try_into().unwrap())
 }
 
-fn extent(v: &str, what: &str, path: &Path) -> Result<[i64; 6]> {
+pub(super) fn extent(v: &str, what: &str, path: &Path) -> Result<[i64; 6]> {
     let parts: Vec<i64> = v
         .split_whitespace()
         .filter_map(|x| x.parse().ok())
@@ -344,19 +344,27 @@ struct Head {
 }
 
 /// The `<ImageData>` attributes seen so far (VTK's defaults for the ones not given).
-struct ImageAttrs {
-    whole: Option<[i64; 6]>,
-    origin: DVec3,
-    spacing: DVec3,
-    direction: DMat3,
+/// (`<PImageData>` of a `.pvti` has the same.)
+pub(super) struct ImageAttrs {
+    pub(super) whole: Option<[i64; 6]>,
+    pub(super) origin: DVec3,
+    pub(super) spacing: DVec3,
+    pub(super) direction: DMat3,
 }
 
 impl ImageAttrs {
+    pub(super) const DEFAULT: ImageAttrs = ImageAttrs {
+        whole: None,
+        origin: DVec3::ZERO,
+        spacing: DVec3::ONE,
+        direction: DMat3::IDENTITY,
+    };
+
     /// Takes the attributes `tag` gives.
-    fn read(&mut self, tag: &Tag, path: &Path) -> Result<()> {
+    pub(super) fn read(&mut self, tag: &Tag, path: &Path) -> Result<()> {
         let we = tag
             .get("WholeExtent")
-            .ok_or_else(|| Error::input(path, "<ImageData> has no WholeExtent"))?;
+            .ok_or_else(|| Error::input(path, format!("<{}> has no WholeExtent", tag.name)))?;
         self.whole = Some(extent(we, "WholeExtent", path)?);
         if let Some(v) = tag.get("Origin") {
             self.origin = DVec3::from_array(numbers::<3>(v, "Origin", path)?);
@@ -403,12 +411,7 @@ fn parse_head(head: &[u8], appended: bool, path: &Path) -> Result<Head> {
             compressor: Compressor::None,
         },
         version: String::from("?"),
-        image: ImageAttrs {
-            whole: None,
-            origin: DVec3::ZERO,
-            spacing: DVec3::ONE,
-            direction: DMat3::IDENTITY,
-        },
+        image: ImageAttrs::DEFAULT,
         pieces: 0,
         piece_extent: None,
         section: None,
@@ -547,7 +550,7 @@ fn file_encoding(tag: &Tag, path: &Path) -> Result<(String, Encoding)> {
     let ty = tag.get("type").unwrap_or("");
     if ty != "ImageData" {
         let hint = if ty == "PImageData" {
-            "parallel .pvti files are not supported: open one of its piece files, or merge them in ParaView"
+            "a piece of a .pvti must be a .vti file"
         } else {
             "resample it to an image (e.g. ParaView's Resample To Image) and save it as .vti"
         };
