@@ -63,6 +63,32 @@ pub fn write_file(
     Ok(())
 }
 
+/// As [`write_file`], for writers that seek or read back what they wrote (EXR, OpenVDB):
+/// `write` always gets a regular file. For a character device or a FIFO that file is a
+/// temporary one in the system's temporary directory, copied to the target once it is
+/// complete, then removed.
+pub fn write_file_seekable(
+    path: &Path,
+    write: impl FnOnce(&Path) -> Result<(), String>,
+) -> Result<(), String> {
+    if !std::fs::metadata(path).is_ok_and(|m| is_stream(&m)) {
+        return write_file(path, write);
+    }
+    let tmp = tempfile::Builder::new()
+        .prefix(".volbatch-stream.")
+        .suffix(SUFFIX)
+        .tempfile()
+        .map_err(|e| format!("cannot create a temporary file: {e}"))?;
+    write(tmp.path())?;
+    let mut from = File::open(tmp.path()).map_err(|e| e.to_string())?;
+    let mut to = std::fs::OpenOptions::new()
+        .write(true)
+        .open(path)
+        .map_err(|e| e.to_string())?;
+    std::io::copy(&mut from, &mut to).map_err(|e| e.to_string())?;
+    Ok(())
+}
+
 /// Whether writing `m` in place is right: a character device or a FIFO.
 fn is_stream(m: &std::fs::Metadata) -> bool {
     use std::os::unix::fs::FileTypeExt;
@@ -167,6 +193,16 @@ mod tests {
         use std::os::unix::fs::FileTypeExt;
         let m = std::fs::metadata("/dev/null").unwrap();
         assert!(m.file_type().is_char_device());
+        // A writer that seeks gets a regular file, copied to the device.
+        write_file_seekable(Path::new("/dev/null"), |p| {
+            assert!(std::fs::metadata(p).unwrap().is_file());
+            std::fs::write(p, b"x").map_err(|e| e.to_string())
+        })
+        .unwrap();
+        assert!(std::fs::metadata("/dev/null")
+            .unwrap()
+            .file_type()
+            .is_char_device());
     }
 
     #[test]

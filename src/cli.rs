@@ -38,9 +38,9 @@ pub enum Command {
     /// reference integrator; prints a table and writes converge.csv (plotted by
     /// scripts/plot_converge.py CSV PNG).
     Converge(ConvergeArgs),
-    /// Write EXR frames side by side as one sRGB PNG (for looking at frames and figures).
+    /// Write EXR frames as one sRGB PNG, in a grid (for looking at frames and figures).
     Png {
-        /// EXR files, placed left to right.
+        /// EXR files, placed left to right, row by row.
         #[arg(required = true)]
         inputs: Vec<PathBuf>,
         /// The PNG to write.
@@ -49,10 +49,16 @@ pub enum Command {
         /// Exposure in stops (the image is scaled by 2^exposure).
         #[arg(long, default_value_t = 0.0)]
         exposure: f32,
+        /// Frames per row (0: all in one row).
+        #[arg(long, default_value_t = 8)]
+        columns: usize,
+        /// Draw each frame's number (its `volbatch/frame` header) in its top-left corner.
+        #[arg(long)]
+        labels: bool,
     },
-    /// Describe a volume file: a .vdb file's grids (name, value type, class, voxel size,
-    /// transform, active voxels, bounding box; no voxels are read), or a VTK file's geometry
-    /// and arrays.
+    /// Describe a file: a VTK file's geometry and arrays (range, histogram, percentiles,
+    /// sum), a .vdb file's grids, or a frame (.exr or .png: size, channels, header
+    /// attributes).
     Info {
         file: PathBuf,
         /// No effect: .vdb files are always validated and read by OpenVDB in a child process
@@ -106,9 +112,14 @@ pub struct ConvertArgs {
     /// else the first float grid).
     #[arg(long, alias = "grid")]
     pub array: Option<String>,
-    /// Name of the grid (.vdb) or array (.vti) written.
-    #[arg(long, default_value = "density")]
-    pub name: String,
+    /// The component of a multi-component array: an index (0, 1, ...) or `magnitude`
+    /// (required for such an array: convert writes one scalar).
+    #[arg(long)]
+    pub component: Option<String>,
+    /// Name of the grid (.vdb) or array (.vti) written (default: `density` for .vdb, the
+    /// array's own name for .vti).
+    #[arg(long)]
+    pub name: Option<String>,
     /// .vdb output: voxels within this of 0 become inactive background, and constant
     /// regions within it become tiles (0 keeps every value but exact zeros).
     #[arg(long, default_value_t = 0.0)]
@@ -144,9 +155,22 @@ pub struct RenderArgs {
     /// Frames rendered at once (default 0: several when frames are small, else 1).
     #[arg(long, default_value_t = 0)]
     pub frames_in_flight: usize,
-    /// Output path pattern instead of the scene's (`#` runs are the frame number).
-    #[arg(long)]
+    /// Output path pattern instead of the scene's (`#` runs are the frame number); `.exr`
+    /// or `.png` (8-bit sRGB).
+    #[arg(long, short)]
     pub output: Option<String>,
+    /// Scale the scene's image size by this factor (e.g. 0.25 for a quick look).
+    #[arg(long, conflicts_with = "resolution")]
+    pub scale: Option<f64>,
+    /// Render at this image size instead of the scene's: `WxH`, e.g. `320x240`.
+    #[arg(long, value_name = "WxH")]
+    pub resolution: Option<String>,
+    /// Frame the volume: as `[camera] fit = true` (ParaView's reset camera).
+    #[arg(long)]
+    pub fit: bool,
+    /// Treat the planner's warnings as errors (exit 2).
+    #[arg(long)]
+    pub strict: bool,
     /// Progress output: a bar on a terminal, JSON lines on stdout otherwise (auto).
     #[arg(long, value_enum, default_value_t = crate::job::progress::ProgressMode::Auto)]
     pub progress: crate::job::progress::ProgressMode,
@@ -163,6 +187,10 @@ pub struct RenderArgs {
     /// --preview: largest neighbour RGBA difference interpolated instead of traced (0: exact).
     #[arg(long, default_value_t = 0.01)]
     pub preview_threshold: f32,
+    /// --preview: also write each frame's first pass, the traced pixels only (1/2^level of
+    /// the size), to this path pattern (.exr or .png).
+    #[arg(long, requires = "preview")]
+    pub preview_output: Option<String>,
     /// No progress output (same as --progress none).
     #[arg(long, short)]
     pub quiet: bool,
@@ -214,8 +242,8 @@ pub struct DiffArgs {
     /// The figure --fail and --warn apply to.
     #[arg(long, value_enum, default_value_t = crate::tools::diff::Metric::Max)]
     pub metric: crate::tools::diff::Metric,
-    /// Failure threshold (max: per-pixel channel difference, default 1e-6; rmse: RMS;
-    /// psnr/ssim: the minimum; without it only max fails).
+    /// Failure threshold (max: per-pixel channel difference, default 1e-3, a quarter of
+    /// an 8-bit step; rmse: RMS; psnr/ssim: the minimum; without it only max fails).
     #[arg(long)]
     pub fail: Option<f64>,
     /// With --metric max: the percentage of pixels allowed over --fail (or --warn).
@@ -230,6 +258,10 @@ pub struct DiffArgs {
     /// Write |A - B| per channel to this EXR.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Apply every threshold of a tolerance file (`reference/<scene>/tolerance.toml`:
+    /// max_abs with max_percent, rmse, ssim, mask_border) instead of --metric and --fail.
+    #[arg(long, conflicts_with_all = ["metric", "fail", "warn", "fail_percent", "mask_border"])]
+    pub tolerances: Option<PathBuf>,
 }
 
 /// Subcommand names, for telling `volbatch scene.toml` from `volbatch render ...`.
@@ -246,8 +278,10 @@ const SUBCOMMANDS: &[&str] = &[
     "__vdb-load",
 ];
 
-/// Inserts the implicit `render` when the first argument is a scene file.
-pub fn with_implicit_render(mut args: Vec<OsString>) -> Vec<OsString> {
+/// Inserts the implicit `render` when the first argument is a scene file (a file that
+/// exists, or a name ending in `.toml`); another word is an unknown subcommand, named with
+/// the nearest one.
+pub fn with_implicit_render(mut args: Vec<OsString>) -> Result<Vec<OsString>, String> {
     let first_positional = args
         .iter()
         .skip(1)
@@ -259,10 +293,53 @@ pub fn with_implicit_render(mut args: Vec<OsString>) -> Vec<OsString> {
         .any(|a| ["-h", "--help", "-V", "--version"].contains(&a.to_str().unwrap_or("")));
     if let Some(first) = first_positional {
         if !SUBCOMMANDS.contains(&first) && !help_or_version {
+            let scene = first.ends_with(".toml") || std::path::Path::new(first).exists();
+            if !scene {
+                return Err(unknown_subcommand(first));
+            }
             args.insert(1, "render".into());
         }
     }
-    args
+    Ok(args)
+}
+
+/// `unknown subcommand 'rendr' (did you mean 'render'?)`.
+fn unknown_subcommand(word: &str) -> String {
+    // Internal subcommands (`__vdb-load`) are never suggested.
+    let public: Vec<&str> = SUBCOMMANDS
+        .iter()
+        .copied()
+        .filter(|s| !s.starts_with("__"))
+        .collect();
+    let nearest = public
+        .iter()
+        .map(|s| (edit_distance(word, s), *s))
+        .min()
+        .filter(|(d, s)| *d <= 2.max(s.len() / 3));
+    match nearest {
+        Some((_, s)) => format!("unknown subcommand '{word}' (did you mean '{s}'?)"),
+        None => format!(
+            "unknown subcommand '{word}'; the subcommands are {}, and a scene file (a name \
+             ending in .toml) is rendered",
+            public.join(", ")
+        ),
+    }
+}
+
+/// Levenshtein distance.
+fn edit_distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut row: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut prev = row[0];
+        row[0] = i + 1;
+        for (j, &cb) in b.iter().enumerate() {
+            let here = row[j + 1];
+            row[j + 1] = (prev + usize::from(ca != cb)).min(row[j] + 1).min(here + 1);
+            prev = here;
+        }
+    }
+    row[b.len()]
 }
 
 /// Runs a parsed command; `Ok` carries the process exit code (non-zero only for `diff`'s
@@ -290,17 +367,20 @@ pub fn run(cli: Cli) -> Result<u8> {
             inputs,
             output,
             exposure,
+            columns,
+            labels,
         } => {
             let inputs: Vec<&std::path::Path> = inputs.iter().map(PathBuf::as_path).collect();
-            crate::tools::png::contact_sheet(&inputs, &output, exposure, 4).map(|()| 0)
+            let sheet = crate::tools::png::Sheet {
+                exposure,
+                gap: 4,
+                columns,
+                labels,
+            };
+            crate::tools::png::contact_sheet(&inputs, &output, sheet).map(|()| 0)
         }
         Command::Info { file, isolate: _ } => {
-            let text = if crate::volume::vdb::is_vdb_path(&file) {
-                crate::volume::vdb::describe(&file)?
-            } else {
-                crate::volume::vtk::describe(&file)?
-            };
-            print!("{text}");
+            print!("{}", crate::tools::info::describe(&file)?);
             Ok(0)
         }
         Command::Bench(args) => {
@@ -324,24 +404,67 @@ pub fn run(cli: Cli) -> Result<u8> {
 /// `volbatch convert IN OUT`.
 fn convert(args: &ConvertArgs) -> Result<()> {
     use crate::volume::vdb;
-    let select = crate::volume::vtk::ArraySelect {
-        array: args.array.clone(),
-        ..Default::default()
-    };
-    let volume = crate::plan::load_file(&args.input, &select)?;
+    use crate::volume::vtk::Component;
     let ext = args
         .output
         .extension()
         .and_then(|e| e.to_str())
         .unwrap_or("")
         .to_ascii_lowercase();
-    match ext.as_str() {
-        "vdb" => vdb::write(&args.output, &volume, &args.name, args.tolerance),
-        "vti" => crate::volume::vtk::write_vti(&args.output, &volume, &args.name),
-        _ => Err(Error::usage(format!(
+    if !["vdb", "vti"].contains(&ext.as_str()) {
+        return Err(Error::usage(format!(
             "{}: the output must be a .vdb or .vti file",
             args.output.display()
-        ))),
+        )));
+    }
+    let component = match args.component.as_deref().map(str::trim) {
+        None => None,
+        Some("magnitude") => Some(Component::Magnitude),
+        Some(c) => Some(c.parse().map(Component::Index).map_err(|_| {
+            Error::usage(format!(
+                "--component {c}: write an index (0, 1, ...) or `magnitude`"
+            ))
+        })?),
+    };
+    let select = crate::volume::vtk::ArraySelect {
+        array: args.array.clone(),
+        component: component.unwrap_or_default(),
+    };
+    let (volume, array) = if vdb::is_vdb_path(&args.input) {
+        if component.is_some() {
+            return Err(Error::usage(
+                "--component: a .vdb grid is scalar (remove it)",
+            ));
+        }
+        let v = crate::plan::load_file(&args.input, &select)?;
+        (v, None)
+    } else {
+        let (v, info) = crate::volume::vtk::load_array(&args.input, &select)?;
+        if info.components > 1 && component.is_none() {
+            return Err(Error::usage(format!(
+                "{}: array \"{}\" has {} components and {} holds one: choose one with \
+                 --component 0..{} or --component magnitude",
+                args.input.display(),
+                info.name,
+                info.components,
+                args.output.display(),
+                info.components - 1
+            )));
+        }
+        (v, Some(info))
+    };
+    let name = match (&args.name, &array, ext.as_str()) {
+        (Some(n), _, _) => n.clone(),
+        (None, Some(a), "vti") => match (a.components, component) {
+            (1, _) | (_, None) => a.name.clone(),
+            (_, Some(Component::Magnitude)) => format!("{}_magnitude", a.name),
+            (_, Some(Component::Index(i))) => format!("{}_{i}", a.name),
+        },
+        _ => "density".to_string(),
+    };
+    match ext.as_str() {
+        "vdb" => vdb::write(&args.output, &volume, &name, args.tolerance),
+        _ => crate::volume::vtk::write_vti(&args.output, &volume, &name),
     }
 }
 
@@ -385,7 +508,7 @@ fn converge(args: ConvergeArgs) -> Result<()> {
 
 /// `volbatch diff`: prints the report and returns the exit code (0..4, as OIIO idiff).
 fn diff(args: DiffArgs) -> u8 {
-    use crate::tools::diff::{compare, exceeds, Metric, Planes, Verdict};
+    use crate::tools::diff::{compare, exceeds, Metric, Planes, Tolerance, Verdict};
     let read = |p: &std::path::Path| crate::output::read_exr(p).map(|i| Planes::from_exr(&i));
     let (a, b) = match (read(&args.a), read(&args.b)) {
         (Ok(a), Ok(b)) => (a, b),
@@ -394,17 +517,24 @@ fn diff(args: DiffArgs) -> u8 {
             return 4;
         }
     };
+    let tolerance = match args.tolerances.as_deref().map(Tolerance::load).transpose() {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("volbatch: error: {}", e.message);
+            return 4;
+        }
+    };
     // The per-pixel threshold counted in the report.
-    // With --metric max and no --fail, any difference above float noise fails (as idiff).
     let fail = match args.metric {
-        Metric::Max => Some(args.fail.unwrap_or(1e-6)),
+        Metric::Max => Some(args.fail.unwrap_or(crate::tools::diff::DEFAULT_MAX_ABS)),
         _ => args.fail,
     };
-    let threshold = match args.metric {
-        Metric::Max => fail.unwrap_or(0.0),
-        _ => 0.0,
+    let (mask_border, threshold) = match &tolerance {
+        Some(t) => (t.mask_border, t.threshold()),
+        None if args.metric == Metric::Max => (args.mask_border, fail.unwrap_or(0.0)),
+        None => (args.mask_border, 0.0),
     };
-    let stats = match compare(&a, &b, args.mask_border, threshold) {
+    let stats = match compare(&a, &b, mask_border, threshold) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("volbatch: error: {}: {e}", args.a.display());
@@ -424,25 +554,41 @@ fn diff(args: DiffArgs) -> u8 {
             return 4;
         }
     }
-    let over = |t: Option<f64>| {
-        t.is_some_and(|t| {
-            let s = if args.metric == Metric::Max {
-                compare(&a, &b, args.mask_border, t).unwrap_or_else(|_| stats.clone())
-            } else {
-                stats.clone()
-            };
-            exceeds(&s, args.metric, t, args.fail_percent)
-        })
-    };
-    let verdict = if over(fail) {
-        Verdict::Fail
-    } else if over(args.warn) {
-        Verdict::Warn
-    } else {
-        Verdict::Ok
-    };
     println!("{} vs {}", args.a.display(), args.b.display());
-    println!("{}", crate::tools::diff::report(&stats));
+    let verdict = if let Some(t) = &tolerance {
+        println!(
+            "{}",
+            crate::tools::diff::report(&stats, Metric::Max, t.max_abs)
+        );
+        let checks = t.check(&stats);
+        for (held, what) in &checks {
+            println!("  {} {what}", if *held { "ok  " } else { "FAIL" });
+        }
+        if checks.iter().all(|c| c.0) {
+            Verdict::Ok
+        } else {
+            Verdict::Fail
+        }
+    } else {
+        let over = |t: Option<f64>| {
+            t.is_some_and(|t| {
+                let s = if args.metric == Metric::Max {
+                    compare(&a, &b, args.mask_border, t).unwrap_or_else(|_| stats.clone())
+                } else {
+                    stats.clone()
+                };
+                exceeds(&s, args.metric, t, args.fail_percent)
+            })
+        };
+        println!("{}", crate::tools::diff::report(&stats, args.metric, fail));
+        if over(fail) {
+            Verdict::Fail
+        } else if over(args.warn) {
+            Verdict::Warn
+        } else {
+            Verdict::Ok
+        }
+    };
     println!(
         "{}",
         match verdict {
@@ -471,9 +617,56 @@ fn frames_outside_scene(asked: &[i64], scene: &[i64]) -> Option<String> {
     ))
 }
 
+/// The image size `--scale` or `--resolution` asks for, given the scene's.
+fn image_size(args: &RenderArgs, scene: (u32, u32)) -> Result<Option<(u32, u32)>> {
+    if let Some(k) = args.scale {
+        if !(k > 0.0 && k.is_finite()) {
+            return Err(Error::usage(format!(
+                "--scale {k}: give a positive factor, e.g. 0.25"
+            )));
+        }
+        let scaled = |n: u32| ((n as f64 * k).round() as u32).max(1);
+        return Ok(Some((scaled(scene.0), scaled(scene.1))));
+    }
+    let Some(r) = &args.resolution else {
+        return Ok(None);
+    };
+    let bad = || {
+        Error::usage(format!(
+            "--resolution {r}: write the size as WxH in whole pixels, e.g. 320x240"
+        ))
+    };
+    let (w, h) = r.split_once(['x', 'X']).ok_or_else(bad)?;
+    let w: u32 = w.trim().parse().map_err(|_| bad())?;
+    let h: u32 = h.trim().parse().map_err(|_| bad())?;
+    Ok(Some((w, h)))
+}
+
+/// Prints the plan's warnings to stderr; with `--strict` they are an error (exit 2).
+fn report_warnings(plan: &Plan, strict: bool) -> Result<()> {
+    for w in &plan.warnings {
+        eprintln!("volbatch: warning: {w}");
+    }
+    if strict && !plan.warnings.is_empty() {
+        return Err(Error::usage(format!(
+            "--strict: the scene has {} warning(s) (above); nothing was rendered",
+            plan.warnings.len()
+        )));
+    }
+    Ok(())
+}
+
 fn render(args: RenderArgs) -> Result<()> {
     use crate::job::farm::{parse_split_index, Split};
-    let scene = Scene::load(&args.scene)?;
+    let mut scene = Scene::load(&args.scene)?;
+    // Overrides of the scene's values: the size (recorded in the manifest) and `fit`.
+    let out = &mut scene.file.output;
+    let size = (*out.width.get_ref(), *out.height.get_ref());
+    if let Some((w, h)) = image_size(&args, size)? {
+        out.width = Spanned::new(0..0, w);
+        out.height = Spanned::new(0..0, h);
+    }
+    scene.file.camera.fit |= args.fit;
     // The job's frames first: a time-varying source loads the file of the first one.
     let all_frames = match &args.frames {
         Some(f) => parse_frames(f).map_err(|m| Error::usage(format!("--frames: {m}")))?,
@@ -502,12 +695,13 @@ fn render(args: RenderArgs) -> Result<()> {
         .num_threads(args.threads.unwrap_or(0))
         .build()
         .map_err(|e| Error::usage(format!("--threads: {e}")))?;
-    let mut plan = pool.install(|| Plan::for_frame(&scene, frames.first().copied()))?;
+    let mut plan = pool.install(|| Plan::for_job(&scene, Some(&frames)))?;
     if args.frames.is_some() {
         if let Some(w) = frames_outside_scene(&frames, &plan.frames) {
             eprintln!("volbatch: warning: {w}");
         }
     }
+    report_warnings(&plan, args.strict)?;
     if let Some(pattern) = &args.output {
         // Relative to the current directory, as a path given on the command line is.
         let cwd_scene = Scene {
@@ -533,9 +727,13 @@ fn render(args: RenderArgs) -> Result<()> {
         use std::io::Write;
         let mut out = std::io::stdout().lock();
         let renderer = plan.renderer();
+        let voxel = plan.volume.geometry().min_spacing();
         for &f in &frames {
             let p = plan.frame(f);
             let mut v = crate::anim::to_json(&p);
+            // `step` is in world units; also in voxels of the smallest spacing.
+            v["step_voxels"] = (p.step / voxel).into();
+            v["voxel"] = voxel.into();
             v["output"] = plan.output.path(f).display().to_string().into();
             v["kernel"] = match renderer.vector_path(&plan.volume, &p) {
                 Ok(()) => "avx2".into(),
@@ -562,7 +760,10 @@ fn render(args: RenderArgs) -> Result<()> {
         },
         frames_in_flight: args.frames_in_flight,
         split,
-        command: std::env::args().collect(),
+        // `args_os`: a path that is not UTF-8 is shown lossily, never a panic.
+        command: std::env::args_os()
+            .map(|a| a.to_string_lossy().into_owned())
+            .collect(),
         write_manifest: !args.no_manifest,
     };
     pool.install(|| crate::job::run_job(plan, &options))?
@@ -571,12 +772,24 @@ fn render(args: RenderArgs) -> Result<()> {
 }
 
 /// `volbatch render --preview`: each frame progressively (the coarse image is written
-/// first, then replaced by the refined one); prints the timings to stderr.
+/// first, then replaced by the refined one; with `--preview-output` the first pass's traced
+/// pixels also go there as a small image); prints the timings to stderr.
 fn preview(plan: &Plan, frames: &[i64], args: &RenderArgs, pool: &rayon::ThreadPool) -> Result<()> {
     use crate::output::write_frame;
     let opts = crate::render::preview::PreviewOptions {
         level: args.preview_level,
         threshold: args.preview_threshold,
+    };
+    let small = match &args.preview_output {
+        Some(p) => {
+            let pattern = crate::output::OutputPattern::parse(p)
+                .map_err(|m| Error::usage(format!("--preview-output: {m}")))?;
+            pattern
+                .format()
+                .map_err(|m| Error::usage(format!("--preview-output: {m}")))?;
+            Some(pattern)
+        }
+        None => None,
     };
     let renderer = plan.renderer();
     for &f in frames {
@@ -595,6 +808,10 @@ fn preview(plan: &Plan, frames: &[i64], args: &RenderArgs, pool: &rayon::ThreadP
         let (film, stats) = pool.install(|| {
             crate::render::preview::render_preview(&renderer, &volume, &params, opts, |first| {
                 written = write_frame(&path, first, &meta(0.0));
+                if let (Ok(()), Some(pattern)) = (&written, &small) {
+                    let lattice = crate::render::preview::lattice(first, opts.level);
+                    written = write_frame(&pattern.path(f), &lattice, &meta(0.0));
+                }
             })
         });
         written?;

@@ -5,7 +5,13 @@ use clap::Parser;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
-    let args = volbatch::cli::with_implicit_render(std::env::args_os().collect());
+    let args = match volbatch::cli::with_implicit_render(std::env::args_os().collect()) {
+        Ok(args) => args,
+        Err(m) => {
+            eprintln!("volbatch: error: {m}");
+            return ExitCode::from(2);
+        }
+    };
     let cli = match volbatch::cli::Cli::try_parse_from(args) {
         Ok(cli) => cli,
         Err(e) => {

@@ -1,5 +1,29 @@
 //! Frame strings (Deadline / OpenJD style): which frames a scene or a farm task renders.
 
+/// Numbers as runs, in their order (`0-3, 7, 9-12`); after `most` runs, `, ...`.
+pub fn runs(numbers: &[i64], most: usize) -> String {
+    let mut runs: Vec<(i64, i64)> = Vec::new();
+    for &n in numbers {
+        match runs.last_mut() {
+            Some((_, end)) if *end + 1 == n => *end = n,
+            _ => runs.push((n, n)),
+        }
+    }
+    let shown: Vec<String> = runs
+        .iter()
+        .take(most)
+        .map(|&(a, b)| {
+            if a == b {
+                a.to_string()
+            } else {
+                format!("{a}-{b}")
+            }
+        })
+        .collect();
+    let more = if runs.len() > most { ", ..." } else { "" };
+    format!("{}{more}", shown.join(", "))
+}
+
 /// Parses a frame string: comma-separated items, each `N`, `A-B`, `A-BxS` or `A-B:S`
 /// (every S-th frame from A to B inclusive; B < A counts down). Duplicates are dropped,
 /// keeping the first occurrence.

@@ -53,7 +53,7 @@ impl VolumeSequence {
     /// Checks that every frame has a file and that the file exists: a frame past the end
     /// of `sources` is a usage error (exit 2), a missing file an input error (exit 3).
     pub fn check_frames(&self, frames: &[i64]) -> Result<()> {
-        let mut missing = Vec::new();
+        let mut missing: Vec<(i64, PathBuf)> = Vec::new();
         for &f in frames {
             let n = self.file_number(f);
             match self.path(n) {
@@ -66,29 +66,40 @@ impl VolumeSequence {
                         }
                     )))
                 }
-                Some(p) if !p.is_file() && !missing.contains(&p) => missing.push(p),
+                Some(p) if !p.is_file() && !missing.iter().any(|(_, q)| *q == p) => {
+                    missing.push((n, p))
+                }
                 Some(_) => {}
             }
         }
-        if missing.is_empty() {
+        let Some(first) = missing.first() else {
             return Ok(());
-        }
-        let shown: Vec<String> = missing
-            .iter()
-            .take(5)
-            .map(|p| p.display().to_string())
-            .collect();
-        let more = if missing.len() > 5 {
-            format!(" and {} more", missing.len() - 5)
-        } else {
-            String::new()
+        };
+        // Every missing file: by name when few, else a pattern's numbers as runs.
+        let names = || {
+            missing
+                .iter()
+                .map(|(_, p)| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        let listed = match &self.files {
+            SequenceFiles::Pattern(p) if missing.len() > 10 => {
+                let mut numbers: Vec<i64> = missing.iter().map(|m| m.0).collect();
+                numbers.sort_unstable();
+                format!(
+                    "{} numbered {}",
+                    p.text(),
+                    crate::anim::frames::runs(&numbers, usize::MAX)
+                )
+            }
+            _ => names(),
         };
         Err(Error::input(
-            &missing[0],
+            &first.1,
             format!(
-                "{} volume file(s) the frames need are missing: {}{more}",
-                missing.len(),
-                shown.join(", ")
+                "{} volume file(s) the frames need are missing: {listed}",
+                missing.len()
             ),
         ))
     }
@@ -129,5 +140,26 @@ mod tests {
             .unwrap_err()
             .message
             .contains("frame 2 needs volume file number 2"));
+    }
+
+    /// Every missing file is named: by name when there are few, else by number.
+    #[test]
+    fn all_missing_files_are_listed() {
+        let s = VolumeSequence {
+            files: SequenceFiles::Pattern(OutputPattern::parse("/no/such/sim.####.vti").unwrap()),
+            frame_offset: 0,
+            frame_step: 1.0,
+        };
+        let few = s.check_frames(&[0, 1, 2]).unwrap_err().message;
+        assert!(
+            few.ends_with("3 volume file(s) the frames need are missing: /no/such/sim.0000.vti, /no/such/sim.0001.vti, /no/such/sim.0002.vti"),
+            "{few}"
+        );
+        let frames: Vec<i64> = (0..40).chain(50..60).collect();
+        let many = s.check_frames(&frames).unwrap_err().message;
+        assert!(
+            many.ends_with("50 volume file(s) the frames need are missing: /no/such/sim.####.vti numbered 0-39, 50-59"),
+            "{many}"
+        );
     }
 }

@@ -1,8 +1,10 @@
 //! Render-farm conventions of a job: splitting its frames into shards (`--shard I/N`, round
 //! robin) or chunks (`--chunk I/N`, contiguous), the `--resume` test of whether a frame on
-//! disk is complete, and the removal of temporary files a killed run left.
+//! disk is complete, the check that the output folders can be written before the first
+//! frame, and the removal of temporary files a killed run left.
 
-use crate::output::{read_exr, OutputPattern, ATTR_FRAME, ATTR_SCENE_HASH};
+use crate::error::{Error, Result};
+use crate::output::{read_exr, FrameFormat, OutputPattern, ATTR_FRAME, ATTR_SCENE_HASH};
 use std::path::{Path, PathBuf};
 
 /// How a job's frames are split between farm tasks.
@@ -87,18 +89,71 @@ pub fn parse_split_index(
 
 /// True when `path` is a finished frame of this job: it exists, reads as an EXR of the
 /// right size, and its header has the scene hash and frame number given.
+/// A `.png` frame's text chunks hold the same attributes.
 pub fn frame_is_complete(path: &Path, scene_hash: &str, frame: i64, size: (u32, u32)) -> bool {
     if !path.is_file() {
         return false;
     }
-    match read_exr(path) {
-        Ok(img) => {
-            img.attributes.get(ATTR_SCENE_HASH).map(String::as_str) == Some(scene_hash)
-                && img.attributes.get(ATTR_FRAME) == Some(&(frame as f64).to_string())
-                && (img.width, img.height) == (size.0 as usize, size.1 as usize)
+    let read = match FrameFormat::of(path) {
+        Ok(FrameFormat::Png) => crate::output::png::read_info(path),
+        _ => read_exr(path).map(|img| (img.width, img.height, img.attributes)),
+    };
+    match read {
+        Ok((width, height, attributes)) => {
+            attributes.get(ATTR_SCENE_HASH).map(String::as_str) == Some(scene_hash)
+                && attributes.get(ATTR_FRAME) == Some(&(frame as f64).to_string())
+                && (width, height) == (size.0 as usize, size.1 as usize)
         }
         Err(_) => false,
     }
+}
+
+/// The folder of a frame file, as the terminal summary names it (`out/shot/`).
+pub fn folder_of(path: &Path) -> String {
+    match path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        Some(d) => format!("{}/", d.display()),
+        None => "./".to_string(),
+    }
+}
+
+/// Makes the folder of every frame in `paths` and writes a probe file there (through
+/// [`crate::atomic::write_file`], then removed), so that an output that cannot be written
+/// fails before anything renders. The error says that nothing was rendered.
+pub fn probe_output_dirs(paths: &[PathBuf]) -> Result<()> {
+    let mut seen: Vec<PathBuf> = Vec::new();
+    for path in paths {
+        let dir = match path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            Some(d) => d.to_path_buf(),
+            None => PathBuf::from("."),
+        };
+        // A frame that is a directory (or a socket) is refused here too.
+        if std::fs::metadata(path).is_ok_and(|m| m.is_dir()) {
+            return Err(Error::output(
+                path,
+                "cannot write the frame: is a directory, not a file; no frame was rendered",
+            ));
+        }
+        // A device or a FIFO is written in place: its folder is not written.
+        use std::os::unix::fs::FileTypeExt;
+        let stream = std::fs::metadata(path)
+            .is_ok_and(|m| m.file_type().is_char_device() || m.file_type().is_fifo());
+        if stream || seen.contains(&dir) {
+            continue;
+        }
+        let probe = dir.join(format!(".volbatch-probe-{}", std::process::id()));
+        crate::atomic::write_file(&probe, |tmp| {
+            std::fs::write(tmp, b"volbatch").map_err(|e| e.to_string())
+        })
+        .map_err(|m| {
+            Error::output(
+                &dir,
+                format!("cannot write frames in this folder: {m}; no frame was rendered"),
+            )
+        })?;
+        let _ = std::fs::remove_file(&probe);
+        seen.push(dir);
+    }
+    Ok(())
 }
 
 /// Removes the temporary frame files that a killed run left for frames of this job (those

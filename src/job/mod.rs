@@ -23,8 +23,8 @@ pub mod progress;
 use crate::error::{Error, Result};
 use crate::job::farm::{frame_is_complete, Split};
 use crate::job::progress::{Progress, ProgressMode};
-use crate::output::encode_frame;
 use crate::output::manifest::{exr_pixels_hash, file_hash, film_pixels_hash, FrameEntry, Manifest};
+use crate::output::Encoded;
 use crate::plan::{load_file, Plan};
 use crate::render::Renderer;
 use crate::volume::procedural::Procedural;
@@ -65,6 +65,8 @@ pub struct JobReport {
     pub interrupted: Option<u8>,
     pub seconds: f64,
     pub manifest: Option<PathBuf>,
+    /// The job's command line with `--resume`, for the hint that finishes it.
+    pub resume_command: String,
 }
 
 impl JobReport {
@@ -86,12 +88,15 @@ impl JobReport {
             .iter()
             .map(|e| format!("{} ({})", e.frame, e.error.as_deref().unwrap_or("?")))
             .collect();
+        let (rendered, skipped) = (self.count("rendered"), self.count("skipped"));
         if let Some(signal) = self.interrupted {
             let name = signal_name(signal);
-            let done = self.count("rendered") + self.count("skipped");
             let mut message = format!(
-                "interrupted by {name}: {done} of {} frames done; run again with --resume to finish",
-                self.entries.len()
+                "interrupted by {name}: {} of {} frames done ({rendered} rendered, {skipped} \
+                 already complete); to finish, run: {}",
+                rendered + skipped,
+                self.entries.len(),
+                self.resume_command
             );
             if !list.is_empty() {
                 message += &format!("; failed frames: {}", list.join(", "));
@@ -102,13 +107,20 @@ impl JobReport {
             });
         }
         if !list.is_empty() {
+            let others = match (rendered, skipped) {
+                (0, 0) => "no frame was rendered".to_string(),
+                (r, 0) => format!("{r} rendered"),
+                (0, k) => format!("none rendered, {k} already complete"),
+                (r, k) => format!("{r} rendered, {k} already complete"),
+            };
             return Err(Error {
                 kind: crate::ErrorKind::Output,
                 message: format!(
-                    "{} of {} frames failed (the others were rendered): {}",
+                    "{} of {} frames failed ({others}): {}; to render the failed frames, run: {}",
                     list.len(),
                     self.entries.len(),
-                    list.join(", ")
+                    list.join(", "),
+                    self.resume_command
                 ),
             });
         }
@@ -202,8 +214,8 @@ pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
         plan.check_frame(&plan.frame(f))
             .map_err(|m| Error::usage(format!("frame {f}: {m}")))?;
     }
+    let format = plan.output.format().map_err(Error::usage)?;
     let in_flight = frames_in_flight(&plan, opts.frames_in_flight);
-    let progress = Progress::new(opts.progress, opts.frames.len());
     let mut entries = frame_entries(&plan, &opts.frames);
     let stale = crate::job::farm::remove_stale_temps(&plan.output, &opts.frames);
     let todo = frames_to_render(&plan, &mut entries, opts.resume);
@@ -211,11 +223,22 @@ pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
         let frames: Vec<i64> = todo.iter().map(|&i| entries[i].frame).collect();
         seq.check_frames(&frames)?;
     }
+    // Every folder a frame goes to is made and written once before the first frame.
+    let todo_paths: Vec<PathBuf> = todo
+        .iter()
+        .map(|&i| PathBuf::from(&entries[i].file))
+        .collect();
+    crate::job::farm::probe_output_dirs(&todo_paths)?;
+    let progress = Progress::new(opts.progress, opts.frames.len());
     progress.job(json!({
         "frames": opts.frames.len(), "todo": todo.len(), "scene_hash": plan.scene_hash,
         "frames_in_flight": in_flight, "threads": rayon::current_num_threads(),
         "split": opts.split.map(|s| s.tag().trim_start_matches('.').to_string()),
+        "warnings": plan.warnings,
     }));
+    if let Some(first) = opts.frames.first() {
+        progress.set_folder(crate::job::farm::folder_of(&plan.output.path(*first)));
+    }
     if stale > 0 {
         progress.message(&format!(
             "removed {stale} temporary file(s) left by a killed run"
@@ -227,6 +250,8 @@ pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
     let mut volumes = VolumeCache::new(&mut plan);
     let plan = &plan;
     let renderer = plan.renderer();
+    let tiles = crate::render::tiles_per_frame(plan.render.width, plan.render.height);
+    progress.track_tiles(tiles * todo.len() as u64, renderer.tiles_done());
     let mut interrupted = None;
     for batch in todo.chunks(in_flight) {
         if let Some(sig) = stop_requested() {
@@ -248,6 +273,7 @@ pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
                     volume,
                     &progress,
                     opts.write_manifest,
+                    format,
                 )
             });
             (*i, outcome)
@@ -283,7 +309,34 @@ pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
         interrupted,
         seconds,
         manifest: manifest_path,
+        resume_command: resume_command(&opts.command),
     })
+}
+
+/// The job's command line with `--resume` (added when missing), quoted for a shell: the
+/// command that finishes an interrupted job or renders its failed frames.
+fn resume_command(command: &[String]) -> String {
+    let mut words: Vec<String> = command.to_vec();
+    if words.is_empty() {
+        words.push("volbatch".into());
+    }
+    if !words.iter().any(|w| w == "--resume") {
+        words.push("--resume".into());
+    }
+    words
+        .iter()
+        .map(|w| {
+            let plain = !w.is_empty()
+                && w.chars()
+                    .all(|c| c.is_ascii_alphanumeric() || "-_./=:,+@%#".contains(c));
+            if plain {
+                w.clone()
+            } else {
+                format!("'{}'", w.replace('\'', "'\\''"))
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 /// One not-yet-rendered entry per frame of the job, with its file and volume file.
@@ -505,6 +558,7 @@ fn render_one(
     volume: &VolumeSource,
     progress: &Progress,
     hashes: bool,
+    format: crate::output::FrameFormat,
 ) -> std::result::Result<Rendered, String> {
     progress.started(frame);
     let start = Instant::now();
@@ -530,7 +584,7 @@ fn render_one(
     let path = plan.output.path(frame);
     let meta = plan.frame_meta(frame, params.step, seconds);
     let pixels_sha256 = hashes.then(|| film_pixels_hash(&film));
-    let encoded = encode_frame(&film, &meta)
+    let encoded = Encoded::new(&film, &meta, format)
         .map_err(|m| format!("{}: cannot encode: {m}", path.display()))?;
     drop(film);
     {
@@ -541,7 +595,71 @@ fn render_one(
         seconds,
         samples,
         error_estimate,
-        file_sha256: hashes.then(|| file_hash(&path).ok()).flatten(),
+        // A device or FIFO written in place cannot be read back (and holds no file).
+        file_sha256: (hashes && path.is_file())
+            .then(|| file_hash(&path).ok())
+            .flatten(),
         pixels_sha256,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn report(statuses: &[&'static str], interrupted: Option<u8>) -> JobReport {
+        let entries = statuses
+            .iter()
+            .enumerate()
+            .map(|(i, &status)| FrameEntry {
+                frame: i as i64,
+                file: format!("out/f.{i:04}.exr"),
+                status,
+                seconds: None,
+                file_sha256: None,
+                pixels_sha256: None,
+                volume: None,
+                error: (status == "failed").then(|| "disk full".to_string()),
+            })
+            .collect();
+        JobReport {
+            entries,
+            interrupted,
+            seconds: 1.0,
+            manifest: None,
+            resume_command: resume_command(&[
+                "volbatch".into(),
+                "s.toml".into(),
+                "--frames".into(),
+                "0-3".into(),
+                "-o".into(),
+                "my out/f.####.exr".into(),
+            ]),
+        }
+    }
+
+    /// What failed and what was rendered, as it is; the hint repeats the job's arguments.
+    #[test]
+    fn failures_say_truthfully_what_was_rendered() {
+        let hint = "run: volbatch s.toml --frames 0-3 -o 'my out/f.####.exr' --resume";
+        let error = |statuses: &[&'static str], interrupted| {
+            report(statuses, interrupted).into_result().unwrap_err()
+        };
+        let starts = |e: &Error, want: &str| assert!(e.message.starts_with(want), "{}", e.message);
+        let e = error(&["failed", "failed"], None);
+        starts(
+            &e,
+            "2 of 2 frames failed (no frame was rendered): 0 (disk full), 1 (disk full)",
+        );
+        assert!(e.message.ends_with(hint), "{}", e.message);
+        let e = error(&["rendered", "failed", "skipped"], None);
+        starts(&e, "1 of 3 frames failed (1 rendered, 1 already complete)");
+        let e = error(&["rendered", "not-rendered", "not-rendered"], Some(2));
+        starts(
+            &e,
+            "interrupted by SIGINT: 1 of 3 frames done (1 rendered, 0 already complete)",
+        );
+        assert!(e.message.ends_with(hint), "{}", e.message);
+        assert_eq!(e.kind.exit_code(), 130);
+    }
 }

@@ -22,6 +22,8 @@ pub struct FrameMeta {
     pub integrator: String,
     /// How the file is compressed (not a header attribute of its own: EXR records it).
     pub compression: Compression,
+    /// `[render] transparent`: a PNG frame gets an alpha channel (EXR always has one).
+    pub transparent: bool,
 }
 
 /// Header attribute names (prefixed so they do not collide with other tools').
@@ -34,8 +36,9 @@ pub const ATTR_INTEGRATOR: &str = "volbatch/integrator";
 /// The channel of the per-pixel error estimate (`integrator = "adaptive"`).
 pub const ERROR_CHANNEL: &str = "E";
 
-/// Writes `film` to `path` (creating its directory) via a temporary file and a rename.
-pub fn write_frame(path: &Path, film: &Film, meta: &FrameMeta) -> Result<()> {
+/// Writes `film` as EXR to `path` (creating its directory) via a temporary file and a
+/// rename.
+pub fn write_exr(path: &Path, film: &Film, meta: &FrameMeta) -> Result<()> {
     encode_frame(film, meta)
         .map_err(|m| Error::output(path, format!("cannot encode: {m}")))?
         .write(path)
@@ -51,7 +54,8 @@ impl EncodedFrame {
     /// Writes the file to `path` (creating its directory) via a temporary file and a
     /// rename.
     pub fn write(self, path: &Path) -> Result<()> {
-        write_atomically(path, |tmp| {
+        // The writer reads its header back to sort it: it needs a regular file.
+        write_seekable(path, |tmp| {
             let mut file = std::fs::OpenOptions::new()
                 .read(true)
                 .write(true)
@@ -334,6 +338,12 @@ pub fn write_atomically(
         .map_err(|m| Error::output(path, format!("cannot write: {m}")))
 }
 
+/// As [`write_atomically`], for writers that seek ([`crate::atomic::write_file_seekable`]).
+pub fn write_seekable(path: &Path, write: impl FnOnce(&Path) -> Result<(), String>) -> Result<()> {
+    crate::atomic::write_file_seekable(path, write)
+        .map_err(|m| Error::output(path, format!("cannot write: {m}")))
+}
+
 /// A flat EXR image read back: channels by name and header attributes as text.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ExrImage {
@@ -434,8 +444,9 @@ mod tests {
             step: 0.125,
             integrator: "exact".into(),
             compression: Default::default(),
+            transparent: false,
         };
-        write_frame(&path, &film, &meta).unwrap();
+        write_exr(&path, &film, &meta).unwrap();
         let img = read_exr(&path).unwrap();
         assert_eq!((img.width, img.height), (3, 2));
         assert_eq!(img.channel("R").unwrap(), &[0.0, 1.0, 2.0, 3.0, 4.0, 5.0]);
@@ -501,6 +512,7 @@ mod tests {
             step: 0.01,
             integrator: "exact".into(),
             compression,
+            transparent: false,
         }
     }
 

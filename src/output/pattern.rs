@@ -49,6 +49,12 @@ impl OutputPattern {
         self.width.is_some()
     }
 
+    /// The pattern as `#` runs (`d/sim.####.vti`).
+    pub fn text(&self) -> String {
+        let hashes = "#".repeat(self.width.unwrap_or(0));
+        format!("{}{hashes}{}", self.prefix, self.suffix)
+    }
+
     /// The file name of frame `frame` (negative frames keep their sign before the digits).
     pub fn path(&self, frame: i64) -> PathBuf {
         let number = match self.width {
@@ -78,6 +84,39 @@ impl OutputPattern {
             format!("{stem}.manifest{tag}.json")
         };
         PathBuf::from(name)
+    }
+}
+
+/// The file format of frames, from the extension of their names.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FrameFormat {
+    /// OpenEXR, float R, G, B, A, Z (`.exr`, or no extension).
+    Exr,
+    /// 8-bit sRGB PNG (`.png`; [`crate::output::png`]).
+    Png,
+}
+
+impl FrameFormat {
+    /// The format `path`'s extension names; an error naming the supported ones otherwise.
+    pub fn of(path: &Path) -> Result<FrameFormat, String> {
+        let ext = path
+            .extension()
+            .map(|e| e.to_string_lossy().to_ascii_lowercase());
+        match ext.as_deref() {
+            None | Some("exr") => Ok(FrameFormat::Exr),
+            Some("png") => Ok(FrameFormat::Png),
+            Some(other) => Err(format!(
+                "`.{other}` is not a frame format volbatch writes: name the frames .exr (float \
+                 channels, the default) or .png (8-bit sRGB, for quick looks)"
+            )),
+        }
+    }
+}
+
+impl OutputPattern {
+    /// The format of the frames this pattern names.
+    pub fn format(&self) -> Result<FrameFormat, String> {
+        FrameFormat::of(&self.path(0))
     }
 }
 
@@ -116,6 +155,18 @@ mod tests {
             OutputPattern::parse("still.exr").unwrap().manifest_path(""),
             PathBuf::from("still.manifest.json")
         );
+    }
+
+    #[test]
+    fn formats_follow_the_extension() {
+        let f = |p: &str| OutputPattern::parse(p).unwrap().format();
+        assert_eq!(f("out/f.####.exr"), Ok(FrameFormat::Exr));
+        assert_eq!(f("out/f.####.PNG"), Ok(FrameFormat::Png));
+        assert_eq!(f("/dev/null"), Ok(FrameFormat::Exr));
+        for bad in ["x.jpg", "f.####.tif"] {
+            let e = f(bad).unwrap_err();
+            assert!(e.contains(".exr") && e.contains(".png"), "{e}");
+        }
     }
 
     #[test]

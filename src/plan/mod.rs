@@ -9,6 +9,7 @@ mod render;
 mod sequence;
 mod tracks;
 mod volume;
+mod warnings;
 
 pub use volume::{load_file, load_source};
 
@@ -33,6 +34,8 @@ pub struct Plan {
     pub output: OutputPattern,
     /// The frames' EXR compression (`[output] compression`).
     pub compression: Compression,
+    /// `[render] transparent`: no background, and PNG frames with alpha.
+    pub transparent: bool,
     /// The scene's frames, in order.
     pub frames: Vec<i64>,
     pub volume: VolumeSource,
@@ -45,37 +48,48 @@ pub struct Plan {
     pub render: RenderSpec,
     /// What varies over the frames.
     pub animation: Animation,
+    /// What looks wrong before anything renders ([`warnings`]), each a message that names
+    /// the scene key; for the frames the plan was made for.
+    pub warnings: Vec<String>,
 }
 
 impl Plan {
     /// Checks the scene and loads what it needs.
     pub fn new(scene: &Scene) -> Result<Plan> {
-        Plan::for_frame(scene, None)
+        Plan::for_job(scene, None)
     }
 
-    /// As [`Plan::new`], loading the volume file that frame `first` shows for a
-    /// time-varying source (default: the scene's first frame) -- a farm job's first frame.
-    pub fn for_frame(scene: &Scene, first: Option<i64>) -> Result<Plan> {
+    /// As [`Plan::new`] for a job that renders `job_frames` (default: the scene's frames):
+    /// a time-varying source loads the file of the first of them, and the warnings are
+    /// those of these frames.
+    pub fn for_job(scene: &Scene, job_frames: Option<&[i64]>) -> Result<Plan> {
         let f = &scene.file;
         let frames = parse_frames(f.output.frames.get_ref())
             .map_err(|m| scene.error_at(f.output.frames.span(), m))?;
+        let job_frames = job_frames.filter(|j| !j.is_empty()).unwrap_or(&frames);
         let output = output_pattern(scene, &f.output.path, frames.len())?;
         let sequence = sequence::plan_sequence(scene)?;
         let array_select = volume::array_select(scene)?;
         let (volume, volume_file) = match &sequence {
             None => (volume::load_volume(scene)?, None),
             Some(seq) => {
-                let frame = first.unwrap_or(frames[0]);
-                seq.check_frames(&[frame])?;
+                let frame = job_frames[0];
+                // A missing first file: every missing file of the job is named.
+                if seq.check_frames(&[frame]).is_err() {
+                    seq.check_frames(job_frames)
+                        .map_err(|e| volume::sequence_error(scene, e))?;
+                }
                 let path = seq.path_of_frame(frame).expect("checked");
-                let volume = load_file(&path, &array_select).map(VolumeSource::Grid)?;
+                let volume = volume::load_sequence_file(scene, &path, &array_select)
+                    .map(VolumeSource::Grid)?;
                 (volume, Some(path))
             }
         };
         let spec = render::render_spec(scene)?;
         let transfer = render::transfer_function(scene)?;
         render::check_integrator(scene, &spec, &transfer)?;
-        let camera = camera::camera_rig(scene, &frames)?;
+        let camera =
+            camera::camera_rig(scene, &frames, volume.geometry(), (spec.width, spec.height))?;
         let lights = render::lights(scene)?;
         let step_scale = tracks::step_scale(f.render.step_unit, volume.geometry().min_spacing());
         let animation = Animation {
@@ -90,21 +104,30 @@ impl Plan {
         };
         render::check_vtk_compat(scene, &spec, &animation, &volume)?;
         render::check_memory(scene, &spec, &animation, &volume)?;
+        let warnings = warnings::warnings(
+            scene,
+            &animation,
+            &volume,
+            job_frames,
+            (spec.width, spec.height),
+        );
         let scene_hash = Sha256::digest(scene.text.as_bytes())
             .iter()
             .map(|b| format!("{b:02x}"))
             .collect();
         Ok(Plan {
-            scene_path: scene.path.clone(),
+            scene_path: normalised(&scene.path),
             scene_hash,
             output,
             compression: f.output.compression,
+            transparent: f.render.transparent,
             frames,
             volume,
             volume_file,
             array_select,
             render: spec,
             animation,
+            warnings,
         })
     }
 
@@ -144,6 +167,7 @@ impl Plan {
             step,
             integrator: self.render.settings.integrator.name().to_string(),
             compression: self.compression,
+            transparent: self.transparent,
         }
     }
 
@@ -167,7 +191,10 @@ pub fn output_pattern(
         ));
     }
     let full = scene.base_dir().join(path.get_ref());
-    let pattern = OutputPattern::parse(&full.to_string_lossy())
+    let pattern = OutputPattern::parse(&normalised(&full).to_string_lossy())
+        .map_err(|m| scene.error_at(path.span(), m))?;
+    pattern
+        .format()
         .map_err(|m| scene.error_at(path.span(), m))?;
     if frame_count > 1 && !pattern.has_placeholder() {
         return Err(scene.error_at(
@@ -176,4 +203,43 @@ pub fn output_pattern(
         ));
     }
     Ok(pattern)
+}
+
+/// `path` with `.` and `a/..` components removed, without touching the file system
+/// (`scenes/../out/f.exr` -> `out/f.exr`; a leading `..` stays).
+pub fn normalised(path: &std::path::Path) -> PathBuf {
+    use std::path::Component;
+    let mut out = PathBuf::new();
+    for c in path.components() {
+        match c {
+            Component::CurDir => {}
+            Component::ParentDir => match out.components().next_back() {
+                Some(Component::Normal(_)) => {
+                    out.pop();
+                }
+                Some(Component::RootDir) => {}
+                _ => out.push(".."),
+            },
+            c => out.push(c),
+        }
+    }
+    if out.as_os_str().is_empty() {
+        out.push(".");
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paths_are_normalised_lexically() {
+        let n = |p: &str| normalised(std::path::Path::new(p)).display().to_string();
+        assert_eq!(n("scenes/../out/f.####.exr"), "out/f.####.exr");
+        assert_eq!(n("./a/./b/../c"), "a/c");
+        assert_eq!(n("../x/../../y"), "../../y");
+        assert_eq!(n("/a/../../b"), "/b");
+        assert_eq!(n("a/.."), ".");
+    }
 }

@@ -15,24 +15,29 @@ pub(super) fn overlays(scene: &Scene, volume: &VolumeSource) -> Result<Overlays>
         None => None,
         Some(c) => {
             let v = c.get_ref();
-            if v.ranges.is_empty()
-                || v.ranges
-                    .iter()
-                    .any(|r| !(r[0] <= r[1] && r[0].is_finite() && r[1].is_finite()))
+            let ranges = v.ranges.get_ref();
+            if let Some(r) = ranges
+                .iter()
+                .find(|r| !(r[0] <= r[1] && r[0].is_finite() && r[1].is_finite()))
             {
                 return Err(scene.error_at(
-                    c.span(),
-                    "scalar_clip ranges must be non-empty [lo, hi] pairs with lo <= hi",
+                    v.ranges.span(),
+                    format!(
+                        "scalar_clip range [{}, {}]: each range is [lo, hi] with lo <= hi",
+                        r[0], r[1]
+                    ),
+                ));
+            }
+            if ranges.is_empty() {
+                return Err(scene.error_at(
+                    v.ranges.span(),
+                    "scalar_clip ranges is empty: give at least one [lo, hi] range",
                 ));
             }
             if !(v.soft >= 0.0 && v.soft.is_finite()) {
                 return Err(scene.error_at(c.span(), "scalar_clip soft must be >= 0"));
             }
-            let ranges = v
-                .ranges
-                .iter()
-                .map(|r| (r[0] as f32, r[1] as f32))
-                .collect();
+            let ranges = ranges.iter().map(|r| (r[0] as f32, r[1] as f32)).collect();
             Some(ScalarClip {
                 ranges,
                 soft: v.soft as f32,
@@ -50,7 +55,7 @@ pub(super) fn overlays(scene: &Scene, volume: &VolumeSource) -> Result<Overlays>
         let (origin, normal) = match (v.axis, v.origin, v.normal) {
             (Some(axis), None, None) => {
                 let a = axis as usize;
-                let at = match (v.position, v.fraction) {
+                let at = match (v.position.as_ref().map(|p| *p.get_ref()), v.fraction.as_ref().map(|t| *t.get_ref())) {
                     (Some(p), None) if !p.is_finite() => {
                         return Err(bad(&format!("slice position {p} must be a finite number")))
                     }
@@ -85,12 +90,15 @@ pub(super) fn overlays(scene: &Scene, volume: &VolumeSource) -> Result<Overlays>
         };
         let colormap = match &v.colormap_table {
             Some(t) => Colormap::from_srgb(t).map_err(|m| bad(&format!("colormap_table: {m}")))?,
-            None => Colormap::named(&v.colormap).ok_or_else(|| {
-                bad(&format!(
-                    "unknown colormap `{}`; use one of {} or a colormap_table",
-                    v.colormap,
-                    COLORMAP_NAMES.join(", ")
-                ))
+            None => Colormap::named(v.colormap.get_ref()).ok_or_else(|| {
+                scene.error_at(
+                    v.colormap.span(),
+                    format!(
+                        "unknown colormap `{}`; use one of {} or a colormap_table",
+                        v.colormap.get_ref(),
+                        COLORMAP_NAMES.join(", ")
+                    ),
+                )
             })?,
         };
         let range = match v.range {
@@ -126,14 +134,15 @@ pub(super) fn overlays(scene: &Scene, volume: &VolumeSource) -> Result<Overlays>
     let mut isosurfaces = Vec::new();
     for i in &f.isosurface {
         let v = i.get_ref();
-        if !(v.value.is_finite() && (0.0..=1.0).contains(&v.opacity)) {
+        let value = *v.value.get_ref();
+        if !(value.is_finite() && (0.0..=1.0).contains(&v.opacity)) {
             return Err(scene.error_at(
                 i.span(),
                 "an isosurface needs a finite value and opacity in [0, 1]",
             ));
         }
         isosurfaces.push(Isosurface {
-            value: v.value as f32,
+            value: value as f32,
             color: DVec3::from_array(v.color).as_vec3(),
             opacity: v.opacity as f32,
         });

@@ -49,6 +49,13 @@ pub(super) fn render_spec(scene: &Scene) -> Result<RenderSpec> {
             ),
         ));
     }
+    if r.transparent && r.background != [0.0; 3] {
+        return Err(scene.error_at(
+            0..0,
+            "[render] transparent = true leaves the background out; remove `background` (or \
+             set it to [0, 0, 0])",
+        ));
+    }
     let tolerance = *r.tolerance.get_ref();
     if !(tolerance > 0.0 && tolerance.is_finite()) {
         return Err(scene.error_at(r.tolerance.span(), "tolerance must be positive"));

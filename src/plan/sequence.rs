@@ -19,7 +19,7 @@ pub fn plan_sequence(scene: &Scene) -> Result<Option<VolumeSequence>> {
             return Err(scene.error_at(list.span(), "use either `source` or `sources`, not both"))
         }
         (Some(s), None) if is_pattern(s.get_ref()) => {
-            let full = base.join(s.get_ref());
+            let full = super::normalised(&base.join(s.get_ref()));
             SequenceFiles::Pattern(
                 OutputPattern::parse(&full.to_string_lossy())
                     .map_err(|m| scene.error_at(s.span(), m))?,
@@ -29,7 +29,12 @@ pub fn plan_sequence(scene: &Scene) -> Result<Option<VolumeSequence>> {
             if list.get_ref().is_empty() {
                 return Err(scene.error_at(list.span(), "`sources` is empty"));
             }
-            SequenceFiles::List(list.get_ref().iter().map(|p| base.join(p)).collect())
+            SequenceFiles::List(
+                list.get_ref()
+                    .iter()
+                    .map(|p| super::normalised(&base.join(p)))
+                    .collect(),
+            )
         }
         _ => {
             let stray = [

@@ -45,6 +45,54 @@ pub fn load_source(path: &std::path::Path, select: &ArraySelect) -> Result<Volum
     load_file(path, select).map(VolumeSource::Grid)
 }
 
+/// The file of a time-varying source that the job's first frame shows, with errors that
+/// point at the scene ([`at_scene`]).
+pub(super) fn load_sequence_file(
+    scene: &Scene,
+    path: &std::path::Path,
+    select: &ArraySelect,
+) -> Result<Volume> {
+    load_file(path, select).map_err(|e| sequence_error(scene, e))
+}
+
+/// An error about a time-varying source's files, at its `source` or `sources` key.
+pub(super) fn sequence_error(scene: &Scene, e: Error) -> Error {
+    let v = &scene.file.volume;
+    let span = v
+        .source
+        .as_ref()
+        .map(|s| s.span())
+        .or_else(|| v.sources.as_ref().map(|s| s.span()))
+        .unwrap_or(0..0);
+    at_scene(scene, span, e)
+}
+
+/// A volume file's error as a scene error: a missing or unusable file at `source` (still
+/// an input error, exit 3), a wrong `array` (or `grid`) or `component` at that key (a
+/// usage error, exit 2: the scene asks for what the file does not have).
+fn at_scene(scene: &Scene, source: std::ops::Range<usize>, e: Error) -> Error {
+    let v = &scene.file.volume;
+    let key = |k: Option<std::ops::Range<usize>>| k.unwrap_or_else(|| source.clone());
+    let m = &e.message;
+    let component = m.contains(": component ") || m.contains(": `component`");
+    let array = m.contains(": no array named") || m.contains(": no grid named");
+    if component || array {
+        let span = if component {
+            key(v.component.as_ref().map(|c| c.span()))
+        } else {
+            key(v
+                .array
+                .as_ref()
+                .map(|a| a.span())
+                .or_else(|| v.grid.as_ref().map(|g| g.span())))
+        };
+        return scene.error_at(span, e.message);
+    }
+    let mut located = scene.error_at(source, e.message);
+    located.kind = e.kind;
+    located
+}
+
 /// `array` and `component` of `[volume]` as the reader's selection.
 pub(super) fn array_select(scene: &Scene) -> Result<ArraySelect> {
     let v = &scene.file.volume;
@@ -119,8 +167,9 @@ pub(super) fn load_volume(scene: &Scene) -> Result<VolumeSource> {
                 "evaluate = \"analytic\" needs a procedural field, not a file",
             ));
         }
-        let path = scene.base_dir().join(source.get_ref());
-        return load_source(&path, &array_select(scene)?);
+        let path = super::normalised(&scene.base_dir().join(source.get_ref()));
+        let select = array_select(scene)?;
+        return load_source(&path, &select).map_err(|e| at_scene(scene, source.span(), e));
     }
     let file_key = v
         .array

@@ -24,7 +24,7 @@ mod surfaces;
 mod trace;
 pub mod vtk;
 
-pub use trace::{clip_to_box, nominal_samples, ray_interval};
+pub use trace::{clip_to_box, nominal_samples, ray_interval, tiles_per_frame};
 
 use crate::transfer::ClassTableCache;
 use crate::volume::VolumeSource;
@@ -35,6 +35,8 @@ use scatter::Scattering;
 use settings::{Compat, RenderSettings};
 use shade::Shading;
 use skip::VisibleCellsCache;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
 
 /// What a job renders every frame with.
 #[derive(Clone, Debug)]
@@ -65,6 +67,8 @@ pub struct Renderer {
     pub engine: Engine,
     class_tables: ClassTableCache,
     visible_cells: VisibleCellsCache,
+    /// Tiles of whole frames traced so far, over all frames ([`tiles_per_frame`] a frame).
+    tiles_done: Arc<AtomicU64>,
 }
 
 impl Renderer {
@@ -78,7 +82,15 @@ impl Renderer {
             engine,
             class_tables: ClassTableCache::default(),
             visible_cells: VisibleCellsCache::default(),
+            tiles_done: Arc::default(),
         }
+    }
+
+    /// The count of tiles traced by this renderer's whole-frame renders, advanced as each
+    /// tile is done (a progress bar reads it while frames render); a preview counts its
+    /// frame's tiles when the frame is complete.
+    pub fn tiles_done(&self) -> Arc<AtomicU64> {
+        self.tiles_done.clone()
     }
 
     /// Renders one frame of `volume`.
@@ -94,6 +106,9 @@ impl Renderer {
             Engine::Vtk => {
                 let film = vtk::render(&self.spec, vtk_grid(volume), frame);
                 let (w, h) = (film.width, film.height);
+                // The VTK caster has no tiles: its frame counts as done at once.
+                self.tiles_done
+                    .fetch_add(tiles_per_frame(w, h), Ordering::Relaxed);
                 (film, nominal_samples(volume.geometry(), frame, w, h))
             }
         }

@@ -30,6 +30,23 @@ pub struct PreviewStats {
     pub traced: usize,
 }
 
+/// The first pass's traced pixels of `first` (the image `on_first` of [`render_preview`]
+/// gets at `level`) as a small film: every 2^level-th pixel of every 2^level-th row.
+pub fn lattice(first: &Film, level: u32) -> Film {
+    let s = 1u32 << level.min(16);
+    let (w, h) = (first.width.div_ceil(s), first.height.div_ceil(s));
+    let pixels = (0..h)
+        .flat_map(|y| (0..w).map(move |x| (x * s, y * s)))
+        .map(|(x, y)| *first.pixel(x, y))
+        .collect();
+    Film {
+        width: w,
+        height: h,
+        pixels,
+        error_aov: first.error_aov,
+    }
+}
+
 /// Renders `frame` progressively; `on_first` receives the first image (e.g. to write it).
 pub fn render_preview(
     renderer: &Renderer,
@@ -156,6 +173,11 @@ pub fn render_preview(
         pixels,
         error_aov: renderer.spec.settings.integrator.estimates_error(),
     };
+    // The passes trace pixel lists, not tiles: the frame's tiles count once it is complete.
+    renderer.tiles_done.fetch_add(
+        super::tiles_per_frame(w, h),
+        std::sync::atomic::Ordering::Relaxed,
+    );
     let stats = PreviewStats {
         first_image_seconds,
         total_seconds: start.elapsed().as_secs_f64(),

@@ -36,10 +36,16 @@ use crate::volume::VolumeSource;
 use crate::with_grid;
 use glam::{DAffine3, DVec3, Mat3, Vec3};
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 /// Tile edge in pixels: small enough to balance two to many threads, large enough to
 /// amortise the task overhead.
 const TILE: u32 = 16;
+
+/// The tiles a `width` x `height` frame is traced in (what [`Renderer::tiles_done`] counts).
+pub fn tiles_per_frame(width: u32, height: u32) -> u64 {
+    width.div_ceil(TILE) as u64 * height.div_ceil(TILE) as u64
+}
 
 /// The whole frame (`only` None) and its nominal samples, or only the listed pixels (a
 /// 1-row film of them) and 0: no caller reads a count of listed pixels.
@@ -393,7 +399,13 @@ fn render_with<F: Field>(
             PreintegrationTable::build(&frame.transfer, model, frame.step, TABLE_RESOLUTION)
         }),
     };
-    trace_frame(&setup, &rays, (r.spec.width, r.spec.height), only)
+    trace_frame(
+        &setup,
+        &rays,
+        (r.spec.width, r.spec.height),
+        only,
+        &r.tiles_done,
+    )
 }
 
 /// Single scattering's settings and light transmittance for the frame (None for the other
@@ -503,12 +515,14 @@ fn lanes<'a, F: Field>(
     lanes
 }
 
-/// Traces the frame's tiles (or the listed pixels) with `setup`.
+/// Traces the frame's tiles (or the listed pixels) with `setup`, counting each tile done in
+/// `tiles_done` (progress bars read it).
 fn trace_frame<F: Field>(
     setup: &FrameSetup<'_, F>,
     rays: &RayGenerator,
     (w, h): (u32, u32),
     only: Option<&[(u32, u32)]>,
+    tiles_done: &AtomicU64,
 ) -> (Film, u64) {
     let error_aov = setup.integrator.estimates_error();
     if let Some(list) = only {
@@ -541,7 +555,9 @@ fn trace_frame<F: Field>(
         .with_max_len(1)
         .map(|t| {
             let (xs, ys) = tile_of(t);
-            trace_pixels(setup, rays, Pixels::Tile(xs, ys))
+            let traced = trace_pixels(setup, rays, Pixels::Tile(xs, ys));
+            tiles_done.fetch_add(1, Ordering::Relaxed);
+            traced
         })
         .collect();
     let samples = rendered.iter().map(|r| r.1).sum();

@@ -55,7 +55,7 @@ pub struct SceneFile {
 #[serde(deny_unknown_fields)]
 pub struct ScalarClipSection {
     /// `[[lo, hi], ...]`: value ranges kept.
-    pub ranges: Vec<[f64; 2]>,
+    pub ranges: Spanned<Vec<[f64; 2]>>,
     /// Width of the linear ramp outside each range (0 = hard).
     #[serde(default)]
     pub soft: f64,
@@ -71,14 +71,14 @@ pub struct ScalarClipSection {
 pub struct SliceSection {
     pub axis: Option<Axis>,
     /// World coordinate along `axis`.
-    pub position: Option<f64>,
+    pub position: Option<Spanned<f64>>,
     /// Fraction (0..1) of the volume's world extent along `axis`.
-    pub fraction: Option<f64>,
+    pub fraction: Option<Spanned<f64>>,
     pub origin: Option<[f64; 3]>,
     pub normal: Option<[f64; 3]>,
     /// `"viridis"`, `"magma"`, `"gray"` or `"cool-warm"`.
     #[serde(default = "default_colormap")]
-    pub colormap: String,
+    pub colormap: Spanned<String>,
     /// `[[t, r, g, b], ...]` with t in [0, 1] and sRGB colours, instead of `colormap`.
     pub colormap_table: Option<Vec<[f64; 4]>>,
     /// Values mapped to the ends of the colour map (default: the data range).
@@ -107,15 +107,15 @@ pub struct ContourSection {
     pub color: [f64; 3],
 }
 
-fn default_colormap() -> String {
-    "viridis".to_string()
+fn default_colormap() -> Spanned<String> {
+    Spanned::new(0..0, "viridis".to_string())
 }
 
 /// `[[isosurface]]`.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct IsosurfaceSection {
-    pub value: f64,
+    pub value: Spanned<f64>,
     #[serde(default = "white")]
     pub color: [f64; 3],
     #[serde(default = "one")]
@@ -279,6 +279,10 @@ pub struct CameraSection {
     /// Near and far clipping distances along the view direction (default: unbounded).
     /// Nothing nearer than `near` or farther than `far` is rendered.
     pub clipping_range: Option<Spanned<[f64; 2]>>,
+    /// Move the camera along its view direction so that the volume's bounding sphere fills
+    /// the view (ParaView's reset camera), looking at the box's centre.
+    #[serde(default)]
+    pub fit: bool,
 }
 
 fn default_up() -> Spanned<[f64; 3]> {
@@ -528,6 +532,10 @@ pub struct RenderSection {
     pub early_termination: Spanned<f64>,
     #[serde(default)]
     pub background: [f64; 3],
+    /// Leave the background out: RGB is the volume's premultiplied colour, A its opacity,
+    /// and PNG frames get an alpha channel (for compositing).
+    #[serde(default)]
+    pub transparent: bool,
     #[serde(default)]
     pub integrator: Integrator,
     /// `integrator = "adaptive"`: the error allowed per pixel (radiance units), > 0.
@@ -555,6 +563,7 @@ impl Default for RenderSection {
             interpolation: Interpolation::default(),
             early_termination: default_early_termination(),
             background: [0.0; 3],
+            transparent: false,
             integrator: Integrator::default(),
             tolerance: default_tolerance(),
             model: OpticalModel::default(),
@@ -616,7 +625,8 @@ impl Scene {
             }),
             Err(e) => {
                 let span = e.span().unwrap_or(0..0);
-                Err(error_at(path, &text, span, e.message()))
+                let message = user_terms(e.message(), key_before(&text, span.start));
+                Err(error_at(path, &text, span, &message))
             }
         }
     }
@@ -630,6 +640,58 @@ impl Scene {
     pub fn base_dir(&self) -> &Path {
         self.path.parent().unwrap_or(Path::new("."))
     }
+}
+
+/// The key written before the value at byte `at` on its line (`width = 640.5` -> `width`).
+fn key_before(text: &str, at: usize) -> Option<&str> {
+    let line = text.get(..at)?.rsplit('\n').next()?;
+    let key = line.trim_end().strip_suffix('=')?.trim_end();
+    key.rsplit(['.', ' ', '\t', '{', ','])
+        .next()
+        .filter(|k| !k.is_empty())
+}
+
+/// A parse error in the user's terms: serde names Rust types (`expected u32`, `untagged
+/// enum ComponentKey`); these say what to write instead.
+fn user_terms(message: &str, key: Option<&str>) -> String {
+    let got = message
+        .strip_prefix("invalid type: ")
+        .or_else(|| message.strip_prefix("invalid value: "))
+        .and_then(|m| m.split(", expected").next());
+    let whole = ["u8", "u16", "u32", "u64", "usize"]
+        .iter()
+        .any(|t| message.ends_with(&format!("expected {t}")));
+    if whole {
+        let what = match key {
+            Some(k @ ("width" | "height")) => format!("{k} must be a whole number of pixels"),
+            Some(k) => format!("`{k}` must be a whole number, 0 or more"),
+            None => "this value must be a whole number, 0 or more".to_string(),
+        };
+        return match got {
+            Some(g) => format!("{what} (not {g})"),
+            None => what,
+        };
+    }
+    let replaced = [
+        ("expected i64", "expected a whole number"),
+        ("expected f64", "expected a number"),
+        ("expected f32", "expected a number"),
+        ("expected a sequence", "expected an array"),
+        (
+            "data did not match any variant of untagged enum ComponentKey",
+            "component must be an index (0, 1, ...) or \"magnitude\"",
+        ),
+        (
+            "data did not match any variant of untagged enum KeyValue",
+            "a key's value must be a number or an array of numbers",
+        ),
+        ("expected tuple struct Key", "expected a key [frame, value]"),
+    ];
+    let mut m = message.to_string();
+    for (rust, user) in replaced {
+        m = m.replace(rust, user);
+    }
+    m
 }
 
 /// `file:line:column: message`, 1-based; a default value (empty span at 0) has no location.
@@ -758,5 +820,40 @@ opacity = [[0, 0.5]]
         let text = MINIMAL.replace("[volume.box]", "[volume.box]\nvalue = \"x\"");
         let e = Scene::parse(Path::new("s.toml"), text).unwrap_err();
         assert!(e.message.starts_with("s.toml:7:9:"), "{}", e.message);
+    }
+
+    /// Wrong types are told in the user's terms, not serde's Rust type names.
+    #[test]
+    fn type_errors_name_no_rust_types() {
+        let cases = [
+            (
+                "[output]\n",
+                "[output]\nwidth = 640.5\n",
+                "s.toml:3:9: width must be a whole number of pixels (not floating point `640.5`)",
+            ),
+            (
+                "[output]\n",
+                "[output]\nheight = -4\n",
+                "height must be a whole number of pixels (not integer `-4`)",
+            ),
+            (
+                "[transfer]\n",
+                "[transfer]\nunit_distance = \"x\"\n",
+                "expected a number",
+            ),
+            (
+                "[volume.box]\n",
+                "[volume]\ncomponent = 1.5\n[volume.box]\n",
+                "component must be an index (0, 1, ...) or \"magnitude\"",
+            ),
+        ];
+        for (from, to, want) in cases {
+            let text = MINIMAL.replacen(from, to, 1);
+            let e = Scene::parse(Path::new("s.toml"), text).unwrap_err();
+            assert!(e.message.contains(want), "want `{want}` in `{}`", e.message);
+            for rust in ["u32", "f64", "usize", "untagged", "ComponentKey"] {
+                assert!(!e.message.contains(rust), "{}", e.message);
+            }
+        }
     }
 }

@@ -266,8 +266,10 @@ pub fn run(opts: &ConvergeOptions) -> Result<Report> {
         adaptive_vs_exact,
         csv: out_dir.join("converge.csv"),
     };
-    std::fs::write(&report.csv, to_csv(&report))
-        .map_err(|e| Error::output(&report.csv, format!("cannot write: {e}")))?;
+    let csv = to_csv(&report);
+    crate::output::write_atomically(&report.csv, |tmp| {
+        std::fs::write(tmp, csv).map_err(|e| e.to_string())
+    })?;
     Ok(report)
 }
 

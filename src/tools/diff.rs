@@ -22,8 +22,77 @@
 //! `--fail-percent P` percent of the pixels fail (default 0: any). With `rmse` the image fails
 //! when `rmse > T`, with `psnr` when `psnr < T`, with `ssim` when `ssim < T`. `--warn` works the
 //! same way with its own threshold (and the same percentage). No FLIP: see docs/validation.md.
+//!
+//! [`Tolerance`] is the format of `reference/<scene>/tolerance.toml`: the thresholds the
+//! reference tests apply, all of which must hold (`volbatch diff --tolerances FILE`).
 
+use serde::Deserialize;
 use std::fmt;
+
+/// The per-pixel threshold of a plain `volbatch diff` (`--metric max` without `--fail`):
+/// a quarter of an 8-bit display step, so differences no display shows pass.
+pub const DEFAULT_MAX_ABS: f64 = 1e-3;
+
+/// `reference/<scene>/tolerance.toml`: every threshold given must hold.
+#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Tolerance {
+    /// Pixels left out at each image edge.
+    #[serde(default)]
+    pub mask_border: usize,
+    /// Per-pixel largest channel difference allowed ...
+    pub max_abs: Option<f64>,
+    /// ... in all but this percentage of the pixels.
+    #[serde(default)]
+    pub max_percent: f64,
+    pub rmse: Option<f64>,
+    /// Minimum SSIM.
+    pub ssim: Option<f64>,
+}
+
+impl Tolerance {
+    /// Reads a tolerance file; errors name it (and the line of a bad key).
+    pub fn load(path: &std::path::Path) -> crate::Result<Tolerance> {
+        let text = std::fs::read_to_string(path).map_err(|e| crate::Error::input(path, e))?;
+        toml::from_str(&text).map_err(|e| crate::Error::input(path, e.message()))
+    }
+
+    /// The per-pixel threshold [`compare`] counts [`Stats::over`] with.
+    pub fn threshold(&self) -> f64 {
+        self.max_abs.unwrap_or(f64::INFINITY)
+    }
+
+    /// Each threshold given with its measured value and whether it holds, as report lines
+    /// (`stats` from [`compare`] with [`Tolerance::threshold`]).
+    pub fn check(&self, stats: &Stats) -> Vec<(bool, String)> {
+        let mut out = Vec::new();
+        if let Some(t) = self.max_abs {
+            out.push((
+                !exceeds(stats, Metric::Max, t, self.max_percent),
+                format!(
+                    "{:.4}% of pixels differ by more than max_abs {t} (allowed {}%; max {:.4e} at {:?})",
+                    stats.over * 100.0,
+                    self.max_percent,
+                    stats.max_abs,
+                    stats.max_at
+                ),
+            ));
+        }
+        if let Some(t) = self.rmse {
+            out.push((
+                !exceeds(stats, Metric::Rmse, t, 0.0),
+                format!("RMSE {:.4e} (at most {t})", stats.rmse),
+            ));
+        }
+        if let Some(t) = self.ssim {
+            out.push((
+                !exceeds(stats, Metric::Ssim, t, 0.0),
+                format!("SSIM {:.6} (at least {t})", stats.ssim),
+            ));
+        }
+        out
+    }
+}
 
 /// Which number `--fail` / `--warn` are compared with.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
@@ -382,7 +451,7 @@ pub fn write_planes(path: &std::path::Path, p: &Planes) -> crate::Result<()> {
         Encoding::SMALL_LOSSLESS,
         channels,
     );
-    crate::output::write_atomically(path, |tmp| {
+    crate::output::write_seekable(path, |tmp| {
         Image::from_layer(layer)
             .write()
             .to_file(tmp)
@@ -390,10 +459,11 @@ pub fn write_planes(path: &std::path::Path, p: &Planes) -> crate::Result<()> {
     })
 }
 
-/// The report `volbatch diff` prints.
-pub fn report(stats: &Stats) -> String {
-    format!(
-        "  pixels compared  {} ({})\n  mean abs         {:.6e}\n  RMS              {:.6e}\n  max abs          {:.6e} at ({}, {}) {}\n  PSNR             {:.2} dB\n  SSIM             {:.6}\n  over {:<11} {:.4}% of pixels",
+/// The report `volbatch diff` prints: the measured figures, then the limit the decision
+/// used for `metric` (`fail`: its `--fail`, if any).
+pub fn report(stats: &Stats, metric: Metric, fail: Option<f64>) -> String {
+    let mut s = format!(
+        "  pixels compared  {} ({})\n  mean abs         {:.6e}\n  RMS              {:.6e}\n  max abs          {:.6e} at ({}, {}) {}\n  PSNR             {:.2} dB\n  SSIM             {:.6}",
         stats.pixels,
         stats.channels.join(""),
         stats.mean_abs,
@@ -404,9 +474,21 @@ pub fn report(stats: &Stats) -> String {
         stats.max_at.2,
         stats.psnr,
         stats.ssim,
-        format!("{:.3e}", stats.threshold),
-        stats.over * 100.0
-    )
+    );
+    let limit = match (metric, fail) {
+        (Metric::Max, _) => format!(
+            "over {:<11} {:.4}% of pixels",
+            format!("{:.3e}", stats.threshold),
+            stats.over * 100.0
+        ),
+        (_, None) => "limit            none (--fail not given: report only)".to_string(),
+        (Metric::Rmse, Some(t)) => format!("limit            RMS <= {t:.3e}"),
+        (Metric::Psnr, Some(t)) => format!("limit            PSNR >= {t} dB"),
+        (Metric::Ssim, Some(t)) => format!("limit            SSIM >= {t}"),
+    };
+    s += "\n  ";
+    s += &limit;
+    s
 }
 
 #[cfg(test)]
@@ -503,6 +585,36 @@ mod tests {
         assert_eq!(s.max_abs, f64::INFINITY);
         assert!(exceeds(&s, Metric::Max, 1.0, 0.0));
         assert!(exceeds(&s, Metric::Rmse, 1.0, 0.0));
+    }
+
+    #[test]
+    fn the_report_states_the_limit_of_its_metric() {
+        let a = constant(4, 4, [0.25; 4]);
+        let b = constant(4, 4, [0.26; 4]);
+        let s = compare(&a, &b, 0, 0.0).unwrap();
+        let r = report(&s, Metric::Ssim, Some(0.99));
+        assert!(r.ends_with("limit            SSIM >= 0.99"), "{r}");
+        assert!(!r.contains("over 0.000e0"), "{r}");
+        let r = report(&s, Metric::Rmse, None);
+        assert!(r.ends_with("report only)"), "{r}");
+        let s = compare(&a, &b, 0, 1e-3).unwrap();
+        assert!(report(&s, Metric::Max, None).ends_with("over 1.000e-3    100.0000% of pixels"));
+    }
+
+    #[test]
+    fn tolerance_files_hold_every_threshold_given() {
+        let t: Tolerance = toml::from_str("max_abs = 0.05\nrmse = 0.001\n").unwrap();
+        let a = constant(4, 4, [0.25; 4]);
+        let b = constant(4, 4, [0.26; 4]);
+        let s = compare(&a, &b, t.mask_border, t.threshold()).unwrap();
+        let checks = t.check(&s);
+        assert_eq!(checks.len(), 2);
+        assert!(checks[0].0, "max 0.01 <= 0.05: {}", checks[0].1);
+        assert!(!checks[1].0, "RMS 0.01 > 0.001: {}", checks[1].1);
+        assert!(
+            toml::from_str::<Tolerance>("max = 1").is_err(),
+            "unknown keys"
+        );
     }
 
     #[test]

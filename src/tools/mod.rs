@@ -1,6 +1,7 @@
-//! The tools beside rendering: `diff`, `png`, `converge`, `bench`.
+//! The tools beside rendering: `diff`, `png`, `info`, `converge`, `bench`.
 
 pub mod bench;
 pub mod converge;
 pub mod diff;
+pub mod info;
 pub mod png;

@@ -51,6 +51,13 @@ impl VisibleRanges {
         Some(VisibleRanges(ranges))
     }
 
+    /// The smallest interval holding every visible value; None when no value is visible.
+    pub fn span(&self) -> Option<(f32, f32)> {
+        let lo = self.0.iter().map(|r| r.0).reduce(f32::min)?;
+        let hi = self.0.iter().map(|r| r.1).reduce(f32::max)?;
+        Some((lo, hi))
+    }
+
     /// Whether any value in `[lo, hi]` may be visible.
     #[inline]
     pub fn intersects(&self, (lo, hi): (f32, f32)) -> bool {

@@ -7,6 +7,7 @@
 
 mod bytes;
 pub mod grid;
+pub mod histogram;
 pub mod macrocells;
 pub mod procedural;
 mod source;

@@ -48,7 +48,7 @@ fn a_bad_scene_exits_2_naming_file_line_and_column() {
     let (code, _, stderr) = volbatch(&[scene.to_str().unwrap()]);
     assert_eq!(code, 2);
     let want = format!(
-        "volbatch: error: {}:15:1: unknown field `zoom`",
+        "volbatch: error: {}:17:1: unknown field `zoom`",
         scene.display()
     );
     assert!(stderr.starts_with(&want), "{stderr}");
@@ -57,7 +57,7 @@ fn a_bad_scene_exits_2_naming_file_line_and_column() {
     let (code, _, stderr) = volbatch(&["render", scene.to_str().unwrap()]);
     assert_eq!(code, 2);
     assert!(
-        stderr.contains("bad.toml:33:8: step -1 must be positive"),
+        stderr.contains("bad.toml:35:8: step -1 must be positive"),
         "{stderr}"
     );
 }

@@ -748,6 +748,10 @@ fn readme_figures_are_what_make_figures_renders() {
         let out = dir.join(&name);
         let mut args: Vec<&str> = vec!["png"];
         args.extend(frames.iter().map(String::as_str));
+        if name == "quickstart.png" {
+            assert!(script.contains("frame.000{0,2,4,6}.exr --labels"));
+            args.push("--labels");
+        }
         args.extend(["-o", out.to_str().unwrap()]);
         let (code, _, stderr) = volbatch(&args);
         assert_eq!(code, 0, "{name}: {stderr}");

@@ -185,14 +185,16 @@ fn orbit_with_radius_and_elevation_and_constant_speed_path() {
 }
 
 #[test]
-fn quickstart_orbit_is_unchanged() {
+fn quickstart_orbit_turns_about_its_axis() {
     let text = std::fs::read_to_string(repo().join("scenes/quickstart.toml")).unwrap();
     let scene =
         volbatch::scene::Scene::parse(&repo().join("scenes/quickstart.toml"), text).unwrap();
     let p = volbatch::plan::Plan::new(&scene).unwrap();
-    // 8 frames, one turn: frame 2 is a quarter turn of (0, -5.5, 2.5) about +z.
+    // 8 frames, one turn: frame 2 is a quarter turn of v = (0, -5.5, 2.5) about the axis
+    // n = (0, 1, 1) / sqrt(2): n x v + n (n . v) = (4 sqrt(2), -1.5, -1.5).
     let c = p.frame(2).camera;
-    assert!((c.position - DVec3::new(5.5, 0.0, 2.5)).length() < 1e-12);
+    let want = DVec3::new(4.0 * 2f64.sqrt(), -1.5, -1.5);
+    assert!((c.position - want).length() < 1e-12, "{}", c.position);
 }
 
 #[test]
@@ -487,7 +489,8 @@ fn exit_codes() {
         let (code, _, stderr) = volbatch(&args);
         assert_eq!(code, 2, "{bad:?}: {stderr}");
     }
-    // Frames that cannot be written fail; the job reports them and exits 1.
+    // An output folder that cannot be written is found before the first frame: exit 1,
+    // saying that nothing was rendered, with no frame started.
     std::fs::write(dir.join("blocker"), "a file, not a directory").unwrap();
     let blocked = dir.join("blocker/f.####.exr");
     let (code, stdout, stderr) = volbatch(&[
@@ -501,8 +504,16 @@ fn exit_codes() {
         "json",
     ]);
     assert_eq!(code, 1, "{stderr}");
-    assert!(stderr.contains("3 of 3 frames failed"), "{stderr}");
-    assert_eq!(events(&json_lines(&stdout), "frame_failed").len(), 3);
+    assert!(
+        stderr.contains("blocker: cannot write frames in this folder")
+            && stderr.contains("no frame was rendered"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("the others were rendered"), "{stderr}");
+    assert!(
+        events(&json_lines(&stdout), "frame_started").is_empty(),
+        "{stdout}"
+    );
 }
 
 /// Writes `n` small .vti files data/sim.000k.vti with value k + 1 everywhere.

@@ -4,6 +4,7 @@ mod cli;
 mod common;
 mod docs;
 mod farm;
+mod first_look;
 mod fuzz;
 mod layers;
 mod optical_models;
@@ -11,6 +12,7 @@ mod overlays;
 mod plan_checks;
 mod preview;
 mod render_closed_form;
+mod special_outputs;
 mod stability;
 #[cfg(feature = "openvdb")]
 mod vdb;

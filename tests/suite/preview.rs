@@ -37,8 +37,9 @@ fn threshold_zero_equals_the_full_render_bit_for_bit() {
     let frame = plan.frame(0);
     let full = plan.renderer().render(&plan.volume, &frame);
     let mut first_seen = false;
+    let renderer = plan.renderer();
     let (film, stats) = render_preview(
-        &plan.renderer(),
+        &renderer,
         &plan.volume,
         &frame,
         PreviewOptions {
@@ -51,6 +52,9 @@ fn threshold_zero_equals_the_full_render_bit_for_bit() {
     );
     assert!(first_seen);
     assert_eq!(stats.traced, 37 * 29);
+    // The progress bar's tile counter has the frame's 3 x 2 tiles of 16 pixels.
+    let tiles = renderer.tiles_done();
+    assert_eq!(tiles.load(std::sync::atomic::Ordering::Relaxed), 3 * 2);
     assert_eq!(film.pixels.len(), full.pixels.len());
     for (a, b) in film.pixels.iter().zip(&full.pixels) {
         assert_eq!(a.rgba.map(f32::to_bits), b.rgba.map(f32::to_bits));

@@ -294,7 +294,11 @@ fn real_files_known_shapes() {
         },
     )
     .unwrap_err();
-    assert_eq!(e.kind, ErrorKind::Input);
+    assert_eq!(
+        e.kind,
+        ErrorKind::Usage,
+        "a wrong array name is the scene's mistake"
+    );
     assert!(
         e.message.contains("carotid.vtk")
             && e.message.contains("\"scalars\"")

@@ -7,28 +7,10 @@
 //! checked before the test fails, so one message lists every failing scene.
 
 use crate::common::repo;
-use serde::Deserialize;
 use std::path::{Path, PathBuf};
 use volbatch::plan::Plan;
 use volbatch::scene::Scene;
-use volbatch::tools::diff::{compare, exceeds, Metric, Planes, Stats};
-
-/// `reference/<scene>/tolerance.toml`: every threshold given must hold.
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct Tolerance {
-    /// Pixels left out at each image edge.
-    #[serde(default)]
-    mask_border: usize,
-    /// Per-pixel largest channel difference allowed ...
-    max_abs: Option<f64>,
-    /// ... in all but this percentage of the pixels.
-    #[serde(default)]
-    max_percent: f64,
-    rmse: Option<f64>,
-    /// Minimum SSIM.
-    ssim: Option<f64>,
-}
+use volbatch::tools::diff::{compare, Planes, Stats, Tolerance};
 
 fn reference_frames() -> Vec<(String, i64, PathBuf)> {
     let mut out = Vec::new();
@@ -67,10 +49,7 @@ fn reference_frames() -> Vec<(String, i64, PathBuf)> {
 fn check(scene_name: &str, frame: i64, reference: &Path) -> Result<Stats, String> {
     let sdir = reference.parent().unwrap();
     let tol_path = sdir.join("tolerance.toml");
-    let tol: Tolerance = toml::from_str(
-        &std::fs::read_to_string(&tol_path).map_err(|e| format!("{}: {e}", tol_path.display()))?,
-    )
-    .map_err(|e| format!("{}: {e}", tol_path.display()))?;
+    let tol = Tolerance::load(&tol_path).map_err(|e| e.message)?;
     let scene_path = repo().join("scenes").join(format!("{scene_name}.toml"));
     let scene = Scene::load(&scene_path).map_err(|e| format!("volbatch cannot parse: {e}"))?;
     let plan = Plan::new(&scene).map_err(|e| format!("volbatch cannot plan: {e}"))?;
@@ -81,35 +60,14 @@ fn check(scene_name: &str, frame: i64, reference: &Path) -> Result<Stats, String
         film.pixels.iter().map(|p| p.rgba),
     );
     let theirs = Planes::from_exr(&volbatch::output::read_exr(reference).map_err(|e| e.message)?);
-    let stats = compare(
-        &ours,
-        &theirs,
-        tol.mask_border,
-        tol.max_abs.unwrap_or(f64::INFINITY),
-    )
-    .map_err(|e| e.to_string())?;
-    let mut failed = Vec::new();
-    if let Some(t) = tol.max_abs {
-        if exceeds(&stats, Metric::Max, t, tol.max_percent) {
-            failed.push(format!(
-                "{:.3}% of pixels differ by more than {t} (allowed {}%; max {:.4} at {:?})",
-                stats.over * 100.0,
-                tol.max_percent,
-                stats.max_abs,
-                stats.max_at
-            ));
-        }
-    }
-    if let Some(t) = tol.rmse {
-        if exceeds(&stats, Metric::Rmse, t, 0.0) {
-            failed.push(format!("RMSE {:.5} > {t}", stats.rmse));
-        }
-    }
-    if let Some(t) = tol.ssim {
-        if exceeds(&stats, Metric::Ssim, t, 0.0) {
-            failed.push(format!("SSIM {:.5} < {t}", stats.ssim));
-        }
-    }
+    let stats =
+        compare(&ours, &theirs, tol.mask_border, tol.threshold()).map_err(|e| e.to_string())?;
+    let failed: Vec<String> = tol
+        .check(&stats)
+        .into_iter()
+        .filter(|(held, _)| !held)
+        .map(|(_, what)| what)
+        .collect();
     if failed.is_empty() {
         return Ok(stats);
     }
@@ -220,7 +178,7 @@ fn diff_cli_exit_codes_follow_idiff() {
     let (code, text) = run(&[&s(&a), &s(&a)]);
     assert_eq!(code, 0, "{text}");
     assert!(text.contains("SSIM") && text.contains("PASS"), "{text}");
-    assert_eq!(run(&[&s(&a), &s(&b)]).0, 2, "default --fail 1e-6");
+    assert_eq!(run(&[&s(&a), &s(&b)]).0, 2, "default --fail 1e-3");
     assert_eq!(run(&[&s(&a), &s(&b), "--fail", "0.05"]).0, 0);
     assert_eq!(
         run(&[&s(&a), &s(&b), "--fail", "0.05", "--warn", "0.01"]).0,

@@ -197,7 +197,8 @@ pub fn write(path: &Path, volume: &Volume, name: &str, tolerance: f32) -> Result
     let c_name =
         CString::new(name).map_err(|_| Error::usage("the grid name contains a NUL byte"))?;
     let offset = [0i32; 3];
-    crate::atomic::write_file(path, |tmp| {
+    // Through a temporary file renamed into place, or copied to a device or FIFO.
+    crate::atomic::write_file_seekable(path, |tmp| {
         let c_tmp = c_path(tmp).map_err(|e| e.message)?;
         let mut err = [0u8; ERR_LEN];
         // SAFETY: valid C strings; dims (3), offset (3), values (dims product) and matrix

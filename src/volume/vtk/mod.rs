@@ -26,7 +26,7 @@ mod xml;
 
 pub use write::write_vti;
 
-use super::{Geometry, ScalarType, ValueStats, Volume, VoxelData};
+use super::{Geometry, ScalarType, ValueStats, Volume, Voxel as _, VoxelData};
 use crate::volume::bytes::{self, Bytes as _};
 use crate::{Error, Result};
 use glam::{DMat3, DVec3};
@@ -189,12 +189,17 @@ impl RawImage {
                 }
             }
         };
-        found.ok_or_else(|| {
-            let what = match &select.array {
-                None => "the file has no data arrays".to_string(),
-                Some(n) => format!("no array named \"{n}\""),
-            };
-            Error::input(path, format!("{what}; {}", self.array_list()))
+        found.ok_or_else(|| match &select.array {
+            None => Error::input(
+                path,
+                format!("the file has no data arrays; {}", self.array_list()),
+            ),
+            // The scene's choice, not the data, is wrong (the planner points at the key).
+            Some(n) => Error::usage(format!(
+                "{}: no array named \"{n}\"; {}",
+                path.display(),
+                self.array_list()
+            )),
         })
     }
 
@@ -246,17 +251,35 @@ impl Arrays<'_> {
 /// array and component as a volume, in the array's own scalar type. Only the file's text
 /// and that array's bytes are read (all of an ASCII legacy file).
 pub fn load(path: &Path, select: &ArraySelect) -> Result<Volume> {
+    load_array(path, select).map(|(volume, _)| volume)
+}
+
+/// The array [`load`] reads: its name and its number of components.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ArrayInfo {
+    pub name: String,
+    pub components: usize,
+}
+
+/// As [`load`], also naming the array read and its components (for `volbatch convert`,
+/// which refuses to drop components silently).
+pub fn load_array(path: &Path, select: &ArraySelect) -> Result<(Volume, ArrayInfo)> {
     let mut raw = read(path, Arrays::Picked(select))?;
     let i = raw.find(select, path)?;
     let geometry = raw.geometry(raw.arrays[i].assoc, path)?;
     let array = raw.arrays.swap_remove(i);
+    let info = ArrayInfo {
+        name: array.name.clone(),
+        components: array.components.max(1),
+    };
     // A single component is the array's data itself: moved, not copied.
     let data = match (array.data, array.components.max(1), select.component) {
         (None, ..) => return Err(Error::input(path, "the reader skipped the chosen array")),
         (Some(values), 1, Component::Index(0)) => values,
         (Some(values), n, c) => pick_component(&array.name, n, &values, c, path)?,
     };
-    Volume::new(geometry, data).map_err(|e| Error::input(path, e))
+    let volume = Volume::new(geometry, data).map_err(|e| Error::input(path, e))?;
+    Ok((volume, info))
 }
 
 /// The text `volbatch info FILE` prints.
@@ -337,6 +360,20 @@ pub fn describe(path: &Path) -> Result<String> {
             a.encoding,
             active
         );
+        if a.assoc == Assoc::Cell {
+            if let Ok(g) = raw.geometry(Assoc::Cell, path) {
+                let d = g.dims;
+                let _ = writeln!(
+                    s,
+                    "      rendered on the cell-centre grid: {} x {} x {} points from origin {} \
+                     (half a cell in from the first point)",
+                    d[0],
+                    d[1],
+                    d[2],
+                    v3(g.origin)
+                );
+            }
+        }
         let mut comps: Vec<Component> = (0..a.components).map(Component::Index).collect();
         if a.components > 1 {
             comps.push(Component::Magnitude);
@@ -359,6 +396,13 @@ pub fn describe(path: &Path) -> Result<String> {
                 "      {label}: range {range}, NaN {}, Inf {}",
                 st.nan_count, st.inf_count
             );
+            let integer = !matches!(v, VoxelData::F32(_) | VoxelData::F64(_));
+            let summary = super::histogram::summarize(
+                st.range,
+                integer,
+                |f| crate::with_voxels!(&v, values => values.iter().for_each(|x| f(x.to_f64()))),
+            );
+            s += &summary.to_text("        ");
         }
     }
     let _ = writeln!(
@@ -484,13 +528,16 @@ fn pick_component(
     path: &Path,
 ) -> Result<VoxelData> {
     match c {
-        Component::Index(i) if i >= n => Err(Error::input(
-            path,
+        Component::Index(i) if i >= n => Err(Error::usage(
             format!(
+                "{}: {}",
+                path.display(),
+                format_args!(
                 "component {i} is out of range: array \"{name}\" has {n} component{} (use component = 0{}{})",
                 if n == 1 { "" } else { "s" },
                 if n > 1 { format!("..{}", n - 1) } else { String::new() },
                 if n > 1 { " or \"magnitude\"" } else { "" }
+            ),
             ),
         )),
         Component::Index(i) => {

@@ -129,7 +129,11 @@ pub fn write_vti(path: &Path, volume: &Volume, array_name: &str) -> Result<()> {
             }
             w.write_all(b"\n  </AppendedData>\n</VTKFile>\n")?;
             let f = w.into_inner().map_err(|e| e.into_error())?;
-            f.sync_all()
+            // A device or a FIFO (written in place) has nothing to sync.
+            if f.metadata()?.is_file() {
+                f.sync_all()?;
+            }
+            Ok(())
         };
         write().map_err(|e| e.to_string())
     })
