@@ -64,7 +64,9 @@ impl Progress {
             m => m,
         };
         let sink = match mode {
-            ProgressMode::Bar => Sink::Bar(Progress::styled(ProgressBar::new(0))),
+            ProgressMode::Bar => {
+                Sink::Bar(Progress::empty_bar(indicatif::ProgressDrawTarget::stderr()))
+            }
             ProgressMode::Json => Sink::Json(Mutex::new(std::io::stdout())),
             ProgressMode::None | ProgressMode::Auto => Sink::None,
         };
@@ -85,7 +87,10 @@ impl Progress {
         p
     }
 
-    fn styled(bar: ProgressBar) -> ProgressBar {
+    /// The bar drawn to `target`, empty until the job's tiles are known
+    /// ([`Progress::track_tiles`]): a bar of length 0 would be drawn full.
+    fn empty_bar(target: indicatif::ProgressDrawTarget) -> ProgressBar {
+        let bar = ProgressBar::with_draw_target(Some(1), target);
         bar.set_style(
             ProgressStyle::with_template("{bar:40} {prefix} frames  {elapsed} (eta {eta})  {msg}")
                 .expect("static template"),
@@ -96,8 +101,8 @@ impl Progress {
     /// A bar drawn nowhere, for tests of what it shows.
     #[cfg(test)]
     fn hidden_bar(total: usize) -> Progress {
-        let bar = ProgressBar::with_draw_target(Some(0), indicatif::ProgressDrawTarget::hidden());
-        Progress::with_sink(Sink::Bar(Progress::styled(bar)), total)
+        let bar = Progress::empty_bar(indicatif::ProgressDrawTarget::hidden());
+        Progress::with_sink(Sink::Bar(bar), total)
     }
 
     /// The bar's work: `tiles` tiles to render (those of the frames not skipped), counted
@@ -295,6 +300,11 @@ mod tests {
     #[test]
     fn the_bar_shows_the_work_done_not_the_total() {
         let p = Progress::hidden_bar(10);
+        assert_eq!(
+            (bar(&p).position(), bar(&p).length()),
+            (0, Some(1)),
+            "drawn empty, not full, before the job's tiles are known"
+        );
         p.set_folder("out/shot/".into());
         p.skipped(0, "f.0000.exr");
         p.skipped(1, "f.0001.exr");
