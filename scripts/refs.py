@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
-"""VTK reference frames: `update` (re)renders reference/<scene>/frame_NNNN.exr for every
-scenes/ref_*.toml; `check` re-renders them into a temporary directory and requires them to be
+"""VTK reference frames: `update [SCENE ...]` (re)renders reference/<scene>/frame_NNNN.exr for
+every scenes/ref_*.toml (or only the named ones, e.g. `ref_cells_nearest`, leaving the others'
+files untouched); `check` re-renders them into a temporary directory and requires them to be
 identical to the committed ones. Called by scripts/update_refs and scripts/check_refs.
 
 Every reference is rendered with 1 VTK thread: VTK's shaded renders of integer data depend on
@@ -69,11 +70,17 @@ def read_rgba(path):
         return np.stack([np.asarray(ch[c].pixels, dtype=np.float32) for c in "RGBA"], axis=-1)
 
 
-def update():
+def update(only):
     subprocess.run([sys.executable, os.path.join(REPO, "scripts", "make_ref_fixtures.py")], check=True)
     import vtk
+    known = {os.path.splitext(os.path.basename(sp))[0] for sp in scenes()}
+    for name in only:
+        if name not in known:
+            raise SystemExit(f"update_refs: no scenes/{name}.toml")
     for sp in scenes():
         name = os.path.splitext(os.path.basename(sp))[0]
+        if only and name not in only:
+            continue
         d = os.path.join(REPO, "reference", name)
         os.makedirs(d, exist_ok=True)
         for old in glob.glob(os.path.join(d, "frame_*.exr")):
@@ -136,9 +143,9 @@ def check():
 
 
 if __name__ == "__main__":
-    if sys.argv[1:] == ["update"]:
-        update()
+    if sys.argv[1:2] == ["update"]:
+        update(sys.argv[2:])
     elif sys.argv[1:] == ["check"]:
         sys.exit(check())
     else:
-        raise SystemExit("usage: refs.py update|check")
+        raise SystemExit("usage: refs.py update [SCENE ...] | check")

@@ -207,7 +207,21 @@ def load_volume(scene, scene_dir):
                                  for r in range(3) for c in range(3)):
         raise SceneError(f"{path}: a non-identity direction matrix (the fixed-point mapper ignores it)")
     pd = img.GetPointData()
-    arr = pd.GetArray(vol["array"]) if "array" in vol else pd.GetScalars()
+    name = vol.get("array")
+    kind = None
+    if name is not None and name.startswith(("point:", "cell:")):
+        kind, name = name.split(":", 1)
+    arr = None
+    if kind != "cell":
+        arr = pd.GetArray(name) if name is not None else pd.GetScalars()
+        if arr is None and name is None and pd.GetNumberOfArrays() > 0:
+            arr = pd.GetArray(0)
+    if arr is None and kind != "point":
+        cd = img.GetCellData()
+        arr = cd.GetArray(name) if name is not None else cd.GetScalars() or (
+            cd.GetArray(0) if cd.GetNumberOfArrays() > 0 else None)
+        if arr is not None:
+            return cell_centres(img, arr, vol.get("component"), path)
     if arr is None:
         raise InputError(f"{path}: no point array {vol.get('array', '(active scalars)')!r}")
     comp = vol.get("component")
@@ -229,6 +243,20 @@ def load_volume(scene, scene_dir):
     if arr is not pd.GetScalars():
         pd.SetActiveScalars(arr.GetName())
     return img
+
+
+def cell_centres(img, arr, comp, path):
+    """A cell array as volbatch reads it (docs/vtk.md): point data on the grid of cell centres
+    (one point per cell, origin shifted by half a spacing on every axis with cells)."""
+    from vtk.util.numpy_support import vtk_to_numpy
+    n = arr.GetNumberOfComponents()
+    reject(n > 1 or comp is not None, f"{path}: a multi-component cell array")
+    dims = img.GetDimensions()
+    cells = [max(d - 1, 1) for d in dims]
+    spacing = img.GetSpacing()
+    origin = [o + (0.5 * s if d > 1 else 0.0) for o, s, d in zip(img.GetOrigin(), spacing, dims)]
+    values = vtk_to_numpy(arr).reshape(cells[2], cells[1], cells[0])
+    return image_from_numpy(values, cells, origin, spacing)
 
 
 # ----------------------------------------------------------------------------- render

@@ -190,8 +190,12 @@ impl Caster<'_> {
         let mut first_visible = None;
         let mip = matches!(self.blend, Blend::Maximum | Blend::Minimum);
         let mut best: Option<u16> = None;
+        // VTK's nearest-neighbour composite loops (additive included) advance only while
+        // `k < numSteps - 1` (`VTKKWRCHelper_MoveToNextSampleNN`, `...ShadeNN`): their last
+        // sample repeats the one before. Its MIP loops and the trilinear ones advance always.
+        let last_repeats = self.nearest && !mip;
         for k in 0..ray.steps {
-            if k > 0 {
+            if k > 0 && !(last_repeats && k + 1 == ray.steps) {
                 pos = [0, 1, 2].map(|a| {
                     if ray.negative[a] {
                         pos[a].wrapping_sub(ray.dir[a])
@@ -337,6 +341,70 @@ mod tests {
             n < 20 && r < 0xff && r * 2 > 0xff / 2,
             "stopped after {n} samples at {r}"
         );
+    }
+
+    /// VTK's nearest-neighbour composite and additive loops do not advance to their last
+    /// sample (it repeats the one before); its MIP loop and trilinear interpolation do.
+    #[test]
+    fn nearest_neighbour_repeats_the_sample_before_the_last() {
+        // Visible only at x >= 6: samples at 0.5 + 0.9 k (k = 0..7) are in the cells
+        // 0, 1, 2, 3, 4, 5, 5, 6, so only the last one would see it.
+        let t = tf(
+            &[(0.0, [1.0, 1.0, 1.0])],
+            &[(0.0, [0.0]), (0.5, [0.0]), (0.5, [0.8]), (1.0, [0.8])],
+            1.0,
+        );
+        let dims = [8, 2, 2];
+        let index: Vec<u16> = (0..32)
+            .map(|n| if n % 8 >= 6 { 32767 } else { 0 })
+            .collect();
+        let ray = FixedRay {
+            pos: [
+                (0.5 * FP_SCALE) as u32,
+                (0.5 * FP_SCALE) as u32,
+                (0.5 * FP_SCALE) as u32,
+            ],
+            dir: [(0.9 * FP_SCALE) as u32, 0, 0],
+            negative: [false; 3],
+            steps: 8,
+            first: 0,
+        };
+        let alpha = |blend: Blend, nearest: bool| {
+            let tables = Tables::new((0.0, 1.0), false, &t, blend, 1.0);
+            let caster = Caster {
+                dims,
+                index: &index,
+                normals: None,
+                shade: None,
+                tables: &tables,
+                blend,
+                nearest,
+            };
+            caster.cast(&ray).0[3]
+        };
+        assert_eq!(alpha(Blend::Composite, true), 0);
+        assert_eq!(alpha(Blend::Additive, true), 0);
+        assert!(alpha(Blend::Maximum, true) > 0);
+        assert!(alpha(Blend::Composite, false) > 0);
+        // With one sample more, the last but one reaches x = 6.8 and the last repeats it:
+        // composited twice.
+        let longer = FixedRay { steps: 9, ..ray };
+        let tables = Tables::new((0.0, 1.0), false, &t, Blend::Composite, 1.0);
+        let caster = Caster {
+            dims,
+            index: &index,
+            normals: None,
+            shade: None,
+            tables: &tables,
+            blend: Blend::Composite,
+            nearest: true,
+        };
+        let a = tables.opacity[32767] as u32;
+        let mut remaining = 0x7fffu32;
+        for _ in 0..2 {
+            remaining = (remaining * (!a & FP_MASK) + 0x7fff) >> FP_SHIFT;
+        }
+        assert_eq!(caster.cast(&longer).0[3], !remaining & FP_MASK);
     }
 
     #[test]
