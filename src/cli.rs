@@ -541,6 +541,10 @@ fn render(args: RenderArgs) -> Result<()> {
                 Ok(()) => "avx2".into(),
                 Err(why) => format!("scalar: {why}").into(),
             };
+            let shadows = renderer.shadow_choices(&plan.volume, &p);
+            if !shadows.is_empty() {
+                v["shadows"] = shadows.iter().map(|c| c.to_json()).collect();
+            }
             if let Err(m) = plan.check_frame(&p) {
                 v["error"] = m.into();
             }

@@ -194,6 +194,21 @@ pub fn frames_in_flight(plan: &Plan, requested: usize) -> usize {
     k
 }
 
+/// How single scattering lights `frame` (the job's first to render), light by light, for
+/// the `job` event: null without a frame to render or single scattering with shadows, and
+/// when the frame's volume is one of a sequence not loaded yet.
+fn shadow_choices(plan: &Plan, frame: Option<i64>) -> serde_json::Value {
+    let Some(f) = frame.filter(|_| plan.render.scattering.as_ref().is_some_and(|s| s.shadows))
+    else {
+        return serde_json::Value::Null;
+    };
+    if plan.animation.sequence.is_some() {
+        return serde_json::Value::Null;
+    }
+    let choices = plan.renderer().shadow_choices(&plan.volume, &plan.frame(f));
+    choices.iter().map(|c| c.to_json()).collect()
+}
+
 /// Renders the job's frames (see the module docs).
 pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
     let start = Instant::now();
@@ -215,6 +230,7 @@ pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
         "frames": opts.frames.len(), "todo": todo.len(), "scene_hash": plan.scene_hash,
         "frames_in_flight": in_flight, "threads": rayon::current_num_threads(),
         "split": opts.split.map(|s| s.tag().trim_start_matches('.').to_string()),
+        "shadows": shadow_choices(&plan, todo.first().map(|&i| entries[i].frame)),
     }));
     if stale > 0 {
         progress.message(&format!(

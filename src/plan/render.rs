@@ -282,13 +282,33 @@ pub(super) fn clip_spec(scene: &Scene) -> Result<ClipSpec> {
 }
 
 /// The pre-integration table is over the value alone: it cannot hold what depends on the
-/// gradient or on lights (docs/accuracy.md).
+/// gradient or on lights; `adaptive` and `reference` keep the light transmittance in their
+/// error control, which a fixed transmittance grid is not (docs/accuracy.md).
 pub(super) fn check_integrator(
     scene: &Scene,
     spec: &RenderSpec,
     transfer: &TransferFunction,
 ) -> Result<()> {
     let settings = &spec.settings;
+    let grid = spec
+        .scattering
+        .as_ref()
+        .is_some_and(|s| s.shadows && s.method == ShadowMethod::Volume);
+    if grid
+        && matches!(
+            settings.integrator,
+            Integrator::Adaptive | Integrator::Reference
+        )
+    {
+        let span = scene.file.scattering.as_ref().map_or(0..0, |s| s.span());
+        return Err(scene.error_at(
+            span,
+            format!(
+                "shadow_method = \"volume\" cannot be used with integrator = \"{}\": the grid's interpolation error is outside its error control; use \"auto\" (which takes the grid where its estimated error is within the tolerance) or \"rays\"",
+                settings.integrator.name()
+            ),
+        ));
+    }
     if settings.integrator != Integrator::Preintegrated {
         return Ok(());
     }

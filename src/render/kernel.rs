@@ -672,6 +672,7 @@ fn scalar_segment(table: &ClassTable, v: f32, dt: f64, step: f64) -> Segment {
         sigma_t,
         value: v,
         step_opacity,
+        source_error: 0.0,
     };
     crate::render::integrate::segment_for(OpticalModel::EmissionAbsorption, sample, dt, Some(step))
 }

@@ -118,6 +118,20 @@ impl Renderer {
         }
     }
 
+    /// How single scattering lights the frame: per light, shadow rays or a transmittance
+    /// grid and why ([`scatter::choose_shadows`]); empty for the other models, without
+    /// shadows and for the VTK engine. `volbatch render --dry-run` prints it per frame.
+    pub fn shadow_choices(
+        &self,
+        volume: &VolumeSource,
+        frame: &FrameParams,
+    ) -> Vec<scatter::ShadowChoice> {
+        match self.engine {
+            Engine::Native => trace::shadow_choices(self, volume, frame),
+            Engine::Vtk => Vec::new(),
+        }
+    }
+
     /// Whether the frame's samples take the AVX2 kernel ([`kernel`]), or why not: the one
     /// rule the ray caster follows (`volbatch render --dry-run` prints it per frame).
     pub fn vector_path(

@@ -1,8 +1,13 @@
 //! Single scattering (Max 1995, section 5): light from each source, attenuated by the
 //! volume between it and the sample (shadows), scattered once toward the eye by a phase
 //! function. Light transmittance comes from shadow rays or from a per-frame transmittance
-//! grid, whichever costs fewer samples (see [`ShadowMethod`]).
+//! grid ([`ShadowMethod`]); shadow rays take the frame's step (`exact`, `riemann`), are
+//! step-controlled to the frame's error budget (`adaptive`) or converged (`reference`)
+//! ([`ShadowQuadrature`]). `auto` takes the grid only where probes estimate it as accurate
+//! as what it replaces ([`choose_shadows`]).
 
+use crate::render::integrate::shadow::transmittance_adaptive;
+use crate::render::overlay::{cell_cubic, cubic_roots, walk_cells};
 use crate::render::shade::Light;
 use crate::volume::grid::{Field, GridView, Trilinear};
 use glam::{DAffine3, DVec3, Vec3};
@@ -33,6 +38,14 @@ impl Phase {
             }
         }
     }
+
+    /// The largest density over all angles (forward for g > 0, backward for g < 0).
+    pub fn max(&self) -> f32 {
+        match *self {
+            Phase::Isotropic => self.eval(0.0),
+            Phase::HenyeyGreenstein { g } => self.eval(g.signum()),
+        }
+    }
 }
 
 /// How extinction is looked up along shadow rays: the caller's classification.
@@ -40,20 +53,79 @@ pub trait Extinction: Sync {
     /// Extinction at index-space position `p`.
     fn sigma_t(&self, p: Vec3) -> f32;
     fn index_max(&self) -> Vec3;
+    /// Extinction and value at `p` (the value for the kink watch; NaN when unknown).
+    fn sigma_and_value(&self, p: Vec3) -> (f32, f32) {
+        (self.sigma_t(p), f32::NAN)
+    }
+    /// The cells on which the extinction along a ray has a closed form, when it has them:
+    /// a dense grid sampled trilinearly or by nearest neighbour, classified by the value
+    /// alone ([`ShadowRays::transmittance_converged`]).
+    fn cells(&self) -> Option<Cells> {
+        None
+    }
+    /// The 8 corner values of cell `c` (`v[i + 2j + 4k]`), when [`Extinction::cells`] is
+    /// Some.
+    fn cell_values(&self, _c: [usize; 3]) -> [f64; 8] {
+        [0.0; 8]
+    }
+    /// The extinction of value `v`, when [`Extinction::cells`] is Some.
+    fn sigma_of_value(&self, _v: f32) -> f32 {
+        0.0
+    }
 }
+
+/// The cells of [`Extinction::cells`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Cells {
+    /// Grid points per axis (each >= 2).
+    pub dims: [usize; 3],
+    /// Nearest-neighbour sampling (the value constant around each point) rather than
+    /// trilinear.
+    pub nearest: bool,
+}
+
+/// How a shadow ray's optical depth is integrated.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ShadowQuadrature {
+    /// Midpoint segments of [`ShadowRays::step`] (the fixed-step integrators).
+    Fixed,
+    /// Step tripling of the optical depth ([`transmittance_adaptive`]), each ray to the
+    /// share of `budget` (radiance) its light has in the sample's in-scattered radiance
+    /// (`integrator = "adaptive"` where the extinction has no [`Extinction::cells`]).
+    Adaptive { budget: f64 },
+    /// Converged ([`ShadowRays::transmittance_converged`]): `integrator = "reference"`, and
+    /// `"adaptive"` on [`Extinction::cells`], where it is exact.
+    Converged,
+}
+
+/// The share of `tolerance` the shadow rays of `integrator = "adaptive"` get (the primary
+/// ray gets the rest): the two errors add up to at most the tolerance.
+pub const SHADOW_SHARE: f64 = 0.5;
+
+/// The transmittance error `reference` allows its shadow rays where the extinction has no
+/// closed form along them ([`ShadowRays::transmittance_converged`]).
+pub const REFERENCE_TRANSMITTANCE_TOLERANCE: f64 = 1e-7;
 
 /// Marches shadow rays from a point toward a light through the volume.
 pub struct ShadowRays<'a, E> {
     pub extinction: &'a E,
     pub index_from_world: DAffine3,
     pub clipping: &'a crate::render::clip::Clipping,
-    /// Segment length in world units.
+    /// Segment length in world units (the largest step, for the step-controlled rays).
     pub step: f64,
+    pub quadrature: ShadowQuadrature,
+    /// The values at which the classification may not be smooth (sorted): watched for by
+    /// the step-controlled rays, split at by the converged ones.
+    pub kinks: Vec<f32>,
 }
 
+/// A shadow ray in index space: origin, direction per world unit, and the part `[t0, t1]`
+/// of it inside the volume and the clipping, toward the light.
+type IndexRay = (DVec3, DVec3, f64, f64);
+
 impl<E: Extinction> ShadowRays<'_, E> {
-    /// Transmittance from world point `x` toward `light`.
-    pub fn transmittance(&self, x: DVec3, light: &Light) -> f32 {
+    /// The shadow ray from world point `x` toward `light` (None: it misses the volume).
+    fn ray(&self, x: DVec3, light: &Light) -> Option<IndexRay> {
         let (dir, reach) = match *light {
             Light::Directional { direction, .. } => (-direction.as_dvec3(), f64::INFINITY),
             Light::Point { position, .. } => {
@@ -66,15 +138,18 @@ impl<E: Extinction> ShadowRays<'_, E> {
             direction: dir,
         };
         let hi = self.extinction.index_max().as_dvec3();
-        let Some((o, d, t0, t1)) =
-            crate::render::ray_interval(&self.index_from_world, hi, self.clipping, &ray)
-        else {
+        let (o, d, t0, t1) =
+            crate::render::ray_interval(&self.index_from_world, hi, self.clipping, &ray)?;
+        let t1 = t1.min(reach);
+        (t1 > t0).then_some((o, d, t0, t1))
+    }
+
+    /// Transmittance from world point `x` toward `light` by midpoint segments of
+    /// [`Self::step`] ([`ShadowQuadrature::Fixed`]).
+    pub fn transmittance(&self, x: DVec3, light: &Light) -> f32 {
+        let Some((o, d, t0, t1)) = self.ray(x, light) else {
             return 1.0;
         };
-        let t1 = t1.min(reach);
-        if !(t1 > t0) {
-            return 1.0;
-        }
         let mut tau = 0.0f64;
         for (tm, dt) in crate::render::integrate::segments(t0, t1, self.step) {
             tau += self.extinction.sigma_t((o + d * tm).as_vec3()) as f64 * dt;
@@ -84,6 +159,122 @@ impl<E: Extinction> ShadowRays<'_, E> {
         }
         (-tau).exp() as f32
     }
+
+    /// Transmittance from `x` toward `light` within `tolerance` (absolute) by step tripling
+    /// ([`transmittance_adaptive`], largest step [`Self::step`]), and its estimated error.
+    pub fn transmittance_within(&self, x: DVec3, light: &Light, tolerance: f64) -> (f32, f32) {
+        let Some((o, d, t0, t1)) = self.ray(x, light) else {
+            return (1.0, 0.0);
+        };
+        let (t, e) = transmittance_adaptive(self.step, tolerance, &self.kinks, (t0, t1), |t| {
+            self.extinction.sigma_and_value((o + d * t).as_vec3())
+        });
+        (t as f32, e as f32)
+    }
+
+    /// Converged transmittance from `x` toward `light` ([`ShadowQuadrature::Converged`]):
+    /// exact on [`Extinction::cells`] ([`optical_depth_in_cells`]), else step tripling to
+    /// [`REFERENCE_TRANSMITTANCE_TOLERANCE`].
+    pub fn transmittance_converged(&self, x: DVec3, light: &Light) -> f32 {
+        let Some((o, d, t0, t1)) = self.ray(x, light) else {
+            return 1.0;
+        };
+        match self.extinction.cells() {
+            Some(cells) => {
+                let tau = optical_depth_in_cells(self.extinction, cells, &self.kinks, o, d, t0, t1);
+                (-tau).exp() as f32
+            }
+            None => {
+                let (t, _) = transmittance_adaptive(
+                    self.step,
+                    REFERENCE_TRANSMITTANCE_TOLERANCE,
+                    &self.kinks,
+                    (t0, t1),
+                    |t| self.extinction.sigma_and_value((o + d * t).as_vec3()),
+                );
+                t as f32
+            }
+        }
+    }
+}
+
+/// The optical depth of the index-space ray `o + t d` over `[t0, t1]` through `cells`, in
+/// closed form but for rounding: cut at every cell face; on a trilinear cell the value along
+/// the ray is a cubic in `t` ([`cell_cubic`]), which is cut again where it crosses a `kink`
+/// of the classification, and each piece is integrated by three-point Gauss-Legendre, exact
+/// for an extinction linear in the value (extinction transfer functions; opacity ones are
+/// within the rule's error, far below 1e-9 on pieces of a voxel); on a nearest-neighbour grid
+/// the extinction is constant around each point. Stops at an optical depth of 50.
+pub fn optical_depth_in_cells<E: Extinction>(
+    extinction: &E,
+    cells: Cells,
+    kinks: &[f32],
+    o: DVec3,
+    d: DVec3,
+    t0: f64,
+    t1: f64,
+) -> f64 {
+    let mut tau = 0.0f64;
+    let sigma = |v: f64| {
+        let s = extinction.sigma_of_value(v as f32) as f64;
+        if s > 0.0 {
+            s
+        } else {
+            0.0
+        }
+    };
+    if cells.nearest {
+        // The point i holds [i - 1/2, i + 1/2): the cells of the grid shifted by a half.
+        let n = cells.dims;
+        let dims = n.map(|k| k + 1);
+        walk_cells(dims, o + 0.5, d, t0, t1, |c, ta, tb| {
+            let base = [0, 1, 2].map(|a| c[a].min(n[a] - 2));
+            let corner = (0..3).fold(0, |k, a| k | (((c[a] > base[a]) as usize) << a));
+            tau += sigma(extinction.cell_values(base)[corner]) * (tb - ta);
+            tau < 50.0
+        });
+        return tau;
+    }
+    // Three-point Gauss-Legendre on [-1, 1].
+    const X: f64 = 0.774_596_669_241_483_4;
+    const W: [f64; 3] = [5.0 / 9.0, 8.0 / 9.0, 5.0 / 9.0];
+    let tolerance = 1e-12 * (t1 - t0).max(1e-300);
+    let mut cuts: smallvec::SmallVec<[f64; 8]> = smallvec::SmallVec::new();
+    walk_cells(cells.dims, o, d, t0, t1, |c, ta, tb| {
+        let v = extinction.cell_values(c);
+        let base = DVec3::new(c[0] as f64, c[1] as f64, c[2] as f64);
+        let cubic = cell_cubic(&v, o - base, d);
+        let (lo, hi) = v
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+                (a.min(x), b.max(x))
+            });
+        cuts.clear();
+        cuts.push(ta);
+        for &k in kinks {
+            let k = k as f64;
+            if k >= lo && k <= hi {
+                let mut c = cubic;
+                c[0] -= k;
+                cuts.extend(cubic_roots(c, ta, tb, tolerance));
+            }
+        }
+        cuts.push(tb);
+        cuts.sort_by(f64::total_cmp);
+        let value = |t: f64| ((cubic[3] * t + cubic[2]) * t + cubic[1]) * t + cubic[0];
+        for w in cuts.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            if b > a {
+                let (mid, half) = (0.5 * (a + b), 0.5 * (b - a));
+                tau += half
+                    * (W[0] * sigma(value(mid - half * X))
+                        + W[1] * sigma(value(mid))
+                        + W[2] * sigma(value(mid + half * X)));
+            }
+        }
+        tau < 50.0
+    });
+    tau
 }
 
 /// Light transmittance precomputed on a grid covering the volume's index box.
@@ -121,13 +312,7 @@ impl TransmittanceGrid {
         let hi = rays.extinction.index_max();
         let volume_dims = [hi.x as usize + 1, hi.y as usize + 1, hi.z as usize + 1];
         let dims = Self::dims_for(volume_dims);
-        let to_volume = Vec3::from_array(std::array::from_fn(|a| {
-            if dims[a] > 1 {
-                hi[a] / (dims[a] - 1) as f32
-            } else {
-                0.0
-            }
-        }));
+        let to_volume = grid_to_volume(hi, dims);
         let values: Vec<f32> = (0..dims[2])
             .into_par_iter()
             .flat_map_iter(|k| {
@@ -167,23 +352,254 @@ impl TransmittanceGrid {
     }
 }
 
-/// Which shadow method a frame uses: the grid when its points are fewer than the
-/// primary samples that would each need a shadow ray.
-pub fn choose_shadow_method(
-    method: ShadowMethod,
-    volume_dims: [usize; 3],
-    primary_samples: f64,
-) -> ShadowMethod {
-    match method {
-        ShadowMethod::Auto => {
-            let grid: usize = TransmittanceGrid::dims_for(volume_dims).iter().product();
-            if (grid as f64) < primary_samples {
-                ShadowMethod::Volume
+/// The largest transmittance error of the grid and of the shadow rays it would replace
+/// (midpoint segments of the frame's step), measured at probe points against converged
+/// shadow rays ([`estimate_errors`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ShadowEstimate {
+    pub grid: f64,
+    pub rays: f64,
+    /// Probe points (inside matter: extinction > 0).
+    pub probes: usize,
+}
+
+/// Probe points of [`estimate_errors`]: at most this many, inside matter.
+pub const PROBES: usize = 64;
+
+/// `auto` takes the grid for a fixed-step integrator when its estimated error is at most
+/// this many times that of the shadow rays at the frame's step.
+pub const GRID_ERROR_FACTOR: f64 = 2.0;
+
+/// Transmittance errors below this count as zero when `auto` compares them.
+pub const NEGLIGIBLE_TRANSMITTANCE_ERROR: f64 = 1e-6;
+
+/// [`ShadowEstimate`] of `light`: at up to [`PROBES`] points of a Halton sequence over the
+/// volume's index box where the extinction is not zero, the converged transmittance
+/// ([`ShadowRays::transmittance_converged`]) against the midpoint shadow ray of the frame's
+/// step and against the transmittance grid's trilinear interpolation of its 8 points around
+/// the probe (each point's ray as [`TransmittanceGrid::build`] marches it).
+pub fn estimate_errors<E: Extinction>(
+    rays: &ShadowRays<E>,
+    light: &Light,
+    world_from_index: DAffine3,
+) -> ShadowEstimate {
+    let hi = rays.extinction.index_max();
+    let dims = TransmittanceGrid::dims_for([0, 1, 2].map(|a| hi[a] as usize + 1));
+    let to_volume = grid_to_volume(hi, dims);
+    let world = |p: Vec3| world_from_index.transform_point3(p.as_dvec3());
+    let (mut grid, mut fixed, mut probes) = (0.0f64, 0.0f64, 0);
+    for i in 1..=64 * PROBES {
+        let p = Vec3::new(halton(i, 2), halton(i, 3), halton(i, 5)) * hi;
+        if !(rays.extinction.sigma_t(p) > 0.0) {
+            continue;
+        }
+        let truth = rays.transmittance_converged(world(p), light) as f64;
+        fixed = fixed.max((rays.transmittance(world(p), light) as f64 - truth).abs());
+        // The grid cell around p and the interpolation TransmittanceGrid::at makes of it.
+        let g = Vec3::from_array(std::array::from_fn(|a| {
+            if to_volume[a] > 0.0 {
+                p[a] / to_volume[a]
             } else {
-                ShadowMethod::Rays
+                0.0
+            }
+        }));
+        let c = Vec3::from_array(std::array::from_fn(|a| {
+            g[a].floor().clamp(0.0, dims[a].saturating_sub(2) as f32)
+        }));
+        let f = (g - c).clamp(Vec3::ZERO, Vec3::ONE);
+        let mut interpolated = 0.0f64;
+        for n in 0..8 {
+            let corner = Vec3::new((n & 1) as f32, ((n >> 1) & 1) as f32, (n >> 2) as f32);
+            let q = ((c + corner) * to_volume).min(hi);
+            let w: f32 = (0..3)
+                .map(|a| if corner[a] > 0.0 { f[a] } else { 1.0 - f[a] })
+                .product();
+            if w > 0.0 {
+                interpolated += w as f64 * rays.transmittance(world(q), light) as f64;
             }
         }
-        m => m,
+        grid = grid.max((interpolated - truth).abs());
+        probes += 1;
+        if probes == PROBES {
+            break;
+        }
+    }
+    ShadowEstimate {
+        grid,
+        rays: fixed,
+        probes,
+    }
+}
+
+/// The radical inverse of `i` in `base` (Halton), in [0, 1).
+fn halton(mut i: usize, base: usize) -> f32 {
+    let (mut f, mut r) = (1.0f64, 0.0f64);
+    while i > 0 {
+        f /= base as f64;
+        r += f * (i % base) as f64;
+        i /= base;
+    }
+    r as f32
+}
+
+/// Volume index per grid index along each axis, for a grid of `dims` over `[0, hi]`.
+fn grid_to_volume(hi: Vec3, dims: [usize; 3]) -> Vec3 {
+    Vec3::from_array(std::array::from_fn(|a| {
+        if dims[a] > 1 {
+            hi[a] / (dims[a] - 1) as f32
+        } else {
+            0.0
+        }
+    }))
+}
+
+/// What a light's transmittance must meet: the frame's step (`exact`, `riemann`), a budget
+/// in transmittance (`adaptive`; None where it has none, e.g. a point light's), or
+/// convergence (`reference`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ShadowTarget {
+    Step,
+    Budget(Option<f64>),
+    Converged,
+}
+
+/// How one light of a frame gets its transmittance, and why.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ShadowChoice {
+    /// [`ShadowMethod::Rays`] or [`ShadowMethod::Volume`].
+    pub method: ShadowMethod,
+    pub why: String,
+    /// The probes' estimate, where the choice took one.
+    pub estimate: Option<ShadowEstimate>,
+}
+
+impl ShadowChoice {
+    /// `{"method": .., "why": .., "grid_error": .., "rays_error": ..}` for `--dry-run` and
+    /// the JSON `job` event.
+    pub fn to_json(&self) -> serde_json::Value {
+        let mut v = serde_json::json!({
+            "method": match self.method {
+                ShadowMethod::Volume => "volume",
+                _ => "rays",
+            },
+            "why": self.why,
+        });
+        if let Some(e) = self.estimate {
+            v["grid_error"] = e.grid.into();
+            v["rays_error"] = e.rays.into();
+        }
+        v
+    }
+}
+
+/// Which shadow method a light gets. `rays` is taken as given, and `volume` for the
+/// fixed-step integrators (for the others it counts as `auto`). `auto`: converged
+/// rays for `reference`; rays when the grid's points are not fewer than the primary samples
+/// (each would need a shadow ray); else the grid where the probes ([`estimate_errors`],
+/// called only then) put its error within the target: at most [`GRID_ERROR_FACTOR`] times
+/// the rays' at the frame's step (both below [`NEGLIGIBLE_TRANSMITTANCE_ERROR`] counting
+/// as that), or, for `adaptive`, at most half the budget; rays otherwise.
+pub fn choose_shadows(
+    method: ShadowMethod,
+    target: ShadowTarget,
+    volume_dims: [usize; 3],
+    primary_samples: f64,
+    estimate: impl FnOnce() -> ShadowEstimate,
+) -> ShadowChoice {
+    let choice = |method, why: String, estimate| ShadowChoice {
+        method,
+        why,
+        estimate,
+    };
+    let rays_kind = match target {
+        ShadowTarget::Step => "shadow rays at the frame's step",
+        ShadowTarget::Budget(_) => "step-controlled shadow rays",
+        ShadowTarget::Converged => "converged shadow rays",
+    };
+    match method {
+        ShadowMethod::Rays => {
+            return choice(
+                ShadowMethod::Rays,
+                format!("shadow_method = \"rays\": {rays_kind}"),
+                None,
+            )
+        }
+        // The planner refuses a given grid for `adaptive` and `reference`; a tool that sets
+        // the integrator on a planned scene gets `auto`'s choice.
+        ShadowMethod::Volume if target == ShadowTarget::Step => {
+            let e = estimate();
+            return choice(
+                ShadowMethod::Volume,
+                format!(
+                    "shadow_method = \"volume\" (estimated error {:.1e}, rays {:.1e})",
+                    e.grid, e.rays
+                ),
+                Some(e),
+            );
+        }
+        _ => {}
+    }
+    let grid: usize = TransmittanceGrid::dims_for(volume_dims).iter().product();
+    let limit = match target {
+        ShadowTarget::Converged => {
+            return choice(
+                ShadowMethod::Rays,
+                format!("auto: {rays_kind} (integrator = \"reference\")"),
+                None,
+            )
+        }
+        ShadowTarget::Budget(None) => {
+            return choice(
+                ShadowMethod::Rays,
+                format!("auto: {rays_kind} (no error budget for a grid)"),
+                None,
+            )
+        }
+        _ if grid as f64 >= primary_samples => {
+            return choice(
+                ShadowMethod::Rays,
+                format!(
+                    "auto: {rays_kind}: the grid's {grid} points cost more than \
+                     {primary_samples:.0} samples' rays"
+                ),
+                None,
+            )
+        }
+        ShadowTarget::Budget(Some(b)) => 0.5 * b,
+        ShadowTarget::Step => f64::NAN,
+    };
+    let e = estimate();
+    let (ok, against) = if limit.is_nan() {
+        let rays = e.rays.max(NEGLIGIBLE_TRANSMITTANCE_ERROR);
+        (
+            e.grid <= GRID_ERROR_FACTOR * rays,
+            format!("{GRID_ERROR_FACTOR} x the rays' {:.1e}", e.rays),
+        )
+    } else {
+        (
+            e.grid <= limit,
+            format!("half the budget {:.1e}", 2.0 * limit),
+        )
+    };
+    if ok {
+        choice(
+            ShadowMethod::Volume,
+            format!(
+                "auto: grid: estimated error {:.1e} <= {against}; {grid} points < \
+                 {primary_samples:.0} samples",
+                e.grid
+            ),
+            Some(e),
+        )
+    } else {
+        choice(
+            ShadowMethod::Rays,
+            format!(
+                "auto: {rays_kind}: the grid's estimated error {:.1e} > {against}",
+                e.grid
+            ),
+            Some(e),
+        )
     }
 }
 
@@ -238,18 +654,36 @@ mod tests {
     }
 
     #[test]
-    fn auto_picks_the_cheaper_method() {
-        assert_eq!(
-            choose_shadow_method(ShadowMethod::Auto, [64; 3], 1e7),
-            ShadowMethod::Volume
-        );
-        assert_eq!(
-            choose_shadow_method(ShadowMethod::Auto, [64; 3], 1e4),
-            ShadowMethod::Rays
-        );
-        assert_eq!(
-            choose_shadow_method(ShadowMethod::Rays, [64; 3], 1e9),
-            ShadowMethod::Rays
-        );
+    fn auto_takes_the_grid_only_where_it_is_cheaper_and_accurate() {
+        let est = |grid, rays| ShadowEstimate {
+            grid,
+            rays,
+            probes: PROBES,
+        };
+        let pick = |m, target, samples, e: ShadowEstimate| {
+            choose_shadows(m, target, [64; 3], samples, || e).method
+        };
+        use ShadowMethod::{Auto, Rays, Volume};
+        use ShadowTarget::{Budget, Converged, Step};
+        // Cheaper and as accurate as the rays it replaces: the grid.
+        assert_eq!(pick(Auto, Step, 1e7, est(1e-4, 1e-4)), Volume);
+        // Cheaper but less accurate (an error floor at a fine step): rays.
+        assert_eq!(pick(Auto, Step, 1e7, est(2.3e-4, 1e-6)), Rays);
+        // Both negligible: the grid.
+        assert_eq!(pick(Auto, Step, 1e7, est(1e-7, 0.0)), Volume);
+        // More points than samples: rays, without probing.
+        let never = || -> ShadowEstimate { panic!("probed") };
+        assert_eq!(choose_shadows(Auto, Step, [64; 3], 1e4, never).method, Rays);
+        // adaptive: within half the budget; reference: never.
+        assert_eq!(pick(Auto, Budget(Some(1e-3)), 1e7, est(4e-4, 1.0)), Volume);
+        assert_eq!(pick(Auto, Budget(Some(1e-3)), 1e7, est(6e-4, 0.0)), Rays);
+        assert_eq!(pick(Auto, Budget(None), 1e7, est(0.0, 0.0)), Rays);
+        assert_eq!(pick(Auto, Converged, 1e9, est(0.0, 1.0)), Rays);
+        // Given methods are kept.
+        assert_eq!(pick(Rays, Step, 1e9, est(0.0, 1.0)), Rays);
+        assert_eq!(pick(Volume, Step, 1e2, est(1.0, 0.0)), Volume);
+        // ... but never a grid the error control cannot bound.
+        assert_eq!(pick(Volume, Converged, 1e9, est(0.0, 0.0)), Rays);
+        assert_eq!(pick(Volume, Budget(Some(1e-3)), 1e9, est(1e-3, 0.0)), Rays);
     }
 }

@@ -22,7 +22,8 @@ use crate::render::integrate::{
 use crate::render::kernel::{self, ScalarReason, TableLanes};
 use crate::render::overlay::{Overlays, ScalarClip};
 use crate::render::scatter::{
-    choose_shadow_method, Extinction, Scattering, ShadowMethod, ShadowRays, TransmittanceGrid,
+    choose_shadows, estimate_errors, Cells, Extinction, Scattering, ShadowChoice, ShadowMethod,
+    ShadowQuadrature, ShadowRays, ShadowTarget, TransmittanceGrid, SHADOW_SHARE,
 };
 use crate::render::settings::{Blend, Integrator, Interpolation, OpticalModel, Order};
 use crate::render::shade::{world_gradient_matrix, Light, RayShading, Shading};
@@ -49,25 +50,92 @@ pub(super) fn render(
     frame: &FrameParams,
     only: Option<&[(u32, u32)]>,
 ) -> (Film, u64) {
+    struct Render<'a> {
+        only: Option<&'a [(u32, u32)]>,
+    }
+    impl WithField for Render<'_> {
+        type Out = (Film, u64);
+        fn with<F: Field>(
+            self,
+            field: &F,
+            volume: &VolumeSource,
+            r: &Renderer,
+            frame: &FrameParams,
+        ) -> (Film, u64) {
+            render_with(field, volume, r, frame, self.only)
+        }
+    }
+    with_field(r, volume, frame, Render { only })
+}
+
+/// [`Renderer::shadow_choices`] of the native caster: how single scattering lights the
+/// frame, light by light (empty for the other models and without shadows).
+pub(super) fn shadow_choices(
+    r: &Renderer,
+    volume: &VolumeSource,
+    frame: &FrameParams,
+) -> Vec<ShadowChoice> {
+    struct Choices;
+    impl WithField for Choices {
+        type Out = Vec<ShadowChoice>;
+        fn with<F: Field>(
+            self,
+            field: &F,
+            volume: &VolumeSource,
+            r: &Renderer,
+            frame: &FrameParams,
+        ) -> Vec<ShadowChoice> {
+            let overlays = frame
+                .overlays
+                .without_unused_clip(sample_range(volume, r.spec.settings.interpolation));
+            let classifier = classifier(field, volume, r, frame, &overlays);
+            match shadow_plan(r, volume, frame, &classifier) {
+                Some((_, Some((_, choices)))) => choices,
+                _ => Vec::new(),
+            }
+        }
+    }
+    with_field(r, volume, frame, Choices)
+}
+
+/// Work on a frame that is generic over the field's sampler ([`with_field`]).
+trait WithField {
+    type Out;
+    fn with<F: Field>(
+        self,
+        field: &F,
+        volume: &VolumeSource,
+        r: &Renderer,
+        frame: &FrameParams,
+    ) -> Self::Out;
+}
+
+/// `work` with the frame's sampler of `volume`, chosen once (so the per-sample path is
+/// monomorphised over it).
+fn with_field<W: WithField>(
+    r: &Renderer,
+    volume: &VolumeSource,
+    frame: &FrameParams,
+    work: W,
+) -> W::Out {
     match (volume, r.spec.settings.interpolation) {
         (VolumeSource::Grid(v), Interpolation::Trilinear) => match needs_gradient(r, frame)
             .then(|| v.point_gradients())
             .flatten()
         {
-            Some(gradients) => with_grid!(v, g => render_with(
+            Some(gradients) => with_grid!(v, g => work.with(
                 &TrilinearWithGradients(g, gradients),
                 volume,
                 r,
                 frame,
-                only
             )),
-            _ => with_grid!(v, g => render_with(&Trilinear(g), volume, r, frame, only)),
+            _ => with_grid!(v, g => work.with(&Trilinear(g), volume, r, frame)),
         },
         (VolumeSource::Grid(v), Interpolation::Nearest) => {
-            with_grid!(v, g => render_with(&Nearest(g), volume, r, frame, only))
+            with_grid!(v, g => work.with(&Nearest(g), volume, r, frame))
         }
         (VolumeSource::Grid(v), Interpolation::Tricubic) => {
-            with_grid!(v, g => render_with(&Tricubic(g), volume, r, frame, only))
+            with_grid!(v, g => work.with(&Tricubic(g), volume, r, frame))
         }
         (VolumeSource::Analytic { field, geometry }, _) => {
             let analytic = Analytic {
@@ -75,29 +143,17 @@ pub(super) fn render(
                 world_from_index: geometry.world_from_index(),
                 index_max: geometry.index_max().as_vec3(),
             };
-            render_with(&analytic, volume, r, frame, only)
+            work.with(&analytic, volume, r, frame)
         }
-        (VolumeSource::Sparse(v), Interpolation::Trilinear) => render_with(
-            &crate::volume::sparse::SparseTrilinear(v),
-            volume,
-            r,
-            frame,
-            only,
-        ),
-        (VolumeSource::Sparse(v), Interpolation::Nearest) => render_with(
-            &crate::volume::sparse::SparseNearest(v),
-            volume,
-            r,
-            frame,
-            only,
-        ),
-        (VolumeSource::Sparse(v), Interpolation::Tricubic) => render_with(
-            &crate::volume::sparse::SparseTricubic(v),
-            volume,
-            r,
-            frame,
-            only,
-        ),
+        (VolumeSource::Sparse(v), Interpolation::Trilinear) => {
+            work.with(&crate::volume::sparse::SparseTrilinear(v), volume, r, frame)
+        }
+        (VolumeSource::Sparse(v), Interpolation::Nearest) => {
+            work.with(&crate::volume::sparse::SparseNearest(v), volume, r, frame)
+        }
+        (VolumeSource::Sparse(v), Interpolation::Tricubic) => {
+            work.with(&crate::volume::sparse::SparseTricubic(v), volume, r, frame)
+        }
     }
 }
 
@@ -206,6 +262,8 @@ pub(super) struct Classifier<'a, F> {
     pub(super) grad_world: Mat3,
     /// Values outside these ranges contribute nothing.
     scalar_clip: Option<&'a ScalarClip>,
+    /// The cells on which shadow rays have a closed form ([`Extinction::cells`]).
+    cells: Option<Cells>,
 }
 
 /// A classified sample: colour, extinction, world gradient (zero when not needed), the
@@ -287,14 +345,49 @@ impl<F: Field> Extinction for Classifier<'_, F> {
     fn index_max(&self) -> Vec3 {
         self.field.index_max()
     }
+
+    fn sigma_and_value(&self, p: Vec3) -> (f32, f32) {
+        if self.transfer.needs_gradient() {
+            let c = self.classify(p);
+            return (c.sigma_t, c.value);
+        }
+        let v = self.field.sample(p);
+        (self.sigma_of_value(v), v)
+    }
+
+    fn cells(&self) -> Option<Cells> {
+        self.cells
+    }
+
+    fn cell_values(&self, c: [usize; 3]) -> [f64; 8] {
+        self.field.cell(c)
+    }
+
+    fn sigma_of_value(&self, v: f32) -> f32 {
+        let weight = self.scalar_clip.map_or(1.0, |c| c.weight(v));
+        if weight == 0.0 {
+            return 0.0;
+        }
+        let sigma = match &self.table {
+            Some(table) => table.classify(v).1,
+            None => self.transfer.classify(v).1,
+        };
+        sigma * weight
+    }
 }
 
 /// Where single scattering gets light transmittance.
 pub(super) enum Shadows<'a, F> {
     Unshadowed,
-    Rays(ShadowRays<'a, Classifier<'a, F>>),
-    /// One grid per light.
-    Grids(Vec<TransmittanceGrid>),
+    /// The shadow rays and, per light, whether it takes them or a grid.
+    Lit(ShadowRays<'a, Classifier<'a, F>>, Vec<LightShadow>),
+}
+
+/// How one light gets its transmittance.
+pub(super) enum LightShadow {
+    Rays,
+    /// A transmittance grid, and (for `adaptive`) the probes' estimate of its error.
+    Grid(TransmittanceGrid, f32),
 }
 
 /// Everything the ray loop needs for one frame.
@@ -349,16 +442,19 @@ fn render_with<F: Field>(
     let overlays = frame
         .overlays
         .without_unused_clip(sample_range(volume, s.interpolation));
-    let classifier = Classifier {
-        field,
-        transfer: &frame.transfer,
-        // Full segments (adaptive: pieces) take their opacity from the table.
-        table: r.class_tables.table(&frame.transfer, table_step(r, frame)),
-        needs_gradient: needs_gradient(r, frame),
-        grad_world: world_gradient_matrix(index_from_world.matrix3),
-        scalar_clip: overlays.scalar_clip.as_ref(),
-    };
+    let classifier = classifier(field, volume, r, frame, &overlays);
     let scattering = scattering(r, volume, frame, &classifier);
+    // `adaptive` shares its tolerance with the light transmittance where that has an error.
+    let tolerance = match &scattering {
+        Some((_, Shadows::Lit(rays, lights)))
+            if s.integrator == Integrator::Adaptive
+                && (matches!(rays.quadrature, ShadowQuadrature::Adaptive { .. })
+                    || lights.iter().any(|l| matches!(l, LightShadow::Grid(..)))) =>
+        {
+            s.tolerance * (1.0 - SHADOW_SHARE)
+        }
+        _ => s.tolerance,
+    };
     let (skip, splits, kinks) = skipping_and_kinks(r, volume, frame, &overlays, field.grid_dims());
     let lanes = lanes(r, volume, frame, &classifier);
     let rays = frame.camera.rays(r.spec.width, r.spec.height);
@@ -383,7 +479,7 @@ fn render_with<F: Field>(
         lights: &frame.lights,
         scattering,
         integrator: s.integrator,
-        tolerance: s.tolerance,
+        tolerance,
         table: (s.integrator == Integrator::Preintegrated).then(|| {
             let model = if s.blend == Blend::Additive {
                 OpticalModel::Emission
@@ -396,44 +492,153 @@ fn render_with<F: Field>(
     trace_frame(&setup, &rays, (r.spec.width, r.spec.height), only)
 }
 
+/// The frame's classifier of `field`: the transfer function, its table for the frame's
+/// step, the scalar clip, and the cells shadow rays have a closed form on.
+fn classifier<'a, F: Field>(
+    field: &'a F,
+    volume: &VolumeSource,
+    r: &'a Renderer,
+    frame: &'a FrameParams,
+    overlays: &'a Overlays,
+) -> Classifier<'a, F> {
+    let s = &r.spec.settings;
+    let dims = field.grid_dims().filter(|d| d.iter().all(|&n| n >= 2));
+    let cells = match (volume, s.interpolation, dims) {
+        _ if frame.transfer.needs_gradient() => None,
+        (VolumeSource::Grid(_), Interpolation::Trilinear, Some(dims)) => Some(Cells {
+            dims,
+            nearest: false,
+        }),
+        (VolumeSource::Grid(_), Interpolation::Nearest, Some(dims)) => Some(Cells {
+            dims,
+            nearest: true,
+        }),
+        _ => None,
+    };
+    Classifier {
+        field,
+        transfer: &frame.transfer,
+        // Full segments (adaptive: pieces) take their opacity from the table.
+        table: r.class_tables.table(&frame.transfer, table_step(r, frame)),
+        needs_gradient: needs_gradient(r, frame),
+        grad_world: world_gradient_matrix(volume.geometry().index_from_world().matrix3),
+        scalar_clip: overlays.scalar_clip.as_ref(),
+        cells,
+    }
+}
+
+/// Single scattering's shadow rays for the frame and each light's [`ShadowChoice`] (None for
+/// the other models; no rays without shadows). The rays take the frame's step (`exact`,
+/// `riemann`), or are converged (`reference`, and `adaptive` where the closed form on cells
+/// makes them exact), or step-controlled to [`SHADOW_SHARE`] of the tolerance (`adaptive`
+/// elsewhere); `adaptive`'s budget for a grid is that share over the largest in-scattered
+/// radiance the light can give ([`ShadowTarget::Budget`]).
+#[allow(clippy::type_complexity)]
+fn shadow_plan<'a, F: Field>(
+    r: &'a Renderer,
+    volume: &VolumeSource,
+    frame: &'a FrameParams,
+    classifier: &'a Classifier<'a, F>,
+) -> Option<(
+    &'a Scattering,
+    Option<(ShadowRays<'a, Classifier<'a, F>>, Vec<ShadowChoice>)>,
+)> {
+    let s = r.spec.scattering.as_ref()?;
+    let settings = &r.spec.settings;
+    if settings.model != OpticalModel::SingleScattering {
+        return None;
+    }
+    if !s.shadows {
+        return Some((s, None));
+    }
+    let geometry = volume.geometry();
+    // The closed form on cells is exact, and cheaper than step control at the tolerances
+    // measured (docs/accuracy.md).
+    let quadrature = match settings.integrator {
+        Integrator::Adaptive if classifier.cells.is_none() => ShadowQuadrature::Adaptive {
+            budget: SHADOW_SHARE * settings.tolerance,
+        },
+        Integrator::Adaptive | Integrator::Reference => ShadowQuadrature::Converged,
+        _ => ShadowQuadrature::Fixed,
+    };
+    let rays = ShadowRays {
+        extinction: classifier,
+        index_from_world: geometry.index_from_world(),
+        clipping: &frame.clipping,
+        step: frame.step,
+        quadrature,
+        kinks: classification_kinks(&frame.transfer, classifier.scalar_clip),
+    };
+    let (lo, hi) = geometry.world_bounds();
+    let primary = r.spec.width as f64 * r.spec.height as f64 * ((hi - lo).length() / frame.step);
+    let brightest = brightest_color(&frame.transfer);
+    let wfi = geometry.world_from_index();
+    let choices = frame
+        .lights
+        .iter()
+        .map(|light| {
+            let target = match (settings.integrator, light) {
+                (Integrator::Reference, _) => ShadowTarget::Converged,
+                (Integrator::Adaptive, Light::Directional { radiance, .. }) => {
+                    let source = s.albedo * brightest * radiance.max_element() * s.phase.max();
+                    let n = frame.lights.len() as f64;
+                    let budget = SHADOW_SHARE * settings.tolerance;
+                    ShadowTarget::Budget((source > 0.0).then(|| budget / (n * source as f64)))
+                }
+                (Integrator::Adaptive, Light::Point { .. }) => ShadowTarget::Budget(None),
+                _ => ShadowTarget::Step,
+            };
+            choose_shadows(s.method, target, geometry.dims, primary, || {
+                estimate_errors(&rays, light, wfi)
+            })
+        })
+        .collect();
+    Some((s, Some((rays, choices))))
+}
+
+/// The largest colour component the transfer function gives (at its nodes and on either
+/// side of its vertical steps).
+fn brightest_color(transfer: &TransferFunction) -> f32 {
+    transfer
+        .kinks()
+        .iter()
+        .flat_map(|&k| {
+            let e = 1e-5 * k.abs().max(1.0);
+            [k - e, k, k + e]
+        })
+        .map(|v| transfer.classify(v).0.max_element())
+        .fold(0.0, f32::max)
+}
+
 /// Single scattering's settings and light transmittance for the frame (None for the other
-/// models): shadow rays, or one transmittance grid per light where it costs fewer samples.
+/// models): shadow rays, and a transmittance grid for each light [`shadow_plan`] gives one.
 fn scattering<'a, F: Field>(
     r: &'a Renderer,
     volume: &VolumeSource,
     frame: &'a FrameParams,
     classifier: &'a Classifier<'a, F>,
 ) -> Option<(&'a Scattering, Shadows<'a, F>)> {
-    let s = r.spec.scattering.as_ref()?;
-    if r.spec.settings.model != OpticalModel::SingleScattering {
-        return None;
-    }
-    if !s.shadows {
+    let (s, plan) = shadow_plan(r, volume, frame, classifier)?;
+    let Some((rays, choices)) = plan else {
         return Some((s, Shadows::Unshadowed));
-    }
-    let geometry = volume.geometry();
-    let rays = ShadowRays {
-        extinction: classifier,
-        index_from_world: geometry.index_from_world(),
-        clipping: &frame.clipping,
-        step: frame.step,
     };
-    let (lo, hi) = geometry.world_bounds();
-    let primary = r.spec.width as f64 * r.spec.height as f64 * ((hi - lo).length() / frame.step);
-    let shadows = match choose_shadow_method(s.method, geometry.dims, primary) {
-        ShadowMethod::Rays | ShadowMethod::Auto => Shadows::Rays(rays),
-        ShadowMethod::Volume => {
-            let wfi = geometry.world_from_index();
-            Shadows::Grids(
-                frame
-                    .lights
-                    .iter()
-                    .map(|l| TransmittanceGrid::build(&rays, l, wfi))
-                    .collect(),
-            )
-        }
-    };
-    Some((s, shadows))
+    let wfi = volume.geometry().world_from_index();
+    let per_light = frame
+        .lights
+        .iter()
+        .zip(choices)
+        .map(|(light, choice)| match choice.method {
+            ShadowMethod::Volume => {
+                let error = match rays.quadrature {
+                    ShadowQuadrature::Adaptive { .. } => choice.estimate.map_or(0.0, |e| e.grid),
+                    _ => 0.0,
+                };
+                LightShadow::Grid(TransmittanceGrid::build(&rays, light, wfi), error as f32)
+            }
+            _ => LightShadow::Rays,
+        })
+        .collect();
+    Some((s, Shadows::Lit(rays, per_light)))
 }
 
 /// The frame's visible macrocells (None: no skipping), and the classification's kinks: the
@@ -732,7 +937,9 @@ impl<F: Field> FrameSetup<'_, F> {
         acc.finish(self.background)
     }
 
-    /// Radiance scattered toward the eye at a sample of base colour `color`.
+    /// Radiance scattered toward the eye at a sample of base colour `color`, and the bound
+    /// of its error from the light transmittance (0 where it is not estimated): each light's
+    /// transmittance error times the radiance it scatters unshadowed.
     fn in_scattered(
         &self,
         color: Vec3,
@@ -741,18 +948,41 @@ impl<F: Field> FrameSetup<'_, F> {
         p: Vec3,
         x: DVec3,
         to_eye: Vec3,
-    ) -> Vec3 {
+    ) -> (Vec3, f32) {
         let mut sum = Vec3::ZERO;
+        let mut error = 0.0f32;
         for (i, light) in self.lights.iter().enumerate() {
             let (l, radiance) = light.toward(x.as_vec3(), true);
-            let transmittance = match shadows {
-                Shadows::Unshadowed => 1.0,
-                Shadows::Rays(rays) => rays.transmittance(x, light),
-                Shadows::Grids(grids) => grids[i].at(p),
+            let phase = params.phase.eval((-l).dot(to_eye));
+            let unshadowed =
+                || params.albedo * color.max_element() * radiance.max_element() * phase;
+            let (transmittance, e) = match shadows {
+                Shadows::Unshadowed => (1.0, 0.0),
+                Shadows::Lit(rays, lights) => match (&lights[i], rays.quadrature) {
+                    (LightShadow::Grid(grid, e), _) => (grid.at(p), *e),
+                    (LightShadow::Rays, ShadowQuadrature::Fixed) => {
+                        (rays.transmittance(x, light), 0.0)
+                    }
+                    (LightShadow::Rays, ShadowQuadrature::Converged) => {
+                        (rays.transmittance_converged(x, light), 0.0)
+                    }
+                    (LightShadow::Rays, ShadowQuadrature::Adaptive { budget }) => {
+                        // The light's share of the budget, in transmittance.
+                        let scale = unshadowed() as f64 * self.lights.len() as f64;
+                        if scale > 0.0 {
+                            rays.transmittance_within(x, light, (budget / scale).min(1.0))
+                        } else {
+                            (1.0, 0.0)
+                        }
+                    }
+                },
             };
-            sum += radiance * (transmittance * params.phase.eval((-l).dot(to_eye)));
+            sum += radiance * (transmittance * phase);
+            if e > 0.0 {
+                error += e * unshadowed();
+            }
         }
-        color * params.albedo * sum
+        (color * params.albedo * sum, error)
     }
 
     /// Maximum, minimum or average value on the ray, classified as one sample.
@@ -837,6 +1067,7 @@ impl<F: Field> Source for RaySource<'_, F> {
                 sigma_t: 0.0,
                 value: setup.classifier.field.sample(p),
                 step_opacity: f32::NAN,
+                source_error: 0.0,
             };
         }
         let Classified {
@@ -846,13 +1077,15 @@ impl<F: Field> Source for RaySource<'_, F> {
             step_opacity,
             value,
         } = setup.classifier.classify(p);
+        let mut source_error = 0.0;
         if sigma_t > 0.0 && (setup.shading.is_some() || setup.scattering.is_some()) {
             let x = self.ray.origin + self.ray.direction * t;
             if let Some(s) = &self.shading {
                 color = s.shade(color, gradient, x.as_vec3());
             }
             if let Some((params, shadows)) = &setup.scattering {
-                color = setup.in_scattered(color, params, shadows, p, x, self.to_eye);
+                (color, source_error) =
+                    setup.in_scattered(color, params, shadows, p, x, self.to_eye);
             }
         }
         Sample {
@@ -860,6 +1093,7 @@ impl<F: Field> Source for RaySource<'_, F> {
             sigma_t,
             value,
             step_opacity,
+            source_error,
         }
     }
 

@@ -2,7 +2,9 @@
 //!
 //! Renders one frame of a scene with every integrator over a ladder of steps (and, for
 //! `adaptive`, of tolerances), times each (median of several runs), measures the error
-//! (RMSE and max over R, G, B, A) against the `reference` integrator, and reports the
+//! (RMSE and max over R, G, B, A) against the `reference` integrator (whose shadow rays are
+//! converged, so it shares no approximation under test), the share of pixels whose error is
+//! within `adaptive`'s estimate ([`coverage`]), and reports the
 //! observed convergence order (the least-squares slope of log RMSE against log step, as in
 //! Etiene, Kirby, Silva 2014) next to the expected one. Writes `converge.csv` to the output
 //! directory and prints the table; `scripts/plot_converge.py` plots the CSV (log-log error
@@ -11,7 +13,7 @@
 use crate::error::{Error, Result};
 use crate::plan::Plan;
 use crate::render::film::Film;
-use crate::render::settings::Integrator;
+use crate::render::settings::{Integrator, OpticalModel};
 use crate::scene::Scene;
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -71,6 +73,9 @@ pub struct Point {
     pub max: f64,
     /// `adaptive`: RMS of the per-pixel error estimate (the `E` channel).
     pub estimate_rms: Option<f64>,
+    /// `adaptive`: the share of the pixels whose true error is within the estimate
+    /// ([`coverage`]).
+    pub coverage: Option<f64>,
 }
 
 /// The convergence order an integrator is expected to show on a smooth field.
@@ -110,6 +115,29 @@ fn median_time(runs: usize, mut f: impl FnMut() -> Film) -> (f64, Film) {
     }
     times.sort_by(|a, b| a.partial_cmp(b).unwrap());
     (times[times.len() / 2], film.unwrap())
+}
+
+/// f32 rounding of a pixel: true errors within this of the estimate count as within it.
+pub const ROUNDING: f64 = 1e-7;
+
+/// The share of the pixels of `film` the volume reaches (the reference's alpha above 0, or,
+/// for the emission-only model, whose alpha is 0, an estimate above 0) whose true error
+/// (largest over R, G, B, A against `reference`) is at most the estimate `E` plus
+/// [`ROUNDING`]; None without an estimate or without such pixels.
+pub fn coverage(film: &Film, reference: &Film) -> Option<f64> {
+    let estimate = film.error()?;
+    let (mut covered, mut n) = (0usize, 0usize);
+    for ((p, q), e) in film.pixels.iter().zip(&reference.pixels).zip(estimate) {
+        let err = (0..4)
+            .map(|k| (p.rgba[k] as f64 - q.rgba[k] as f64).abs())
+            .fold(0.0, f64::max);
+        if !(q.rgba[3] > 0.0 || e > 0.0) {
+            continue;
+        }
+        n += 1;
+        covered += (err <= e as f64 + ROUNDING) as usize;
+    }
+    (n > 0).then(|| covered as f64 / n as f64)
 }
 
 /// RMSE and max abs difference over R, G, B, A.
@@ -171,6 +199,22 @@ fn exact_time_at(points: &[Point], rmse: f64) -> Option<(f64, bool)> {
     }
 }
 
+/// The step (voxels) of the reference render for a ladder whose finest step is `finest`: a
+/// quarter of it, so `reference` (16 sub-segments per step) is `exact` at 1/64 of it. With
+/// shadowed single scattering every sub-segment takes a converged shadow ray, so the finest
+/// step itself (`exact` at 1/16 of it, whose error is about 1/256 of the finest point's).
+/// `reference` never shares the shadow approximation under test: its shadow rays are
+/// converged whatever `shadow_method` says.
+pub fn reference_step(plan: &Plan, finest: f64) -> f64 {
+    let shadowed = plan.render.settings.model == OpticalModel::SingleScattering
+        && plan.render.scattering.as_ref().is_some_and(|s| s.shadows);
+    if shadowed {
+        finest
+    } else {
+        finest / 4.0
+    }
+}
+
 /// Runs the measurement and writes the CSV.
 pub fn run(opts: &ConvergeOptions) -> Result<Report> {
     let scene = Scene::load(&opts.scene)?;
@@ -198,8 +242,10 @@ pub fn run(opts: &ConvergeOptions) -> Result<Report> {
         move || renderer.render(&plan.volume, &params)
     };
     let finest = opts.steps.iter().copied().fold(f64::INFINITY, f64::min);
-    let (reference_seconds, reference) =
-        median_time(1, render(Integrator::Reference, finest / 4.0, 1e-3));
+    let (reference_seconds, reference) = median_time(
+        1,
+        render(Integrator::Reference, reference_step(&base, finest), 1e-3),
+    );
     let mut points = Vec::new();
     for &integrator in &opts.integrators {
         let ladder: Vec<(f64, Option<f64>)> = match integrator {
@@ -219,6 +265,7 @@ pub fn run(opts: &ConvergeOptions) -> Result<Report> {
             let estimate_rms = film.error().map(|e| {
                 (e.iter().map(|v| (*v as f64).powi(2)).sum::<f64>() / e.len().max(1) as f64).sqrt()
             });
+            let coverage = coverage(&film, &reference);
             points.push(Point {
                 integrator: integrator.name().into(),
                 step_voxels: step,
@@ -227,6 +274,7 @@ pub fn run(opts: &ConvergeOptions) -> Result<Report> {
                 rmse,
                 max,
                 estimate_rms,
+                coverage,
             });
         }
     }
@@ -348,6 +396,7 @@ fn vtk_points(
             rmse,
             max,
             estimate_rms: None,
+            coverage: None,
         });
     }
     Ok(out)
@@ -375,12 +424,13 @@ fn film_from_exr(img: &crate::output::ExrImage) -> Film {
 }
 
 pub fn to_csv(r: &Report) -> String {
-    let mut s =
-        String::from("scene,integrator,step_voxels,tolerance,seconds,rmse,max,estimate_rms\n");
+    let mut s = String::from(
+        "scene,integrator,step_voxels,tolerance,seconds,rmse,max,estimate_rms,coverage\n",
+    );
     for p in &r.points {
         let _ = writeln!(
             s,
-            "{},{},{},{},{:.6},{:.6e},{:.6e},{}",
+            "{},{},{},{},{:.6},{:.6e},{:.6e},{},{}",
             r.scene,
             p.integrator,
             p.step_voxels,
@@ -388,7 +438,8 @@ pub fn to_csv(r: &Report) -> String {
             p.seconds,
             p.rmse,
             p.max,
-            p.estimate_rms.map_or(String::new(), |e| format!("{e:.6e}"))
+            p.estimate_rms.map_or(String::new(), |e| format!("{e:.6e}")),
+            p.coverage.map_or(String::new(), |c| format!("{c:.4}"))
         );
     }
     s
@@ -400,18 +451,20 @@ pub fn to_table(r: &Report) -> String {
         "scene `{}`: reference {:.2} s\n\n",
         r.scene, r.reference_seconds
     );
-    s.push_str("| integrator | step (voxels) | tolerance | time (s) | RMSE | max | estimate RMS |\n|---|---|---|---|---|---|---|\n");
+    s.push_str("| integrator | step (voxels) | tolerance | time (s) | RMSE | max | estimate RMS | coverage |\n|---|---|---|---|---|---|---|---|\n");
     for p in &r.points {
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {:.4} | {:.3e} | {:.3e} | {} |",
+            "| {} | {} | {} | {:.4} | {:.3e} | {:.3e} | {} | {} |",
             p.integrator,
             p.step_voxels,
             p.tolerance.map_or("".into(), |t| format!("{t:e}")),
             p.seconds,
             p.rmse,
             p.max,
-            p.estimate_rms.map_or("".into(), |e| format!("{e:.3e}"))
+            p.estimate_rms.map_or("".into(), |e| format!("{e:.3e}")),
+            p.coverage
+                .map_or("".into(), |c| format!("{:.1}%", 100.0 * c))
         );
     }
     s.push_str("\n| integrator | observed order | expected |\n|---|---|---|\n");
@@ -440,6 +493,46 @@ pub fn to_table(r: &Report) -> String {
 mod tests {
     use super::*;
 
+    /// Pixels with neither alpha nor an estimate do not count (an emission-only frame has no
+    /// alpha); the others are covered when the error is at most the estimate.
+    #[test]
+    fn coverage_counts_the_pixels_the_volume_reaches() {
+        use crate::render::film::Pixel;
+        let film = |px: &[([f32; 4], f32)], aov| Film {
+            width: px.len() as u32,
+            height: 1,
+            pixels: px
+                .iter()
+                .map(|&(rgba, error)| Pixel {
+                    rgba,
+                    depth: f32::INFINITY,
+                    error,
+                })
+                .collect(),
+            error_aov: aov,
+        };
+        let reference = film(
+            &[
+                ([0.5, 0.0, 0.0, 0.0], 0.0),
+                ([0.1; 4], 0.0),
+                ([0.0; 4], 0.0),
+                ([0.2; 4], 0.0),
+            ],
+            false,
+        );
+        let ours = film(
+            &[
+                ([0.5 + 1e-3, 0.0, 0.0, 0.0], 2e-3), // covered, alpha 0 (emission)
+                ([0.1 + 1e-3, 0.1, 0.1, 0.1], 1e-4), // not covered
+                ([1e-3, 0.0, 0.0, 0.0], 0.0),        // not reached
+                ([0.2; 4], 1e-5),                    // covered, exact
+            ],
+            true,
+        );
+        assert_eq!(coverage(&ours, &reference), Some(2.0 / 3.0));
+        assert_eq!(coverage(&reference, &reference), None);
+    }
+
     #[test]
     fn slope_of_a_power_law() {
         let xy: Vec<(f64, f64)> = [1.0, 2.0, 4.0, 8.0]
@@ -460,6 +553,7 @@ mod tests {
             rmse: r,
             max: r,
             estimate_rms: None,
+            coverage: None,
         };
         let pts = vec![p(1.0, 1e-2), p(4.0, 1e-4)];
         let (t, beyond) = exact_time_at(&pts, 1e-3).unwrap();

@@ -11,6 +11,7 @@ mod overlays;
 mod plan_checks;
 mod preview;
 mod render_closed_form;
+mod scattering;
 mod stability;
 #[cfg(feature = "openvdb")]
 mod vdb;

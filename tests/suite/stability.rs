@@ -464,6 +464,7 @@ fn preintegrated_has_no_error_floor_on_a_stiff_transfer_function() {
             sigma_t,
             value: v,
             step_opacity: f32::NAN,
+            source_error: 0.0,
         }
     };
     let ea = OpticalModel::EmissionAbsorption;
@@ -634,7 +635,7 @@ proptest! {
         let source = |t: f64| {
             let v = value(t);
             let (color, sigma_t) = tf.classify(v);
-            Sample { color, sigma_t, value: v, step_opacity: f32::NAN }
+            Sample { color, sigma_t, value: v, step_opacity: f32::NAN, source_error: 0.0 }
         };
         let mut acc = Accumulator::default();
         let mut last_t = 1.0f64;

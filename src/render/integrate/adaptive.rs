@@ -55,12 +55,11 @@ pub(super) fn march_adaptive(
                 // the local error O(h^3) of the step before.
                 let x = source.at(t + 0.5 * rest);
                 let before = acc.transmittance;
-                acc.push_back(
-                    Segment::new(s.model, x.color, x.sigma_t, rest),
-                    t + 0.5 * rest,
-                );
+                let piece = Segment::new(s.model, x.color, x.sigma_t, rest);
+                acc.push_back(piece, t + 0.5 * rest);
                 let cube = (rest / last_h).powi(3);
                 acc.add_step_error(before, e_radiance * cube, e_depth * cube);
+                acc.err_source += before * (1.0 - piece.transmittance) * x.source_error as f64;
                 return acc.transmittance >= s.early_termination;
             }
             h = rest;
@@ -117,6 +116,7 @@ pub(super) fn march_adaptive(
                 acc.push_back(fine, t + (k as f64 + 0.5) * third);
             }
             acc.add_step_error(before, e_radiance, e_depth);
+            acc.err_source += before * source_error([first, mid, last], &pieces);
             last_error = Some((e_radiance, e_depth, h));
             t += h;
             if acc.transmittance < s.early_termination {
@@ -139,6 +139,21 @@ pub(super) fn march_adaptive(
         }
     }
     true
+}
+
+/// The bound of the error the samples' colours carry into a step's radiance
+/// ([`Sample::source_error`]): each times its piece's opacity, seen through the pieces in
+/// front of it.
+fn source_error(x: [Sample; 3], pieces: &[Segment; 3]) -> f64 {
+    let mut front = 1.0;
+    let mut e = 0.0;
+    for (x, p) in x.iter().zip(pieces) {
+        if x.source_error > 0.0 {
+            e += front * (1.0 - p.transmittance) * x.source_error as f64;
+        }
+        front *= p.transmittance;
+    }
+    e
 }
 
 /// [`placement_error`] is taken only where a piece keeps less than this (optical depth
@@ -363,6 +378,7 @@ mod tests {
             sigma_t: (2e4 * (x - 1.25).max(0.0)) as f32,
             value: f32::NAN,
             step_opacity: f32::NAN,
+            source_error: 0.0,
         };
         let (err, est) = adaptive_against_reference(&[], 1e-4, src);
         assert!(err < 1e-4, "error {err}");
@@ -395,6 +411,7 @@ mod tests {
                 sigma_t: (2e3 * (v - 0.3).max(0.0)) as f32,
                 value: v as f32,
                 step_opacity: f32::NAN,
+                source_error: 0.0,
             }
         };
         let (blind, _) = adaptive_against_reference(&[], 1e-4, src);

@@ -30,6 +30,7 @@ mod adaptive;
 mod fixed;
 mod preintegrated;
 mod segment;
+pub mod shadow;
 
 pub use preintegrated::{PreintegrationTable, TABLE_RESOLUTION};
 pub use segment::{Accumulator, Segment};
@@ -100,14 +101,17 @@ impl MarchSettings<'_> {
 /// opacity `1 - exp(-sigma_t step)` of a segment of the nominal step
 /// ([`MarchSettings::step`]) when the source has it tabulated
 /// ([`crate::transfer::ClassTable`]; NaN when unknown), which spares `exact` and `riemann`
-/// the `exp` of their full-length segments. A `(colour, sigma_t)` pair converts into one
-/// with an unknown value and opacity.
+/// the `exp` of their full-length segments, and a bound of the colour's own error (single
+/// scattering's light transmittance, [`shadow`]; 0 when exact), which `adaptive` adds to
+/// its estimate. A `(colour, sigma_t)` pair converts into one with an unknown value and
+/// opacity and an exact colour.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Sample {
     pub color: Vec3,
     pub sigma_t: f32,
     pub value: f32,
     pub step_opacity: f32,
+    pub source_error: f32,
 }
 
 impl From<(Vec3, f32)> for Sample {
@@ -118,6 +122,7 @@ impl From<(Vec3, f32)> for Sample {
             sigma_t,
             value: f32::NAN,
             step_opacity: f32::NAN,
+            source_error: 0.0,
         }
     }
 }

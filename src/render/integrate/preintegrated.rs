@@ -560,6 +560,7 @@ mod tests {
                 sigma_t: s,
                 value: v,
                 step_opacity: f32::NAN,
+                source_error: 0.0,
             }
         };
         let truth = reference(0.001, 0.0, 4.0, src);

@@ -118,6 +118,10 @@ pub struct Accumulator {
     pub err_depth: f64,
     /// `adaptive`: sum of d_k R_k, R_k the radiance gathered up to and including step k.
     pub err_depth_radiance: DVec3,
+    /// `adaptive`: the bound of the error the samples' colours bring with them
+    /// ([`Sample::source_error`]), each weighted by its piece's opacity and the
+    /// transmittance in front of it.
+    pub err_source: f64,
 }
 
 impl Default for Accumulator {
@@ -129,6 +133,7 @@ impl Default for Accumulator {
             err_radiance: DVec3::ZERO,
             err_depth: 0.0,
             err_depth_radiance: DVec3::ZERO,
+            err_source: 0.0,
         }
     }
 }
@@ -173,6 +178,7 @@ impl Accumulator {
         self.err_depth_radiance = front.err_depth_radiance
             + front.radiance * back.err_depth
             + back.err_depth_radiance * front.transmittance;
+        self.err_source = front.err_source + back.err_source * front.transmittance;
     }
 
     /// Records the error of the step just pushed: `before` is the transmittance in front
@@ -186,12 +192,13 @@ impl Accumulator {
 
     /// The estimated error of the pixel [`Self::finish`] gives (largest over R, G, B, A),
     /// by first-order propagation of the steps' errors: a step's optical-depth error d
-    /// scales all light from behind it by (1 - d).
+    /// scales all light from behind it by (1 - d); plus the bound of the colours' own
+    /// error ([`Self::err_source`]).
     pub fn error_estimate(&self, background: Vec3) -> f32 {
         let total = self.radiance + background.as_dvec3() * self.transmittance;
         let d_color = self.err_radiance - total * self.err_depth + self.err_depth_radiance;
         let d_alpha = self.transmittance * self.err_depth;
-        let e = d_color.abs().max_element().max(d_alpha.abs());
+        let e = (d_color.abs().max_element() + self.err_source).max(d_alpha.abs());
         if e.is_finite() {
             e.min(f32::MAX as f64) as f32
         } else {
