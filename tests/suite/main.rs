@@ -12,6 +12,7 @@ mod overlays;
 mod plan_checks;
 mod preview;
 mod render_closed_form;
+mod scattering;
 mod special_outputs;
 mod stability;
 #[cfg(feature = "openvdb")]
