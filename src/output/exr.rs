@@ -31,7 +31,8 @@ pub const ATTR_FRAME: &str = "volbatch/frame";
 pub const ATTR_SECONDS: &str = "volbatch/renderSeconds";
 pub const ATTR_STEP: &str = "volbatch/step";
 pub const ATTR_INTEGRATOR: &str = "volbatch/integrator";
-/// The channel of the per-pixel error estimate (`integrator = "adaptive"`).
+/// The channel of the per-pixel error estimate (`integrator = "adaptive"`; the standard
+/// error of multiple scattering's Monte Carlo mean).
 pub const ERROR_CHANNEL: &str = "E";
 
 /// Writes `film` to `path` (creating its directory) via a temporary file and a rename.
@@ -291,7 +292,8 @@ fn frame_layer(film: &Film, meta: &FrameMeta) -> Layer<AnyChannels<FlatSamples>>
         AnyChannel::new("Z", FlatSamples::F32(film.depth())),
     ];
     if let Some(error) = film.error() {
-        // The integrator's per-pixel error estimate (docs/accuracy.md).
+        // The integrator's per-pixel error estimate, or multiple scattering's standard
+        // error (docs/accuracy.md).
         list.push(AnyChannel::new(ERROR_CHANNEL, FlatSamples::F32(error)));
     }
     let channels = AnyChannels::sort(list);

@@ -5,8 +5,9 @@ use crate::anim::Animation;
 use crate::anim::{ClipSpec, LightSpec};
 use crate::error::Result;
 use crate::render::clip::ClipPlane;
+use crate::render::pathtrace::Paths;
 use crate::render::scatter::{Phase, Scattering, ShadowMethod};
-use crate::render::settings::{Compat, Integrator, OpticalModel, RenderSettings};
+use crate::render::settings::{Blend, Compat, Integrator, OpticalModel, RenderSettings};
 use crate::render::shade::{Light, Shading};
 use crate::render::RenderSpec;
 use crate::scene::{self, Evaluate, LightKind, PhaseKind, Scene};
@@ -197,40 +198,171 @@ pub(super) fn lights(scene: &Scene) -> Result<Vec<LightSpec>> {
         .collect()
 }
 
+/// `[scattering]` of the scattering models (None for the others, which refuse the table).
 fn scattering(scene: &Scene, model: OpticalModel) -> Result<Option<Scattering>> {
     let f = &scene.file;
-    match (&f.scattering, model) {
-        (Some(s), OpticalModel::SingleScattering) => {
-            let v = s.get_ref();
-            if !(0.0..=1.0).contains(&v.albedo) {
-                return Err(scene.error_at(s.span(), "albedo must be in [0, 1]"));
-            }
-            if !(v.g > -1.0 && v.g < 1.0) {
-                return Err(scene.error_at(s.span(), "the Henyey-Greenstein g must be in (-1, 1)"));
-            }
-            let phase = match v.phase {
-                PhaseKind::Isotropic => Phase::Isotropic,
-                PhaseKind::HenyeyGreenstein => Phase::HenyeyGreenstein { g: v.g as f32 },
-            };
-            Ok(Some(Scattering {
-                albedo: v.albedo as f32,
-                phase,
-                shadows: v.shadows,
-                method: v.shadow_method,
-            }))
-        }
-        (None, OpticalModel::SingleScattering) => Ok(Some(Scattering {
+    let multiple = model == OpticalModel::MultipleScattering;
+    if !(multiple || model == OpticalModel::SingleScattering) {
+        return match &f.scattering {
+            Some(s) => Err(scene.error_at(
+                s.span(),
+                "[scattering] applies to render.model = \"single-scattering\" or \
+                 \"multiple-scattering\" only",
+            )),
+            None => Ok(None),
+        };
+    }
+    if multiple {
+        check_multiple_scattering(scene)?;
+    }
+    let Some(s) = &f.scattering else {
+        return Ok(Some(Scattering {
             albedo: 1.0,
             phase: Phase::Isotropic,
             shadows: true,
             method: ShadowMethod::Auto,
-        })),
-        (Some(s), _) => Err(scene.error_at(
-            s.span(),
-            "[scattering] applies to render.model = \"single-scattering\" only",
-        )),
-        (None, _) => Ok(None),
+            paths: multiple.then_some(Paths {
+                max_bounces: None,
+                spp: DEFAULT_SPP,
+                seed: 0,
+                environment: Vec3::ZERO,
+                target_error: None,
+            }),
+        }));
+    };
+    let v = s.get_ref();
+    if !(0.0..=1.0).contains(&v.albedo) {
+        return Err(scene.error_at(s.span(), "albedo must be in [0, 1]"));
     }
+    if !(v.g > -1.0 && v.g < 1.0) {
+        return Err(scene.error_at(s.span(), "the Henyey-Greenstein g must be in (-1, 1)"));
+    }
+    let phase = match v.phase {
+        PhaseKind::Isotropic => Phase::Isotropic,
+        PhaseKind::HenyeyGreenstein => Phase::HenyeyGreenstein { g: v.g as f32 },
+    };
+    let paths = if multiple {
+        if !v.shadows || v.shadow_method != ShadowMethod::Auto {
+            return Err(scene.error_at(
+                s.span(),
+                "`shadows` and `shadow_method` apply to single scattering: multiple \
+                 scattering always attenuates light, by ratio tracking; remove them",
+            ));
+        }
+        Some(paths(scene, v)?)
+    } else {
+        let only_multiple = [
+            ("max_bounces", v.max_bounces.as_ref().map(Spanned::span)),
+            ("spp", v.spp.as_ref().map(Spanned::span)),
+            ("seed", v.seed.as_ref().map(Spanned::span)),
+            ("environment", v.environment.as_ref().map(Spanned::span)),
+            ("target_error", v.target_error.as_ref().map(Spanned::span)),
+        ];
+        if let Some((key, Some(span))) = only_multiple.into_iter().find(|(_, s)| s.is_some()) {
+            return Err(scene.error_at(
+                span,
+                format!("`{key}` applies to render.model = \"multiple-scattering\" only"),
+            ));
+        }
+        None
+    };
+    Ok(Some(Scattering {
+        albedo: v.albedo as f32,
+        phase,
+        shadows: v.shadows,
+        method: v.shadow_method,
+        paths,
+    }))
+}
+
+/// Paths per pixel when `spp` is not given.
+const DEFAULT_SPP: u32 = 64;
+
+/// The most paths per pixel.
+const MAX_SPP: u32 = 1 << 24;
+
+/// The path tracer's keys of `[scattering]`.
+fn paths(scene: &Scene, v: &scene::ScatteringSection) -> Result<Paths> {
+    let max_bounces = match &v.max_bounces {
+        Some(b) if *b.get_ref() == 0 => {
+            return Err(scene.error_at(
+                b.span(),
+                "max_bounces must be at least 1 (1 is single scattering)",
+            ))
+        }
+        b => b.as_ref().map(|b| *b.get_ref()),
+    };
+    let spp = match &v.spp {
+        Some(n) if !(1..=MAX_SPP).contains(n.get_ref()) => {
+            return Err(scene.error_at(n.span(), format!("spp must be in 1..={MAX_SPP}")))
+        }
+        n => n.as_ref().map_or(DEFAULT_SPP, |n| *n.get_ref()),
+    };
+    let environment = match &v.environment {
+        Some(e)
+            if e.get_ref()
+                .iter()
+                .any(|&c| !(0.0..=f32::MAX as f64).contains(&c)) =>
+        {
+            return Err(scene.error_at(
+                e.span(),
+                "each environment component must be between 0 and 3.4e38 (1 is full \
+                 intensity)",
+            ))
+        }
+        e => e
+            .as_ref()
+            .map_or(Vec3::ZERO, |e| DVec3::from_array(*e.get_ref()).as_vec3()),
+    };
+    let target_error = match &v.target_error {
+        Some(t) if !(*t.get_ref() > 0.0 && t.get_ref().is_finite()) => {
+            return Err(scene.error_at(
+                t.span(),
+                "target_error must be positive (a relative standard error, e.g. 0.01)",
+            ))
+        }
+        t => t.as_ref().map(|t| *t.get_ref()),
+    };
+    Ok(Paths {
+        max_bounces,
+        spp,
+        seed: v.seed.as_ref().map_or(0, |s| *s.get_ref()),
+        environment,
+        target_error,
+    })
+}
+
+/// What multiple scattering does not draw or shade: refused, naming the key.
+fn check_multiple_scattering(scene: &Scene) -> Result<()> {
+    let f = &scene.file;
+    let refuse = |span: std::ops::Range<usize>, what: &str| {
+        Err(scene.error_at(
+            span,
+            format!("render.model = \"multiple-scattering\" {what}"),
+        ))
+    };
+    if let Some(s) = &f.shading {
+        return refuse(
+            s.span(),
+            "lights the medium by scattering, not by gradient shading: remove [shading]",
+        );
+    }
+    if f.render.blend != Blend::Composite {
+        return refuse(0..0, "needs blend = \"composite\"");
+    }
+    if let Some(s) = f.slice.first() {
+        return refuse(
+            s.span(),
+            "does not draw slices: remove the [[slice]] tables",
+        );
+    }
+    if let Some(s) = f.isosurface.first() {
+        return refuse(
+            s.span(),
+            "does not draw isosurfaces: remove the [[isosurface]] tables",
+        );
+    }
+    Ok(())
 }
 
 pub(super) fn clip_spec(scene: &Scene) -> Result<ClipSpec> {

@@ -8,7 +8,8 @@ pub struct Pixel {
     pub rgba: [f32; 4],
     /// Distance along the ray to the first sample with non-zero opacity (inf if none).
     pub depth: f32,
-    /// The integrator's estimate of the largest error over R, G, B, A (0 if it has none).
+    /// The integrator's estimate of the largest error over R, G, B, A (multiple scattering:
+    /// the largest standard error of the mean; 0 if it has none).
     pub error: f32,
 }
 
@@ -17,7 +18,8 @@ pub struct Film {
     pub width: u32,
     pub height: u32,
     pub pixels: Vec<Pixel>,
-    /// Whether the integrator estimated each pixel's error (written as the EXR channel `E`).
+    /// Whether the integrator (or the path tracer) estimated each pixel's error (written as
+    /// the EXR channel `E`).
     pub error_aov: bool,
 }
 

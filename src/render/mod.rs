@@ -15,6 +15,7 @@ pub mod frame;
 pub mod integrate;
 pub mod kernel;
 pub mod overlay;
+pub mod pathtrace;
 pub mod preview;
 pub mod scatter;
 pub mod settings;

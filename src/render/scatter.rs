@@ -33,6 +33,37 @@ impl Phase {
             }
         }
     }
+
+    /// A direction scattered from light travelling along the unit vector `incoming`, drawn
+    /// with density [`Self::eval`] of its cosine to `incoming` from two uniform numbers in
+    /// [0, 1) (the inverse of the cosine's distribution, then a uniform azimuth).
+    pub fn sample(&self, incoming: DVec3, u: [f64; 2]) -> DVec3 {
+        let cos = match *self {
+            Phase::HenyeyGreenstein { g } if g.abs() >= 1e-3 => {
+                let g = g as f64;
+                let s = (1.0 - g * g) / (1.0 + g - 2.0 * g * u[0]);
+                (1.0 + g * g - s * s) / (2.0 * g)
+            }
+            _ => 1.0 - 2.0 * u[0],
+        }
+        .clamp(-1.0, 1.0);
+        let sin = (1.0 - cos * cos).max(0.0).sqrt();
+        let (sp, cp) = (2.0 * std::f64::consts::PI * u[1]).sin_cos();
+        let (t, b) = orthonormal_basis(incoming);
+        (t * (sin * cp) + b * (sin * sp) + incoming * cos).normalize()
+    }
+}
+
+/// Two unit vectors completing the unit vector `n` to an orthonormal basis (Duff et al.
+/// 2017, without a branch on the sign but `copysign`).
+fn orthonormal_basis(n: DVec3) -> (DVec3, DVec3) {
+    let sign = 1.0f64.copysign(n.z);
+    let a = -1.0 / (sign + n.z);
+    let b = n.x * n.y * a;
+    (
+        DVec3::new(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x),
+        DVec3::new(b, sign + n.y * n.y * a, -n.y),
+    )
 }
 
 /// How extinction is looked up along shadow rays: the caller's classification.
@@ -206,6 +237,8 @@ pub struct Scattering {
     pub phase: Phase,
     pub shadows: bool,
     pub method: ShadowMethod,
+    /// `model = "multiple-scattering"`: the path tracer's settings.
+    pub paths: Option<crate::render::pathtrace::Paths>,
 }
 
 #[cfg(test)]
@@ -235,6 +268,62 @@ mod tests {
             Phase::HenyeyGreenstein { g: 0.0 }.eval(0.3),
             Phase::Isotropic.eval(0.7)
         );
+    }
+
+    #[test]
+    fn sampled_directions_follow_the_phase_function() {
+        let incoming = DVec3::new(0.3, -0.5, 0.8).normalize();
+        for phase in [
+            Phase::Isotropic,
+            Phase::HenyeyGreenstein { g: 0.7 },
+            Phase::HenyeyGreenstein { g: -0.4 },
+            Phase::HenyeyGreenstein { g: 0.9999 },
+        ] {
+            // Histogram of the cosine against the density 2 pi p(cos) per unit cosine.
+            let (n, bins) = (200_000, 20);
+            let mut hist = vec![0usize; bins];
+            let mut state = 0x9e3779b97f4a7c15u64;
+            let mut uniform = || {
+                state = state
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                (state >> 11) as f64 / (1u64 << 53) as f64
+            };
+            let mut mean = 0.0;
+            for _ in 0..n {
+                let w = phase.sample(incoming, [uniform(), uniform()]);
+                assert!((w.length() - 1.0).abs() < 1e-9, "{phase:?}: {w}");
+                let c = w.dot(incoming);
+                mean += c / n as f64;
+                hist[(((c + 1.0) / 2.0 * bins as f64) as usize).min(bins - 1)] += 1;
+            }
+            let g = match phase {
+                Phase::Isotropic => 0.0,
+                Phase::HenyeyGreenstein { g } => g as f64,
+            };
+            // The mean cosine of Henyey-Greenstein is g.
+            assert!((mean - g).abs() < 0.01, "{phase:?}: mean cosine {mean}");
+            if g < 0.99 {
+                for (i, &h) in hist.iter().enumerate() {
+                    let (a, b) = (
+                        -1.0 + 2.0 * i as f64 / bins as f64,
+                        -1.0 + 2.0 * (i + 1) as f64 / bins as f64,
+                    );
+                    let want: f64 = (0..100)
+                        .map(|k| {
+                            let c = a + (b - a) * (k as f64 + 0.5) / 100.0;
+                            2.0 * std::f64::consts::PI * phase.eval(c as f32) as f64 * (b - a)
+                                / 100.0
+                        })
+                        .sum::<f64>()
+                        * n as f64;
+                    assert!(
+                        (h as f64 - want).abs() < 5.0 * want.sqrt() + 5.0,
+                        "{phase:?} bin {i}: {h} want {want:.0}"
+                    );
+                }
+            }
+        }
     }
 
     #[test]

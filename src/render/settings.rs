@@ -18,6 +18,9 @@ pub enum OpticalModel {
     EmissionAbsorption,
     /// Light from the scene's lights scattered once toward the eye, with shadows.
     SingleScattering,
+    /// Light scattered any number of times: Monte Carlo volume path tracing
+    /// ([`crate::render::pathtrace`]).
+    MultipleScattering,
 }
 
 /// How samples along a ray combine into a pixel.

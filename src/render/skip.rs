@@ -14,6 +14,18 @@ use std::sync::{Arc, Mutex};
 /// weights' negative parts sum to at most (1.25^3 - 1) / 2 < 0.48.
 const TRICUBIC_OVERSHOOT: f32 = 0.48;
 
+/// The values samples in a macrocell of point range `(lo, hi)` can take: the range itself,
+/// widened by the Catmull-Rom overshoot when `tricubic` (empty stays empty).
+#[inline]
+pub(crate) fn sampled((lo, hi): (f32, f32), tricubic: bool) -> (f32, f32) {
+    let w = if tricubic && lo <= hi {
+        TRICUBIC_OVERSHOOT * (hi - lo)
+    } else {
+        0.0
+    };
+    (lo - w, hi + w)
+}
+
 /// How many macrocell grids' distances a [`VisibleCellsCache`] keeps (frames in flight may
 /// show different volumes of a sequence).
 const CACHED: usize = 4;
@@ -45,14 +57,7 @@ impl VisibleCellsCache {
             let mask: Vec<bool> = cells
                 .ranges()
                 .iter()
-                .map(|&(lo, hi)| {
-                    let w = if tricubic && lo <= hi {
-                        TRICUBIC_OVERSHOOT * (hi - lo)
-                    } else {
-                        0.0
-                    };
-                    lo <= hi && visible.intersects((lo - w, hi + w))
-                })
+                .map(|&range| range.0 <= range.1 && visible.intersects(sampled(range, tricubic)))
                 .collect();
             let distance = Arc::new(chessboard_distance(&mask, cells.cells()));
             let mut entries = lock();

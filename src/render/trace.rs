@@ -211,9 +211,9 @@ pub(super) struct Classifier<'a, F> {
 /// A classified sample: colour, extinction, world gradient (zero when not needed), the
 /// opacity of a segment of the frame's step (NaN when the table does not know it) and the
 /// value.
-struct Classified {
-    color: Vec3,
-    sigma_t: f32,
+pub(super) struct Classified {
+    pub(super) color: Vec3,
+    pub(super) sigma_t: f32,
     gradient: Vec3,
     step_opacity: f32,
     value: f32,
@@ -222,7 +222,7 @@ struct Classified {
 impl<F: Field> Classifier<'_, F> {
     /// The classified sample at index position `p`.
     #[inline(always)]
-    fn classify(&self, p: Vec3) -> Classified {
+    pub(super) fn classify(&self, p: Vec3) -> Classified {
         // Where the grid stores gradients with the values, one interpolation gives both;
         // elsewhere the gradient is taken only for visible samples.
         let (v, stored) = if F::GRADIENT_WITH_SAMPLE && self.needs_gradient {
@@ -358,6 +358,9 @@ fn render_with<F: Field>(
         grad_world: world_gradient_matrix(index_from_world.matrix3),
         scalar_clip: overlays.scalar_clip.as_ref(),
     };
+    if s.model == OpticalModel::MultipleScattering {
+        return crate::render::pathtrace::render(&classifier, r, volume, frame, only);
+    }
     let scattering = scattering(r, volume, frame, &classifier);
     let (skip, splits, kinks) = skipping_and_kinks(r, volume, frame, &overlays, field.grid_dims());
     let lanes = lanes(r, volume, frame, &classifier);

@@ -35,7 +35,8 @@ pub struct SceneFile {
     /// Lights for shading and single scattering; none = one headlight.
     #[serde(default)]
     pub light: Vec<Spanned<LightSection>>,
-    /// Single-scattering parameters (`render.model = "single-scattering"`).
+    /// Scattering parameters (`render.model = "single-scattering"` or
+    /// `"multiple-scattering"`).
     pub scattering: Option<Spanned<ScatteringSection>>,
     /// Half-spaces kept; each keeps the points x with `dot(x - origin, normal) >= 0`.
     #[serde(default)]
@@ -182,6 +183,16 @@ pub struct ScatteringSection {
     pub shadows: bool,
     #[serde(default)]
     pub shadow_method: ShadowMethod,
+    /// Multiple scattering: the most scattering events of a path (absent: unlimited).
+    pub max_bounces: Option<Spanned<u32>>,
+    /// Multiple scattering: paths per pixel.
+    pub spp: Option<Spanned<u32>>,
+    /// Multiple scattering: the random numbers' seed.
+    pub seed: Option<Spanned<u64>>,
+    /// Multiple scattering: the constant environment's radiance `[r, g, b]`.
+    pub environment: Option<Spanned<[f64; 3]>>,
+    /// Multiple scattering: stop a pixel at this relative standard error.
+    pub target_error: Option<Spanned<f64>>,
 }
 
 #[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]

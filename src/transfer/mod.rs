@@ -62,6 +62,16 @@ impl<const N: usize> Piecewise<N> {
         std::array::from_fn(|k| a[k] + (b[k] - a[k]) * t)
     }
 
+    /// The largest output `k` over the values in `[lo, hi]` (infinite bounds allowed):
+    /// at the ends or at a node between them, the function being linear in between.
+    pub fn max_over(&self, lo: f32, hi: f32, k: usize) -> f32 {
+        let inside = self
+            .nodes()
+            .filter(|&(x, _)| x >= lo && x <= hi)
+            .map(|(_, y)| y[k]);
+        inside.fold(self.eval(lo)[k].max(self.eval(hi)[k]), f32::max)
+    }
+
     pub fn nodes(&self) -> impl Iterator<Item = (f32, [f32; N])> + '_ {
         self.xs.iter().copied().zip(self.ys.iter().copied())
     }
@@ -233,6 +243,33 @@ impl TransferFunction {
         (Vec3::from_array(self.color.eval(v)), sigma)
     }
 
+    /// An upper bound of the extinction [`Self::classify_with_gradient`] gives any value in
+    /// `[lo, hi]` (at any gradient): the majorant of a macrocell of that value range (0 when
+    /// the range is empty, `lo > hi`; infinite where the opacity reaches 1).
+    pub fn max_extinction(&self, lo: f32, hi: f32) -> f32 {
+        if !(lo <= hi) {
+            return 0.0;
+        }
+        let factor = self.gradient_opacity.as_ref().map_or(1.0, |g| {
+            g.max_over(f32::NEG_INFINITY, f32::INFINITY, 0).max(0.0)
+        });
+        let from_opacity = |a: f32, d: f32| -(-(a * factor).min(1.0)).ln_1p() / d;
+        match &self.opacity {
+            Opacity::PerUnitDistance {
+                opacity,
+                unit_distance,
+            } => from_opacity(opacity.max_over(lo, hi, 0), *unit_distance),
+            Opacity::Extinction(e) => e.max_over(lo, hi, 0) * factor,
+            Opacity::Levoy {
+                contours,
+                unit_distance,
+            } => {
+                let clear: f32 = contours.iter().map(|c| 1.0 - c.opacity).product();
+                from_opacity(1.0 - clear, *unit_distance)
+            }
+        }
+    }
+
     /// Premultiplied colour and opacity of a single value, as a projection blend (MIP,
     /// MinIP, average) shows it: the opacity of one `unit_distance`.
     pub fn classify_projection(&self, v: f32) -> (Vec3, f32) {
@@ -317,6 +354,44 @@ mod tests {
         assert!(Piecewise::<1>::new(&[(1.0, [0.0]), (0.0, [1.0])]).is_err());
         assert!(Piecewise::<1>::new(&[]).is_err());
         assert!(Piecewise::<1>::new(&[(f64::NAN, [0.0])]).is_err());
+    }
+
+    #[test]
+    fn max_extinction_bounds_every_value_of_the_range() {
+        let tf = TransferFunction::new(
+            Piecewise::new(&[(0.0, [1.0; 3])]).unwrap(),
+            Opacity::PerUnitDistance {
+                opacity: Piecewise::new(&[
+                    (0.0, [0.0]),
+                    (0.3, [0.6]),
+                    (0.5, [0.6]),
+                    (0.5, [0.1]),
+                    (1.0, [0.2]),
+                ])
+                .unwrap(),
+                unit_distance: 0.5,
+            },
+        );
+        for (lo, hi) in [
+            (0.0, 0.1),
+            (0.1, 0.4),
+            (0.45, 0.9),
+            (0.6, 0.8),
+            (-5.0, -1.0),
+            (2.0, 3.0),
+        ] {
+            let m = tf.max_extinction(lo, hi);
+            let brute = (0..=1000)
+                .map(|i| tf.classify(lo + (hi - lo) * i as f32 / 1000.0).1)
+                .fold(0.0f32, f32::max);
+            assert!(
+                m >= brute && m <= brute * 1.0001 + 1e-9,
+                "[{lo}, {hi}]: {m} vs {brute}"
+            );
+        }
+        assert_eq!(tf.max_extinction(1.0, 0.0), 0.0);
+        let all = tf.max_extinction(f32::NEG_INFINITY, f32::INFINITY);
+        assert_eq!(all, tf.classify(0.3).1);
     }
 
     #[test]

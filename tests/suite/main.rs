@@ -6,6 +6,7 @@ mod docs;
 mod farm;
 mod fuzz;
 mod layers;
+mod multiple_scattering;
 mod optical_models;
 mod overlays;
 mod plan_checks;

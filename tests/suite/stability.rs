@@ -18,7 +18,7 @@ use volbatch::volume::{Geometry, Volume, VoxelData};
 
 const BG: [f64; 3] = [0.25, 0.5, 0.75];
 
-fn assert_sane(film: &Film, what: &str) {
+pub(crate) fn assert_sane(film: &Film, what: &str) {
     for p in &film.pixels {
         for v in p.rgba {
             assert!(v.is_finite() && v >= 0.0, "{what}: pixel {:?}", p.rgba);
@@ -38,6 +38,7 @@ fn model_name(m: OpticalModel) -> &'static str {
         OpticalModel::Absorption => "absorption",
         OpticalModel::EmissionAbsorption => "emission-absorption",
         OpticalModel::SingleScattering => "single-scattering",
+        OpticalModel::MultipleScattering => "multiple-scattering",
     }
 }
 

@@ -374,7 +374,9 @@ impl PreintegrationTable {
         }
         let radiance = DVec3::new(v[0], v[1], v[2]);
         match self.model {
-            OpticalModel::EmissionAbsorption | OpticalModel::SingleScattering => {
+            OpticalModel::EmissionAbsorption
+            | OpticalModel::SingleScattering
+            | OpticalModel::MultipleScattering => {
                 let alpha = -(-tau).exp_m1();
                 Segment {
                     radiance: if v[3] > 0.0 {

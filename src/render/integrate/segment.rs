@@ -28,9 +28,9 @@ impl Segment {
         }
         let tau = sigma_t as f64 * dt;
         match model {
-            OpticalModel::EmissionAbsorption | OpticalModel::SingleScattering => {
-                Segment::absorbing(color, opacity(tau))
-            }
+            OpticalModel::EmissionAbsorption
+            | OpticalModel::SingleScattering
+            | OpticalModel::MultipleScattering => Segment::absorbing(color, opacity(tau)),
             // Infinite extinction (opacity exactly 1) is opaque: it shows its colour and
             // hides what is behind, as in the emission-absorption model.
             OpticalModel::Emission if tau == f64::INFINITY => Segment {

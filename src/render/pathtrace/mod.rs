@@ -1,0 +1,364 @@
+//! Multiple scattering (Max 1995, section 6): unbiased Monte Carlo volume path tracing of
+//! the classified volume as a participating medium. Per pixel, `spp` paths (fewer where
+//! `target_error` is met): free flights by delta tracking against the macrocells'
+//! majorants ([`majorant`], [`medium`]), next-event estimation to every light with ratio
+//! tracking for the shadow ray, a new direction drawn from the phase function, and Russian
+//! roulette on the throughput. A path that leaves the medium sees the constant environment
+//! (the `[render]` background for a camera ray that never collides).
+//!
+//! Units are single scattering's: extinction `sigma_t` per world unit from the transfer
+//! function, single-scattering albedo `albedo * colour` per channel, a light's radiance
+//! times the phase function (1/(4 pi) per steradian for isotropic), 1/r^2 for point lights.
+//! So one bounce is single scattering's integral, and the model with `max_bounces = 1`
+//! renders the single-scattering model's image up to Monte Carlo noise.
+//!
+//! Random numbers are keyed by (seed, frame, pixel, sample, dimension) ([`rng`]), so a
+//! frame is bit-identical for any thread count, tile order or shard.
+
+mod majorant;
+mod medium;
+mod rng;
+
+use crate::render::camera::Ray;
+use crate::render::clip::{ClipPlane, Clipping};
+use crate::render::film::{Film, Pixel};
+use crate::render::frame::FrameParams;
+use crate::render::scatter::Phase;
+use crate::render::settings::Interpolation;
+use crate::render::shade::Light;
+use crate::render::trace::Classifier;
+use crate::render::Renderer;
+use crate::volume::grid::Field;
+use crate::volume::VolumeSource;
+use glam::{DVec3, Vec3};
+use majorant::Majorants;
+use medium::Medium;
+use rayon::prelude::*;
+use rng::PathRng;
+
+/// `[scattering]` keys of `model = "multiple-scattering"`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Paths {
+    /// The most scattering events of a path (None: unlimited, ended by Russian roulette).
+    pub max_bounces: Option<u32>,
+    /// Paths per pixel (the most, with `target_error`).
+    pub spp: u32,
+    pub seed: u64,
+    /// Radiance of the constant environment that lights the medium.
+    pub environment: Vec3,
+    /// Stop a pixel's paths once the standard error of its mean, relative to the mean, is
+    /// at most this.
+    pub target_error: Option<f64>,
+}
+
+/// The most scattering events of a path with `max_bounces` unset: a path in a dense,
+/// white medium ends only when it leaves, which for optical depths of thousands can take
+/// millions of events; this bounds the work of one path.
+pub const MAX_BOUNCES: u32 = 1 << 16;
+
+/// The largest extinction, in optical depth per voxel (of the smallest spacing): larger
+/// extinction is taken as this. Such matter is opaque within 1/64 voxel (transmittance
+/// e^-64 through one voxel), and the bound keeps the tentative collisions of a macrocell
+/// that mixes it with thin matter finite.
+pub const MAX_DEPTH_PER_VOXEL: f64 = 64.0;
+
+/// Russian roulette starts after this many scattering events.
+const ROULETTE_AFTER: u32 = 2;
+
+/// Paths between two checks of `target_error`.
+const ERROR_BATCH: u32 = 16;
+
+/// The fewest paths a pixel takes with `target_error`: a few dozen paths that all miss a
+/// thin edge would otherwise show no variance at all.
+const ERROR_MIN_PATHS: u32 = 64;
+
+/// The frame's film and its extinction lookups (`only`: the listed pixels, as a 1-row film).
+pub(super) fn render<F: Field>(
+    classifier: &Classifier<'_, F>,
+    r: &Renderer,
+    volume: &VolumeSource,
+    frame: &FrameParams,
+    only: Option<&[(u32, u32)]>,
+) -> (Film, u64) {
+    let scattering = r
+        .spec
+        .scattering
+        .as_ref()
+        .expect("the planner sets [scattering] for multiple scattering");
+    let paths = scattering
+        .paths
+        .as_ref()
+        .expect("the planner sets the path settings for multiple scattering");
+    let geometry = volume.geometry();
+    let cap = (MAX_DEPTH_PER_VOXEL / geometry.min_spacing()) as f32;
+    let tricubic = r.spec.settings.interpolation == Interpolation::Tricubic;
+    let majorants = match volume.macrocells() {
+        Some(cells) => Majorants::of_cells(cells, &frame.transfer, tricubic, cap),
+        None => Majorants::uniform(&frame.transfer, cap),
+    };
+    let tracer = Tracer {
+        medium: Medium {
+            classifier,
+            majorants,
+            index_from_world: geometry.index_from_world(),
+            index_max: geometry.index_max(),
+            clipping: medium_clipping(&frame.clipping, frame.camera.position),
+            cap,
+        },
+        lights: &frame.lights,
+        phase: scattering.phase,
+        albedo: scattering.albedo,
+        paths,
+        background: r.spec.settings.background.as_dvec3(),
+        frame: frame.frame,
+        width: r.spec.width,
+    };
+    let rays = frame.camera.rays(r.spec.width, r.spec.height);
+    let trace = |&(x, y): &(u32, u32)| tracer.pixel(x, y, rays.ray(x, y));
+    let (pixels, lookups): (Vec<Pixel>, Vec<u64>) = match only {
+        Some(list) => list.par_iter().map(trace).unzip(),
+        None => {
+            let (w, h) = (r.spec.width, r.spec.height);
+            // A row per job: paths cost very different amounts from pixel to pixel.
+            let rows: Vec<Vec<(Pixel, u64)>> = (0..h)
+                .into_par_iter()
+                .with_max_len(1)
+                .map(|y| (0..w).map(|x| trace(&(x, y))).collect())
+                .collect();
+            rows.into_iter().flatten().unzip()
+        }
+    };
+    let (width, height) = match only {
+        Some(list) => (list.len() as u32, 1),
+        None => (r.spec.width, r.spec.height),
+    };
+    let film = Film {
+        width,
+        height,
+        pixels,
+        error_aov: true,
+    };
+    (film, lookups.iter().sum())
+}
+
+/// The frame's clipping as a medium's bounds for rays from anywhere: the camera's clipping
+/// range (distances along the view axis from the eye) becomes the two planes of its slab.
+fn medium_clipping(clipping: &Clipping, eye: DVec3) -> Clipping {
+    let mut planes = clipping.planes.clone();
+    if let Some((near, far, forward)) = clipping.range {
+        planes.push(ClipPlane {
+            origin: eye + forward * near,
+            normal: forward,
+        });
+        planes.push(ClipPlane {
+            origin: eye + forward * far,
+            normal: -forward,
+        });
+    }
+    Clipping {
+        planes,
+        crop: clipping.crop,
+        range: None,
+    }
+}
+
+/// One frame's path tracer.
+struct Tracer<'a, F> {
+    medium: Medium<'a, F>,
+    lights: &'a [Light],
+    phase: Phase,
+    albedo: f32,
+    paths: &'a Paths,
+    background: DVec3,
+    frame: i64,
+    width: u32,
+}
+
+/// Sums of one pixel's path values (R, G, B, and A: whether the camera ray collided).
+#[derive(Default)]
+struct Moments {
+    n: u32,
+    sum: [f64; 4],
+    squares: [f64; 4],
+}
+
+impl Moments {
+    fn add(&mut self, v: [f64; 4]) {
+        self.n += 1;
+        for ((sum, squares), v) in self.sum.iter_mut().zip(&mut self.squares).zip(v) {
+            *sum += v;
+            *squares += v * v;
+        }
+    }
+
+    fn mean(&self, k: usize) -> f64 {
+        self.sum[k] / self.n as f64
+    }
+
+    /// The standard error of channel k's mean (0 from one path).
+    fn standard_error(&self, k: usize) -> f64 {
+        if self.n < 2 {
+            return 0.0;
+        }
+        let n = self.n as f64;
+        let variance = (self.squares[k] - self.sum[k] * self.mean(k)) / (n - 1.0);
+        (variance.max(0.0) / n).sqrt()
+    }
+
+    /// Whether the mean is known to `target`: the largest standard error over R, G, B at
+    /// most `target` times the largest mean of them, and the standard error of the
+    /// collision fraction A at most `target`, estimated with two collisions and two misses
+    /// more than seen (Agresti-Coull), so that paths that all missed (or all hit) do not
+    /// pass for certainty.
+    fn converged(&self, target: f64) -> bool {
+        let mean = (0..3).map(|k| self.mean(k)).fold(0.0, f64::max);
+        let error = (0..3).map(|k| self.standard_error(k)).fold(0.0, f64::max);
+        let n = self.n as f64;
+        let hits = (self.sum[3] + 2.0) / (n + 4.0);
+        let alpha_error = (hits * (1.0 - hits) / n).sqrt();
+        error <= target * mean && alpha_error <= target
+    }
+}
+
+impl<F: Field> Tracer<'_, F> {
+    /// Pixel `(x, y)`: the mean of its paths, the largest standard error of that mean over
+    /// R, G, B and A, and the nearest real collision of its camera rays as the depth; also
+    /// the extinction lookups.
+    fn pixel(&self, x: u32, y: u32, ray: Ray) -> (Pixel, u64) {
+        if !self.medium.crosses(&ray) {
+            let b = self.background.as_vec3();
+            let background = Pixel {
+                rgba: [b.x, b.y, b.z, 0.0],
+                depth: f32::INFINITY,
+                error: 0.0,
+            };
+            return (background, 0);
+        }
+        let key = y as u64 * self.width as u64 + x as u64;
+        let (mut moments, mut depth, mut lookups) = (Moments::default(), f64::INFINITY, 0);
+        for sample in 0..self.paths.spp {
+            let mut rng = PathRng::new(self.paths.seed, self.frame, key, sample as u64);
+            let (radiance, collision) = self.path(ray, &mut rng, &mut lookups);
+            if let Some(t) = collision {
+                depth = depth.min(t);
+            }
+            let alpha = if collision.is_some() { 1.0 } else { 0.0 };
+            moments.add([radiance.x, radiance.y, radiance.z, alpha]);
+            if let Some(target) = self.paths.target_error {
+                let due = moments.n >= ERROR_MIN_PATHS && moments.n % ERROR_BATCH == 0;
+                if due && moments.converged(target) {
+                    break;
+                }
+            }
+        }
+        let channel = |k: usize| (moments.mean(k).min(f32::MAX as f64)) as f32;
+        let error = (0..4)
+            .map(|k| moments.standard_error(k))
+            .fold(0.0, f64::max);
+        let pixel = Pixel {
+            rgba: [channel(0), channel(1), channel(2), channel(3)],
+            depth: depth as f32,
+            error: error.min(f32::MAX as f64) as f32,
+        };
+        (pixel, lookups)
+    }
+
+    /// One path from the camera ray: its radiance and the distance of its first collision
+    /// (None: the camera ray left the medium, seeing the background).
+    fn path(&self, camera: Ray, rng: &mut PathRng, lookups: &mut u64) -> (DVec3, Option<f64>) {
+        let max_bounces = self.paths.max_bounces.unwrap_or(MAX_BOUNCES);
+        let (mut ray, mut throughput, mut radiance) = (camera, DVec3::ONE, DVec3::ZERO);
+        let mut first = None;
+        let mut bounces = 0;
+        loop {
+            let Some(hit) = self.medium.collide(&ray, rng, lookups) else {
+                let seen = if bounces == 0 {
+                    self.background
+                } else {
+                    self.paths.environment.as_dvec3()
+                };
+                radiance += throughput * seen;
+                break;
+            };
+            first = first.or(Some(hit.t));
+            bounces += 1;
+            let x = ray.origin + ray.direction * hit.t;
+            // Absorption weighs the path (extinction is grey, the albedo per channel).
+            throughput *= (hit.color * self.albedo)
+                .clamp(Vec3::ZERO, Vec3::ONE)
+                .as_dvec3();
+            if !(throughput.max_element() > 0.0) {
+                break;
+            }
+            for light in self.lights {
+                radiance += throughput * self.direct(light, x, ray.direction, rng, lookups);
+            }
+            if bounces >= max_bounces {
+                break;
+            }
+            if bounces >= ROULETTE_AFTER {
+                let survive = throughput.max_element();
+                if survive < 1.0 {
+                    if !(rng.uniform() < survive) {
+                        break;
+                    }
+                    throughput /= survive;
+                }
+            }
+            let direction = self
+                .phase
+                .sample(ray.direction, [rng.uniform(), rng.uniform()]);
+            ray = Ray {
+                origin: x,
+                direction,
+            };
+        }
+        (radiance, first)
+    }
+
+    /// Light from `light` scattered at `x` back along the unit vector `incoming` reversed:
+    /// its radiance (1/r^2 for a point light) times the transmittance to it and the phase
+    /// function.
+    fn direct(
+        &self,
+        light: &Light,
+        x: DVec3,
+        incoming: DVec3,
+        rng: &mut PathRng,
+        lookups: &mut u64,
+    ) -> DVec3 {
+        let (to_light, reach, arriving) = match *light {
+            Light::Directional {
+                direction,
+                radiance,
+            } => (
+                -direction.as_dvec3().normalize(),
+                f64::INFINITY,
+                radiance.as_dvec3(),
+            ),
+            Light::Point { position, radiance } => {
+                let d = position.as_dvec3() - x;
+                let r2 = d.length_squared();
+                if !(r2 > 0.0) {
+                    return DVec3::ZERO;
+                }
+                (d / r2.sqrt(), r2.sqrt(), radiance.as_dvec3() / r2)
+            }
+        };
+        // The light travels along -to_light and leaves along -incoming.
+        let phase = self.phase.eval(to_light.dot(incoming) as f32) as f64;
+        if !(phase > 0.0 && arriving.max_element() > 0.0) {
+            return DVec3::ZERO;
+        }
+        let shadow = Ray {
+            origin: x,
+            direction: to_light,
+        };
+        let tr = self.medium.transmittance(&shadow, reach, rng, lookups);
+        if tr > 0.0 {
+            arriving * (tr * phase)
+        } else {
+            DVec3::ZERO
+        }
+    }
+}
