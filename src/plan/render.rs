@@ -281,6 +281,10 @@ const DEFAULT_SPP: u32 = 64;
 /// The most paths per pixel.
 const MAX_SPP: u32 = 1 << 24;
 
+/// The most paths a frame may ask for: days of this machine's time, as
+/// [`MAX_FRAME_SAMPLES`] bounds the other models.
+pub const MAX_FRAME_PATHS: f64 = 1e12;
+
 /// The path tracer's keys of `[scattering]`.
 fn paths(scene: &Scene, v: &scene::ScatteringSection) -> Result<Paths> {
     let max_bounces = match &v.max_bounces {
@@ -323,6 +327,18 @@ fn paths(scene: &Scene, v: &scene::ScatteringSection) -> Result<Paths> {
         }
         t => t.as_ref().map(|t| *t.get_ref()),
     };
+    let out = &scene.file.output;
+    let paths = *out.width.get_ref() as f64 * *out.height.get_ref() as f64 * spp as f64;
+    if paths > MAX_FRAME_PATHS {
+        let span = v.spp.as_ref().map_or(out.width.span(), Spanned::span);
+        return Err(scene.error_at(
+            span,
+            format!(
+                "{paths:.3e} paths a frame (width x height x spp) are more than \
+                 {MAX_FRAME_PATHS:.0e}; lower spp or the image size"
+            ),
+        ));
+    }
     Ok(Paths {
         max_bounces,
         spp,

@@ -346,6 +346,9 @@ fn keys_that_do_not_apply_are_refused() {
     assert!(plan_error(&spp).contains("spp must be in"));
     let env = blob("multiple-scattering", "environment = [1.0, -1.0, 0.0]", 4);
     assert!(plan_error(&env).contains("environment component"));
+    let huge = blob("multiple-scattering", "spp = 16777216", 4)
+        .replace("width = 4\nheight = 4", "width = 65536\nheight = 65536");
+    assert!(plan_error(&huge).contains("paths a frame (width x height x spp) are more than 1e12"));
     let target = blob("multiple-scattering", "target_error = 0.0", 4);
     assert!(plan_error(&target).contains("target_error must be positive"));
     let shaded = format!("{}\n[shading]\n", blob("multiple-scattering", "", 4));
