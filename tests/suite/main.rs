@@ -7,6 +7,7 @@ mod farm;
 mod first_look;
 mod fuzz;
 mod layers;
+mod multiple_scattering;
 mod optical_models;
 mod overlays;
 mod plan_checks;
