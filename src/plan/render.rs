@@ -5,7 +5,7 @@ use crate::anim::Animation;
 use crate::anim::{ClipSpec, LightSpec};
 use crate::error::Result;
 use crate::render::clip::ClipPlane;
-use crate::render::pathtrace::Paths;
+use crate::render::scatter::Paths;
 use crate::render::scatter::{Phase, Scattering, ShadowMethod};
 use crate::render::settings::{Blend, Compat, Integrator, OpticalModel, RenderSettings};
 use crate::render::shade::{Light, Shading};

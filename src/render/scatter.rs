@@ -654,7 +654,22 @@ pub struct Scattering {
     pub shadows: bool,
     pub method: ShadowMethod,
     /// `model = "multiple-scattering"`: the path tracer's settings.
-    pub paths: Option<crate::render::pathtrace::Paths>,
+    pub paths: Option<Paths>,
+}
+
+/// `[scattering]` keys of `model = "multiple-scattering"`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Paths {
+    /// The most scattering events of a path (None: unlimited, ended by Russian roulette).
+    pub max_bounces: Option<u32>,
+    /// Paths per pixel (the most, with `target_error`).
+    pub spp: u32,
+    pub seed: u64,
+    /// Radiance of the constant environment that lights the medium.
+    pub environment: Vec3,
+    /// Stop a pixel's paths once the standard error of its mean, relative to the mean, is
+    /// at most this.
+    pub target_error: Option<f64>,
 }
 
 #[cfg(test)]

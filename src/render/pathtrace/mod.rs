@@ -23,7 +23,7 @@ use crate::render::camera::Ray;
 use crate::render::clip::{ClipPlane, Clipping};
 use crate::render::film::{Film, Pixel};
 use crate::render::frame::FrameParams;
-use crate::render::scatter::Phase;
+use crate::render::scatter::{Paths, Phase};
 use crate::render::settings::Interpolation;
 use crate::render::shade::Light;
 use crate::render::trace::Classifier;
@@ -35,21 +35,6 @@ use majorant::Majorants;
 use medium::Medium;
 use rayon::prelude::*;
 use rng::PathRng;
-
-/// `[scattering]` keys of `model = "multiple-scattering"`.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Paths {
-    /// The most scattering events of a path (None: unlimited, ended by Russian roulette).
-    pub max_bounces: Option<u32>,
-    /// Paths per pixel (the most, with `target_error`).
-    pub spp: u32,
-    pub seed: u64,
-    /// Radiance of the constant environment that lights the medium.
-    pub environment: Vec3,
-    /// Stop a pixel's paths once the standard error of its mean, relative to the mean, is
-    /// at most this.
-    pub target_error: Option<f64>,
-}
 
 /// The most scattering events of a path with `max_bounces` unset: a path in a dense,
 /// white medium ends only when it leaves, which for optical depths of thousands can take
