@@ -3,7 +3,7 @@
 //! camera's near/far clipping range. All of them are convex, so a ray keeps one interval.
 
 use crate::render::camera::Ray;
-use glam::DVec3;
+use glam::{DAffine3, DVec3};
 
 /// A half-space kept: the points x with `dot(x - origin, normal) >= 0`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -75,6 +75,57 @@ impl Clipping {
     }
 }
 
+/// The ray in index space (origin, direction per world unit of `t`) and the interval
+/// `[t0, t1]` of it inside the volume box `[0, index_max]` that `clipping` keeps.
+#[inline(always)]
+pub fn ray_interval(
+    index_from_world: &DAffine3,
+    index_max: DVec3,
+    clipping: &Clipping,
+    ray: &Ray,
+) -> Option<(DVec3, DVec3, f64, f64)> {
+    let origin = index_from_world.transform_point3(ray.origin);
+    let dir = index_from_world.transform_vector3(ray.direction);
+    ray_interval_in(origin, dir, index_max, clipping, ray)
+}
+
+/// [`ray_interval`] of `ray`, given in index space as `origin` and `dir`.
+#[inline(always)]
+pub(crate) fn ray_interval_in(
+    origin: DVec3,
+    dir: DVec3,
+    index_max: DVec3,
+    clipping: &Clipping,
+    ray: &Ray,
+) -> Option<(DVec3, DVec3, f64, f64)> {
+    let (t0, t1) = clip_to_box(origin, dir, index_max)?;
+    let (t0, t1) = clipping.clip(ray, t0, t1)?;
+    Some((origin, dir, t0, t1))
+}
+
+/// The part `[t0, t1]` (t0 >= 0) of the ray `o + t d` inside the box `[0, hi]`, by slabs.
+/// Rays parallel to a face count as inside when they lie within the slab, faces included.
+#[inline(always)]
+pub fn clip_to_box(o: DVec3, d: DVec3, hi: DVec3) -> Option<(f64, f64)> {
+    let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
+    for a in 0..3 {
+        if d[a] == 0.0 {
+            if o[a] < 0.0 || o[a] > hi[a] {
+                return None;
+            }
+            continue;
+        }
+        let inv = 1.0 / d[a];
+        let (mut near, mut far) = ((0.0 - o[a]) * inv, (hi[a] - o[a]) * inv);
+        if near > far {
+            std::mem::swap(&mut near, &mut far);
+        }
+        t0 = t0.max(near);
+        t1 = t1.min(far);
+    }
+    (t0 < t1 && t1.is_finite()).then_some((t0, t1))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -126,5 +177,22 @@ mod tests {
             ..Default::default()
         };
         assert_eq!(r.clip(&ray(), 4.0, 6.0), Some((4.8, 5.5)));
+    }
+
+    #[test]
+    fn box_clipping() {
+        let hi = DVec3::splat(2.0);
+        let (t0, t1) = clip_to_box(DVec3::new(-1.0, 1.0, 1.0), DVec3::X, hi).unwrap();
+        assert_eq!((t0, t1), (1.0, 3.0));
+        // Starting inside: t0 = 0.
+        assert_eq!(
+            clip_to_box(DVec3::splat(1.0), -DVec3::Z, hi),
+            Some((0.0, 1.0))
+        );
+        // Parallel to a face, in its plane: inside; just outside: miss.
+        assert!(clip_to_box(DVec3::new(-1.0, 0.0, 2.0), DVec3::X, hi).is_some());
+        assert!(clip_to_box(DVec3::new(-1.0, 0.0, 2.0 + 1e-9), DVec3::X, hi).is_none());
+        // Pointing away.
+        assert!(clip_to_box(DVec3::new(-1.0, 1.0, 1.0), -DVec3::X, hi).is_none());
     }
 }

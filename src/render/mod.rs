@@ -9,6 +9,7 @@
 //! frame is bit-identical for any thread count.
 
 pub mod camera;
+mod classify;
 pub mod clip;
 pub mod film;
 pub mod frame;
@@ -25,7 +26,8 @@ mod surfaces;
 mod trace;
 pub mod vtk;
 
-pub use trace::{clip_to_box, nominal_samples, ray_interval, tiles_per_frame};
+pub use clip::{clip_to_box, ray_interval};
+pub use trace::{nominal_samples, tiles_per_frame};
 
 use crate::transfer::ClassTableCache;
 use crate::volume::VolumeSource;

@@ -11,7 +11,8 @@
 
 use super::Renderer;
 use crate::render::camera::{Ray, RayGenerator};
-use crate::render::clip::Clipping;
+use crate::render::classify::{Classified, Classifier};
+use crate::render::clip::{ray_interval, ray_interval_in, Clipping};
 use crate::render::film::{Film, Pixel};
 use crate::render::frame::FrameParams;
 use crate::render::integrate::Segment;
@@ -22,7 +23,7 @@ use crate::render::integrate::{
 use crate::render::kernel::{self, ScalarReason, TableLanes};
 use crate::render::overlay::{Overlays, ScalarClip};
 use crate::render::scatter::{
-    choose_shadows, estimate_errors, Cells, Extinction, Scattering, ShadowChoice, ShadowMethod,
+    choose_shadows, estimate_errors, Cells, Scattering, ShadowChoice, ShadowMethod,
     ShadowQuadrature, ShadowRays, ShadowTarget, TransmittanceGrid, SHADOW_SHARE,
 };
 use crate::render::settings::{Blend, Integrator, Interpolation, OpticalModel, Order};
@@ -30,12 +31,12 @@ use crate::render::shade::{world_gradient_matrix, Light, RayShading, Shading};
 use crate::render::skip::VisibleCells;
 use crate::render::surfaces::march_around_surfaces;
 use crate::simd::LANES;
-use crate::transfer::{ClassTable, TransferFunction, VisibleRanges};
+use crate::transfer::{TransferFunction, VisibleRanges};
 use crate::volume::grid::{Field, Nearest, Tricubic, Trilinear, TrilinearWithGradients};
 use crate::volume::procedural::Procedural;
 use crate::volume::VolumeSource;
 use crate::with_grid;
-use glam::{DAffine3, DVec3, Mat3, Vec3};
+use glam::{DAffine3, DVec3, Vec3};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -253,132 +254,6 @@ impl Field for Analytic<'_> {
     fn sample(&self, p: Vec3) -> f32 {
         self.field
             .eval(self.world_from_index.transform_point3(p.as_dvec3())) as f32
-    }
-}
-
-/// Transfer-function classification of a field, with the gradient when it is needed.
-pub(super) struct Classifier<'a, F> {
-    pub(super) field: &'a F,
-    transfer: &'a TransferFunction,
-    /// The value-only classification, tabulated (None when it needs the gradient).
-    table: Option<ClassTable<'a>>,
-    /// Whether anything (gradient opacity, Levoy contours, shading) needs the gradient.
-    needs_gradient: bool,
-    /// Index-space gradient -> world-space gradient.
-    pub(super) grad_world: Mat3,
-    /// Values outside these ranges contribute nothing.
-    scalar_clip: Option<&'a ScalarClip>,
-    /// The cells on which shadow rays have a closed form ([`Extinction::cells`]).
-    cells: Option<Cells>,
-}
-
-/// A classified sample: colour, extinction, world gradient (zero when not needed), the
-/// opacity of a segment of the frame's step (NaN when the table does not know it) and the
-/// value.
-pub(super) struct Classified {
-    pub(super) color: Vec3,
-    pub(super) sigma_t: f32,
-    gradient: Vec3,
-    step_opacity: f32,
-    value: f32,
-}
-
-impl<F: Field> Classifier<'_, F> {
-    /// The classified sample at index position `p`.
-    #[inline(always)]
-    pub(super) fn classify(&self, p: Vec3) -> Classified {
-        // Where the grid stores gradients with the values, one interpolation gives both;
-        // elsewhere the gradient is taken only for visible samples.
-        let (v, stored) = if F::GRADIENT_WITH_SAMPLE && self.needs_gradient {
-            self.field.sample_with_gradient(p)
-        } else {
-            (self.field.sample(p), Vec3::ZERO)
-        };
-        let gradient = |visible: bool| match self.needs_gradient && visible {
-            true if F::GRADIENT_WITH_SAMPLE => self.grad_world * stored,
-            true => self.grad_world * self.field.gradient(p),
-            false => Vec3::ZERO,
-        };
-        let weight = self.scalar_clip.map_or(1.0, |c| c.weight(v));
-        if weight == 0.0 {
-            return Classified {
-                color: Vec3::ZERO,
-                sigma_t: 0.0,
-                gradient: Vec3::ZERO,
-                step_opacity: f32::NAN,
-                value: v,
-            };
-        }
-        if let Some(table) = &self.table {
-            // Only shading needs the gradient here: taken where the sample is visible.
-            let (color, s, alpha) = table.classify(v);
-            return Classified {
-                color,
-                sigma_t: s * weight,
-                gradient: gradient(s > 0.0),
-                // A soft clip's weight scales the extinction, not the opacity.
-                step_opacity: if weight == 1.0 { alpha } else { f32::NAN },
-                value: v,
-            };
-        }
-        if !self.needs_gradient {
-            let (color, s) = self.transfer.classify(v);
-            return Classified {
-                color,
-                sigma_t: s * weight,
-                gradient: Vec3::ZERO,
-                step_opacity: f32::NAN,
-                value: v,
-            };
-        }
-        let g = gradient(true);
-        let (color, s) = self.transfer.classify_with_gradient(v, g.length());
-        Classified {
-            color,
-            sigma_t: s * weight,
-            gradient: g,
-            step_opacity: f32::NAN,
-            value: v,
-        }
-    }
-}
-
-impl<F: Field> Extinction for Classifier<'_, F> {
-    fn sigma_t(&self, p: Vec3) -> f32 {
-        self.classify(p).sigma_t
-    }
-
-    fn index_max(&self) -> Vec3 {
-        self.field.index_max()
-    }
-
-    fn sigma_and_value(&self, p: Vec3) -> (f32, f32) {
-        if self.transfer.needs_gradient() {
-            let c = self.classify(p);
-            return (c.sigma_t, c.value);
-        }
-        let v = self.field.sample(p);
-        (self.sigma_of_value(v), v)
-    }
-
-    fn cells(&self) -> Option<Cells> {
-        self.cells
-    }
-
-    fn cell_values(&self, c: [usize; 3]) -> [f64; 8] {
-        self.field.cell(c)
-    }
-
-    fn sigma_of_value(&self, v: f32) -> f32 {
-        let weight = self.scalar_clip.map_or(1.0, |c| c.weight(v));
-        if weight == 0.0 {
-            return 0.0;
-        }
-        let sigma = match &self.table {
-            Some(table) => table.classify(v).1,
-            None => self.transfer.classify(v).1,
-        };
-        sigma * weight
     }
 }
 
@@ -1172,77 +1047,4 @@ pub fn nominal_samples(
                 .sum::<u64>()
         })
         .sum()
-}
-
-/// The ray in index space (origin, direction per world unit of `t`) and the interval
-/// `[t0, t1]` of it inside the volume box `[0, index_max]` that `clipping` keeps.
-#[inline(always)]
-pub fn ray_interval(
-    index_from_world: &DAffine3,
-    index_max: DVec3,
-    clipping: &Clipping,
-    ray: &Ray,
-) -> Option<(DVec3, DVec3, f64, f64)> {
-    let origin = index_from_world.transform_point3(ray.origin);
-    let dir = index_from_world.transform_vector3(ray.direction);
-    ray_interval_in(origin, dir, index_max, clipping, ray)
-}
-
-/// [`ray_interval`] of `ray`, given in index space as `origin` and `dir`.
-#[inline(always)]
-fn ray_interval_in(
-    origin: DVec3,
-    dir: DVec3,
-    index_max: DVec3,
-    clipping: &Clipping,
-    ray: &Ray,
-) -> Option<(DVec3, DVec3, f64, f64)> {
-    let (t0, t1) = clip_to_box(origin, dir, index_max)?;
-    let (t0, t1) = clipping.clip(ray, t0, t1)?;
-    Some((origin, dir, t0, t1))
-}
-
-/// The part `[t0, t1]` (t0 >= 0) of the ray `o + t d` inside the box `[0, hi]`, by slabs.
-/// Rays parallel to a face count as inside when they lie within the slab, faces included.
-#[inline(always)]
-pub fn clip_to_box(o: DVec3, d: DVec3, hi: DVec3) -> Option<(f64, f64)> {
-    let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
-    for a in 0..3 {
-        if d[a] == 0.0 {
-            if o[a] < 0.0 || o[a] > hi[a] {
-                return None;
-            }
-            continue;
-        }
-        let inv = 1.0 / d[a];
-        let (mut near, mut far) = ((0.0 - o[a]) * inv, (hi[a] - o[a]) * inv);
-        if near > far {
-            std::mem::swap(&mut near, &mut far);
-        }
-        t0 = t0.max(near);
-        t1 = t1.min(far);
-    }
-    (t0 < t1 && t1.is_finite()).then_some((t0, t1))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn box_clipping() {
-        let hi = DVec3::splat(2.0);
-        let (t0, t1) = clip_to_box(DVec3::new(-1.0, 1.0, 1.0), DVec3::X, hi).unwrap();
-        assert_eq!((t0, t1), (1.0, 3.0));
-        // Starting inside: t0 = 0.
-        assert_eq!(
-            clip_to_box(DVec3::splat(1.0), -DVec3::Z, hi),
-            Some((0.0, 1.0))
-        );
-        // Parallel to a face, in its plane: inside; just outside: miss.
-        assert!(clip_to_box(DVec3::new(-1.0, 0.0, 2.0), DVec3::X, hi).is_some());
-        assert!(clip_to_box(DVec3::new(-1.0, 0.0, 2.0 + 1e-9), DVec3::X, hi).is_none());
-        // Pointing away.
-        assert!(clip_to_box(DVec3::new(-1.0, 1.0, 1.0), -DVec3::X, hi).is_none());
-    }
 }

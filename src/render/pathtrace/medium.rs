@@ -5,9 +5,9 @@
 use super::majorant::Majorants;
 use super::rng::PathRng;
 use crate::render::camera::Ray;
+use crate::render::classify::Classifier;
 use crate::render::clip::Clipping;
 use crate::render::ray_interval;
-use crate::render::trace::Classifier;
 use crate::volume::grid::Field;
 use glam::{DAffine3, DVec3, Vec3};
 

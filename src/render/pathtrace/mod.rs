@@ -20,13 +20,13 @@ mod medium;
 mod rng;
 
 use crate::render::camera::Ray;
+use crate::render::classify::Classifier;
 use crate::render::clip::{ClipPlane, Clipping};
 use crate::render::film::{Film, Pixel};
 use crate::render::frame::FrameParams;
 use crate::render::scatter::{Paths, Phase};
 use crate::render::settings::Interpolation;
 use crate::render::shade::Light;
-use crate::render::trace::Classifier;
 use crate::render::Renderer;
 use crate::volume::grid::Field;
 use crate::volume::VolumeSource;
