@@ -20,41 +20,13 @@ pub struct FixedRay {
 pub fn clip_to_volume(start: &mut Vec3, end: &mut Vec3, dir: Vec3, b: [f32; 6]) -> bool {
     let outside = |p: Vec3| (0..3).any(|a| p[a] >= b[2 * a + 1] || p[a] < b[2 * a]);
     if outside(*start) {
-        for a in 0..3 {
-            let diff = if start[a] < b[2 * a] + 0.01 {
-                (b[2 * a] + 0.01) - start[a]
-            } else if start[a] > b[2 * a + 1] - 0.01 {
-                (b[2 * a + 1] - 0.01) - start[a]
-            } else {
-                0.0
-            };
-            if diff != 0.0 {
-                let t = if dir[a] != 0.0 { diff / dir[a] } else { -1.0 };
-                if t > 0.0 {
-                    *start += dir * t;
-                }
-            }
-        }
+        pull_inside(start, dir, b, true);
     }
     if outside(*start) {
         return false;
     }
     if outside(*end) {
-        for a in 0..3 {
-            let diff = if end[a] < b[2 * a] + 0.01 {
-                (b[2 * a] + 0.01) - end[a]
-            } else if end[a] > b[2 * a + 1] - 0.01 {
-                (b[2 * a + 1] - 0.01) - end[a]
-            } else {
-                0.0
-            };
-            if diff != 0.0 {
-                let t = if dir[a] != 0.0 { diff / dir[a] } else { 1.0 };
-                if t < 0.0 {
-                    *end += dir * t;
-                }
-            }
-        }
+        pull_inside(end, dir, b, false);
     }
     let off = (*end - *start) * 0.001;
     *start += off;
@@ -63,6 +35,31 @@ pub fn clip_to_volume(start: &mut Vec3, end: &mut Vec3, dir: Vec3, b: [f32; 6]) 
         return false;
     }
     !(0..3).any(|a| (end[a] - start[a]) * dir[a] < 0.0)
+}
+
+/// VTK's per-axis correction of a ray end outside `bounds`: on each axis where `p` is not
+/// 0.01 voxel inside, move it along the ray to that distance, forward for the start
+/// (`forward`) and backward for the end; a move the other way is not taken.
+fn pull_inside(p: &mut Vec3, dir: Vec3, b: [f32; 6], forward: bool) {
+    for a in 0..3 {
+        let diff = if p[a] < b[2 * a] + 0.01 {
+            (b[2 * a] + 0.01) - p[a]
+        } else if p[a] > b[2 * a + 1] - 0.01 {
+            (b[2 * a + 1] - 0.01) - p[a]
+        } else {
+            0.0
+        };
+        if diff != 0.0 {
+            let t = match (dir[a] != 0.0, forward) {
+                (true, _) => diff / dir[a],
+                (false, true) => -1.0,
+                (false, false) => 1.0,
+            };
+            if (forward && t > 0.0) || (!forward && t < 0.0) {
+                *p += dir * t;
+            }
+        }
+    }
 }
 
 /// `ClipRayAgainstClippingPlanes`; planes are `(normal, d)` in voxel coordinates, keeping
