@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
-"""Plots the CSV that `volbatch converge` writes: RMSE against time, log-log, one line per
-integrator, VTK's points (integrator `vtk`) as black crosses, decades labelled on both axes
-and a legend to the right of the plot (docs/accuracy.md).
+"""Plots the CSV that `volbatch converge` (or `volbatch bench --mitsuba`) writes: RMSE against
+time, log-log, one line per integrator (or renderer), VTK's points (integrator `vtk`) as
+black crosses, decades labelled on both axes and a legend to the right of the plot
+(docs/accuracy.md).
 
 Usage:  "$(scripts/setup)/bin/python" scripts/plot_converge.py CSV PNG
 
@@ -27,6 +28,9 @@ COLORS = {
     "adaptive": "#ff7f0e",
     "reference": "#9467bd",
     "vtk": "#000000",
+    "volbatch": "#1f77b4",
+    "mitsuba-scalar_rgb": "#d62728",
+    "mitsuba-llvm_ad_rgb": "#ff7f0e",
 }
 REQUIRED = ("integrator", "seconds", "rmse")
 

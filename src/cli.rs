@@ -92,6 +92,10 @@ pub struct BenchArgs {
     /// Also time VTK's vtkFixedPointVolumeRayCastMapper (scripts/bench_vtk.py) on the same scenes.
     #[arg(long)]
     pub vtk: bool,
+    /// Also time multiple scattering against Mitsuba 3 (scripts/mitsuba_render.py) at equal
+    /// error (run from the repository root).
+    #[arg(long)]
+    pub mitsuba: bool,
     /// Timed renders per scene; the median is reported (one more, first, render is excluded).
     #[arg(long, default_value_t = 5)]
     pub runs: usize,
@@ -387,6 +391,7 @@ pub fn run(cli: Cli) -> Result<u8> {
             let opts = crate::tools::bench::BenchOptions {
                 quick: args.quick,
                 vtk: args.vtk,
+                mitsuba: args.mitsuba,
                 runs: args.runs,
                 out_dir: args.out,
                 only: args.only,

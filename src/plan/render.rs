@@ -234,6 +234,7 @@ fn scattering(scene: &Scene, model: OpticalModel) -> Result<Option<Scattering>> 
                 seed: 0,
                 environment: Vec3::ZERO,
                 target_error: None,
+                jitter: false,
             }),
         }));
     };
@@ -264,6 +265,7 @@ fn scattering(scene: &Scene, model: OpticalModel) -> Result<Option<Scattering>> 
             ("seed", v.seed.as_ref().map(Spanned::span)),
             ("environment", v.environment.as_ref().map(Spanned::span)),
             ("target_error", v.target_error.as_ref().map(Spanned::span)),
+            ("jitter", v.jitter.as_ref().map(Spanned::span)),
         ];
         if let Some((key, Some(span))) = only_multiple.into_iter().find(|(_, s)| s.is_some()) {
             return Err(scene.error_at(
@@ -352,6 +354,7 @@ fn paths(scene: &Scene, v: &scene::ScatteringSection) -> Result<Paths> {
         seed: v.seed.as_ref().map_or(0, |s| *s.get_ref()),
         environment,
         target_error,
+        jitter: v.jitter.as_ref().is_some_and(|j| *j.get_ref()),
     })
 }
 

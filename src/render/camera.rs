@@ -112,8 +112,15 @@ impl RayGenerator {
     /// The ray through the centre of pixel (`x`, `y`).
     #[inline]
     pub fn ray(&self, x: u32, y: u32) -> Ray {
-        let sx = 2.0 * (x as f64 + 0.5) / self.width - 1.0;
-        let sy = 1.0 - 2.0 * (y as f64 + 0.5) / self.height;
+        self.ray_at(x as f64 + 0.5, y as f64 + 0.5)
+    }
+
+    /// The ray through film position (`px`, `py`), in pixels from the top-left corner of
+    /// the image (pixel (x, y) spans [x, x + 1] x [y, y + 1]).
+    #[inline]
+    pub fn ray_at(&self, px: f64, py: f64) -> Ray {
+        let sx = 2.0 * px / self.width - 1.0;
+        let sy = 1.0 - 2.0 * py / self.height;
         let offset = self.right * sx + self.up * sy;
         match self.projection {
             Projection::Perspective => Ray {

@@ -670,6 +670,9 @@ pub struct Paths {
     /// Stop a pixel's paths once the standard error of its mean, relative to the mean, is
     /// at most this.
     pub target_error: Option<f64>,
+    /// Each path through a uniformly random point of its pixel (a box filter) instead of
+    /// its centre.
+    pub jitter: bool,
 }
 
 #[cfg(test)]

@@ -193,6 +193,8 @@ pub struct ScatteringSection {
     pub environment: Option<Spanned<[f64; 3]>>,
     /// Multiple scattering: stop a pixel at this relative standard error.
     pub target_error: Option<Spanned<f64>>,
+    /// Multiple scattering: each path through a random point of its pixel.
+    pub jitter: Option<Spanned<bool>>,
 }
 
 #[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]

@@ -19,7 +19,7 @@ mod majorant;
 mod medium;
 mod rng;
 
-use crate::render::camera::Ray;
+use crate::render::camera::{Ray, RayGenerator};
 use crate::render::classify::Classifier;
 use crate::render::clip::{ClipPlane, Clipping};
 use crate::render::film::{Film, Pixel};
@@ -99,7 +99,7 @@ pub(super) fn render<F: Field>(
         width: r.spec.width,
     };
     let rays = frame.camera.rays(r.spec.width, r.spec.height);
-    let trace = |&(x, y): &(u32, u32)| tracer.pixel(x, y, rays.ray(x, y));
+    let trace = |&(x, y): &(u32, u32)| tracer.pixel(x, y, &rays);
     let (pixels, lookups): (Vec<Pixel>, Vec<u64>) = match only {
         Some(list) => list.par_iter().map(trace).unzip(),
         None => {
@@ -208,9 +208,11 @@ impl Moments {
 impl<F: Field> Tracer<'_, F> {
     /// Pixel `(x, y)`: the mean of its paths, the largest standard error of that mean over
     /// R, G, B and A, and the nearest real collision of its camera rays as the depth; also
-    /// the extinction lookups.
-    fn pixel(&self, x: u32, y: u32, ray: Ray) -> (Pixel, u64) {
-        if !self.medium.crosses(&ray) {
+    /// the extinction lookups. Each path starts on the ray through the pixel's centre, or
+    /// (`jitter`) through a point drawn uniformly in the pixel by its first two numbers.
+    fn pixel(&self, x: u32, y: u32, rays: &RayGenerator) -> (Pixel, u64) {
+        let centre = rays.ray(x, y);
+        if !self.paths.jitter && !self.medium.crosses(&centre) {
             let b = self.background.as_vec3();
             let background = Pixel {
                 rgba: [b.x, b.y, b.z, 0.0],
@@ -223,6 +225,12 @@ impl<F: Field> Tracer<'_, F> {
         let (mut moments, mut depth, mut lookups) = (Moments::default(), f64::INFINITY, 0);
         for sample in 0..self.paths.spp {
             let mut rng = PathRng::new(self.paths.seed, self.frame, key, sample as u64);
+            let ray = if self.paths.jitter {
+                let (u, v) = (rng.uniform(), rng.uniform());
+                rays.ray_at(x as f64 + u, y as f64 + v)
+            } else {
+                centre
+            };
             let (radiance, collision) = self.path(ray, &mut rng, &mut lookups);
             if let Some(t) = collision {
                 depth = depth.min(t);

@@ -8,8 +8,10 @@
 //! empty-space skipping off, linear vs 8^3-bricked layout from three views, macrocell
 //! edges, equal-error rows (timed against VTK's step-0.5 frame), a trilinear-sampling
 //! ceiling microbenchmark, the frame-writing table ([`write`]) and the table of the work
-//! done once per volume ([`prep`]) (docs/performance.md).
+//! done once per volume ([`prep`]); with `--mitsuba`, multiple scattering against
+//! Mitsuba 3 at equal error ([`mitsuba`]) (docs/performance.md).
 
+pub(crate) mod mitsuba;
 pub(crate) mod prep;
 pub(crate) mod write;
 
@@ -30,6 +32,8 @@ pub struct BenchOptions {
     /// shaded/unshaded (plus the feature rows and the ceiling).
     pub quick: bool,
     pub vtk: bool,
+    /// Also the multiple-scattering table against Mitsuba 3 ([`mitsuba`]).
+    pub mitsuba: bool,
     /// Timed renders per scene (the first render is extra and excluded).
     pub runs: usize,
     /// Where the scene files and bench.md go.
@@ -770,6 +774,9 @@ pub fn run(opts: &BenchOptions) -> Result<String> {
         eprintln!("bench: work once per volume...");
         t += &crate::tools::bench::prep::table(opts.runs.max(1))
             .map_err(|e| Error::usage(format!("bench: once per volume: {e}")))?;
+    }
+    if opts.mitsuba {
+        t += &mitsuba::table(&opts.out_dir)?;
     }
     let md = opts.out_dir.join("bench.md");
     std::fs::write(&md, &t).map_err(|e| Error::usage(format!("{}: {e}", md.display())))?;
