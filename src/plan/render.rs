@@ -5,6 +5,7 @@ use crate::anim::Animation;
 use crate::anim::{ClipSpec, LightSpec};
 use crate::error::Result;
 use crate::render::clip::ClipPlane;
+use crate::render::pathtrace::environment::{Environment, EnvironmentMap};
 use crate::render::scatter::Paths;
 use crate::render::scatter::{Phase, Scattering, ShadowMethod};
 use crate::render::settings::{Blend, Compat, Integrator, OpticalModel, RenderSettings};
@@ -232,7 +233,8 @@ fn scattering(scene: &Scene, model: OpticalModel) -> Result<Option<Scattering>> 
                 max_bounces: None,
                 spp: DEFAULT_SPP,
                 seed: 0,
-                environment: Vec3::ZERO,
+                environment: Environment::Constant(Vec3::ZERO),
+                emission: 0.0,
                 target_error: None,
             }),
         }));
@@ -263,6 +265,15 @@ fn scattering(scene: &Scene, model: OpticalModel) -> Result<Option<Scattering>> 
             ("spp", v.spp.as_ref().map(Spanned::span)),
             ("seed", v.seed.as_ref().map(Spanned::span)),
             ("environment", v.environment.as_ref().map(Spanned::span)),
+            (
+                "environment_map",
+                v.environment_map.as_ref().map(Spanned::span),
+            ),
+            (
+                "environment_rotation",
+                v.environment_rotation.as_ref().map(Spanned::span),
+            ),
+            ("emission", v.emission.as_ref().map(Spanned::span)),
             ("target_error", v.target_error.as_ref().map(Spanned::span)),
         ];
         if let Some((key, Some(span))) = only_multiple.into_iter().find(|(_, s)| s.is_some()) {
@@ -309,21 +320,16 @@ fn paths(scene: &Scene, v: &scene::ScatteringSection) -> Result<Paths> {
         }
         n => n.as_ref().map_or(DEFAULT_SPP, |n| *n.get_ref()),
     };
-    let environment = match &v.environment {
-        Some(e)
-            if e.get_ref()
-                .iter()
-                .any(|&c| !(0.0..=f32::MAX as f64).contains(&c)) =>
-        {
+    let environment = environment(scene, v)?;
+    let emission = match &v.emission {
+        Some(e) if !(0.0..=f32::MAX as f64).contains(e.get_ref()) => {
             return Err(scene.error_at(
                 e.span(),
-                "each environment component must be between 0 and 3.4e38 (1 is full \
-                 intensity)",
+                "emission must be between 0 and 3.4e38 (1 glows as the emission-absorption \
+                 model)",
             ))
         }
-        e => e
-            .as_ref()
-            .map_or(Vec3::ZERO, |e| DVec3::from_array(*e.get_ref()).as_vec3()),
+        e => e.as_ref().map_or(0.0, |e| *e.get_ref() as f32),
     };
     let target_error = match &v.target_error {
         Some(t) if !(*t.get_ref() > 0.0 && t.get_ref().is_finite()) => {
@@ -351,8 +357,92 @@ fn paths(scene: &Scene, v: &scene::ScatteringSection) -> Result<Paths> {
         spp,
         seed: v.seed.as_ref().map_or(0, |s| *s.get_ref()),
         environment,
+        emission,
         target_error,
     })
+}
+
+/// `environment`, `environment_map` and `environment_rotation` -> the environment.
+fn environment(scene: &Scene, v: &scene::ScatteringSection) -> Result<Environment> {
+    let scale = match &v.environment {
+        Some(e)
+            if e.get_ref()
+                .iter()
+                .any(|&c| !(0.0..=f32::MAX as f64).contains(&c)) =>
+        {
+            return Err(scene.error_at(
+                e.span(),
+                "each environment component must be between 0 and 3.4e38 (1 is full \
+                 intensity)",
+            ))
+        }
+        e => e
+            .as_ref()
+            .map(|e| DVec3::from_array(*e.get_ref()).as_vec3()),
+    };
+    let Some(file) = &v.environment_map else {
+        if let Some(r) = &v.environment_rotation {
+            return Err(scene.error_at(
+                r.span(),
+                "environment_rotation turns environment_map, which is not given",
+            ));
+        }
+        return Ok(Environment::Constant(scale.unwrap_or(Vec3::ZERO)));
+    };
+    let rotation = match &v.environment_rotation {
+        Some(r) if !r.get_ref().is_finite() => {
+            return Err(scene.error_at(r.span(), "environment_rotation must be finite (degrees)"))
+        }
+        r => r.as_ref().map_or(0.0, |r| r.get_ref().to_radians()),
+    };
+    let path = super::normalised(&scene.base_dir().join(file.get_ref()));
+    let located = |e: crate::error::Error| {
+        let mut at = scene.error_at(file.span(), format!("environment_map: {}", e.message));
+        at.kind = e.kind;
+        at
+    };
+    let image = crate::output::read_exr(&path).map_err(located)?;
+    let texels = map_texels(&image).map_err(|m| located(crate::error::Error::input(&path, m)))?;
+    let map = EnvironmentMap::new(
+        image.width,
+        image.height,
+        texels,
+        scale.unwrap_or(Vec3::ONE),
+        rotation,
+    );
+    Ok(Environment::Map(std::sync::Arc::new(map)))
+}
+
+/// An environment map's R, G, B texels, or why they are refused (no such channels, no
+/// texels, a component that is NaN, infinite or negative).
+fn map_texels(image: &crate::output::ExrImage) -> std::result::Result<Vec<[f32; 3]>, String> {
+    let channel = |name: &str| {
+        image.channel(name).ok_or_else(|| {
+            let names: Vec<&str> = image.channels.keys().map(String::as_str).collect();
+            format!(
+                "an environment map needs channels R, G and B; this one has {}",
+                names.join(", ")
+            )
+        })
+    };
+    let (r, g, b) = (channel("R")?, channel("G")?, channel("B")?);
+    if image.width == 0 || image.height == 0 {
+        return Err("the environment map has no texels".to_string());
+    }
+    let mut texels = Vec::with_capacity(r.len());
+    for (i, ((&r, &g), &b)) in r.iter().zip(g).zip(b).enumerate() {
+        for (name, c) in [("R", r), ("G", g), ("B", b)] {
+            if !(c.is_finite() && c >= 0.0) {
+                return Err(format!(
+                    "texel ({}, {}) has {name} = {c}: environment radiance must be finite and >= 0",
+                    i % image.width,
+                    i / image.width
+                ));
+            }
+        }
+        texels.push([r, g, b]);
+    }
+    Ok(texels)
 }
 
 /// What multiple scattering does not draw or shade: refused, naming the key.

@@ -665,8 +665,11 @@ pub struct Paths {
     /// Paths per pixel (the most, with `target_error`).
     pub spp: u32,
     pub seed: u64,
-    /// Radiance of the constant environment that lights the medium.
-    pub environment: Vec3,
+    /// The environment that lights the medium.
+    pub environment: crate::render::pathtrace::environment::Environment,
+    /// The medium's emission per unit of extinction, times the transfer-function colour
+    /// (0: none).
+    pub emission: f32,
     /// Stop a pixel's paths once the standard error of its mean, relative to the mean, is
     /// at most this.
     pub target_error: Option<f64>,

@@ -189,8 +189,16 @@ pub struct ScatteringSection {
     pub spp: Option<Spanned<u32>>,
     /// Multiple scattering: the random numbers' seed.
     pub seed: Option<Spanned<u64>>,
-    /// Multiple scattering: the constant environment's radiance `[r, g, b]`.
+    /// Multiple scattering: the constant environment's radiance `[r, g, b]`, or the factor
+    /// of `environment_map`'s texels.
     pub environment: Option<Spanned<[f64; 3]>>,
+    /// Multiple scattering: a latitude-longitude EXR map of the environment's radiance,
+    /// relative to the scene file.
+    pub environment_map: Option<Spanned<String>>,
+    /// Multiple scattering: the map's turn about +z, degrees.
+    pub environment_rotation: Option<Spanned<f64>>,
+    /// Multiple scattering: the medium's emission per unit of extinction, times the colour.
+    pub emission: Option<Spanned<f64>>,
     /// Multiple scattering: stop a pixel at this relative standard error.
     pub target_error: Option<Spanned<f64>>,
 }

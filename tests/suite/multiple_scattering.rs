@@ -246,6 +246,20 @@ fn frames_are_bit_identical_for_any_thread_count() {
     let one = with_threads(1);
     assert_eq!(one, with_threads(2));
     assert_eq!(one, with_threads(3));
+    // So are an environment map's light samples and emission.
+    let sky = write_map("ms-sky.exr", 16, 8, |x, y| {
+        [x as f32 * 0.1, y as f32 * 0.2, 0.3]
+    });
+    let keys = format!("spp = 8\nenvironment_map = \"{sky}\"\nemission = 0.5");
+    let mapped = crate::common::plan(&blob("multiple-scattering", &keys, 12));
+    let in_pool = |n| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .unwrap()
+            .install(|| render(&mapped, 0))
+    };
+    assert_eq!(in_pool(1), in_pool(3));
     // The seed changes the noise, not the picture.
     let other = render(
         &crate::common::plan(&blob("multiple-scattering", "spp = 8\nseed = 8", 20)),
@@ -361,4 +375,333 @@ fn keys_that_do_not_apply_are_refused() {
     let mip =
         blob("multiple-scattering", "", 4).replace("step = 0.1", "step = 0.1\nblend = \"maximum\"");
     assert!(plan_error(&mip).contains("needs blend = \"composite\""));
+}
+
+/// Writes a `w` x `h` latitude-longitude EXR map, R, G, B of texel (x, y) from `texel`, to
+/// `target/test-scratch/<name>`: that path, for a scene in the repository root.
+fn write_map(
+    name: &str,
+    w: usize,
+    h: usize,
+    texel: impl Fn(usize, usize) -> [f32; 3] + Sync,
+) -> String {
+    let rel = format!("target/test-scratch/{name}");
+    let path = crate::common::repo().join(&rel);
+    std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+    exr::prelude::write_rgb_file(&path, w, h, |x, y| {
+        let t = texel(x, y);
+        (t[0], t[1], t[2])
+    })
+    .unwrap();
+    rel
+}
+
+/// The white furnace (as above) with the box seen against `background`, `scattering` the
+/// `[scattering]` keys after the phase function.
+fn furnace(sigma: &str, phase: &str, background: [f64; 3], scattering: &str) -> String {
+    let tf = format!("color = [[0.0, 1.0, 1.0, 1.0]]\nextinction = [[0.0, {sigma}]]");
+    let mut text = box_scene(
+        &tf,
+        &format!("model = \"multiple-scattering\"\nbackground = {background:?}"),
+        4,
+        4,
+    );
+    text = text.replace("background = [0.25, 0.5, 0.75]\n", "");
+    text.push_str(&format!(
+        "[[light]]\nkind = \"headlight\"\nintensity = 0.0\n[scattering]\n{phase}\n{scattering}\n"
+    ));
+    text
+}
+
+#[test]
+fn a_constant_map_is_the_constant_environment_within_the_monte_carlo_error() {
+    // The map is sampled (light samples and MIS weights) where the constant environment is
+    // not, so the white furnace holds within the error, not exactly: pixel = L.
+    let env = [0.3f32, 0.5, 0.7];
+    let map = write_map("ms-constant.exr", 16, 8, |_, _| env);
+    for sigma in ["0.0", "0.5", "4.0", "60.0"] {
+        for phase in [
+            "phase = \"isotropic\"",
+            "phase = \"henyey-greenstein\"\ng = 0.7",
+        ] {
+            let keys = format!("spp = 1024\nenvironment_map = \"{map}\"");
+            let film = render(&plan(&furnace(sigma, phase, [0.3, 0.5, 0.7], &keys)), 0);
+            for p in &film.pixels {
+                for (c, &want) in env.iter().enumerate() {
+                    let err = (p.rgba[c] - want).abs();
+                    assert!(
+                        err <= 5.0 * p.error + 1e-5,
+                        "sigma {sigma} {phase}: {:?} (error {})",
+                        p.rgba,
+                        p.error
+                    );
+                }
+            }
+            let worst = film.pixels.iter().map(|p| p.error).fold(0.0, f32::max);
+            eprintln!(
+                "white furnace, constant map, sigma {sigma} {phase}: largest error {worst:.2e}"
+            );
+            // 10% of the dimmest channel: the 5-sigma check above is not vacuous.
+            assert!(worst < 0.03, "{worst}");
+        }
+    }
+    // In a coloured, lit, heterogeneous medium, the map scaled by `environment` gives the
+    // constant environment's picture: per pixel and channel, the difference of the means of
+    // 8 renders each over the standard error from their spread, squared, averages about 1.
+    let half = write_map("ms-half.exr", 8, 4, |_, _| [0.5, 1.0, 2.0]);
+    let renders = |keys: &str| -> Vec<Film> {
+        (0..8)
+            .map(|seed| {
+                let keys = format!("spp = 64\nseed = {seed}\n{keys}");
+                render(&plan(&blob("multiple-scattering", &keys, 8)), 0)
+            })
+            .collect()
+    };
+    let constant = mean_and_variance(&renders("environment = [0.2, 0.3, 0.4]"));
+    let mapped = mean_and_variance(&renders(&format!(
+        "environment = [0.4, 0.3, 0.2]\nenvironment_map = \"{half}\""
+    )));
+    let (mut chi, mut n) = (0.0, 0);
+    for (a, b) in constant.iter().zip(&mapped) {
+        for c in 0..3 {
+            let ((ma, va), (mb, vb)) = (a[c], b[c]);
+            if va + vb > 0.0 {
+                chi += (ma - mb).powi(2) / (va + vb);
+                n += 1;
+            }
+        }
+    }
+    let chi = chi / n as f64;
+    eprintln!("constant environment against a constant map: chi-square {chi:.3} over {n} values");
+    assert!(n > 100 && (0.5..2.0).contains(&chi), "{chi} over {n}");
+}
+
+/// Single scattering toward the camera at the centre of the cube [-1, 1]^3 of extinction
+/// `sigma` (albedo 1, white) seen down -z, lit by the latitude-longitude map `texel` turned
+/// by `rotation` radians: the integral over depth s of sigma e^(-sigma s) times the integral
+/// over directions w of L(w) p(w . -z) e^(-sigma c(s, w)), c the distance to the cube's
+/// surface, by quadrature (the depth by the midpoint rule in 1 - e^(-sigma s), each texel by
+/// 8 x 8 midpoints in (u, v)).
+fn single_scattered(
+    sigma: f64,
+    phase: impl Fn(f64) -> f64,
+    (w, h): (usize, usize),
+    texel: impl Fn(usize, usize) -> [f32; 3],
+    rotation: f64,
+) -> [f64; 3] {
+    use std::f64::consts::PI;
+    let (depths, sub) = (48, 8);
+    let opaque = 1.0 - (-2.0 * sigma).exp();
+    let mut out = [0.0; 3];
+    for i in 0..depths {
+        let s = -(1.0 - opaque * (i as f64 + 0.5) / depths as f64).ln() / sigma;
+        let x = [0.0, 0.0, 1.0 - s];
+        for ty in 0..h {
+            for tx in 0..w {
+                let l = texel(tx, ty);
+                let mut sum = 0.0;
+                for b in 0..sub {
+                    let theta = PI * (ty as f64 + (b as f64 + 0.5) / sub as f64) / h as f64;
+                    let d_omega =
+                        theta.sin() * (PI / (h * sub) as f64) * (2.0 * PI / (w * sub) as f64);
+                    for a in 0..sub {
+                        let phi = 2.0 * PI * (tx as f64 + (a as f64 + 0.5) / sub as f64) / w as f64
+                            + rotation;
+                        let o = [
+                            theta.sin() * phi.cos(),
+                            theta.sin() * phi.sin(),
+                            theta.cos(),
+                        ];
+                        let c = (0..3)
+                            .map(|k| match o[k] {
+                                v if v > 0.0 => (1.0 - x[k]) / v,
+                                v if v < 0.0 => (-1.0 - x[k]) / v,
+                                _ => f64::INFINITY,
+                            })
+                            .fold(f64::INFINITY, f64::min);
+                        sum += phase(-o[2]) * (-sigma * c).exp() * d_omega;
+                    }
+                }
+                for k in 0..3 {
+                    out[k] += opaque / depths as f64 * l[k] as f64 * sum;
+                }
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn a_bright_patch_of_a_map_is_importance_sampled_without_bias() {
+    // A dim sky and one texel 20000 times brighter (30% of the light scattered toward the
+    // camera comes from its 0.15% of the sphere), one bounce: the path tracer against the
+    // quadrature of single scattering, for isotropic and forward scattering and a turned
+    // map. Phase sampling alone sees the patch in about 1 path of 600.
+    let (w, h) = (32usize, 16usize);
+    let texel = |x: usize, y: usize| {
+        if (x, y) == (5, 11) {
+            [1000.0f32, 800.0, 600.0]
+        } else {
+            [0.05, 0.05, 0.05]
+        }
+    };
+    let map = write_map("ms-patch.exr", w, h, texel);
+    let sigma = 0.5;
+    let four_pi = 4.0 * std::f64::consts::PI;
+    let hg = |g: f64| {
+        move |cos: f64| (1.0 - g * g) / (four_pi * (1.0 + g * g - 2.0 * g * cos).powf(1.5))
+    };
+    let cases: [(&str, f64, Box<dyn Fn(f64) -> f64>); 3] = [
+        ("phase = \"isotropic\"", 0.0, Box::new(|_| 1.0 / four_pi)),
+        (
+            "phase = \"henyey-greenstein\"\ng = 0.6",
+            0.0,
+            Box::new(hg(0.6)),
+        ),
+        (
+            "phase = \"henyey-greenstein\"\ng = 0.6",
+            100.0,
+            Box::new(hg(0.6)),
+        ),
+    ];
+    for (phase, degrees, p) in cases {
+        let want = single_scattered(sigma, p, (w, h), texel, f64::to_radians(degrees));
+        let keys = format!(
+            "max_bounces = 1\nspp = 65536\nenvironment_map = \"{map}\"\nenvironment_rotation = {degrees}"
+        );
+        let text = furnace(&sigma.to_string(), phase, [0.0; 3], &keys)
+            .replace("width = 4\nheight = 4", "width = 1\nheight = 1");
+        let film = render(&plan(&text), 0);
+        let px = &film.pixels[0];
+        eprintln!(
+            "bright patch, {phase} turned {degrees}: {:?} want {want:.5?}, standard error {:.2e}",
+            &px.rgba[..3],
+            px.error
+        );
+        for c in 0..3 {
+            let got = px.rgba[c] as f64;
+            // 4 standard errors and the quadrature's 0.2%.
+            assert!(
+                (got - want[c]).abs() <= 4.0 * px.error as f64 + 2e-3 * want[c],
+                "{phase} {degrees}: channel {c} {got} want {}",
+                want[c]
+            );
+        }
+        assert!(px.error as f64 <= 0.01 * want[0], "{}", px.error);
+    }
+}
+
+/// A light that gives none (a scattering model's scene without lights gets a headlight).
+const DARK: &str = "[[light]]\nkind = \"headlight\"\nintensity = 0.0\n";
+
+#[test]
+fn emission_with_albedo_0_is_the_emission_absorption_model() {
+    // A homogeneous box (extinction 1.3, 2 across) that only glows and absorbs: the path
+    // tracer gives k c (1 - T) + background T, T = e^(-2.6), as the emission-absorption model
+    // does with k = 1.
+    let tf = "color = [[0.0, 0.9, 0.6, 0.3]]\nextinction = [[0.0, 1.3]]";
+    let t = (-2.6f64).exp();
+    let (c, bg) = ([0.9, 0.6, 0.3], [0.25, 0.5, 0.75]);
+    let ea = render(&plan(&box_scene(tf, "step = 0.1", 4, 4)), 0);
+    for k in [1.0, 2.5] {
+        let text = format!(
+            "{}{DARK}[scattering]\nalbedo = 0.0\nspp = 1024\nemission = {k}\n",
+            box_scene(tf, "model = \"multiple-scattering\"", 4, 4)
+        );
+        let film = render(&plan(&text), 0);
+        for (p, q) in film.pixels.iter().zip(&ea.pixels) {
+            for ch in 0..3 {
+                let want = k * c[ch] * (1.0 - t) + bg[ch] * t;
+                let got = p.rgba[ch] as f64;
+                assert!(
+                    (got - want).abs() <= 4.0 * p.error as f64,
+                    "emission {k}: channel {ch} {got} want {want} (error {})",
+                    p.error
+                );
+                if k == 1.0 {
+                    let ea = q.rgba[ch] as f64;
+                    assert!((ea - want).abs() < 1e-5 * want, "{ea} vs {want}");
+                }
+            }
+            assert!(p.error > 0.0 && p.error < 0.03, "{}", p.error);
+        }
+    }
+    // Glowing matter that also scatters, in a black environment with no light, is brighter
+    // than the same matter absorbing (its scattered glow adds), and still finite.
+    let glow = |albedo: f64| {
+        let text = format!(
+            "{}{DARK}[scattering]\nalbedo = {albedo}\nspp = 256\nemission = 1.0\n",
+            box_scene(
+                tf,
+                "model = \"multiple-scattering\"\nbackground = [0.0, 0.0, 0.0]",
+                4,
+                4
+            )
+            .replace("background = [0.25, 0.5, 0.75]\n", "")
+        );
+        let film = render(&plan(&text), 0);
+        film.pixels.iter().map(|p| p.rgba[0] as f64).sum::<f64>() / 16.0
+    };
+    let (dark, bright) = (glow(0.0), glow(0.9));
+    eprintln!("glow of albedo 0: {dark:.4}, of albedo 0.9: {bright:.4}");
+    // Red glows 0.9 a collision and keeps 0.81 of the throughput: at most 0.9 / (1 - 0.81).
+    assert!(
+        bright > dark * 1.2 && bright < 0.9 / 0.19,
+        "{dark} {bright}"
+    );
+}
+
+#[test]
+fn environment_keys_refuse_nonsense_naming_the_key() {
+    let with = |keys: &str| plan_error(&blob("multiple-scattering", keys, 4));
+    let missing = with("environment_map = \"target/test-scratch/no-such-sky.exr\"");
+    assert!(
+        missing.contains("environment_map") && missing.contains("no-such-sky.exr"),
+        "{missing}"
+    );
+    assert!(missing.contains("test.toml:"), "{missing}");
+    let garbage = crate::common::repo().join("target/test-scratch/ms-garbage.exr");
+    std::fs::create_dir_all(garbage.parent().unwrap()).unwrap();
+    std::fs::write(&garbage, b"not an image").unwrap();
+    let bad = with("environment_map = \"target/test-scratch/ms-garbage.exr\"");
+    assert!(
+        bad.contains("ms-garbage.exr") && bad.contains("not a readable EXR"),
+        "{bad}"
+    );
+    let nan = write_map("ms-nan.exr", 4, 2, |x, y| {
+        if (x, y) == (3, 1) {
+            [0.0, f32::NAN, 0.0]
+        } else {
+            [1.0; 3]
+        }
+    });
+    let nan = with(&format!("environment_map = \"{nan}\""));
+    assert!(
+        nan.contains("texel (3, 1) has G = NaN") && nan.contains("ms-nan.exr"),
+        "{nan}"
+    );
+    let negative = write_map("ms-negative.exr", 4, 2, |_, _| [1.0, 1.0, -0.5]);
+    let negative = with(&format!("environment_map = \"{negative}\""));
+    assert!(negative.contains("has B = -0.5"), "{negative}");
+    let turned = with("environment_rotation = 30.0");
+    assert!(
+        turned.contains("environment_rotation turns environment_map"),
+        "{turned}"
+    );
+    let emission = with("emission = -1.0");
+    assert!(
+        emission.contains("emission must be between 0"),
+        "{emission}"
+    );
+    for key in [
+        "environment_map = \"sky.exr\"",
+        "emission = 1.0",
+        "environment_rotation = 1.0",
+    ] {
+        let ss = plan_error(&blob("single-scattering", key, 4));
+        assert!(
+            ss.contains("applies to render.model = \"multiple-scattering\" only"),
+            "{ss}"
+        );
+    }
 }

@@ -1,10 +1,11 @@
 //! Multiple scattering (Max 1995, section 6): unbiased Monte Carlo volume path tracing of
-//! the classified volume as a participating medium. Per pixel, `spp` paths (fewer where
-//! `target_error` is met): free flights by delta tracking against the macrocells'
-//! majorants ([`majorant`], [`medium`]), next-event estimation to every light with ratio
-//! tracking for the shadow ray, a new direction drawn from the phase function, and Russian
-//! roulette on the throughput. A path that leaves the medium sees the constant environment
-//! (the `[render]` background for a camera ray that never collides).
+//! the classified volume as a participating medium, the radiative transfer equation with
+//! emission. Per pixel, `spp` paths (fewer where `target_error` is met): free flights by
+//! delta tracking against the macrocells' majorants ([`majorant`], [`medium`]), next-event
+//! estimation to every light with ratio tracking for the shadow ray, a new direction drawn
+//! from the phase function, and Russian roulette on the throughput. A path that leaves the
+//! medium sees the [`environment`] (the `[render]` background for a camera ray that never
+//! collides).
 //!
 //! Units are single scattering's: extinction `sigma_t` per world unit from the transfer
 //! function, single-scattering albedo `albedo * colour` per channel, a light's radiance
@@ -12,9 +13,29 @@
 //! So one bounce is single scattering's integral, and the model with `max_bounces = 1`
 //! renders the single-scattering model's image up to Monte Carlo noise.
 //!
+//! Emission: the source term is `emission * colour * sigma_t`, the emission-absorption
+//! model's `colour * sigma_t` scaled, so that with albedo 0 the two models agree. The
+//! equation along a ray is L = int T(s) [sigma_t k c + sigma_s int p L_in] ds + T L_behind,
+//! and delta tracking draws a real collision with density sigma_t(s) T(s); dividing the
+//! integrand by it, each real collision adds the throughput (before the albedo) times
+//! `k c`, and the scattered part goes on with the throughput times the albedo.
+//!
+//! The environment, a map: at each scattering event, besides the phase-sampled
+//! continuation, a direction drawn from the map ([`environment::EnvironmentMap::sample`]) with
+//! a ratio-tracked shadow ray. The two estimate the same integral of L_env p T and are
+//! combined by the power heuristic: the light sample adds L_env p T w_l / p_env with
+//! w_l = p_env^2 / (p_env^2 + p^2), and a continuation that leaves the medium (its free
+//! flight by delta tracking, whose escape probability is T) adds L_env w_p, w_p = p^2 /
+//! (p_env^2 + p^2), the phase function p being its own sampling density. The weights sum to
+//! 1 for every direction, so the sum is unbiased; after the last scattering event allowed
+//! (`max_bounces`) the continuation is still traced to see whether it leaves. A constant
+//! environment has no light sample: phase sampling is then the importance sampling of
+//! L_env p, and every path that leaves takes it whole (so a white furnace has no variance).
+//!
 //! Random numbers are keyed by (seed, frame, pixel, sample, dimension) ([`rng`]), so a
 //! frame is bit-identical for any thread count, tile order or shard.
 
+pub mod environment;
 mod majorant;
 mod medium;
 mod rng;
@@ -30,6 +51,7 @@ use crate::render::shade::Light;
 use crate::render::Renderer;
 use crate::volume::grid::Field;
 use crate::volume::VolumeSource;
+use environment::Environment;
 use glam::{DVec3, Vec3};
 use majorant::Majorants;
 use medium::Medium;
@@ -94,6 +116,7 @@ pub(super) fn render<F: Field>(
         phase: scattering.phase,
         albedo: scattering.albedo,
         paths,
+        emission: paths.emission as f64,
         background: r.spec.settings.background.as_dvec3(),
         frame: frame.frame,
         width: r.spec.width,
@@ -154,6 +177,8 @@ struct Tracer<'a, F> {
     phase: Phase,
     albedo: f32,
     paths: &'a Paths,
+    /// Emission per unit of extinction, times the colour.
+    emission: f64,
     background: DVec3,
     frame: i64,
     width: u32,
@@ -252,20 +277,38 @@ impl<F: Field> Tracer<'_, F> {
     /// (None: the camera ray left the medium, seeing the background).
     fn path(&self, camera: Ray, rng: &mut PathRng, lookups: &mut u64) -> (DVec3, Option<f64>) {
         let max_bounces = self.paths.max_bounces.unwrap_or(MAX_BOUNCES);
+        let map = match &self.paths.environment {
+            Environment::Map(map) => Some(&**map),
+            Environment::Constant(_) => None,
+        };
+        // Whether a flight after the last scattering event allowed can add light.
+        let lit_beyond = self.emission > 0.0
+            || match &self.paths.environment {
+                Environment::Map(_) => true,
+                Environment::Constant(c) => c.max_element() > 0.0,
+            };
         let (mut ray, mut throughput, mut radiance) = (camera, DVec3::ONE, DVec3::ZERO);
         let mut first = None;
         let mut bounces = 0;
+        // The MIS weight of the environment seen when the current flight leaves.
+        let mut escape_weight = 1.0;
         loop {
             let Some(hit) = self.medium.collide(&ray, rng, lookups) else {
-                let seen = if bounces == 0 {
-                    self.background
-                } else {
-                    self.paths.environment.as_dvec3()
+                let seen = match (&self.paths.environment, bounces) {
+                    (_, 0) => self.background,
+                    (Environment::Constant(c), _) => c.as_dvec3(),
+                    (Environment::Map(map), _) => map.radiance(ray.direction) * escape_weight,
                 };
                 radiance += throughput * seen;
                 break;
             };
             first = first.or(Some(hit.t));
+            if self.emission > 0.0 {
+                radiance += throughput * hit.color.max(Vec3::ZERO).as_dvec3() * self.emission;
+            }
+            if bounces >= max_bounces {
+                break;
+            }
             bounces += 1;
             let x = ray.origin + ray.direction * hit.t;
             // Absorption weighs the path (extinction is grey, the albedo per channel).
@@ -278,7 +321,11 @@ impl<F: Field> Tracer<'_, F> {
             for light in self.lights {
                 radiance += throughput * self.direct(light, x, ray.direction, rng, lookups);
             }
-            if bounces >= max_bounces {
+            if let Some(map) = map {
+                radiance +=
+                    throughput * self.environment_sample(map, x, ray.direction, rng, lookups);
+            }
+            if bounces >= max_bounces && !lit_beyond {
                 break;
             }
             if bounces >= ROULETTE_AFTER {
@@ -293,12 +340,49 @@ impl<F: Field> Tracer<'_, F> {
             let direction = self
                 .phase
                 .sample(ray.direction, [rng.uniform(), rng.uniform()]);
+            if let Some(map) = map {
+                let p = self.phase.eval(direction.dot(ray.direction) as f32) as f64;
+                escape_weight = power_heuristic(p, map.pdf(direction));
+            }
             ray = Ray {
                 origin: x,
                 direction,
             };
         }
         (radiance, first)
+    }
+
+    /// The environment map's light sample at `x` for light leaving along the unit vector
+    /// `incoming` reversed: a direction drawn from the map, its radiance times the phase
+    /// function and the ratio-tracked transmittance over its density, weighted by the power
+    /// heuristic against phase sampling.
+    fn environment_sample(
+        &self,
+        map: &environment::EnvironmentMap,
+        x: DVec3,
+        incoming: DVec3,
+        rng: &mut PathRng,
+        lookups: &mut u64,
+    ) -> DVec3 {
+        let Some((direction, arriving, pdf)) = map.sample([rng.uniform(), rng.uniform()]) else {
+            return DVec3::ZERO;
+        };
+        let phase = self.phase.eval(direction.dot(incoming) as f32) as f64;
+        if !(phase > 0.0 && arriving.max_element() > 0.0) {
+            return DVec3::ZERO;
+        }
+        let shadow = Ray {
+            origin: x,
+            direction,
+        };
+        let tr = self
+            .medium
+            .transmittance(&shadow, f64::INFINITY, rng, lookups);
+        if tr > 0.0 {
+            arriving * (tr * phase * power_heuristic(pdf, phase) / pdf)
+        } else {
+            DVec3::ZERO
+        }
     }
 
     /// Light from `light` scattered at `x` back along the unit vector `incoming` reversed:
@@ -346,4 +430,15 @@ impl<F: Field> Tracer<'_, F> {
             DVec3::ZERO
         }
     }
+}
+
+/// The power heuristic's weight (exponent 2) of a sample drawn with density `a` against
+/// another technique of density `b` at the same direction (as `1 / (1 + (b / a)^2)`, which
+/// neither overflows nor divides 0 by 0).
+fn power_heuristic(a: f64, b: f64) -> f64 {
+    if !(a > 0.0) {
+        return 0.0;
+    }
+    let r = b / a;
+    1.0 / (1.0 + r * r)
 }
