@@ -233,33 +233,28 @@ fn more_bounces_add_light_and_absorbing_matter_adds_none() {
     }
 }
 
+/// Frame 0 of `plan` rendered on `n` threads.
+fn on_threads(n: usize, plan: &volbatch::plan::Plan) -> Film {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .build()
+        .unwrap()
+        .install(|| render(plan, 0))
+}
+
 #[test]
 fn frames_are_bit_identical_for_any_thread_count() {
     let plan = plan(&blob("multiple-scattering", "spp = 8\nseed = 7", 20));
-    let with_threads = |n| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build()
-            .unwrap()
-            .install(|| render(&plan, 0))
-    };
-    let one = with_threads(1);
-    assert_eq!(one, with_threads(2));
-    assert_eq!(one, with_threads(3));
+    let one = on_threads(1, &plan);
+    assert_eq!(one, on_threads(2, &plan));
+    assert_eq!(one, on_threads(3, &plan));
     // So are an environment map's light samples and emission.
     let sky = write_map("ms-sky.exr", 16, 8, |x, y| {
         [x as f32 * 0.1, y as f32 * 0.2, 0.3]
     });
     let keys = format!("spp = 8\nenvironment_map = \"{sky}\"\nemission = 0.5");
     let mapped = crate::common::plan(&blob("multiple-scattering", &keys, 12));
-    let in_pool = |n| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build()
-            .unwrap()
-            .install(|| render(&mapped, 0))
-    };
-    assert_eq!(in_pool(1), in_pool(3));
+    assert_eq!(on_threads(1, &mapped), on_threads(3, &mapped));
     // The seed changes the noise, not the picture.
     let other = render(
         &crate::common::plan(&blob("multiple-scattering", "spp = 8\nseed = 8", 20)),

@@ -209,59 +209,41 @@ mod tests {
         );
     }
 
-    #[test]
-    fn samples_follow_their_density_and_it_integrates_to_one() {
-        let map = patchy();
-        // The density integrates to 1 over the sphere (midpoint rule in theta and phi).
+    /// The integral of `f` over the sphere by the midpoint rule, 400 x 800 in theta, phi.
+    fn over_sphere(f: impl Fn(DVec3) -> f64) -> f64 {
         let (nt, np) = (400, 800);
-        let mut integral = 0.0;
+        let mut sum = 0.0;
         for i in 0..nt {
             let theta = PI * (i as f64 + 0.5) / nt as f64;
             for j in 0..np {
                 let phi = 2.0 * PI * (j as f64 + 0.5) / np as f64;
-                let d = DVec3::new(
-                    theta.sin() * phi.cos(),
-                    theta.sin() * phi.sin(),
-                    theta.cos(),
-                );
-                integral += map.pdf(d) * theta.sin() * (PI / nt as f64) * (2.0 * PI / np as f64);
+                let (sin, cos) = theta.sin_cos();
+                let d = DVec3::new(sin * phi.cos(), sin * phi.sin(), cos);
+                sum += f(d) * sin * (PI / nt as f64) * (2.0 * PI / np as f64);
             }
         }
+        sum
+    }
+
+    #[test]
+    fn samples_follow_their_density_and_it_integrates_to_one() {
+        let map = patchy();
+        let integral = over_sphere(|d| map.pdf(d));
         assert!((integral - 1.0).abs() < 2e-3, "{integral}");
-        // Sampled directions: their reported density is the density of where they land,
-        // their radiance the map's there, and E[f / pdf] is the integral of f (here the
-        // luminance, against the same midpoint rule).
+        // Sampled directions: their reported density and radiance are those of where they
+        // land, and E[f / pdf] is the integral of f (here the luminance).
         let mut rng = crate::render::pathtrace::rng::PathRng::new(1, 0, 0, 0);
         let n = 200_000;
         let mut estimate = 0.0;
         for _ in 0..n {
             let (d, l, pdf) = map.sample([rng.uniform(), rng.uniform()]).unwrap();
             assert!((d.length() - 1.0).abs() < 1e-12);
-            assert!(
-                (map.pdf(d) - pdf).abs() <= 1e-9 * pdf,
-                "{} vs {pdf}",
-                map.pdf(d)
-            );
+            assert_eq!(map.pdf(d), pdf);
             assert_eq!(map.radiance(d), l);
             estimate += luminance(l) / pdf;
         }
         estimate /= n as f64;
-        let mut want = 0.0;
-        for i in 0..nt {
-            let theta = PI * (i as f64 + 0.5) / nt as f64;
-            for j in 0..np {
-                let phi = 2.0 * PI * (j as f64 + 0.5) / np as f64;
-                let d = DVec3::new(
-                    theta.sin() * phi.cos(),
-                    theta.sin() * phi.sin(),
-                    theta.cos(),
-                );
-                want += luminance(map.radiance(d))
-                    * theta.sin()
-                    * (PI / nt as f64)
-                    * (2.0 * PI / np as f64);
-            }
-        }
+        let want = over_sphere(|d| luminance(map.radiance(d)));
         assert!((estimate / want - 1.0).abs() < 5e-3, "{estimate} vs {want}");
     }
 
