@@ -528,10 +528,11 @@ fn single_scattered(
 
 #[test]
 fn a_bright_patch_of_a_map_is_importance_sampled_without_bias() {
-    // A dim sky and one texel 20000 times brighter (30% of the light scattered toward the
-    // camera comes from its 0.15% of the sphere), one bounce: the path tracer against the
-    // quadrature of single scattering, for isotropic and forward scattering and a turned
-    // map. Phase sampling alone sees the patch in about 1 path of 600.
+    // A dim sky and one texel 20000 times brighter (over 95% of the light scattered toward
+    // the camera comes from its 0.24% of the sphere), one bounce: the path tracer against
+    // the quadrature of single scattering, for isotropic and forward scattering and a
+    // turned map. Isotropic phase sampling alone would reach the patch in about 1 path of
+    // 1000 (collision 0.63, direction 0.0024, escape about 0.6).
     let (w, h) = (32usize, 16usize);
     let texel = |x: usize, y: usize| {
         if (x, y) == (5, 11) {
@@ -542,25 +543,20 @@ fn a_bright_patch_of_a_map_is_importance_sampled_without_bias() {
     };
     let map = write_map("ms-patch.exr", w, h, texel);
     let sigma = 0.5;
-    let four_pi = 4.0 * std::f64::consts::PI;
+    // Henyey-Greenstein's density, isotropic at g = 0.
     let hg = |g: f64| {
-        move |cos: f64| (1.0 - g * g) / (four_pi * (1.0 + g * g - 2.0 * g * cos).powf(1.5))
+        move |cos: f64| {
+            (1.0 - g * g) / (4.0 * std::f64::consts::PI * (1.0 + g * g - 2.0 * g * cos).powf(1.5))
+        }
     };
-    let cases: [(&str, f64, Box<dyn Fn(f64) -> f64>); 3] = [
-        ("phase = \"isotropic\"", 0.0, Box::new(|_| 1.0 / four_pi)),
-        (
-            "phase = \"henyey-greenstein\"\ng = 0.6",
-            0.0,
-            Box::new(hg(0.6)),
-        ),
-        (
-            "phase = \"henyey-greenstein\"\ng = 0.6",
-            100.0,
-            Box::new(hg(0.6)),
-        ),
+    let cases = [
+        ("phase = \"isotropic\"", 0.0, 0.0),
+        ("phase = \"henyey-greenstein\"\ng = 0.6", 0.6, 0.0),
+        ("phase = \"henyey-greenstein\"\ng = 0.6", 0.6, 100.0),
     ];
-    for (phase, degrees, p) in cases {
-        let want = single_scattered(sigma, p, (w, h), texel, f64::to_radians(degrees));
+    for (phase, g, degrees) in cases {
+        let rotation = f64::to_radians(degrees);
+        let want = single_scattered(sigma, hg(g), (w, h), texel, rotation);
         let keys = format!(
             "max_bounces = 1\nspp = 65536\nenvironment_map = \"{map}\"\nenvironment_rotation = {degrees}"
         );
@@ -573,13 +569,12 @@ fn a_bright_patch_of_a_map_is_importance_sampled_without_bias() {
             &px.rgba[..3],
             px.error
         );
-        for c in 0..3 {
+        for (c, &want) in want.iter().enumerate() {
             let got = px.rgba[c] as f64;
             // 4 standard errors and the quadrature's 0.2%.
             assert!(
-                (got - want[c]).abs() <= 4.0 * px.error as f64 + 2e-3 * want[c],
-                "{phase} {degrees}: channel {c} {got} want {}",
-                want[c]
+                (got - want).abs() <= 4.0 * px.error as f64 + 2e-3 * want,
+                "{phase} {degrees}: channel {c} {got} want {want}"
             );
         }
         assert!(px.error as f64 <= 0.01 * want[0], "{}", px.error);
