@@ -21,12 +21,13 @@
 //! `k c`, and the scattered part goes on with the throughput times the albedo.
 //!
 //! The environment, a map: at each scattering event, besides the phase-sampled
-//! continuation, a direction drawn from the map ([`environment::EnvironmentMap::sample`]) with
-//! a ratio-tracked shadow ray. The two estimate the same integral of L_env p T and are
-//! combined by the power heuristic: the light sample adds L_env p T w_l / p_env with
-//! w_l = p_env^2 / (p_env^2 + p^2), and a continuation that leaves the medium (its free
-//! flight by delta tracking, whose escape probability is T) adds L_env w_p, w_p = p^2 /
-//! (p_env^2 + p^2), the phase function p being its own sampling density. The weights sum to
+//! continuation, a direction drawn from the map
+//! ([`environment::EnvironmentMap::sample`]) with a ratio-tracked shadow ray. The two
+//! estimate the same integral of L_env p T and are combined by the power heuristic: the
+//! light sample adds L_env p T w_l / p_env with w_l = p_env^2 / (p_env^2 + p^2), and a
+//! continuation that leaves the medium (its free flight by delta tracking, whose escape
+//! probability is T) adds L_env w_p, w_p = p^2 / (p_env^2 + p^2), the phase function p
+//! being its own sampling density. The weights sum to
 //! 1 for every direction, so the sum is unbiased; after the last scattering event allowed
 //! (`max_bounces`) the continuation is still traced to see whether it leaves. A constant
 //! environment has no light sample: phase sampling is then the importance sampling of
