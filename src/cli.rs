@@ -47,7 +47,7 @@ pub enum Command {
         #[arg(long, short)]
         output: PathBuf,
         /// Exposure in stops (the image is scaled by 2^exposure).
-        #[arg(long, default_value_t = 0.0)]
+        #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
         exposure: f32,
         /// Frames per row (0: all in one row).
         #[arg(long, default_value_t = 8)]

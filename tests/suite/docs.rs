@@ -716,6 +716,16 @@ fn readme_figures_are_what_make_figures_renders() {
             .flat_map(|m| render_frames(&dir, &format!("models/{m}"), "0"))
             .collect(),
     ));
+    assert!(script.contains(
+        "png out/models/single-scattering.exr out/models/multiple-scattering.exr --exposure=-1"
+    ));
+    figures.push((
+        "scattering.png",
+        ["single-scattering", "multiple-scattering"]
+            .iter()
+            .flat_map(|m| render_frames(&dir, &format!("models/{m}"), "0"))
+            .collect(),
+    ));
     assert!(script.contains("frame.000{0,2,4,6}.exr"));
     figures.push((
         "quickstart.png",
@@ -751,6 +761,9 @@ fn readme_figures_are_what_make_figures_renders() {
         if name == "quickstart.png" {
             assert!(script.contains("frame.000{0,2,4,6}.exr --labels"));
             args.push("--labels");
+        }
+        if name == "scattering.png" {
+            args.push("--exposure=-1");
         }
         args.extend(["-o", out.to_str().unwrap()]);
         let (code, _, stderr) = volbatch(&args);
