@@ -775,11 +775,15 @@ fn render(args: RenderArgs) -> Result<()> {
         .map(|_| ())
 }
 
-/// `volbatch render --preview`: each frame progressively (the coarse image is written
-/// first, then replaced by the refined one; with `--preview-output` the first pass's traced
-/// pixels also go there as a small image); prints the timings to stderr.
+/// `volbatch render --preview`: each frame progressively (the first image is written
+/// first, then replaced as it refines: multiple scattering's passes of 1, 4, 16, ... paths,
+/// or the other models' refined lattice; with `--preview-output` the first pass also goes
+/// there); progress on the bar or as JSON lines, the timings to stderr. The first signal
+/// stops after the pass (multiple scattering) or frame in flight.
 fn preview(plan: &Plan, frames: &[i64], args: &RenderArgs, pool: &rayon::ThreadPool) -> Result<()> {
+    use crate::job::{interrupted, stop_requested, while_writing};
     use crate::output::write_frame;
+    use crate::render::preview::{lattice, render_preview, render_sample_passes};
     let opts = crate::render::preview::PreviewOptions {
         level: args.preview_level,
         threshold: args.preview_threshold,
@@ -795,8 +799,42 @@ fn preview(plan: &Plan, frames: &[i64], args: &RenderArgs, pool: &rayon::ThreadP
         }
         None => None,
     };
+    // Multiple scattering refines over paths, the other models over pixels.
+    let spp = plan
+        .render
+        .scattering
+        .as_ref()
+        .and_then(|s| s.paths.as_ref())
+        .filter(|_| {
+            plan.render.settings.model == crate::render::settings::OpticalModel::MultipleScattering
+        })
+        .map(|p| p.spp);
+    crate::job::install_signal_handlers()?;
+    let progress = crate::job::progress::Progress::new(
+        if args.quiet {
+            crate::job::progress::ProgressMode::None
+        } else {
+            args.progress
+        },
+        frames.len(),
+    );
     let renderer = plan.renderer();
-    for &f in frames {
+    let tiles = crate::render::tiles_per_frame(plan.render.width, plan.render.height);
+    progress.track_tiles(tiles * frames.len() as u64, renderer.tiles_done());
+    let start = std::time::Instant::now();
+    let summary = |rendered: usize, signal: Option<u8>| {
+        serde_json::json!({
+            "rendered": rendered, "skipped": 0, "failed": [],
+            "not_rendered": frames.len() - rendered, "seconds": start.elapsed().as_secs_f64(),
+            "interrupted": signal.map(crate::job::signal_name), "manifest": null,
+        })
+    };
+    for (done, &f) in frames.iter().enumerate() {
+        if let Some(signal) = stop_requested() {
+            progress.summary(summary(done, Some(signal)));
+            let what = format!("{done} of {} frames previewed", frames.len());
+            return Err(interrupted(signal, &what));
+        }
         let params = plan.frame(f);
         plan.check_frame(&params)
             .map_err(|m| Error::usage(format!("frame {f}: {m}")))?;
@@ -807,26 +845,81 @@ fn preview(plan: &Plan, frames: &[i64], args: &RenderArgs, pool: &rayon::ThreadP
             _ => plan.volume.clone(),
         };
         let path = plan.output.path(f);
+        let file = path.display().to_string();
         let meta = |seconds: f64| plan.frame_meta(f, params.step, seconds);
+        progress.started(f);
+        let frame_start = std::time::Instant::now();
         let mut written = Ok(());
-        let (film, stats) = pool.install(|| {
-            crate::render::preview::render_preview(&renderer, &volume, &params, opts, |first| {
-                written = write_frame(&path, first, &meta(0.0));
-                if let (Ok(()), Some(pattern)) = (&written, &small) {
-                    let lattice = crate::render::preview::lattice(first, opts.level);
-                    written = write_frame(&pattern.path(f), &lattice, &meta(0.0));
+        let mut first_seconds = 0.0;
+        let (film, note) = match spp {
+            Some(spp) => {
+                let (film, reached) = pool.install(|| {
+                    render_sample_passes(&renderer, &volume, &params, spp, |pass, paths| {
+                        if paths == spp {
+                            return true;
+                        }
+                        let seconds = frame_start.elapsed().as_secs_f64();
+                        written = while_writing(|| write_frame(&path, pass, &meta(seconds)));
+                        if paths == 1 {
+                            first_seconds = seconds;
+                        }
+                        if let (Ok(()), Some(pattern), 1) = (&written, &small, paths) {
+                            written = while_writing(|| {
+                                write_frame(&pattern.path(f), pass, &meta(seconds))
+                            });
+                        }
+                        progress.pass(f, &file, paths, seconds);
+                        written.is_ok() && stop_requested().is_none()
+                    })
+                });
+                written?;
+                if reached < spp {
+                    let signal = stop_requested().unwrap_or(0);
+                    progress.summary(summary(done, Some(signal)));
+                    let what = format!(
+                        "frame {f} stopped after {reached} of {spp} paths per pixel (written to \
+                         {file}); {done} of {} frames previewed",
+                        frames.len()
+                    );
+                    return Err(interrupted(signal, &what));
                 }
-            })
+                (
+                    film,
+                    format!("{spp} paths per pixel in passes of 1, 4, 16, ..."),
+                )
+            }
+            None => {
+                let (film, stats) = pool.install(|| {
+                    render_preview(&renderer, &volume, &params, opts, |first| {
+                        written = while_writing(|| write_frame(&path, first, &meta(0.0)));
+                        if let (Ok(()), Some(pattern)) = (&written, &small) {
+                            let lattice = lattice(first, opts.level);
+                            written = while_writing(|| {
+                                write_frame(&pattern.path(f), &lattice, &meta(0.0))
+                            });
+                        }
+                    })
+                });
+                written?;
+                first_seconds = stats.first_image_seconds;
+                let share =
+                    stats.traced as f64 / (plan.render.width as f64 * plan.render.height as f64);
+                (film, format!("traced {:.1}% of pixels", 100.0 * share))
+            }
+        };
+        let seconds = frame_start.elapsed().as_secs_f64();
+        while_writing(|| write_frame(&path, &film, &meta(seconds)))?;
+        let error_estimate = film.error_aov.then(|| {
+            film.pixels
+                .iter()
+                .map(|p| p.error as f64)
+                .fold(0.0, f64::max)
         });
-        written?;
-        write_frame(&path, &film, &meta(stats.total_seconds))?;
+        progress.finished(f, &file, seconds, None, error_estimate);
         eprintln!(
-            "volbatch: preview frame {f}: first image {:.3} s, refined {:.3} s, traced {:.1}% of pixels -> {}",
-            stats.first_image_seconds,
-            stats.total_seconds,
-            100.0 * stats.traced as f64 / (plan.render.width as f64 * plan.render.height as f64),
-            path.display()
+            "volbatch: preview frame {f}: first image {first_seconds:.3} s, refined {seconds:.3} s, {note} -> {file}"
         );
     }
+    progress.summary(summary(frames.len(), None));
     Ok(())
 }

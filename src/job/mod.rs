@@ -90,21 +90,17 @@ impl JobReport {
             .collect();
         let (rendered, skipped) = (self.count("rendered"), self.count("skipped"));
         if let Some(signal) = self.interrupted {
-            let name = signal_name(signal);
-            let mut message = format!(
-                "interrupted by {name}: {} of {} frames done ({rendered} rendered, {skipped} \
-                 already complete); to finish, run: {}",
+            let mut done = format!(
+                "{} of {} frames done ({rendered} rendered, {skipped} already complete); to \
+                 finish, run: {}",
                 rendered + skipped,
                 self.entries.len(),
                 self.resume_command
             );
             if !list.is_empty() {
-                message += &format!("; failed frames: {}", list.join(", "));
+                done += &format!("; failed frames: {}", list.join(", "));
             }
-            return Err(Error {
-                kind: crate::ErrorKind::Interrupted { signal },
-                message,
-            });
+            return Err(interrupted(signal, &done));
         }
         if !list.is_empty() {
             let others = match (rendered, skipped) {
@@ -133,7 +129,8 @@ static STOP: AtomicU8 = AtomicU8::new(0);
 /// Held while a frame file is written, so abandoning waits for the rename.
 static WRITE_LOCK: Mutex<()> = Mutex::new(());
 
-fn signal_name(signal: u8) -> &'static str {
+/// `SIGINT`, `SIGTERM` or `a signal`.
+pub fn signal_name(signal: u8) -> &'static str {
     match signal as i32 {
         signal_hook::consts::SIGINT => "SIGINT",
         signal_hook::consts::SIGTERM => "SIGTERM",
@@ -146,10 +143,26 @@ pub fn request_stop(signal: u8) {
     STOP.store(signal.max(1), Ordering::SeqCst);
 }
 
-fn stop_requested() -> Option<u8> {
+/// The signal that asked the job to stop, if one has.
+pub fn stop_requested() -> Option<u8> {
     match STOP.load(Ordering::SeqCst) {
         0 => None,
         s => Some(s),
+    }
+}
+
+/// Runs `write` (the writing of a frame file) so that a second signal, which abandons
+/// the job, waits until the file is renamed into place.
+pub fn while_writing<T>(write: impl FnOnce() -> T) -> T {
+    let _writing = WRITE_LOCK.lock().unwrap_or_else(|e| e.into_inner());
+    write()
+}
+
+/// The error of a job that `signal` stopped, saying what it did (`done`).
+pub fn interrupted(signal: u8, done: &str) -> Error {
+    Error {
+        kind: crate::ErrorKind::Interrupted { signal },
+        message: format!("interrupted by {}: {done}", signal_name(signal)),
     }
 }
 
@@ -603,10 +616,7 @@ fn render_one(
     let encoded = Encoded::new(&film, &meta, format)
         .map_err(|m| format!("{}: cannot encode: {m}", path.display()))?;
     drop(film);
-    {
-        let _writing = WRITE_LOCK.lock().unwrap_or_else(|e| e.into_inner());
-        encoded.write(&path).map_err(|e| e.message)?;
-    }
+    while_writing(|| encoded.write(&path)).map_err(|e| e.message)?;
     Ok(Rendered {
         seconds,
         samples,

@@ -12,6 +12,7 @@
 //! {"event":"job","frames":8,"todo":8,"scene_hash":"…","frames_in_flight":1,"warnings":[]}
 //! {"event":"frame_started","frame":3}
 //! {"event":"frame_finished","frame":3,"file":"out/f.0003.exr","seconds":0.21,"samples":131072,"done":4,"total":8,"progress":0.5}
+//! {"event":"preview_pass","frame":3,"file":"out/f.0003.exr","paths":16,"seconds":0.05}
 //! {"event":"frame_skipped","frame":2,"file":"out/f.0002.exr","reason":"resume"}
 //! {"event":"frame_failed","frame":5,"error":"…"}
 //! {"event":"summary","rendered":7,"skipped":0,"failed":[5],"seconds":1.9,"interrupted":null,"manifest":"out/f.manifest.json"}
@@ -194,6 +195,18 @@ impl Progress {
                 "event": "frame_finished", "frame": frame, "file": file, "seconds": seconds,
                 "samples": samples, "error_estimate": error_estimate, "done": done, "total": self.total,
                 "progress": done as f64 / self.total.max(1) as f64,
+            })),
+        }
+    }
+
+    /// A preview pass of multiple scattering written: the frame with `paths` paths per
+    /// pixel, `seconds` after the frame started.
+    pub fn pass(&self, frame: i64, file: &str, paths: u32, seconds: f64) {
+        match &self.sink {
+            Sink::Bar(bar) => bar.set_message(format!("frame {frame}: {paths} paths per pixel")),
+            _ => self.line(json!({
+                "event": "preview_pass", "frame": frame, "file": file, "paths": paths,
+                "seconds": seconds,
             })),
         }
     }

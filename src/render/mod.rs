@@ -34,6 +34,7 @@ use crate::volume::VolumeSource;
 use film::{Film, Pixel};
 use frame::FrameParams;
 use kernel::ScalarReason;
+use pathtrace::Job;
 use scatter::Scattering;
 use settings::{Compat, RenderSettings};
 use shade::Shading;
@@ -105,7 +106,7 @@ impl Renderer {
     /// rays as they are traced (no second pass over them).
     pub fn render_counted(&self, volume: &VolumeSource, frame: &FrameParams) -> (Film, u64) {
         match self.engine {
-            Engine::Native => trace::render(self, volume, frame, None),
+            Engine::Native => trace::render(self, volume, frame, Job::Frame),
             Engine::Vtk => {
                 let film = vtk::render(&self.spec, vtk_grid(volume), frame);
                 let (w, h) = (film.width, film.height);
@@ -127,12 +128,35 @@ impl Renderer {
         pixels: &[(u32, u32)],
     ) -> Vec<Pixel> {
         match self.engine {
-            Engine::Native => trace::render(self, volume, frame, Some(pixels)).0.pixels,
+            Engine::Native => {
+                trace::render(self, volume, frame, Job::Pixels(pixels))
+                    .0
+                    .pixels
+            }
             Engine::Vtk => {
                 // VTK's caster traces every ray of the frame.
                 let film = vtk::render(&self.spec, vtk_grid(volume), frame);
                 pixels.iter().map(|&(x, y)| *film.pixel(x, y)).collect()
             }
+        }
+    }
+
+    /// Multiple scattering's frame in passes of `counts` paths per pixel (ascending, the
+    /// last at most `spp`): each pass continues every pixel's paths from the one before, so
+    /// a last pass at `spp` is [`Renderer::render`]'s film bit for bit. `on_pass` gets each
+    /// pass's film and count and returns whether to go on; the film of the last pass traced
+    /// is returned. The other models and the VTK engine render the frame once, a pass that
+    /// `on_pass` does not see.
+    pub fn render_passes(
+        &self,
+        volume: &VolumeSource,
+        frame: &FrameParams,
+        counts: &[u32],
+        on_pass: &mut dyn FnMut(&Film, u32) -> bool,
+    ) -> Film {
+        match self.engine {
+            Engine::Native => trace::render(self, volume, frame, Job::Passes { counts, on_pass }).0,
+            Engine::Vtk => self.render(volume, frame),
         }
     }
 

@@ -1,4 +1,7 @@
-//! Progressive preview (`volbatch render --preview`): every 2^n-th pixel of each row and
+//! Progressive preview (`volbatch render --preview`). Multiple scattering refines over
+//! paths ([`render_sample_passes`]): the whole frame after 1, 4, 16, ... paths per pixel, each
+//! pass continuing every pixel's sums, the last at `spp` bit-identical to the full render.
+//! The other models refine over pixels: every 2^n-th pixel of each row and
 //! column first (the gaps filled from the nearest traced pixel above-left: the first image),
 //! then the lattice is halved level by level; a new lattice point is traced only where its
 //! known neighbours on the coarser lattice differ by more than `threshold` (largest RGBA
@@ -184,6 +187,42 @@ pub fn render_preview(
         traced,
     };
     (film, stats)
+}
+
+/// The path counts of multiple scattering's preview passes for `spp` paths per pixel: the
+/// powers of 4 below `spp`, then `spp`.
+pub fn sample_passes(spp: u32) -> Vec<u32> {
+    let mut counts: Vec<u32> = std::iter::successors(Some(1u32), |&n| n.checked_mul(4))
+        .take_while(|&n| n < spp)
+        .collect();
+    counts.push(spp.max(1));
+    counts
+}
+
+/// Renders a multiple-scattering `frame` in the passes of [`sample_passes`] of its `spp`
+/// (fewer paths where `target_error` is met, as in the full render): `on_pass` gets each
+/// pass's film and path count and returns whether to go on. Returns the last pass traced
+/// and its count; after the pass at `spp` the film is [`Renderer::render`]'s bit for bit.
+/// The renderer's tile counter advances by each pass's share of the paths.
+pub fn render_sample_passes(
+    renderer: &Renderer,
+    volume: &VolumeSource,
+    frame: &FrameParams,
+    spp: u32,
+    mut on_pass: impl FnMut(&Film, u32) -> bool,
+) -> (Film, u32) {
+    let counts = sample_passes(spp);
+    let tiles = super::tiles_per_frame(renderer.spec.width, renderer.spec.height);
+    let (mut counted, mut reached) = (0u64, 0u32);
+    let film = renderer.render_passes(volume, frame, &counts, &mut |film, count| {
+        let share = tiles * count as u64 / spp.max(1) as u64;
+        renderer
+            .tiles_done
+            .fetch_add(share - counted, std::sync::atomic::Ordering::Relaxed);
+        (counted, reached) = (share, count);
+        on_pass(film, count)
+    });
+    (film, reached)
 }
 
 /// Largest and mean absolute RGBA difference between two films of one size.

@@ -22,6 +22,7 @@ use crate::render::integrate::{
 };
 use crate::render::kernel::{self, ScalarReason, TableLanes};
 use crate::render::overlay::{Overlays, ScalarClip};
+use crate::render::pathtrace::Job;
 use crate::render::scatter::{
     choose_shadows, estimate_errors, Cells, Scattering, ShadowChoice, ShadowMethod,
     ShadowQuadrature, ShadowRays, ShadowTarget, TransmittanceGrid, SHADOW_SHARE,
@@ -49,16 +50,18 @@ pub fn tiles_per_frame(width: u32, height: u32) -> u64 {
     width.div_ceil(TILE) as u64 * height.div_ceil(TILE) as u64
 }
 
-/// The whole frame (`only` None) and its nominal samples, or only the listed pixels (a
-/// 1-row film of them) and 0: no caller reads a count of listed pixels.
+/// The whole frame ([`Job::Frame`]) and its nominal samples, or only the listed pixels (a
+/// 1-row film of them) and 0: no caller reads a count of listed pixels. [`Job::Passes`] is
+/// of multiple scattering; the other models render it as the whole frame, in one pass that
+/// `on_pass` does not see.
 pub(super) fn render(
     r: &Renderer,
     volume: &VolumeSource,
     frame: &FrameParams,
-    only: Option<&[(u32, u32)]>,
+    job: Job<'_>,
 ) -> (Film, u64) {
     struct Render<'a> {
-        only: Option<&'a [(u32, u32)]>,
+        job: Job<'a>,
     }
     impl WithField for Render<'_> {
         type Out = (Film, u64);
@@ -69,10 +72,10 @@ pub(super) fn render(
             r: &Renderer,
             frame: &FrameParams,
         ) -> (Film, u64) {
-            render_with(field, volume, r, frame, self.only)
+            render_with(field, volume, r, frame, self.job)
         }
     }
-    with_field(r, volume, frame, Render { only })
+    with_field(r, volume, frame, Render { job })
 }
 
 /// [`Renderer::shadow_choices`] of the native caster: how single scattering lights the
@@ -315,7 +318,7 @@ fn render_with<F: Field>(
     volume: &VolumeSource,
     r: &Renderer,
     frame: &FrameParams,
-    only: Option<&[(u32, u32)]>,
+    job: Job<'_>,
 ) -> (Film, u64) {
     let s = &r.spec.settings;
     let geometry = volume.geometry();
@@ -325,8 +328,12 @@ fn render_with<F: Field>(
         .without_unused_clip(sample_range(volume, s.interpolation));
     let classifier = classifier(field, volume, r, frame, &overlays);
     if s.model == OpticalModel::MultipleScattering {
-        return crate::render::pathtrace::render(&classifier, r, volume, frame, only);
+        return crate::render::pathtrace::render(&classifier, r, volume, frame, job);
     }
+    let only = match job {
+        Job::Pixels(list) => Some(list),
+        Job::Frame | Job::Passes { .. } => None,
+    };
     let scattering = scattering(r, volume, frame, &classifier);
     // `adaptive` shares its tolerance with the light transmittance where that has an error.
     let tolerance = match &scattering {

@@ -362,3 +362,161 @@ fn keys_that_do_not_apply_are_refused() {
         blob("multiple-scattering", "", 4).replace("step = 0.1", "step = 0.1\nblend = \"maximum\"");
     assert!(plan_error(&mip).contains("needs blend = \"composite\""));
 }
+
+/// RMSE over R, G, B, A of two films of one size.
+fn rmse(a: &Film, b: &Film) -> f64 {
+    volbatch::tools::converge::film_error(a, b).0
+}
+
+/// The preview's passes (1, 4, 16, ... paths) continue each pixel's sums, so the last is
+/// the full render bit for bit, also where `target_error` stops pixels between passes; a
+/// pass that `on_pass` declines ends the render there.
+#[test]
+fn preview_passes_end_in_the_full_render_bit_for_bit() {
+    use volbatch::render::preview::{render_sample_passes, sample_passes};
+    assert_eq!(sample_passes(64), [1, 4, 16, 64]);
+    assert_eq!(sample_passes(100), [1, 4, 16, 64, 100]);
+    assert_eq!(sample_passes(1), [1]);
+    for (spp, keys) in [(64, ""), (200, "target_error = 0.05")] {
+        let plan = plan(&blob(
+            "multiple-scattering",
+            &format!("spp = {spp}\nseed = 3\n{keys}"),
+            24,
+        ));
+        let frame = plan.frame(0);
+        let full = render(&plan, 0);
+        let renderer = plan.renderer();
+        let mut counts = Vec::new();
+        let (last, reached) = render_sample_passes(&renderer, &plan.volume, &frame, spp, |f, n| {
+            assert_eq!((f.width, f.height), (24, 24));
+            counts.push(n);
+            true
+        });
+        assert_eq!((reached, counts), (spp, sample_passes(spp)));
+        let bits = |f: &Film| -> Vec<[u32; 6]> {
+            f.pixels
+                .iter()
+                .map(|p| {
+                    let [r, g, b, a] = p.rgba.map(f32::to_bits);
+                    [r, g, b, a, p.depth.to_bits(), p.error.to_bits()]
+                })
+                .collect()
+        };
+        assert!(
+            bits(&last) == bits(&full),
+            "spp {spp} {keys}: pixels differ"
+        );
+        assert!(last.error_aov);
+        // The progress bar's counter has the frame's 2 x 2 tiles.
+        let tiles = renderer.tiles_done();
+        assert_eq!(tiles.load(std::sync::atomic::Ordering::Relaxed), 4);
+    }
+    let plan = plan(&blob("multiple-scattering", "spp = 64", 8));
+    let mut seen = Vec::new();
+    let (last, reached) = render_sample_passes(
+        &plan.renderer(),
+        &plan.volume,
+        &plan.frame(0),
+        64,
+        |f, n| {
+            seen.push(f.clone());
+            n < 4
+        },
+    );
+    assert_eq!((reached, seen.len()), (4, 2));
+    assert_eq!(last, seen[1]);
+}
+
+/// Each pass is nearer an independent 1024-path render than the one before, the first
+/// (1 path) by about sqrt(256) = 16 times more than the last (256 paths).
+#[test]
+fn preview_passes_shrink_the_noise() {
+    use volbatch::render::preview::render_sample_passes;
+    let plan = plan(&blob("multiple-scattering", "spp = 256", 16));
+    let reference = render(
+        &crate::common::plan(&blob("multiple-scattering", "spp = 1024\nseed = 99", 16)),
+        0,
+    );
+    let mut errors = Vec::new();
+    render_sample_passes(
+        &plan.renderer(),
+        &plan.volume,
+        &plan.frame(0),
+        256,
+        |f, n| {
+            errors.push((n, rmse(f, &reference)));
+            true
+        },
+    );
+    eprintln!("RMSE per pass against 1024 paths: {errors:?}");
+    for w in errors.windows(2) {
+        assert!(w[1].1 < w[0].1, "{errors:?}");
+    }
+    // 16 without the reference's own noise (1/4 of the last pass's variance): 14.3.
+    let ratio = errors[0].1 / errors[errors.len() - 1].1;
+    assert!((8.0..24.0).contains(&ratio), "{errors:?}");
+}
+
+/// `render --preview` writes its passes over the frame (the JSON events name them), the
+/// first also to `--preview-output`, and ends with the plain render's pixels.
+#[test]
+fn preview_command_writes_passes_and_ends_with_the_plain_frame() {
+    let dir = crate::common::scratch("ms-preview");
+    let scene = dir.join("s.toml");
+    std::fs::write(&scene, blob("multiple-scattering", "spp = 16", 12)).unwrap();
+    let s = scene.to_str().unwrap();
+    let path = |name: &str| dir.join(name).to_str().unwrap().to_string();
+    let (code, _, stderr) = crate::common::volbatch(&[
+        s,
+        "-o",
+        &path("plain.####.exr"),
+        "--progress",
+        "none",
+        "--no-manifest",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let (code, stdout, stderr) = crate::common::volbatch(&[
+        s,
+        "-o",
+        &path("preview.####.exr"),
+        "--preview",
+        "--preview-output",
+        &path("first.####.exr"),
+        "--progress",
+        "json",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stderr.contains("16 paths per pixel"), "{stderr}");
+    let events: Vec<serde_json::Value> = stdout
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let passes: Vec<u64> = events
+        .iter()
+        .filter(|e| e["event"] == "preview_pass")
+        .map(|e| e["paths"].as_u64().unwrap())
+        .collect();
+    assert_eq!(passes, [1, 4]);
+    assert!(
+        events.iter().any(|e| e["event"] == "frame_finished"),
+        "{stdout}"
+    );
+    let (code, hashes, _) = crate::common::volbatch(&[
+        "pixel-hash",
+        &path("plain.0000.exr"),
+        &path("preview.0000.exr"),
+    ]);
+    assert_eq!(code, 0);
+    let hashes: Vec<&str> = hashes
+        .lines()
+        .map(|l| l.split(' ').next().unwrap())
+        .collect();
+    assert_eq!(
+        hashes[0], hashes[1],
+        "the preview's last pass is not the plain frame"
+    );
+    let first = volbatch::output::read_exr(&dir.join("first.0000.exr")).unwrap();
+    let last = volbatch::output::read_exr(&dir.join("preview.0000.exr")).unwrap();
+    assert_eq!((first.width, first.height), (12, 12));
+    assert_ne!(first.channel("R"), last.channel("R"));
+}

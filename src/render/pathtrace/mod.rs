@@ -19,7 +19,7 @@ mod majorant;
 mod medium;
 mod rng;
 
-use crate::render::camera::Ray;
+use crate::render::camera::{Ray, RayGenerator};
 use crate::render::classify::Classifier;
 use crate::render::clip::{ClipPlane, Clipping};
 use crate::render::film::{Film, Pixel};
@@ -57,13 +57,30 @@ const ERROR_BATCH: u32 = 16;
 /// thin edge would otherwise show no variance at all.
 const ERROR_MIN_PATHS: u32 = 64;
 
-/// The frame's film and its extinction lookups (`only`: the listed pixels, as a 1-row film).
+/// Which pixels a render traces, and how.
+pub(super) enum Job<'a> {
+    /// The whole frame.
+    Frame,
+    /// The listed pixels, as a 1-row film.
+    Pixels(&'a [(u32, u32)]),
+    /// The whole frame in passes: after pass i every pixel has taken (up to) `counts[i]`
+    /// paths, continuing its sums from the pass before, so the last pass, at `spp`, is the
+    /// frame [`Job::Frame`] renders bit for bit. `on_pass` gets each pass's film and path
+    /// count and returns whether to go on.
+    Passes {
+        counts: &'a [u32],
+        on_pass: &'a mut dyn FnMut(&Film, u32) -> bool,
+    },
+}
+
+/// The frame's film and its extinction lookups (of the listed pixels for [`Job::Pixels`];
+/// of the last pass traced for [`Job::Passes`]).
 pub(super) fn render<F: Field>(
     classifier: &Classifier<'_, F>,
     r: &Renderer,
     volume: &VolumeSource,
     frame: &FrameParams,
-    only: Option<&[(u32, u32)]>,
+    job: Job<'_>,
 ) -> (Film, u64) {
     let scattering = r
         .spec
@@ -99,31 +116,50 @@ pub(super) fn render<F: Field>(
         width: r.spec.width,
     };
     let rays = frame.camera.rays(r.spec.width, r.spec.height);
-    let trace = |&(x, y): &(u32, u32)| tracer.pixel(x, y, rays.ray(x, y));
-    let (pixels, lookups): (Vec<Pixel>, Vec<u64>) = match only {
-        Some(list) => list.par_iter().map(trace).unzip(),
-        None => {
-            let (w, h) = (r.spec.width, r.spec.height);
+    let (w, h) = (r.spec.width, r.spec.height);
+    let film = |pixels| Film {
+        width: w,
+        height: h,
+        pixels,
+        error_aov: true,
+    };
+    match job {
+        Job::Pixels(list) => {
+            let (pixels, lookups): (Vec<Pixel>, Vec<u64>) = list
+                .par_iter()
+                .map(|&(x, y)| tracer.pixel(x, y, rays.ray(x, y)))
+                .unzip();
+            let film = Film {
+                width: list.len() as u32,
+                height: 1,
+                pixels,
+                error_aov: true,
+            };
+            (film, lookups.iter().sum())
+        }
+        Job::Frame => {
             // A row per job: paths cost very different amounts from pixel to pixel.
             let rows: Vec<Vec<(Pixel, u64)>> = (0..h)
                 .into_par_iter()
                 .with_max_len(1)
-                .map(|y| (0..w).map(|x| trace(&(x, y))).collect())
+                .map(|y| (0..w).map(|x| tracer.pixel(x, y, rays.ray(x, y))).collect())
                 .collect();
-            rows.into_iter().flatten().unzip()
+            let (pixels, lookups): (Vec<Pixel>, Vec<u64>) = rows.into_iter().flatten().unzip();
+            (film(pixels), lookups.iter().sum())
         }
-    };
-    let (width, height) = match only {
-        Some(list) => (list.len() as u32, 1),
-        None => (r.spec.width, r.spec.height),
-    };
-    let film = Film {
-        width,
-        height,
-        pixels,
-        error_aov: true,
-    };
-    (film, lookups.iter().sum())
+        Job::Passes { counts, on_pass } => {
+            let mut sums = vec![PixelPaths::default(); (w * h) as usize];
+            let mut last = film(Vec::new());
+            for &count in counts {
+                tracer.advance_rows(&mut sums, &rays, count.min(tracer.paths.spp));
+                last = film(tracer.pixels(&sums));
+                if !on_pass(&last, count) {
+                    break;
+                }
+            }
+            (last, sums.iter().map(|s| s.lookups).sum())
+        }
+    }
 }
 
 /// The frame's clipping as a medium's bounds for rays from anywhere: the camera's clipping
@@ -160,7 +196,7 @@ struct Tracer<'a, F> {
 }
 
 /// Sums of one pixel's path values (R, G, B, and A: whether the camera ray collided).
-#[derive(Default)]
+#[derive(Clone, Default)]
 struct Moments {
     n: u32,
     sum: [f64; 4],
@@ -205,47 +241,96 @@ impl Moments {
     }
 }
 
+/// One pixel's paths so far: what the next pass of a progressive render continues.
+#[derive(Clone, Default)]
+struct PixelPaths {
+    moments: Moments,
+    /// The nearest real collision of its camera rays.
+    depth: Option<f64>,
+    lookups: u64,
+    /// No more paths: `target_error` is met, or the camera ray misses the medium.
+    done: bool,
+}
+
 impl<F: Field> Tracer<'_, F> {
-    /// Pixel `(x, y)`: the mean of its paths, the largest standard error of that mean over
-    /// R, G, B and A, and the nearest real collision of its camera rays as the depth; also
-    /// the extinction lookups.
+    /// Pixel `(x, y)` with all its paths and its extinction lookups.
     fn pixel(&self, x: u32, y: u32, ray: Ray) -> (Pixel, u64) {
+        let mut sums = PixelPaths::default();
+        self.advance(&mut sums, x, y, ray, self.paths.spp);
+        (self.finish(&sums), sums.lookups)
+    }
+
+    /// Advances every pixel of the frame (`sums` in scanline order) to `count` paths, a row
+    /// per job as [`Job::Frame`] traces them.
+    fn advance_rows(&self, sums: &mut [PixelPaths], rays: &RayGenerator, count: u32) {
+        sums.par_chunks_mut(self.width as usize)
+            .with_max_len(1)
+            .enumerate()
+            .for_each(|(y, row)| {
+                for (x, s) in row.iter_mut().enumerate() {
+                    let (x, y) = (x as u32, y as u32);
+                    self.advance(s, x, y, rays.ray(x, y), count);
+                }
+            });
+    }
+
+    /// The pixels of `sums` as they stand.
+    fn pixels(&self, sums: &[PixelPaths]) -> Vec<Pixel> {
+        sums.par_iter().map(|s| self.finish(s)).collect()
+    }
+
+    /// Takes pixel `(x, y)`'s paths on from those in `sums` to `count` (fewer where
+    /// `target_error` is met), in the order one pass of all of them would take them.
+    fn advance(&self, sums: &mut PixelPaths, x: u32, y: u32, ray: Ray, count: u32) {
+        if sums.done {
+            return;
+        }
         if !self.medium.crosses(&ray) {
-            let b = self.background.as_vec3();
-            let background = Pixel {
-                rgba: [b.x, b.y, b.z, 0.0],
-                depth: f32::INFINITY,
-                error: 0.0,
-            };
-            return (background, 0);
+            sums.done = true;
+            return;
         }
         let key = y as u64 * self.width as u64 + x as u64;
-        let (mut moments, mut depth, mut lookups) = (Moments::default(), f64::INFINITY, 0);
-        for sample in 0..self.paths.spp {
+        let moments = &mut sums.moments;
+        for sample in moments.n..count {
             let mut rng = PathRng::new(self.paths.seed, self.frame, key, sample as u64);
-            let (radiance, collision) = self.path(ray, &mut rng, &mut lookups);
+            let (radiance, collision) = self.path(ray, &mut rng, &mut sums.lookups);
             if let Some(t) = collision {
-                depth = depth.min(t);
+                sums.depth = Some(sums.depth.map_or(t, |d| d.min(t)));
             }
             let alpha = if collision.is_some() { 1.0 } else { 0.0 };
             moments.add([radiance.x, radiance.y, radiance.z, alpha]);
             if let Some(target) = self.paths.target_error {
-                let due = moments.n >= ERROR_MIN_PATHS && moments.n % ERROR_BATCH == 0;
+                let due = moments.n >= ERROR_MIN_PATHS && moments.n.is_multiple_of(ERROR_BATCH);
                 if due && moments.converged(target) {
+                    sums.done = true;
                     break;
                 }
             }
+        }
+    }
+
+    /// The pixel of `sums`: the mean of its paths, the largest standard error of that mean
+    /// over R, G, B and A, and the nearest real collision of its camera rays as the depth
+    /// (the background for a pixel without paths: its camera ray misses the medium).
+    fn finish(&self, sums: &PixelPaths) -> Pixel {
+        let moments = &sums.moments;
+        if moments.n == 0 {
+            let b = self.background.as_vec3();
+            return Pixel {
+                rgba: [b.x, b.y, b.z, 0.0],
+                depth: f32::INFINITY,
+                error: 0.0,
+            };
         }
         let channel = |k: usize| (moments.mean(k).min(f32::MAX as f64)) as f32;
         let error = (0..4)
             .map(|k| moments.standard_error(k))
             .fold(0.0, f64::max);
-        let pixel = Pixel {
+        Pixel {
             rgba: [channel(0), channel(1), channel(2), channel(3)],
-            depth: depth as f32,
+            depth: sums.depth.unwrap_or(f64::INFINITY) as f32,
             error: error.min(f32::MAX as f64) as f32,
-        };
-        (pixel, lookups)
+        }
     }
 
     /// One path from the camera ray: its radiance and the distance of its first collision
