@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Plots the CSV that `volbatch converge` writes: RMSE against time, log-log, one line per
-integrator, VTK's points (integrator `vtk`) as black crosses, decades labelled on both axes
-and a legend to the right of the plot (docs/accuracy.md).
+integrator (`multiple-scattering` for that model's ladder of paths per pixel), VTK's points
+(integrator `vtk`) as black crosses, decades labelled on both axes and a legend to the
+right of the plot (docs/accuracy.md).
 
 Usage:  "$(scripts/setup)/bin/python" scripts/plot_converge.py CSV PNG
 
@@ -26,6 +27,7 @@ COLORS = {
     "preintegrated": "#2ca02c",
     "adaptive": "#ff7f0e",
     "reference": "#9467bd",
+    "multiple-scattering": "#8c564b",
     "vtk": "#000000",
 }
 REQUIRED = ("integrator", "seconds", "rmse")

@@ -35,8 +35,9 @@ pub enum Command {
     /// the threshold; exit 0 ok, 1 warn, 2 fail, 3 size mismatch, 4 file error (as OIIO idiff).
     Diff(DiffArgs),
     /// Error against run time per integrator: a ladder of steps, timed, against the
-    /// reference integrator; prints a table and writes converge.csv (plotted by
-    /// scripts/plot_converge.py CSV PNG).
+    /// reference integrator (multiple scattering: a ladder of paths per pixel against many
+    /// more); prints a table and writes converge.csv (plotted by scripts/plot_converge.py
+    /// CSV PNG).
     Converge(ConvergeArgs),
     /// Write EXR frames as one sRGB PNG, in a grid (for looking at frames and figures).
     Png {
@@ -232,6 +233,14 @@ pub struct ConvergeArgs {
     /// Also render each step with VTK (scripts/vtk_render.py), when it can.
     #[arg(long)]
     pub vtk: bool,
+    /// Multiple scattering: the ladder of paths per pixel, comma-separated (instead of the
+    /// steps and integrators).
+    #[arg(long, value_delimiter = ',', default_value = "4,16,64,256,1024")]
+    pub spp: Vec<u32>,
+    /// Multiple scattering: paths per pixel of the reference (default 16 times the most of
+    /// --spp), rendered with the scene's seed + 1.
+    #[arg(long)]
+    pub reference_spp: Option<u32>,
 }
 
 /// `volbatch diff A.exr B.exr ...` (see [`crate::tools::diff`] for the metrics and the decision).
@@ -478,6 +487,8 @@ fn converge(args: ConvergeArgs) -> Result<()> {
     opts.adaptive_step = args.adaptive_step;
     opts.runs = args.runs;
     opts.vtk = args.vtk;
+    opts.spp = args.spp;
+    opts.reference_spp = args.reference_spp;
     opts.integrators = args
         .integrators
         .iter()

@@ -9,6 +9,11 @@
 //! Etiene, Kirby, Silva 2014) next to the expected one. Writes `converge.csv` to the output
 //! directory and prints the table; `scripts/plot_converge.py` plots the CSV (log-log error
 //! against time, one line per integrator). See docs/accuracy.md.
+//!
+//! For `model = "multiple-scattering"` the ladder is of paths per pixel instead ([`run`]
+//! with [`ConvergeOptions::spp`]): RMSE against the same scene at many more paths with
+//! another seed, the slope of log RMSE against log paths (expected -0.5), and the coverage
+//! of the standard-error channel `E` at one and two standard errors ([`error_coverage`]).
 
 use crate::error::{Error, Result};
 use crate::plan::Plan;
@@ -37,6 +42,11 @@ pub struct ConvergeOptions {
     pub integrators: Vec<Integrator>,
     /// Also time and measure VTK (scripts/vtk_render.py) at each step of the ladder.
     pub vtk: bool,
+    /// Multiple scattering: the ladder of paths per pixel.
+    pub spp: Vec<u32>,
+    /// Multiple scattering: paths per pixel of the reference (default 16 times the most of
+    /// the ladder).
+    pub reference_spp: Option<u32>,
 }
 
 impl ConvergeOptions {
@@ -56,6 +66,8 @@ impl ConvergeOptions {
                 Integrator::Adaptive,
             ],
             vtk: false,
+            spp: vec![4, 16, 64, 256, 1024],
+            reference_spp: None,
         }
     }
 }
@@ -74,8 +86,12 @@ pub struct Point {
     /// `adaptive`: RMS of the per-pixel error estimate (the `E` channel).
     pub estimate_rms: Option<f64>,
     /// `adaptive`: the share of the pixels whose true error is within the estimate
-    /// ([`coverage`]).
+    /// ([`coverage`]); multiple scattering: within one standard error ([`error_coverage`]).
     pub coverage: Option<f64>,
+    /// Multiple scattering: paths per pixel.
+    pub spp: Option<u32>,
+    /// Multiple scattering: the share within two standard errors ([`error_coverage`]).
+    pub coverage_2se: Option<f64>,
 }
 
 /// The convergence order an integrator is expected to show on a smooth field.
@@ -84,6 +100,7 @@ pub fn expected_order(name: &str) -> &'static str {
         "riemann" | "vtk" => "1",
         "exact" | "preintegrated" | "reference" => "2",
         "adaptive" => "1 (in tol)",
+        "multiple-scattering" => "-0.5 (in paths)",
         _ => "?",
     }
 }
@@ -102,6 +119,8 @@ pub struct Report {
     pub adaptive_vs_exact: Vec<(f64, Option<(f64, bool)>)>,
     /// Where the CSV was written.
     pub csv: PathBuf,
+    /// Multiple scattering: the reference's paths per pixel and the RMS of its `E`.
+    pub reference_paths: Option<(u32, f64)>,
 }
 
 fn median_time(runs: usize, mut f: impl FnMut() -> Film) -> (f64, Film) {
@@ -138,6 +157,35 @@ pub fn coverage(film: &Film, reference: &Film) -> Option<f64> {
         covered += (err <= e as f64 + ROUNDING) as usize;
     }
     (n > 0).then(|| covered as f64 / n as f64)
+}
+
+/// The shares of the pixels the medium reaches (an `E` above 0 in either film, or the
+/// reference's alpha above 0) whose error (largest over R, G, B, A) against `reference` is
+/// within one and within two combined standard errors `sqrt(E^2 + E_ref^2)` (the reference
+/// is noisy too): about 68% and 95% for Gaussian errors, less where the largest error over
+/// the channels is not the channel of the largest `E`. None without such pixels.
+pub fn error_coverage(film: &Film, reference: &Film) -> Option<(f64, f64)> {
+    let (mut one, mut two, mut n) = (0usize, 0usize, 0usize);
+    for (p, q) in film.pixels.iter().zip(&reference.pixels) {
+        if !(q.rgba[3] > 0.0 || p.error > 0.0 || q.error > 0.0) {
+            continue;
+        }
+        let err = (0..4)
+            .map(|k| (p.rgba[k] as f64 - q.rgba[k] as f64).abs())
+            .fold(0.0, f64::max);
+        let se = (p.error as f64).hypot(q.error as f64);
+        n += 1;
+        one += (err <= se + ROUNDING) as usize;
+        two += (err <= 2.0 * se + ROUNDING) as usize;
+    }
+    (n > 0).then(|| (one as f64 / n as f64, two as f64 / n as f64))
+}
+
+/// The RMS of a film's error channel (None without one).
+fn estimate_rms(film: &Film) -> Option<f64> {
+    film.error().map(|e| {
+        (e.iter().map(|v| (*v as f64).powi(2)).sum::<f64>() / e.len().max(1) as f64).sqrt()
+    })
 }
 
 /// RMSE and max abs difference over R, G, B, A.
@@ -220,7 +268,6 @@ pub fn run(opts: &ConvergeOptions) -> Result<Report> {
     let scene = Scene::load(&opts.scene)?;
     let base = Plan::new(&scene)?;
     let frame = opts.frame.unwrap_or(base.frames[0]);
-    let voxel = base.volume.geometry().min_spacing();
     let name = opts
         .scene
         .file_stem()
@@ -231,6 +278,29 @@ pub fn run(opts: &ConvergeOptions) -> Result<Report> {
         .unwrap_or_else(|| PathBuf::from("out/converge").join(&name));
     std::fs::create_dir_all(&out_dir)
         .map_err(|e| Error::output(&out_dir, format!("cannot create: {e}")))?;
+    let csv = out_dir.join("converge.csv");
+    let report = if base.render.settings.model == OpticalModel::MultipleScattering {
+        run_paths(opts, &base, frame, name, csv)?
+    } else {
+        run_steps(opts, &scene, &base, frame, name, csv)?
+    };
+    let text = to_csv(&report);
+    crate::output::write_atomically(&report.csv, |tmp| {
+        std::fs::write(tmp, text).map_err(|e| e.to_string())
+    })?;
+    Ok(report)
+}
+
+/// The integrators over the ladder of steps, against `reference`.
+fn run_steps(
+    opts: &ConvergeOptions,
+    scene: &Scene,
+    base: &Plan,
+    frame: i64,
+    name: String,
+    csv: PathBuf,
+) -> Result<Report> {
+    let voxel = base.volume.geometry().min_spacing();
     let render = |integrator: Integrator, step_voxels: f64, tolerance: f64| {
         let mut plan = base.clone();
         plan.render.settings.integrator = integrator;
@@ -244,7 +314,7 @@ pub fn run(opts: &ConvergeOptions) -> Result<Report> {
     let finest = opts.steps.iter().copied().fold(f64::INFINITY, f64::min);
     let (reference_seconds, reference) = median_time(
         1,
-        render(Integrator::Reference, reference_step(&base, finest), 1e-3),
+        render(Integrator::Reference, reference_step(base, finest), 1e-3),
     );
     let mut points = Vec::new();
     for &integrator in &opts.integrators {
@@ -262,10 +332,6 @@ pub fn run(opts: &ConvergeOptions) -> Result<Report> {
                 render(integrator, step, tolerance.unwrap_or(1e-3)),
             );
             let (rmse, max) = film_error(&film, &reference);
-            let estimate_rms = film.error().map(|e| {
-                (e.iter().map(|v| (*v as f64).powi(2)).sum::<f64>() / e.len().max(1) as f64).sqrt()
-            });
-            let coverage = coverage(&film, &reference);
             points.push(Point {
                 integrator: integrator.name().into(),
                 step_voxels: step,
@@ -273,13 +339,15 @@ pub fn run(opts: &ConvergeOptions) -> Result<Report> {
                 seconds,
                 rmse,
                 max,
-                estimate_rms,
-                coverage,
+                estimate_rms: estimate_rms(&film),
+                coverage: coverage(&film, &reference),
+                spp: None,
+                coverage_2se: None,
             });
         }
     }
     if opts.vtk {
-        points.extend(vtk_points(opts, &scene, frame, &reference)?);
+        points.extend(vtk_points(opts, scene, frame, &reference)?);
     }
     let mut orders = Vec::new();
     let mut names: Vec<String> = Vec::new();
@@ -306,19 +374,84 @@ pub fn run(opts: &ConvergeOptions) -> Result<Report> {
             )
         })
         .collect();
-    let report = Report {
+    Ok(Report {
         scene: name,
         reference_seconds,
         points,
         orders,
         adaptive_vs_exact,
-        csv: out_dir.join("converge.csv"),
+        csv,
+        reference_paths: None,
+    })
+}
+
+/// Multiple scattering over the ladder of paths per pixel (without `target_error`, so every
+/// pixel takes them all), against the reference at `reference_spp` with the seed after the
+/// scene's: its noise is independent of the ladder's, and at 16 times the ladder's most
+/// paths its mean-square error is 1/16 of the last point's (the RMSE of that point reads
+/// at most 3% high; the table prints the reference's RMS `E`).
+fn run_paths(
+    opts: &ConvergeOptions,
+    base: &Plan,
+    frame: i64,
+    name: String,
+    csv: PathBuf,
+) -> Result<Report> {
+    let most = opts.spp.iter().copied().max().unwrap_or(1);
+    let reference_spp = opts.reference_spp.unwrap_or(most.saturating_mul(16));
+    if opts.spp.is_empty() || opts.spp.contains(&0) || reference_spp == 0 {
+        return Err(Error::usage(
+            "--spp and --reference-spp: give positive paths per pixel, e.g. --spp 4,16,64",
+        ));
+    }
+    let render = |spp: u32, seed_offset: u64| {
+        let mut plan = base.clone();
+        if let Some(paths) = plan
+            .render
+            .scattering
+            .as_mut()
+            .and_then(|s| s.paths.as_mut())
+        {
+            paths.spp = spp;
+            paths.seed = paths.seed.wrapping_add(seed_offset);
+            paths.target_error = None;
+        }
+        let params = plan.frame(frame);
+        let renderer = plan.renderer();
+        move || renderer.render(&plan.volume, &params)
     };
-    let csv = to_csv(&report);
-    crate::output::write_atomically(&report.csv, |tmp| {
-        std::fs::write(tmp, csv).map_err(|e| e.to_string())
-    })?;
-    Ok(report)
+    let (reference_seconds, reference) = median_time(1, render(reference_spp, 1));
+    let mut points = Vec::new();
+    for &spp in &opts.spp {
+        let (seconds, film) = median_time(opts.runs, render(spp, 0));
+        let (rmse, max) = film_error(&film, &reference);
+        let within = error_coverage(&film, &reference);
+        points.push(Point {
+            integrator: "multiple-scattering".into(),
+            step_voxels: 0.0,
+            tolerance: None,
+            seconds,
+            rmse,
+            max,
+            estimate_rms: estimate_rms(&film),
+            coverage: within.map(|c| c.0),
+            spp: Some(spp),
+            coverage_2se: within.map(|c| c.1),
+        });
+    }
+    let xy: Vec<(f64, f64)> = points
+        .iter()
+        .map(|p| (p.spp.unwrap_or(0) as f64, p.rmse))
+        .collect();
+    Ok(Report {
+        scene: name,
+        reference_seconds,
+        orders: vec![("multiple-scattering".into(), loglog_slope(&xy))],
+        points,
+        adaptive_vs_exact: Vec::new(),
+        csv,
+        reference_paths: Some((reference_spp, estimate_rms(&reference).unwrap_or(0.0))),
+    })
 }
 
 /// The Python of `scripts/setup`'s venv (which has VTK), run from the repository root; None
@@ -399,6 +532,8 @@ fn vtk_points(
             max,
             estimate_rms: None,
             coverage: None,
+            spp: None,
+            coverage_2se: None,
         });
     }
     Ok(out)
@@ -427,12 +562,12 @@ fn film_from_exr(img: &crate::output::ExrImage) -> Film {
 
 pub fn to_csv(r: &Report) -> String {
     let mut s = String::from(
-        "scene,integrator,step_voxels,tolerance,seconds,rmse,max,estimate_rms,coverage\n",
+        "scene,integrator,step_voxels,tolerance,seconds,rmse,max,estimate_rms,coverage,spp,coverage_2se\n",
     );
     for p in &r.points {
         let _ = writeln!(
             s,
-            "{},{},{},{},{:.6},{:.6e},{:.6e},{},{}",
+            "{},{},{},{},{:.6},{:.6e},{:.6e},{},{},{},{}",
             r.scene,
             p.integrator,
             p.step_voxels,
@@ -441,7 +576,9 @@ pub fn to_csv(r: &Report) -> String {
             p.rmse,
             p.max,
             p.estimate_rms.map_or(String::new(), |e| format!("{e:.6e}")),
-            p.coverage.map_or(String::new(), |c| format!("{c:.4}"))
+            p.coverage.map_or(String::new(), |c| format!("{c:.4}")),
+            p.spp.map_or(String::new(), |n| n.to_string()),
+            p.coverage_2se.map_or(String::new(), |c| format!("{c:.4}"))
         );
     }
     s
@@ -449,6 +586,9 @@ pub fn to_csv(r: &Report) -> String {
 
 /// The printed table (Markdown).
 pub fn to_table(r: &Report) -> String {
+    if let Some(reference) = r.reference_paths {
+        return paths_table(r, reference);
+    }
     let mut s = format!(
         "scene `{}`: reference {:.2} s\n\n",
         r.scene, r.reference_seconds
@@ -487,6 +627,36 @@ pub fn to_table(r: &Report) -> String {
                 }
             );
         }
+    }
+    s
+}
+
+/// [`to_table`] of a multiple-scattering ladder.
+fn paths_table(r: &Report, (reference_spp, reference_e): (u32, f64)) -> String {
+    let mut s = format!(
+        "scene `{}`: reference {reference_spp} paths per pixel (another seed), {:.2} s, RMS standard error {reference_e:.3e}\n\n",
+        r.scene, r.reference_seconds
+    );
+    s.push_str("| paths per pixel | time (s) | RMSE | max | RMS standard error | within 1 se | within 2 se |\n|---|---|---|---|---|---|---|\n");
+    let share = |c: Option<f64>| c.map_or("".into(), |c| format!("{:.1}%", 100.0 * c));
+    for p in &r.points {
+        let _ = writeln!(
+            s,
+            "| {} | {:.4} | {:.3e} | {:.3e} | {} | {} | {} |",
+            p.spp.unwrap_or(0),
+            p.seconds,
+            p.rmse,
+            p.max,
+            p.estimate_rms.map_or("".into(), |e| format!("{e:.3e}")),
+            share(p.coverage),
+            share(p.coverage_2se)
+        );
+    }
+    for (n, o) in &r.orders {
+        let _ = writeln!(
+            s,
+            "\nslope of log RMSE against log paths: {o:.3} ({n}, expected -0.5)"
+        );
     }
     s
 }
@@ -535,6 +705,47 @@ mod tests {
         assert_eq!(coverage(&reference, &reference), None);
     }
 
+    /// Errors are compared with both films' standard errors combined; pixels without an
+    /// error in either film and without the reference's alpha do not count.
+    #[test]
+    fn error_coverage_combines_both_standard_errors() {
+        use crate::render::film::Pixel;
+        let film = |px: &[(f32, f32, f32)]| Film {
+            width: px.len() as u32,
+            height: 1,
+            pixels: px
+                .iter()
+                .map(|&(v, a, error)| Pixel {
+                    rgba: [v, v, v, a],
+                    depth: f32::INFINITY,
+                    error,
+                })
+                .collect(),
+            error_aov: true,
+        };
+        // Combined standard errors 0.05, 0.05, 0.05 (hypot of 0.03 and 0.04), 0.
+        let reference = film(&[
+            (0.5, 1.0, 0.03),
+            (0.5, 1.0, 0.03),
+            (0.5, 1.0, 0.03),
+            (0.2, 0.0, 0.0),
+        ]);
+        let ours = film(&[
+            (0.54, 1.0, 0.04),
+            (0.58, 1.0, 0.04),
+            (0.62, 1.0, 0.04),
+            (0.2, 0.0, 0.0),
+        ]);
+        assert_eq!(
+            error_coverage(&ours, &reference),
+            Some((1.0 / 3.0, 2.0 / 3.0))
+        );
+        assert_eq!(
+            error_coverage(&film(&[(0.2, 0.0, 0.0)]), &film(&[(0.2, 0.0, 0.0)])),
+            None
+        );
+    }
+
     #[test]
     fn slope_of_a_power_law() {
         let xy: Vec<(f64, f64)> = [1.0, 2.0, 4.0, 8.0]
@@ -556,6 +767,8 @@ mod tests {
             max: r,
             estimate_rms: None,
             coverage: None,
+            spp: None,
+            coverage_2se: None,
         };
         let pts = vec![p(1.0, 1e-2), p(4.0, 1e-4)];
         let (t, beyond) = exact_time_at(&pts, 1e-3).unwrap();

@@ -520,3 +520,37 @@ fn preview_command_writes_passes_and_ends_with_the_plain_frame() {
     assert_eq!((first.width, first.height), (12, 12));
     assert_ne!(first.channel("R"), last.channel("R"));
 }
+
+/// `converge` of the blob over paths per pixel: RMSE against a render at 16 times the most
+/// paths (another seed) falls as paths^-0.5, and the channel `E` covers the error as a
+/// standard error should.
+#[test]
+fn converge_shows_the_square_root_law_and_the_coverage_of_e() {
+    use volbatch::tools::converge::{self, ConvergeOptions};
+    let dir = crate::common::scratch("ms-converge");
+    let scene = dir.join("blob.toml");
+    std::fs::write(&scene, blob("multiple-scattering", "spp = 16", 32)).unwrap();
+    let mut opts = ConvergeOptions::new(scene);
+    opts.out_dir = Some(dir.clone());
+    opts.spp = vec![4, 16, 64, 256];
+    opts.runs = 1;
+    let report = converge::run(&opts).unwrap();
+    eprintln!("{}", converge::to_table(&report));
+    assert_eq!(report.reference_paths.map(|r| r.0), Some(4096));
+    // Measured: slope -0.500; within 1 se 47%, 59%, 65%, 66% and within 2 se 61%, 82%,
+    // 92%, 94% at 4, 16, 64, 256 paths (a few paths estimate their spread poorly, so only
+    // 64 paths and more are held to the bounds). Over the 500 to 1000 pixels the blob
+    // covers, the binomial spread of a share is at most 0.02 (1 se) and 0.012 (2 se): the
+    // bounds are 5 to 10 of it wide, for changes of the path tracer that move the noise but
+    // not the law. The reference's noise moves the slope by less than 0.01.
+    let slope = report.orders[0].1;
+    assert!((-0.65..=-0.35).contains(&slope), "slope {slope}");
+    for p in report.points.iter().filter(|p| p.spp >= Some(64)) {
+        let (one, two) = (p.coverage.unwrap(), p.coverage_2se.unwrap());
+        assert!((0.55..=0.80).contains(&one), "{p:?}");
+        assert!((0.88..=0.99).contains(&two), "{p:?}");
+    }
+    let csv = std::fs::read_to_string(dir.join("converge.csv")).unwrap();
+    assert!(csv.starts_with("scene,integrator,step_voxels,tolerance,seconds,rmse,max,estimate_rms,coverage,spp,coverage_2se\n"));
+    assert_eq!(csv.lines().count(), 5);
+}
