@@ -866,20 +866,20 @@ fn preview(plan: &Plan, frames: &[i64], args: &RenderArgs, pool: &rayon::ThreadP
             Some(spp) => {
                 let (film, reached) = pool.install(|| {
                     render_sample_passes(&renderer, &volume, &params, spp, |pass, paths| {
-                        if paths == spp {
-                            return true;
-                        }
                         let seconds = frame_start.elapsed().as_secs_f64();
-                        written = while_writing(|| write_frame(&path, pass, &meta(seconds)));
                         if paths == 1 {
                             first_seconds = seconds;
+                            if let Some(pattern) = &small {
+                                written = while_writing(|| {
+                                    write_frame(&pattern.path(f), pass, &meta(seconds))
+                                });
+                            }
                         }
-                        if let (Ok(()), Some(pattern), 1) = (&written, &small, paths) {
-                            written = while_writing(|| {
-                                write_frame(&pattern.path(f), pass, &meta(seconds))
-                            });
+                        // The last pass is the frame, written below.
+                        if paths < spp && written.is_ok() {
+                            written = while_writing(|| write_frame(&path, pass, &meta(seconds)));
+                            progress.pass(f, &file, paths, seconds);
                         }
-                        progress.pass(f, &file, paths, seconds);
                         written.is_ok() && stop_requested().is_none()
                     })
                 });
