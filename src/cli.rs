@@ -863,6 +863,11 @@ fn preview(plan: &Plan, frames: &[i64], args: &RenderArgs, pool: &rayon::ThreadP
         let path = plan.output.path(f);
         let file = path.display().to_string();
         let meta = |seconds: f64| plan.frame_meta(f, params.step, seconds);
+        // What a preview writes before its last pass: `--resume` renders it again.
+        let partial = |seconds: f64| crate::output::FrameMeta {
+            partial: true,
+            ..meta(seconds)
+        };
         progress.started(f);
         let frame_start = std::time::Instant::now();
         let mut written = Ok(());
@@ -876,13 +881,13 @@ fn preview(plan: &Plan, frames: &[i64], args: &RenderArgs, pool: &rayon::ThreadP
                             first_seconds = seconds;
                             if let Some(pattern) = &small {
                                 written = while_writing(|| {
-                                    write_frame(&pattern.path(f), pass, &meta(seconds))
+                                    write_frame(&pattern.path(f), pass, &partial(seconds))
                                 });
                             }
                         }
                         // The last pass is the frame, written below.
                         if paths < spp && written.is_ok() {
-                            written = while_writing(|| write_frame(&path, pass, &meta(seconds)));
+                            written = while_writing(|| write_frame(&path, pass, &partial(seconds)));
                             progress.pass(f, &file, paths, seconds);
                         }
                         written.is_ok() && stop_requested().is_none()
@@ -907,11 +912,11 @@ fn preview(plan: &Plan, frames: &[i64], args: &RenderArgs, pool: &rayon::ThreadP
             None => {
                 let (film, stats) = pool.install(|| {
                     render_preview(&renderer, &volume, &params, opts, |first| {
-                        written = while_writing(|| write_frame(&path, first, &meta(0.0)));
+                        written = while_writing(|| write_frame(&path, first, &partial(0.0)));
                         if let (Ok(()), Some(pattern)) = (&written, &small) {
                             let lattice = lattice(first, opts.level);
                             written = while_writing(|| {
-                                write_frame(&pattern.path(f), &lattice, &meta(0.0))
+                                write_frame(&pattern.path(f), &lattice, &partial(0.0))
                             });
                         }
                     })

@@ -4,7 +4,9 @@
 //! frame, and the removal of temporary files a killed run left.
 
 use crate::error::{Error, Result};
-use crate::output::{read_exr, FrameFormat, OutputPattern, ATTR_FRAME, ATTR_SCENE_HASH};
+use crate::output::{
+    read_exr, FrameFormat, OutputPattern, ATTR_FRAME, ATTR_PARTIAL, ATTR_SCENE_HASH,
+};
 use std::path::{Path, PathBuf};
 
 /// How a job's frames are split between farm tasks.
@@ -88,7 +90,8 @@ pub fn parse_split_index(
 }
 
 /// True when `path` is a finished frame of this job: it exists, reads as an EXR of the
-/// right size, and its header has the scene hash and frame number given.
+/// right size, its header has the scene hash and frame number given, and it is not a
+/// preview's pass before the last ([`ATTR_PARTIAL`]).
 /// A `.png` frame's text chunks hold the same attributes.
 pub fn frame_is_complete(path: &Path, scene_hash: &str, frame: i64, size: (u32, u32)) -> bool {
     if !path.is_file() {
@@ -103,6 +106,7 @@ pub fn frame_is_complete(path: &Path, scene_hash: &str, frame: i64, size: (u32, 
             attributes.get(ATTR_SCENE_HASH).map(String::as_str) == Some(scene_hash)
                 && attributes.get(ATTR_FRAME) == Some(&(frame as f64).to_string())
                 && (width, height) == (size.0 as usize, size.1 as usize)
+                && !attributes.contains_key(ATTR_PARTIAL)
         }
         Err(_) => false,
     }

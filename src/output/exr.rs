@@ -24,6 +24,9 @@ pub struct FrameMeta {
     pub compression: Compression,
     /// `[render] transparent`: a PNG frame gets an alpha channel (EXR always has one).
     pub transparent: bool,
+    /// A preview's pass before the last: the header says so ([`ATTR_PARTIAL`]), and
+    /// `--resume` renders the frame again.
+    pub partial: bool,
 }
 
 /// Header attribute names (prefixed so they do not collide with other tools').
@@ -33,6 +36,9 @@ pub const ATTR_FRAME: &str = "volbatch/frame";
 pub const ATTR_SECONDS: &str = "volbatch/renderSeconds";
 pub const ATTR_STEP: &str = "volbatch/step";
 pub const ATTR_INTEGRATOR: &str = "volbatch/integrator";
+/// Present (as [`PARTIAL`]) only in a preview's image before its last pass.
+pub const ATTR_PARTIAL: &str = "volbatch/partial";
+pub const PARTIAL: &str = "preview pass";
 /// The channel of the per-pixel error estimate (`integrator = "adaptive"`; the standard
 /// error of multiple scattering's Monte Carlo mean).
 pub const ERROR_CHANNEL: &str = "E";
@@ -316,6 +322,9 @@ fn frame_layer(film: &Film, meta: &FrameMeta) -> Layer<AnyChannels<FlatSamples>>
     );
     other.insert(Text::from(ATTR_STEP), AttributeValue::F64(meta.step));
     other.insert(Text::from(ATTR_INTEGRATOR), text(&meta.integrator));
+    if meta.partial {
+        other.insert(Text::from(ATTR_PARTIAL), text(PARTIAL));
+    }
     use crate::output::Compression as C;
     let encoding = Encoding {
         compression: match meta.compression {
@@ -447,6 +456,7 @@ mod tests {
             integrator: "exact".into(),
             compression: Default::default(),
             transparent: false,
+            partial: false,
         };
         write_exr(&path, &film, &meta).unwrap();
         let img = read_exr(&path).unwrap();
@@ -515,6 +525,7 @@ mod tests {
             integrator: "exact".into(),
             compression,
             transparent: false,
+            partial: false,
         }
     }
 

@@ -7,8 +7,8 @@
 
 use crate::error::{Error, Result};
 use crate::output::{
-    write_atomically, FrameMeta, ATTR_FRAME, ATTR_INTEGRATOR, ATTR_SCENE_HASH, ATTR_SECONDS,
-    ATTR_SOFTWARE, ATTR_STEP,
+    write_atomically, FrameMeta, ATTR_FRAME, ATTR_INTEGRATOR, ATTR_PARTIAL, ATTR_SCENE_HASH,
+    ATTR_SECONDS, ATTR_SOFTWARE, ATTR_STEP, PARTIAL,
 };
 use crate::render::film::Film;
 use std::collections::BTreeMap;
@@ -50,6 +50,11 @@ pub fn encode_frame(film: &Film, meta: &FrameMeta) -> std::result::Result<Vec<u8
         (ATTR_STEP, meta.step.to_string()),
         (ATTR_INTEGRATOR, meta.integrator.clone()),
     ];
+    let partial = [(ATTR_PARTIAL, PARTIAL.to_string())];
+    let text: Vec<(&str, String)> = match meta.partial {
+        true => text.into_iter().chain(partial).collect(),
+        false => text.into_iter().collect(),
+    };
     encode(film.width, film.height, channels == 4, &data, &text)
 }
 
@@ -151,6 +156,7 @@ mod tests {
             integrator: "exact".into(),
             compression: Default::default(),
             transparent: true,
+            partial: false,
         };
         let dir = std::env::temp_dir().join(format!("volbatch-png-{}", std::process::id()));
         let path = dir.join("f.png");

@@ -168,6 +168,7 @@ impl Plan {
             integrator: self.render.settings.integrator.name().to_string(),
             compression: self.compression,
             transparent: self.transparent,
+            partial: false,
         }
     }
 

@@ -81,3 +81,37 @@ fn adaptive_preview_traces_fewer_pixels_and_stays_close() {
     let (_, mean) = film_difference(&film, &full);
     assert!(mean < 0.05, "mean error {mean}");
 }
+
+/// A frame a preview wrote before its last pass says so in its header, so `--resume`
+/// renders it again, while the finished frame (EXR or PNG) counts as complete.
+#[test]
+fn resume_renders_a_frame_left_at_a_preview_pass_again() {
+    use volbatch::job::farm::frame_is_complete;
+    use volbatch::output::{write_frame, FrameMeta};
+    let plan = plan(16, 12);
+    let film = plan.renderer().render(&plan.volume, &plan.frame(0));
+    let dir = crate::common::scratch("resume-partial");
+    for name in ["f.exr", "f.png"] {
+        let path = dir.join(name);
+        let meta = plan.frame_meta(0, 0.5, 0.1);
+        let size = (16, 12);
+        write_frame(
+            &path,
+            &film,
+            &FrameMeta {
+                partial: true,
+                ..meta.clone()
+            },
+        )
+        .unwrap();
+        assert!(
+            !frame_is_complete(&path, &plan.scene_hash, 0, size),
+            "{name}: a pass"
+        );
+        write_frame(&path, &film, &meta).unwrap();
+        assert!(
+            frame_is_complete(&path, &plan.scene_hash, 0, size),
+            "{name}: finished"
+        );
+    }
+}
