@@ -230,24 +230,13 @@ def render(scene_path, spp, seeds, threads, variant, keep=None):
 
 
 def write_exr(path, mean, se, attrs):
-    import OpenEXR
     h, w, _ = mean.shape
     channels = {c: np.ascontiguousarray(mean[:, :, i], dtype=np.float32)
                 for i, c in enumerate("RGB")}
     channels["A"] = np.ones((h, w), dtype=np.float32)
     for i, c in enumerate("RGB"):
         channels[f"se.{c}"] = np.ascontiguousarray(se[:, :, i], dtype=np.float32)
-    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
-    header.update(attrs)
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    tmp = f"{path}.tmp-{os.getpid()}.exr"
-    try:
-        with OpenEXR.File(header, channels) as f:
-            f.write(tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+    vtk_render.write_channels(path, channels, attrs)
 
 
 def main(argv):

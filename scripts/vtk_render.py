@@ -466,9 +466,14 @@ def read_raycast_image(mapper, size):
 
 
 def write_exr(path, rgba_top_down, attrs):
-    import OpenEXR
-    h, w, _ = rgba_top_down.shape
     channels = {c: np.ascontiguousarray(rgba_top_down[:, :, i]) for i, c in enumerate("RGBA")}
+    write_channels(path, channels, attrs)
+
+
+def write_channels(path, channels, attrs):
+    """A float EXR of the named channels (2D arrays, row 0 = top) with the header attributes
+    `attrs`, written to a temporary name and renamed."""
+    import OpenEXR
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
     header.update(attrs)
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)

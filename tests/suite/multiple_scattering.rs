@@ -54,7 +54,7 @@ g = 0.4
 
 /// Per pixel and channel (R, G, B, A), the mean of `films` and the squared standard error
 /// of that mean, from the spread between the films (independent seeds).
-fn mean_and_variance(films: &[Film]) -> Vec<[(f64, f64); 4]> {
+pub fn mean_and_variance(films: &[Film]) -> Vec<[(f64, f64); 4]> {
     let k = films.len() as f64;
     (0..films[0].pixels.len())
         .map(|i| {

@@ -4,6 +4,7 @@
 //! and full multiple scattering adds light, finite and non-negative everywhere.
 
 use crate::common::{plan, render, repo, skip_or_fail};
+use crate::multiple_scattering::mean_and_variance;
 use volbatch::render::film::Film;
 
 /// `source` seen from `position` towards `focal_point` (z up), 24x24, with a directional
@@ -41,21 +42,6 @@ g = 0.3
     )
 }
 
-/// Per pixel and channel: the mean of the films and the variance of that mean.
-fn spread(films: &[Film]) -> Vec<[(f64, f64); 3]> {
-    let k = films.len() as f64;
-    (0..films[0].pixels.len())
-        .map(|i| {
-            std::array::from_fn(|c| {
-                let v: Vec<f64> = films.iter().map(|f| f.pixels[i].rgba[c] as f64).collect();
-                let mean = v.iter().sum::<f64>() / k;
-                let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (k - 1.0);
-                (mean, var / k)
-            })
-        })
-        .collect()
-}
-
 /// One bounce (16 seeds of 16 paths) against single scattering with shadow rays, and all
 /// bounces against one; returns the mean z^2 of one bounce.
 fn check(name: &str, source: &str, camera: &str, transfer: &str) -> f64 {
@@ -70,10 +56,10 @@ fn check(name: &str, source: &str, camera: &str, transfer: &str) -> f64 {
             render(&plan(&text("multiple-scattering", &keys)), 0)
         })
         .collect();
-    let stats = spread(&one);
+    let stats = mean_and_variance(&one);
     let (mut chi, mut n, mut lit) = (0.0, 0, 0);
     for (i, px) in stats.iter().enumerate() {
-        for (c, &(mean, var)) in px.iter().enumerate() {
+        for (c, &(mean, var)) in px.iter().take(3).enumerate() {
             let want = single.pixels[i].rgba[c] as f64;
             if var > 0.0 {
                 chi += (mean - want).powi(2) / var;
