@@ -39,7 +39,7 @@ pub fn encode_frame(film: &Film, meta: &FrameMeta) -> std::result::Result<Vec<u8
             data.extend([srgb8(r), srgb8(g), srgb8(b)]);
         }
     }
-    let text = [
+    let mut text = vec![
         (
             ATTR_SOFTWARE,
             concat!("volbatch ", env!("CARGO_PKG_VERSION")).to_string(),
@@ -50,11 +50,9 @@ pub fn encode_frame(film: &Film, meta: &FrameMeta) -> std::result::Result<Vec<u8
         (ATTR_STEP, meta.step.to_string()),
         (ATTR_INTEGRATOR, meta.integrator.clone()),
     ];
-    let partial = [(ATTR_PARTIAL, PARTIAL.to_string())];
-    let text: Vec<(&str, String)> = match meta.partial {
-        true => text.into_iter().chain(partial).collect(),
-        false => text.into_iter().collect(),
-    };
+    if meta.partial {
+        text.push((ATTR_PARTIAL, PARTIAL.to_string()));
+    }
     encode(film.width, film.height, channels == 4, &data, &text)
 }
 

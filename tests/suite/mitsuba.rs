@@ -5,9 +5,11 @@
 //! here, still reproduces a committed reference.
 
 use crate::common::{repo, scratch, skip_or_fail};
+use crate::multiple_scattering::mean_and_variance;
 use std::path::Path;
 use volbatch::output::read_exr;
 use volbatch::plan::Plan;
+use volbatch::render::film::Film;
 use volbatch::scene::Scene;
 
 /// Independent volbatch renders (seeds) per scene: their spread gives each pixel's standard
@@ -32,33 +34,26 @@ struct Estimate {
 fn volbatch_estimate(scene: &Path) -> Estimate {
     let text = std::fs::read_to_string(scene).unwrap();
     let mut table: toml::Table = text.parse().unwrap();
-    let mut renders = Vec::new();
-    let (mut width, mut height) = (0, 0);
-    for seed in 0..SEEDS {
-        let s = table
-            .get_mut("scattering")
-            .and_then(toml::Value::as_table_mut)
-            .expect("the Mitsuba scenes have a [scattering] table");
-        s.insert("spp".into(), toml::Value::Integer(SPP as i64));
-        s.insert("seed".into(), toml::Value::Integer(seed as i64));
-        let parsed = Scene::parse(scene, table.to_string()).unwrap_or_else(|e| panic!("{e}"));
-        let plan = Plan::new(&parsed).unwrap_or_else(|e| panic!("{e}"));
-        let film = plan.renderer().render(&plan.volume, &plan.frame(0));
-        (width, height) = (film.width as usize, film.height as usize);
-        renders.push(film.pixels.iter().map(|p| p.rgba).collect::<Vec<_>>());
-    }
-    let n = SEEDS as f64;
-    let mut mean = vec![[0.0; 3]; width * height];
-    let mut se = vec![[0.0; 3]; width * height];
-    for i in 0..width * height {
-        for c in 0..3 {
-            let values: Vec<f64> = renders.iter().map(|r| r[i][c] as f64).collect();
-            let m = values.iter().sum::<f64>() / n;
-            let var = values.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / (n - 1.0);
-            mean[i][c] = m;
-            se[i][c] = (var / n).sqrt();
-        }
-    }
+    let films: Vec<Film> = (0..SEEDS)
+        .map(|seed| {
+            let s = table
+                .get_mut("scattering")
+                .and_then(toml::Value::as_table_mut)
+                .expect("the Mitsuba scenes have a [scattering] table");
+            s.insert("spp".into(), toml::Value::Integer(SPP as i64));
+            s.insert("seed".into(), toml::Value::Integer(seed as i64));
+            let parsed = Scene::parse(scene, table.to_string()).unwrap_or_else(|e| panic!("{e}"));
+            let plan = Plan::new(&parsed).unwrap_or_else(|e| panic!("{e}"));
+            plan.renderer().render(&plan.volume, &plan.frame(0))
+        })
+        .collect();
+    let (width, height) = (films[0].width as usize, films[0].height as usize);
+    let stats = mean_and_variance(&films);
+    let mean = stats.iter().map(|p| [p[0].0, p[1].0, p[2].0]).collect();
+    let se = stats
+        .iter()
+        .map(|p| [p[0].1.sqrt(), p[1].1.sqrt(), p[2].1.sqrt()])
+        .collect();
     Estimate {
         width,
         height,
