@@ -69,6 +69,16 @@ pub enum Command {
     },
     /// Convert a volume: IN (.vtk, .vti or .vdb) -> OUT (.vdb float grid, or .vti).
     Convert(ConvertArgs),
+    /// Combine the parts of a split frame (`render --bricks N --brick I`) in depth order
+    /// along each ray into the frame (docs/farm.md).
+    Composite {
+        /// Every part of one frame (`out/f.0001.brick-*-of-8.exr`), in any order.
+        #[arg(required = true)]
+        parts: Vec<PathBuf>,
+        /// The frame to write (.exr, or .png for 8-bit sRGB).
+        #[arg(long, short)]
+        output: PathBuf,
+    },
     /// Time a fixed set of generated scenes (and VTK's fixed-point mapper with --vtk);
     /// prints the table of docs/performance.md.
     Bench(BenchArgs),
@@ -199,6 +209,15 @@ pub struct RenderArgs {
     /// No progress output (same as --progress none).
     #[arg(long, short)]
     pub quiet: bool,
+    /// Split each frame into N bricks of the volume and render only brick --brick's part
+    /// of every ray, to the output name with `.brick-I-of-N.exr` (combined by `volbatch
+    /// composite`; docs/farm.md).
+    #[arg(long, value_name = "N", requires = "brick", conflicts_with = "preview")]
+    pub bricks: Option<u32>,
+    /// --bricks: the brick this process renders, 0 to N-1, or `slurm` for the job array's
+    /// task (SLURM_ARRAY_TASK_ID).
+    #[arg(long, value_name = "I", requires = "bricks")]
+    pub brick: Option<String>,
 }
 
 /// `volbatch converge scene.toml [--frame N]` (see [`crate::tools::converge`], docs/accuracy.md).
@@ -287,6 +306,7 @@ const SUBCOMMANDS: &[&str] = &[
     "convert",
     "converge",
     "bench",
+    "composite",
     "help",
     "__vdb-load",
 ];
@@ -409,6 +429,17 @@ pub fn run(cli: Cli) -> Result<u8> {
             Ok(0)
         }
         Command::Convert(args) => convert(&args).map(|()| 0),
+        Command::Composite { parts, output } => {
+            let done = crate::tools::composite::run(&parts, &output, Default::default())?;
+            eprintln!(
+                "volbatch: composited {} parts ({}x{}) into {}",
+                done.parts,
+                done.width,
+                done.height,
+                output.display()
+            );
+            Ok(0)
+        }
         Command::VdbLoad { file, grid, list } => {
             crate::volume::vdb::serve_child(&file, grid.as_deref(), list).map(|()| 0)
         }
@@ -736,6 +767,16 @@ fn render(args: RenderArgs) -> Result<()> {
             ))
         })?;
     }
+    if let Some(count) = args.bricks {
+        let index = args.brick.as_deref().unwrap_or_default();
+        let brick =
+            brick_of(index, count, env).map_err(|m| Error::usage(format!("--brick: {m}")))?;
+        plan.render.brick = Some(brick);
+        plan.output = plan.output.for_part(&brick.tag());
+        plan.renderer()
+            .part_bounds(&plan.volume)
+            .map_err(Error::usage)?;
+    }
     if args.preview && !args.dry_run {
         return preview(&plan, &frames, &args, &pool);
     }
@@ -789,6 +830,33 @@ fn render(args: RenderArgs) -> Result<()> {
     pool.install(|| crate::job::run_job(plan, &options))?
         .into_result()
         .map(|_| ())
+}
+
+/// `--brick I` (or `slurm`: the job array's task, whose array must have `count` tasks) of
+/// `--bricks count`.
+fn brick_of(
+    index: &str,
+    count: u32,
+    env: impl Fn(&str) -> Option<String>,
+) -> std::result::Result<crate::render::brick::Brick, String> {
+    use crate::render::brick::Brick;
+    if index.trim() == "slurm" {
+        let (i, n) = crate::job::farm::parse_split_index("slurm", env)?;
+        if n != count as usize {
+            return Err(format!(
+                "the job array has {n} tasks and --bricks is {count}: submit it with                  --array=0-{}",
+                count.saturating_sub(1)
+            ));
+        }
+        return Brick::new(i as u32, count);
+    }
+    let i = index.trim().parse::<u32>().map_err(|_| {
+        format!(
+            "`{index}` is not a brick number (0 to {}) or `slurm`",
+            count.saturating_sub(1)
+        )
+    })?;
+    Brick::new(i, count)
 }
 
 /// `volbatch render --preview`: each frame progressively (the first image is written

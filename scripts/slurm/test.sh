@@ -4,7 +4,9 @@
 # slurmd configured for this host only (in a scratch directory, on ports 16817/16818), submits
 # the short sequence scripts/slurm/test-scene.toml as a 4-task job array, and checks that every
 # frame exists exactly once, that the shards' manifests split the frames with no overlap, and
-# that every frame's pixels are bit-identical to a local render (`volbatch pixel-hash`).
+# that every frame's pixels are bit-identical to a local render (`volbatch pixel-hash`);
+# then renders 3 frames split into as many bricks (split-frame.sbatch) and composites them in
+# a job that depends on the array (composite.sbatch), within 1e-4 of the local frames.
 # Exit 0 on success, non-zero on failure. Everything it starts is stopped on exit.
 #
 #   VOLBATCH       the binary to test (default: cargo build --release, then target/release)
@@ -105,6 +107,7 @@ JobAcctGatherType=jobacct_gather/none
 SlurmdTimeout=60
 InactiveLimit=0
 MinJobAge=300
+DependencyParameters=kill_invalid_depend
 NodeName=$host CPUs=$cpus RealMemory=$mem State=UNKNOWN
 PartitionName=test Nodes=$host Default=YES MaxTime=INFINITE State=UP
 CONF
@@ -172,6 +175,45 @@ for f in $frames; do
   if [[ "$a" != "$b" ]]; then say "$f differs from the local render"; mismatch=1; fi
 done
 [[ $mismatch -eq 0 ]] || fail "farm frames differ from the local render"
+say "frame array OK: $count frames from $tasks tasks, each once, bit-identical to a local render"
+
+# -- one frame split across the array's tasks (split-frame.sbatch, then composite.sbatch)
+split="$scratch/split/f.####.exr"
+split_flags=(--frames 0-2 --output "$split")
+if [[ "$simulate" == 1 ]]; then
+  for ((i = 0; i < tasks; i++)); do
+    SLURM_ARRAY_JOB_ID=2 SLURM_ARRAY_TASK_ID=$i SLURM_ARRAY_TASK_MIN=0 \
+      SLURM_ARRAY_TASK_MAX=$((tasks - 1)) SLURM_ARRAY_TASK_COUNT=$tasks SLURM_CPUS_PER_TASK=1 \
+      "$repo/scripts/slurm/split-frame.sbatch" "$tasks" "$scratch/scene.toml" "${split_flags[@]}" \
+      > "$scratch/brick-$i.log" 2>&1 || { cat "$scratch/brick-$i.log"; fail "brick task $i failed"; }
+  done
+  "$repo/scripts/slurm/composite.sbatch" "$tasks" "$scratch/scene.toml" "${split_flags[@]}" \
+    > "$scratch/composite.log" 2>&1 || { cat "$scratch/composite.log"; fail "compositing failed"; }
+else
+  say "submitting a $tasks-brick split frame and its compositing job"
+  cd "$scratch"
+  array=$(sbatch --parsable --array=0-$((tasks - 1)) --cpus-per-task=1 \
+    --output="$scratch/brick-%a.log" \
+    "$repo/scripts/slurm/split-frame.sbatch" "$tasks" "$scratch/scene.toml" "${split_flags[@]}")
+  # The compositing job waits for every brick (afterok); a failed brick cancels it
+  # (kill_invalid_depend), so --wait returns either way.
+  if ! timeout 600 sbatch --wait --quiet --dependency=afterok:"${array%%;*}" --cpus-per-task=1 \
+      --output="$scratch/composite.log" \
+      "$repo/scripts/slurm/composite.sbatch" "$tasks" "$scratch/scene.toml" "${split_flags[@]}"; then
+    for f in "$scratch"/brick-*.log "$scratch"/composite.log; do [[ -f "$f" ]] && { echo "== $f"; cat "$f"; }; done
+    fail "the split frame failed"
+  fi
+  cd "$repo"
+fi
+grep -q "composited 3 frame(s) of $tasks bricks" "$scratch/composite.log" || { cat "$scratch/composite.log"; fail "the compositing job did not composite 3 frames"; }
+parts=$(cd "$scratch/split" && ls f.*.brick-*-of-"$tasks".exr | wc -l)
+[[ $parts -eq $((3 * tasks)) ]] || fail "expected $((3 * tasks)) parts, found $parts"
+for f in f.0000.exr f.0001.exr f.0002.exr; do
+  # Within the scene's early termination (1e-4: a part cannot stop at the opacity in front
+  # of its brick), docs/farm.md.
+  "$VOLBATCH" diff "$scratch/split/$f" "$scratch/local/$f" --fail 1e-4 >/dev/null \
+    || fail "split frame $f differs from the local render by more than 1e-4: $("$VOLBATCH" diff "$scratch/split/$f" "$scratch/local/$f" 2>&1 | tail -3)"
+done
 mode=$([[ "$simulate" == 1 ]] && echo "simulated array" || echo "real Slurm")
-say "OK ($mode): $count frames from $tasks tasks, each once, bit-identical to a local render"
-echo "1 passed, 0 failed"
+say "OK ($mode): $count frames from $tasks tasks bit-identical to a local render; 3 frames split into $tasks bricks and composited within 1e-4 of it"
+echo "2 passed, 0 failed"

@@ -322,8 +322,12 @@ pub fn run_job(mut plan: Plan, opts: &JobOptions) -> Result<JobReport> {
     drop(volumes);
     let seconds = start.elapsed().as_secs_f64();
     let manifest_path = opts.write_manifest.then(|| {
-        plan.output
-            .manifest_path(&opts.split.map_or(String::new(), |s| s.tag()))
+        let split = opts.split.map_or(String::new(), |s| s.tag());
+        // A pattern without a frame number already carries the brick's tag.
+        let brick = (plan.render.brick)
+            .filter(|_| plan.output.has_placeholder())
+            .map_or(String::new(), |b| b.tag());
+        plan.output.manifest_path(&format!("{split}{brick}"))
     });
     let summary = summary(&entries, seconds, interrupted, manifest_path.as_deref());
     if let Some(path) = &manifest_path {
@@ -590,6 +594,8 @@ fn render_one(
     format: crate::output::FrameFormat,
 ) -> std::result::Result<Rendered, String> {
     progress.started(frame);
+    // A split frame's brick must fit this frame's volume (a sequence's may differ).
+    renderer.part_bounds(volume)?;
     let start = Instant::now();
     let params = plan.frame(frame);
     let (film, samples) = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
@@ -611,7 +617,16 @@ fn render_one(
             .fold(0.0, f64::max)
     });
     let path = plan.output.path(frame);
-    let meta = plan.frame_meta(frame, params.step, seconds);
+    let mut meta = plan.frame_meta(frame, params.step, seconds);
+    if let Some(brick) = renderer.spec.brick {
+        let settings = &renderer.spec.settings;
+        meta.part = Some(crate::output::PartMeta {
+            brick,
+            mode: crate::render::brick::PartMode::of(settings.blend),
+            background: settings.background.to_array(),
+            entry: renderer.entry_depths(volume, &params),
+        });
+    }
     let pixels_sha256 = hashes.then(|| film_pixels_hash(&film));
     let encoded = Encoded::new(&film, &meta, format)
         .map_err(|m| format!("{}: cannot encode: {m}", path.display()))?;

@@ -4,6 +4,7 @@
 //! and the tests.
 
 use crate::error::{Error, Result};
+use crate::render::brick::{Brick, PartMode};
 use crate::render::film::Film;
 use exr::prelude::Compression as ExrCompression;
 use exr::prelude::*;
@@ -27,6 +28,20 @@ pub struct FrameMeta {
     /// A preview's pass before the last: the header says so ([`ATTR_PARTIAL`]), and
     /// `--resume` renders the frame again.
     pub partial: bool,
+    /// A split frame's part (`render --bricks`): written with its brick's channels and
+    /// attributes for `volbatch composite`.
+    pub part: Option<PartMeta>,
+}
+
+/// What a split frame's part records beside its pixels ([`crate::render::brick`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct PartMeta {
+    pub brick: Brick,
+    pub mode: PartMode,
+    /// The scene's background, which the composite puts behind the parts.
+    pub background: [f32; 3],
+    /// Where each pixel's ray enters the brick ([`PART_ENTRY_CHANNEL`]).
+    pub entry: Vec<f32>,
 }
 
 /// Header attribute names (prefixed so they do not collide with other tools').
@@ -42,6 +57,17 @@ pub const PARTIAL: &str = "preview pass";
 /// The channel of the per-pixel error estimate (`integrator = "adaptive"`; the standard
 /// error of multiple scattering's Monte Carlo mean).
 pub const ERROR_CHANNEL: &str = "E";
+/// A split frame's part: `I/N`, the brick and the count.
+pub const ATTR_BRICK: &str = "volbatch/brick";
+/// A split frame's part: how the parts combine ([`PartMode::name`]).
+pub const ATTR_PART_MODE: &str = "volbatch/partMode";
+/// A split frame's part: the background behind the parts, `r g b`.
+pub const ATTR_BACKGROUND: &str = "volbatch/background";
+/// A split frame's part: the ray distance at which each pixel's ray enters the brick.
+pub const PART_ENTRY_CHANNEL: &str = "brick.Z";
+/// A split frame's part of a maximum or minimum projection: the brick's extreme value
+/// (NaN where its rays saw none).
+pub const PART_VALUE_CHANNEL: &str = "brick.V";
 
 /// Writes `film` as EXR to `path` (creating its directory) via a temporary file and a
 /// rename.
@@ -306,6 +332,19 @@ fn frame_layer(film: &Film, meta: &FrameMeta) -> Layer<AnyChannels<FlatSamples>>
         // error (docs/accuracy.md).
         list.push(AnyChannel::new(ERROR_CHANNEL, FlatSamples::F32(error)));
     }
+    if let Some(part) = &meta.part {
+        list.push(AnyChannel::new(
+            PART_ENTRY_CHANNEL,
+            FlatSamples::F32(part.entry.clone()),
+        ));
+        if part.mode != PartMode::Over {
+            let values = film.pixels.iter().map(|p| p.error).collect();
+            list.push(AnyChannel::new(
+                PART_VALUE_CHANNEL,
+                FlatSamples::F32(values),
+            ));
+        }
+    }
     let channels = AnyChannels::sort(list);
     let mut attributes = LayerAttributes::default();
     let text = |s: &str| AttributeValue::Text(Text::from(s));
@@ -324,6 +363,20 @@ fn frame_layer(film: &Film, meta: &FrameMeta) -> Layer<AnyChannels<FlatSamples>>
     other.insert(Text::from(ATTR_INTEGRATOR), text(&meta.integrator));
     if meta.partial {
         other.insert(Text::from(ATTR_PARTIAL), text(PARTIAL));
+    }
+    if let Some(part) = &meta.part {
+        let b = part.brick;
+        other.insert(
+            Text::from(ATTR_BRICK),
+            text(&format!("{}/{}", b.index, b.count)),
+        );
+        other.insert(Text::from(ATTR_PART_MODE), text(part.mode.name()));
+        let [r, g, bl] = part.background;
+        // Shortest round-trip decimals: the composite reads the same f32 values back.
+        other.insert(
+            Text::from(ATTR_BACKGROUND),
+            text(&format!("{r:?} {g:?} {bl:?}")),
+        );
     }
     use crate::output::Compression as C;
     let encoding = Encoding {
@@ -457,6 +510,7 @@ mod tests {
             compression: Default::default(),
             transparent: false,
             partial: false,
+            part: None,
         };
         write_exr(&path, &film, &meta).unwrap();
         let img = read_exr(&path).unwrap();
@@ -526,6 +580,7 @@ mod tests {
             compression,
             transparent: false,
             partial: false,
+            part: None,
         }
     }
 

@@ -67,6 +67,30 @@ impl OutputPattern {
 }
 
 impl OutputPattern {
+    /// The pattern of a split frame's parts: `tag` before the extension, always EXR
+    /// (`out/f.####.png` -> `out/f.####.brick-3-of-8.exr`).
+    pub fn for_part(&self, tag: &str) -> OutputPattern {
+        let retag = |s: &str| {
+            let lower = s.to_ascii_lowercase();
+            let stem = if lower.ends_with(".exr") || lower.ends_with(".png") {
+                &s[..s.len() - 4]
+            } else {
+                s
+            };
+            format!("{stem}{tag}.exr")
+        };
+        match self.width {
+            Some(_) => OutputPattern {
+                suffix: retag(&self.suffix),
+                ..self.clone()
+            },
+            None => OutputPattern {
+                prefix: retag(&self.prefix),
+                ..self.clone()
+            },
+        }
+    }
+
     /// Where the manifest of a sequence goes: next to the frames, named after the part of
     /// the pattern before the frame number (`out/f.####.exr` -> `out/f.manifest.json`);
     /// `tag` tells shards apart (`out/f.manifest.shard-0-of-4.json`).

@@ -155,6 +155,7 @@ mod tests {
             compression: Default::default(),
             transparent: true,
             partial: false,
+            part: None,
         };
         let dir = std::env::temp_dir().join(format!("volbatch-png-{}", std::process::id()));
         let path = dir.join("f.png");

@@ -169,6 +169,7 @@ impl Plan {
             compression: self.compression,
             transparent: self.transparent,
             partial: false,
+            part: None,
         }
     }
 

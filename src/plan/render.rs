@@ -80,6 +80,7 @@ pub(super) fn render_spec(scene: &Scene) -> Result<RenderSpec> {
         shading: f.shading.as_ref().map(|s| shading(scene, s)).transpose()?,
         scattering: scattering(scene, settings.model)?,
         settings,
+        brick: None,
     })
 }
 

@@ -8,6 +8,7 @@
 //! tables, distances to visible macrocells). Each pixel depends only on its own ray, so a
 //! frame is bit-identical for any thread count.
 
+pub mod brick;
 pub mod camera;
 mod classify;
 pub mod clip;
@@ -52,6 +53,9 @@ pub struct RenderSpec {
     pub shading: Option<Shading>,
     /// Single scattering, when the model uses it.
     pub scattering: Option<Scattering>,
+    /// `render --bricks N --brick I`: render only brick I's part of every ray
+    /// ([`brick`]).
+    pub brick: Option<brick::Brick>,
 }
 
 /// Which ray caster renders the frames.
@@ -163,6 +167,25 @@ impl Renderer {
     /// How single scattering lights the frame: per light, shadow rays or a transmittance
     /// grid and why ([`scatter::choose_shadows`]); empty for the other models, without
     /// shadows and for the VTK engine. `volbatch render --dry-run` prints it per frame.
+    /// A split frame's brick in `volume` (None for a whole frame), or why `volume` cannot
+    /// be cut into that many bricks or the frame cannot be split.
+    pub fn part_bounds(&self, volume: &VolumeSource) -> Result<Option<brick::BrickBounds>, String> {
+        let Some(b) = self.spec.brick else {
+            return Ok(None);
+        };
+        if let Some(why) = brick::refusal(&self.spec) {
+            return Err(format!("--bricks: {why}"));
+        }
+        b.bounds(volume.geometry().index_max())
+            .map(Some)
+            .map_err(|m| format!("--bricks: {m}"))
+    }
+
+    /// Where each pixel's ray enters a split frame's brick (empty for a whole frame).
+    pub fn entry_depths(&self, volume: &VolumeSource, frame: &FrameParams) -> Vec<f32> {
+        trace::entry_depths(self, volume, frame)
+    }
+
     pub fn shadow_choices(
         &self,
         volume: &VolumeSource,

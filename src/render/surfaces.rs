@@ -39,7 +39,9 @@ pub(super) fn march_around_surfaces(
                 if !march_source(&part(cursor, h.t), cursor, h.t, runs, acc, source) {
                     return;
                 }
-                acc.push_back(h.segment, h.t);
+                if source.owns(h.t) {
+                    acc.push_back(h.segment, h.t);
+                }
                 cursor = h.t;
                 if acc.transmittance < settings.early_termination {
                     return;
@@ -52,7 +54,9 @@ pub(super) fn march_around_surfaces(
             let part = |a: f64, b: f64| settings.part(a, b, t0, t1);
             for h in hits.iter().rev() {
                 march_source(&part(h.t, cursor), h.t, cursor, runs, acc, source);
-                acc.push_front(h.segment, h.t);
+                if source.owns(h.t) {
+                    acc.push_front(h.segment, h.t);
+                }
                 cursor = h.t;
             }
             march_source(&part(t0, cursor), t0, cursor, runs, acc, source);

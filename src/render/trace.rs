@@ -10,6 +10,7 @@
 //! its own ray, so the frame is bit-identical for any thread count.
 
 use super::Renderer;
+use crate::render::brick::BrickBounds;
 use crate::render::camera::{Ray, RayGenerator};
 use crate::render::classify::{Classified, Classifier};
 use crate::render::clip::{ray_interval, ray_interval_in, Clipping};
@@ -17,8 +18,8 @@ use crate::render::film::{Film, Pixel};
 use crate::render::frame::FrameParams;
 use crate::render::integrate::Segment;
 use crate::render::integrate::{
-    march_source, segment_count, segments, segments_left, tabulated_length, Accumulator,
-    MarchSettings, PreintegrationTable, Sample, Source, TABLE_RESOLUTION,
+    march_source, segment, segment_count, segment_or_empty, segments_left, tabulated_length,
+    Accumulator, MarchSettings, PreintegrationTable, Sample, Source, TABLE_RESOLUTION,
 };
 use crate::render::kernel::{self, ScalarReason, TableLanes};
 use crate::render::overlay::{Overlays, ScalarClip};
@@ -311,6 +312,9 @@ pub(super) struct FrameSetup<'a, F> {
     /// a trilinear grid (f32, 8- or 16-bit integers) by a fixed-step integrator front to
     /// back, with a class table (so no gradient opacity), and the CPU has AVX2.
     pub(super) lanes: Option<TableLanes<'a>>,
+    /// A split frame's part (`render --bricks`): the brick whose samples this process
+    /// composites, over no background ([`crate::render::brick`]).
+    pub(super) brick: Option<BrickBounds>,
 }
 
 fn render_with<F: Field>(
@@ -349,7 +353,9 @@ fn render_with<F: Field>(
     let (skip, splits, kinks) = skipping_and_kinks(r, volume, frame, &overlays, field.grid_dims());
     let lanes = lanes(r, volume, frame, &classifier);
     let rays = frame.camera.rays(r.spec.width, r.spec.height);
+    let brick = part_bounds(r, volume);
     let setup = FrameSetup {
+        brick,
         lanes,
         splits,
         kinks,
@@ -362,7 +368,12 @@ fn render_with<F: Field>(
         clipping: &frame.clipping,
         step: frame.step,
         early_termination: s.early_termination,
-        background: s.background,
+        // A part's pixels take the background when the parts are composited.
+        background: if brick.is_some() {
+            Vec3::ZERO
+        } else {
+            s.background
+        },
         model: s.model,
         blend: s.blend,
         order: s.order,
@@ -387,6 +398,43 @@ fn render_with<F: Field>(
         only,
         &r.tiles_done,
     )
+}
+
+/// The brick of a split frame's part, in the volume's index space.
+fn part_bounds(r: &Renderer, volume: &VolumeSource) -> Option<BrickBounds> {
+    let brick = r.spec.brick?;
+    // The job checks the bounds before it renders ([`Renderer::part_bounds`]); a brick the
+    // volume cannot be cut into owns nothing.
+    Some(
+        brick
+            .bounds(volume.geometry().index_max())
+            .unwrap_or(BrickBounds::EMPTY),
+    )
+}
+
+/// Where each pixel's ray enters the part's brick, within the volume and the clipping
+/// (infinite where it does not): the parts' order along the ray when composited.
+pub(super) fn entry_depths(r: &Renderer, volume: &VolumeSource, frame: &FrameParams) -> Vec<f32> {
+    let Some(brick) = part_bounds(r, volume) else {
+        return Vec::new();
+    };
+    let geometry = volume.geometry();
+    let (ifw, hi) = (geometry.index_from_world(), geometry.index_max());
+    let (w, h) = (r.spec.width, r.spec.height);
+    let rays = frame.camera.rays(w, h);
+    (0..h)
+        .into_par_iter()
+        .flat_map_iter(|y| {
+            let rays = &rays;
+            (0..w).map(move |x| {
+                let ray = rays.ray(x, y);
+                ray_interval(&ifw, hi, &frame.clipping, &ray)
+                    .map_or(f32::INFINITY, |(o, d, t0, t1)| {
+                        brick.entry(o, d, t0, t1) as f32
+                    })
+            })
+        })
+        .collect()
 }
 
 /// The frame's classifier of `field`: the transfer function, its table for the frame's
@@ -780,7 +828,14 @@ impl<F: Field> FrameSetup<'_, F> {
         let mut error = 0.0;
         let (rgba, depth) = match self.blend {
             Blend::Composite | Blend::Additive => self.composite(&ray, &march, &mut error),
-            Blend::Maximum | Blend::Minimum | Blend::Average => self.projection(&march),
+            Blend::Maximum | Blend::Minimum | Blend::Average => {
+                let (rgba, depth, value) = self.projection(&march);
+                if self.brick.is_some() {
+                    // The composite picks the part holding the extreme value.
+                    error = value;
+                }
+                (rgba, depth)
+            }
         };
         (
             Pixel { rgba, depth, error },
@@ -886,8 +941,9 @@ impl<F: Field> FrameSetup<'_, F> {
         (color * params.albedo * sum, error)
     }
 
-    /// Maximum, minimum or average value on the ray, classified as one sample.
-    fn projection(&self, m: &March) -> ([f32; 4], f32) {
+    /// Maximum, minimum or average value on the ray, classified as one sample; also the
+    /// value (NaN if the ray saw none).
+    fn projection(&self, m: &March) -> ([f32; 4], f32, f32) {
         let field = self.classifier.field;
         let mut best = match self.blend {
             Blend::Maximum => f32::NEG_INFINITY,
@@ -895,7 +951,15 @@ impl<F: Field> FrameSetup<'_, F> {
         };
         let mut best_t = f64::INFINITY;
         let (mut sum, mut length) = (0.0f64, 0.0f64);
-        for (tm, dt) in segments(m.t0, m.t1, self.step) {
+        let n = segment_count(m.t0, m.t1, self.step);
+        // A part's brick owns a run of the ray's segments.
+        let run = match &self.brick {
+            Some(b) => b.owned_run(n, |k| {
+                m.at(segment_or_empty(m.t0, m.t1, self.step, k as f64).0)
+            }),
+            None => 0..n,
+        };
+        for (tm, dt) in run.filter_map(|k| segment(m.t0, m.t1, self.step, k)) {
             let v = field.sample(m.at(tm));
             if !v.is_finite() {
                 continue;
@@ -916,6 +980,7 @@ impl<F: Field> FrameSetup<'_, F> {
             return (
                 [self.background.x, self.background.y, self.background.z, 0.0],
                 f32::INFINITY,
+                f32::NAN,
             );
         }
         let (c, a) = self.classifier.transfer.classify_projection(best);
@@ -927,6 +992,7 @@ impl<F: Field> FrameSetup<'_, F> {
             } else {
                 f32::INFINITY
             },
+            best,
         )
     }
 }
@@ -1000,6 +1066,20 @@ impl<F: Field> Source for RaySource<'_, F> {
 
     fn batched(&self) -> bool {
         self.setup.lanes.is_some()
+    }
+
+    #[inline(always)]
+    fn owned_run(&self, n: u64, at: &dyn Fn(u64) -> f64) -> Option<std::ops::Range<u64>> {
+        let b = self.setup.brick.as_ref()?;
+        Some(b.owned_run(n, |k| self.m.at(at(k))))
+    }
+
+    #[inline(always)]
+    fn owns(&self, t: f64) -> bool {
+        self.setup
+            .brick
+            .as_ref()
+            .is_none_or(|b| b.owns(self.m.at(t)))
     }
 
     /// The lanes' segments, and the scalar path's for the lanes they leave.

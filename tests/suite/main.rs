@@ -1,5 +1,6 @@
 //! Integration tests: one binary, a module per area.
 
+mod bricks;
 mod cli;
 mod common;
 mod docs;

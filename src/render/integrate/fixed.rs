@@ -86,18 +86,29 @@ pub(super) fn march_fixed(
                 }
                 true
             };
+            let n = segment_count(t0, t1, step);
+            let owned = owned_run(source, t0, t1, step, at, n);
             // Without runs, one range: no list of ranges to build and walk.
             match runs {
-                None => front(0..segment_count(t0, t1, step)),
-                Some(runs) => lattice_ranges(t0, t1, step, runs).into_iter().all(front),
+                None => front(owned),
+                Some(runs) => lattice_ranges(t0, t1, step, runs)
+                    .into_iter()
+                    .map(|r| r.start.max(owned.start)..r.end.min(owned.end))
+                    .filter(|r| !r.is_empty())
+                    .all(front),
             }
         }
         Order::BackToFront => {
+            let n = segment_count(t0, t1, step);
+            let owned = owned_run(source, t0, t1, step, at, n);
             let ranges = match runs {
-                None => smallvec::smallvec![0..segment_count(t0, t1, step)],
+                None => smallvec::smallvec![owned.clone()],
                 Some(runs) => lattice_ranges(t0, t1, step, runs),
             };
-            for range in ranges.into_iter().rev() {
+            let ranges = ranges
+                .into_iter()
+                .map(|r| r.start.max(owned.start)..r.end.min(owned.end));
+            for range in ranges.rev() {
                 for (seg, ts) in range.rev().filter_map(segment) {
                     acc.push_front(seg, ts);
                 }
@@ -105,6 +116,24 @@ pub(super) fn march_fixed(
             true
         }
     }
+}
+
+/// The segments of the lattice whose samples are the source's (all `n` but in a split
+/// frame's part, [`Source::owned_run`]).
+#[inline(always)]
+fn owned_run(
+    source: &impl Source,
+    t0: f64,
+    t1: f64,
+    step: f64,
+    at: f64,
+    n: u64,
+) -> std::ops::Range<u64> {
+    let ts = |k: u64| {
+        let (tm, dt) = segment_or_empty(t0, t1, step, k as f64);
+        sample_distance(tm, dt, at)
+    };
+    source.owned_run(n, &ts).unwrap_or(0..n)
 }
 
 /// Where the sample of the segment of midpoint `tm` and length `dt` sits, at `at` of it (0 =

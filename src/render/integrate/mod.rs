@@ -141,7 +141,7 @@ pub fn segment_count(t0: f64, t1: f64, step: f64) -> u64 {
 
 /// Segment `k` of [`segments`] (None if it is empty).
 #[inline]
-fn segment(t0: f64, t1: f64, step: f64, k: u64) -> Option<(f64, f64)> {
+pub fn segment(t0: f64, t1: f64, step: f64, k: u64) -> Option<(f64, f64)> {
     let (tm, dt) = segment_or_empty(t0, t1, step, k as f64);
     (dt > 0.0).then_some((tm, dt))
 }
@@ -149,7 +149,7 @@ fn segment(t0: f64, t1: f64, step: f64, k: u64) -> Option<(f64, f64)> {
 /// Segment `k` (a whole number) as [`segment`] cuts it, also when it is empty (a length
 /// that is not > 0).
 #[inline(always)]
-fn segment_or_empty(t0: f64, t1: f64, step: f64, k: f64) -> (f64, f64) {
+pub fn segment_or_empty(t0: f64, t1: f64, step: f64, k: f64) -> (f64, f64) {
     let ta = t0 + k * step;
     let tb = (ta + step).min(t1);
     (0.5 * (ta + tb), tb - ta)
@@ -195,6 +195,19 @@ pub trait Source {
     /// past early termination (which composites none of them, so no pixel changes).
     fn batched(&self) -> bool {
         false
+    }
+
+    /// A split frame's part ([`crate::render::brick`]): of the `n` samples at the ray
+    /// distances `at(k)`, the run whose points its brick owns (None: all of them).
+    #[inline(always)]
+    fn owned_run(&self, _n: u64, _at: &dyn Fn(u64) -> f64) -> Option<std::ops::Range<u64>> {
+        None
+    }
+
+    /// Whether the point at ray distance `t` (a surface's) is this part's.
+    #[inline(always)]
+    fn owns(&self, _t: f64) -> bool {
+        true
     }
 
     /// The segment of `model` of the sample at each distance `ts[j]`, `dts[j]` long (lanes

@@ -8,11 +8,12 @@
 //! empty-space skipping off, linear vs 8^3-bricked layout from three views, macrocell
 //! edges, equal-error rows (timed against VTK's step-0.5 frame), a trilinear-sampling
 //! ceiling microbenchmark, the frame-writing table ([`write`]) and the table of the work
-//! done once per volume ([`prep`]); with `--mitsuba`, multiple scattering against
+//! done once per volume ([`prep`]), one frame split into bricks ([`split`]); with `--mitsuba`, multiple scattering against
 //! Mitsuba 3 at equal error ([`mitsuba`]) (docs/performance.md).
 
 pub(crate) mod mitsuba;
 pub(crate) mod prep;
+mod split;
 pub(crate) mod write;
 
 use crate::error::{Error, Result};
@@ -774,6 +775,15 @@ pub fn run(opts: &BenchOptions) -> Result<String> {
         eprintln!("bench: work once per volume...");
         t += &crate::tools::bench::prep::table(opts.runs.max(1))
             .map_err(|e| Error::usage(format!("bench: once per volume: {e}")))?;
+    }
+    if opts
+        .only
+        .as_ref()
+        .is_none_or(|o| "split frame".contains(o.as_str()))
+    {
+        eprintln!("bench: split frame...");
+        t += &split::table(&dir, opts.runs.max(1))
+            .map_err(|e| Error::usage(format!("bench: split frame: {e}")))?;
     }
     if opts.mitsuba {
         t += &mitsuba::table(&opts.out_dir)?;
