@@ -107,6 +107,10 @@ pub struct BenchArgs {
     /// error (run from the repository root).
     #[arg(long)]
     pub mitsuba: bool,
+    /// Also time frames against volume size, 128^3 to 1024^3 (about 10 minutes and 5 GiB
+    /// here).
+    #[arg(long)]
+    pub scaling: bool,
     /// Timed renders per scene; the median is reported (one more, first, render is excluded).
     #[arg(long, default_value_t = 5)]
     pub runs: usize,
@@ -421,6 +425,7 @@ pub fn run(cli: Cli) -> Result<u8> {
                 quick: args.quick,
                 vtk: args.vtk,
                 mitsuba: args.mitsuba,
+                scaling: args.scaling,
                 runs: args.runs,
                 out_dir: args.out,
                 only: args.only,

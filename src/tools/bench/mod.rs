@@ -8,11 +8,13 @@
 //! empty-space skipping off, linear vs 8^3-bricked layout from three views, macrocell
 //! edges, equal-error rows (timed against VTK's step-0.5 frame), a trilinear-sampling
 //! ceiling microbenchmark, the frame-writing table ([`write`]) and the table of the work
-//! done once per volume ([`prep`]), one frame split into bricks ([`split`]); with `--mitsuba`, multiple scattering against
+//! done once per volume ([`prep`]), one frame split into bricks ([`split`]); with
+//! `--scaling`, time and memory against volume size up to 1024^3 ([`scaling`]); with `--mitsuba`, multiple scattering against
 //! Mitsuba 3 at equal error ([`mitsuba`]) (docs/performance.md).
 
 pub(crate) mod mitsuba;
 pub(crate) mod prep;
+mod scaling;
 mod split;
 pub(crate) mod write;
 
@@ -35,6 +37,8 @@ pub struct BenchOptions {
     pub vtk: bool,
     /// Also the multiple-scattering table against Mitsuba 3 ([`mitsuba`]).
     pub mitsuba: bool,
+    /// Also the table of time and memory against volume size, up to 1024^3 ([`scaling`]).
+    pub scaling: bool,
     /// Timed renders per scene (the first render is extra and excluded).
     pub runs: usize,
     /// Where the scene files and bench.md go.
@@ -784,6 +788,11 @@ pub fn run(opts: &BenchOptions) -> Result<String> {
         eprintln!("bench: split frame...");
         t += &split::table(&dir, opts.runs.max(1))
             .map_err(|e| Error::usage(format!("bench: split frame: {e}")))?;
+    }
+    if opts.scaling {
+        eprintln!("bench: scaling with volume size...");
+        t += &scaling::table(&dir, opts.runs.max(1))
+            .map_err(|e| Error::usage(format!("bench: scaling: {e}")))?;
     }
     if opts.mitsuba {
         t += &mitsuba::table(&opts.out_dir)?;
