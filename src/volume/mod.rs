@@ -280,12 +280,45 @@ pub struct ValueStats {
 }
 
 impl ValueStats {
+    /// The statistics of `data`, scanned in blocks on the current thread pool (the same
+    /// result for any thread count: bounds and counts do not depend on the order).
     pub fn of(data: &VoxelData) -> ValueStats {
+        use rayon::prelude::*;
+        /// Voxels per block (16 MiB of float32).
+        const BLOCK: usize = 1 << 22;
+        let merge = ValueStats::merge;
         match data {
             #[cfg(target_arch = "x86_64")]
-            // SAFETY: the CPU has AVX2.
-            VoxelData::F32(v) if crate::simd::avx2() => unsafe { scan_f32_avx2(v) },
-            _ => with_voxels!(data, v => scan(v)),
+            VoxelData::F32(v) if crate::simd::avx2() => v
+                .par_chunks(BLOCK)
+                // SAFETY: the CPU has AVX2.
+                .map(|b| unsafe { scan_f32_avx2(b) })
+                .reduce(ValueStats::empty, merge),
+            _ => {
+                with_voxels!(data, v => v.par_chunks(BLOCK).map(scan).reduce(ValueStats::empty, merge))
+            }
+        }
+    }
+
+    /// The statistics of no voxels.
+    fn empty() -> ValueStats {
+        ValueStats {
+            range: None,
+            nan_count: 0,
+            inf_count: 0,
+        }
+    }
+
+    /// The statistics of two blocks together.
+    fn merge(a: ValueStats, b: ValueStats) -> ValueStats {
+        let range = match (a.range, b.range) {
+            (Some((l0, h0)), Some((l1, h1))) => Some((l0.min(l1), h0.max(h1))),
+            (r, None) | (None, r) => r,
+        };
+        ValueStats {
+            range,
+            nan_count: a.nan_count + b.nan_count,
+            inf_count: a.inf_count + b.inf_count,
         }
     }
 }
@@ -555,6 +588,30 @@ mod tests {
         let none: Vec<f32> = [f32::NAN, f32::INFINITY].repeat(9);
         let none = ValueStats::of(&VoxelData::F32(none));
         assert_eq!((none.range, none.nan_count, none.inf_count), (None, 9, 9));
+    }
+
+    #[test]
+    fn stats_over_blocks_are_the_same_on_any_thread_count() {
+        // Three blocks of the parallel scan and a tail, the extremes and the non-finite
+        // values in different blocks.
+        let n = (1 << 23) + 12345;
+        let mut v: Vec<f32> = (0..n).map(|i| ((i * 7919) % 1000) as f32 * 1e-3).collect();
+        v[(1 << 22) + 5] = f32::NAN;
+        v[3] = f32::INFINITY;
+        v[(1 << 23) + 100] = -7.0;
+        v[(1 << 22) - 1] = 9.0;
+        let data = VoxelData::F32(v);
+        let on = |threads| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| ValueStats::of(&data))
+        };
+        let one = on(1);
+        assert_eq!(one, on(2));
+        assert_eq!(one.range, Some((-7.0, 9.0)));
+        assert_eq!((one.nan_count, one.inf_count), (1, 1));
     }
 
     #[test]

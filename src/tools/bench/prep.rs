@@ -53,7 +53,7 @@ pub fn table(runs: usize) -> Result<String, String> {
     let voxels = (EDGE * EDGE * EDGE) as f64;
     let mut t = format!(
         "\nWork once per volume, {EDGE}^3 Marschner-Lobb grid (median of {runs}, first excluded; \
-         gradients on {} threads, the others on one):\n\n\
+         on {} threads):\n\n\
          | work | when | float32 s | ns/voxel | uint16 s | ns/voxel |\n|---|---|---:|---:|---:|---:|\n",
         rayon::current_num_threads()
     );
