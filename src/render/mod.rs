@@ -164,9 +164,6 @@ impl Renderer {
         }
     }
 
-    /// How single scattering lights the frame: per light, shadow rays or a transmittance
-    /// grid and why ([`scatter::choose_shadows`]); empty for the other models, without
-    /// shadows and for the VTK engine. `volbatch render --dry-run` prints it per frame.
     /// A split frame's brick in `volume` (None for a whole frame), or why `volume` cannot
     /// be cut into that many bricks or the frame cannot be split.
     pub fn part_bounds(&self, volume: &VolumeSource) -> Result<Option<brick::BrickBounds>, String> {
@@ -186,6 +183,9 @@ impl Renderer {
         trace::entry_depths(self, volume, frame)
     }
 
+    /// How single scattering lights the frame: per light, shadow rays or a transmittance
+    /// grid and why ([`scatter::choose_shadows`]); empty for the other models, without
+    /// shadows and for the VTK engine. `volbatch render --dry-run` prints it per frame.
     pub fn shadow_choices(
         &self,
         volume: &VolumeSource,
