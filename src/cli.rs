@@ -849,7 +849,8 @@ fn brick_of(
         let (i, n) = crate::job::farm::parse_split_index("slurm", env)?;
         if n != count as usize {
             return Err(format!(
-                "the job array has {n} tasks and --bricks is {count}: submit it with                  --array=0-{}",
+                "the job array has {n} tasks and --bricks is {count}: submit it with \
+                 --array=0-{}",
                 count.saturating_sub(1)
             ));
         }
@@ -1016,4 +1017,29 @@ fn preview(plan: &Plan, frames: &[i64], args: &RenderArgs, pool: &rayon::ThreadP
     }
     progress.summary(summary(frames.len(), None));
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::brick_of;
+
+    #[test]
+    fn brick_of_reads_the_number_or_the_job_array() {
+        let none = |_: &str| None;
+        assert_eq!(brick_of("3", 8, none).unwrap().index, 3);
+        assert!(brick_of("8", 8, none).unwrap_err().contains("numbered 0 to 7"));
+        let array = |n: &'static str| {
+            move |k: &str| match k {
+                "SLURM_ARRAY_TASK_ID" => Some("2".to_string()),
+                "SLURM_ARRAY_TASK_COUNT" => Some(n.to_string()),
+                _ => None,
+            }
+        };
+        assert_eq!(brick_of("slurm", 4, array("4")).unwrap().index, 2);
+        let e = brick_of("slurm", 8, array("4")).unwrap_err();
+        assert_eq!(
+            e,
+            "the job array has 4 tasks and --bricks is 8: submit it with --array=0-7"
+        );
+    }
 }
