@@ -222,31 +222,14 @@ impl<T: Voxel> GridView<'_, T> {
     /// the border, zero along an axis of one point): what [`Field::gradient`] gives there;
     /// with the point's value as `w`, so that one interpolation gives both.
     ///
-    /// Built on scoped threads, as many as the current rayon pool has, not by a rayon
-    /// loop: a volume builds its gradients inside a `OnceLock`, and a rayon thread waiting
-    /// there for the rest of its own loop could take another frame from the pool, whose
-    /// wait for the same `OnceLock` would never end.
+    /// Built a z slab at a time by [`scoped_for_each`] (not a rayon loop: see there).
     pub fn point_gradients(&self) -> Vec<Vec4> {
         let [nx, ny, nz] = self.dims;
         let mut out = Vec::with_capacity(nx * ny * nz);
-        // Each thread takes the next z slab until none is left.
-        let slabs = std::sync::Mutex::new(
-            out.spare_capacity_mut()[..nx * ny * nz]
-                .chunks_exact_mut(nx * ny)
-                .enumerate(),
-        );
-        let work = || loop {
-            let next = slabs.lock().unwrap_or_else(|e| e.into_inner()).next();
-            let Some((k, slab)) = next else { break };
-            self.gradient_slab(k, slab);
-        };
-        std::thread::scope(|scope| {
-            for _ in 1..rayon::current_num_threads().min(nz) {
-                // A thread that cannot be started leaves its slabs to the others.
-                let _ = std::thread::Builder::new().spawn_scoped(scope, work);
-            }
-            work();
-        });
+        let slabs = out.spare_capacity_mut()[..nx * ny * nz]
+            .chunks_exact_mut(nx * ny)
+            .enumerate();
+        scoped_for_each(slabs, |(k, slab)| self.gradient_slab(k, slab));
         // SAFETY: the slabs cover the first nx ny nz points and each wrote all of its own.
         unsafe { out.set_len(nx * ny * nz) };
         out
@@ -266,6 +249,32 @@ impl<T: Voxel> GridView<'_, T> {
             .write(points);
         }
     }
+}
+
+/// `work(item)` for each of `items`, on scoped OS threads (as many as the current rayon
+/// pool has, each taking the next item until none is left). Not a rayon loop: point
+/// gradients and macrocells are built inside a `OnceLock` during a frame, and a rayon
+/// thread waiting there for the rest of its own loop could take another frame from the
+/// pool, whose wait for the same `OnceLock` would never end.
+pub(crate) fn scoped_for_each<I>(items: I, work: impl Fn(I::Item) + Sync)
+where
+    I: ExactSizeIterator + Send,
+    I::Item: Send,
+{
+    let n = items.len();
+    let items = std::sync::Mutex::new(items);
+    let run = || loop {
+        let next = items.lock().unwrap_or_else(|e| e.into_inner()).next();
+        let Some(item) = next else { break };
+        work(item);
+    };
+    std::thread::scope(|scope| {
+        for _ in 1..rayon::current_num_threads().min(n) {
+            // A thread that cannot be started leaves its items to the others.
+            let _ = std::thread::Builder::new().spawn_scoped(scope, run);
+        }
+        run();
+    });
 }
 
 /// The neighbours of i along an axis of n points, and their distance (0: none).

@@ -3,7 +3,7 @@
 //! plus the tricubic stencil's margin). Built once per volume (a sparse volume's bricks are
 //! its cells); the renderer's empty-space skipping (`render::skip`) walks them.
 
-use crate::volume::grid::GridView;
+use crate::volume::grid::{scoped_for_each, GridView};
 use crate::volume::Voxel;
 use glam::Vec3;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -99,30 +99,31 @@ impl Macrocells {
         let [nx, ny, _] = dims;
         let cx = cells[0];
         // The slabs on the job's threads, each with its own planes; their cells in order.
-        let slabs = on_scoped_threads(spans[2].len(), |s| {
-            let (z0, z1) = spans[2][s];
-            {
-                let (mut lo, mut hi) = (
-                    vec![f32::INFINITY; nx * ny],
-                    vec![f32::NEG_INFINITY; nx * ny],
-                );
-                for k in z0..=z1 {
-                    column_ranges(&mut lo, &mut hi, g.plane(k));
-                }
-                let mut along_x = Vec::with_capacity(cx * ny);
-                for j in 0..ny {
-                    let (lo, hi) = (&lo[nx * j..][..nx], &hi[nx * j..][..nx]);
-                    along_x.extend(spans[0].iter().map(|&(x0, x1)| {
+        let mut slabs = vec![Vec::new(); spans[2].len()];
+        scoped_for_each(slabs.iter_mut().zip(&spans[2]), |(out, &(z0, z1))| {
+            let (mut lo, mut hi) = (
+                vec![f32::INFINITY; nx * ny],
+                vec![f32::NEG_INFINITY; nx * ny],
+            );
+            for k in z0..=z1 {
+                column_ranges(&mut lo, &mut hi, g.plane(k));
+            }
+            let mut along_x = Vec::with_capacity(cx * ny);
+            for j in 0..ny {
+                let (lo, hi) = (&lo[nx * j..][..nx], &hi[nx * j..][..nx]);
+                along_x.extend(
+                    spans[0].iter().map(|&(x0, x1)| {
                         (x0..=x1).fold(EMPTY_RANGE, |r, i| union(r, (lo[i], hi[i])))
-                    }));
-                }
-                let mut ranges = Vec::with_capacity(cx * cells[1]);
-                for &(y0, y1) in &spans[1] {
-                    ranges.extend((0..cx).map(|bx| {
+                    }),
+                );
+            }
+            out.reserve_exact(cx * cells[1]);
+            for &(y0, y1) in &spans[1] {
+                out.extend(
+                    (0..cx).map(|bx| {
                         (y0..=y1).fold(EMPTY_RANGE, |r, j| union(r, along_x[bx + cx * j]))
-                    }));
-                }
-                ranges
+                    }),
+                );
             }
         });
         let ranges = slabs.concat();
@@ -193,41 +194,6 @@ impl Macrocells {
     pub fn id(&self) -> u64 {
         self.id
     }
-}
-
-/// `work(i)` for every i in `0..n`, on scoped OS threads (as many as the current rayon
-/// pool has, each taking the next i), in the order of i. Not a rayon loop: macrocells are
-/// built inside a `OnceLock` during a frame, and a rayon thread waiting there for the rest
-/// of its own loop could take another frame from the pool, whose wait for the same
-/// `OnceLock` would never end (as [`crate::volume::grid::GridView::point_gradients`]).
-fn on_scoped_threads<R: Send>(n: usize, work: impl Fn(usize) -> R + Sync) -> Vec<R> {
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let run = || {
-        let mut done = Vec::new();
-        loop {
-            let i = next.fetch_add(1, Ordering::Relaxed);
-            if i >= n {
-                return done;
-            }
-            done.push((i, work(i)));
-        }
-    };
-    let mut all = std::thread::scope(|scope| {
-        let others: Vec<_> = (1..rayon::current_num_threads().min(n))
-            // A thread that cannot be started leaves its share to the others.
-            .filter_map(|_| std::thread::Builder::new().spawn_scoped(scope, run).ok())
-            .collect();
-        let mut all = run();
-        for t in others {
-            match t.join() {
-                Ok(done) => all.extend(done),
-                Err(panic) => std::panic::resume_unwind(panic),
-            }
-        }
-        all
-    });
-    all.sort_unstable_by_key(|(i, _)| *i);
-    all.into_iter().map(|(_, r)| r).collect()
 }
 
 #[cfg(test)]
