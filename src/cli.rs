@@ -1027,7 +1027,9 @@ mod tests {
     fn brick_of_reads_the_number_or_the_job_array() {
         let none = |_: &str| None;
         assert_eq!(brick_of("3", 8, none).unwrap().index, 3);
-        assert!(brick_of("8", 8, none).unwrap_err().contains("numbered 0 to 7"));
+        assert!(brick_of("8", 8, none)
+            .unwrap_err()
+            .contains("numbered 0 to 7"));
         let array = |n: &'static str| {
             move |k: &str| match k {
                 "SLURM_ARRAY_TASK_ID" => Some("2".to_string()),

@@ -389,6 +389,15 @@ fn status_mib(key: &str) -> f64 {
 
 /// Wall seconds of each of `runs` calls of `work`, after one excluded call (dropping a
 /// call's result is not timed).
+/// `text` written to `dir/name.toml` and planned (the split-frame and scaling tables'
+/// scenes).
+fn scene_plan(dir: &Path, name: &str, text: String) -> std::result::Result<Plan, String> {
+    let path = dir.join(format!("{name}.toml"));
+    std::fs::write(&path, &text).map_err(|e| format!("{}: {e}", path.display()))?;
+    let scene = Scene::parse(&path, text).map_err(|e| e.message)?;
+    Plan::new(&scene).map_err(|e| e.message)
+}
+
 pub(crate) fn timed_runs<R>(runs: usize, work: impl Fn() -> R) -> Vec<f64> {
     std::hint::black_box(work());
     (0..runs)

@@ -6,8 +6,9 @@
 
 use crate::plan::Plan;
 use crate::render::Renderer;
-use crate::scene::Scene;
-use crate::tools::bench::{median, reset_peak_rss, status_mib, timed_runs, Spec, Variant, View};
+use crate::tools::bench::{
+    median, reset_peak_rss, scene_plan, status_mib, timed_runs, Spec, Variant, View,
+};
 use std::path::Path;
 use std::time::Instant;
 
@@ -37,11 +38,7 @@ fn spec(n: usize, view: View, shaded: bool) -> Spec {
 }
 
 fn plan_of(spec: &Spec, dir: &Path) -> Result<Plan, String> {
-    let path = dir.join(format!("{}.toml", spec.slug()));
-    let text = spec.toml();
-    std::fs::write(&path, &text).map_err(|e| format!("{}: {e}", path.display()))?;
-    let scene = Scene::parse(&path, text).map_err(|e| e.message)?;
-    Plan::new(&scene).map_err(|e| e.message)
+    scene_plan(dir, &spec.slug(), spec.toml())
 }
 
 /// The table, as markdown (scene files go to `dir`).

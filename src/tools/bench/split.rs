@@ -4,11 +4,9 @@
 //! the parts (the work), the depth-ordered composite and the largest difference from the
 //! whole frame.
 
-use crate::plan::Plan;
 use crate::render::brick::{composite, Brick, PartMode, PartPixels};
 use crate::render::film::Film;
-use crate::scene::Scene;
-use crate::tools::bench::{median, timed_runs, Spec, Variant};
+use crate::tools::bench::{median, scene_plan, timed_runs, Spec, Variant};
 use std::path::Path;
 use std::time::Instant;
 
@@ -25,15 +23,12 @@ pub(super) fn table(dir: &Path, runs: usize) -> Result<String, String> {
         threads: rayon::current_num_threads(),
         variant: Variant::Base,
     };
-    let path = dir.join(format!("{}_split.toml", spec.slug()));
     // No early termination: the composite then equals the whole frame to rounding.
     let text = spec.toml().replace(
         &format!("early_termination = {}", 255.0 / 32767.0),
         "early_termination = 0",
     );
-    std::fs::write(&path, &text).map_err(|e| format!("{}: {e}", path.display()))?;
-    let scene = Scene::parse(&path, text).map_err(|e| e.message)?;
-    let plan = Plan::new(&scene).map_err(|e| e.message)?;
+    let plan = scene_plan(dir, &format!("{}_split", spec.slug()), text)?;
     let frame = plan.frame(plan.frames[0]);
     let whole_renderer = plan.renderer();
     let whole_film = whole_renderer.render(&plan.volume, &frame);
