@@ -467,18 +467,6 @@ fn check_multiple_scattering(scene: &Scene) -> Result<()> {
     if f.render.blend != Blend::Composite {
         return refuse(0..0, "needs blend = \"composite\"");
     }
-    if let Some(s) = f.slice.first() {
-        return refuse(
-            s.span(),
-            "does not draw slices: remove the [[slice]] tables",
-        );
-    }
-    if let Some(s) = f.isosurface.first() {
-        return refuse(
-            s.span(),
-            "does not draw isosurfaces: remove the [[isosurface]] tables",
-        );
-    }
     Ok(())
 }
 

@@ -69,7 +69,7 @@ impl Phase {
 
 /// Two unit vectors completing the unit vector `n` to an orthonormal basis (Duff et al.
 /// 2017, without a branch on the sign but `copysign`).
-fn orthonormal_basis(n: DVec3) -> (DVec3, DVec3) {
+pub(crate) fn orthonormal_basis(n: DVec3) -> (DVec3, DVec3) {
     let sign = 1.0f64.copysign(n.z);
     let a = -1.0 / (sign + n.z);
     let b = n.x * n.y * a;

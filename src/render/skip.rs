@@ -6,7 +6,7 @@
 
 use crate::transfer::VisibleRanges;
 use crate::volume::macrocells::Macrocells;
-use glam::{DVec3, Vec3};
+use glam::DVec3;
 use smallvec::SmallVec;
 use std::sync::{Arc, Mutex};
 
@@ -140,16 +140,15 @@ pub struct VisibleCells<'a> {
 /// Ray intervals `(ta, tb)`, sorted and disjoint.
 pub type Runs = SmallVec<[(f64, f64); 8]>;
 
-impl VisibleCells<'_> {
+impl<'a> VisibleCells<'a> {
     /// Whether every macrocell may be visible (then skipping would only cost time).
     pub fn all_visible(&self) -> bool {
         self.distance.iter().all(|&d| d == 0)
     }
 
-    /// The value range of the macrocell holding index position `p`.
-    #[inline]
-    pub fn range_at(&self, p: Vec3) -> (f32, f32) {
-        self.cells.range_at(p)
+    /// The macrocells these are the visible ones of.
+    pub fn macrocells(&self) -> &'a Macrocells {
+        self.cells
     }
 
     /// The parts of `[t0, t1]` of the index-space ray `o + t d` that cross visible

@@ -6,11 +6,11 @@
 use super::trace::{FrameSetup, March};
 use crate::render::camera::Ray;
 use crate::render::integrate::{march_source, Accumulator, MarchSettings, Segment, Source};
-use crate::render::overlay::{cell_cubic, cell_gradient, cubic_roots, walk_cells, Isosurface};
+use crate::render::overlay::{crossings, Isosurface};
 use crate::render::settings::Order;
 use crate::render::shade::{Shading, ShadingModel};
 use crate::volume::grid::Field;
-use glam::{DVec3, Vec3};
+use glam::Vec3;
 
 /// A surface met by a ray: its distance and what it does to the light.
 #[derive(Clone, Copy, Debug)]
@@ -146,70 +146,22 @@ impl<F: Field> FrameSetup<'_, F> {
                     segment: surface(color, iso.opacity),
                 });
             };
-            match field.grid_dims() {
-                Some(dims) => walk_cells(dims, m.origin, m.dir, m.t0, m.t1, |cell, ta, tb| {
-                    // Macrocells first: most cells cannot hold any target value.
-                    if let Some(cells) = &self.skip {
-                        let (lo, hi) = cells.range_at(Vec3::new(
-                            cell[0] as f32,
-                            cell[1] as f32,
-                            cell[2] as f32,
-                        ));
-                        if !targets
-                            .iter()
-                            .any(|&(value, _)| value >= lo as f64 && value <= hi as f64)
-                        {
-                            return true;
-                        }
-                    }
-                    let v = field.cell(cell);
-                    let (lo, hi) = v
-                        .iter()
-                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
-                            (a.min(x), b.max(x))
-                        });
-                    let base = DVec3::new(cell[0] as f64, cell[1] as f64, cell[2] as f64);
-                    for &(value, iso) in &targets {
-                        if !(value >= lo && value <= hi) {
-                            continue;
-                        }
-                        let mut c = cell_cubic(&v, m.origin - base, m.dir);
-                        c[0] -= value;
-                        for t in cubic_roots(c, ta, tb, tolerance) {
-                            let u = m.origin + m.dir * t - base;
-                            add(t, cell_gradient(&v, u).as_vec3(), iso);
-                        }
-                    }
+            let values: Vec<f64> = targets.iter().map(|&(value, _)| value).collect();
+            let h = (0.5 / m.dir.length()).min(self.step);
+            let ranges = self.skip.as_ref().map(|cells| cells.macrocells());
+            let ray_in_index = (m.origin, m.dir, m.t0, m.t1);
+            crossings(
+                field,
+                ranges,
+                ray_in_index,
+                &values,
+                h,
+                tolerance,
+                |t, k, g| {
+                    add(t, g, targets[k].1);
                     true
-                }),
-                None => {
-                    // No cells: bracket sign changes at half-voxel spacing, then bisect.
-                    let h = (0.5 / m.dir.length()).min(self.step);
-                    for &(value, iso) in &targets {
-                        let f = |t: f64| field.sample(m.at(t)) as f64 - value;
-                        let n = ((m.t1 - m.t0) / h).ceil().max(1.0) as u64;
-                        let (mut ta, mut fa) = (m.t0, f(m.t0));
-                        for k in 1..=n {
-                            let tb = (m.t0 + k as f64 * h).min(m.t1);
-                            let fb = f(tb);
-                            if fa.signum() != fb.signum() && fa.is_finite() && fb.is_finite() {
-                                let (mut lo, mut hi) = (ta, tb);
-                                while hi - lo > tolerance {
-                                    let mid = 0.5 * (lo + hi);
-                                    if (f(mid) > 0.0) == (fb > 0.0) {
-                                        hi = mid
-                                    } else {
-                                        lo = mid
-                                    }
-                                }
-                                let t = 0.5 * (lo + hi);
-                                add(t, field.gradient(m.at(t)), iso);
-                            }
-                            (ta, fa) = (tb, fb);
-                        }
-                    }
-                }
-            }
+                },
+            );
         }
         hits.sort_by(|a, b| a.t.total_cmp(&b.t));
         // A root on a face shared by two cells is found in both.

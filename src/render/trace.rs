@@ -332,7 +332,7 @@ fn render_with<F: Field>(
         .without_unused_clip(sample_range(volume, s.interpolation));
     let classifier = classifier(field, volume, r, frame, &overlays);
     if s.model == OpticalModel::MultipleScattering {
-        return crate::render::pathtrace::render(&classifier, r, volume, frame, job);
+        return crate::render::pathtrace::render(&classifier, r, volume, frame, &overlays, job);
     }
     let only = match job {
         Job::Pixels(list) => Some(list),

@@ -11,6 +11,7 @@ mod layers;
 mod mitsuba;
 mod multiple_scattering;
 mod multiple_scattering_files;
+mod multiple_scattering_surfaces;
 mod optical_models;
 mod overlays;
 mod plan_checks;

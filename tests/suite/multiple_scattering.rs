@@ -234,7 +234,8 @@ fn more_bounces_add_light_and_absorbing_matter_adds_none() {
 }
 
 /// Frame 0 of `plan` rendered on `n` threads.
-fn on_threads(n: usize, plan: &volbatch::plan::Plan) -> Film {
+/// Frame 0 of `plan` rendered on a pool of `n` threads.
+pub fn on_threads(n: usize, plan: &volbatch::plan::Plan) -> Film {
     rayon::ThreadPoolBuilder::new()
         .num_threads(n)
         .build()
@@ -362,11 +363,6 @@ fn keys_that_do_not_apply_are_refused() {
     assert!(plan_error(&target).contains("target_error must be positive"));
     let shaded = format!("{}\n[shading]\n", blob("multiple-scattering", "", 4));
     assert!(plan_error(&shaded).contains("remove [shading]"));
-    let sliced = format!(
-        "{}\n[[slice]]\naxis = \"z\"\nposition = 0.0\n",
-        blob("multiple-scattering", "", 4)
-    );
-    assert!(plan_error(&sliced).contains("does not draw slices"));
     let mip =
         blob("multiple-scattering", "", 4).replace("step = 0.1", "step = 0.1\nblend = \"maximum\"");
     assert!(plan_error(&mip).contains("needs blend = \"composite\""));

@@ -28,6 +28,10 @@ pub(super) struct Medium<'a, F> {
     pub(super) cap: f32,
 }
 
+/// The index-space ray `o + t d` and its interval `[t0, t1]` in the medium (t: world
+/// distance along the world ray).
+pub(super) type Interval = (DVec3, DVec3, f64, f64);
+
 /// A real collision: its distance along the ray and the transfer function's colour there.
 pub(super) struct Collision {
     pub(super) t: f64,
@@ -37,7 +41,7 @@ pub(super) struct Collision {
 impl<F: Field> Medium<'_, F> {
     /// The index-space ray and its interval `[t0, t1]` in the medium, up to `reach`.
     #[inline]
-    fn interval(&self, ray: &Ray, reach: f64) -> Option<(DVec3, DVec3, f64, f64)> {
+    pub(super) fn interval(&self, ray: &Ray, reach: f64) -> Option<Interval> {
         let (o, d, t0, t1) =
             ray_interval(&self.index_from_world, self.index_max, &self.clipping, ray)?;
         let t1 = t1.min(reach);
@@ -62,7 +66,7 @@ impl<F: Field> Medium<'_, F> {
     #[inline]
     fn tentative(
         &self,
-        (o, d, t0, t1): (DVec3, DVec3, f64, f64),
+        (o, d, t0, t1): Interval,
         rng: &mut PathRng,
         lookups: &mut u64,
         mut visit: impl FnMut(f64, Vec3, f64, f64, &mut PathRng) -> bool,
@@ -86,16 +90,15 @@ impl<F: Field> Medium<'_, F> {
         }
     }
 
-    /// The first real collision along `ray` by delta tracking (Woodcock): each tentative
+    /// The first real collision on `interval` by delta tracking (Woodcock): each tentative
     /// collision is real with probability `sigma_t / majorant`. None: the ray leaves the
     /// medium. `lookups` counts the extinction lookups.
     pub(super) fn collide(
         &self,
-        ray: &Ray,
+        interval: Interval,
         rng: &mut PathRng,
         lookups: &mut u64,
     ) -> Option<Collision> {
-        let interval = self.interval(ray, f64::INFINITY)?;
         let mut hit = None;
         self.tentative(interval, rng, lookups, |t, color, sigma, majorant, rng| {
             let real = rng.uniform() * majorant < sigma;
@@ -107,19 +110,15 @@ impl<F: Field> Medium<'_, F> {
         hit
     }
 
-    /// Transmittance along `ray` up to `reach` by ratio tracking: the product of
+    /// Transmittance over `interval` by ratio tracking: the product of
     /// `1 - sigma_t / majorant` over tentative collisions, with Russian roulette once it
     /// falls below [`ROULETTE_TRANSMITTANCE`] (unbiased; 0 when the roulette ends it).
     pub(super) fn transmittance(
         &self,
-        ray: &Ray,
-        reach: f64,
+        interval: Interval,
         rng: &mut PathRng,
         lookups: &mut u64,
     ) -> f64 {
-        let Some(interval) = self.interval(ray, reach) else {
-            return 1.0;
-        };
         let mut tr = 1.0f64;
         self.tentative(interval, rng, lookups, |_, _, sigma, majorant, rng| {
             tr *= (1.0 - sigma / majorant).max(0.0);

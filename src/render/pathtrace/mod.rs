@@ -40,12 +40,14 @@ pub mod environment;
 mod majorant;
 mod medium;
 mod rng;
+mod surfaces;
 
 use crate::render::camera::{Ray, RayGenerator};
 use crate::render::classify::Classifier;
 use crate::render::clip::{ClipPlane, Clipping};
 use crate::render::film::{Film, Pixel};
 use crate::render::frame::FrameParams;
+use crate::render::overlay::Overlays;
 use crate::render::scatter::{Paths, Phase};
 use crate::render::settings::Interpolation;
 use crate::render::shade::Light;
@@ -58,6 +60,7 @@ use majorant::Majorants;
 use medium::Medium;
 use rayon::prelude::*;
 use rng::PathRng;
+use surfaces::{cosine_hemisphere, Surfaces};
 
 /// The most scattering events of a path with `max_bounces` unset: a path in a dense,
 /// white medium ends only when it leaves, which for optical depths of thousands can take
@@ -97,12 +100,14 @@ pub(super) enum Job<'a> {
 }
 
 /// The frame's film and its extinction lookups (of the listed pixels for [`Job::Pixels`];
-/// of the last pass traced for [`Job::Passes`]).
+/// of the last pass traced for [`Job::Passes`]), with the frame's `overlays` (its scalar
+/// clip is in the classifier).
 pub(super) fn render<F: Field>(
     classifier: &Classifier<'_, F>,
     r: &Renderer,
     volume: &VolumeSource,
     frame: &FrameParams,
+    overlays: &Overlays,
     job: Job<'_>,
 ) -> (Film, u64) {
     let scattering = r
@@ -129,6 +134,14 @@ pub(super) fn render<F: Field>(
             index_max: geometry.index_max(),
             clipping: medium_clipping(&frame.clipping, frame.camera.position),
             cap,
+        },
+        surfaces: Surfaces {
+            field: classifier.field,
+            ranges: volume.macrocells(),
+            grad_world: classifier.grad_world,
+            isosurfaces: &overlays.isosurfaces,
+            slices: &overlays.slices,
+            slice_clip: overlays.scalar_clip.as_ref().filter(|c| c.slices),
         },
         lights: &frame.lights,
         phase: scattering.phase,
@@ -210,6 +223,7 @@ fn medium_clipping(clipping: &Clipping, eye: DVec3) -> Clipping {
 /// One frame's path tracer.
 struct Tracer<'a, F> {
     medium: Medium<'a, F>,
+    surfaces: Surfaces<'a, F>,
     lights: &'a [Light],
     phase: Phase,
     albedo: f32,
@@ -221,7 +235,8 @@ struct Tracer<'a, F> {
     width: u32,
 }
 
-/// Sums of one pixel's path values (R, G, B, and A: whether the camera ray collided).
+/// Sums of one pixel's path values (R, G, B, and A: the camera ray's coverage, 1 once it
+/// collided or reflected).
 #[derive(Clone, Default)]
 struct Moments {
     n: u32,
@@ -271,7 +286,7 @@ impl Moments {
 #[derive(Clone, Default)]
 struct PixelPaths {
     moments: Moments,
-    /// The nearest real collision of its camera rays.
+    /// The nearest real collision, reflection or slice of its camera rays.
     depth: Option<f64>,
     lookups: u64,
     /// No more paths: `target_error` is met, or the camera ray misses the medium.
@@ -328,11 +343,10 @@ impl<F: Field> Tracer<'_, F> {
             } else {
                 centre
             };
-            let (radiance, collision) = self.path(ray, &mut rng, &mut sums.lookups);
-            if let Some(t) = collision {
+            let (radiance, met, alpha) = self.path(ray, &mut rng, &mut sums.lookups);
+            if let Some(t) = met {
                 sums.depth = Some(sums.depth.map_or(t, |d| d.min(t)));
             }
-            let alpha = if collision.is_some() { 1.0 } else { 0.0 };
             moments.add([radiance.x, radiance.y, radiance.z, alpha]);
             if let Some(target) = self.paths.target_error {
                 let due = moments.n >= ERROR_MIN_PATHS && moments.n.is_multiple_of(ERROR_BATCH);
@@ -345,8 +359,9 @@ impl<F: Field> Tracer<'_, F> {
     }
 
     /// The pixel of `sums`: the mean of its paths, the largest standard error of that mean
-    /// over R, G, B and A, and the nearest real collision of its camera rays as the depth
-    /// (the background for a pixel without paths: its camera ray misses the medium).
+    /// over R, G, B and A, and the nearest real collision, reflection or slice of its camera
+    /// rays as the depth (the background for a pixel without paths: its camera ray misses
+    /// the medium).
     fn finish(&self, sums: &PixelPaths) -> Pixel {
         let moments = &sums.moments;
         if moments.n == 0 {
@@ -368,9 +383,10 @@ impl<F: Field> Tracer<'_, F> {
         }
     }
 
-    /// One path from the camera ray: its radiance and the distance of its first collision
-    /// (None: the camera ray left the medium, seeing the background).
-    fn path(&self, camera: Ray, rng: &mut PathRng, lookups: &mut u64) -> (DVec3, Option<f64>) {
+    /// One path from the camera ray: its radiance, the distance of the first real
+    /// collision, reflection or slice of the camera ray (None: it met none), and its
+    /// coverage (1 after a collision or reflection, else the opacity of the slices passed).
+    fn path(&self, camera: Ray, rng: &mut PathRng, lookups: &mut u64) -> (DVec3, Option<f64>, f64) {
         let max_bounces = self.paths.max_bounces.unwrap_or(MAX_BOUNCES);
         let map = match &self.paths.environment {
             Environment::Map(map) => Some(&**map),
@@ -387,38 +403,66 @@ impl<F: Field> Tracer<'_, F> {
         let mut bounces = 0;
         // The MIS weight of the environment seen when the current flight leaves.
         let mut escape_weight = 1.0;
+        // The light the slices the camera ray passed let through, and whether the camera
+        // ray collided or reflected.
+        let (mut cards, mut met) = (1.0, false);
         loop {
-            let Some(hit) = self.medium.collide(&ray, rng, lookups) else {
-                let seen = match (&self.paths.environment, bounces) {
-                    (_, 0) => self.background,
-                    (Environment::Constant(c), _) => c.as_dvec3(),
-                    (Environment::Map(map), _) => map.radiance(ray.direction) * escape_weight,
-                };
-                radiance += throughput * seen;
-                break;
+            let end = self.flight(&ray, bounces == 0, rng, lookups, |card| {
+                radiance += throughput * card.color * card.alpha;
+                throughput *= 1.0 - card.alpha;
+                cards *= 1.0 - card.alpha;
+                first = first.or(Some(card.t));
+                throughput.max_element() > 0.0
+            });
+            let (x, scatterer) = match end {
+                End::Absorbed => break,
+                End::Leaves => {
+                    let seen = match (&self.paths.environment, bounces) {
+                        (_, 0) => self.background,
+                        (Environment::Constant(c), _) => c.as_dvec3(),
+                        (Environment::Map(map), _) => map.radiance(ray.direction) * escape_weight,
+                    };
+                    radiance += throughput * seen;
+                    break;
+                }
+                End::Collides(hit) => {
+                    first = first.or(Some(hit.t));
+                    met = true;
+                    if self.emission > 0.0 {
+                        radiance +=
+                            throughput * hit.color.max(Vec3::ZERO).as_dvec3() * self.emission;
+                    }
+                    if bounces >= max_bounces {
+                        break;
+                    }
+                    // Absorption weighs the path (extinction is grey, the albedo per channel).
+                    throughput *= (hit.color * self.albedo)
+                        .clamp(Vec3::ZERO, Vec3::ONE)
+                        .as_dvec3();
+                    (ray.origin + ray.direction * hit.t, Scatterer::Medium)
+                }
+                End::Reflects(surface) => {
+                    first = first.or(Some(surface.t));
+                    met = true;
+                    if bounces >= max_bounces {
+                        break;
+                    }
+                    throughput *= surface.albedo;
+                    let x = ray.origin + ray.direction * surface.t;
+                    (x, Scatterer::Surface(surface.normal))
+                }
             };
-            first = first.or(Some(hit.t));
-            if self.emission > 0.0 {
-                radiance += throughput * hit.color.max(Vec3::ZERO).as_dvec3() * self.emission;
-            }
-            if bounces >= max_bounces {
-                break;
-            }
             bounces += 1;
-            let x = ray.origin + ray.direction * hit.t;
-            // Absorption weighs the path (extinction is grey, the albedo per channel).
-            throughput *= (hit.color * self.albedo)
-                .clamp(Vec3::ZERO, Vec3::ONE)
-                .as_dvec3();
             if !(throughput.max_element() > 0.0) {
                 break;
             }
             for light in self.lights {
-                radiance += throughput * self.direct(light, x, ray.direction, rng, lookups);
+                radiance +=
+                    throughput * self.direct(light, x, scatterer, ray.direction, rng, lookups);
             }
             if let Some(map) = map {
-                radiance +=
-                    throughput * self.environment_sample(map, x, ray.direction, rng, lookups);
+                radiance += throughput
+                    * self.environment_sample(map, x, scatterer, ray.direction, rng, lookups);
             }
             if bounces >= max_bounces && !lit_beyond {
                 break;
@@ -432,11 +476,10 @@ impl<F: Field> Tracer<'_, F> {
                     throughput /= survive;
                 }
             }
-            let direction = self
-                .phase
-                .sample(ray.direction, [rng.uniform(), rng.uniform()]);
+            let direction =
+                scatterer.sample(&self.phase, ray.direction, [rng.uniform(), rng.uniform()]);
             if let Some(map) = map {
-                let p = self.phase.eval(direction.dot(ray.direction) as f32) as f64;
+                let p = scatterer.eval(&self.phase, direction, ray.direction);
                 escape_weight = power_heuristic(p, map.pdf(direction));
             }
             ray = Ray {
@@ -444,17 +487,65 @@ impl<F: Field> Tracer<'_, F> {
                 direction,
             };
         }
-        (radiance, first)
+        (radiance, first, if met { 1.0 } else { 1.0 - cards })
+    }
+
+    /// Where one flight along `ray` ends: the first real collision in the medium or
+    /// reflection from an isosurface, or leaving. A camera ray (`camera`) passes the
+    /// slices in front of that end on the way, each handed to `pass` in order, which says
+    /// whether light still gets through ([`End::Absorbed`] if not).
+    #[inline]
+    fn flight(
+        &self,
+        ray: &Ray,
+        camera: bool,
+        rng: &mut PathRng,
+        lookups: &mut u64,
+        mut pass: impl FnMut(surfaces::Card) -> bool,
+    ) -> End {
+        let Some(interval) = self.medium.interval(ray, f64::INFINITY) else {
+            return End::Leaves;
+        };
+        let reflector = if self.surfaces.reflect() {
+            self.surfaces.reflector(interval, ray.direction, 0.0, rng)
+        } else {
+            None
+        };
+        let reach = reflector.map_or(f64::INFINITY, |r| r.t);
+        let (o, d, t0, t1) = interval;
+        // The last slice passed.
+        let mut after = f64::NEG_INFINITY;
+        loop {
+            let card = if camera {
+                self.surfaces.card(ray, interval, after, reach)
+            } else {
+                None
+            };
+            let (from, stop) = (t0.max(after), t1.min(card.map_or(reach, |c| c.t)));
+            if from < stop {
+                if let Some(hit) = self.medium.collide((o, d, from, stop), rng, lookups) {
+                    return End::Collides(hit);
+                }
+            }
+            let Some(card) = card else {
+                return reflector.map_or(End::Leaves, End::Reflects);
+            };
+            if !pass(card) {
+                return End::Absorbed;
+            }
+            after = card.t;
+        }
     }
 
     /// The environment map's light sample at `x` for light leaving along the unit vector
-    /// `incoming` reversed: a direction drawn from the map, its radiance times the phase
-    /// function and the ratio-tracked transmittance over its density, weighted by the power
-    /// heuristic against phase sampling.
+    /// `incoming` reversed: a direction drawn from the map, its radiance times the
+    /// scatterer's density and the transmittance over its density, weighted by the power
+    /// heuristic against sampling the scatterer.
     fn environment_sample(
         &self,
         map: &environment::EnvironmentMap,
         x: DVec3,
+        scatterer: Scatterer,
         incoming: DVec3,
         rng: &mut PathRng,
         lookups: &mut u64,
@@ -462,7 +553,7 @@ impl<F: Field> Tracer<'_, F> {
         let Some((direction, arriving, pdf)) = map.sample([rng.uniform(), rng.uniform()]) else {
             return DVec3::ZERO;
         };
-        let phase = self.phase.eval(direction.dot(incoming) as f32) as f64;
+        let phase = scatterer.eval(&self.phase, direction, incoming);
         if !(phase > 0.0 && arriving.max_element() > 0.0) {
             return DVec3::ZERO;
         }
@@ -470,9 +561,7 @@ impl<F: Field> Tracer<'_, F> {
             origin: x,
             direction,
         };
-        let tr = self
-            .medium
-            .transmittance(&shadow, f64::INFINITY, rng, lookups);
+        let tr = self.shadow(&shadow, f64::INFINITY, rng, lookups);
         if tr > 0.0 {
             arriving * (tr * phase * power_heuristic(pdf, phase) / pdf)
         } else {
@@ -481,12 +570,13 @@ impl<F: Field> Tracer<'_, F> {
     }
 
     /// Light from `light` scattered at `x` back along the unit vector `incoming` reversed:
-    /// its radiance (1/r^2 for a point light) times the transmittance to it and the phase
-    /// function.
+    /// its radiance (1/r^2 for a point light) times the transmittance to it and the
+    /// scatterer's density (the phase function, or cos / pi for a reflector).
     fn direct(
         &self,
         light: &Light,
         x: DVec3,
+        scatterer: Scatterer,
         incoming: DVec3,
         rng: &mut PathRng,
         lookups: &mut u64,
@@ -510,7 +600,7 @@ impl<F: Field> Tracer<'_, F> {
             }
         };
         // The light travels along -to_light and leaves along -incoming.
-        let phase = self.phase.eval(to_light.dot(incoming) as f32) as f64;
+        let phase = scatterer.eval(&self.phase, to_light, incoming);
         if !(phase > 0.0 && arriving.max_element() > 0.0) {
             return DVec3::ZERO;
         }
@@ -518,11 +608,69 @@ impl<F: Field> Tracer<'_, F> {
             origin: x,
             direction: to_light,
         };
-        let tr = self.medium.transmittance(&shadow, reach, rng, lookups);
+        let tr = self.shadow(&shadow, reach, rng, lookups);
         if tr > 0.0 {
             arriving * (tr * phase)
         } else {
             DVec3::ZERO
+        }
+    }
+
+    /// The transmittance along the shadow ray `ray` up to `reach`: the isosurfaces'
+    /// (exact), then the medium's by ratio tracking.
+    fn shadow(&self, ray: &Ray, reach: f64, rng: &mut PathRng, lookups: &mut u64) -> f64 {
+        let Some(interval) = self.medium.interval(ray, reach) else {
+            return 1.0;
+        };
+        let passed = if self.surfaces.reflect() {
+            self.surfaces.transmittance(interval, 0.0, reach)
+        } else {
+            1.0
+        };
+        if !(passed > 0.0) {
+            return 0.0;
+        }
+        passed * self.medium.transmittance(interval, rng, lookups)
+    }
+}
+
+/// Where a flight ends.
+enum End {
+    /// It leaves the medium.
+    Leaves,
+    /// At a real collision in the medium.
+    Collides(medium::Collision),
+    /// At an isosurface that reflects it.
+    Reflects(surfaces::Reflector),
+    /// At an opaque slice (camera rays only).
+    Absorbed,
+}
+
+/// What scatters a path: the medium (by the phase function) or an isosurface (Lambertian,
+/// about its normal facing the path).
+#[derive(Clone, Copy)]
+enum Scatterer {
+    Medium,
+    Surface(DVec3),
+}
+
+impl Scatterer {
+    /// The density per steradian of scattering light travelling along `incoming` into the
+    /// unit direction `out`; it is also [`Self::sample`]'s density.
+    #[inline]
+    fn eval(self, phase: &Phase, out: DVec3, incoming: DVec3) -> f64 {
+        match self {
+            Scatterer::Medium => phase.eval(out.dot(incoming) as f32) as f64,
+            Scatterer::Surface(n) => n.dot(out).max(0.0) * std::f64::consts::FRAC_1_PI,
+        }
+    }
+
+    /// A direction drawn with density [`Self::eval`] from two uniform numbers in [0, 1).
+    #[inline]
+    fn sample(self, phase: &Phase, incoming: DVec3, u: [f64; 2]) -> DVec3 {
+        match self {
+            Scatterer::Medium => phase.sample(incoming, u),
+            Scatterer::Surface(n) => cosine_hemisphere(n, u),
         }
     }
 }
