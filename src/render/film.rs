@@ -42,4 +42,29 @@ impl Film {
         self.error_aov
             .then(|| self.pixels.iter().map(|p| p.error).collect())
     }
+
+    /// R, G, B, A of every pixel, widened.
+    pub fn rgba_f64(&self) -> Vec<[f64; 4]> {
+        self.pixels.iter().map(|p| p.rgba.map(f64::from)).collect()
+    }
+}
+
+/// Per pixel and channel, the mean of `renders` (independent seeds of one frame, each with
+/// N channels per pixel) and the squared standard error of that mean, from the spread
+/// between them (sample variance over the number of renders).
+pub fn seed_statistics<const N: usize>(renders: &[Vec<[f64; N]>]) -> Vec<[(f64, f64); N]> {
+    let k = renders.len() as f64;
+    (0..renders[0].len())
+        .map(|i| {
+            std::array::from_fn(|c| {
+                let mean = renders.iter().map(|r| r[i][c]).sum::<f64>() / k;
+                let var = renders
+                    .iter()
+                    .map(|r| (r[i][c] - mean).powi(2))
+                    .sum::<f64>()
+                    / (k - 1.0);
+                (mean, var / k)
+            })
+        })
+        .collect()
 }

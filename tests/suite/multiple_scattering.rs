@@ -5,7 +5,7 @@
 
 use crate::common::{box_scene, plan, plan_error, render};
 use crate::stability::assert_sane;
-use volbatch::render::film::Film;
+use volbatch::render::film::{seed_statistics, Film};
 
 /// A Gaussian blob on a 24^3 grid (extinction up to 4 per world unit, colour varying with
 /// the value), seen in perspective, lit by a directional and a point light; `model` and
@@ -55,17 +55,7 @@ g = 0.4
 /// Per pixel and channel (R, G, B, A), the mean of `films` and the squared standard error
 /// of that mean, from the spread between the films (independent seeds).
 pub fn mean_and_variance(films: &[Film]) -> Vec<[(f64, f64); 4]> {
-    let k = films.len() as f64;
-    (0..films[0].pixels.len())
-        .map(|i| {
-            std::array::from_fn(|c| {
-                let v: Vec<f64> = films.iter().map(|f| f.pixels[i].rgba[c] as f64).collect();
-                let mean = v.iter().sum::<f64>() / k;
-                let var = v.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / (k - 1.0);
-                (mean, var / k)
-            })
-        })
-        .collect()
+    seed_statistics(&films.iter().map(Film::rgba_f64).collect::<Vec<_>>())
 }
 
 #[test]

@@ -10,6 +10,7 @@
 use crate::error::{Error, Result};
 use crate::output::read_exr;
 use crate::plan::Plan;
+use crate::render::film::seed_statistics;
 use crate::scene::Scene;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -141,20 +142,11 @@ fn reference(scene: &Path, dir: &Path) -> Result<Reference> {
     for seed in 0..REFERENCE_SEEDS {
         renders.push(volbatch_render(scene, dir, REFERENCE_SPP, 1000 + seed)?.0);
     }
-    let k = REFERENCE_SEEDS as f64;
-    let pixels = renders[0].len();
-    let (mut rgb, mut variance) = (vec![[0.0; 3]; pixels], 0.0);
-    for (i, px) in rgb.iter_mut().enumerate() {
-        for c in 0..3 {
-            let m = renders.iter().map(|r| r[i][c]).sum::<f64>() / k;
-            let var = renders.iter().map(|r| (r[i][c] - m).powi(2)).sum::<f64>() / (k - 1.0);
-            px[c] = m;
-            variance += var / k;
-        }
-    }
+    let stats = seed_statistics(&renders);
+    let variance: f64 = stats.iter().flatten().map(|&(_, v)| v).sum();
     Ok(Reference {
-        rgb,
-        variance: variance / (pixels * 3) as f64,
+        rgb: stats.iter().map(|px| px.map(|(mean, _)| mean)).collect(),
+        variance: variance / (stats.len() * 3) as f64,
     })
 }
 
