@@ -41,19 +41,20 @@ impl Majorants {
         tricubic: bool,
         cap: f32,
     ) -> Majorants {
-        let sigma = cells
-            .ranges()
-            .iter()
-            .map(|&range| {
-                let (lo, hi) = sampled(range, tricubic);
-                bounded(transfer.max_extinction(lo, hi), cap)
-            })
-            .collect();
+        Majorants::per_range(cells, |range| {
+            let (lo, hi) = sampled(range, tricubic);
+            bounded(transfer.max_extinction(lo, hi), cap)
+        })
+    }
+
+    /// A grid over `cells` with `bound` of each cell's value range: the pieces of a ray
+    /// where it is positive are where the ray can meet what `bound` looks for.
+    pub fn per_range(cells: &Macrocells, bound: impl Fn((f32, f32)) -> f32) -> Majorants {
         Majorants {
             cells: cells.cells(),
             shift: cells.shift(),
             offset: cells.offset(),
-            sigma,
+            sigma: cells.ranges().iter().map(|&range| bound(range)).collect(),
         }
     }
 

@@ -137,9 +137,17 @@ pub(super) fn render<F: Field>(
         },
         surfaces: Surfaces {
             field: classifier.field,
-            ranges: volume.macrocells(),
+            candidates: volume
+                .macrocells()
+                .filter(|_| !overlays.isosurfaces.is_empty())
+                .map(|cells| Surfaces::<F>::candidates(cells, &overlays.isosurfaces)),
             grad_world: classifier.grad_world,
             isosurfaces: &overlays.isosurfaces,
+            values: overlays
+                .isosurfaces
+                .iter()
+                .map(|i| i.value as f64)
+                .collect(),
             slices: &overlays.slices,
             slice_clip: overlays.scalar_clip.as_ref().filter(|c| c.slices),
         },

@@ -4,6 +4,7 @@
 //! colour-mapped values that only camera rays see, composited in depth order as the other
 //! models draw them: they neither reflect nor shadow light.
 
+use super::majorant::Majorants;
 use super::medium::Interval;
 use super::rng::PathRng;
 use crate::render::camera::Ray;
@@ -20,11 +21,14 @@ const LEAVE_VOXELS: f64 = 1e-5;
 /// The surfaces of one frame.
 pub(super) struct Surfaces<'a, F> {
     pub(super) field: &'a F,
-    /// The macrocells' value ranges, to skip cells that hold no isovalue.
-    pub(super) ranges: Option<&'a Macrocells>,
+    /// Per macrocell, 1 where its value range holds an isovalue, else 0: the parts of a ray
+    /// to search (None: all of it).
+    pub(super) candidates: Option<Majorants>,
     /// Index-space gradients to world-space ones.
     pub(super) grad_world: Mat3,
     pub(super) isosurfaces: &'a [Isosurface],
+    /// The isosurfaces' values.
+    pub(super) values: Vec<f64>,
     pub(super) slices: &'a [Slice],
     /// The scalar clip, where it applies to slices.
     pub(super) slice_clip: Option<&'a ScalarClip>,
@@ -69,17 +73,60 @@ impl<F: Field> Surfaces<'_, F> {
         if !(t0 < t1) {
             return;
         }
-        let values: Vec<f64> = self.isosurfaces.iter().map(|i| i.value as f64).collect();
         let tolerance = 1e-9 * (t1 - t0).max(1e-300);
-        crossings(
-            self.field,
-            self.ranges,
-            (o, d, t0, t1),
-            &values,
-            0.5 / speed,
-            tolerance,
-            |t, k, g| visit(t, &self.isosurfaces[k], g),
-        );
+        let Some(candidates) = &self.candidates else {
+            let ray = (o, d, t0, t1);
+            let h = 0.5 / speed;
+            crossings(
+                self.field,
+                None,
+                ray,
+                &self.values,
+                h,
+                tolerance,
+                |t, k, g| visit(t, &self.isosurfaces[k], g),
+            );
+            return;
+        };
+        // The macrocells that may hold an isovalue, each searched cell by cell; a root on
+        // the face between two of them is visited once.
+        let mut last: Option<(f64, usize)> = None;
+        for piece in candidates.pieces(o, d, t0, t1) {
+            if !(piece.sigma > 0.0) {
+                continue;
+            }
+            let mut go_on = true;
+            let ray = (o, d, piece.t0, piece.t1);
+            crossings(
+                self.field,
+                None,
+                ray,
+                &self.values,
+                0.5 / speed,
+                tolerance,
+                |t, k, g| {
+                    let again = last.is_some_and(|(s, j)| j == k && (t - s).abs() <= tolerance);
+                    last = Some((t, k));
+                    go_on = again || visit(t, &self.isosurfaces[k], g);
+                    go_on
+                },
+            );
+            if !go_on {
+                return;
+            }
+        }
+    }
+
+    /// The candidates grid of `isosurfaces` over `cells`.
+    pub(super) fn candidates(cells: &Macrocells, isosurfaces: &[Isosurface]) -> Majorants {
+        Majorants::per_range(cells, |(lo, hi)| {
+            let holds = isosurfaces.iter().any(|i| i.value >= lo && i.value <= hi);
+            if holds {
+                1.0
+            } else {
+                0.0
+            }
+        })
     }
 
     /// The first isosurface the world ray along `direction` reflects from on its interval
