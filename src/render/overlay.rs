@@ -413,19 +413,21 @@ pub fn walk_cells(
     }
 }
 
-/// Where the index-space ray `o + t d`, t in `[t0, t1]`, crosses any of `values` of
-/// `field`, in order of t: `visit(t, k, gradient)` with the index k of the value and the
-/// field's index-space gradient there, until it returns false. On a grid, the exact roots
-/// of the trilinear cubic in every cell crossed ([`walk_cells`], [`cubic_roots`] to
-/// `tolerance`), skipping cells whose macrocell range (`ranges`) holds none of the values;
-/// without cells, sign changes bracketed every `h` and bisected. Crossings at one t keep
-/// the order of `values`; a value's crossings within `tolerance` of each other (a root on
-/// the face two cells share, found in both) are visited once.
+/// Where the index-space ray `o + t d`, over the intervals `runs` (in order, disjoint),
+/// crosses any of `values` of `field`, in order of t: `visit(t, k, gradient)` with the
+/// index k of the value and the field's index-space gradient there, until it returns false.
+/// On a grid, the exact roots of the trilinear cubic in every cell crossed ([`walk_cells`],
+/// [`cubic_roots`] to `tolerance`), skipping cells whose macrocell range (`ranges`) holds
+/// none of the values; without cells, sign changes bracketed every `h` and bisected.
+/// Crossings at one t keep the order of `values`; a value's crossings within `tolerance` of
+/// each other (a root on the face two cells or two runs share, found in both) are visited
+/// once.
 #[allow(clippy::too_many_arguments)]
 pub fn crossings<F: Field>(
     field: &F,
     ranges: Option<&Macrocells>,
-    (o, d, t0, t1): (DVec3, DVec3, f64, f64),
+    (o, d): (DVec3, DVec3),
+    runs: impl IntoIterator<Item = (f64, f64)>,
     values: &[f64],
     h: f64,
     tolerance: f64,
@@ -444,65 +446,74 @@ pub fn crossings<F: Field>(
         found.clear();
         go_on
     };
-    match field.grid_dims() {
-        Some(dims) => walk_cells(dims, o, d, t0, t1, |cell, ta, tb| {
-            // Macrocells first: most cells cannot hold any of the values.
-            if let Some(cells) = ranges {
-                let (lo, hi) =
-                    cells.range_at(Vec3::new(cell[0] as f32, cell[1] as f32, cell[2] as f32));
-                if !values.iter().any(|&v| v >= lo as f64 && v <= hi as f64) {
-                    return true;
-                }
-            }
-            let v = field.cell(cell);
-            let (lo, hi) = v
-                .iter()
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
-                    (a.min(x), b.max(x))
-                });
-            let base = DVec3::new(cell[0] as f64, cell[1] as f64, cell[2] as f64);
-            for (k, &value) in values.iter().enumerate() {
-                if !(value >= lo && value <= hi) {
-                    continue;
-                }
-                let mut c = cell_cubic(&v, o - base, d);
-                c[0] -= value;
-                for t in cubic_roots(c, ta, tb, tolerance) {
-                    let u = o + d * t - base;
-                    found.push((t, k, cell_gradient(&v, u).as_vec3()));
-                }
-            }
-            visit_found(&mut found)
-        }),
-        None => {
-            let at = |t: f64| (o + d * t).as_vec3();
-            let n = ((t1 - t0) / h).ceil().max(1.0) as u64;
-            let mut ta = t0;
-            let mut va = field.sample(at(t0)) as f64;
-            for step in 1..=n {
-                let tb = (t0 + step as f64 * h).min(t1);
-                let vb = field.sample(at(tb)) as f64;
-                for (k, &value) in values.iter().enumerate() {
-                    let (fa, fb) = (va - value, vb - value);
-                    if fa.signum() != fb.signum() && fa.is_finite() && fb.is_finite() {
-                        let f = |t: f64| field.sample(at(t)) as f64 - value;
-                        let (mut lo, mut hi) = (ta, tb);
-                        while hi - lo > tolerance {
-                            let mid = 0.5 * (lo + hi);
-                            if (f(mid) > 0.0) == (fb > 0.0) {
-                                hi = mid
-                            } else {
-                                lo = mid
-                            }
+    for (t0, t1) in runs {
+        match field.grid_dims() {
+            Some(dims) => {
+                let mut go_on = true;
+                walk_cells(dims, o, d, t0, t1, |cell, ta, tb| {
+                    // Macrocells first: most cells cannot hold any of the values.
+                    if let Some(cells) = ranges {
+                        let corner = Vec3::new(cell[0] as f32, cell[1] as f32, cell[2] as f32);
+                        let (lo, hi) = cells.range_at(corner);
+                        if !values.iter().any(|&v| v >= lo as f64 && v <= hi as f64) {
+                            return true;
                         }
-                        let t = 0.5 * (lo + hi);
-                        found.push((t, k, field.gradient(at(t))));
                     }
-                }
-                if !visit_found(&mut found) {
+                    let v = field.cell(cell);
+                    let (lo, hi) = v
+                        .iter()
+                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+                            (a.min(x), b.max(x))
+                        });
+                    let base = DVec3::new(cell[0] as f64, cell[1] as f64, cell[2] as f64);
+                    for (k, &value) in values.iter().enumerate() {
+                        if !(value >= lo && value <= hi) {
+                            continue;
+                        }
+                        let mut c = cell_cubic(&v, o - base, d);
+                        c[0] -= value;
+                        for t in cubic_roots(c, ta, tb, tolerance) {
+                            let u = o + d * t - base;
+                            found.push((t, k, cell_gradient(&v, u).as_vec3()));
+                        }
+                    }
+                    go_on = visit_found(&mut found);
+                    go_on
+                });
+                if !go_on {
                     return;
                 }
-                (ta, va) = (tb, vb);
+            }
+            None => {
+                let at = |t: f64| (o + d * t).as_vec3();
+                let n = ((t1 - t0) / h).ceil().max(1.0) as u64;
+                let mut ta = t0;
+                let mut va = field.sample(at(t0)) as f64;
+                for step in 1..=n {
+                    let tb = (t0 + step as f64 * h).min(t1);
+                    let vb = field.sample(at(tb)) as f64;
+                    for (k, &value) in values.iter().enumerate() {
+                        let (fa, fb) = (va - value, vb - value);
+                        if fa.signum() != fb.signum() && fa.is_finite() && fb.is_finite() {
+                            let f = |t: f64| field.sample(at(t)) as f64 - value;
+                            let (mut lo, mut hi) = (ta, tb);
+                            while hi - lo > tolerance {
+                                let mid = 0.5 * (lo + hi);
+                                if (f(mid) > 0.0) == (fb > 0.0) {
+                                    hi = mid
+                                } else {
+                                    lo = mid
+                                }
+                            }
+                            let t = 0.5 * (lo + hi);
+                            found.push((t, k, field.gradient(at(t))));
+                        }
+                    }
+                    if !visit_found(&mut found) {
+                        return;
+                    }
+                    (ta, va) = (tb, vb);
+                }
             }
         }
     }

@@ -149,11 +149,12 @@ impl<F: Field> FrameSetup<'_, F> {
             let values: Vec<f64> = targets.iter().map(|&(value, _)| value).collect();
             let h = (0.5 / m.dir.length()).min(self.step);
             let ranges = self.skip.as_ref().map(|cells| cells.macrocells());
-            let ray_in_index = (m.origin, m.dir, m.t0, m.t1);
+            let run = [(m.t0, m.t1)];
             crossings(
                 field,
                 ranges,
-                ray_in_index,
+                (m.origin, m.dir),
+                run,
                 &values,
                 h,
                 tolerance,

@@ -140,7 +140,7 @@ pub(super) fn render<F: Field>(
             candidates: volume
                 .macrocells()
                 .filter(|_| !overlays.isosurfaces.is_empty())
-                .map(|cells| Surfaces::<F>::candidates(cells, &overlays.isosurfaces)),
+                .map(|cells| surfaces::candidates(cells, &overlays.isosurfaces)),
             grad_world: classifier.grad_world,
             isosurfaces: &overlays.isosurfaces,
             values: overlays

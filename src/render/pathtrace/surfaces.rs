@@ -74,59 +74,22 @@ impl<F: Field> Surfaces<'_, F> {
             return;
         }
         let tolerance = 1e-9 * (t1 - t0).max(1e-300);
-        let Some(candidates) = &self.candidates else {
-            let ray = (o, d, t0, t1);
-            let h = 0.5 / speed;
-            crossings(
-                self.field,
-                None,
-                ray,
-                &self.values,
-                h,
-                tolerance,
-                |t, k, g| visit(t, &self.isosurfaces[k], g),
-            );
-            return;
-        };
-        // The macrocells that may hold an isovalue, each searched cell by cell; a root on
-        // the face between two of them is visited once.
-        let mut last: Option<(f64, usize)> = None;
-        for piece in candidates.pieces(o, d, t0, t1) {
-            if !(piece.sigma > 0.0) {
-                continue;
-            }
-            let mut go_on = true;
-            let ray = (o, d, piece.t0, piece.t1);
-            crossings(
-                self.field,
-                None,
-                ray,
-                &self.values,
-                0.5 / speed,
-                tolerance,
-                |t, k, g| {
-                    let again = last.is_some_and(|(s, j)| j == k && (t - s).abs() <= tolerance);
-                    last = Some((t, k));
-                    go_on = again || visit(t, &self.isosurfaces[k], g);
-                    go_on
-                },
-            );
-            if !go_on {
-                return;
-            }
-        }
-    }
-
-    /// The candidates grid of `isosurfaces` over `cells`.
-    pub(super) fn candidates(cells: &Macrocells, isosurfaces: &[Isosurface]) -> Majorants {
-        Majorants::per_range(cells, |(lo, hi)| {
-            let holds = isosurfaces.iter().any(|i| i.value >= lo && i.value <= hi);
-            if holds {
-                1.0
-            } else {
-                0.0
-            }
-        })
+        // Only the macrocells that may hold an isovalue (all of the ray without them).
+        let candidates = self.candidates.iter().flat_map(|c| c.pieces(o, d, t0, t1));
+        let runs = candidates
+            .filter(|piece| piece.sigma > 0.0)
+            .map(|piece| (piece.t0, piece.t1))
+            .chain(self.candidates.is_none().then_some((t0, t1)));
+        crossings(
+            self.field,
+            None,
+            (o, d),
+            runs,
+            &self.values,
+            0.5 / speed,
+            tolerance,
+            |t, k, g| visit(t, &self.isosurfaces[k], g),
+        );
     }
 
     /// The first isosurface the world ray along `direction` reflects from on its interval
@@ -220,6 +183,19 @@ impl<F: Field> Surfaces<'_, F> {
         }
         best
     }
+}
+
+/// Per macrocell of `cells`, 1 where its value range holds the value of one of
+/// `isosurfaces`, else 0 ([`Surfaces::candidates`]).
+pub(super) fn candidates(cells: &Macrocells, isosurfaces: &[Isosurface]) -> Majorants {
+    Majorants::per_range(cells, |(lo, hi)| {
+        let holds = isosurfaces.iter().any(|i| i.value >= lo && i.value <= hi);
+        if holds {
+            1.0
+        } else {
+            0.0
+        }
+    })
 }
 
 /// A direction about the unit normal `n` drawn with density cos / pi (the Lambertian
