@@ -111,6 +111,11 @@ pub struct BenchArgs {
     /// here).
     #[arg(long)]
     pub scaling: bool,
+    /// Also render volumes twice the memory limit by bricks against memory, 512^3 and 1024^3,
+    /// and time the first frame from raw and zlib .vti files (about 6 minutes and 9 GiB of
+    /// disk here).
+    #[arg(long)]
+    pub beyond_memory: bool,
     /// Timed renders per scene; the median is reported (one more, first, render is excluded).
     #[arg(long, default_value_t = 5)]
     pub runs: usize,
@@ -146,6 +151,10 @@ pub struct ConvertArgs {
     /// No effect (see `info --isolate`); kept so that old command lines work.
     #[arg(long, hide = true)]
     pub isolate: bool,
+    /// .vti output: `zlib` (smaller), or `none`: values stored as they are, which a render
+    /// reads by bricks when the volume exceeds the memory limit.
+    #[arg(long, value_enum, default_value_t = crate::volume::vtk::Compression::Zlib)]
+    pub compression: crate::volume::vtk::Compression,
 }
 
 #[derive(Debug, clap::Args)]
@@ -171,6 +180,11 @@ pub struct RenderArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// The memory the job may take: bytes, or with K, M, G or T (e.g. `8G`). Default: what
+    /// the machine or the cgroup leaves (or VOLBATCH_MEMORY_LIMIT). A volume file larger
+    /// than half of it whose values are stored uncompressed is read by bricks on demand.
+    #[arg(long, value_name = "SIZE")]
+    pub memory_limit: Option<String>,
     /// Frames rendered at once (default 0: several when frames are small, else 1).
     #[arg(long, default_value_t = 0)]
     pub frames_in_flight: usize,
@@ -426,6 +440,7 @@ pub fn run(cli: Cli) -> Result<u8> {
                 vtk: args.vtk,
                 mitsuba: args.mitsuba,
                 scaling: args.scaling,
+                beyond_memory: args.beyond_memory,
                 runs: args.runs,
                 out_dir: args.out,
                 only: args.only,
@@ -514,7 +529,7 @@ fn convert(args: &ConvertArgs) -> Result<()> {
     };
     match ext.as_str() {
         "vdb" => vdb::write(&args.output, &volume, &name, args.tolerance),
-        _ => crate::volume::vtk::write_vti(&args.output, &volume, &name),
+        _ => crate::volume::vtk::write_vti_as(&args.output, &volume, &name, args.compression),
     }
 }
 
@@ -710,6 +725,9 @@ fn report_warnings(plan: &Plan, strict: bool) -> Result<()> {
 
 fn render(args: RenderArgs) -> Result<()> {
     use crate::job::farm::{parse_split_index, Split};
+    if let Some(m) = &args.memory_limit {
+        crate::memory::set_limit(m).map_err(Error::usage)?;
+    }
     let mut scene = Scene::load(&args.scene)?;
     // Overrides of the scene's values: the size (recorded in the manifest) and `fit`.
     let out = &mut scene.file.output;

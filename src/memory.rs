@@ -6,7 +6,9 @@
 //! The bound is the least of: the machine's available memory (`MemAvailable` of
 //! `/proc/meminfo`), what the cgroup still allows (v2 `memory.max - memory.current`, or
 //! v1's limit and usage), the address-space limit (`ulimit -v`) less what the process has
-//! mapped, and `VOLBATCH_MEMORY_LIMIT` (bytes, or with a K, M, G or T suffix) when set.
+//! mapped, and `--memory-limit` (or `VOLBATCH_MEMORY_LIMIT`: bytes, or with a K, M, G or T
+//! suffix) when set. A volume larger than half of that bound is read lazily by bricks where
+//! its file allows it (`volume::paged`), with a brick cache sized from [`rss`] and the bound.
 
 /// The environment variable that caps the memory a job may take.
 pub const ENV: &str = "VOLBATCH_MEMORY_LIMIT";
@@ -39,13 +41,50 @@ pub fn available() -> Option<(u64, &'static str)> {
         address_space_available(),
         "the address-space limit (ulimit -v)",
     );
-    take(env_limit(), "VOLBATCH_MEMORY_LIMIT");
+    take(
+        env_limit(),
+        if FLAG_LIMIT.get().is_some() {
+            "--memory-limit"
+        } else {
+            "VOLBATCH_MEMORY_LIMIT"
+        },
+    );
     best
 }
 
-/// `VOLBATCH_MEMORY_LIMIT` in bytes (None when unset or not a size).
+/// The limit `--memory-limit` set for this process (it takes the place of the variable's).
+static FLAG_LIMIT: std::sync::OnceLock<u64> = std::sync::OnceLock::new();
+
+/// Sets this process's limit from `--memory-limit SIZE` (once; later calls are ignored).
+pub fn set_limit(size: &str) -> Result<(), String> {
+    let bytes = parse_size(size).ok_or_else(|| {
+        format!("--memory-limit {size}: give bytes, or a number with K, M, G or T (e.g. 8G)")
+    })?;
+    let _ = FLAG_LIMIT.set(bytes);
+    Ok(())
+}
+
+/// `--memory-limit`, else `VOLBATCH_MEMORY_LIMIT`, in bytes (None when unset or not a size).
 fn env_limit() -> Option<u64> {
+    if let Some(&b) = FLAG_LIMIT.get() {
+        return Some(b);
+    }
     parse_size(&std::env::var(ENV).ok()?)
+}
+
+/// A `/proc/self/status` figure in bytes (`key` with its colon, e.g. `VmRSS:`).
+pub fn status(key: &str) -> Option<u64> {
+    proc_kib(&std::fs::read_to_string("/proc/self/status").ok()?, key)
+}
+
+/// The process's resident memory now (`VmRSS`), when /proc tells it.
+pub fn rss() -> Option<u64> {
+    status("VmRSS:")
+}
+
+/// The most resident memory the process has had (`VmHWM`), when /proc tells it.
+pub fn peak_rss() -> Option<u64> {
+    status("VmHWM:")
 }
 
 /// Checks `VOLBATCH_MEMORY_LIMIT`: a value that is not a size is an error.

@@ -213,6 +213,7 @@ pub fn frames_in_flight(plan: &Plan, requested: usize) -> usize {
             VolumeSource::Grid(v) => v.data.size_bytes().max(1),
             VolumeSource::Analytic { .. } => 1,
             VolumeSource::Sparse(v) => v.memory_bytes().max(1),
+            VolumeSource::Paged(v) => v.memory_bytes().max(1),
         };
         k = k.min((VOLUME_MEMORY_BUDGET / bytes).max(1));
     }
@@ -535,6 +536,7 @@ fn summary(
         "not_rendered": count("not-rendered"), "seconds": seconds,
         "interrupted": interrupted.map(signal_name),
         "manifest": manifest.map(|p| p.display().to_string()),
+        "peak_rss_bytes": crate::memory::peak_rss(),
     })
 }
 
@@ -609,6 +611,11 @@ fn render_one(
             .unwrap_or_else(|| "unknown panic".into());
         format!("the renderer panicked: {what}")
     })?;
+    if let VolumeSource::Paged(v) = volume {
+        if let Some(why) = v.failure() {
+            return Err(why.to_string());
+        }
+    }
     let seconds = start.elapsed().as_secs_f64();
     let error_estimate = film.error_aov.then(|| {
         film.pixels

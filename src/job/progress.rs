@@ -15,7 +15,7 @@
 //! {"event":"preview_pass","frame":3,"file":"out/f.0003.exr","paths":16,"seconds":0.05}
 //! {"event":"frame_skipped","frame":2,"file":"out/f.0002.exr","reason":"resume"}
 //! {"event":"frame_failed","frame":5,"error":"…"}
-//! {"event":"summary","rendered":7,"skipped":0,"failed":[5],"seconds":1.9,"interrupted":null,"manifest":"out/f.manifest.json"}
+//! {"event":"summary","rendered":7,"skipped":0,"failed":[5],"seconds":1.9,"interrupted":null,"manifest":"out/f.manifest.json","peak_rss_bytes":52871168}
 //! ```
 
 use indicatif::{ProgressBar, ProgressStyle};

@@ -654,7 +654,7 @@ pub(super) fn transfer_function(scene: &Scene) -> Result<TransferFunction> {
 
 /// Bytes a frame takes per pixel, rendered and encoded: the film's pixel, the five float
 /// planes of the EXR and its compressed blocks.
-const FRAME_BYTES_PER_PIXEL: u128 = 64;
+pub(super) const FRAME_BYTES_PER_PIXEL: u128 = 64;
 
 /// Refuses a job whose frame (or stored gradients) cannot fit in the memory left, with both
 /// figures, before anything renders.
@@ -695,6 +695,15 @@ pub(super) fn check_vtk_compat(
         .lights
         .iter()
         .any(|l| matches!(l, LightSpec::Fixed(Light::Point { .. })));
+    if let VolumeSource::Paged(v) = volume {
+        return Err(scene.error_at(
+            f.volume.source.as_ref().map_or(0..0, |s| s.span()),
+            format!(
+                "compat = \"vtk\" renders a volume held in memory, and {} takes more than half of the memory limit, so it is read by bricks; raise --memory-limit or use the native renderer",
+                v.path().display()
+            ),
+        ));
+    }
     let analytic =
         f.volume.evaluate == Evaluate::Analytic || matches!(volume, VolumeSource::Analytic { .. });
     let refusal = crate::render::vtk::refusal(

@@ -3,6 +3,7 @@
 
 use crate::error::{Error, Result};
 use crate::scene::{self, Evaluate, Scene};
+use crate::volume::paged::PagedVolume;
 use crate::volume::procedural::Procedural;
 use crate::volume::vtk::{ArraySelect, Component};
 use crate::volume::{Geometry, Volume, VolumeSource};
@@ -30,8 +31,13 @@ pub fn load_file(path: &std::path::Path, select: &ArraySelect) -> Result<Volume>
 }
 
 /// As [`load_file`], keeping a `.vdb` grid sparse ([`VolumeSource::Sparse`]); `select.array`
-/// is the grid name there.
-pub fn load_source(path: &std::path::Path, select: &ArraySelect) -> Result<VolumeSource> {
+/// is the grid name there. A VTK file too large for the memory left is read by bricks
+/// ([`PagedVolume`]), in what remains after `reserve` bytes (the frames' buffers).
+pub fn load_source(
+    path: &std::path::Path,
+    select: &ArraySelect,
+    reserve: u64,
+) -> Result<VolumeSource> {
     if crate::volume::vdb::is_vdb_path(path) && path.is_file() {
         if !matches!(select.component, Component::Index(0)) {
             return Err(Error::usage(format!(
@@ -42,7 +48,56 @@ pub fn load_source(path: &std::path::Path, select: &ArraySelect) -> Result<Volum
         return crate::volume::vdb::load(path, select.array.as_deref())
             .map(|g| VolumeSource::Sparse(g.volume));
     }
-    load_file(path, select).map(VolumeSource::Grid)
+    let why_not = match paged(path, select, reserve)? {
+        Ok(v) => return Ok(VolumeSource::Paged(std::sync::Arc::new(v))),
+        Err(why) => why,
+    };
+    load_file(path, select)
+        .map(VolumeSource::Grid)
+        .map_err(|mut e| {
+            if let (Some(why), true) = (why_not, e.message.contains(" of memory")) {
+                e.message += &format!(
+                "; it is not read by bricks within the limit because {why}: store it uncompressed \
+                 (`volbatch convert {} OUT.vti --compression none`) to render it in less memory",
+                path.display()
+            );
+            }
+            e
+        })
+}
+
+/// The file's volume read by bricks ([`PagedVolume`]) when it would take more than half of
+/// the memory the process may take and its values lie uncompressed in the file; else why
+/// not (None: it fits). The bricks get half of what is left after the process's resident
+/// memory and `reserve`.
+fn paged(
+    path: &std::path::Path,
+    select: &ArraySelect,
+    reserve: u64,
+) -> Result<std::result::Result<PagedVolume, Option<String>>> {
+    let Some((cap, _)) = crate::memory::available() else {
+        return Ok(Err(None));
+    };
+    // Anything but a regular file is left to `load_file`, which says what it is.
+    let len = match std::fs::metadata(path) {
+        Ok(m) if m.is_file() => m.len(),
+        _ => return Ok(Err(None)),
+    };
+    // The values in place take the file's bytes at most: a smaller file fits (a compressed
+    // one may not, and is refused by the reader's own check, with the reason from here).
+    let located = match crate::volume::vtk::locate(path, select)? {
+        Ok(l) => l,
+        Err(why) => return Ok(Err((len > cap / 2).then_some(why))),
+    };
+    let bytes = located.geometry.voxel_count() as u64 * located.ty.size_bytes() as u64;
+    if bytes <= cap / 2 {
+        return Ok(Err(None));
+    }
+    let used = crate::memory::rss().unwrap_or(0).saturating_add(reserve);
+    let budget = cap.saturating_sub(used) / 2;
+    PagedVolume::open(path, located.geometry, located.ty, located.stored, budget)
+        .map(Ok)
+        .map_err(|m| Error::input(path, m))
 }
 
 /// The file of a time-varying source that the job's first frame shows, with errors that
@@ -169,7 +224,11 @@ pub(super) fn load_volume(scene: &Scene) -> Result<VolumeSource> {
         }
         let path = super::normalised(&scene.base_dir().join(source.get_ref()));
         let select = array_select(scene)?;
-        return load_source(&path, &select).map_err(|e| at_scene(scene, source.span(), e));
+        // The film and the encoded frame (the planner checks the film's own size).
+        let o = &scene.file.output;
+        let pixels = *o.width.get_ref() as u64 * *o.height.get_ref() as u64;
+        let reserve = pixels.saturating_mul(2 * super::render::FRAME_BYTES_PER_PIXEL as u64);
+        return load_source(&path, &select, reserve).map_err(|e| at_scene(scene, source.span(), e));
     }
     let file_key = v
         .array

@@ -41,6 +41,8 @@ pub enum ScalarReason {
     Interpolation(Interpolation),
     Analytic,
     Sparse,
+    /// The volume is read by bricks from its file ([`crate::volume::paged`]).
+    Paged,
     /// The grid's voxel type or size has no lanes.
     Grid,
     /// Shading needs gradients stored with the values, and the volume's would exceed
@@ -74,6 +76,7 @@ impl fmt::Display for ScalarReason {
             }
             ScalarReason::Analytic => write!(f, "an analytic field has no grid"),
             ScalarReason::Sparse => write!(f, "sparse volumes take the scalar sampler"),
+            ScalarReason::Paged => write!(f, "volumes read by bricks take the scalar sampler"),
             ScalarReason::Grid => write!(
                 f,
                 "the grid's voxel type or size has no lanes (f32, 8- and 16-bit integers, under 2^31 points)"
@@ -124,6 +127,7 @@ pub fn applies(
     let v = match volume {
         VolumeSource::Analytic { .. } => return Err(ScalarReason::Analytic),
         VolumeSource::Sparse(_) => return Err(ScalarReason::Sparse),
+        VolumeSource::Paged(_) => return Err(ScalarReason::Paged),
         VolumeSource::Grid(_) if s.interpolation != Interpolation::Trilinear => {
             return Err(ScalarReason::Interpolation(s.interpolation))
         }

@@ -35,6 +35,7 @@ use crate::render::surfaces::march_around_surfaces;
 use crate::simd::LANES;
 use crate::transfer::{TransferFunction, VisibleRanges};
 use crate::volume::grid::{Field, Nearest, Tricubic, Trilinear, TrilinearWithGradients};
+use crate::volume::paged;
 use crate::volume::procedural::Procedural;
 use crate::volume::VolumeSource;
 use crate::with_grid;
@@ -164,6 +165,19 @@ fn with_field<W: WithField>(
         }
         (VolumeSource::Sparse(v), Interpolation::Tricubic) => {
             work.with(&crate::volume::sparse::SparseTricubic(v), volume, r, frame)
+        }
+        (VolumeSource::Paged(v), Interpolation::Trilinear) => {
+            if needs_gradient(r, frame) && v.stores_gradients() {
+                work.with(&paged::PagedTrilinearWithGradients(v), volume, r, frame)
+            } else {
+                work.with(&paged::PagedTrilinear(v), volume, r, frame)
+            }
+        }
+        (VolumeSource::Paged(v), Interpolation::Nearest) => {
+            work.with(&paged::PagedNearest(v), volume, r, frame)
+        }
+        (VolumeSource::Paged(v), Interpolation::Tricubic) => {
+            work.with(&paged::PagedTricubic(v), volume, r, frame)
         }
     }
 }
@@ -450,14 +464,18 @@ fn classifier<'a, F: Field>(
     let dims = field.grid_dims().filter(|d| d.iter().all(|&n| n >= 2));
     let cells = match (volume, s.interpolation, dims) {
         _ if frame.transfer.needs_gradient() => None,
-        (VolumeSource::Grid(_), Interpolation::Trilinear, Some(dims)) => Some(Cells {
-            dims,
-            nearest: false,
-        }),
-        (VolumeSource::Grid(_), Interpolation::Nearest, Some(dims)) => Some(Cells {
-            dims,
-            nearest: true,
-        }),
+        (VolumeSource::Grid(_) | VolumeSource::Paged(_), Interpolation::Trilinear, Some(dims)) => {
+            Some(Cells {
+                dims,
+                nearest: false,
+            })
+        }
+        (VolumeSource::Grid(_) | VolumeSource::Paged(_), Interpolation::Nearest, Some(dims)) => {
+            Some(Cells {
+                dims,
+                nearest: true,
+            })
+        }
         _ => None,
     };
     Classifier {

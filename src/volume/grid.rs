@@ -279,7 +279,7 @@ where
 
 /// The neighbours of i along an axis of n points, and their distance (0: none).
 #[inline(always)]
-fn neighbours(i: usize, n: usize) -> (usize, usize, f32) {
+pub(crate) fn neighbours(i: usize, n: usize) -> (usize, usize, f32) {
     let (lo, hi) = (i.saturating_sub(1), (i + 1).min(n - 1));
     (lo, hi, (hi - lo) as f32)
 }
@@ -330,7 +330,7 @@ impl<T: Voxel> GradientRows<'_, T> {
 }
 
 /// Linear interpolation, for [`GridView::trilinear`].
-trait Lerp: Copy {
+pub(crate) trait Lerp: Copy {
     fn lerp(a: Self, b: Self, t: f32) -> Self;
 }
 

@@ -40,11 +40,63 @@ fn finite(v: f32) -> (f32, f32) {
 
 /// Widens each column's range (`lo[n]`, `hi[n]`) by point n of `plane` where it is finite.
 #[inline]
-fn column_ranges<T: Voxel>(lo: &mut [f32], hi: &mut [f32], plane: &[T]) {
+pub(crate) fn column_ranges<T: Voxel>(lo: &mut [f32], hi: &mut [f32], plane: &[T]) {
     for ((lo, hi), v) in lo.iter_mut().zip(hi.iter_mut()).zip(plane) {
         let (a, b) = union((*lo, *hi), finite(v.to_f32()));
         (*lo, *hi) = (a, b);
     }
+}
+
+/// Per axis and cell of `size` voxels, the points a sample in the cell can read: the
+/// tricubic stencil [floor - 1, floor + 2], so [b size - 1, (b + 1) size + 1] within the grid.
+pub(crate) fn spans(dims: [usize; 3], size: usize) -> [Vec<(usize, usize)>; 3] {
+    std::array::from_fn(|a| {
+        (0..dims[a].div_ceil(size).max(1))
+            .map(|b| {
+                (
+                    (b * size).saturating_sub(1),
+                    ((b + 1) * size + 1).min(dims[a] - 1),
+                )
+            })
+            .collect()
+    })
+}
+
+/// The ranges of one slab of cells (one z span of [`spans`]), x fastest: `planes` widens
+/// each (x, y) column's range by every plane of the span ([`column_ranges`]).
+///
+/// A box's range is the union of its columns' ranges, so it is found one axis at a time:
+/// each column's range over the z span, point by point over whole planes (vector
+/// instructions), then those over each row's x spans, then over the y spans. Every point is
+/// read about (size + 3) / size times, not (size + 3)^3 / size^3.
+pub(crate) fn slab_ranges(
+    dims: [usize; 3],
+    spans: &[Vec<(usize, usize)>; 3],
+    planes: impl FnOnce(&mut [f32], &mut [f32]),
+) -> Vec<(f32, f32)> {
+    let [nx, ny, _] = dims;
+    let cx = spans[0].len();
+    let (mut lo, mut hi) = (
+        vec![f32::INFINITY; nx * ny],
+        vec![f32::NEG_INFINITY; nx * ny],
+    );
+    planes(&mut lo, &mut hi);
+    let mut along_x = Vec::with_capacity(cx * ny);
+    for j in 0..ny {
+        let (lo, hi) = (&lo[nx * j..][..nx], &hi[nx * j..][..nx]);
+        along_x.extend(
+            spans[0]
+                .iter()
+                .map(|&(x0, x1)| (x0..=x1).fold(EMPTY_RANGE, |r, i| union(r, (lo[i], hi[i])))),
+        );
+    }
+    let mut out = Vec::with_capacity(cx * spans[1].len());
+    for &(y0, y1) in &spans[1] {
+        out.extend(
+            (0..cx).map(|bx| (y0..=y1).fold(EMPTY_RANGE, |r, j| union(r, along_x[bx + cx * j]))),
+        );
+    }
+    out
 }
 
 /// Per-macrocell (min, max) of the finite values a sample there can take.
@@ -77,57 +129,18 @@ impl Macrocells {
         );
         let dims = g.dims();
         let shift = edge.trailing_zeros();
-        let size = 1usize << shift;
-        let cells = dims.map(|d| d.div_ceil(size).max(1));
-        // The points a sample in cell b can read along axis a: the tricubic stencil
-        // [floor - 1, floor + 2], so [b size - 1, (b + 1) size + 1] within the grid.
-        let spans: [Vec<(usize, usize)>; 3] = std::array::from_fn(|a| {
-            (0..cells[a])
-                .map(|b| {
-                    (
-                        (b * size).saturating_sub(1),
-                        ((b + 1) * size + 1).min(dims[a] - 1),
-                    )
-                })
-                .collect()
-        });
-        // A box's range is the union of its columns' ranges, so it is found one axis at a
-        // time, a slab of cells (one z span) at a time: each (x, y) column's range over the
-        // z span, point by point over whole planes (vector instructions), then those over
-        // each row's x spans, then over the y spans. Every point is read about
-        // (size + 3) / size times, not (size + 3)^3 / size^3.
-        let [nx, ny, _] = dims;
-        let cx = cells[0];
+        let spans = spans(dims, 1 << shift);
         // The slabs on the job's threads, each with its own planes; their cells in order.
         let mut slabs = vec![Vec::new(); spans[2].len()];
         scoped_for_each(slabs.iter_mut().zip(&spans[2]), |(out, &(z0, z1))| {
-            let (mut lo, mut hi) = (
-                vec![f32::INFINITY; nx * ny],
-                vec![f32::NEG_INFINITY; nx * ny],
-            );
-            for k in z0..=z1 {
-                column_ranges(&mut lo, &mut hi, g.plane(k));
-            }
-            let mut along_x = Vec::with_capacity(cx * ny);
-            for j in 0..ny {
-                let (lo, hi) = (&lo[nx * j..][..nx], &hi[nx * j..][..nx]);
-                along_x.extend(
-                    spans[0].iter().map(|&(x0, x1)| {
-                        (x0..=x1).fold(EMPTY_RANGE, |r, i| union(r, (lo[i], hi[i])))
-                    }),
-                );
-            }
-            out.reserve_exact(cx * cells[1]);
-            for &(y0, y1) in &spans[1] {
-                out.extend(
-                    (0..cx).map(|bx| {
-                        (y0..=y1).fold(EMPTY_RANGE, |r, j| union(r, along_x[bx + cx * j]))
-                    }),
-                );
-            }
+            *out = slab_ranges(dims, &spans, |lo, hi| {
+                for k in z0..=z1 {
+                    column_ranges(lo, hi, g.plane(k));
+                }
+            });
         });
-        let ranges = slabs.concat();
-        Macrocells::from_ranges(cells, shift, [0; 3], ranges)
+        let cells = spans.each_ref().map(|s| s.len());
+        Macrocells::from_ranges(cells, shift, [0; 3], slabs.concat())
     }
 
     /// Macrocells from precomputed per-cell ranges (sparse volumes: one cell per brick).

@@ -9,6 +9,7 @@ mod bytes;
 pub mod grid;
 pub mod histogram;
 pub mod macrocells;
+pub mod paged;
 pub mod procedural;
 mod source;
 pub mod sparse;
@@ -301,7 +302,7 @@ impl ValueStats {
     }
 
     /// The statistics of no voxels.
-    fn empty() -> ValueStats {
+    pub(crate) fn empty() -> ValueStats {
         ValueStats {
             range: None,
             nan_count: 0,
@@ -310,7 +311,7 @@ impl ValueStats {
     }
 
     /// The statistics of two blocks together.
-    fn merge(a: ValueStats, b: ValueStats) -> ValueStats {
+    pub(crate) fn merge(a: ValueStats, b: ValueStats) -> ValueStats {
         let range = match (a.range, b.range) {
             (Some((l0, h0)), Some((l1, h1))) => Some((l0.min(l1), h0.max(h1))),
             (r, None) | (None, r) => r,

@@ -1,7 +1,8 @@
-//! Where the renderer gets scalar values from: a dense grid, a sparse brick volume, or a
-//! procedural field evaluated in closed form.
+//! Where the renderer gets scalar values from: a dense grid, a grid read by bricks from its
+//! file, a sparse brick volume, or a procedural field evaluated in closed form.
 
 use super::macrocells::Macrocells;
+use super::paged::PagedVolume;
 use super::procedural::Procedural;
 use super::sparse::SparseVolume;
 use super::{Geometry, Volume};
@@ -19,6 +20,8 @@ pub enum VolumeSource {
     },
     /// A sparse brick volume (a `.vdb` grid), sampled without a dense copy.
     Sparse(SparseVolume),
+    /// A grid larger than the memory limit, read by bricks from its file.
+    Paged(std::sync::Arc<PagedVolume>),
 }
 
 impl VolumeSource {
@@ -27,6 +30,7 @@ impl VolumeSource {
         match self {
             VolumeSource::Grid(v) => v.value_range(),
             VolumeSource::Sparse(v) => v.stats.range.unwrap_or((0.0, 0.0)),
+            VolumeSource::Paged(v) => v.value_range(),
             VolumeSource::Analytic { field, geometry } => field
                 .to_volume(geometry.clone())
                 .map(|v| v.value_range())
@@ -39,6 +43,7 @@ impl VolumeSource {
         match self {
             VolumeSource::Grid(v) => Some(v.macrocells()),
             VolumeSource::Sparse(v) => Some(v.macrocells()),
+            VolumeSource::Paged(v) => Some(v.macrocells()),
             VolumeSource::Analytic { .. } => None,
         }
     }
@@ -48,6 +53,7 @@ impl VolumeSource {
             VolumeSource::Grid(v) => &v.geometry,
             VolumeSource::Analytic { geometry, .. } => geometry,
             VolumeSource::Sparse(v) => &v.geometry,
+            VolumeSource::Paged(v) => &v.geometry,
         }
     }
 }

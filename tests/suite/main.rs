@@ -14,6 +14,7 @@ mod multiple_scattering_files;
 mod multiple_scattering_surfaces;
 mod optical_models;
 mod overlays;
+mod paged;
 mod plan_checks;
 mod preview;
 mod render_closed_form;

@@ -13,6 +13,7 @@
 //! Mitsuba 3 at equal error ([`mitsuba`]) (docs/performance.md).
 
 pub(crate) mod mitsuba;
+mod paged;
 pub(crate) mod prep;
 mod scaling;
 mod split;
@@ -39,6 +40,8 @@ pub struct BenchOptions {
     pub mitsuba: bool,
     /// Also the table of time and memory against volume size, up to 1024^3 ([`scaling`]).
     pub scaling: bool,
+    /// Also the table of volumes twice the memory limit read by bricks ([`paged`]).
+    pub beyond_memory: bool,
     /// Timed renders per scene (the first render is extra and excluded).
     pub runs: usize,
     /// Where the scene files and bench.md go.
@@ -375,16 +378,7 @@ fn reset_peak_rss() {
 
 /// A `/proc/self/status` field in MiB.
 fn status_mib(key: &str) -> f64 {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines().find(|l| l.starts_with(key)).and_then(|l| {
-                l.split_whitespace()
-                    .nth(1)
-                    .and_then(|kb| kb.parse::<f64>().ok())
-            })
-        })
-        .map_or(f64::NAN, |kb| kb / 1024.0)
+    crate::memory::status(key).map_or(f64::NAN, |b| b as f64 / (1024.0 * 1024.0))
 }
 
 /// Wall seconds of each of `runs` calls of `work`, after one excluded call (dropping a
@@ -463,6 +457,7 @@ fn measure(spec: &Spec, dir: &Path, runs: usize) -> Result<Row> {
     let volume_mib = match &plan.volume {
         VolumeSource::Grid(v) => v.data.size_bytes() as f64 / (1024.0 * 1024.0),
         VolumeSource::Sparse(v) => v.memory_bytes() as f64 / (1024.0 * 1024.0),
+        VolumeSource::Paged(v) => v.memory_bytes() as f64 / (1024.0 * 1024.0),
         VolumeSource::Analytic { .. } => f64::NAN,
     };
     let min = times.iter().cloned().fold(f64::INFINITY, f64::min);
@@ -802,6 +797,10 @@ pub fn run(opts: &BenchOptions) -> Result<String> {
         eprintln!("bench: scaling with volume size...");
         t += &scaling::table(&dir, opts.runs.max(1))
             .map_err(|e| Error::usage(format!("bench: scaling: {e}")))?;
+    }
+    if opts.beyond_memory {
+        eprintln!("bench: beyond the memory limit...");
+        t += &paged::table(&dir).map_err(|e| Error::usage(format!("bench: beyond memory: {e}")))?;
     }
     if opts.mitsuba {
         t += &mitsuba::table(&opts.out_dir)?;

@@ -32,6 +32,8 @@ struct Cursor<'a> {
     binary: bool,
     /// Which arrays' binary values are read (the others are passed over).
     decode: Decode,
+    /// Where the last binary values passed over begin ([`RawArray::stored`]).
+    stored: Option<super::Stored>,
 }
 
 /// Which arrays of a binary file a pass reads, by their index in the file's arrays (an
@@ -55,6 +57,7 @@ impl<'a> Cursor<'a> {
             pos: 0,
             binary: false,
             decode,
+            stored: None,
         }
     }
 
@@ -68,6 +71,7 @@ impl<'a> Cursor<'a> {
         what: &str,
         path: &Path,
     ) -> Result<Option<VoxelData>> {
+        self.stored = None;
         let wanted = match self.decode {
             Decode::All => index != DROPPED,
             Decode::Only(i) => i == index,
@@ -77,6 +81,10 @@ impl<'a> Cursor<'a> {
             return self.values(ty, n, what, path).map(Some);
         }
         let need = self.check(ty, n, what, path)?;
+        self.stored = Some(super::Stored {
+            offset: self.pos,
+            big_endian: true,
+        });
         self.pos += need as u64;
         Ok(None)
     }
@@ -327,6 +335,7 @@ fn parse_count(w: &[String], i: usize, what: &str, path: &Path) -> Result<usize>
 pub(crate) fn read(src: &dyn Bytes, path: &Path, wanted: Arrays) -> Result<RawImage> {
     match wanted {
         Arrays::All => parse(src, path, Decode::All),
+        Arrays::Located(_) => parse(src, path, Decode::Nothing),
         Arrays::Picked(select) => {
             let listed = parse(src, path, Decode::Nothing)?;
             if listed.arrays.iter().all(|a| a.data.is_some()) {
@@ -529,6 +538,7 @@ fn read_field_array(c: &mut Cursor, index: usize, path: &Path) -> Result<(RawArr
         .checked_mul(ntup)
         .ok_or_else(|| Error::input(path, "FIELD array size overflows"))?;
     let data = c.values_of(index, ty, n, &format!("FIELD array \"{name}\""), path)?;
+    let stored = c.stored.take();
     c.skip_metadata(path)?;
     let array = RawArray {
         name,
@@ -537,6 +547,7 @@ fn read_field_array(c: &mut Cursor, index: usize, path: &Path) -> Result<(RawArr
         components: ncomp.max(1),
         data,
         encoding: String::new(),
+        stored,
     };
     Ok((array, n))
 }
@@ -547,6 +558,8 @@ struct Attribute {
     components: usize,
     ty: ScalarType,
     data: Option<VoxelData>,
+    /// Where the binary values begin, when this pass passed over them.
+    stored: Option<super::Stored>,
     /// A `SCALARS` array (the first one of the point data is the active scalars).
     scalars: bool,
 }
@@ -612,6 +625,7 @@ fn read_attribute(
         components: a.components,
         data: a.data,
         encoding: enc,
+        stored: a.stored,
     });
     Ok(())
 }
@@ -661,6 +675,7 @@ fn read_scalars(c: &mut Cursor, line: &AttributeLine, path: &Path) -> Result<Att
     let data = c.values_of(line.index, ty, n * comps, &what, path)?;
     c.skip_metadata(path)?;
     Ok(Attribute {
+        stored: c.stored.take(),
         name,
         components: comps,
         ty,
@@ -696,6 +711,7 @@ fn read_color_scalars(c: &mut Cursor, line: &AttributeLine, path: &Path) -> Resu
     }
     c.skip_metadata(path)?;
     Ok(Attribute {
+        stored: c.stored.take(),
         name,
         components: comps.max(1),
         ty: ScalarType::U8,
@@ -723,6 +739,7 @@ fn read_tuples(c: &mut Cursor, line: &AttributeLine, key: &str, path: &Path) -> 
     let data = c.values_of(line.index, ty, line.n.saturating_mul(comps), &what, path)?;
     c.skip_metadata(path)?;
     Ok(Attribute {
+        stored: c.stored.take(),
         name,
         components: comps.max(1),
         ty,

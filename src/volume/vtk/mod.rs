@@ -26,7 +26,7 @@ mod pvti;
 mod write;
 mod xml;
 
-pub use write::write_vti;
+pub use write::{write_vti, write_vti_as, Compression};
 
 use super::{Geometry, ScalarType, ValueStats, Volume, Voxel as _, VoxelData};
 use crate::volume::bytes::{self, Bytes as _};
@@ -87,6 +87,17 @@ pub(crate) struct RawArray {
     pub data: Option<VoxelData>,
     /// How the values were stored, for `describe` (e.g. "appended raw, zlib").
     pub encoding: String,
+    /// Where the values lie in the file as they are (uncompressed, contiguous), when the
+    /// reader located them ([`locate`]).
+    pub stored: Option<Stored>,
+}
+
+/// The byte offset of an array's values in its file and their byte order: values that can
+/// be read in place, any part of them at any time ([`crate::volume::paged`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Stored {
+    pub offset: u64,
+    pub big_endian: bool,
 }
 
 /// Everything a reader found in an image-data file.
@@ -237,6 +248,9 @@ pub(crate) enum Arrays<'a> {
     /// The one [`RawImage::find`] picks (all of an ASCII legacy file: passing over its
     /// values means parsing them).
     Picked(&'a ArraySelect),
+    /// None decoded; the one [`RawImage::find`] picks located ([`RawArray::stored`]) where
+    /// its values are stored uncompressed in the file.
+    Located(&'a ArraySelect),
 }
 
 impl Arrays<'_> {
@@ -244,7 +258,7 @@ impl Arrays<'_> {
     fn indices(self, raw: &RawImage, path: &Path) -> Result<Vec<usize>> {
         match self {
             Arrays::All => Ok((0..raw.arrays.len()).collect()),
-            Arrays::Picked(select) => Ok(vec![raw.find(select, path)?]),
+            Arrays::Picked(select) | Arrays::Located(select) => Ok(vec![raw.find(select, path)?]),
         }
     }
 }
@@ -282,6 +296,52 @@ pub fn load_array(path: &Path, select: &ArraySelect) -> Result<(Volume, ArrayInf
     };
     let volume = Volume::new(geometry, data).map_err(|e| Error::input(path, e))?;
     Ok((volume, info))
+}
+
+/// The selected array of `path` where its values can be read in place ([`locate`]).
+#[derive(Clone, Debug)]
+pub struct Located {
+    /// The grid of its points (or of its cells' centres).
+    pub geometry: Geometry,
+    pub ty: ScalarType,
+    pub stored: Stored,
+}
+
+/// Finds the array [`load`] would read, reading only the file's text: its grid, type and
+/// where its values are, when they can be read in place (one component that is the whole
+/// array, stored uncompressed: raw appended `.vti` data or a legacy BINARY `.vtk` array);
+/// else why not.
+pub fn locate(path: &Path, select: &ArraySelect) -> Result<std::result::Result<Located, String>> {
+    let io = |e| Error::input(path, bytes::cannot_read(e));
+    let file = bytes::FileBytes::open(path).map_err(io)?;
+    if matches!(first_byte(&file).map_err(io)?, Some((b'<', _)))
+        && pvti::is_parallel(&file).map_err(io)?
+    {
+        return Ok(Err("the pieces of a .pvti are read into memory".into()));
+    }
+    drop(file);
+    let raw = read(path, Arrays::Located(select))?;
+    let i = raw.find(select, path)?;
+    let a = &raw.arrays[i];
+    Ok(match (a.components.max(1), select.component, a.stored) {
+        (1, Component::Index(0), Some(stored)) => Ok(Located {
+            geometry: raw.geometry(a.assoc, path)?,
+            ty: a.ty,
+            stored,
+        }),
+        (1, Component::Index(0), None) => Err(format!(
+            "its values are stored {}",
+            if a.encoding.is_empty() {
+                "as ASCII text"
+            } else {
+                &a.encoding
+            }
+        )),
+        (n, ..) => Err(format!(
+            "array \"{}\" has {n} components, read into memory to pick one",
+            a.name
+        )),
+    })
 }
 
 /// The text `volbatch info FILE` prints.
@@ -778,6 +838,7 @@ mod tests {
             components: 1,
             data: Some(VoxelData::U8(vec![1, 2])),
             encoding: String::new(),
+            stored: None,
         }]);
         let sel = ArraySelect {
             array: Some("nope".into()),

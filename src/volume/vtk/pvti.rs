@@ -137,6 +137,7 @@ fn parse(text: &[u8], path: &Path) -> Result<Parallel> {
                     components,
                     data: None,
                     encoding: String::new(),
+                    stored: None,
                 });
             }
             "Piece" => {

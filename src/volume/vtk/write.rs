@@ -1,6 +1,6 @@
 //! Writer for `.vti`: one point-data array in the volume's own type, appended raw binary,
-//! zlib-compressed in 32 KiB blocks, UInt64 headers, little-endian, with the `Direction`
-//! matrix. Written to a temporary name beside the target and renamed, so a crash never
+//! zlib-compressed in 32 KiB blocks (or not compressed: values a renderer can read in place
+//! by bricks, `volume::paged`), UInt64 headers, little-endian, with the `Direction` matrix. Written to a temporary name beside the target and renamed, so a crash never
 //! leaves a half-written file under the real name.
 
 use crate::volume::{Volume, VoxelData};
@@ -56,8 +56,30 @@ fn escape(s: &str) -> String {
 /// The `Origin` is the volume's first grid point and the `WholeExtent` starts at 0, so the
 /// geometry round-trips exactly (f64 values are written with Rust's shortest exact form).
 pub fn write_vti(path: &Path, volume: &Volume, array_name: &str) -> Result<()> {
-    let g = &volume.geometry;
+    write_vti_as(path, volume, array_name, Compression::Zlib)
+}
+
+/// How [`write_vti_as`] stores the values.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Compression {
+    /// As they are: read in place, by bricks, when the volume exceeds the memory limit.
+    None,
+    /// zlib in 32 KiB blocks (level 6), as VTK's `vtkZLibDataCompressor`.
+    Zlib,
+}
+
+/// [`write_vti`] with the values stored as `compression` says.
+pub fn write_vti_as(
+    path: &Path,
+    volume: &Volume,
+    array_name: &str,
+    compression: Compression,
+) -> Result<()> {
     let raw = le_bytes(&volume.data);
+    if compression == Compression::None {
+        let header = (raw.len() as u64).to_le_bytes().to_vec();
+        return write_file(path, &vti_head(volume, array_name, ""), &header, &[raw]);
+    }
     // Level 6, zlib's default.
     let mut z = libdeflater::Compressor::new(libdeflater::CompressionLvl::default());
     let blocks = raw
@@ -77,6 +99,18 @@ pub fn write_vti(path: &Path, volume: &Volume, array_name: &str) -> Result<()> {
     for b in &blocks {
         header.extend_from_slice(&(b.len() as u64).to_le_bytes());
     }
+    let compressor = " compressor=\"vtkZLibDataCompressor\"";
+    write_file(
+        path,
+        &vti_head(volume, array_name, compressor),
+        &header,
+        &blocks,
+    )
+}
+
+/// The XML before the appended data's first byte (`compressor`: the attribute, or "").
+fn vti_head(volume: &Volume, array_name: &str, compressor: &str) -> String {
+    let g = &volume.geometry;
     let [nx, ny, nz] = g.dims;
     let d = g.direction;
     // Row-major: rows are world axes, columns the i, j, k directions.
@@ -90,9 +124,9 @@ pub fn write_vti(path: &Path, volume: &Volume, array_name: &str) -> Result<()> {
         None => String::new(),
     };
     let name = escape(array_name);
-    let xml = format!(
+    format!(
         "<?xml version=\"1.0\"?>\n\
-         <VTKFile type=\"ImageData\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\" compressor=\"vtkZLibDataCompressor\">\n\
+         <VTKFile type=\"ImageData\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\"{compressor}>\n\
          \x20 <ImageData WholeExtent=\"0 {} 0 {} 0 {}\" Origin=\"{:?} {:?} {:?}\" Spacing=\"{:?} {:?} {:?}\" Direction=\"{}\">\n\
          \x20   <Piece Extent=\"0 {} 0 {} 0 {}\">\n\
          \x20     <PointData Scalars=\"{name}\">\n\
@@ -117,14 +151,19 @@ pub fn write_vti(path: &Path, volume: &Volume, array_name: &str) -> Result<()> {
         ny - 1,
         nz - 1,
         volume.data.scalar_type().vtk_name(),
-    );
+    )
+}
+
+/// Writes the head, the data header and the data blocks to `path` (through a temporary
+/// name) and syncs it.
+fn write_file(path: &Path, xml: &str, header: &[u8], blocks: &[Vec<u8>]) -> Result<()> {
     crate::atomic::write_file(path, |tmp| {
         let write = || -> std::io::Result<()> {
             let f = std::fs::File::create(tmp)?;
             let mut w = std::io::BufWriter::new(f);
             w.write_all(xml.as_bytes())?;
-            w.write_all(&header)?;
-            for b in &blocks {
+            w.write_all(header)?;
+            for b in blocks {
                 w.write_all(b)?;
             }
             w.write_all(b"\n  </AppendedData>\n</VTKFile>\n")?;

@@ -325,6 +325,10 @@ pub(crate) fn read(src: &dyn Bytes, path: &Path, wanted: Arrays) -> Result<RawIm
         };
         // In u128: a damaged extent's product may not fit a usize.
         let tuples = d.iter().map(|&n| n as u128).product();
+        if let Arrays::Located(_) = wanted {
+            raw.arrays[i].stored = arrays.stored(&parsed.arrays[i], tuples)?;
+            continue;
+        }
         raw.arrays[i].data = Some(arrays.decode(&parsed.arrays[i], tuples)?);
     }
     Ok(raw)
@@ -664,6 +668,7 @@ fn listing(h: &Head, raw_appended: bool) -> RawImage {
                 "binary" => format!("binary (base64){}", comp_suffix(enc.compressor)),
                 other => other.to_string(),
             },
+            stored: None,
         })
         .collect();
     RawImage {
@@ -740,6 +745,53 @@ impl<'a> ArrayValues<'a> {
             }
             other => Err(fail(format!("unknown format=\"{other}\""))),
         }
+    }
+
+    /// Where array `p`'s values (`tuples` tuples) lie in the file when they are raw
+    /// appended and uncompressed (None otherwise), checked against its data header and the
+    /// file's size.
+    fn stored(&self, p: &PendingArray, tuples: u128) -> Result<Option<super::Stored>> {
+        let Some(app) = self.appended.as_ref().filter(|a| a.raw) else {
+            return Ok(None);
+        };
+        if p.format != "appended" || self.enc.compressor != Compressor::None {
+            return Ok(None);
+        }
+        let what = format!("{} array \"{}\"", p.assoc.name(), p.name);
+        let fail = |e: String| Error::input(self.path, format!("{what}: {e}"));
+        let bytes = tuples * p.components as u128 * p.ty.size_bytes() as u128;
+        let hs: u64 = if self.enc.header64 { 8 } else { 4 };
+        let start = app.start + p.offset.unwrap_or(0) as u64;
+        let mut header = [0u8; 8];
+        if start + hs > app.end {
+            return Err(fail(
+                "the file is truncated: its data header is missing".into(),
+            ));
+        }
+        self.src
+            .read_at(start, &mut header[..hs as usize])
+            .map_err(|e| fail(cannot_read(e)))?;
+        let declared = match (self.enc.header64, self.enc.big_endian) {
+            (true, true) => u64::from_be_bytes(header),
+            (true, false) => u64::from_le_bytes(header),
+            (false, true) => u32::from_be_bytes(header[..4].try_into().unwrap()) as u64,
+            (false, false) => u32::from_le_bytes(header[..4].try_into().unwrap()) as u64,
+        };
+        if declared as u128 != bytes {
+            return Err(fail(format!(
+                "the data header declares {declared} bytes but the extent needs {bytes} bytes of values; the file is inconsistent"
+            )));
+        }
+        if (start + hs) as u128 + bytes > app.end as u128 {
+            return Err(fail(format!(
+                "the file is truncated: {bytes} bytes of values needed, {} found",
+                app.end - start - hs
+            )));
+        }
+        Ok(Some(super::Stored {
+            offset: start + hs,
+            big_endian: self.enc.big_endian,
+        }))
     }
 
     /// How many values array `p` of `tuples` tuples holds, refused when the file is too

@@ -1,0 +1,885 @@
+//! Volumes read lazily by bricks: a grid whose values lie uncompressed in its file (raw
+//! appended `.vti` data, a legacy BINARY `.vtk` array) is rendered without a copy of it in
+//! memory, through a bounded cache of bricks read on demand, so a volume larger than the
+//! memory limit renders within it.
+//!
+//! In: the file's [`Stored`] values (`volume::vtk::locate`) and a byte budget. Out:
+//! [`PagedVolume`], whose samplers give exactly the samples of the in-memory grid's (the same
+//! arithmetic on the same values: a brick holds the points of [`BRICK`]^3 cells, the
+//! shared faces repeated, so a cell's eight corners are always in one brick), and whose
+//! statistics and macrocells are those of the in-memory grid, built in one pass over the
+//! file's z slabs.
+//!
+//! The cache: a least-recently-used map of bricks shared by the threads, and per thread the
+//! few bricks it used last (a sample finds its brick there without a lock). A brick is read
+//! row by row with positioned reads (`pread`), not memory mapped: mapped file pages count in
+//! the process's resident memory, read ones only in the kernel's page cache. A failed read
+//! (a file changed or damaged after it was opened) leaves zeros and is kept:
+//! [`PagedVolume::failure`] tells the job, which then writes no frame.
+
+use super::grid::{scoped_for_each, tricubic_at, Field, Lerp};
+use super::macrocells::{column_ranges, slab_ranges, spans, Macrocells, SIZE};
+use super::vtk::{decode_into, Stored};
+use super::{Geometry, ScalarType, ValueStats, Voxel as _, VoxelData};
+use crate::with_voxels;
+use glam::{UVec3, Vec3, Vec4};
+use std::cell::RefCell;
+use std::collections::{BTreeMap, HashMap};
+use std::os::unix::fs::FileExt;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, OnceLock};
+
+/// Brick edge in cells (a brick holds BRICK + 1 points per axis: 19 KiB of f32, 96 KiB with
+/// gradients).
+pub const BRICK: usize = 16;
+/// Bricks each thread keeps beside the shared cache (direct-mapped by brick number).
+const RECENT: usize = 8;
+
+/// The next [`PagedVolume`]'s identity, for the threads' recent bricks.
+static NEXT_ID: AtomicU64 = AtomicU64::new(1);
+
+/// The points of one brick, x fastest, as f32 (the value every sampler reads), as f64 for
+/// the types f32 does not hold exactly (the isosurfaces' cells read those), and with their
+/// gradients when a frame shades with stored gradients.
+struct Brick {
+    dims: [usize; 3],
+    values: Box<[f32]>,
+    wide: Option<Box<[f64]>>,
+    /// Per point the gradient and the value, as `grid::TrilinearWithGradients` reads them.
+    points: Option<Box<[Vec4]>>,
+}
+
+impl Brick {
+    #[inline(always)]
+    fn at(&self, l: [usize; 3]) -> f32 {
+        self.values[l[0] + self.dims[0] * (l[1] + self.dims[1] * l[2])]
+    }
+
+    /// The bytes it holds.
+    fn bytes(&self) -> usize {
+        let n = self.values.len();
+        n * 4 + self.wide.as_ref().map_or(0, |_| n * 8) + self.points.as_ref().map_or(0, |_| n * 16)
+    }
+}
+
+/// A grid read by bricks from its file; see the module docs.
+pub struct PagedVolume {
+    pub geometry: Geometry,
+    pub stats: ValueStats,
+    path: PathBuf,
+    file: std::fs::File,
+    stored: Stored,
+    ty: ScalarType,
+    macrocells: Macrocells,
+    /// Bricks per axis.
+    bricks: [usize; 3],
+    max: Vec3,
+    last_cell: UVec3,
+    /// 1 along an axis of more than one point, else 0 (the +1 neighbour's local offset).
+    step: [usize; 3],
+    cache: Cache,
+    id: u64,
+    failure: OnceLock<String>,
+}
+
+impl std::fmt::Debug for PagedVolume {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PagedVolume")
+            .field("path", &self.path)
+            .field("dims", &self.geometry.dims)
+            .field("bricks", &self.bricks)
+            .field("cache_bricks", &self.cache.capacity)
+            .finish()
+    }
+}
+
+/// One macrocell row's ranges, and the statistics of the planes it is the first to hold.
+type Slab = (Vec<(f32, f32)>, ValueStats);
+
+/// Bytes the largest brick (BRICK + 1 points per axis) of a volume of type `ty` takes, with
+/// its points' gradients.
+pub fn brick_bytes(ty: ScalarType) -> usize {
+    (BRICK + 1).pow(3) * if wide(ty) { 28 } else { 20 }
+}
+
+/// Whether f32 does not hold every value of `ty` exactly.
+fn wide(ty: ScalarType) -> bool {
+    use ScalarType::*;
+    matches!(ty, U32 | I32 | U64 | I64 | F64)
+}
+
+impl PagedVolume {
+    /// Opens the values `stored` in `path` (of type `ty` on the grid of `geometry`) with a
+    /// cache of at most `budget` bytes, and builds the statistics and macrocells in one pass
+    /// over the file. The error says what is wrong with the file or the budget.
+    pub fn open(
+        path: &Path,
+        geometry: Geometry,
+        ty: ScalarType,
+        stored: Stored,
+        budget: u64,
+    ) -> Result<PagedVolume, String> {
+        geometry.validate().map_err(|e| e.message)?;
+        let file = std::fs::File::open(path).map_err(|e| format!("cannot open the file: {e}"))?;
+        let need = geometry.voxel_count() as u128 * ty.size_bytes() as u128;
+        let len = file
+            .metadata()
+            .map_err(|e| format!("cannot read the file: {e}"))?
+            .len();
+        if stored.offset as u128 + need > len as u128 {
+            return Err(format!(
+                "the file is truncated: its values need {need} bytes from offset {}, the file has {len}",
+                stored.offset
+            ));
+        }
+        let threads = rayon::current_num_threads() as u64;
+        // Every thread may hold its recent bricks and one it is reading beside the cache.
+        let brick = brick_bytes(ty) as u64;
+        let held = threads * (RECENT as u64 + 1) * brick;
+        let floor = held + 8 * brick;
+        if budget < floor {
+            return Err(format!(
+                "reading it by bricks on {threads} threads needs at least {} for bricks, and the memory limit leaves {}; raise --memory-limit or use fewer --threads",
+                crate::memory::human(floor as u128),
+                crate::memory::human(budget as u128)
+            ));
+        }
+        return_bricks_to_the_system();
+        let dims = geometry.dims;
+        let bricks = dims.map(|n| (n.max(2) - 1).div_ceil(BRICK));
+        let mut v = PagedVolume {
+            max: Vec3::new(
+                (dims[0] - 1) as f32,
+                (dims[1] - 1) as f32,
+                (dims[2] - 1) as f32,
+            ),
+            last_cell: UVec3::from_array(dims.map(|n| n.saturating_sub(2) as u32)),
+            step: dims.map(|n| usize::from(n > 1)),
+            geometry,
+            stats: ValueStats::empty(),
+            path: path.to_owned(),
+            file,
+            stored,
+            ty,
+            macrocells: Macrocells::from_ranges([1; 3], 0, [0; 3], vec![(0.0, 0.0)]),
+            bricks,
+            cache: Cache::new((budget - held) as usize),
+            id: NEXT_ID.fetch_add(1, Ordering::Relaxed),
+            failure: OnceLock::new(),
+        };
+        v.scan(budget / 2)?;
+        Ok(v)
+    }
+
+    /// Statistics and macrocells from the file's z slabs (each macrocell row's planes and
+    /// the stencil's margin), on the job's threads as far as `budget` bytes of planes allow.
+    fn scan(&mut self, budget: u64) -> Result<(), String> {
+        let dims = self.geometry.dims;
+        let spans = spans(dims, SIZE);
+        let plane_bytes = (dims[0] * dims[1] * self.ty.size_bytes()) as u64;
+        let slab_bytes = plane_bytes * (SIZE as u64 + 3);
+        let workers = (budget / slab_bytes.max(1)).clamp(1, rayon::current_num_threads() as u64);
+        let rows: Vec<_> = spans[2].iter().copied().enumerate().collect();
+        let mut out: Vec<Option<Result<Slab, String>>> = (0..rows.len()).map(|_| None).collect();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(workers as usize)
+            .build()
+            .map_err(|e| format!("cannot start threads: {e}"))?;
+        let this = &*self;
+        pool.install(|| {
+            scoped_for_each(out.iter_mut().zip(rows), |(slot, (b, (z0, z1)))| {
+                *slot = Some(this.slab(&spans, b, z0, z1));
+            })
+        });
+        let mut ranges = Vec::new();
+        let mut stats = ValueStats::empty();
+        for r in out {
+            let (cells, s) = r.expect("every slab scanned")?;
+            ranges.extend(cells);
+            stats = ValueStats::merge(stats, s);
+        }
+        let cells = spans.each_ref().map(|s| s.len());
+        self.macrocells = Macrocells::from_ranges(cells, SIZE.trailing_zeros(), [0; 3], ranges);
+        self.stats = stats;
+        Ok(())
+    }
+
+    /// Macrocell row `b` (planes `z0..=z1`) and the statistics of the planes it is the
+    /// first to hold (`b SIZE` up to the next row's).
+    fn slab(
+        &self,
+        spans: &[Vec<(usize, usize)>; 3],
+        b: usize,
+        z0: usize,
+        z1: usize,
+    ) -> Result<Slab, String> {
+        let dims = self.geometry.dims;
+        let own = (b * SIZE)..((b + 1) * SIZE).min(dims[2]);
+        let mut stats = ValueStats::empty();
+        let mut failed = None;
+        let cells = slab_ranges(dims, spans, |lo, hi| {
+            for k in z0..=z1 {
+                match self.plane(k) {
+                    Ok(plane) => {
+                        with_voxels!(&plane, v => column_ranges(lo, hi, v));
+                        if own.contains(&k) {
+                            stats = ValueStats::merge(stats, ValueStats::of(&plane));
+                        }
+                    }
+                    Err(e) => {
+                        failed = Some(e);
+                        return;
+                    }
+                }
+            }
+        });
+        match failed {
+            Some(e) => Err(e),
+            None => Ok((cells, stats)),
+        }
+    }
+
+    /// Plane k of the file, in its own type.
+    fn plane(&self, k: usize) -> Result<VoxelData, String> {
+        let n = self.geometry.dims[0] * self.geometry.dims[1];
+        let at = self.stored.offset + (k * n * self.ty.size_bytes()) as u64;
+        decode_into(self.ty, n, self.stored.big_endian, |dst| {
+            self.file.read_exact_at(dst, at)
+        })
+        .map_err(|e| format!("cannot read the file: {e}"))
+    }
+
+    /// The points `lo + [0, dims)` of the file, in its own type.
+    fn region(&self, lo: [usize; 3], dims: [usize; 3]) -> std::io::Result<VoxelData> {
+        let [nx, ny, _] = self.geometry.dims;
+        let size = self.ty.size_bytes();
+        let row = dims[0] * size;
+        decode_into(
+            self.ty,
+            dims.iter().product(),
+            self.stored.big_endian,
+            |dst: &mut [u8]| {
+                for (r, chunk) in dst.chunks_exact_mut(row).enumerate() {
+                    let (j, k) = (lo[1] + r % dims[1], lo[2] + r / dims[1]);
+                    let at = self.stored.offset + ((lo[0] + nx * (j + ny * k)) * size) as u64;
+                    self.file.read_exact_at(chunk, at)?;
+                }
+                Ok(())
+            },
+        )
+    }
+
+    /// Brick `b` read from the file, with its points' gradients when `gradients` (zeros,
+    /// and the failure kept, if the read fails).
+    fn read_brick(&self, b: [usize; 3], gradients: bool) -> Brick {
+        let n = self.geometry.dims;
+        let first = b.map(|i| i * BRICK);
+        let dims: [usize; 3] =
+            std::array::from_fn(|a| (first[a] + BRICK).min(n[a] - 1) - first[a] + 1);
+        // With gradients, the points one beyond the brick (within the grid) as well.
+        let margin = usize::from(gradients);
+        let lo: [usize; 3] = std::array::from_fn(|a| first[a].saturating_sub(margin));
+        let read: [usize; 3] =
+            std::array::from_fn(|a| (first[a] + dims[a] - 1 + margin).min(n[a] - 1) - lo[a] + 1);
+        self.cache.reads.fetch_add(1, Ordering::Relaxed);
+        let data = match self.region(lo, read) {
+            Ok(data) => data,
+            Err(e) => {
+                let _ = self.failure.set(format!(
+                    "cannot read the bricks of {}: {e}; the frame was not written",
+                    self.path.display()
+                ));
+                let count = dims.iter().product();
+                return Brick {
+                    dims,
+                    values: vec![0.0; count].into(),
+                    wide: wide(self.ty).then(|| vec![0.0; count].into()),
+                    points: gradients.then(|| vec![Vec4::ZERO; count].into()),
+                };
+            }
+        };
+        let all: Vec<f32> = with_voxels!(&data, v => v.iter().map(|x| x.to_f32()).collect());
+        // Point (i, j, k) of the region read, and of the brick.
+        let at = |p: [usize; 3]| all[p[0] + read[0] * (p[1] + read[1] * p[2])];
+        let brick_points = || {
+            (0..dims[2]).flat_map(move |k| {
+                (0..dims[1]).flat_map(move |j| (0..dims[0]).map(move |i| [i, j, k]))
+            })
+        };
+        let inner =
+            |l: [usize; 3]| -> [usize; 3] { std::array::from_fn(|a| l[a] + first[a] - lo[a]) };
+        let values = brick_points().map(|l| at(inner(l))).collect();
+        let wide = wide(self.ty).then(|| {
+            with_voxels!(&data, v => brick_points()
+                .map(|l| {
+                    let p = inner(l);
+                    v[p[0] + read[0] * (p[1] + read[1] * p[2])].to_f64()
+                })
+                .collect())
+        });
+        // As `grid::GridView::point_gradients`: central differences, one-sided on the
+        // border, zero along an axis of one point; the value as w.
+        let points = gradients.then(|| {
+            brick_points()
+                .map(|l| {
+                    let p = inner(l);
+                    let g: [f32; 3] = std::array::from_fn(|a| {
+                        let (m, q, span) = crate::volume::grid::neighbours(first[a] + l[a], n[a]);
+                        if span > 0.0 {
+                            let (mut hi, mut low) = (p, p);
+                            hi[a] = q - lo[a];
+                            low[a] = m - lo[a];
+                            (at(hi) - at(low)) / span
+                        } else {
+                            0.0
+                        }
+                    });
+                    Vec4::new(g[0], g[1], g[2], at(p))
+                })
+                .collect()
+        });
+        Brick {
+            dims,
+            values,
+            wide,
+            points,
+        }
+    }
+
+    /// `f` of the brick numbered `b` (with its points' gradients when `gradients`), from
+    /// this thread's recent bricks or the cache.
+    #[inline(always)]
+    fn with_brick<R>(&self, b: [usize; 3], gradients: bool, f: impl FnOnce(&Brick) -> R) -> R {
+        let n = b[0] + self.bricks[0] * (b[1] + self.bricks[1] * b[2]);
+        RECENT_BRICKS.with(|r| {
+            let mut r = r.borrow_mut();
+            if r.owner != self.id {
+                r.owner = self.id;
+                r.slots = Default::default();
+            }
+            let slot = &mut r.slots[n % RECENT];
+            if let Some((m, brick)) = slot {
+                if *m == n && (brick.points.is_some() || !gradients) {
+                    return f(brick);
+                }
+            }
+            let brick = self
+                .cache
+                .get(n, gradients, || self.read_brick(b, gradients));
+            let out = f(&brick);
+            *slot = Some((n, brick));
+            out
+        })
+    }
+
+    /// The brick holding grid point `i` along each axis and the point's place in it.
+    #[inline(always)]
+    fn point_brick(&self, i: [usize; 3]) -> ([usize; 3], [usize; 3]) {
+        let b: [usize; 3] = std::array::from_fn(|a| (i[a] / BRICK).min(self.bricks[a] - 1));
+        (b, std::array::from_fn(|a| i[a] - b[a] * BRICK))
+    }
+
+    /// The value of grid point (i, j, k).
+    #[inline]
+    fn at(&self, i: usize, j: usize, k: usize) -> f32 {
+        let (b, l) = self.point_brick([i, j, k]);
+        self.with_brick(b, false, |brick| brick.at(l))
+    }
+
+    /// The volume's min/max macrocells (those the in-memory grid would have).
+    pub fn macrocells(&self) -> &Macrocells {
+        &self.macrocells
+    }
+
+    /// The finite value range, or (0, 0) when no voxel is finite.
+    pub fn value_range(&self) -> (f64, f64) {
+        self.stats.range.unwrap_or((0.0, 0.0))
+    }
+
+    /// Whether shading interpolates the points' gradients (as the grid in memory does when
+    /// they take at most `volume::GRADIENT_BYTES_LIMIT`), rather than differencing samples.
+    pub fn stores_gradients(&self) -> bool {
+        self.geometry.voxel_count() * std::mem::size_of::<Vec4>() <= super::GRADIENT_BYTES_LIMIT
+    }
+
+    /// Why the values read so far are not the file's, if a read failed.
+    pub fn failure(&self) -> Option<&str> {
+        self.failure.get().map(String::as_str)
+    }
+
+    /// Bricks read from the file so far, and the most bytes the cache holds.
+    pub fn cache_figures(&self) -> (u64, usize) {
+        (
+            self.cache.reads.load(Ordering::Relaxed),
+            self.cache.capacity,
+        )
+    }
+
+    /// The bytes this volume may hold: its cache, every thread's recent bricks, and the
+    /// macrocells.
+    pub fn memory_bytes(&self) -> usize {
+        let threads = rayon::current_num_threads();
+        self.cache.capacity
+            + threads * (RECENT + 1) * brick_bytes(self.ty)
+            + self.macrocells.ranges().len() * 8
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
+/// Makes the C allocator map every allocation of a brick's size on its own and unmap it when
+/// freed, so that evicted bricks leave the process: by default glibc keeps freed memory in
+/// each thread's arena for reuse: a shaded render of a 55 MiB volume under a 28 MiB limit
+/// measured 35 MB peak RSS on two threads, 28 MB on one, and 22 MB with this.
+fn return_bricks_to_the_system() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        extern "C" {
+            fn mallopt(param: std::ffi::c_int, value: std::ffi::c_int) -> std::ffi::c_int;
+        }
+        /// glibc's `M_MMAP_THRESHOLD`.
+        const M_MMAP_THRESHOLD: std::ffi::c_int = -3;
+        // SAFETY: mallopt only sets the allocator's parameter; every brick is larger.
+        unsafe { mallopt(M_MMAP_THRESHOLD, 16 << 10) };
+    }
+}
+
+/// Each thread's last bricks, of the volume `owner`.
+struct Recent {
+    owner: u64,
+    slots: [Option<(usize, Arc<Brick>)>; RECENT],
+}
+
+thread_local! {
+    static RECENT_BRICKS: RefCell<Recent> = const {
+        RefCell::new(Recent { owner: 0, slots: [const { None }; RECENT] })
+    };
+}
+
+/// The shared least-recently-used bricks.
+struct Cache {
+    /// The most bytes of bricks held.
+    capacity: usize,
+    state: Mutex<CacheState>,
+    /// Bricks read from the file.
+    reads: AtomicU64,
+}
+
+#[derive(Default)]
+struct CacheState {
+    /// Brick number -> the brick and when it was last used.
+    bricks: HashMap<usize, (Arc<Brick>, u64)>,
+    /// When last used -> brick number, oldest first.
+    order: BTreeMap<u64, usize>,
+    clock: u64,
+    bytes: usize,
+}
+
+impl Cache {
+    fn new(capacity: usize) -> Cache {
+        Cache {
+            capacity,
+            state: Mutex::new(CacheState::default()),
+            reads: AtomicU64::new(0),
+        }
+    }
+
+    /// Brick `n` (with gradients when `gradients`), read by `read` (outside the lock) when
+    /// the cache does not hold it so.
+    fn get(&self, n: usize, gradients: bool, read: impl FnOnce() -> Brick) -> Arc<Brick> {
+        let lock = || self.state.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(hit) = lock().touch(n, gradients) {
+            return hit;
+        }
+        let brick = Arc::new(read());
+        let mut s = lock();
+        // Another thread may have read it meanwhile: one copy is kept.
+        if let Some(hit) = s.touch(n, gradients) {
+            return hit;
+        }
+        if let Some((old, used)) = s.bricks.remove(&n) {
+            s.order.remove(&used);
+            s.bytes -= old.bytes();
+        }
+        s.clock += 1;
+        let now = s.clock;
+        s.bytes += brick.bytes();
+        s.bricks.insert(n, (brick.clone(), now));
+        s.order.insert(now, n);
+        while s.bytes > self.capacity {
+            let Some((_, old)) = s.order.pop_first() else {
+                break;
+            };
+            if let Some((b, _)) = s.bricks.remove(&old) {
+                s.bytes -= b.bytes();
+            }
+        }
+        brick
+    }
+}
+
+impl CacheState {
+    /// Brick `n` if held (with gradients when `gradients`), marked as used now.
+    fn touch(&mut self, n: usize, gradients: bool) -> Option<Arc<Brick>> {
+        self.clock += 1;
+        let now = self.clock;
+        let (brick, used) = self.bricks.get_mut(&n)?;
+        if gradients && brick.points.is_none() {
+            return None;
+        }
+        let old = std::mem::replace(used, now);
+        let brick = brick.clone();
+        self.order.remove(&old);
+        self.order.insert(now, n);
+        Some(brick)
+    }
+}
+
+/// The cell's lower corner and fractions at `p`, as the in-memory trilinear sampler finds
+/// them (`grid::GridView::trilinear`).
+#[inline(always)]
+fn cell_at(max: Vec3, last_cell: UVec3, p: Vec3) -> (UVec3, Vec3) {
+    let p = p.clamp(Vec3::ZERO, max);
+    // SAFETY: each coordinate is finite, >= 0 and at most the grid's largest index.
+    let c = unsafe {
+        UVec3::new(
+            p.x.to_int_unchecked(),
+            p.y.to_int_unchecked(),
+            p.z.to_int_unchecked(),
+        )
+    }
+    .min(last_cell);
+    (c, p - c.as_vec3())
+}
+
+/// The [`Field`] methods every sampler over a [`PagedVolume`] (its `.0`) shares.
+macro_rules! paged_field_methods {
+    () => {
+        fn index_max(&self) -> Vec3 {
+            self.0.max
+        }
+
+        fn grid_dims(&self) -> Option<[usize; 3]> {
+            Some(self.0.geometry.dims)
+        }
+
+        fn cell(&self, c: [usize; 3]) -> [f64; 8] {
+            let g = self.0;
+            let b: [usize; 3] = std::array::from_fn(|a| (c[a] / BRICK).min(g.bricks[a] - 1));
+            g.with_brick(b, false, |brick| {
+                std::array::from_fn(|n| {
+                    let l: [usize; 3] = std::array::from_fn(|a| {
+                        (c[a] - b[a] * BRICK + ((n >> a) & 1)).min(brick.dims[a] - 1)
+                    });
+                    let i = l[0] + brick.dims[0] * (l[1] + brick.dims[1] * l[2]);
+                    match &brick.wide {
+                        Some(w) => w[i],
+                        None => brick.values[i] as f64,
+                    }
+                })
+            })
+        }
+    };
+}
+
+/// Trilinear interpolation of a [`PagedVolume`].
+#[derive(Clone, Copy)]
+pub struct PagedTrilinear<'a>(pub &'a PagedVolume);
+/// Nearest-neighbour sampling of a [`PagedVolume`].
+#[derive(Clone, Copy)]
+pub struct PagedNearest<'a>(pub &'a PagedVolume);
+/// Tricubic Catmull-Rom interpolation of a [`PagedVolume`] (each point through the cache).
+#[derive(Clone, Copy)]
+pub struct PagedTricubic<'a>(pub &'a PagedVolume);
+
+/// Trilinear interpolation at `p` of the per-point `points` of the bricks (their values, or
+/// their gradients with `gradients`), as `grid::GridView::trilinear` does it.
+#[inline(always)]
+fn trilinear<Q: Lerp>(
+    g: &PagedVolume,
+    p: Vec3,
+    gradients: bool,
+    points: impl FnOnce(&Brick) -> &[Q],
+) -> Q {
+    let (c, f) = cell_at(g.max, g.last_cell, p);
+    let c = [c.x as usize, c.y as usize, c.z as usize];
+    let b = c.map(|i| i / BRICK);
+    g.with_brick(b, gradients, |brick| {
+        let [dx, dy, _] = brick.dims;
+        let l: [usize; 3] = std::array::from_fn(|a| c[a] - b[a] * BRICK);
+        let base = l[0] + dx * (l[1] + dy * l[2]);
+        let (sx, sy, sz) = (g.step[0], g.step[1] * dx, g.step[2] * dx * dy);
+        let data = points(brick);
+        let v = |o: usize| data[base + o];
+        let x00 = Q::lerp(v(0), v(sx), f.x);
+        let x10 = Q::lerp(v(sy), v(sy + sx), f.x);
+        let x01 = Q::lerp(v(sz), v(sz + sx), f.x);
+        let x11 = Q::lerp(v(sz + sy), v(sz + sy + sx), f.x);
+        Q::lerp(Q::lerp(x00, x10, f.y), Q::lerp(x01, x11, f.y), f.z)
+    })
+}
+
+/// The points' gradients of a brick read with them.
+fn gradients(b: &Brick) -> &[Vec4] {
+    b.points.as_deref().expect("a brick read with gradients")
+}
+
+impl Field for PagedTrilinear<'_> {
+    paged_field_methods!();
+
+    #[inline]
+    fn sample(&self, p: Vec3) -> f32 {
+        trilinear(self.0, p, false, |b| &b.values)
+    }
+}
+
+/// Trilinear interpolation of a [`PagedVolume`] with its points' gradients, as
+/// `grid::TrilinearWithGradients` of the grid in memory.
+#[derive(Clone, Copy)]
+pub struct PagedTrilinearWithGradients<'a>(pub &'a PagedVolume);
+
+impl Field for PagedTrilinearWithGradients<'_> {
+    paged_field_methods!();
+
+    const GRADIENT_WITH_SAMPLE: bool = true;
+
+    #[inline]
+    fn sample(&self, p: Vec3) -> f32 {
+        trilinear(self.0, p, false, |b| &b.values)
+    }
+
+    #[inline]
+    fn gradient(&self, p: Vec3) -> Vec3 {
+        trilinear(self.0, p, true, gradients).truncate()
+    }
+
+    #[inline]
+    fn sample_with_gradient(&self, p: Vec3) -> (f32, Vec3) {
+        let q = trilinear(self.0, p, true, gradients);
+        (q.w, q.truncate())
+    }
+}
+
+impl Field for PagedNearest<'_> {
+    paged_field_methods!();
+
+    #[inline]
+    fn sample(&self, p: Vec3) -> f32 {
+        let g = self.0;
+        let q = (p.clamp(Vec3::ZERO, g.max) + 0.5)
+            .as_uvec3()
+            .as_vec3()
+            .min(g.max);
+        g.at(q.x as usize, q.y as usize, q.z as usize)
+    }
+}
+
+impl Field for PagedTricubic<'_> {
+    paged_field_methods!();
+
+    #[inline]
+    fn sample(&self, p: Vec3) -> f32 {
+        let g = self.0;
+        tricubic_at(g.max, g.geometry.dims, p, |i, j, k| g.at(i, j, k))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::volume::grid::{GridView, Nearest, Tricubic, Trilinear, TrilinearWithGradients};
+    use crate::volume::vtk::{locate, write_vti_as, ArraySelect, Compression};
+    use crate::volume::{Volume, Voxel};
+    use glam::DVec3;
+
+    /// Values with no two neighbours equal, and brick borders on every axis.
+    fn values<T: Voxel>(dims: [usize; 3], f: impl Fn(f64) -> T) -> Vec<T> {
+        (0..dims.iter().product::<usize>())
+            .map(|n| f(((n as f64 * 0.618_034).fract() - 0.3) * 200.0))
+            .collect()
+    }
+
+    fn open(path: &Path, budget: u64) -> PagedVolume {
+        let l = locate(path, &ArraySelect::default()).unwrap().unwrap();
+        PagedVolume::open(path, l.geometry, l.ty, l.stored, budget).unwrap()
+    }
+
+    /// The smallest budget [`PagedVolume::open`] takes: the cache holds 8 bricks.
+    fn least_budget(ty: ScalarType) -> u64 {
+        let threads = rayon::current_num_threads() as u64;
+        (threads * (RECENT as u64 + 1) + 8) * brick_bytes(ty) as u64
+    }
+
+    /// Positions over the whole box and past it, on cell faces, and NaN.
+    fn positions(dims: [usize; 3]) -> Vec<Vec3> {
+        let mut s = 7u64;
+        let mut next = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let max = Vec3::from_array(dims.map(|n| (n - 1) as f32));
+        let mut out: Vec<Vec3> = (0..4000)
+            .map(|_| Vec3::new(next(), next(), next()) * (max + 2.0) - 1.0)
+            .collect();
+        out.extend((0..200).map(|i| Vec3::new(32.0, (i % 40) as f32, 64.0 - (i % 7) as f32)));
+        out.extend([max, Vec3::ZERO, Vec3::splat(f32::NAN), max + 0.5]);
+        out
+    }
+
+    /// Every sampler, the cells, the statistics and the macrocells of the bricks read from
+    /// the file are bit for bit those of the grid in memory, through a cache small enough
+    /// to evict.
+    fn same_as_in_memory(volume: &Volume, path: &Path) {
+        let paged = open(path, least_budget(volume.data.scalar_type()));
+        let dims = volume.geometry.dims;
+        assert_eq!(paged.stats, volume.stats);
+        let (a, b) = (paged.macrocells(), volume.macrocells());
+        assert_eq!((a.cells(), a.shift()), (b.cells(), b.shift()));
+        let bits = |r: &[(f32, f32)]| -> Vec<(u32, u32)> {
+            r.iter().map(|(l, h)| (l.to_bits(), h.to_bits())).collect()
+        };
+        assert_eq!(bits(a.ranges()), bits(b.ranges()));
+        crate::with_grid!(volume, g => {
+            let g: GridView<_> = g;
+            let points = g.point_gradients();
+            for p in positions(dims) {
+                let t = Trilinear(g).sample(p);
+                assert_eq!(PagedTrilinear(&paged).sample(p).to_bits(), t.to_bits(), "{p}");
+                let n = Nearest(g).sample(p);
+                assert_eq!(PagedNearest(&paged).sample(p).to_bits(), n.to_bits(), "{p}");
+                let c = Tricubic(g).sample(p);
+                assert_eq!(PagedTricubic(&paged).sample(p).to_bits(), c.to_bits(), "{p}");
+                assert_eq!(
+                    PagedTrilinear(&paged).gradient(p),
+                    Trilinear(g).gradient(p),
+                    "{p}"
+                );
+                let stored = TrilinearWithGradients(g, &points);
+                let paged = PagedTrilinearWithGradients(&paged);
+                assert_eq!(paged.sample_with_gradient(p), stored.sample_with_gradient(p), "{p}");
+                assert_eq!(paged.gradient(p), stored.gradient(p), "{p}");
+            }
+            if dims.iter().all(|&n| n >= 2) {
+                for c in [[0, 0, 0], [31, 31, 31], [32, 0, 31], [99, 99, 99]] {
+                    let c: [usize; 3] = std::array::from_fn(|a| c[a].min(dims[a] - 2));
+                    assert_eq!(PagedTrilinear(&paged).cell(c), g.cell(c), "{c:?}");
+                }
+            }
+        });
+        let (reads, capacity) = paged.cache_figures();
+        let bricks = paged.bricks.iter().product::<usize>() as u64;
+        assert!(
+            reads >= bricks.min(capacity as u64 + 1),
+            "{reads} reads of {bricks} bricks"
+        );
+        assert!(paged.failure().is_none());
+    }
+
+    #[test]
+    fn raw_vti_bricks_sample_as_the_grid_in_memory_for_each_type() {
+        let dir = tempfile::tempdir().unwrap();
+        let geometry = |dims| Geometry::new(dims, DVec3::ZERO, DVec3::ONE);
+        let grids = [
+            (
+                [70, 37, 66],
+                VoxelData::F32(values([70, 37, 66], |v| v as f32)),
+            ),
+            (
+                [65, 33, 40],
+                VoxelData::U8(values([65, 33, 40], |v| (v + 100.0) as u8)),
+            ),
+            (
+                [40, 1, 34],
+                VoxelData::I16(values([40, 1, 34], |v| (v * 90.0) as i16)),
+            ),
+            (
+                [33, 66, 3],
+                VoxelData::F64(values([33, 66, 3], |v| v * 1e-3 + 1e9)),
+            ),
+        ];
+        for (i, (dims, data)) in grids.into_iter().enumerate() {
+            let volume = Volume::new(geometry(dims), data).unwrap();
+            let path = dir.path().join(format!("v{i}.vti"));
+            write_vti_as(&path, &volume, "v", Compression::None).unwrap();
+            same_as_in_memory(&volume, &path);
+        }
+    }
+
+    #[test]
+    fn legacy_binary_bricks_sample_as_the_grid_in_memory() {
+        let dir = tempfile::tempdir().unwrap();
+        let dims = [67, 34, 35];
+        let v: Vec<f32> = values(dims, |v| v as f32);
+        let mut file = format!(
+            "# vtk DataFile Version 3.0\nt\nBINARY\nDATASET STRUCTURED_POINTS\nDIMENSIONS {} {} {}\n\
+             ORIGIN 0 0 0\nSPACING 1 1 1\nPOINT_DATA {}\nSCALARS v float 1\nLOOKUP_TABLE default\n",
+            dims[0], dims[1], dims[2], v.len()
+        )
+        .into_bytes();
+        file.extend(v.iter().flat_map(|x| x.to_be_bytes()));
+        let path = dir.path().join("v.vtk");
+        std::fs::write(&path, file).unwrap();
+        let geometry = Geometry::new(dims, DVec3::ZERO, DVec3::ONE);
+        same_as_in_memory(&Volume::new(geometry, VoxelData::F32(v)).unwrap(), &path);
+    }
+
+    /// A float32 volume of `dims` written to `dir/v.vti` uncompressed.
+    fn raw_vti(dir: &Path, dims: [usize; 3]) -> (Volume, std::path::PathBuf) {
+        let volume = Volume::new(
+            Geometry::new(dims, DVec3::ZERO, DVec3::ONE),
+            VoxelData::F32(values(dims, |v| v as f32)),
+        )
+        .unwrap();
+        let path = dir.join("v.vti");
+        write_vti_as(&path, &volume, "v", Compression::None).unwrap();
+        (volume, path)
+    }
+
+    #[test]
+    fn a_file_cut_short_after_opening_is_a_failure_not_a_panic() {
+        let dir = tempfile::tempdir().unwrap();
+        let (_, path) = raw_vti(dir.path(), [66, 66, 66]);
+        let paged = open(&path, least_budget(ScalarType::F32));
+        let len = std::fs::metadata(&path).unwrap().len();
+        std::fs::OpenOptions::new()
+            .write(true)
+            .open(&path)
+            .unwrap()
+            .set_len(len / 2)
+            .unwrap();
+        assert_eq!(PagedTrilinear(&paged).sample(Vec3::splat(65.0)), 0.0);
+        let why = paged.failure().expect("the failed read is kept");
+        assert!(
+            why.contains("v.vti") && why.contains("not written"),
+            "{why}"
+        );
+        // Opened again, the short file is refused before anything renders.
+        let l = locate(&path, &ArraySelect::default());
+        assert!(l.is_err(), "{l:?}");
+    }
+
+    #[test]
+    fn a_budget_below_the_threads_bricks_is_refused_with_the_figures() {
+        let dir = tempfile::tempdir().unwrap();
+        let (volume, path) = raw_vti(dir.path(), [9, 9, 9]);
+        let l = locate(&path, &ArraySelect::default()).unwrap().unwrap();
+        let e = PagedVolume::open(
+            &path,
+            l.geometry,
+            l.ty,
+            l.stored,
+            least_budget(ScalarType::F32) - 1,
+        )
+        .unwrap_err();
+        assert!(e.contains("--memory-limit") && e.contains("MiB"), "{e}");
+        // A compressed file is not located: the reason names its storage.
+        write_vti_as(&path, &volume, "v", Compression::Zlib).unwrap();
+        let why = locate(&path, &ArraySelect::default()).unwrap().unwrap_err();
+        assert!(why.contains("zlib"), "{why}");
+    }
+}

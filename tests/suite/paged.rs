@@ -1,0 +1,167 @@
+//! Volumes larger than the memory limit: read by bricks from their file, rendered within the
+//! limit, bit-identical to the render of the same data in memory.
+
+use crate::common::{scratch, volbatch};
+use glam::DVec3;
+use std::path::Path;
+use volbatch::volume::vtk::{write_vti, write_vti_as, Compression};
+use volbatch::volume::{Geometry, Volume, VoxelData};
+
+/// The memory limit of the paged renders: half the test volume's 125 MiB (the process
+/// itself takes 12 MB, 40 MB with the `openvdb` feature's libraries).
+const LIMIT: &str = "62.5M";
+const LIMIT_BYTES: u64 = 125 << 19;
+
+/// A smooth blob with ripples on a 320^3 float32 grid (125 MiB).
+fn volume() -> Volume {
+    let dims = [320, 320, 320];
+    let mut v = Vec::with_capacity(dims.iter().product());
+    for k in 0..dims[2] {
+        for j in 0..dims[1] {
+            for i in 0..dims[0] {
+                let p = [i, j, k].map(|n| n as f32);
+                let [x, y, z] = [0, 1, 2].map(|a| 2.0 * p[a] / (dims[a] - 1) as f32 - 1.0);
+                v.push(
+                    (-4.0 * (x * x + y * y + z * z)).exp()
+                        + 0.1 * (7.0 * x).sin() * (5.0 * y).cos(),
+                );
+            }
+        }
+    }
+    Volume::new(
+        Geometry::new(dims, DVec3::ZERO, DVec3::splat(0.4)),
+        VoxelData::F32(v),
+    )
+    .unwrap()
+}
+
+fn scene(dir: &Path, source: &str, extra: &str) -> std::path::PathBuf {
+    let text = format!(
+        r#"[output]
+path = "f.#.exr"
+width = 72
+height = 60
+frames = "0"
+[camera]
+position = [250.0, -190.0, 150.0]
+focal_point = [64.0, 64.0, 64.0]
+up = [0.0, 0.0, 1.0]
+fov = 30.0
+[volume]
+source = "{source}"
+[transfer]
+color = [[-0.2, 0.1, 0.2, 0.9], [0.5, 0.9, 0.9, 0.9], [1.1, 1.0, 0.5, 0.1]]
+opacity = [[-0.2, 0.0], [0.3, 0.0], [0.6, 0.5], [1.1, 0.1]]
+unit_distance = 2.0
+[render]
+step = 0.5
+step_unit = "voxel"
+{extra}"#
+    );
+    let path = dir.join(format!("s{}.toml", text.len()));
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// Renders `scene` to `out` with `args`; the pixels' hash and the process's peak RSS.
+fn render(scene: &Path, out: &Path, args: &[&str]) -> (String, u64) {
+    let (s, o) = (scene.to_str().unwrap(), out.to_str().unwrap());
+    let mut all = vec!["render", s, "-o", o, "--progress", "json", "--no-manifest"];
+    all.extend_from_slice(args);
+    let (code, stdout, stderr) = volbatch(&all);
+    assert_eq!(code, 0, "{stderr}");
+    let summary: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    let peak = summary["peak_rss_bytes"]
+        .as_u64()
+        .expect("the summary has the peak RSS");
+    let frame = out.to_str().unwrap().replace('#', "0");
+    let (code, hash, e) = volbatch(&["pixel-hash", &frame]);
+    assert_eq!(code, 0, "{e}");
+    (hash.split_whitespace().next().unwrap().to_string(), peak)
+}
+
+#[test]
+fn a_volume_twice_the_limit_renders_within_it_bit_identical_to_memory() {
+    let dir = scratch("paged_twice_the_limit");
+    write_vti_as(&dir.join("v.vti"), &volume(), "v", Compression::None).unwrap();
+    let variants = [
+        "",
+        "interpolation = \"nearest\"\n",
+        "interpolation = \"tricubic\"\n",
+        "[shading]\n",
+        "[[isosurface]]\nvalue = 0.7\ncolor = [1.0, 0.6, 0.2]\n[[slice]]\naxis = \"z\"\nfraction = 0.5\nopacity = 0.6\n",
+        "model = \"single-scattering\"\n[[light]]\nkind = \"directional\"\ndirection = [-1.0, 1.0, -1.0]\n",
+    ];
+    for (n, extra) in variants.iter().enumerate() {
+        let scene = scene(&dir, "v.vti", extra);
+        let (memory, memory_peak) = render(&scene, &dir.join(format!("m{n}.#.exr")), &[]);
+        let (paged, peak) = render(
+            &scene,
+            &dir.join(format!("p{n}.#.exr")),
+            &["--memory-limit", LIMIT],
+        );
+        assert_eq!(
+            paged, memory,
+            "variant {n} ({extra:?}) differs from the render in memory"
+        );
+        assert!(
+            peak < LIMIT_BYTES && memory_peak > 2 * LIMIT_BYTES,
+            "variant {n}: peak RSS {peak} paged, {memory_peak} in memory, limit {LIMIT_BYTES}"
+        );
+        if n == 0 {
+            let (one, _) = render(
+                &scene,
+                &dir.join("t1.#.exr"),
+                &["--memory-limit", LIMIT, "--threads", "1"],
+            );
+            assert_eq!(one, paged, "one thread and two give other pixels");
+        }
+    }
+}
+
+#[test]
+fn legacy_binary_files_are_read_by_bricks_too() {
+    let dir = scratch("paged_legacy");
+    let v = volume();
+    let VoxelData::F32(values) = &v.data else {
+        unreachable!()
+    };
+    let [nx, ny, nz] = v.geometry.dims;
+    let mut file = format!(
+        "# vtk DataFile Version 3.0\nblob\nBINARY\nDATASET STRUCTURED_POINTS\nDIMENSIONS {nx} {ny} {nz}\n\
+         ORIGIN 0 0 0\nSPACING 0.4 0.4 0.4\nPOINT_DATA {}\nSCALARS v float 1\nLOOKUP_TABLE default\n",
+        values.len()
+    )
+    .into_bytes();
+    file.extend(values.iter().flat_map(|x| x.to_be_bytes()));
+    std::fs::write(dir.join("v.vtk"), file).unwrap();
+    let scene = scene(&dir, "v.vtk", "[shading]\n");
+    let (memory, _) = render(&scene, &dir.join("m.#.exr"), &[]);
+    let (paged, peak) = render(&scene, &dir.join("p.#.exr"), &["--memory-limit", LIMIT]);
+    assert_eq!(paged, memory);
+    assert!(peak < LIMIT_BYTES, "peak RSS {peak}");
+}
+
+#[test]
+fn a_compressed_volume_over_the_limit_says_how_to_store_it() {
+    let dir = scratch("paged_compressed");
+    write_vti(&dir.join("v.vti"), &volume(), "v").unwrap();
+    let zlib = scene(&dir, "v.vti", "");
+    let s = zlib.to_str().unwrap();
+    let (code, _, e) = volbatch(&["render", s, "--memory-limit", LIMIT, "--progress", "none"]);
+    assert_ne!(code, 0);
+    assert!(
+        e.contains("v.vti") && e.contains("zlib") && e.contains("--compression none"),
+        "{e}"
+    );
+    // compat = "vtk" needs the volume in memory: refused, naming the limit.
+    write_vti_as(&dir.join("v.vti"), &volume(), "v", Compression::None).unwrap();
+    let compat = scene(&dir, "v.vti", "compat = \"vtk\"\n");
+    let s = compat.to_str().unwrap();
+    let (code, _, e) = volbatch(&["render", s, "--memory-limit", LIMIT, "--progress", "none"]);
+    assert_ne!(code, 0);
+    assert!(
+        e.contains("compat = \"vtk\"") && e.contains("--memory-limit"),
+        "{e}"
+    );
+}
