@@ -194,10 +194,7 @@ fn address_space_available() -> Option<u64> {
         .split_whitespace()
         .next()?;
     let limit: u64 = soft.parse().ok()?;
-    let mapped = proc_kib(
-        &std::fs::read_to_string("/proc/self/status").ok()?,
-        "VmSize:",
-    )?;
+    let mapped = status("VmSize:")?;
     Some(limit.saturating_sub(mapped))
 }
 

@@ -48,55 +48,55 @@ pub fn load_source(
         return crate::volume::vdb::load(path, select.array.as_deref())
             .map(|g| VolumeSource::Sparse(g.volume));
     }
-    let why_not = match paged(path, select, reserve)? {
-        Ok(v) => return Ok(VolumeSource::Paged(std::sync::Arc::new(v))),
-        Err(why) => why,
-    };
+    if let Some(v) = paged(path, select, reserve)? {
+        return Ok(VolumeSource::Paged(std::sync::Arc::new(v)));
+    }
     load_file(path, select)
         .map(VolumeSource::Grid)
         .map_err(|mut e| {
-            if let (Some(why), true) = (why_not, e.message.contains(" of memory")) {
-                e.message += &format!(
-                "; it is not read by bricks within the limit because {why}: store it uncompressed \
-                 (`volbatch convert {} OUT.vti --compression none`) to render it in less memory",
-                path.display()
-            );
+            // Too large for memory and not read by bricks: say why, and how to convert it.
+            if e.message.contains(" of memory") {
+                if let Ok(Err(why)) = crate::volume::vtk::locate(path, select) {
+                    e.message += &format!(
+                        "; it is not read by bricks within the limit because {why}: store it uncompressed \
+                         (`volbatch convert {} OUT.vti --compression none`) to render it in less memory",
+                        path.display()
+                    );
+                }
             }
             e
         })
 }
 
 /// The file's volume read by bricks ([`PagedVolume`]) when it would take more than half of
-/// the memory the process may take and its values lie uncompressed in the file; else why
-/// not (None: it fits). The bricks get half of what is left after the process's resident
-/// memory and `reserve`.
+/// the memory the process may take and its values lie uncompressed in the file (None: it
+/// is loaded into memory). The bricks get half of what is left after the process's
+/// resident memory and `reserve`.
 fn paged(
     path: &std::path::Path,
     select: &ArraySelect,
     reserve: u64,
-) -> Result<std::result::Result<PagedVolume, Option<String>>> {
+) -> Result<Option<PagedVolume>> {
     let Some((cap, _)) = crate::memory::available() else {
-        return Ok(Err(None));
+        return Ok(None);
     };
-    // Anything but a regular file is left to `load_file`, which says what it is.
-    let len = match std::fs::metadata(path) {
-        Ok(m) if m.is_file() => m.len(),
-        _ => return Ok(Err(None)),
-    };
-    // The values in place take the file's bytes at most: a smaller file fits (a compressed
-    // one may not, and is refused by the reader's own check, with the reason from here).
-    let located = match crate::volume::vtk::locate(path, select)? {
-        Ok(l) => l,
-        Err(why) => return Ok(Err((len > cap / 2).then_some(why))),
+    // Anything but a regular file is left to `load_file`, which says what it is; values
+    // that lie in the file take at most its bytes, so a file within the bound fits.
+    match std::fs::metadata(path) {
+        Ok(m) if m.is_file() && m.len() > cap / 2 => {}
+        _ => return Ok(None),
+    }
+    let Ok(located) = crate::volume::vtk::locate(path, select)? else {
+        return Ok(None);
     };
     let bytes = located.geometry.voxel_count() as u64 * located.ty.size_bytes() as u64;
     if bytes <= cap / 2 {
-        return Ok(Err(None));
+        return Ok(None);
     }
     let used = crate::memory::rss().unwrap_or(0).saturating_add(reserve);
     let budget = cap.saturating_sub(used) / 2;
     PagedVolume::open(path, located.geometry, located.ty, located.stored, budget)
-        .map(Ok)
+        .map(Some)
         .map_err(|m| Error::input(path, m))
 }
 

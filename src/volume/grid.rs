@@ -176,13 +176,39 @@ impl<T: Voxel> Field for Nearest<'_, T> {
     #[inline]
     fn sample(&self, p: Vec3) -> f32 {
         let g = &self.0;
-        // Truncation is floor here: the position is >= 0.5.
-        let q = (p.clamp(Vec3::ZERO, g.max) + 0.5)
-            .as_uvec3()
-            .as_vec3()
-            .min(g.max);
+        let q = nearest_point(g.max, p);
         g.at(q.x as usize, q.y as usize, q.z as usize)
     }
+}
+
+/// The grid point nearest to `p` in a grid whose largest index is `max` (`p` clamped into
+/// it; NaN goes to 0).
+#[inline(always)]
+pub(crate) fn nearest_point(max: Vec3, p: Vec3) -> Vec3 {
+    // Truncation is floor here: the position is >= 0.5.
+    (p.clamp(Vec3::ZERO, max) + 0.5)
+        .as_uvec3()
+        .as_vec3()
+        .min(max)
+}
+
+/// The lower corner of the trilinear cell at `p` and the fractions in it, in a grid whose
+/// largest index is `max` and last cell `last_cell`: `p` clamped into the grid (NaN goes
+/// to 0), and on the upper border the last cell with fraction 1.
+#[inline(always)]
+pub(crate) fn cell_at(max: Vec3, last_cell: UVec3, p: Vec3) -> (UVec3, Vec3) {
+    let p = p.clamp(Vec3::ZERO, max);
+    // Truncation is floor here (p >= 0). SAFETY: each coordinate is finite, >= 0 and at
+    // most the grid's largest index (below 2^32), so the conversion is exact.
+    let c = unsafe {
+        UVec3::new(
+            p.x.to_int_unchecked(),
+            p.y.to_int_unchecked(),
+            p.z.to_int_unchecked(),
+        )
+    }
+    .min(last_cell);
+    (c, p - c.as_vec3())
 }
 
 impl<T: Voxel> GridView<'_, T> {
@@ -190,20 +216,7 @@ impl<T: Voxel> GridView<'_, T> {
     /// voxels, or their gradients; one per grid point).
     #[inline(always)]
     fn trilinear<S, Q: Lerp>(&self, p: Vec3, points: &[S], v: impl Fn(&S) -> Q) -> Q {
-        // Clamped, so finite and in [0, max] (NaN goes to 0).
-        let p = p.clamp(Vec3::ZERO, self.max);
-        // The cell's lower corner (truncation is floor here: p >= 0); on the upper border,
-        // the last cell with fraction 1. SAFETY: each coordinate is finite, >= 0 and at
-        // most the grid's largest index (below 2^32), so the conversion is exact.
-        let c = unsafe {
-            UVec3::new(
-                p.x.to_int_unchecked(),
-                p.y.to_int_unchecked(),
-                p.z.to_int_unchecked(),
-            )
-        }
-        .min(self.last_cell);
-        let f = p - c.as_vec3();
+        let (c, f) = cell_at(self.max, self.last_cell, p);
         let base = c.x as usize + self.dims[0] * (c.y as usize + self.dims[1] * c.z as usize);
         let [sx, sy, sz] = self.step;
         // The cell's far corner is a grid point (c <= last_cell; a step is 0 along an axis
@@ -261,6 +274,15 @@ where
     I: ExactSizeIterator + Send,
     I::Item: Send,
 {
+    scoped_for_each_on(rayon::current_num_threads(), items, work)
+}
+
+/// [`scoped_for_each`] on at most `threads` threads (the caller's among them).
+pub(crate) fn scoped_for_each_on<I>(threads: usize, items: I, work: impl Fn(I::Item) + Sync)
+where
+    I: ExactSizeIterator + Send,
+    I::Item: Send,
+{
     let n = items.len();
     let items = std::sync::Mutex::new(items);
     let run = || loop {
@@ -269,7 +291,7 @@ where
         work(item);
     };
     std::thread::scope(|scope| {
-        for _ in 1..rayon::current_num_threads().min(n) {
+        for _ in 1..threads.min(n) {
             // A thread that cannot be started leaves its items to the others.
             let _ = std::thread::Builder::new().spawn_scoped(scope, run);
         }

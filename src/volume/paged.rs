@@ -17,7 +17,7 @@
 //! (a file changed or damaged after it was opened) leaves zeros and is kept:
 //! [`PagedVolume::failure`] tells the job, which then writes no frame.
 
-use super::grid::{scoped_for_each, tricubic_at, Field, Lerp};
+use super::grid::{cell_at, nearest_point, scoped_for_each_on, tricubic_at, Field, Lerp};
 use super::macrocells::{column_ranges, slab_ranges, spans, Macrocells, SIZE};
 use super::vtk::{decode_into, Stored};
 use super::{Geometry, ScalarType, ValueStats, Voxel as _, VoxelData};
@@ -182,16 +182,14 @@ impl PagedVolume {
         let workers = (budget / slab_bytes.max(1)).clamp(1, rayon::current_num_threads() as u64);
         let rows: Vec<_> = spans[2].iter().copied().enumerate().collect();
         let mut out: Vec<Option<Result<Slab, String>>> = (0..rows.len()).map(|_| None).collect();
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(workers as usize)
-            .build()
-            .map_err(|e| format!("cannot start threads: {e}"))?;
         let this = &*self;
-        pool.install(|| {
-            scoped_for_each(out.iter_mut().zip(rows), |(slot, (b, (z0, z1)))| {
+        scoped_for_each_on(
+            workers as usize,
+            out.iter_mut().zip(rows),
+            |(slot, (b, (z0, z1)))| {
                 *slot = Some(this.slab(&spans, b, z0, z1));
-            })
-        });
+            },
+        );
         let mut ranges = Vec::new();
         let mut stats = ValueStats::empty();
         for r in out {
@@ -242,25 +240,30 @@ impl PagedVolume {
 
     /// Plane k of the file, in its own type.
     fn plane(&self, k: usize) -> Result<VoxelData, String> {
-        let n = self.geometry.dims[0] * self.geometry.dims[1];
-        let at = self.stored.offset + (k * n * self.ty.size_bytes()) as u64;
-        decode_into(self.ty, n, self.stored.big_endian, |dst| {
-            self.file.read_exact_at(dst, at)
-        })
-        .map_err(|e| format!("cannot read the file: {e}"))
+        let [nx, ny, _] = self.geometry.dims;
+        self.region([0, 0, k], [nx, ny, 1])
+            .map_err(|e| format!("cannot read the file: {e}"))
     }
 
-    /// The points `lo + [0, dims)` of the file, in its own type.
+    /// The points `lo + [0, dims)` of the file, in its own type: one read per run of
+    /// consecutive rows (a row, or whole planes).
     fn region(&self, lo: [usize; 3], dims: [usize; 3]) -> std::io::Result<VoxelData> {
         let [nx, ny, _] = self.geometry.dims;
         let size = self.ty.size_bytes();
-        let row = dims[0] * size;
+        // Whole rows follow each other in the file (whole planes too).
+        let rows = match (dims[0] == nx, dims[1] == ny) {
+            (true, true) => ny * dims[2],
+            (true, false) => dims[1],
+            (false, _) => 1,
+        };
+        let row = dims[0] * size * rows;
         decode_into(
             self.ty,
             dims.iter().product(),
             self.stored.big_endian,
             |dst: &mut [u8]| {
                 for (r, chunk) in dst.chunks_exact_mut(row).enumerate() {
+                    let r = r * rows;
                     let (j, k) = (lo[1] + r % dims[1], lo[2] + r / dims[1]);
                     let at = self.stored.offset + ((lo[0] + nx * (j + ny * k)) * size) as u64;
                     self.file.read_exact_at(chunk, at)?;
@@ -301,7 +304,8 @@ impl PagedVolume {
         };
         let all: Vec<f32> = with_voxels!(&data, v => v.iter().map(|x| x.to_f32()).collect());
         // Point (i, j, k) of the region read, and of the brick.
-        let at = |p: [usize; 3]| all[p[0] + read[0] * (p[1] + read[1] * p[2])];
+        let index = |p: [usize; 3]| p[0] + read[0] * (p[1] + read[1] * p[2]);
+        let at = |p: [usize; 3]| all[index(p)];
         let brick_points = || {
             (0..dims[2]).flat_map(move |k| {
                 (0..dims[1]).flat_map(move |j| (0..dims[0]).map(move |i| [i, j, k]))
@@ -312,10 +316,7 @@ impl PagedVolume {
         let values = brick_points().map(|l| at(inner(l))).collect();
         let wide = wide(self.ty).then(|| {
             with_voxels!(&data, v => brick_points()
-                .map(|l| {
-                    let p = inner(l);
-                    v[p[0] + read[0] * (p[1] + read[1] * p[2])].to_f64()
-                })
+                .map(|l| v[index(inner(l))].to_f64())
                 .collect())
         });
         // As `grid::GridView::point_gradients`: central differences, one-sided on the
@@ -409,7 +410,8 @@ impl PagedVolume {
     }
 
     /// Bricks read from the file so far, and the most bytes the cache holds.
-    pub fn cache_figures(&self) -> (u64, usize) {
+    #[cfg(test)]
+    fn cache_figures(&self) -> (u64, usize) {
         (
             self.cache.reads.load(Ordering::Relaxed),
             self.cache.capacity,
@@ -538,23 +540,6 @@ impl CacheState {
     }
 }
 
-/// The cell's lower corner and fractions at `p`, as the in-memory trilinear sampler finds
-/// them (`grid::GridView::trilinear`).
-#[inline(always)]
-fn cell_at(max: Vec3, last_cell: UVec3, p: Vec3) -> (UVec3, Vec3) {
-    let p = p.clamp(Vec3::ZERO, max);
-    // SAFETY: each coordinate is finite, >= 0 and at most the grid's largest index.
-    let c = unsafe {
-        UVec3::new(
-            p.x.to_int_unchecked(),
-            p.y.to_int_unchecked(),
-            p.z.to_int_unchecked(),
-        )
-    }
-    .min(last_cell);
-    (c, p - c.as_vec3())
-}
-
 /// The [`Field`] methods every sampler over a [`PagedVolume`] (its `.0`) shares.
 macro_rules! paged_field_methods {
     () => {
@@ -669,10 +654,7 @@ impl Field for PagedNearest<'_> {
     #[inline]
     fn sample(&self, p: Vec3) -> f32 {
         let g = self.0;
-        let q = (p.clamp(Vec3::ZERO, g.max) + 0.5)
-            .as_uvec3()
-            .as_vec3()
-            .min(g.max);
+        let q = nearest_point(g.max, p);
         g.at(q.x as usize, q.y as usize, q.z as usize)
     }
 }

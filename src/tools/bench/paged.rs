@@ -112,14 +112,15 @@ pub(super) fn table(dir: &Path) -> Result<String, String> {
             let out = dir.join("paged-frames");
             std::fs::create_dir_all(&out).map_err(|e| e.to_string())?;
             let limit = bytes / 2;
+            let (raw_scene, zlib_scene) = (scene(&raw, "raw")?, scene(&zlib, "zlib")?);
             let runs = [
-                ("raw", scene(&raw, "raw")?, None),
-                ("raw", scene(&raw, "raw")?, Some(limit)),
-                ("zlib", scene(&zlib, "zlib")?, None),
+                ("raw", &raw_scene, None),
+                ("raw", &raw_scene, Some(limit)),
+                ("zlib", &zlib_scene, None),
             ];
             let mut in_memory = (f64::NAN, String::new());
             for (file, scene, limit) in runs {
-                let (s, peak, hash) = render(&scene, &out, limit)?;
+                let (s, peak, hash) = render(scene, &out, limit)?;
                 let (ratio, pixels) = match limit {
                     None if file == "raw" => {
                         in_memory = (s, hash);

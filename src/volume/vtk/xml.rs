@@ -760,36 +760,10 @@ impl<'a> ArrayValues<'a> {
         let what = format!("{} array \"{}\"", p.assoc.name(), p.name);
         let fail = |e: String| Error::input(self.path, format!("{what}: {e}"));
         let bytes = tuples * p.components as u128 * p.ty.size_bytes() as u128;
-        let hs: u64 = if self.enc.header64 { 8 } else { 4 };
-        let start = app.start + p.offset.unwrap_or(0) as u64;
-        let mut header = [0u8; 8];
-        if start + hs > app.end {
-            return Err(fail(
-                "the file is truncated: its data header is missing".into(),
-            ));
-        }
-        self.src
-            .read_at(start, &mut header[..hs as usize])
-            .map_err(|e| fail(cannot_read(e)))?;
-        let declared = match (self.enc.header64, self.enc.big_endian) {
-            (true, true) => u64::from_be_bytes(header),
-            (true, false) => u64::from_le_bytes(header),
-            (false, true) => u32::from_be_bytes(header[..4].try_into().unwrap()) as u64,
-            (false, false) => u32::from_le_bytes(header[..4].try_into().unwrap()) as u64,
-        };
-        if declared as u128 != bytes {
-            return Err(fail(format!(
-                "the data header declares {declared} bytes but the extent needs {bytes} bytes of values; the file is inconsistent"
-            )));
-        }
-        if (start + hs) as u128 + bytes > app.end as u128 {
-            return Err(fail(format!(
-                "the file is truncated: {bytes} bytes of values needed, {} found",
-                app.end - start - hs
-            )));
-        }
+        let region = self.appended_region(app, p).map_err(fail)?;
+        let at = raw_block(region, self.enc, bytes).map_err(fail)?;
         Ok(Some(super::Stored {
-            offset: start + hs,
+            offset: region.start + at,
             big_endian: self.enc.big_endian,
         }))
     }
@@ -830,6 +804,24 @@ impl<'a> ArrayValues<'a> {
         p: &PendingArray,
         n: usize,
     ) -> std::result::Result<VoxelData, String> {
+        let region = self.appended_region(app, p)?;
+        if app.raw {
+            return values(region, self.enc, p.ty, n);
+        }
+        let text = region
+            .read_vec(0, region.len as usize)
+            .map_err(cannot_read)?;
+        let decoded = b64(&text)?;
+        values(Region::all(&decoded), self.enc, p.ty, n)
+    }
+
+    /// The data block of appended array `p`: from its offset to the next array's (or the
+    /// end of the appended data).
+    fn appended_region(
+        &self,
+        app: &Appended,
+        p: &PendingArray,
+    ) -> std::result::Result<Region<'a>, String> {
         let len = app.end - app.start;
         let off = p.offset.unwrap_or(0) as u64;
         if off > len {
@@ -844,19 +836,11 @@ impl<'a> ArrayValues<'a> {
             .find(|&o| o > off)
             .unwrap_or(len)
             .min(len);
-        let region = Region {
+        Ok(Region {
             src: self.src,
             start: app.start + off,
             len: end - off,
-        };
-        if app.raw {
-            return values(region, self.enc, p.ty, n);
-        }
-        let text = region
-            .read_vec(0, region.len as usize)
-            .map_err(cannot_read)?;
-        let decoded = b64(&text)?;
-        values(Region::all(&decoded), self.enc, p.ty, n)
+        })
     }
 }
 
@@ -935,40 +919,10 @@ fn values(
 fn unpack(b: Region, enc: Encoding, out: &mut [u8]) -> std::result::Result<(), String> {
     let expected = out.len();
     let hs = if enc.header64 { 8 } else { 4 };
-    // The header's first `count` numbers.
-    let header = |count: usize| -> std::result::Result<Vec<u64>, String> {
-        let need = count * hs;
-        if (need as u64) > b.len {
-            return Err(format!(
-                "the file is truncated: the data header needs {need} bytes, only {} are there",
-                b.len
-            ));
-        }
-        let bytes = b.read_vec(0, need).map_err(cannot_read)?;
-        Ok(bytes
-            .chunks_exact(hs)
-            .map(|s| match (enc.header64, enc.big_endian) {
-                (true, true) => u64::from_be_bytes(s.try_into().unwrap()),
-                (true, false) => u64::from_le_bytes(s.try_into().unwrap()),
-                (false, true) => u32::from_be_bytes(s.try_into().unwrap()) as u64,
-                (false, false) => u32::from_le_bytes(s.try_into().unwrap()) as u64,
-            })
-            .collect())
-    };
+    let header = |count: usize| header_numbers(b, enc, count);
     if enc.compressor == Compressor::None {
-        let declared = header(1)?[0];
-        if declared != expected as u64 {
-            return Err(format!(
-                "the data header declares {declared} bytes but the extent needs {expected} bytes of values; the file is inconsistent"
-            ));
-        }
-        let there = b.len - hs as u64;
-        if there < expected as u64 {
-            return Err(format!(
-                "the file is truncated: {expected} bytes of values needed, {there} found"
-            ));
-        }
-        return b.read_at(hs as u64, out).map_err(cannot_read);
+        let at = raw_block(b, enc, expected as u128)?;
+        return b.read_at(at, out).map_err(cannot_read);
     }
     let nblocks = header(1)?[0];
     if nblocks.saturating_mul(hs as u64) > b.len {
@@ -1001,6 +955,47 @@ fn unpack(b: Region, enc: Encoding, out: &mut [u8]) -> std::result::Result<(), S
         ));
     }
     inflate_blocks(b, enc.compressor, pos, block as usize, sizes, out)
+}
+
+/// The first `count` numbers of data block `b`'s header.
+fn header_numbers(b: Region, enc: Encoding, count: usize) -> std::result::Result<Vec<u64>, String> {
+    let hs = if enc.header64 { 8 } else { 4 };
+    let need = count * hs;
+    if (need as u64) > b.len {
+        return Err(format!(
+            "the file is truncated: the data header needs {need} bytes, only {} are there",
+            b.len
+        ));
+    }
+    let bytes = b.read_vec(0, need).map_err(cannot_read)?;
+    Ok(bytes
+        .chunks_exact(hs)
+        .map(|s| match (enc.header64, enc.big_endian) {
+            (true, true) => u64::from_be_bytes(s.try_into().unwrap()),
+            (true, false) => u64::from_le_bytes(s.try_into().unwrap()),
+            (false, true) => u32::from_be_bytes(s.try_into().unwrap()) as u64,
+            (false, false) => u32::from_le_bytes(s.try_into().unwrap()) as u64,
+        })
+        .collect())
+}
+
+/// Where the `expected` bytes of values of uncompressed data block `b` begin in it, checked
+/// against its header and its length.
+fn raw_block(b: Region, enc: Encoding, expected: u128) -> std::result::Result<u64, String> {
+    let declared = header_numbers(b, enc, 1)?[0];
+    if declared as u128 != expected {
+        return Err(format!(
+            "the data header declares {declared} bytes but the extent needs {expected} bytes of values; the file is inconsistent"
+        ));
+    }
+    let hs = if enc.header64 { 8 } else { 4 };
+    let there = b.len - hs;
+    if (there as u128) < expected {
+        return Err(format!(
+            "the file is truncated: {expected} bytes of values needed, {there} found"
+        ));
+    }
+    Ok(hs)
 }
 
 /// Decompresses the blocks of sizes `sizes` that follow each other from `pos` in `b`, each
