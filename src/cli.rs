@@ -404,11 +404,8 @@ pub fn run(cli: Cli) -> Result<u8> {
         Command::Render(args) => render(args).map(|()| 0),
         Command::PixelHash { files } => {
             for f in &files {
-                println!(
-                    "{}  {}",
-                    crate::output::manifest::exr_pixels_hash(f)?,
-                    f.display()
-                );
+                let hash = crate::output::manifest::exr_pixels_hash(f)?;
+                out(&format!("{hash}  {}\n", f.display()))?;
             }
             Ok(0)
         }
@@ -431,7 +428,7 @@ pub fn run(cli: Cli) -> Result<u8> {
             crate::tools::png::contact_sheet(&inputs, &output, sheet).map(|()| 0)
         }
         Command::Info { file, isolate: _ } => {
-            print!("{}", crate::tools::info::describe(&file)?);
+            out(&crate::tools::info::describe(&file)?)?;
             Ok(0)
         }
         Command::Bench(args) => {
@@ -445,7 +442,7 @@ pub fn run(cli: Cli) -> Result<u8> {
                 out_dir: args.out,
                 only: args.only,
             };
-            print!("{}", crate::tools::bench::run(&opts)?);
+            out(&crate::tools::bench::run(&opts)?)?;
             Ok(0)
         }
         Command::Convert(args) => convert(&args).map(|()| 0),
@@ -564,7 +561,7 @@ fn converge(args: ConvergeArgs) -> Result<()> {
         return Err(Error::usage("--steps and --tolerances must be positive"));
     }
     let report = crate::tools::converge::run(&opts)?;
-    print!("{}", crate::tools::converge::to_table(&report));
+    out(&crate::tools::converge::to_table(&report))?;
     let csv = report.csv.display();
     eprintln!(
         "volbatch converge: wrote {csv}; plot it with scripts/plot_converge.py {csv} {}",
@@ -621,15 +618,15 @@ fn diff(args: DiffArgs) -> u8 {
             return 4;
         }
     }
-    println!("{} vs {}", args.a.display(), args.b.display());
+    let mut text = format!("{} vs {}\n", args.a.display(), args.b.display());
     let verdict = if let Some(t) = &tolerance {
-        println!(
-            "{}",
+        text += &format!(
+            "{}\n",
             crate::tools::diff::report(&stats, Metric::Max, t.max_abs)
         );
         let checks = t.check(&stats);
         for (held, what) in &checks {
-            println!("  {} {what}", if *held { "ok  " } else { "FAIL" });
+            text += &format!("  {} {what}\n", if *held { "ok  " } else { "FAIL" });
         }
         if checks.iter().all(|c| c.0) {
             Verdict::Ok
@@ -647,7 +644,10 @@ fn diff(args: DiffArgs) -> u8 {
                 exceeds(&s, args.metric, t, args.fail_percent)
             })
         };
-        println!("{}", crate::tools::diff::report(&stats, args.metric, fail));
+        text += &format!(
+            "{}\n",
+            crate::tools::diff::report(&stats, args.metric, fail)
+        );
         if over(fail) {
             Verdict::Fail
         } else if over(args.warn) {
@@ -656,15 +656,36 @@ fn diff(args: DiffArgs) -> u8 {
             Verdict::Ok
         }
     };
-    println!(
-        "{}",
+    text += &format!(
+        "{}\n",
         match verdict {
             Verdict::Ok => "PASS",
             Verdict::Warn => "WARNING",
             Verdict::Fail => "FAILURE",
         }
     );
+    if let Err(e) = out(&text) {
+        eprintln!("volbatch: error: {}", e.message);
+        return 4;
+    }
     verdict.exit_code()
+}
+
+/// Writes a command's output to stdout. A reader that has gone (`| head`) is not an error:
+/// the rest is dropped and the command's exit code stays its result's; any other write
+/// error is one.
+fn out(text: &str) -> Result<()> {
+    use std::io::Write;
+    let mut stdout = std::io::stdout().lock();
+    match stdout
+        .write_all(text.as_bytes())
+        .and_then(|()| stdout.flush())
+    {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+            Err(Error::usage(format!("cannot write to stdout: {e}")))
+        }
+        _ => Ok(()),
+    }
 }
 
 /// A warning when `--frames` asks for frames outside the scene's `[output] frames` range

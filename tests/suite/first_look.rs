@@ -481,6 +481,27 @@ fn diff_takes_tolerance_files_and_a_sensible_default() {
     );
     let (code, out, _) = volbatch(&["diff", &s(&a), &s(&c), "--metric", "rmse", "--fail", "1e-3"]);
     assert_eq!(code, 2, "an RMS of 0.01 fails a limit of 1e-3: {out}");
+    // Into a reader that has gone (`| head`): no panic, and the exit code is still the
+    // verdict (info's is success).
+    for (args, want) in [
+        (
+            vec!["diff", &s(&a), &s(&c), "--metric", "rmse", "--fail", "1e-3"],
+            2,
+        ),
+        (vec!["info", &s(&a)], 0),
+    ] {
+        let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_volbatch"))
+            .args(&args)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        drop(child.stdout.take());
+        let done = child.wait_with_output().unwrap();
+        let stderr = String::from_utf8_lossy(&done.stderr);
+        assert_eq!(done.status.code(), Some(want), "{args:?}: {stderr}");
+        assert!(stderr.is_empty(), "{args:?}: {stderr}");
+    }
     assert!(
         out.contains("limit            RMS <= 1.000e-3") && !out.contains("over 0.000e0"),
         "{out}"
