@@ -58,8 +58,9 @@ pub fn load_source(
             if e.message.contains(" of memory") {
                 if let Ok(Err(why)) = crate::volume::vtk::locate(path, select) {
                     e.message += &format!(
-                        "; it is not read by bricks within the limit because {why}: store it uncompressed \
-                         (`volbatch convert {} OUT.vti --compression none`) to render it in less memory",
+                        "; it is not read by bricks within the limit because {why}: store it as appended \
+                         binary data (`volbatch convert {} OUT.vti`, read fastest with `--compression none`) \
+                         to render it in less memory",
                         path.display()
                     );
                 }
@@ -69,8 +70,8 @@ pub fn load_source(
 }
 
 /// The file's volume read by bricks ([`PagedVolume`]) when it would take more than half of
-/// the memory the process may take and its values lie uncompressed in the file (None: it
-/// is loaded into memory). The bricks get half of what is left after the process's
+/// the memory the process may take and its values can be read in place (None: it is
+/// loaded into memory). The bricks get half of what is left after the process's
 /// resident memory and `reserve`.
 fn paged(
     path: &std::path::Path,
@@ -81,9 +82,17 @@ fn paged(
         return Ok(None);
     };
     // Anything but a regular file is left to `load_file`, which says what it is; values
-    // that lie in the file take at most its bytes, so a file within the bound fits.
+    // that lie in the file as they are take at most its bytes, so a file within the bound
+    // fits, and compressed `.vti` values at most `vtk::MAX_COMPRESSION_RATIO` times them.
+    let vti = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("vti"));
+    let most = |len: u64| match vti {
+        true => len.saturating_mul(crate::volume::vtk::MAX_COMPRESSION_RATIO as u64),
+        false => len,
+    };
     match std::fs::metadata(path) {
-        Ok(m) if m.is_file() && m.len() > cap / 2 => {}
+        Ok(m) if m.is_file() && most(m.len()) > cap / 2 => {}
         _ => return Ok(None),
     }
     let Ok(located) = crate::volume::vtk::locate(path, select)? else {

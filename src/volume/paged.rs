@@ -1,7 +1,8 @@
-//! Volumes read lazily by bricks: a grid whose values lie uncompressed in its file (raw
-//! appended `.vti` data, a legacy BINARY `.vtk` array) is rendered without a copy of it in
-//! memory, through a bounded cache of bricks read on demand, so a volume larger than the
-//! memory limit renders within it.
+//! Volumes read lazily by bricks: a grid whose values lie in its file as they are (raw
+//! appended `.vti` data, a legacy BINARY `.vtk` array) or in compressed blocks (appended
+//! zlib, lz4 or lzma `.vti` data) is rendered without a copy of it in memory, through a
+//! bounded cache of bricks read on demand, so a volume larger than the memory limit
+//! renders within it.
 //!
 //! In: the file's [`Stored`] values (`volume::vtk::locate`) and a byte budget. Out:
 //! [`PagedVolume`], whose samplers give exactly the samples of the in-memory grid's (the same
@@ -13,7 +14,10 @@
 //! The cache: a least-recently-used map of bricks shared by the threads, and per thread the
 //! few bricks it used last (a sample finds its brick there without a lock). A brick is read
 //! row by row with positioned reads (`pread`), not memory mapped: mapped file pages count in
-//! the process's resident memory, read ones only in the kernel's page cache. A failed read
+//! the process's resident memory, read ones only in the kernel's page cache. A compressed
+//! file's blocks are decoded as bricks need them: a block wholly inside a read goes
+//! straight into it, the others through a second cache of decoded blocks (a quarter of the
+//! budget), since a brick reads a few rows of each block and its neighbours the rest. A failed read
 //! (a file changed or damaged after it was opened) leaves zeros and is kept:
 //! [`PagedVolume::failure`] tells the job, which then writes no frame.
 
@@ -79,6 +83,8 @@ pub struct PagedVolume {
     /// 1 along an axis of more than one point, else 0 (the +1 neighbour's local offset).
     step: [usize; 3],
     cache: Cache,
+    /// Decoded blocks of a compressed file that bricks read part of.
+    blocks: Cache<Box<[u8]>>,
     id: u64,
     failure: OnceLock<String>,
 }
@@ -127,10 +133,19 @@ impl PagedVolume {
             .metadata()
             .map_err(|e| format!("cannot read the file: {e}"))?
             .len();
-        if stored.offset as u128 + need > len as u128 {
+        let end = match &stored.blocks {
+            Some(b) if b.total as u128 != need => {
+                return Err(format!(
+                    "the compressed blocks hold {} bytes, the grid's values {need}",
+                    b.total
+                ))
+            }
+            Some(b) => b.starts.last().copied().unwrap_or(0) as u128,
+            None => stored.offset as u128 + need,
+        };
+        if end > len as u128 {
             return Err(format!(
-                "the file is truncated: its values need {need} bytes from offset {}, the file has {len}",
-                stored.offset
+                "the file is truncated: its values need the bytes up to {end}, the file has {len}"
             ));
         }
         let threads = rayon::current_num_threads() as u64;
@@ -146,6 +161,12 @@ impl PagedVolume {
             ));
         }
         return_bricks_to_the_system();
+        // A compressed file's decoded blocks get a quarter: a brick reads a few rows of each
+        // block it touches, and its neighbours along x the rest.
+        let bricks_share = match stored.blocks {
+            Some(_) => (budget - held) / 4 * 3,
+            None => budget - held,
+        };
         let dims = geometry.dims;
         let bricks = dims.map(|n| (n.max(2) - 1).div_ceil(BRICK));
         let mut v = PagedVolume {
@@ -164,7 +185,8 @@ impl PagedVolume {
             ty,
             macrocells: Macrocells::from_ranges([1; 3], 0, [0; 3], vec![(0.0, 0.0)]),
             bricks,
-            cache: Cache::new((budget - held) as usize),
+            cache: Cache::new(bricks_share as usize),
+            blocks: Cache::new((budget - held - bricks_share) as usize),
             id: NEXT_ID.fetch_add(1, Ordering::Relaxed),
             failure: OnceLock::new(),
         };
@@ -265,12 +287,42 @@ impl PagedVolume {
                 for (r, chunk) in dst.chunks_exact_mut(row).enumerate() {
                     let r = r * rows;
                     let (j, k) = (lo[1] + r % dims[1], lo[2] + r / dims[1]);
-                    let at = self.stored.offset + ((lo[0] + nx * (j + ny * k)) * size) as u64;
-                    self.file.read_exact_at(chunk, at)?;
+                    self.read_values(chunk, ((lo[0] + nx * (j + ny * k)) * size) as u64)?;
                 }
                 Ok(())
             },
         )
+    }
+
+    /// The values' bytes from byte `at` of the array into `dst`, as stored: read in place,
+    /// or decoded from the compressed blocks they lie in (a block wholly inside `dst`
+    /// straight into it, the others through the cache of decoded blocks).
+    fn read_values(&self, dst: &mut [u8], at: u64) -> std::io::Result<()> {
+        let Some(blocks) = &self.stored.blocks else {
+            return self.file.read_exact_at(dst, self.stored.offset + at);
+        };
+        let mut done = 0;
+        while done < dst.len() {
+            let pos = at + done as u64;
+            let k = (pos / blocks.block) as usize;
+            let within = (pos % blocks.block) as usize;
+            let len = blocks.len_of(k);
+            let n = (len - within).min(dst.len() - done);
+            let to = &mut dst[done..done + n];
+            if within == 0 && n == len {
+                DECOMPRESSOR.with(|z| blocks.decode(&self.file, k, &mut z.borrow_mut(), to))?;
+            } else {
+                let block = self.blocks.get(k, false, || {
+                    let mut b = vec![0; len].into_boxed_slice();
+                    DECOMPRESSOR
+                        .with(|z| blocks.decode(&self.file, k, &mut z.borrow_mut(), &mut b))?;
+                    Ok::<_, std::io::Error>(b)
+                })?;
+                to.copy_from_slice(&block[within..within + n]);
+            }
+            done += n;
+        }
+        Ok(())
     }
 
     /// Brick `b` read from the file, with its points' gradients when `gradients` (zeros,
@@ -285,7 +337,6 @@ impl PagedVolume {
         let lo: [usize; 3] = std::array::from_fn(|a| first[a].saturating_sub(margin));
         let read: [usize; 3] =
             std::array::from_fn(|a| (first[a] + dims[a] - 1 + margin).min(n[a] - 1) - lo[a] + 1);
-        self.cache.reads.fetch_add(1, Ordering::Relaxed);
         let data = match self.region(lo, read) {
             Ok(data) => data,
             Err(e) => {
@@ -361,13 +412,12 @@ impl PagedVolume {
             }
             let slot = &mut r.slots[n % RECENT];
             if let Some((m, brick)) = slot {
-                if *m == n && (brick.points.is_some() || !gradients) {
+                if *m == n && brick.serves(gradients) {
                     return f(brick);
                 }
             }
-            let brick = self
-                .cache
-                .get(n, gradients, || self.read_brick(b, gradients));
+            let read = || Ok::<_, std::convert::Infallible>(self.read_brick(b, gradients));
+            let Ok(brick) = self.cache.get(n, gradients, read);
             let out = f(&brick);
             *slot = Some((n, brick));
             out
@@ -423,6 +473,7 @@ impl PagedVolume {
     pub fn memory_bytes(&self) -> usize {
         let threads = rayon::current_num_threads();
         self.cache.capacity
+            + self.blocks.capacity
             + threads * (RECENT + 1) * brick_bytes(self.ty)
             + self.macrocells.ranges().len() * 8
     }
@@ -461,46 +512,90 @@ thread_local! {
     };
 }
 
-/// The shared least-recently-used bricks.
-struct Cache {
-    /// The most bytes of bricks held.
+/// What a [`Cache`] holds: bricks, or decoded blocks of a compressed file.
+trait Held {
+    /// The bytes it takes.
+    fn bytes(&self) -> usize;
+    /// Whether it serves a request that needs gradients (`gradients`).
+    fn serves(&self, gradients: bool) -> bool;
+}
+
+impl Held for Brick {
+    fn bytes(&self) -> usize {
+        Brick::bytes(self)
+    }
+
+    fn serves(&self, gradients: bool) -> bool {
+        self.points.is_some() || !gradients
+    }
+}
+
+impl Held for Box<[u8]> {
+    fn bytes(&self) -> usize {
+        self.len()
+    }
+
+    fn serves(&self, _: bool) -> bool {
+        true
+    }
+}
+
+thread_local! {
+    /// Each thread's zlib decoder for compressed blocks.
+    static DECOMPRESSOR: RefCell<libdeflater::Decompressor> =
+        RefCell::new(libdeflater::Decompressor::new());
+}
+
+/// The shared least-recently-used bricks (or blocks).
+struct Cache<T = Brick> {
+    /// The most bytes held.
     capacity: usize,
-    state: Mutex<CacheState>,
-    /// Bricks read from the file.
+    state: Mutex<CacheState<T>>,
+    /// Items read from the file.
     reads: AtomicU64,
 }
 
-#[derive(Default)]
-struct CacheState {
-    /// Brick number -> the brick and when it was last used.
-    bricks: HashMap<usize, (Arc<Brick>, u64)>,
-    /// When last used -> brick number, oldest first.
+struct CacheState<T> {
+    /// Item number -> the item and when it was last used.
+    bricks: HashMap<usize, (Arc<T>, u64)>,
+    /// When last used -> item number, oldest first.
     order: BTreeMap<u64, usize>,
     clock: u64,
     bytes: usize,
 }
 
-impl Cache {
-    fn new(capacity: usize) -> Cache {
+impl<T: Held> Cache<T> {
+    fn new(capacity: usize) -> Cache<T> {
         Cache {
             capacity,
-            state: Mutex::new(CacheState::default()),
+            state: Mutex::new(CacheState {
+                bricks: HashMap::new(),
+                order: BTreeMap::new(),
+                clock: 0,
+                bytes: 0,
+            }),
             reads: AtomicU64::new(0),
         }
     }
 
-    /// Brick `n` (with gradients when `gradients`), read by `read` (outside the lock) when
-    /// the cache does not hold it so.
-    fn get(&self, n: usize, gradients: bool, read: impl FnOnce() -> Brick) -> Arc<Brick> {
+    /// Item `n` (serving `gradients`), read by `read` (outside the lock) when the cache
+    /// does not hold it so; a failed read is not kept.
+    fn get<E>(
+        &self,
+        n: usize,
+        gradients: bool,
+        read: impl FnOnce() -> Result<T, E>,
+    ) -> Result<Arc<T>, E> {
         let lock = || self.state.lock().unwrap_or_else(|e| e.into_inner());
         if let Some(hit) = lock().touch(n, gradients) {
-            return hit;
+            return Ok(hit);
         }
-        let brick = Arc::new(read());
+        let brick = Arc::new(read()?);
+        self.reads.fetch_add(1, Ordering::Relaxed);
         let mut s = lock();
         // Another thread may have read it meanwhile: one copy is kept.
         if let Some(hit) = s.touch(n, gradients) {
-            return hit;
+            return Ok(hit);
         }
         if let Some((old, used)) = s.bricks.remove(&n) {
             s.order.remove(&used);
@@ -519,17 +614,17 @@ impl Cache {
                 s.bytes -= b.bytes();
             }
         }
-        brick
+        Ok(brick)
     }
 }
 
-impl CacheState {
-    /// Brick `n` if held (with gradients when `gradients`), marked as used now.
-    fn touch(&mut self, n: usize, gradients: bool) -> Option<Arc<Brick>> {
+impl<T: Held> CacheState<T> {
+    /// Item `n` if held (serving `gradients`), marked as used now.
+    fn touch(&mut self, n: usize, gradients: bool) -> Option<Arc<T>> {
         self.clock += 1;
         let now = self.clock;
         let (brick, used) = self.bricks.get_mut(&n)?;
-        if gradients && brick.points.is_none() {
+        if !brick.serves(gradients) {
             return None;
         }
         let old = std::mem::replace(used, now);
@@ -786,9 +881,12 @@ mod tests {
         ];
         for (i, (dims, data)) in grids.into_iter().enumerate() {
             let volume = Volume::new(geometry(dims), data).unwrap();
-            let path = dir.path().join(format!("v{i}.vti"));
-            write_vti_as(&path, &volume, "v", Compression::None).unwrap();
-            same_as_in_memory(&volume, &path);
+            // As they are, and in zlib blocks of 32 KiB (which straddle rows and planes).
+            for compression in [Compression::None, Compression::Zlib] {
+                let path = dir.path().join(format!("v{i}{compression:?}.vti"));
+                write_vti_as(&path, &volume, "v", compression).unwrap();
+                same_as_in_memory(&volume, &path);
+            }
         }
     }
 
@@ -846,9 +944,43 @@ mod tests {
     }
 
     #[test]
+    fn a_compressed_block_damaged_after_opening_is_a_failure_naming_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let (volume, path) = raw_vti(dir.path(), [66, 66, 66]);
+        write_vti_as(&path, &volume, "v", Compression::Zlib).unwrap();
+        let paged = open(&path, least_budget(ScalarType::F32));
+        let blocks = paged
+            .stored
+            .blocks
+            .clone()
+            .expect("zlib blocks are located");
+        assert_eq!(blocks.starts.len(), 66usize.pow(3) * 4 / (32 << 10) + 2);
+        // The first block's compressed bytes overwritten (the statistics pass decoded it
+        // first, and the later planes' blocks have taken its place in the small cache).
+        std::fs::OpenOptions::new()
+            .write(true)
+            .open(&path)
+            .unwrap()
+            .write_all_at(&[0xff; 64], blocks.starts[0])
+            .unwrap();
+        assert_eq!(PagedTrilinear(&paged).sample(Vec3::splat(0.5)), 0.0);
+        let why = paged.failure().expect("the damaged block is kept");
+        assert!(
+            why.contains("v.vti") && why.contains("zlib block 0 is damaged"),
+            "{why}"
+        );
+        // A block not damaged reads as before.
+        let p = Vec3::new(60.5, 61.25, 64.5);
+        crate::with_grid!(&volume, g => {
+            let g: GridView<_> = g;
+            assert_eq!(PagedTrilinear(&paged).sample(p), Trilinear(g).sample(p));
+        });
+    }
+
+    #[test]
     fn a_budget_below_the_threads_bricks_is_refused_with_the_figures() {
         let dir = tempfile::tempdir().unwrap();
-        let (volume, path) = raw_vti(dir.path(), [9, 9, 9]);
+        let (_, path) = raw_vti(dir.path(), [9, 9, 9]);
         let l = locate(&path, &ArraySelect::default()).unwrap().unwrap();
         let e = PagedVolume::open(
             &path,
@@ -859,9 +991,17 @@ mod tests {
         )
         .unwrap_err();
         assert!(e.contains("--memory-limit") && e.contains("MiB"), "{e}");
-        // A compressed file is not located: the reason names its storage.
-        write_vti_as(&path, &volume, "v", Compression::Zlib).unwrap();
-        let why = locate(&path, &ArraySelect::default()).unwrap().unwrap_err();
-        assert!(why.contains("zlib"), "{why}");
+        // ASCII values are not located: the reason names their storage.
+        let ascii = dir.path().join("a.vtk");
+        std::fs::write(
+            &ascii,
+            "# vtk DataFile Version 3.0\na\nASCII\nDATASET STRUCTURED_POINTS\nDIMENSIONS 2 1 1\n\
+             ORIGIN 0 0 0\nSPACING 1 1 1\nPOINT_DATA 2\nSCALARS v float 1\nLOOKUP_TABLE default\n0 1\n",
+        )
+        .unwrap();
+        let why = locate(&ascii, &ArraySelect::default())
+            .unwrap()
+            .unwrap_err();
+        assert!(why.contains("ascii"), "{why}");
     }
 }

@@ -49,18 +49,25 @@ impl Procedural {
     /// Samples the field at every grid point of `geometry` into a `Float32` volume.
     pub fn to_volume(&self, geometry: Geometry) -> Result<Volume, VolumeError> {
         geometry.validate()?;
-        let [nx, ny, nz] = geometry.dims;
-        let m = geometry.world_from_index();
         let mut data = Vec::with_capacity(geometry.voxel_count());
-        for k in 0..nz {
-            for j in 0..ny {
-                for i in 0..nx {
-                    let w = m.transform_point3(DVec3::new(i as f64, j as f64, k as f64));
-                    data.push(self.eval(w) as f32);
-                }
-            }
+        for k in 0..geometry.dims[2] {
+            self.plane(&geometry, k, &mut data);
         }
         Volume::new(geometry, VoxelData::F32(data))
+    }
+
+    /// Appends the `Float32` values of `geometry`'s grid plane `k` (x fastest) to `out`: the
+    /// values [`Procedural::to_volume`] stores there, for writers that stream a grid too
+    /// large to hold.
+    pub fn plane(&self, geometry: &Geometry, k: usize, out: &mut Vec<f32>) {
+        let [nx, ny, _] = geometry.dims;
+        let m = geometry.world_from_index();
+        for j in 0..ny {
+            for i in 0..nx {
+                let w = m.transform_point3(DVec3::new(i as f64, j as f64, k as f64));
+                out.push(self.eval(w) as f32);
+            }
+        }
     }
 }
 

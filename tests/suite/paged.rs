@@ -143,15 +143,36 @@ fn legacy_binary_files_are_read_by_bricks_too() {
 }
 
 #[test]
-fn a_compressed_volume_over_the_limit_says_how_to_store_it() {
+fn a_compressed_volume_is_read_by_bricks_too_and_others_say_how_to_store_them() {
     let dir = scratch("paged_compressed");
+    // zlib blocks decoded as the bricks need them.
     write_vti(&dir.join("v.vti"), &volume(), "v").unwrap();
-    let zlib = scene(&dir, "v.vti", "");
-    let s = zlib.to_str().unwrap();
+    for extra in ["", "[shading]\n"] {
+        let scene = scene(&dir, "v.vti", extra);
+        let (memory, _) = render(&scene, &dir.join("m.#.exr"), &[]);
+        let (paged, peak) = render(&scene, &dir.join("p.#.exr"), &["--memory-limit", LIMIT]);
+        assert_eq!(paged, memory, "{extra:?}");
+        assert!(peak < LIMIT_BYTES, "{extra:?}: peak RSS {peak}");
+    }
+    // Two components (one picked in memory) over the limit: the error says why and how.
+    let n = 240usize.pow(3);
+    let mut file =
+        "<?xml version=\"1.0\"?>\n<VTKFile type=\"ImageData\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n\
+         <ImageData WholeExtent=\"0 239 0 239 0 239\" Origin=\"0 0 0\" Spacing=\"1 1 1\">\n<Piece Extent=\"0 239 0 239 0 239\">\n\
+         <PointData><DataArray type=\"Float32\" Name=\"uv\" NumberOfComponents=\"2\" format=\"appended\" offset=\"0\"/></PointData>\n\
+         </Piece>\n</ImageData>\n<AppendedData encoding=\"raw\">\n_"
+        .as_bytes()
+        .to_vec();
+    file.extend(((2 * n * 4) as u64).to_le_bytes());
+    file.extend((0..2 * n).flat_map(|i| (i as f32).to_le_bytes()));
+    file.extend(b"\n</AppendedData>\n</VTKFile>\n");
+    std::fs::write(dir.join("uv.vti"), file).unwrap();
+    let two = scene(&dir, "uv.vti", "");
+    let s = two.to_str().unwrap();
     let (code, _, e) = volbatch(&["render", s, "--memory-limit", LIMIT, "--progress", "none"]);
     assert_ne!(code, 0);
     assert!(
-        e.contains("v.vti") && e.contains("zlib") && e.contains("--compression none"),
+        e.contains("uv.vti") && e.contains("2 components") && e.contains("volbatch convert"),
         "{e}"
     );
     // compat = "vtk" needs the volume in memory: refused, naming the limit.

@@ -84,6 +84,7 @@ impl<'a> Cursor<'a> {
         self.stored = Some(super::Stored {
             offset: self.pos,
             big_endian: true,
+            blocks: None,
         });
         self.pos += need as u64;
         Ok(None)

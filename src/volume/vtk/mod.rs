@@ -26,7 +26,8 @@ mod pvti;
 mod write;
 mod xml;
 
-pub use write::{write_vti, write_vti_as, Compression};
+pub use write::{write_raw_vti_streamed, write_vti, write_vti_as, Compression};
+pub(crate) use xml::MAX_COMPRESSION_RATIO;
 
 use super::{Geometry, ScalarType, ValueStats, Volume, Voxel as _, VoxelData};
 use crate::volume::bytes::{self, Bytes as _};
@@ -87,17 +88,58 @@ pub(crate) struct RawArray {
     pub data: Option<VoxelData>,
     /// How the values were stored, for `describe` (e.g. "appended raw, zlib").
     pub encoding: String,
-    /// Where the values lie in the file as they are (uncompressed, contiguous), when the
-    /// reader located them ([`locate`]).
+    /// Where the values lie in the file (contiguous, as they are or in compressed blocks),
+    /// when the reader located them ([`locate`]).
     pub stored: Option<Stored>,
 }
 
-/// The byte offset of an array's values in its file and their byte order: values that can
-/// be read in place, any part of them at any time ([`crate::volume::paged`]).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// Where an array's values lie in its file and their byte order: values that can be read in
+/// place, any part of them at any time ([`crate::volume::paged`]).
+#[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Stored {
+    /// The byte offset of the values (of the first compressed block when `blocks`).
     pub offset: u64,
     pub big_endian: bool,
+    /// The values' compressed blocks (VTK's appended compressed data), each decoded on its
+    /// own; None: the values lie uncompressed from `offset`.
+    pub blocks: Option<std::sync::Arc<Blocks>>,
+}
+
+/// The compressed blocks of an array's values: block k holds the values' bytes from
+/// `k * block` (the last one the rest), compressed into `starts[k]..starts[k + 1]` of the
+/// file.
+#[derive(Debug, PartialEq, Eq)]
+pub struct Blocks {
+    codec: xml::Compressor,
+    /// Uncompressed bytes per block.
+    pub block: u64,
+    /// The file offset of each block's compressed bytes, and one past the last block's.
+    pub starts: Vec<u64>,
+    /// Uncompressed bytes of all blocks.
+    pub total: u64,
+}
+
+impl Blocks {
+    /// The uncompressed length of block `k`.
+    pub fn len_of(&self, k: usize) -> usize {
+        (self.total - k as u64 * self.block).min(self.block) as usize
+    }
+
+    /// Decodes block `k` of `file` into `dst` (its [`Blocks::len_of`] bytes), through
+    /// `zlib` for zlib blocks; the error says which block is damaged.
+    pub fn decode(
+        &self,
+        file: &std::fs::File,
+        k: usize,
+        zlib: &mut libdeflater::Decompressor,
+        dst: &mut [u8],
+    ) -> std::io::Result<()> {
+        use std::os::unix::fs::FileExt;
+        let (at, end) = (self.starts[k], self.starts[k + 1]);
+        let mut input = vec![0; (end - at) as usize];
+        file.read_exact_at(&mut input, at)?;
+        xml::inflate(self.codec, zlib, k, &input, dst).map_err(std::io::Error::other)
+    }
 }
 
 /// Everything a reader found in an image-data file.
@@ -307,10 +349,10 @@ pub struct Located {
     pub stored: Stored,
 }
 
-/// Finds the array [`load`] would read, reading only the file's text: its grid, type and
-/// where its values are, when they can be read in place (one component that is the whole
-/// array, stored uncompressed: raw appended `.vti` data or a legacy BINARY `.vtk` array);
-/// else why not.
+/// Finds the array [`load`] would read, reading only the file's text and the compressed
+/// blocks' sizes: its grid, type and where its values are, when they can be read in place
+/// (one component that is the whole array, stored as binary: raw appended `.vti` data,
+/// uncompressed or in compressed blocks, or a legacy BINARY `.vtk` array); else why not.
 pub fn locate(path: &Path, select: &ArraySelect) -> Result<std::result::Result<Located, String>> {
     let io = |e| Error::input(path, bytes::cannot_read(e));
     let file = bytes::FileBytes::open(path).map_err(io)?;
@@ -323,25 +365,27 @@ pub fn locate(path: &Path, select: &ArraySelect) -> Result<std::result::Result<L
     let raw = read(path, Arrays::Located(select))?;
     let i = raw.find(select, path)?;
     let a = &raw.arrays[i];
-    Ok(match (a.components.max(1), select.component, a.stored) {
-        (1, Component::Index(0), Some(stored)) => Ok(Located {
-            geometry: raw.geometry(a.assoc, path)?,
-            ty: a.ty,
-            stored,
-        }),
-        (1, Component::Index(0), None) => Err(format!(
-            "its values are stored {}",
-            if a.encoding.is_empty() {
-                "as ASCII text"
-            } else {
-                &a.encoding
-            }
-        )),
-        (n, ..) => Err(format!(
-            "array \"{}\" has {n} components, read into memory to pick one",
-            a.name
-        )),
-    })
+    Ok(
+        match (a.components.max(1), select.component, a.stored.clone()) {
+            (1, Component::Index(0), Some(stored)) => Ok(Located {
+                geometry: raw.geometry(a.assoc, path)?,
+                ty: a.ty,
+                stored,
+            }),
+            (1, Component::Index(0), None) => Err(format!(
+                "its values are stored {}",
+                if a.encoding.is_empty() {
+                    "as ASCII text"
+                } else {
+                    &a.encoding
+                }
+            )),
+            (n, ..) => Err(format!(
+                "array \"{}\" has {n} components, read into memory to pick one",
+                a.name
+            )),
+        },
+    )
 }
 
 /// The text `volbatch info FILE` prints.

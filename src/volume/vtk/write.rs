@@ -3,7 +3,7 @@
 //! by bricks, `volume::paged`), UInt64 headers, little-endian, with the `Direction` matrix. Written to a temporary name beside the target and renamed, so a crash never
 //! leaves a half-written file under the real name.
 
-use crate::volume::{Volume, VoxelData};
+use crate::volume::{Geometry, ScalarType, Volume, VoxelData};
 use crate::{Error, Result};
 use std::io::Write;
 use std::path::Path;
@@ -77,8 +77,10 @@ pub fn write_vti_as(
 ) -> Result<()> {
     let raw = le_bytes(&volume.data);
     if compression == Compression::None {
-        let header = (raw.len() as u64).to_le_bytes().to_vec();
-        return write_file(path, &vti_head(volume, array_name, ""), &header, &[raw]);
+        return write_file(path, &head(volume, array_name, ""), |w| {
+            w.write_all(&(raw.len() as u64).to_le_bytes())?;
+            w.write_all(&raw)
+        });
     }
     // Level 6, zlib's default.
     let mut z = libdeflater::Compressor::new(libdeflater::CompressionLvl::default());
@@ -100,17 +102,78 @@ pub fn write_vti_as(
         header.extend_from_slice(&(b.len() as u64).to_le_bytes());
     }
     let compressor = " compressor=\"vtkZLibDataCompressor\"";
-    write_file(
-        path,
-        &vti_head(volume, array_name, compressor),
-        &header,
-        &blocks,
+    write_file(path, &head(volume, array_name, compressor), |w| {
+        w.write_all(&header)?;
+        blocks.iter().try_for_each(|b| w.write_all(b))
+    })
+}
+
+/// Writes a raw (uncompressed) `.vti` of `geometry` with one point array of `ty` named
+/// `array_name`, whose little-endian values `values` writes in order (x fastest): a volume
+/// too large to hold in memory, streamed. It fails, writing nothing under `path`, unless
+/// `values` writes exactly the grid's bytes.
+pub fn write_raw_vti_streamed(
+    path: &Path,
+    geometry: &Geometry,
+    ty: ScalarType,
+    array_name: &str,
+    values: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
+) -> Result<()> {
+    let bytes = geometry.voxel_count() as u64 * ty.size_bytes() as u64;
+    let xml = vti_head(geometry, ty, None, array_name, "");
+    write_file(path, &xml, |w| {
+        w.write_all(&bytes.to_le_bytes())?;
+        let mut counted = Counted { inner: w, bytes: 0 };
+        values(&mut counted)?;
+        if counted.bytes != bytes {
+            return Err(std::io::Error::other(format!(
+                "{} bytes of values written for a grid of {bytes}",
+                counted.bytes
+            )));
+        }
+        Ok(())
+    })
+}
+
+/// A writer that counts the bytes written through it.
+struct Counted<'a> {
+    inner: &'a mut dyn Write,
+    bytes: u64,
+}
+
+impl Write for Counted<'_> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let n = self.inner.write(buf)?;
+        self.bytes += n as u64;
+        Ok(n)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.inner.flush()
+    }
+}
+
+/// [`vti_head`] for `volume`.
+fn head(volume: &Volume, array_name: &str, compressor: &str) -> String {
+    let ty = volume.data.scalar_type();
+    vti_head(
+        &volume.geometry,
+        ty,
+        volume.stats.range,
+        array_name,
+        compressor,
     )
 }
 
-/// The XML before the appended data's first byte (`compressor`: the attribute, or "").
-fn vti_head(volume: &Volume, array_name: &str, compressor: &str) -> String {
-    let g = &volume.geometry;
+/// The XML before the appended data's first byte (`range`: the values' range when known;
+/// `compressor`: the attribute, or "").
+fn vti_head(
+    g: &Geometry,
+    ty: ScalarType,
+    range: Option<(f64, f64)>,
+    array_name: &str,
+    compressor: &str,
+) -> String {
     let [nx, ny, nz] = g.dims;
     let d = g.direction;
     // Row-major: rows are world axes, columns the i, j, k directions.
@@ -119,7 +182,7 @@ fn vti_head(volume: &Volume, array_name: &str, compressor: &str) -> String {
         d.y_axis.z, d.z_axis.z,
     ];
     let dir: Vec<String> = dir.iter().map(|v| format!("{v:?}")).collect();
-    let range = match volume.stats.range {
+    let range = match range {
         Some((lo, hi)) => format!(" RangeMin=\"{lo:?}\" RangeMax=\"{hi:?}\""),
         None => String::new(),
     };
@@ -150,22 +213,23 @@ fn vti_head(volume: &Volume, array_name: &str, compressor: &str) -> String {
         nx - 1,
         ny - 1,
         nz - 1,
-        volume.data.scalar_type().vtk_name(),
+        ty.vtk_name(),
     )
 }
 
-/// Writes the head, the data header and the data blocks to `path` (through a temporary
-/// name) and syncs it.
-fn write_file(path: &Path, xml: &str, header: &[u8], blocks: &[Vec<u8>]) -> Result<()> {
+/// Writes the head, the appended data (`data` writes its header and blocks) and the tail to
+/// `path` (through a temporary name) and syncs it.
+fn write_file(
+    path: &Path,
+    xml: &str,
+    data: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
+) -> Result<()> {
     crate::atomic::write_file(path, |tmp| {
         let write = || -> std::io::Result<()> {
             let f = std::fs::File::create(tmp)?;
-            let mut w = std::io::BufWriter::new(f);
+            let mut w = std::io::BufWriter::with_capacity(1 << 20, f);
             w.write_all(xml.as_bytes())?;
-            w.write_all(header)?;
-            for b in blocks {
-                w.write_all(b)?;
-            }
+            data(&mut w)?;
             w.write_all(b"\n  </AppendedData>\n</VTKFile>\n")?;
             let f = w.into_inner().map_err(|e| e.into_error())?;
             // A device or a FIFO (written in place) has nothing to sync.
@@ -209,5 +273,52 @@ mod tests {
         };
         assert!(a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()));
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_streamed_grid_reads_back_as_the_one_in_memory_and_a_short_one_is_not_written() {
+        use crate::volume::procedural::Procedural;
+        let dir = tempfile::tempdir().unwrap();
+        let g = Geometry::new([5, 4, 3], DVec3::splat(-1.0), DVec3::new(0.5, 0.6, 1.0));
+        let field = Procedural::MarschnerLobb {
+            fm: 6.0,
+            alpha: 0.25,
+        };
+        let p = dir.path().join("s.vti");
+        write_raw_vti_streamed(&p, &g, ScalarType::F32, "ml", |w| {
+            for k in 0..3 {
+                let mut plane = Vec::new();
+                field.plane(&g, k, &mut plane);
+                w.write_all(
+                    &plane
+                        .iter()
+                        .flat_map(|x| x.to_le_bytes())
+                        .collect::<Vec<_>>(),
+                )?;
+            }
+            Ok(())
+        })
+        .unwrap();
+        let back = load(&p, &ArraySelect::default()).unwrap();
+        let whole = field.to_volume(g.clone()).unwrap();
+        assert_eq!(back.geometry, g);
+        let (VoxelData::F32(a), VoxelData::F32(b)) = (&back.data, &whole.data) else {
+            panic!("not float32")
+        };
+        assert!(a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()));
+        assert_eq!(back.stats, whole.stats);
+        // One value short: an error saying so, and nothing under the name.
+        let short = dir.path().join("short.vti");
+        let e = write_raw_vti_streamed(&short, &g, ScalarType::F32, "ml", |w| {
+            w.write_all(&[0; 59 * 4])
+        })
+        .unwrap_err();
+        assert!(
+            e.message
+                .contains("236 bytes of values written for a grid of 240"),
+            "{}",
+            e.message
+        );
+        assert!(!short.exists());
     }
 }

@@ -22,10 +22,10 @@ use std::path::Path;
 
 /// Largest ratio of uncompressed to compressed bytes accepted before allocating (deflate's
 /// limit is about 1032:1; lz4's 255:1). Files past it are refused as damaged.
-const MAX_COMPRESSION_RATIO: usize = 1100;
+pub(crate) const MAX_COMPRESSION_RATIO: usize = 1100;
 
-#[derive(Clone, Copy, Debug, PartialEq)]
-enum Compressor {
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum Compressor {
     None,
     Zlib,
     Lz4,
@@ -748,23 +748,49 @@ impl<'a> ArrayValues<'a> {
     }
 
     /// Where array `p`'s values (`tuples` tuples) lie in the file when they are raw
-    /// appended and uncompressed (None otherwise), checked against its data header and the
-    /// file's size.
+    /// appended, uncompressed or in compressed blocks (None otherwise), checked against its
+    /// data header and the file's size.
     fn stored(&self, p: &PendingArray, tuples: u128) -> Result<Option<super::Stored>> {
         let Some(app) = self.appended.as_ref().filter(|a| a.raw) else {
             return Ok(None);
         };
-        if p.format != "appended" || self.enc.compressor != Compressor::None {
+        if p.format != "appended" {
             return Ok(None);
         }
         let what = format!("{} array \"{}\"", p.assoc.name(), p.name);
         let fail = |e: String| Error::input(self.path, format!("{what}: {e}"));
         let bytes = tuples * p.components as u128 * p.ty.size_bytes() as u128;
         let region = self.appended_region(app, p).map_err(fail)?;
-        let at = raw_block(region, self.enc, bytes).map_err(fail)?;
+        let big_endian = self.enc.big_endian;
+        if self.enc.compressor == Compressor::None {
+            let at = raw_block(region, self.enc, bytes).map_err(fail)?;
+            return Ok(Some(super::Stored {
+                offset: region.start + at,
+                big_endian,
+                blocks: None,
+            }));
+        }
+        let table = block_table(region, self.enc, bytes).map_err(fail)?;
+        if table.block == 0 {
+            // Only the whole array can be decoded: it is read into memory.
+            return Ok(None);
+        }
+        let mut starts = Vec::with_capacity(table.sizes.len() + 1);
+        let mut at = region.start + table.pos;
+        starts.push(at);
+        for &size in &table.sizes {
+            at += size;
+            starts.push(at);
+        }
         Ok(Some(super::Stored {
-            offset: region.start + at,
-            big_endian: self.enc.big_endian,
+            offset: region.start + table.pos,
+            big_endian,
+            blocks: Some(std::sync::Arc::new(super::Blocks {
+                codec: self.enc.compressor,
+                block: table.block,
+                starts,
+                total: bytes as u64,
+            })),
         }))
     }
 
@@ -918,12 +944,31 @@ fn values(
 /// with the block's bytes when uncompressed, decompressed otherwise.
 fn unpack(b: Region, enc: Encoding, out: &mut [u8]) -> std::result::Result<(), String> {
     let expected = out.len();
-    let hs = if enc.header64 { 8 } else { 4 };
-    let header = |count: usize| header_numbers(b, enc, count);
     if enc.compressor == Compressor::None {
         let at = raw_block(b, enc, expected as u128)?;
         return b.read_at(at, out).map_err(cannot_read);
     }
+    let t = block_table(b, enc, expected as u128)?;
+    inflate_blocks(b, enc.compressor, t.pos, t.block as usize, &t.sizes, out)
+}
+
+/// A compressed data block's header: where its first block begins in it, the uncompressed
+/// bytes per block and each block's compressed size.
+struct BlockTable {
+    pos: u64,
+    block: u64,
+    sizes: Vec<u64>,
+}
+
+/// The header of compressed data block `b`, checked against the `expected` bytes of values
+/// and against its length.
+fn block_table(
+    b: Region,
+    enc: Encoding,
+    expected: u128,
+) -> std::result::Result<BlockTable, String> {
+    let hs = if enc.header64 { 8 } else { 4 };
+    let header = |count: usize| header_numbers(b, enc, count);
     let nblocks = header(1)?[0];
     if nblocks.saturating_mul(hs as u64) > b.len {
         return Err(format!(
@@ -940,12 +985,12 @@ fn unpack(b: Region, enc: Encoding, out: &mut [u8]) -> std::result::Result<(), S
             .saturating_mul(block)
             .saturating_add(if last == 0 { block } else { last })
     };
-    if total != expected as u64 {
+    if total as u128 != expected {
         return Err(format!(
             "the compressed data holds {total} bytes but the extent needs {expected} bytes of values; the file is inconsistent"
         ));
     }
-    let sizes = &numbers[3..];
+    let sizes = numbers[3..].to_vec();
     let pos = ((3 + nblocks) * hs) as u64;
     let compressed = sizes.iter().fold(0u64, |t, &s| t.saturating_add(s));
     if pos.saturating_add(compressed) > b.len {
@@ -954,7 +999,7 @@ fn unpack(b: Region, enc: Encoding, out: &mut [u8]) -> std::result::Result<(), S
             b.len.saturating_sub(pos)
         ));
     }
-    inflate_blocks(b, enc.compressor, pos, block as usize, sizes, out)
+    Ok(BlockTable { pos, block, sizes })
 }
 
 /// The first `count` numbers of data block `b`'s header.
@@ -1040,7 +1085,7 @@ fn inflate_blocks(
 
 /// Decompresses block `k`, `input`, into exactly `dst`: an error when the block is damaged
 /// or does not hold exactly `dst.len()` bytes (read through `zlib` for zlib).
-fn inflate(
+pub(super) fn inflate(
     compressor: Compressor,
     zlib: &mut libdeflater::Decompressor,
     k: usize,
