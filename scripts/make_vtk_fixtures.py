@@ -216,10 +216,11 @@ def make_vti():
               "ascii")
 
 
-def write_pvti(name, source, pieces, ghost, mode, compressor):
+def write_pvti(name, source, pieces, ghost, mode, compressor, raw=False):
     """A .pvti and its pieces, written by VTK's parallel writer from a streaming source (each
-    piece its own extent plus `ghost` layers)."""
+    piece its own extent plus `ghost` layers); `raw`: appended data not base64-encoded."""
     w = vtk.vtkXMLPImageDataWriter()
+    w.SetEncodeAppendedData(not raw)
     w.SetFileName(os.path.join(OUT, name))
     w.SetInputConnection(source.GetOutputPort())
     w.SetNumberOfPieces(pieces)
@@ -248,6 +249,8 @@ def make_pvti():
     cells.SetInputConnection(calc.GetOutputPort())
     cells.PassPointDataOn()
     write_pvti("pvti_ghost_appended_zlib.pvti", cells, 4, 1, "appended", "zlib")
+    # Raw appended blocks: pieces read by bricks in place (volume::paged).
+    write_pvti("pvti_ghost_raw_lz4.pvti", cells, 4, 1, "appended", "lz4", raw=True)
     placed = vtk.vtkImageChangeInformation()
     placed.SetInputConnection(wave.GetOutputPort())
     placed.SetOutputOrigin(0.5, -1.25, 2.0)

@@ -84,12 +84,12 @@ fn paged(
     // Anything but a regular file is left to `load_file`, which says what it is; values
     // that lie in the file as they are take at most its bytes, so a file within the bound
     // fits, and compressed `.vti` values at most `vtk::MAX_COMPRESSION_RATIO` times them.
-    let vti = path
-        .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("vti"));
-    let most = |len: u64| match vti {
-        true => len.saturating_mul(crate::volume::vtk::MAX_COMPRESSION_RATIO as u64),
-        false => len,
+    // A `.pvti` lists its pieces: they are located whatever its own size.
+    let ext = |x: &str| path.extension().is_some_and(|e| e.eq_ignore_ascii_case(x));
+    let most = |len: u64| match (ext("vti"), ext("pvti")) {
+        (true, _) => len.saturating_mul(crate::volume::vtk::MAX_COMPRESSION_RATIO as u64),
+        (_, true) => u64::MAX,
+        _ => len,
     };
     match std::fs::metadata(path) {
         Ok(m) if m.is_file() && most(m.len()) > cap / 2 => {}
@@ -104,7 +104,7 @@ fn paged(
     }
     let used = crate::memory::rss().unwrap_or(0).saturating_add(reserve);
     let budget = cap.saturating_sub(used) / 2;
-    PagedVolume::open(path, located.geometry, located.ty, located.stored, budget)
+    PagedVolume::open(path, located.geometry, located.ty, located.pieces, budget)
         .map(Some)
         .map_err(|m| Error::input(path, m))
 }

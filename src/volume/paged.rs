@@ -23,7 +23,7 @@
 
 use super::grid::{cell_at, nearest_point, scoped_for_each_on, tricubic_at, Field, Lerp};
 use super::macrocells::{column_ranges, slab_ranges, spans, Macrocells, SIZE};
-use super::vtk::{decode_into, Stored};
+use super::vtk::{decode_into, Piece, Stored};
 use super::{Geometry, ScalarType, ValueStats, Voxel as _, VoxelData};
 use crate::with_voxels;
 use glam::{UVec3, Vec3, Vec4};
@@ -67,13 +67,24 @@ impl Brick {
     }
 }
 
+/// One file's share of the grid ([`Piece`]), open.
+struct Part {
+    path: PathBuf,
+    file: std::fs::File,
+    stored: Stored,
+    at: [i64; 3],
+    dims: [usize; 3],
+}
+
 /// A grid read by bricks from its file; see the module docs.
 pub struct PagedVolume {
     pub geometry: Geometry,
     pub stats: ValueStats,
     path: PathBuf,
-    file: std::fs::File,
-    stored: Stored,
+    /// The files that hold the values, in the order their values win.
+    parts: Vec<Part>,
+    /// Whether a part is compressed: a brick is then read with the rest of its row.
+    compressed: bool,
     ty: ScalarType,
     macrocells: Macrocells,
     /// Bricks per axis.
@@ -109,6 +120,25 @@ pub fn brick_bytes(ty: ScalarType) -> usize {
     (BRICK + 1).pow(3) * if wide(ty) { 28 } else { 20 }
 }
 
+/// The bytes the threads' bricks may hold beside the cache, and the least budget (those and
+/// a cache of 8 bricks) for a grid of `dims` of type `ty`: every thread may hold its recent
+/// bricks and one it is reading (from a `compressed` file, a row of them along x and the
+/// points they are read from).
+fn least_bytes(dims: [usize; 3], ty: ScalarType, compressed: bool) -> (u64, u64) {
+    let threads = rayon::current_num_threads() as u64;
+    let brick = brick_bytes(ty) as u64;
+    let reading = match compressed {
+        true => {
+            let row = (dims[0].max(2) - 1).div_ceil(BRICK) as u64;
+            let points = (dims[0] * (BRICK + 3).pow(2)) as u64;
+            row * brick + points * (ty.size_bytes() as u64 + 4)
+        }
+        false => brick,
+    };
+    let held = threads * (RECENT as u64 * brick + reading);
+    (held, held + 8 * brick)
+}
+
 /// Whether f32 does not hold every value of `ty` exactly.
 fn wide(ty: ScalarType) -> bool {
     use ScalarType::*;
@@ -116,43 +146,34 @@ fn wide(ty: ScalarType) -> bool {
 }
 
 impl PagedVolume {
-    /// Opens the values `stored` in `path` (of type `ty` on the grid of `geometry`) with a
-    /// cache of at most `budget` bytes, and builds the statistics and macrocells in one pass
-    /// over the file. The error says what is wrong with the file or the budget.
+    /// Opens the values of `path` (of type `ty` on the grid of `geometry`) that `pieces`
+    /// hold (`vtk::locate`) with a cache of at most `budget` bytes, and builds the
+    /// statistics and macrocells in one pass over the files. The error says what is wrong
+    /// with a file or the budget.
     pub fn open(
         path: &Path,
         geometry: Geometry,
         ty: ScalarType,
-        stored: Stored,
+        pieces: Vec<Piece>,
         budget: u64,
     ) -> Result<PagedVolume, String> {
         geometry.validate().map_err(|e| e.message)?;
-        let file = std::fs::File::open(path).map_err(|e| format!("cannot open the file: {e}"))?;
-        let need = geometry.voxel_count() as u128 * ty.size_bytes() as u128;
-        let len = file
-            .metadata()
-            .map_err(|e| format!("cannot read the file: {e}"))?
-            .len();
-        let end = match &stored.blocks {
-            Some(b) if b.total as u128 != need => {
-                return Err(format!(
-                    "the compressed blocks hold {} bytes, the grid's values {need}",
-                    b.total
-                ))
-            }
-            Some(b) => b.starts.last().copied().unwrap_or(0) as u128,
-            None => stored.offset as u128 + need,
-        };
-        if end > len as u128 {
-            return Err(format!(
-                "the file is truncated: its values need the bytes up to {end}, the file has {len}"
-            ));
+        let several = pieces.len() > 1;
+        let parts = pieces
+            .into_iter()
+            .map(|p| {
+                Part::open(p, ty).map_err(|e| match several {
+                    true => format!("{}: {}", e.0.display(), e.1),
+                    false => e.1,
+                })
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        if parts.is_empty() {
+            return Err("no file holds the values".into());
         }
         let threads = rayon::current_num_threads() as u64;
-        // Every thread may hold its recent bricks and one it is reading beside the cache.
-        let brick = brick_bytes(ty) as u64;
-        let held = threads * (RECENT as u64 + 1) * brick;
-        let floor = held + 8 * brick;
+        let compressed = parts.iter().any(|p| p.stored.blocks.is_some());
+        let (held, floor) = least_bytes(geometry.dims, ty, compressed);
         if budget < floor {
             return Err(format!(
                 "reading it by bricks on {threads} threads needs at least {} for bricks, and the memory limit leaves {}; raise --memory-limit or use fewer --threads",
@@ -163,9 +184,9 @@ impl PagedVolume {
         return_bricks_to_the_system();
         // A compressed file's decoded blocks get a quarter: a brick reads a few rows of each
         // block it touches, and its neighbours along x the rest.
-        let bricks_share = match stored.blocks {
-            Some(_) => (budget - held) / 4 * 3,
-            None => budget - held,
+        let bricks_share = match compressed {
+            true => (budget - held) / 4 * 3,
+            false => budget - held,
         };
         let dims = geometry.dims;
         let bricks = dims.map(|n| (n.max(2) - 1).div_ceil(BRICK));
@@ -180,8 +201,8 @@ impl PagedVolume {
             geometry,
             stats: ValueStats::empty(),
             path: path.to_owned(),
-            file,
-            stored,
+            parts,
+            compressed,
             ty,
             macrocells: Macrocells::from_ranges([1; 3], 0, [0; 3], vec![(0.0, 0.0)]),
             bricks,
@@ -267,37 +288,117 @@ impl PagedVolume {
             .map_err(|e| format!("cannot read the file: {e}"))
     }
 
-    /// The points `lo + [0, dims)` of the file, in its own type: one read per run of
-    /// consecutive rows (a row, or whole planes).
+    /// The points `lo + [0, dims)` of the grid, in its own type, from each part that holds
+    /// some (a later part's values over an earlier one's): one read per run of rows that
+    /// follow each other in both the file and the region (a row, a plane's rows, or whole
+    /// planes).
     fn region(&self, lo: [usize; 3], dims: [usize; 3]) -> std::io::Result<VoxelData> {
-        let [nx, ny, _] = self.geometry.dims;
         let size = self.ty.size_bytes();
-        // Whole rows follow each other in the file (whole planes too).
-        let rows = match (dims[0] == nx, dims[1] == ny) {
-            (true, true) => ny * dims[2],
-            (true, false) => dims[1],
-            (false, _) => 1,
-        };
-        let row = dims[0] * size * rows;
         decode_into(
             self.ty,
             dims.iter().product(),
-            self.stored.big_endian,
+            self.parts[0].stored.big_endian,
             |dst: &mut [u8]| {
-                for (r, chunk) in dst.chunks_exact_mut(row).enumerate() {
-                    let r = r * rows;
-                    let (j, k) = (lo[1] + r % dims[1], lo[2] + r / dims[1]);
-                    self.read_values(chunk, ((lo[0] + nx * (j + ny * k)) * size) as u64)?;
+                for (n, part) in self.parts.iter().enumerate() {
+                    // The points both hold, [a, b) in the grid's indices.
+                    let (mut a, mut b) = ([0usize; 3], [0usize; 3]);
+                    for ax in 0..3 {
+                        let from = part.at[ax].max(lo[ax] as i64);
+                        let to =
+                            (part.at[ax] + part.dims[ax] as i64).min((lo[ax] + dims[ax]) as i64);
+                        if to <= from {
+                            break;
+                        }
+                        (a[ax], b[ax]) = (from as usize, to as usize);
+                    }
+                    if (0..3).any(|ax| b[ax] <= a[ax]) {
+                        continue;
+                    }
+                    let (w, h, d) = (b[0] - a[0], b[1] - a[1], b[2] - a[2]);
+                    let rows_follow = w == part.dims[0] && w == dims[0];
+                    let planes_follow = rows_follow && h == part.dims[1] && h == dims[1];
+                    let (runs_k, runs_j, len) = match (rows_follow, planes_follow) {
+                        (_, true) => (1, 1, w * h * d),
+                        (true, false) => (d, 1, w * h),
+                        (false, _) => (d, h, w),
+                    };
+                    for k in a[2]..a[2] + runs_k {
+                        for j in a[1]..a[1] + runs_j {
+                            let local = [a[0], j, k].map(|v| v as i64);
+                            let p: [usize; 3] =
+                                std::array::from_fn(|ax| (local[ax] - part.at[ax]) as usize);
+                            let from = (p[0] + part.dims[0] * (p[1] + part.dims[1] * p[2])) * size;
+                            let to = ((a[0] - lo[0])
+                                + dims[0] * ((j - lo[1]) + dims[1] * (k - lo[2])))
+                                * size;
+                            self.read_values(n, &mut dst[to..to + len * size], from as u64)?;
+                        }
+                    }
                 }
                 Ok(())
             },
         )
     }
 
-    /// The values' bytes from byte `at` of the array into `dst`, as stored: read in place,
-    /// or decoded from the compressed blocks they lie in (a block wholly inside `dst`
-    /// straight into it, the others through the cache of decoded blocks).
-    fn read_values(&self, dst: &mut [u8], at: u64) -> std::io::Result<()> {
+    /// Part `n`'s values' bytes from byte `at` of its array into `dst`, as stored: read in
+    /// place, or decoded from the compressed blocks they lie in (a block wholly inside
+    /// `dst` straight into it, the others through the cache of decoded blocks). An error
+    /// names the part's file when there are several.
+    fn read_values(&self, n: usize, dst: &mut [u8], at: u64) -> std::io::Result<()> {
+        let part = &self.parts[n];
+        part.read_values(dst, at, &self.blocks, |k| k * self.parts.len() + n)
+            .map_err(|e| match self.parts.len() {
+                1 => e,
+                _ => std::io::Error::new(e.kind(), format!("{}: {e}", part.path.display())),
+            })
+    }
+}
+
+impl Part {
+    /// Opens piece `p`'s file and checks that it holds the piece's values of type `ty`; the
+    /// error gives the file and what is wrong.
+    fn open(p: Piece, ty: ScalarType) -> Result<Part, (PathBuf, String)> {
+        let fail = |m: String| (p.path.clone(), m);
+        let file =
+            std::fs::File::open(&p.path).map_err(|e| fail(format!("cannot open the file: {e}")))?;
+        let need = p.dims.iter().map(|&n| n as u128).product::<u128>() * ty.size_bytes() as u128;
+        let len = file
+            .metadata()
+            .map_err(|e| fail(format!("cannot read the file: {e}")))?
+            .len();
+        let end = match &p.stored.blocks {
+            Some(b) if b.total as u128 != need => {
+                return Err(fail(format!(
+                    "the compressed blocks hold {} bytes, the grid's values {need}",
+                    b.total
+                )))
+            }
+            Some(b) => b.starts.last().copied().unwrap_or(0) as u128,
+            None => p.stored.offset as u128 + need,
+        };
+        if end > len as u128 {
+            return Err(fail(format!(
+                "the file is truncated: its values need the bytes up to {end}, the file has {len}"
+            )));
+        }
+        Ok(Part {
+            file,
+            path: p.path,
+            stored: p.stored,
+            at: p.at,
+            dims: p.dims,
+        })
+    }
+
+    /// [`PagedVolume::read_values`] of this part, its decoded blocks kept in `cache` under
+    /// `key(block)`.
+    fn read_values(
+        &self,
+        dst: &mut [u8],
+        at: u64,
+        cache: &Cache<Box<[u8]>>,
+        key: impl Fn(usize) -> usize,
+    ) -> std::io::Result<()> {
         let Some(blocks) = &self.stored.blocks else {
             return self.file.read_exact_at(dst, self.stored.offset + at);
         };
@@ -312,7 +413,7 @@ impl PagedVolume {
             if within == 0 && n == len {
                 DECOMPRESSOR.with(|z| blocks.decode(&self.file, k, &mut z.borrow_mut(), to))?;
             } else {
-                let block = self.blocks.get(k, false, || {
+                let block = cache.get(key(k), false, || {
                     let mut b = vec![0; len].into_boxed_slice();
                     DECOMPRESSOR
                         .with(|z| blocks.decode(&self.file, k, &mut z.borrow_mut(), &mut b))?;
@@ -324,19 +425,36 @@ impl PagedVolume {
         }
         Ok(())
     }
+}
 
-    /// Brick `b` read from the file, with its points' gradients when `gradients` (zeros,
-    /// and the failure kept, if the read fails).
-    fn read_brick(&self, b: [usize; 3], gradients: bool) -> Brick {
+impl PagedVolume {
+    /// The first point of brick `b` and its points per axis.
+    fn brick_box(&self, b: [usize; 3]) -> ([usize; 3], [usize; 3]) {
         let n = self.geometry.dims;
         let first = b.map(|i| i * BRICK);
-        let dims: [usize; 3] =
-            std::array::from_fn(|a| (first[a] + BRICK).min(n[a] - 1) - first[a] + 1);
-        // With gradients, the points one beyond the brick (within the grid) as well.
+        let dims = std::array::from_fn(|a| (first[a] + BRICK).min(n[a] - 1) - first[a] + 1);
+        (first, dims)
+    }
+
+    /// Brick `b` read from the file, with its points' gradients when `gradients`; with
+    /// `row`, every brick of its row along x as well (a compressed file's blocks hold whole
+    /// rows of the grid: they are decoded once for the row). Each brick comes with its
+    /// number along x; zeros, and the failure kept, if the read fails.
+    fn read_bricks(&self, b: [usize; 3], gradients: bool, row: bool) -> Vec<(usize, Brick)> {
+        let n = self.geometry.dims;
+        let xs = if row {
+            0..self.bricks[0]
+        } else {
+            b[0]..b[0] + 1
+        };
+        let (start, _) = self.brick_box([xs.start, b[1], b[2]]);
+        let (last, last_dims) = self.brick_box([xs.end - 1, b[1], b[2]]);
+        // With gradients, the points one beyond the bricks (within the grid) as well.
         let margin = usize::from(gradients);
-        let lo: [usize; 3] = std::array::from_fn(|a| first[a].saturating_sub(margin));
-        let read: [usize; 3] =
-            std::array::from_fn(|a| (first[a] + dims[a] - 1 + margin).min(n[a] - 1) - lo[a] + 1);
+        let lo: [usize; 3] = std::array::from_fn(|a| start[a].saturating_sub(margin));
+        let read: [usize; 3] = std::array::from_fn(|a| {
+            (last[a] + last_dims[a] - 1 + margin).min(n[a] - 1) - lo[a] + 1
+        });
         let data = match self.region(lo, read) {
             Ok(data) => data,
             Err(e) => {
@@ -344,16 +462,42 @@ impl PagedVolume {
                     "cannot read the bricks of {}: {e}; the frame was not written",
                     self.path.display()
                 ));
-                let count = dims.iter().product();
-                return Brick {
-                    dims,
-                    values: vec![0.0; count].into(),
-                    wide: wide(self.ty).then(|| vec![0.0; count].into()),
-                    points: gradients.then(|| vec![Vec4::ZERO; count].into()),
-                };
+                return xs
+                    .map(|x| {
+                        let count = self.brick_box([x, b[1], b[2]]).1.iter().product();
+                        let brick = Brick {
+                            dims: self.brick_box([x, b[1], b[2]]).1,
+                            values: vec![0.0; count].into(),
+                            wide: wide(self.ty).then(|| vec![0.0; count].into()),
+                            points: gradients.then(|| vec![Vec4::ZERO; count].into()),
+                        };
+                        (x, brick)
+                    })
+                    .collect();
             }
         };
         let all: Vec<f32> = with_voxels!(&data, v => v.iter().map(|x| x.to_f32()).collect());
+        xs.map(|x| {
+            (
+                x,
+                self.brick_in(&data, &all, lo, read, [x, b[1], b[2]], gradients),
+            )
+        })
+        .collect()
+    }
+
+    /// Brick `b` from the points `lo + [0, read)` (`data`, and as f32 `all`).
+    fn brick_in(
+        &self,
+        data: &VoxelData,
+        all: &[f32],
+        lo: [usize; 3],
+        read: [usize; 3],
+        b: [usize; 3],
+        gradients: bool,
+    ) -> Brick {
+        let n = self.geometry.dims;
+        let (first, dims) = self.brick_box(b);
         // Point (i, j, k) of the region read, and of the brick.
         let index = |p: [usize; 3]| p[0] + read[0] * (p[1] + read[1] * p[2]);
         let at = |p: [usize; 3]| all[index(p)];
@@ -366,7 +510,7 @@ impl PagedVolume {
             |l: [usize; 3]| -> [usize; 3] { std::array::from_fn(|a| l[a] + first[a] - lo[a]) };
         let values = brick_points().map(|l| at(inner(l))).collect();
         let wide = wide(self.ty).then(|| {
-            with_voxels!(&data, v => brick_points()
+            with_voxels!(data, v => brick_points()
                 .map(|l| v[index(inner(l))].to_f64())
                 .collect())
         });
@@ -416,7 +560,15 @@ impl PagedVolume {
                     return f(brick);
                 }
             }
-            let read = || Ok::<_, std::convert::Infallible>(self.read_brick(b, gradients));
+            let read = || {
+                let mut row = self.read_bricks(b, gradients, self.compressed);
+                let at = row.iter().position(|(x, _)| *x == b[0]).expect("b's row");
+                let (_, brick) = row.swap_remove(at);
+                for (x, other) in row {
+                    self.cache.put(n - b[0] + x, gradients, Arc::new(other));
+                }
+                Ok::<_, std::convert::Infallible>(brick)
+            };
             let Ok(brick) = self.cache.get(n, gradients, read);
             let out = f(&brick);
             *slot = Some((n, brick));
@@ -590,13 +742,17 @@ impl<T: Held> Cache<T> {
         if let Some(hit) = lock().touch(n, gradients) {
             return Ok(hit);
         }
-        let brick = Arc::new(read()?);
-        self.reads.fetch_add(1, Ordering::Relaxed);
-        let mut s = lock();
-        // Another thread may have read it meanwhile: one copy is kept.
+        Ok(self.put(n, gradients, Arc::new(read()?)))
+    }
+
+    /// Keeps item `n` (read serving `gradients`) unless another thread has meanwhile: the
+    /// one copy kept, which it returns.
+    fn put(&self, n: usize, gradients: bool, brick: Arc<T>) -> Arc<T> {
+        let mut s = self.state.lock().unwrap_or_else(|e| e.into_inner());
         if let Some(hit) = s.touch(n, gradients) {
-            return Ok(hit);
+            return hit;
         }
+        self.reads.fetch_add(1, Ordering::Relaxed);
         if let Some((old, used)) = s.bricks.remove(&n) {
             s.order.remove(&used);
             s.bytes -= old.bytes();
@@ -614,7 +770,7 @@ impl<T: Held> Cache<T> {
                 s.bytes -= b.bytes();
             }
         }
-        Ok(brick)
+        brick
     }
 }
 
@@ -781,13 +937,15 @@ mod tests {
 
     fn open(path: &Path, budget: u64) -> PagedVolume {
         let l = locate(path, &ArraySelect::default()).unwrap().unwrap();
-        PagedVolume::open(path, l.geometry, l.ty, l.stored, budget).unwrap()
+        PagedVolume::open(path, l.geometry, l.ty, l.pieces, budget).unwrap()
     }
 
     /// The smallest budget [`PagedVolume::open`] takes: the cache holds 8 bricks.
-    fn least_budget(ty: ScalarType) -> u64 {
-        let threads = rayon::current_num_threads() as u64;
-        (threads * (RECENT as u64 + 1) + 8) * brick_bytes(ty) as u64
+    /// The least budget for the array `path` holds.
+    fn least_budget(path: &Path, select: &ArraySelect) -> u64 {
+        let l = locate(path, select).unwrap().unwrap();
+        let compressed = l.pieces.iter().any(|p| p.stored.blocks.is_some());
+        least_bytes(l.geometry.dims, l.ty, compressed).1
     }
 
     /// Positions over the whole box and past it, on cell faces, and NaN.
@@ -811,8 +969,15 @@ mod tests {
     /// Every sampler, the cells, the statistics and the macrocells of the bricks read from
     /// the file are bit for bit those of the grid in memory, through a cache small enough
     /// to evict.
-    fn same_as_in_memory(volume: &Volume, path: &Path) {
-        let paged = open(path, least_budget(volume.data.scalar_type()));
+    /// Checks a file's volume read by bricks against the volume in memory.
+    fn file_as_in_memory(volume: &Volume, path: &Path) {
+        same_as_in_memory(
+            volume,
+            open(path, least_budget(path, &ArraySelect::default())),
+        );
+    }
+
+    fn same_as_in_memory(volume: &Volume, paged: PagedVolume) {
         let dims = volume.geometry.dims;
         assert_eq!(paged.stats, volume.stats);
         let (a, b) = (paged.macrocells(), volume.macrocells());
@@ -885,7 +1050,7 @@ mod tests {
             for compression in [Compression::None, Compression::Zlib] {
                 let path = dir.path().join(format!("v{i}{compression:?}.vti"));
                 write_vti_as(&path, &volume, "v", compression).unwrap();
-                same_as_in_memory(&volume, &path);
+                file_as_in_memory(&volume, &path);
             }
         }
     }
@@ -905,7 +1070,7 @@ mod tests {
         let path = dir.path().join("v.vtk");
         std::fs::write(&path, file).unwrap();
         let geometry = Geometry::new(dims, DVec3::ZERO, DVec3::ONE);
-        same_as_in_memory(&Volume::new(geometry, VoxelData::F32(v)).unwrap(), &path);
+        file_as_in_memory(&Volume::new(geometry, VoxelData::F32(v)).unwrap(), &path);
     }
 
     /// A float32 volume of `dims` written to `dir/v.vti` uncompressed.
@@ -924,7 +1089,7 @@ mod tests {
     fn a_file_cut_short_after_opening_is_a_failure_not_a_panic() {
         let dir = tempfile::tempdir().unwrap();
         let (_, path) = raw_vti(dir.path(), [66, 66, 66]);
-        let paged = open(&path, least_budget(ScalarType::F32));
+        let paged = open(&path, least_budget(&path, &ArraySelect::default()));
         let len = std::fs::metadata(&path).unwrap().len();
         std::fs::OpenOptions::new()
             .write(true)
@@ -944,12 +1109,58 @@ mod tests {
     }
 
     #[test]
+    fn pvti_pieces_with_ghost_layers_sample_as_the_image_assembled_in_memory() {
+        // Written by VTK: four pieces of raw appended lz4 blocks, overlapping by a ghost
+        // layer.
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/vtk");
+        let path = dir.join("pvti_ghost_raw_lz4.pvti");
+        for array in ["point:RTData", "point:twice"] {
+            let select = ArraySelect {
+                array: Some(array.into()),
+                ..Default::default()
+            };
+            let l = locate(&path, &select).unwrap().unwrap();
+            assert_eq!(l.pieces.len(), 4);
+            assert_eq!(l.pieces[3].at, [3, 2, 0]);
+            let volume = crate::volume::vtk::load(&path, &select).unwrap();
+            assert_eq!(l.geometry, volume.geometry);
+            let paged = PagedVolume::open(
+                &path,
+                l.geometry,
+                l.ty,
+                l.pieces,
+                least_budget(&path, &select),
+            )
+            .unwrap();
+            same_as_in_memory(&volume, paged);
+        }
+        // A piece left out of the list: the first point no piece holds, as the reader
+        // in memory names it.
+        let tmp = tempfile::tempdir().unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let last = text.lines().find(|l| l.contains("_3.vti")).unwrap();
+        let gap = tmp.path().join("gap.pvti");
+        std::fs::write(&gap, text.replace(last, "")).unwrap();
+        for n in 0..3 {
+            let piece = format!("pvti_ghost_raw_lz4_{n}.vti");
+            std::fs::copy(dir.join(&piece), tmp.path().join(&piece)).unwrap();
+        }
+        let lazy = locate(&gap, &ArraySelect::default()).unwrap_err().message;
+        let whole = crate::volume::vtk::load(&gap, &ArraySelect::default()).unwrap_err();
+        assert!(
+            lazy.contains("index (3, 7, 0)") && whole.message.contains("index (3, 7, 0)"),
+            "{lazy} / {}",
+            whole.message
+        );
+    }
+
+    #[test]
     fn a_compressed_block_damaged_after_opening_is_a_failure_naming_it() {
         let dir = tempfile::tempdir().unwrap();
         let (volume, path) = raw_vti(dir.path(), [66, 66, 66]);
         write_vti_as(&path, &volume, "v", Compression::Zlib).unwrap();
-        let paged = open(&path, least_budget(ScalarType::F32));
-        let blocks = paged
+        let paged = open(&path, least_budget(&path, &ArraySelect::default()));
+        let blocks = paged.parts[0]
             .stored
             .blocks
             .clone()
@@ -986,8 +1197,8 @@ mod tests {
             &path,
             l.geometry,
             l.ty,
-            l.stored,
-            least_budget(ScalarType::F32) - 1,
+            l.pieces,
+            least_budget(&path, &ArraySelect::default()) - 1,
         )
         .unwrap_err();
         assert!(e.contains("--memory-limit") && e.contains("MiB"), "{e}");

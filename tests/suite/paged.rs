@@ -186,3 +186,80 @@ fn a_compressed_volume_is_read_by_bricks_too_and_others_say_how_to_store_them() 
         "{e}"
     );
 }
+
+/// Writes the points `e` (inclusive index extent) of `v`'s values as a raw `.vti` piece,
+/// each value `ghost` more where it lies outside `own` (the piece's points no other piece
+/// holds first), so that which piece's value wins an overlap shows in the frame.
+fn piece(path: &Path, v: &Volume, e: [usize; 6], own: [usize; 6], ghost: f32) {
+    let VoxelData::F32(values) = &v.data else {
+        unreachable!()
+    };
+    let [nx, ny, _] = v.geometry.dims;
+    let extent = e.map(|x| x.to_string()).join(" ");
+    let mut file = format!(
+        "<?xml version=\"1.0\"?>\n<VTKFile type=\"ImageData\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n\
+         <ImageData WholeExtent=\"{extent}\" Origin=\"0 0 0\" Spacing=\"0.4 0.4 0.4\">\n<Piece Extent=\"{extent}\">\n\
+         <PointData Scalars=\"v\"><DataArray type=\"Float32\" Name=\"v\" format=\"appended\" offset=\"0\"/></PointData>\n\
+         </Piece>\n</ImageData>\n<AppendedData encoding=\"raw\">\n_"
+    )
+    .into_bytes();
+    let inside = |i: usize, a: usize| own[2 * a] <= i && i <= own[2 * a + 1];
+    let mut bytes = Vec::new();
+    for k in e[4]..=e[5] {
+        for j in e[2]..=e[3] {
+            for i in e[0]..=e[1] {
+                let x = values[i + nx * (j + ny * k)];
+                let g = if inside(i, 0) && inside(j, 1) && inside(k, 2) {
+                    0.0
+                } else {
+                    ghost
+                };
+                bytes.extend((x + g).to_le_bytes());
+            }
+        }
+    }
+    file.extend((bytes.len() as u64).to_le_bytes());
+    file.extend(bytes);
+    file.extend(b"\n</AppendedData>\n</VTKFile>\n");
+    std::fs::write(path, file).unwrap();
+}
+
+#[test]
+fn pvti_pieces_are_read_by_bricks_as_one_volume_with_their_ghost_layers() {
+    let dir = scratch("paged_pvti");
+    let v = volume();
+    // 2 x 2 pieces of the 320^3 grid, each with a ghost layer of one point where it meets
+    // another (GhostLevel 1), whose values differ from the neighbour's own.
+    let mut pieces = String::new();
+    for (n, (x, y)) in [(0, 0), (1, 0), (0, 1), (1, 1)].into_iter().enumerate() {
+        let span = |h: usize| if h == 0 { (0, 160) } else { (159, 319) };
+        let own = |h: usize| if h == 0 { (0, 159) } else { (160, 319) };
+        let ((x0, x1), (y0, y1)) = (span(x), span(y));
+        let ((ox0, ox1), (oy0, oy1)) = (own(x), own(y));
+        let name = format!("p{n}.vti");
+        piece(
+            &dir.join(&name),
+            &v,
+            [x0, x1, y0, y1, 0, 319],
+            [ox0, ox1, oy0, oy1, 0, 319],
+            0.25,
+        );
+        pieces += &format!("<Piece Extent=\"{x0} {x1} {y0} {y1} 0 319\" Source=\"{name}\"/>\n");
+    }
+    std::fs::write(
+        dir.join("v.pvti"),
+        format!(
+            "<?xml version=\"1.0\"?>\n<VTKFile type=\"PImageData\" version=\"0.1\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n\
+             <PImageData WholeExtent=\"0 319 0 319 0 319\" GhostLevel=\"1\" Origin=\"0 0 0\" Spacing=\"0.4 0.4 0.4\">\n\
+             <PPointData Scalars=\"v\"><PDataArray type=\"Float32\" Name=\"v\"/></PPointData>\n{pieces}</PImageData>\n</VTKFile>\n"
+        ),
+    )
+    .unwrap();
+    for extra in ["", "[shading]\n"] {
+        let scene = scene(&dir, "v.pvti", extra);
+        let (memory, _) = render(&scene, &dir.join("m.#.exr"), &[]);
+        let (paged, peak) = render(&scene, &dir.join("p.#.exr"), &["--memory-limit", LIMIT]);
+        assert_eq!(paged, memory, "{extra:?}");
+        assert!(peak < LIMIT_BYTES, "{extra:?}: peak RSS {peak}");
+    }
+}

@@ -346,20 +346,33 @@ pub struct Located {
     /// The grid of its points (or of its cells' centres).
     pub geometry: Geometry,
     pub ty: ScalarType,
+    /// The files that hold its values: the file itself, or a `.pvti`'s pieces (a later
+    /// piece's values win where pieces overlap, as [`load`] assembles them).
+    pub pieces: Vec<Piece>,
+}
+
+/// One file's share of a located array: its values on the grid points `at .. at + dims`
+/// (`at` may lie outside the grid for a piece that reaches past the whole extent).
+#[derive(Clone, Debug)]
+pub struct Piece {
+    pub path: std::path::PathBuf,
     pub stored: Stored,
+    pub at: [i64; 3],
+    pub dims: [usize; 3],
 }
 
 /// Finds the array [`load`] would read, reading only the file's text and the compressed
 /// blocks' sizes: its grid, type and where its values are, when they can be read in place
 /// (one component that is the whole array, stored as binary: raw appended `.vti` data,
-/// uncompressed or in compressed blocks, or a legacy BINARY `.vtk` array); else why not.
+/// uncompressed or in compressed blocks, or a legacy BINARY `.vtk` array; a `.pvti`'s point
+/// array when each piece stores it so); else why not.
 pub fn locate(path: &Path, select: &ArraySelect) -> Result<std::result::Result<Located, String>> {
     let io = |e| Error::input(path, bytes::cannot_read(e));
     let file = bytes::FileBytes::open(path).map_err(io)?;
     if matches!(first_byte(&file).map_err(io)?, Some((b'<', _)))
         && pvti::is_parallel(&file).map_err(io)?
     {
-        return Ok(Err("the pieces of a .pvti are read into memory".into()));
+        return pvti::locate(&file, path, select, |piece, w| read_file(piece, w, false));
     }
     drop(file);
     let raw = read(path, Arrays::Located(select))?;
@@ -367,11 +380,19 @@ pub fn locate(path: &Path, select: &ArraySelect) -> Result<std::result::Result<L
     let a = &raw.arrays[i];
     Ok(
         match (a.components.max(1), select.component, a.stored.clone()) {
-            (1, Component::Index(0), Some(stored)) => Ok(Located {
-                geometry: raw.geometry(a.assoc, path)?,
-                ty: a.ty,
-                stored,
-            }),
+            (1, Component::Index(0), Some(stored)) => {
+                let geometry = raw.geometry(a.assoc, path)?;
+                Ok(Located {
+                    pieces: vec![Piece {
+                        path: path.to_owned(),
+                        stored,
+                        at: [0; 3],
+                        dims: geometry.dims,
+                    }],
+                    geometry,
+                    ty: a.ty,
+                })
+            }
             (1, Component::Index(0), None) => Err(format!(
                 "its values are stored {}",
                 if a.encoding.is_empty() {

@@ -193,14 +193,9 @@ fn image_attrs(tag: &Tag, p: &mut Parallel, path: &Path) -> Result<()> {
     Ok(())
 }
 
-/// Reads the `.pvti` in `src` and the `wanted` arrays of its pieces into one image.
-/// `read_piece` reads one piece file (a `.vti`).
-pub(crate) fn read(
-    src: &dyn Bytes,
-    path: &Path,
-    wanted: Arrays,
-    read_piece: impl Fn(&Path, Arrays) -> Result<RawImage>,
-) -> Result<RawImage> {
+/// The `.pvti` in `src`, parsed, and the whole image it declares (its arrays listed, with
+/// no values).
+fn open(src: &dyn Bytes, path: &Path) -> Result<(Parallel, RawImage)> {
     if src.size() > MAX_HEAD {
         return Err(Error::input(
             path,
@@ -214,7 +209,7 @@ pub(crate) fn read(
     src.read_at(0, &mut text)
         .map_err(|e| Error::input(path, cannot_read(e)))?;
     let p = parse(&text, path)?;
-    let mut raw = RawImage {
+    let raw = RawImage {
         format: format!(
             "VTK XML PImageData {}, {} pieces, ghost level {}",
             p.version,
@@ -228,6 +223,178 @@ pub(crate) fn read(
         arrays: p.arrays.clone(),
         active_scalars: p.active.clone(),
     };
+    Ok((p, raw))
+}
+
+/// The selection for array `a` of a piece.
+fn piece_select(a: &RawArray) -> ArraySelect {
+    ArraySelect {
+        array: Some(format!("{}:{}", a.assoc.name(), a.name)),
+        component: Component::Index(0),
+    }
+}
+
+/// The array of piece `k` (`got`, read from `piece.source`) that the `.pvti` declares as
+/// `want`, checked against the declaration's type and components.
+fn piece_array<'r>(
+    k: usize,
+    piece: &Piece,
+    got: &'r RawImage,
+    want: &RawArray,
+    path: &Path,
+) -> Result<&'r RawArray> {
+    let found = got
+        .arrays
+        .iter()
+        .find(|b| b.name == want.name && b.assoc == want.assoc)
+        .ok_or_else(|| {
+            Error::input(
+                &piece.source,
+                format!(
+                    "piece {k} of {} has no {} array \"{}\"",
+                    path.display(),
+                    want.assoc.name(),
+                    want.name
+                ),
+            )
+        })?;
+    if found.ty != want.ty || found.components != want.components {
+        return Err(Error::input(
+            &piece.source,
+            format!(
+                "{} array \"{}\" is {} with {} components here and {} with {} in {}",
+                want.assoc.name(),
+                want.name,
+                found.ty.vtk_name(),
+                found.components,
+                want.ty.vtk_name(),
+                want.components,
+                path.display()
+            ),
+        ));
+    }
+    Ok(found)
+}
+
+/// Where the selected point array of the `.pvti` in `src` lies in its pieces' files, when
+/// every piece stores it so that it can be read in place (`super::locate`), else why not.
+/// Reads the pieces' heads only; checks them as [`read`] does, and that the pieces cover
+/// the whole extent.
+pub(crate) fn locate(
+    src: &dyn Bytes,
+    path: &Path,
+    select: &ArraySelect,
+    read_piece: impl Fn(&Path, Arrays) -> Result<RawImage>,
+) -> Result<std::result::Result<super::Located, String>> {
+    let (p, raw) = open(src, path)?;
+    let want = &raw.arrays[raw.find(select, path)?];
+    if want.components > 1 || select.component != Component::Index(0) {
+        return Ok(Err(format!(
+            "array \"{}\" has {} components, read into memory to pick one",
+            want.name, want.components
+        )));
+    }
+    if want.assoc == Assoc::Cell {
+        return Ok(Err("a .pvti's cell arrays are read into memory".into()));
+    }
+    let one = piece_select(want);
+    let mut pieces: Vec<super::Piece> = Vec::new();
+    for (k, piece) in p.pieces.iter().enumerate() {
+        if intersect(piece.extent, p.whole).is_none() {
+            continue;
+        }
+        let got = read_piece(&piece.source, Arrays::Located(&one))?;
+        check_piece(&p, k, piece, &got, path)?;
+        let Some(stored) = piece_array(k, piece, &got, want, path)?.stored.clone() else {
+            return Ok(Err(format!(
+                "piece {k} ({}) stores its values {}",
+                piece.source.display(),
+                got.arrays
+                    .iter()
+                    .find(|b| b.name == want.name)
+                    .map_or("", |b| &b.encoding)
+            )));
+        };
+        if pieces
+            .first()
+            .is_some_and(|f| f.stored.big_endian != stored.big_endian)
+        {
+            return Ok(Err("its pieces differ in byte order".into()));
+        }
+        pieces.push(super::Piece {
+            path: piece.source.clone(),
+            stored,
+            at: [0, 1, 2].map(|a| piece.extent[2 * a] - p.whole[2 * a]),
+            dims: points(piece.extent),
+        });
+    }
+    let dims = raw.point_dims();
+    let boxes: Vec<_> = pieces.iter().map(|q| (q.at, q.dims)).collect();
+    if let Some(m) = first_uncovered(&boxes, dims) {
+        let e = raw.extent;
+        return Err(Error::input(
+            path,
+            format!(
+                "no piece holds the image's point at index ({}, {}, {}); a piece file is missing \
+                 from the list or the extents leave a gap",
+                e[0] + m[0] as i64,
+                e[2] + m[1] as i64,
+                e[4] + m[2] as i64
+            ),
+        ));
+    }
+    Ok(Ok(super::Located {
+        geometry: raw.geometry(Assoc::Point, path)?,
+        ty: want.ty,
+        pieces,
+    }))
+}
+
+/// The first point (in index order, z slowest) of a grid of `dims` points that none of the
+/// boxes (first point, points per axis; the first may lie outside the grid) holds. The
+/// boxes' faces cut each axis into runs over which being held does not change, so the
+/// first point of each run is the one tried.
+fn first_uncovered(boxes: &[([i64; 3], [usize; 3])], dims: [usize; 3]) -> Option<[usize; 3]> {
+    let holds = |b: &([i64; 3], [usize; 3]), a: usize, v: usize| {
+        let v = v as i64;
+        b.0[a] <= v && v < b.0[a] + b.1[a] as i64
+    };
+    let cuts = |a: usize, within: &[&([i64; 3], [usize; 3])]| -> Vec<usize> {
+        let mut c: Vec<usize> = within
+            .iter()
+            .flat_map(|b| [b.0[a], b.0[a] + b.1[a] as i64])
+            .filter(|&v| v > 0 && v < dims[a] as i64)
+            .map(|v| v as usize)
+            .chain([0])
+            .collect();
+        c.sort_unstable();
+        c.dedup();
+        c
+    };
+    let all: Vec<_> = boxes.iter().collect();
+    for z in cuts(2, &all) {
+        let at_z: Vec<_> = all.iter().copied().filter(|b| holds(b, 2, z)).collect();
+        for y in cuts(1, &at_z) {
+            let at_y: Vec<_> = at_z.iter().copied().filter(|b| holds(b, 1, y)).collect();
+            for x in cuts(0, &at_y) {
+                if !at_y.iter().any(|b| holds(b, 0, x)) {
+                    return Some([x, y, z]);
+                }
+            }
+        }
+    }
+    None
+}
+
+/// Reads the `.pvti` in `src` and the `wanted` arrays of its pieces into one image.
+/// `read_piece` reads one piece file (a `.vti`).
+pub(crate) fn read(
+    src: &dyn Bytes,
+    path: &Path,
+    wanted: Arrays,
+    read_piece: impl Fn(&Path, Arrays) -> Result<RawImage>,
+) -> Result<RawImage> {
+    let (p, mut raw) = open(src, path)?;
     let indices = wanted.indices(&raw, path)?;
     for &i in &indices {
         let a = &raw.arrays[i];
@@ -249,14 +416,7 @@ pub(crate) fn read(
         }
         let selects: Vec<ArraySelect> = indices
             .iter()
-            .map(|&i| ArraySelect {
-                array: Some(format!(
-                    "{}:{}",
-                    raw.arrays[i].assoc.name(),
-                    raw.arrays[i].name
-                )),
-                component: Component::Index(0),
-            })
+            .map(|&i| piece_select(&raw.arrays[i]))
             .collect();
         let piece_raw = match &selects[..] {
             [one] => read_piece(&piece.source, Arrays::Picked(one))?,
@@ -266,36 +426,7 @@ pub(crate) fn read(
         for &i in &indices {
             // The declaration (its values are in `raw.arrays[i]`).
             let want = &p.arrays[i];
-            let got = piece_raw
-                .arrays
-                .iter()
-                .find(|b| b.name == want.name && b.assoc == want.assoc)
-                .ok_or_else(|| {
-                    Error::input(
-                        &piece.source,
-                        format!(
-                            "piece {k} of {} has no {} array \"{}\"",
-                            path.display(),
-                            want.assoc.name(),
-                            want.name
-                        ),
-                    )
-                })?;
-            if got.ty != want.ty || got.components != want.components {
-                return Err(Error::input(
-                    &piece.source,
-                    format!(
-                        "{} array \"{}\" is {} with {} components here and {} with {} in {}",
-                        want.assoc.name(),
-                        want.name,
-                        got.ty.vtk_name(),
-                        got.components,
-                        want.ty.vtk_name(),
-                        want.components,
-                        path.display()
-                    ),
-                ));
-            }
+            let got = piece_array(k, piece, &piece_raw, want, path)?;
             let from = piece_raw.extent;
             let dims = |e: [i64; 6], assoc| match assoc {
                 Assoc::Point => points(e),
