@@ -39,6 +39,19 @@ pub(super) fn warnings(
     let mut warn = |span: Range<usize>, message: String| {
         out.push(scene.error_at(span, message).message);
     };
+    if let (VolumeSource::Paged(v), Some(source)) = (volume, &scene.file.volume.source) {
+        if let Some(why) = v.scratch_note() {
+            warn(
+                source.span(),
+                format!(
+                    "{why}; its compressed blocks are decoded as the bricks need them, many times \
+                     slower: free room there (or set VOLBATCH_SCRATCH to a directory with room), or store it uncompressed (`volbatch convert {} OUT.vti \
+                     --compression none`)",
+                    v.path().display()
+                ),
+            );
+        }
+    }
     let (lo, hi) = volume.value_range();
     let data = format!("the data's values [{}, {}]", num(lo), num(hi));
     let f = &scene.file;

@@ -98,6 +98,61 @@ pub struct PagedVolume {
     blocks: Cache<Box<[u8]>>,
     id: u64,
     failure: OnceLock<String>,
+    /// Why a compressed file's blocks are decoded on demand: its scratch file could not be
+    /// written.
+    scratch_note: Option<String>,
+}
+
+/// The directory of the scratch files compressed volumes are decoded into (default: the
+/// system's temporary directory, `TMPDIR`).
+pub const SCRATCH_ENV: &str = "VOLBATCH_SCRATCH";
+
+/// An unnamed file in [`SCRATCH_ENV`]'s directory (gone when the process ends, however it
+/// ends) that the statistics pass fills with the grid's values, decoded, in the machine's
+/// byte order.
+struct Scratch {
+    file: std::fs::File,
+    plane_bytes: u64,
+    dir: PathBuf,
+    failure: Mutex<Option<String>>,
+}
+
+impl Scratch {
+    fn new(geometry: &Geometry, ty: ScalarType) -> Result<Scratch, String> {
+        let [nx, ny, nz] = geometry.dims;
+        let plane_bytes = (nx * ny * ty.size_bytes()) as u64;
+        let dir = std::env::var_os(SCRATCH_ENV).map_or_else(std::env::temp_dir, PathBuf::from);
+        let no = |e: std::io::Error| {
+            let bytes = crate::memory::human((plane_bytes * nz as u64) as u128);
+            format!("no scratch file of {bytes} in {}: {e}", dir.display())
+        };
+        let file = tempfile::tempfile_in(&dir).map_err(no)?;
+        file.set_len(plane_bytes * nz as u64).map_err(no)?;
+        Ok(Scratch {
+            file,
+            plane_bytes,
+            dir,
+            failure: Mutex::new(None),
+        })
+    }
+
+    /// Writes plane `k`; a failure (no room left) is kept, and the scratch not used.
+    fn write(&self, k: usize, plane: &VoxelData) {
+        let mut failure = self.failure.lock().unwrap_or_else(|e| e.into_inner());
+        if failure.is_some() {
+            return;
+        }
+        let bytes: &[u8] = with_voxels!(plane, v => {
+            // SAFETY: the bytes of plain numbers, in their own memory.
+            unsafe { std::slice::from_raw_parts(v.as_ptr().cast::<u8>(), std::mem::size_of_val(&v[..])) }
+        });
+        if let Err(e) = self.file.write_all_at(bytes, k as u64 * self.plane_bytes) {
+            *failure = Some(format!(
+                "no room for the decoded values in a scratch file in {}: {e}",
+                self.dir.display()
+            ));
+        }
+    }
 }
 
 impl std::fmt::Debug for PagedVolume {
@@ -157,6 +212,19 @@ impl PagedVolume {
         pieces: Vec<Piece>,
         budget: u64,
     ) -> Result<PagedVolume, String> {
+        PagedVolume::open_as(path, geometry, ty, pieces, budget, true)
+    }
+
+    /// [`PagedVolume::open`]; `decode_once`: compressed values go to a scratch file (else
+    /// their blocks are decoded as bricks need them).
+    fn open_as(
+        path: &Path,
+        geometry: Geometry,
+        ty: ScalarType,
+        pieces: Vec<Piece>,
+        budget: u64,
+        decode_once: bool,
+    ) -> Result<PagedVolume, String> {
         geometry.validate().map_err(|e| e.message)?;
         let several = pieces.len() > 1;
         let parts = pieces
@@ -210,14 +278,46 @@ impl PagedVolume {
             blocks: Cache::new((budget - held - bricks_share) as usize),
             id: NEXT_ID.fetch_add(1, Ordering::Relaxed),
             failure: OnceLock::new(),
+            scratch_note: None,
         };
-        v.scan(budget / 2)?;
+        // Compressed values are decoded once, by the statistics pass, into a scratch file
+        // read in place from then on; where it cannot be written, blocks are decoded on
+        // demand.
+        let scratch = match compressed && decode_once {
+            true => Some(Scratch::new(&v.geometry, ty)),
+            false => None,
+        };
+        v.scan(budget / 2, scratch.as_ref().and_then(|s| s.as_ref().ok()))?;
+        match scratch {
+            Some(Ok(s)) => match s.failure.into_inner().unwrap_or_else(|e| e.into_inner()) {
+                None => {
+                    v.parts = vec![Part {
+                        path: path.to_owned(),
+                        file: s.file,
+                        stored: Stored {
+                            offset: 0,
+                            big_endian: cfg!(target_endian = "big"),
+                            blocks: None,
+                        },
+                        at: [0; 3],
+                        dims,
+                    }];
+                    v.compressed = false;
+                    let (held, _) = least_bytes(dims, ty, false);
+                    v.cache = Cache::new((budget - held) as usize);
+                    v.blocks = Cache::new(0);
+                }
+                Some(e) => v.scratch_note = Some(e),
+            },
+            Some(Err(e)) => v.scratch_note = Some(e),
+            None => {}
+        }
         Ok(v)
     }
 
     /// Statistics and macrocells from the file's z slabs (each macrocell row's planes and
     /// the stencil's margin), on the job's threads as far as `budget` bytes of planes allow.
-    fn scan(&mut self, budget: u64) -> Result<(), String> {
+    fn scan(&mut self, budget: u64, scratch: Option<&Scratch>) -> Result<(), String> {
         let dims = self.geometry.dims;
         let spans = spans(dims, SIZE);
         let plane_bytes = (dims[0] * dims[1] * self.ty.size_bytes()) as u64;
@@ -230,7 +330,7 @@ impl PagedVolume {
             workers as usize,
             out.iter_mut().zip(rows),
             |(slot, (b, (z0, z1)))| {
-                *slot = Some(this.slab(&spans, b, z0, z1));
+                *slot = Some(this.slab(&spans, b, z0, z1, scratch));
             },
         );
         let mut ranges = Vec::new();
@@ -247,13 +347,14 @@ impl PagedVolume {
     }
 
     /// Macrocell row `b` (planes `z0..=z1`) and the statistics of the planes it is the
-    /// first to hold (`b SIZE` up to the next row's).
+    /// first to hold (`b SIZE` up to the next row's), which go to `scratch` too.
     fn slab(
         &self,
         spans: &[Vec<(usize, usize)>; 3],
         b: usize,
         z0: usize,
         z1: usize,
+        scratch: Option<&Scratch>,
     ) -> Result<Slab, String> {
         let dims = self.geometry.dims;
         let own = (b * SIZE)..((b + 1) * SIZE).min(dims[2]);
@@ -266,6 +367,9 @@ impl PagedVolume {
                         with_voxels!(&plane, v => column_ranges(lo, hi, v));
                         if own.contains(&k) {
                             stats = ValueStats::merge(stats, ValueStats::of(&plane));
+                            if let Some(s) = scratch {
+                                s.write(k, &plane);
+                            }
                         }
                     }
                     Err(e) => {
@@ -606,6 +710,12 @@ impl PagedVolume {
         self.geometry.voxel_count() * std::mem::size_of::<Vec4>() <= super::GRADIENT_BYTES_LIMIT
     }
 
+    /// Why a compressed file's blocks are decoded as bricks need them (much slower than
+    /// reading its decoded values from a scratch file), when they are.
+    pub fn scratch_note(&self) -> Option<&str> {
+        self.scratch_note.as_deref()
+    }
+
     /// Why the values read so far are not the file's, if a read failed.
     pub fn failure(&self) -> Option<&str> {
         self.failure.get().map(String::as_str)
@@ -936,8 +1046,13 @@ mod tests {
     }
 
     fn open(path: &Path, budget: u64) -> PagedVolume {
+        open_as(path, budget, true)
+    }
+
+    /// `open`, compressed values decoded `once` into a scratch file or on demand.
+    fn open_as(path: &Path, budget: u64, once: bool) -> PagedVolume {
         let l = locate(path, &ArraySelect::default()).unwrap().unwrap();
-        PagedVolume::open(path, l.geometry, l.ty, l.pieces, budget).unwrap()
+        PagedVolume::open_as(path, l.geometry, l.ty, l.pieces, budget, once).unwrap()
     }
 
     /// The smallest budget [`PagedVolume::open`] takes: the cache holds 8 bricks.
@@ -971,10 +1086,12 @@ mod tests {
     /// to evict.
     /// Checks a file's volume read by bricks against the volume in memory.
     fn file_as_in_memory(volume: &Volume, path: &Path) {
-        same_as_in_memory(
-            volume,
-            open(path, least_budget(path, &ArraySelect::default())),
-        );
+        let budget = least_budget(path, &ArraySelect::default());
+        same_as_in_memory(volume, open(path, budget));
+        let paged = open_as(path, budget, false);
+        if paged.compressed {
+            same_as_in_memory(volume, paged);
+        }
     }
 
     fn same_as_in_memory(volume: &Volume, paged: PagedVolume) {
@@ -1124,15 +1241,14 @@ mod tests {
             assert_eq!(l.pieces[3].at, [3, 2, 0]);
             let volume = crate::volume::vtk::load(&path, &select).unwrap();
             assert_eq!(l.geometry, volume.geometry);
-            let paged = PagedVolume::open(
-                &path,
-                l.geometry,
-                l.ty,
-                l.pieces,
-                least_budget(&path, &select),
-            )
-            .unwrap();
-            same_as_in_memory(&volume, paged);
+            // The pieces decoded once into a scratch file, and block by block on demand.
+            for once in [true, false] {
+                let budget = least_budget(&path, &select);
+                let (g, pieces) = (l.geometry.clone(), l.pieces.clone());
+                let paged = PagedVolume::open_as(&path, g, l.ty, pieces, budget, once).unwrap();
+                assert_eq!(paged.compressed, !once);
+                same_as_in_memory(&volume, paged);
+            }
         }
         // A piece left out of the list: the first point no piece holds, as the reader
         // in memory names it.
@@ -1159,7 +1275,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let (volume, path) = raw_vti(dir.path(), [66, 66, 66]);
         write_vti_as(&path, &volume, "v", Compression::Zlib).unwrap();
-        let paged = open(&path, least_budget(&path, &ArraySelect::default()));
+        let paged = open_as(&path, least_budget(&path, &ArraySelect::default()), false);
         let blocks = paged.parts[0]
             .stored
             .blocks

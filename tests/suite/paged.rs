@@ -145,7 +145,7 @@ fn legacy_binary_files_are_read_by_bricks_too() {
 #[test]
 fn a_compressed_volume_is_read_by_bricks_too_and_others_say_how_to_store_them() {
     let dir = scratch("paged_compressed");
-    // zlib blocks decoded as the bricks need them.
+    // zlib blocks decoded once into a scratch file, then read by bricks.
     write_vti(&dir.join("v.vti"), &volume(), "v").unwrap();
     for extra in ["", "[shading]\n"] {
         let scene = scene(&dir, "v.vti", extra);
@@ -154,6 +154,26 @@ fn a_compressed_volume_is_read_by_bricks_too_and_others_say_how_to_store_them() 
         assert_eq!(paged, memory, "{extra:?}");
         assert!(peak < LIMIT_BYTES, "{extra:?}: peak RSS {peak}");
     }
+    // With no room for the scratch file: decoded as the bricks need them, with a warning,
+    // the same pixels.
+    let plain = scene(&dir, "v.vti", "");
+    let (s, o) = (plain.to_str().unwrap(), dir.join("d.#.exr"));
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_volbatch"))
+        .args(["render", s, "-o", o.to_str().unwrap(), "--progress", "none"])
+        .args(["--no-manifest", "--memory-limit", LIMIT])
+        .env("VOLBATCH_SCRATCH", dir.join("no such dir"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("no scratch file") && stderr.contains("VOLBATCH_SCRATCH"),
+        "{stderr}"
+    );
+    let (code, hash, e) = volbatch(&["pixel-hash", &o.to_str().unwrap().replace('#', "0")]);
+    assert_eq!(code, 0, "{e}");
+    let (memory, _) = render(&plain, &dir.join("m.#.exr"), &[]);
+    assert_eq!(hash.split_whitespace().next().unwrap(), memory);
     // Two components (one picked in memory) over the limit: the error says why and how.
     let n = 240usize.pow(3);
     let mut file =
