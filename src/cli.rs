@@ -112,8 +112,9 @@ pub struct BenchArgs {
     #[arg(long)]
     pub scaling: bool,
     /// Also render volumes twice the memory limit by bricks against memory, 512^3 and 1024^3,
-    /// and time the first frame from raw and zlib .vti files (about 6 minutes and 9 GiB of
-    /// disk here).
+    /// timing the first frame from raw and zlib .vti files and a .vdb (about 12 minutes and
+    /// 13 GiB of disk here), then a grid larger than the machine's memory (2048^3 here: 32
+    /// GiB of disk).
     #[arg(long)]
     pub beyond_memory: bool,
     /// Timed renders per scene; the median is reported (one more, first, render is excluded).

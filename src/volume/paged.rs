@@ -249,7 +249,9 @@ impl PagedVolume {
                 crate::memory::human(budget as u128)
             ));
         }
-        return_bricks_to_the_system();
+        if maps_each_brick(budget) {
+            return_bricks_to_the_system();
+        }
         // A compressed file's decoded blocks get a quarter: a brick reads a few rows of each
         // block it touches, and its neighbours along x the rest.
         let bricks_share = match compressed {
@@ -760,6 +762,16 @@ fn return_bricks_to_the_system() {
         // SAFETY: mallopt only sets the allocator's parameter; every brick is larger.
         unsafe { mallopt(M_MMAP_THRESHOLD, 16 << 10) };
     }
+}
+
+/// Whether a cache of `budget` bytes may have each brick mapped on its own: the kernel
+/// gives a process at most `vm.max_map_count` mappings (65530 by default), and a brick
+/// takes up to three (values, wide values, gradients). An 11 GiB cache of a 2048^3 float32
+/// volume, each brick mapped, failed an allocation ("memory allocation of 34816 bytes
+/// failed") at 1.4 GB resident; a cache of at most 16384 bricks' values stays under it.
+fn maps_each_brick(budget: u64) -> bool {
+    const MOST_MAPPED_BRICKS: u64 = 16384;
+    budget / ((BRICK as u64 + 1).pow(3) * 4) <= MOST_MAPPED_BRICKS
 }
 
 /// Each thread's last bricks, of the volume `owner`.
@@ -1302,6 +1314,12 @@ mod tests {
             let g: GridView<_> = g;
             assert_eq!(PagedTrilinear(&paged).sample(p), Trilinear(g).sample(p));
         });
+    }
+
+    #[test]
+    fn only_small_caches_map_each_brick() {
+        assert!(maps_each_brick(256 << 20));
+        assert!(!maps_each_brick(11 << 30));
     }
 
     #[test]

@@ -176,7 +176,10 @@ pub(super) fn table(dir: &Path) -> Result<String, String> {
             let _ = std::fs::remove_file(f);
         }
     }
-    Ok(t + &beyond_the_machine(dir, &|n| base(n).toml())?)
+    // Its failure is a finding of the bench: reported with the rows measured.
+    let beyond = beyond_the_machine(dir, &|n| base(n).toml())
+        .unwrap_or_else(|e| format!("\nBeyond the machine's memory: failed: {e}\n"));
+    Ok(t + &beyond)
 }
 
 /// The row of the smallest power-of-two edge whose float32 grid exceeds the memory this
