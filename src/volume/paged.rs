@@ -15,9 +15,10 @@
 //! few bricks it used last (a sample finds its brick there without a lock). A brick is read
 //! row by row with positioned reads (`pread`), not memory mapped: mapped file pages count in
 //! the process's resident memory, read ones only in the kernel's page cache. A compressed
-//! file's blocks are decoded as bricks need them: a block wholly inside a read goes
-//! straight into it, the others through a second cache of decoded blocks (a quarter of the
-//! budget), since a brick reads a few rows of each block and its neighbours the rest. A failed read
+//! file's values are decoded once, by the statistics pass, into a scratch file that the
+//! bricks are read from in place; where it cannot be written, its blocks are decoded as
+//! bricks need them: a block wholly inside a read straight into it, the others through a
+//! second cache of decoded blocks (a quarter of the budget). A failed read
 //! (a file changed or damaged after it was opened) leaves zeros and is kept:
 //! [`PagedVolume::failure`] tells the job, which then writes no frame.
 
@@ -37,6 +38,9 @@ use std::sync::{Arc, Mutex, OnceLock};
 /// Brick edge in cells (a brick holds BRICK + 1 points per axis: 19 KiB of f32, 96 KiB with
 /// gradients).
 pub const BRICK: usize = 16;
+/// The compressed blocks' size a thread's decoding is counted at (VTK's default block, and
+/// `vtk::write_vti`'s).
+const BLOCK_BYTES: u64 = 32 << 10;
 /// Bricks each thread keeps beside the shared cache (direct-mapped by brick number).
 const RECENT: usize = 8;
 
@@ -83,8 +87,6 @@ pub struct PagedVolume {
     path: PathBuf,
     /// The files that hold the values, in the order their values win.
     parts: Vec<Part>,
-    /// Whether a part is compressed: a brick is then read with the rest of its row.
-    compressed: bool,
     ty: ScalarType,
     macrocells: Macrocells,
     /// Bricks per axis.
@@ -176,21 +178,13 @@ pub fn brick_bytes(ty: ScalarType) -> usize {
 }
 
 /// The bytes the threads' bricks may hold beside the cache, and the least budget (those and
-/// a cache of 8 bricks) for a grid of `dims` of type `ty`: every thread may hold its recent
-/// bricks and one it is reading (from a `compressed` file, a row of them along x and the
-/// points they are read from).
-fn least_bytes(dims: [usize; 3], ty: ScalarType, compressed: bool) -> (u64, u64) {
+/// a cache of 8 bricks) for values of type `ty`: every thread may hold its recent bricks and
+/// one it is reading (and, from a `compressed` file, the block it decodes).
+fn least_bytes(ty: ScalarType, compressed: bool) -> (u64, u64) {
     let threads = rayon::current_num_threads() as u64;
     let brick = brick_bytes(ty) as u64;
-    let reading = match compressed {
-        true => {
-            let row = (dims[0].max(2) - 1).div_ceil(BRICK) as u64;
-            let points = (dims[0] * (BRICK + 3).pow(2)) as u64;
-            row * brick + points * (ty.size_bytes() as u64 + 4)
-        }
-        false => brick,
-    };
-    let held = threads * (RECENT as u64 * brick + reading);
+    let block = if compressed { 2 * BLOCK_BYTES } else { 0 };
+    let held = threads * ((RECENT as u64 + 1) * brick + block);
     (held, held + 8 * brick)
 }
 
@@ -241,7 +235,7 @@ impl PagedVolume {
         }
         let threads = rayon::current_num_threads() as u64;
         let compressed = parts.iter().any(|p| p.stored.blocks.is_some());
-        let (held, floor) = least_bytes(geometry.dims, ty, compressed);
+        let (held, floor) = least_bytes(ty, compressed);
         if budget < floor {
             return Err(format!(
                 "reading it by bricks on {threads} threads needs at least {} for bricks, and the memory limit leaves {}; raise --memory-limit or use fewer --threads",
@@ -272,7 +266,6 @@ impl PagedVolume {
             stats: ValueStats::empty(),
             path: path.to_owned(),
             parts,
-            compressed,
             ty,
             macrocells: Macrocells::from_ranges([1; 3], 0, [0; 3], vec![(0.0, 0.0)]),
             bricks,
@@ -304,8 +297,7 @@ impl PagedVolume {
                         at: [0; 3],
                         dims,
                     }];
-                    v.compressed = false;
-                    let (held, _) = least_bytes(dims, ty, false);
+                    let (held, _) = least_bytes(ty, false);
                     v.cache = Cache::new((budget - held) as usize);
                     v.blocks = Cache::new(0);
                 }
@@ -542,54 +534,36 @@ impl PagedVolume {
         (first, dims)
     }
 
-    /// Brick `b` read from the file, with its points' gradients when `gradients`; with
-    /// `row`, every brick of its row along x as well (a compressed file's blocks hold whole
-    /// rows of the grid: they are decoded once for the row). Each brick comes with its
-    /// number along x; zeros, and the failure kept, if the read fails.
-    fn read_bricks(&self, b: [usize; 3], gradients: bool, row: bool) -> Vec<(usize, Brick)> {
+    /// Brick `b` read from the file, with its points' gradients when `gradients` (zeros,
+    /// and the failure kept, if the read fails).
+    fn read_brick(&self, b: [usize; 3], gradients: bool) -> Brick {
         let n = self.geometry.dims;
-        let xs = if row {
-            0..self.bricks[0]
-        } else {
-            b[0]..b[0] + 1
-        };
-        let (start, _) = self.brick_box([xs.start, b[1], b[2]]);
-        let (last, last_dims) = self.brick_box([xs.end - 1, b[1], b[2]]);
-        // With gradients, the points one beyond the bricks (within the grid) as well.
+        let (first, dims) = self.brick_box(b);
+        // With gradients, the points one beyond the brick (within the grid) as well.
         let margin = usize::from(gradients);
-        let lo: [usize; 3] = std::array::from_fn(|a| start[a].saturating_sub(margin));
-        let read: [usize; 3] = std::array::from_fn(|a| {
-            (last[a] + last_dims[a] - 1 + margin).min(n[a] - 1) - lo[a] + 1
-        });
-        let data = match self.region(lo, read) {
-            Ok(data) => data,
+        let lo: [usize; 3] = std::array::from_fn(|a| first[a].saturating_sub(margin));
+        let read: [usize; 3] =
+            std::array::from_fn(|a| (first[a] + dims[a] - 1 + margin).min(n[a] - 1) - lo[a] + 1);
+        match self.region(lo, read) {
+            Ok(data) => {
+                let all: Vec<f32> =
+                    with_voxels!(&data, v => v.iter().map(|x| x.to_f32()).collect());
+                self.brick_in(&data, &all, lo, read, b, gradients)
+            }
             Err(e) => {
                 let _ = self.failure.set(format!(
                     "cannot read the bricks of {}: {e}; the frame was not written",
                     self.path.display()
                 ));
-                return xs
-                    .map(|x| {
-                        let count = self.brick_box([x, b[1], b[2]]).1.iter().product();
-                        let brick = Brick {
-                            dims: self.brick_box([x, b[1], b[2]]).1,
-                            values: vec![0.0; count].into(),
-                            wide: wide(self.ty).then(|| vec![0.0; count].into()),
-                            points: gradients.then(|| vec![Vec4::ZERO; count].into()),
-                        };
-                        (x, brick)
-                    })
-                    .collect();
+                let count = dims.iter().product();
+                Brick {
+                    dims,
+                    values: vec![0.0; count].into(),
+                    wide: wide(self.ty).then(|| vec![0.0; count].into()),
+                    points: gradients.then(|| vec![Vec4::ZERO; count].into()),
+                }
             }
-        };
-        let all: Vec<f32> = with_voxels!(&data, v => v.iter().map(|x| x.to_f32()).collect());
-        xs.map(|x| {
-            (
-                x,
-                self.brick_in(&data, &all, lo, read, [x, b[1], b[2]], gradients),
-            )
-        })
-        .collect()
+        }
     }
 
     /// Brick `b` from the points `lo + [0, read)` (`data`, and as f32 `all`).
@@ -666,15 +640,7 @@ impl PagedVolume {
                     return f(brick);
                 }
             }
-            let read = || {
-                let mut row = self.read_bricks(b, gradients, self.compressed);
-                let at = row.iter().position(|(x, _)| *x == b[0]).expect("b's row");
-                let (_, brick) = row.swap_remove(at);
-                for (x, other) in row {
-                    self.cache.put(n - b[0] + x, gradients, Arc::new(other));
-                }
-                Ok::<_, std::convert::Infallible>(brick)
-            };
+            let read = || Ok::<_, std::convert::Infallible>(self.read_brick(b, gradients));
             let Ok(brick) = self.cache.get(n, gradients, read);
             let out = f(&brick);
             *slot = Some((n, brick));
@@ -721,6 +687,12 @@ impl PagedVolume {
     /// Why the values read so far are not the file's, if a read failed.
     pub fn failure(&self) -> Option<&str> {
         self.failure.get().map(String::as_str)
+    }
+
+    /// Whether a part's values are read from their compressed blocks.
+    #[cfg(test)]
+    fn compressed(&self) -> bool {
+        self.parts.iter().any(|p| p.stored.blocks.is_some())
     }
 
     /// Bricks read from the file so far, and the most bytes the cache holds.
@@ -864,15 +836,11 @@ impl<T: Held> Cache<T> {
         if let Some(hit) = lock().touch(n, gradients) {
             return Ok(hit);
         }
-        Ok(self.put(n, gradients, Arc::new(read()?)))
-    }
-
-    /// Keeps item `n` (read serving `gradients`) unless another thread has meanwhile: the
-    /// one copy kept, which it returns.
-    fn put(&self, n: usize, gradients: bool, brick: Arc<T>) -> Arc<T> {
-        let mut s = self.state.lock().unwrap_or_else(|e| e.into_inner());
+        let brick = Arc::new(read()?);
+        let mut s = lock();
+        // Another thread may have read it meanwhile: one copy is kept.
         if let Some(hit) = s.touch(n, gradients) {
-            return hit;
+            return Ok(hit);
         }
         self.reads.fetch_add(1, Ordering::Relaxed);
         if let Some((old, used)) = s.bricks.remove(&n) {
@@ -892,7 +860,7 @@ impl<T: Held> Cache<T> {
                 s.bytes -= b.bytes();
             }
         }
-        brick
+        Ok(brick)
     }
 }
 
@@ -1072,7 +1040,7 @@ mod tests {
     fn least_budget(path: &Path, select: &ArraySelect) -> u64 {
         let l = locate(path, select).unwrap().unwrap();
         let compressed = l.pieces.iter().any(|p| p.stored.blocks.is_some());
-        least_bytes(l.geometry.dims, l.ty, compressed).1
+        least_bytes(l.ty, compressed).1
     }
 
     /// Positions over the whole box and past it, on cell faces, and NaN.
@@ -1101,7 +1069,7 @@ mod tests {
         let budget = least_budget(path, &ArraySelect::default());
         same_as_in_memory(volume, open(path, budget));
         let paged = open_as(path, budget, false);
-        if paged.compressed {
+        if paged.compressed() {
             same_as_in_memory(volume, paged);
         }
     }
@@ -1258,7 +1226,7 @@ mod tests {
                 let budget = least_budget(&path, &select);
                 let (g, pieces) = (l.geometry.clone(), l.pieces.clone());
                 let paged = PagedVolume::open_as(&path, g, l.ty, pieces, budget, once).unwrap();
-                assert_eq!(paged.compressed, !once);
+                assert_eq!(paged.compressed(), !once);
                 same_as_in_memory(&volume, paged);
             }
         }
