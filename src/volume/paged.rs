@@ -140,8 +140,9 @@ impl Scratch {
 
     /// Writes plane `k`; a failure (no room left) is kept, and the scratch not used.
     fn write(&self, k: usize, plane: &VoxelData) {
-        let mut failure = self.failure.lock().unwrap_or_else(|e| e.into_inner());
-        if failure.is_some() {
+        let failed = || self.failure.lock().unwrap_or_else(|e| e.into_inner());
+        // The slabs' planes are written in parallel; the lock only guards the failure.
+        if failed().is_some() {
             return;
         }
         let bytes: &[u8] = with_voxels!(plane, v => {
@@ -149,7 +150,7 @@ impl Scratch {
             unsafe { std::slice::from_raw_parts(v.as_ptr().cast::<u8>(), std::mem::size_of_val(&v[..])) }
         });
         if let Err(e) = self.file.write_all_at(bytes, k as u64 * self.plane_bytes) {
-            *failure = Some(format!(
+            *failed() = Some(format!(
                 "no room for the decoded values in a scratch file in {}: {e}",
                 self.dir.display()
             ));

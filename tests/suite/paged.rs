@@ -80,6 +80,18 @@ fn render(scene: &Path, out: &Path, args: &[&str]) -> (String, u64) {
     (hash.split_whitespace().next().unwrap().to_string(), peak)
 }
 
+/// Renders `source` plain and shaded in memory and under [`LIMIT`]: the same pixels, and
+/// the paged peak RSS under the limit.
+fn paged_as_in_memory(dir: &Path, source: &str) {
+    for extra in ["", "[shading]\n"] {
+        let scene = scene(dir, source, extra);
+        let (memory, _) = render(&scene, &dir.join("m.#.exr"), &[]);
+        let (paged, peak) = render(&scene, &dir.join("p.#.exr"), &["--memory-limit", LIMIT]);
+        assert_eq!(paged, memory, "{source} {extra:?}");
+        assert!(peak < LIMIT_BYTES, "{source} {extra:?}: peak RSS {peak}");
+    }
+}
+
 #[test]
 fn a_volume_twice_the_limit_renders_within_it_bit_identical_to_memory() {
     let dir = scratch("paged_twice_the_limit");
@@ -147,13 +159,7 @@ fn a_compressed_volume_is_read_by_bricks_too_and_others_say_how_to_store_them() 
     let dir = scratch("paged_compressed");
     // zlib blocks decoded once into a scratch file, then read by bricks.
     write_vti(&dir.join("v.vti"), &volume(), "v").unwrap();
-    for extra in ["", "[shading]\n"] {
-        let scene = scene(&dir, "v.vti", extra);
-        let (memory, _) = render(&scene, &dir.join("m.#.exr"), &[]);
-        let (paged, peak) = render(&scene, &dir.join("p.#.exr"), &["--memory-limit", LIMIT]);
-        assert_eq!(paged, memory, "{extra:?}");
-        assert!(peak < LIMIT_BYTES, "{extra:?}: peak RSS {peak}");
-    }
+    paged_as_in_memory(&dir, "v.vti");
     // With no room for the scratch file: decoded as the bricks need them, with a warning,
     // the same pixels.
     let plain = scene(&dir, "v.vti", "");
@@ -275,11 +281,5 @@ fn pvti_pieces_are_read_by_bricks_as_one_volume_with_their_ghost_layers() {
         ),
     )
     .unwrap();
-    for extra in ["", "[shading]\n"] {
-        let scene = scene(&dir, "v.pvti", extra);
-        let (memory, _) = render(&scene, &dir.join("m.#.exr"), &[]);
-        let (paged, peak) = render(&scene, &dir.join("p.#.exr"), &["--memory-limit", LIMIT]);
-        assert_eq!(paged, memory, "{extra:?}");
-        assert!(peak < LIMIT_BYTES, "{extra:?}: peak RSS {peak}");
-    }
+    paged_as_in_memory(&dir, "v.pvti");
 }
